@@ -159,7 +159,7 @@ class NoiseParams:
     rate_rad_s: float = 0.375
     compass_deg: float = 0.157
     sonar_m: float = 0.0131
-    camera_bearing_deg: float = 1.0
+    camera_bearing_deg: float = 0.02  # centroid of the peer's red ball, sub-pixel; it enters the compass test
 
     def __post_init__(self) -> None:
         _check_positive(self, *(f.name for f in fields(self)), allow_zero=True)

@@ -1,0 +1,1 @@
+"""Scripted and learned policies for the coopfdi envs."""

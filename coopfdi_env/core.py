@@ -1,0 +1,192 @@
+"""The simulation engine shared by every env: one team of robots, one episode at a time.
+
+``TeamSim`` knows nothing of Gymnasium or PettingZoo; the envs in ``envs.py`` are adapters over
+it. One control step (dt = 0.1 s by default, as in the paper): wheel commands -> actuator faults
+-> plant -> true state -> sensors (noise, then sensor faults) -> readings.
+
+Seeding: ``reset`` takes a ``numpy.random.SeedSequence``; four independent generators are
+spawned from it, for the arena layout, the start poses, the fault schedule and the sensor noise.
+So a wrapper that draws random numbers of its own cannot shift the fault schedule, and the same
+seed gives the same episode, bit for bit, in any process.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+
+import numpy as np
+
+from .config import ArenaParams, NoiseParams, RobotParams, resolve_noise
+from .faults import FaultDistribution, FaultSpec, parse_faults, sample_faults
+from .plants import PLANTS, make_plant
+from .sensors import Measurements, Sensors
+from .world import Layout, make_layout, parse_poses, sample_poses
+
+RESET_OPTIONS = ("faults", "poses")
+
+
+def agent_names(n: int) -> tuple[str, ...]:
+    return tuple(f"robot_{i}" for i in range(n))
+
+
+def _check_type(name: str, value, kind: type) -> None:
+    if not isinstance(value, kind):
+        raise TypeError(f"{name}: expected a {kind.__name__}, got {type(value).__name__} {value!r}")
+
+
+class TeamSim:
+    """n robots in an arena, with sensors and faults. See the envs for the public manual."""
+
+    def __init__(
+        self,
+        *,
+        n_robots: int = 3,
+        plant: str = "pymunk",
+        noise: str | NoiseParams = "paper_layer1",
+        robot: RobotParams | None = None,
+        arena: ArenaParams | None = None,
+        faults: FaultDistribution | None = None,
+        dt_s: float = 0.1,
+        physics_substeps: int = 4,
+        max_steps: int = 600,
+    ):
+        robot = RobotParams() if robot is None else robot
+        arena = ArenaParams() if arena is None else arena
+        faults = FaultDistribution() if faults is None else faults
+        _check_type("robot", robot, RobotParams)
+        _check_type("arena", arena, ArenaParams)
+        _check_type("faults", faults, FaultDistribution)
+        if not isinstance(plant, str) or plant not in PLANTS:
+            raise ValueError(f"unknown plant {plant!r}; expected one of {', '.join(PLANTS)}")
+        for name, value, lo, hi in (
+            ("n_robots", n_robots, 1, 8),
+            ("physics_substeps", physics_substeps, 1, 100),
+            ("max_steps", max_steps, 1, 10**7),
+        ):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise TypeError(f"{name}: expected an int, got {type(value).__name__} {value!r}")
+            if not lo <= value <= hi:
+                raise ValueError(f"{name}: expected {lo} <= {name} <= {hi}, got {value!r}")
+        if isinstance(dt_s, bool) or not isinstance(dt_s, numbers.Real) or not (0 < dt_s <= 1 and math.isfinite(dt_s)):
+            raise ValueError(f"dt_s: expected a control interval in (0, 1] s, got {dt_s!r}")
+        self.noise = resolve_noise(noise, robot)
+        self.robot, self.arena, self.fault_distribution = robot, arena, faults
+        self.plant_name, self.n, self.dt_s, self.max_steps = plant, int(n_robots), float(dt_s), int(max_steps)
+        self.physics_substeps = int(physics_substeps)
+        self.agents = agent_names(self.n)
+        self.plant = make_plant(plant, robot, arena, self.dt_s, self.n, self.physics_substeps)
+        self.sensors = Sensors(robot, self.noise, self.dt_s, self.n)
+        self.n_peers = self.n - 1
+        # peers of robot i in its observation, in this order: i+1, i+2, ... (mod n)
+        self.peer_order = np.array([[(i + k) % self.n for k in range(1, self.n)] for i in range(self.n)], dtype=int)
+        self.obs_dim = 5 + 2 * self.n_peers
+        low = [-self.sensors.encoder_limit] * 2 + [-self.sensors.rate_limit, 0.0, 0.0]
+        high = [self.sensors.encoder_limit] * 2 + [self.sensors.rate_limit, 360.0, robot.sonar_range_m]
+        low += [0.0, -robot.camera_half_fov_deg] * self.n_peers
+        high += [1.0, robot.camera_half_fov_deg] * self.n_peers
+        self.obs_low = np.array(low, dtype=np.float32)
+        self.obs_high = np.array(high, dtype=np.float32)
+        self.episode_s = self.max_steps * self.dt_s
+        self.step_count = 0
+        self.layout: Layout | None = None
+        self.faults: tuple[FaultSpec, ...] = ()
+        self.last: Measurements | None = None
+        self.commands_rad_s = np.zeros((self.n, 2))
+
+    # ------------------------------------------------------------------ episode
+    @property
+    def time_s(self) -> float:
+        return self.step_count * self.dt_s
+
+    def reset(self, seed_seq: np.random.SeedSequence, options: Mapping | None = None) -> np.ndarray:
+        """Start an episode; ``options`` may hold ``faults`` and ``poses`` (see the envs' manual).
+
+        Everything is validated before anything changes, so a bad option leaves the current
+        episode as it was.
+        """
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected some of {list(RESET_OPTIONS)}")
+        layout_rng, pose_rng, fault_rng, noise_rng = (np.random.default_rng(s) for s in seed_seq.spawn(4))
+        layout = make_layout(self.arena, layout_rng)
+        if options.get("poses") is not None:
+            poses = parse_poses(options["poses"], self.agents, layout, self.arena, self.robot, pose_rng)
+        else:
+            poses = sample_poses(pose_rng, self.n, layout, self.arena, self.robot)
+        if "faults" in options and options["faults"] is not None:
+            faults = parse_faults(options["faults"], self.agents, self.robot.sonar_range_m, self.episode_s)
+        else:
+            faults = sample_faults(fault_rng, self.n, self.fault_distribution, self.robot.sonar_range_m)
+        # all valid: commit
+        self.layout, self.faults, self.step_count = layout, faults, 0
+        self.plant.reset(layout, poses)
+        self.sensors.reset(noise_rng, faults)
+        self.commands_rad_s = np.zeros((self.n, 2))
+        self._apply_actuator_faults()
+        self.last = self.sensors.read(0.0, self.plant.pose, self.plant.wheel_speed, self.plant.geometry)
+        return self.observations()
+
+    def _apply_actuator_faults(self) -> None:
+        transmit = np.ones((self.n, 2))
+        locked = np.zeros((self.n, 2), dtype=bool)
+        for spec in self.faults:
+            if self.time_s < spec.onset_s:
+                continue
+            i, fault = spec.robot, spec.fault
+            if fault == "right_wheel_slip":
+                transmit[i, 0] = spec.magnitude
+            elif fault == "left_wheel_slip":
+                transmit[i, 1] = spec.magnitude
+            elif fault in ("right_wheel_stuck", "both_wheels_stuck"):
+                locked[i, 0] = True
+            if fault in ("left_wheel_stuck", "both_wheels_stuck"):
+                locked[i, 1] = True
+        if not (np.array_equal(transmit, self.plant.transmit) and np.array_equal(locked, self.plant.locked)):
+            self.plant.set_faults(transmit, locked)
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """One control step with normalised, already validated and clipped commands (n, 2)."""
+        self._apply_actuator_faults()
+        self.commands_rad_s = action * self.robot.max_wheel_speed_rad_s
+        self.plant.step(self.commands_rad_s)
+        self.step_count += 1
+        self.last = self.sensors.read(self.time_s, self.plant.pose, self.plant.wheel_speed, self.plant.geometry)
+        return self.observations()
+
+    # ------------------------------------------------------------------ outputs
+    def observations(self) -> np.ndarray:
+        """(n, obs_dim) float32: each robot's own readings (layout in the envs' manual)."""
+        m = self.last
+        obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
+        obs[:, 0:2] = m.encoders_rad_s
+        obs[:, 2] = m.rate_rad_s
+        obs[:, 3] = m.compass_deg
+        obs[:, 4] = m.sonar_m
+        if self.n_peers:
+            rows = np.arange(self.n)[:, None]
+            obs[:, 5::2] = m.visible[rows, self.peer_order]
+            obs[:, 6::2] = m.bearing_deg[rows, self.peer_order]
+        return obs
+
+    def truth(self, i: int) -> dict:
+        """Ground truth of robot i (for scoring and rewards; never an input to a detector)."""
+        in_collision = bool(self.plant.in_collision[i])
+        for spec in self.faults:
+            if spec.robot == i:
+                return {"fault": spec.fault, "onset_s": spec.onset_s, "magnitude": spec.magnitude,
+                        "in_collision": in_collision}
+        return {"fault": None, "onset_s": None, "magnitude": None, "in_collision": in_collision}
+
+    def infos(self) -> list[dict]:
+        return [{"truth": self.truth(i)} for i in range(self.n)]
+
+    def active_fault(self, i: int) -> str | None:
+        for spec in self.faults:
+            if spec.robot == i and self.time_s >= spec.onset_s:
+                return spec.fault
+        return None

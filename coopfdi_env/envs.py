@@ -1,0 +1,281 @@
+"""The envs: a PettingZoo parallel env and two Gymnasium envs, thin adapters over ``TeamSim``.
+
+Description
+===========
+Three small differential-drive robots (``robot_0``, ``robot_1``, ``robot_2``) in a walled
+4 m x 4 m arena with a few pillars, top down. Each has two driven wheels with encoders, a digital
+compass, a frontal sonar and a camera that recognises its peers by the red ball on top. Faults
+(wheel slip, stuck wheels, encoders that read zero, sonar and compass offsets and stuck sensors)
+are drawn per episode or given at reset, each with an onset time. The envs give each robot its
+own sensor readings; ground truth is in the info dicts, for scoring. The fault detection layers
+are wrappers (``coopfdi_env.wrappers``).
+
+Action space
+============
+Per robot ``Box(-1, 1, (2,), float32)``:
+
+| index | meaning                          | unit            | bounds   |
+|-------|----------------------------------|-----------------|----------|
+| 0     | right wheel speed command        | x max_wheel_speed_rad_s | [-1, 1] |
+| 1     | left wheel speed command         | x max_wheel_speed_rad_s | [-1, 1] |
+
+Finite values outside [-1, 1] are clipped; float64 (or any real dtype) is accepted. A wrong
+shape, a non-numeric action, or NaN/inf raises ``ValueError``/``TypeError`` and changes nothing.
+``CoopRobots-v0`` takes the three robots' commands concatenated, ``Box(-1, 1, (6,))``:
+``[r0_right, r0_left, r1_right, r1_left, r2_right, r2_left]``.
+
+Observation space
+=================
+Per robot ``Box(low, high, (5 + 2 * (n_robots - 1),), float32)``, the robot's own readings:
+
+| index | meaning                                              | unit  | bounds                 |
+|-------|------------------------------------------------------|-------|------------------------|
+| 0     | right encoder (w1)                                   | rad/s | +-2 x max wheel speed  |
+| 1     | left encoder (w2)                                    | rad/s | +-2 x max wheel speed  |
+| 2     | turn rate phi_dot, from successive compass readings  | rad/s | +-4 x max turn rate    |
+| 3     | compass heading                                      | deg   | [0, 360]               |
+| 4     | sonar: distance ahead (sonar_range_m if nothing)     | m     | [0, sonar_range_m]     |
+| 5+2k  | peer k in view of the camera (1) or not (0)          |       | [0, 1]                 |
+| 6+2k  | bearing of peer k, counter-clockwise from heading; 0 if not in view | deg | +-camera_half_fov_deg |
+
+Peers are ordered cyclically: robot i's peer k is robot (i + 1 + k) mod n. ``SingleRobot-v0``
+has one robot and so 5 entries; ``CoopRobots-v0`` concatenates the three robots' observations.
+
+Rewards
+=======
+0 every step: a documented placeholder. This env is the simulation core; the active-diagnosis
+task and its reward are a wrapper of their own.
+
+Starting state
+==============
+Pillars drawn from the reset seed (or fixed by ``ArenaParams``), robots at random collision-free
+poses with random headings, at rest. ``reset(options=...)`` takes:
+
+* ``"faults"``: a list of ``{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 2.0,
+  "magnitude": ...}`` (magnitude where the fault has one, see ``coopfdi_env.faults``); ``[]``
+  means a healthy team; absent or ``None``: faults drawn from the env's ``FaultDistribution``.
+* ``"poses"``: ``{"robot_0": (x_m, y_m, heading_deg), ...}`` for some or all robots; the others
+  are placed at random. A pose that overlaps a wall, pillar or robot is a ``ValueError``.
+
+Episode end
+===========
+No termination. Truncation after ``max_cycles`` steps (parallel env, default 600 = 60 s) or
+``max_episode_steps`` (the gym ids are registered with 600).
+
+Info
+====
+``infos[agent]["truth"] = {"fault", "onset_s", "magnitude", "in_collision"}`` for each agent, the
+same keys every step (``fault`` is the episode's scheduled fault, active from ``onset_s``). The
+gym envs use the same per-agent layout: ``info["robot_0"]["truth"]``.
+
+Arguments
+=========
+All envs take, as keywords: ``plant`` (``"pymunk"``, default, or ``"kinematic"``), ``noise`` (a
+preset name ``"paper_layer1"`` (default), ``"paper_layer2"``, ``"experiment"``, or a
+``NoiseParams``), ``robot`` (``RobotParams``), ``arena`` (``ArenaParams``), ``faults``
+(``FaultDistribution``), ``dt_s`` (0.1), ``physics_substeps`` (4), ``render_mode`` (``None``,
+``"human"``, ``"rgb_array"``). The parallel env also takes ``n_robots`` (3) and ``max_cycles``.
+
+Version history
+===============
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from .core import TeamSim
+from .render import RENDER_MODES, Renderer, RobotView, SceneView
+
+__all__ = ["CoopFDIParallelEnv", "SingleRobotEnv", "CoopRobotsEnv", "parallel_env", "as_commands"]
+
+_METADATA = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+
+def as_commands(action, shape: tuple[int, ...], what: str = "action") -> np.ndarray:
+    """Validate an action: a real array of ``shape``, finite; returns it clipped to [-1, 1], float64."""
+    if isinstance(action, (str, bytes, Mapping)) or action is None:
+        raise TypeError(f"{what}: expected a numeric array of shape {shape}, got {type(action).__name__}")
+    try:
+        raw = np.asarray(action)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what}: expected a numeric array of shape {shape}, got {action!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise TypeError(f"{what}: expected a real numeric array of shape {shape}, got dtype {raw.dtype}")
+    if raw.shape != shape:
+        raise ValueError(f"{what}: expected shape {shape}, got {raw.shape}")
+    arr = raw.astype(np.float64)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{what}: expected finite values in [-1, 1], got {arr.tolist()}")
+    return np.clip(arr, -1.0, 1.0)
+
+
+def _episode_seed(np_random: np.random.Generator, seed: int | None) -> np.random.SeedSequence:
+    """The episode's seed: the reset seed itself, or a fresh draw from the env's generator."""
+    if seed is not None:
+        return np.random.SeedSequence(seed)
+    return np.random.SeedSequence(int(np_random.integers(0, 2**63)))
+
+
+def _check_render_mode(render_mode) -> None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode: expected None or one of {', '.join(RENDER_MODES)}, got {render_mode!r}")
+
+
+class _Rendering:
+    """Scene snapshots of a TeamSim for the renderer; shared by all envs."""
+
+    sim: TeamSim
+    render_mode: str | None
+    _renderer: Renderer | None = None
+
+    def _scene(self) -> SceneView:
+        sim, m = self.sim, self.sim.last
+        robots = []
+        for i, name in enumerate(sim.agents):
+            x, y, phi = sim.plant.pose[i]
+            scheduled = any(s.robot == i for s in sim.faults)
+            active = sim.active_fault(i)
+            robots.append(
+                RobotView(
+                    label=name,
+                    x_m=float(x),
+                    y_m=float(y),
+                    heading_rad=float(phi),
+                    body_radius_m=sim.robot.body_radius_m,
+                    sonar_m=float(m.sonar_m[i]),
+                    sonar_half_angle_rad=math.radians(sim.robot.sonar_half_angle_deg),
+                    camera_half_fov_rad=math.radians(sim.robot.camera_half_fov_deg),
+                    camera_range_m=sim.robot.camera_range_m,
+                    fault=active,
+                    pending_fault=scheduled and active is None,
+                    visible_peers=tuple(int(j) for j in np.flatnonzero(m.visible[i])),
+                    in_collision=bool(sim.plant.in_collision[i]),
+                )
+            )
+        return SceneView(sim.arena.width_m, sim.arena.height_m, sim.layout.obstacles, tuple(robots), sim.time_s)
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode= at construction")
+            return None
+        if self.sim.last is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode, fps=self.metadata["render_fps"])
+        return self._renderer.render(self._scene())
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class CoopFDIParallelEnv(_Rendering, ParallelEnv):
+    __doc__ = __doc__
+    metadata = {**_METADATA, "name": "coopfdi_v0", "is_parallelizable": True}
+
+    def __init__(self, *, n_robots: int = 3, max_cycles: int = 600, render_mode: str | None = None, **config):
+        _check_render_mode(render_mode)
+        self.sim = TeamSim(n_robots=n_robots, max_steps=max_cycles, **config)
+        self.render_mode = render_mode
+        self.max_cycles = self.sim.max_steps
+        self.possible_agents = list(self.sim.agents)
+        self.agents: list[str] = []
+        box_obs = spaces.Box(self.sim.obs_low, self.sim.obs_high, dtype=np.float32)
+        self.observation_spaces = {a: box_obs for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), dtype=np.float32) for a in self.possible_agents}
+        self.np_random, _ = seeding.np_random(None)
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        obs = self.sim.reset(_episode_seed(self.np_random, seed), options)
+        self.agents = list(self.possible_agents)
+        infos = self.sim.infos()
+        return dict(zip(self.agents, obs)), dict(zip(self.agents, infos))
+
+    def _commands(self, actions) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
+        if not self.agents:
+            raise ValueError("step() after the episode ended; call reset()")
+        unknown = [a for a in actions if a not in self.agents]
+        if unknown:
+            raise ValueError(f"actions: unknown agent(s) {unknown}; expected {', '.join(self.agents)}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions: missing agent(s) {missing}; expected one action for each of {self.agents}")
+        return np.stack([as_commands(actions[a], (2,), f"actions[{a!r}]") for a in self.possible_agents])
+
+    def step(self, actions):
+        obs = self.sim.step(self._commands(actions))
+        agents = self.agents
+        truncated = self.sim.step_count >= self.max_cycles
+        rewards = {a: 0.0 for a in agents}
+        terminations = {a: False for a in agents}
+        truncations = {a: truncated for a in agents}
+        observations = dict(zip(agents, obs))
+        infos = dict(zip(agents, self.sim.infos()))
+        if truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+
+def parallel_env(**config) -> CoopFDIParallelEnv:
+    """The PettingZoo parallel env; see ``CoopFDIParallelEnv`` for the manual."""
+    return CoopFDIParallelEnv(**config)
+
+
+class _GymTeamEnv(_Rendering, gymnasium.Env):
+    """n robots under one controller: flattened actions and observations."""
+
+    metadata = dict(_METADATA)
+    n_robots = 3
+
+    def __init__(self, *, render_mode: str | None = None, **config):
+        _check_render_mode(render_mode)
+        self.sim = TeamSim(n_robots=self.n_robots, **config)
+        self.render_mode = render_mode
+        n = self.n_robots
+        self.observation_space = spaces.Box(
+            np.tile(self.sim.obs_low, n), np.tile(self.sim.obs_high, n), dtype=np.float32
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
+
+    def _info(self) -> dict:
+        return dict(zip(self.sim.agents, self.sim.infos()))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self.sim.reset(_episode_seed(self.np_random, seed), options)
+        return obs.reshape(-1), self._info()
+
+    def step(self, action):
+        commands = as_commands(action, self.action_space.shape).reshape(self.n_robots, 2)
+        obs = self.sim.step(commands)
+        return obs.reshape(-1), 0.0, False, False, self._info()
+
+
+class SingleRobotEnv(_GymTeamEnv):
+    __doc__ = "One robot alone in the arena (the layer-1 setting).\n" + __doc__
+    n_robots = 1
+
+
+class CoopRobotsEnv(_GymTeamEnv):
+    __doc__ = "The three robots under one centralised controller.\n" + __doc__
+    n_robots = 3

@@ -1,0 +1,220 @@
+"""The two plants behind one interface (DESIGN section 3).
+
+``PymunkPlant`` (default): each robot is a dynamic disc. Each drive wheel is a kinematic control
+body tied to the disc at the wheel's contact point by a ``PivotJoint`` with no positional bias
+and a ``max_force`` equal to the wheel's friction limit (mu_tyre x its share of the weight): the
+joint drives the contact point towards the wheel's rim velocity (along the heading) and stops
+sideways sliding, in C, until the force needed exceeds the friction limit, and then the wheel
+slips. So slip emerges: a wheel with its friction cut (slip fault), a robot pushing a wall, or
+one dragging a locked wheel. A third joint to the static body is the caster's drag (Coulomb,
+``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
+velocities per robot (the idea of pymunk's tank example, one control body per wheel).
+
+``KinematicPlant``: the ideal differential drive of the paper's Matlab setting (section 2.1):
+the wheel speeds follow the first-order lag exactly, w' = a w + (1 - a) u with a = exp(-dt/tau);
+the body moves with eq. 12 at the end-of-step wheel speeds, lambda and mu applied exactly. Its
+phi_dot and wheel speeds are therefore exactly what the layer-1 Kalman bank models. It has no
+contact dynamics: a move that would overlap a wall, pillar or robot is cancelled (the robot
+still turns on the spot), which sets ``in_collision``. Its robots are kinematic bodies in the same
+kind of space, so the sonar and camera ray casts are the same as with the pymunk plant.
+
+Both expose ``pose`` (n, 3: x_m, y_m, heading_rad), ``wheel_speed`` (n, 2: the true right and
+left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (the sensors' queries).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk import lib as cp
+
+from .config import ArenaParams, RobotParams
+from .dynamics import body_twist, integrate_pose, motor_pole
+from .world import ROBOT_COLLISION_TYPE, Geometry, Layout, build_space, pose_is_free
+
+GRAVITY_M_S2 = 9.81
+PLANTS = ("pymunk", "kinematic")
+
+
+class _PlantBase:
+    def __init__(self, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int):
+        self.robot, self.arena, self.dt_s, self.n = robot, arena, dt_s, n_robots
+        self.pose = np.zeros((n_robots, 3))
+        self.wheel_speed = np.zeros((n_robots, 2))
+        self.in_collision = np.zeros(n_robots, dtype=bool)
+        self.transmit = np.ones((n_robots, 2))  # traction fraction per wheel (slip faults)
+        self.locked = np.zeros((n_robots, 2), dtype=bool)  # stuck wheels
+        self.geometry: Geometry | None = None
+
+    def set_faults(self, transmit: np.ndarray, locked: np.ndarray) -> None:
+        """Per-wheel traction fraction and locked flags, from the faults active now."""
+        self.transmit = np.array(transmit, dtype=np.float64)
+        self.locked = np.array(locked, dtype=bool)
+
+    def _shape(self, body: pymunk.Body, i: int) -> pymunk.Circle:
+        shape = pymunk.Circle(body, self.robot.body_radius_m)
+        shape.filter = pymunk.ShapeFilter(group=i + 1)
+        shape.collision_type = ROBOT_COLLISION_TYPE
+        shape.friction = 0.3
+        shape.elasticity = 0.0
+        return shape
+
+
+class PymunkPlant(_PlantBase):
+    def __init__(self, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int, substeps: int = 4):
+        super().__init__(robot, arena, dt_s, n_robots)
+        self.substeps = substeps
+        self.h = dt_s / substeps
+        self._pow = motor_pole(self.h, robot.motor_time_constant_s) ** np.arange(1, substeps + 1)
+        weight = robot.mass_kg * GRAVITY_M_S2
+        self._wheel_friction_n = robot.wheel_friction_coeff * robot.wheel_load_fraction * weight
+        self._caster_drag_n = robot.caster_drag_coeff * (1 - 2 * robot.wheel_load_fraction) * weight
+
+    def reset(self, layout: Layout, poses: np.ndarray) -> None:
+        robot = self.robot
+        space = build_space(self.arena, layout)
+        self.space = space
+        self.bodies, self.wheels, self.joints, shapes = [], [], [], []
+        moment = pymunk.moment_for_circle(robot.mass_kg, 0.0, robot.body_radius_m)
+        b = robot.half_axle_m
+        for i, (x, y, phi) in enumerate(poses):
+            body = pymunk.Body(robot.mass_kg, moment)
+            body.position = (float(x), float(y))
+            body.angle = float(phi)
+            shape = self._shape(body, i)
+            space.add(body, shape)
+            pair, joints = [], []
+            for side in (-b, b):  # right wheel at -b (to the right of the heading), left at +b
+                control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+                control.position = body.local_to_world((0.0, side))
+                joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, side))
+                joint.max_bias = 0.0  # velocity only: friction, not a positional pin
+                joint.max_force = self._wheel_friction_n
+                space.add(control, joint)
+                pair.append(control)
+                joints.append(joint)
+            caster_local = (-0.7 * robot.body_radius_m, 0.0)
+            caster = pymunk.PivotJoint(space.static_body, body, body.local_to_world(caster_local), caster_local)
+            caster.max_bias = 0.0
+            caster.max_force = self._caster_drag_n
+            space.add(caster)
+            self.bodies.append(body)
+            self.wheels.append(pair)
+            self.joints.append(joints)
+            shapes.append(shape)
+        self._contacts: set[frozenset] = set()
+        self._touched = np.zeros(self.n, dtype=bool)
+        self._robot_of = {s: i for i, s in enumerate(shapes)}
+        space.on_collision(ROBOT_COLLISION_TYPE, None, begin=self._begin, separate=self._separate)
+        self._handles = [(b._body, w[0]._body, w[1]._body) for b, w in zip(self.bodies, self.wheels)]
+        self.geometry = Geometry(space, shapes, robot)
+        self.pose = np.array(poses, dtype=np.float64)
+        self.wheel_speed = np.zeros((self.n, 2))
+        self.in_collision = np.zeros(self.n, dtype=bool)
+        self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
+
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        key = frozenset(arbiter.shapes)
+        self._contacts.add(key)
+        for s in key:
+            i = self._robot_of.get(s)
+            if i is not None:
+                self._touched[i] = True
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        self._contacts.discard(frozenset(arbiter.shapes))
+
+    def set_faults(self, transmit: np.ndarray, locked: np.ndarray) -> None:
+        super().set_faults(transmit, locked)
+        self._any_locked = bool(self.locked.any())
+        for joints, fractions in zip(self.joints, self.transmit):
+            for joint, fraction in zip(joints, fractions):
+                joint.max_force = self._wheel_friction_n * float(fraction)
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance one control interval with wheel-speed commands ``u`` (n, 2), rad/s."""
+        w0 = self.wheel_speed
+        # exact first-order lag at the end of each substep; a locked wheel does not turn
+        speeds = u[None] + (w0 - u)[None] * self._pow[:, None, None]
+        if self._any_locked:
+            speeds[:, self.locked] = 0.0
+        rim = (speeds * self.robot.wheel_radius_m).tolist()
+        self._touched[:] = False
+        # pymunk's own C functions, called directly: the property wrappers cost 3x more here
+        get_rot, set_vel = cp.cpBodyGetRotation, cp.cpBodySetVelocity
+        handles, step, h = self._handles, self.space.step, self.h
+        for rim_s in rim:
+            for (body, right, left), (v1, v2) in zip(handles, rim_s):
+                rot = get_rot(body)
+                cx, cy = rot.x, rot.y
+                set_vel(right, (cx * v1, cy * v1))
+                set_vel(left, (cx * v2, cy * v2))
+            step(h)
+        self.wheel_speed = speeds[-1].copy()
+        get_pos, get_angle = cp.cpBodyGetPosition, cp.cpBodyGetAngle
+        pose = []
+        for body, _, _ in handles:
+            p = get_pos(body)
+            pose.append((p.x, p.y, get_angle(body)))
+        self.pose = np.array(pose)
+        in_contact = np.zeros(self.n, dtype=bool)
+        for key in self._contacts:
+            for s in key:
+                i = self._robot_of.get(s)
+                if i is not None:
+                    in_contact[i] = True
+        self.in_collision = in_contact | self._touched
+
+
+class KinematicPlant(_PlantBase):
+    def __init__(self, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int):
+        super().__init__(robot, arena, dt_s, n_robots)
+        self.a = motor_pole(dt_s, robot.motor_time_constant_s)
+
+    def reset(self, layout: Layout, poses: np.ndarray) -> None:
+        self.layout = layout
+        space = build_space(self.arena, layout)
+        self.space = space
+        self.bodies, shapes = [], []
+        for i, (x, y, phi) in enumerate(poses):
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position, body.angle = (float(x), float(y)), float(phi)
+            shape = self._shape(body, i)
+            space.add(body, shape)
+            self.bodies.append(body)
+            shapes.append(shape)
+        self.geometry = Geometry(space, shapes, self.robot)
+        self.pose = np.array(poses, dtype=np.float64)
+        self.wheel_speed = np.zeros((self.n, 2))
+        self.in_collision = np.zeros(self.n, dtype=bool)
+        self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
+
+    def step(self, u: np.ndarray) -> None:
+        w = self.a * self.wheel_speed + (1 - self.a) * u
+        w[self.locked] = 0.0
+        self.wheel_speed = w
+        v, phi_dot = body_twist(w, self.transmit, self.robot)
+        target = integrate_pose(self.pose, v, phi_dot, self.dt_s)
+        pose = self.pose.copy()
+        blocked = np.zeros(self.n, dtype=bool)
+        for i in range(self.n):
+            others = [tuple(pose[j, :2]) for j in range(self.n) if j != i]
+            pose[i, 2] = target[i, 2]
+            if pose_is_free(target[i, 0], target[i, 1], others, self.layout, self.arena, self.robot, 0.0):
+                pose[i, :2] = target[i, :2]
+            else:
+                blocked[i] = True
+        self.pose = pose
+        self.in_collision = blocked
+        for body, (x, y, phi) in zip(self.bodies, pose):
+            body.position, body.angle = (float(x), float(y)), float(phi)
+            self.space.reindex_shapes_for_body(body)
+
+
+def make_plant(plant: str, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int, substeps: int):
+    if plant == "pymunk":
+        return PymunkPlant(robot, arena, dt_s, n_robots, substeps)
+    if plant == "kinematic":
+        return KinematicPlant(robot, arena, dt_s, n_robots)
+    raise ValueError(f"unknown plant {plant!r}; expected one of {', '.join(PLANTS)}")
+
