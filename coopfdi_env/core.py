@@ -12,8 +12,10 @@ seed gives the same episode, bit for bit, in any process.
 
 from __future__ import annotations
 
+import copy
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
@@ -52,6 +54,8 @@ class TeamSim:
         physics_substeps: int = 4,
         max_steps: int = 600,
     ):
+        self._config = dict(n_robots=n_robots, plant=plant, noise=noise, robot=robot, arena=arena, faults=faults,
+                            dt_s=dt_s, physics_substeps=physics_substeps, max_steps=max_steps)
         robot = RobotParams() if robot is None else robot
         arena = ArenaParams() if arena is None else arena
         faults = FaultDistribution() if faults is None else faults
@@ -94,6 +98,21 @@ class TeamSim:
         self.faults: tuple[FaultSpec, ...] = ()
         self.last: Measurements | None = None
         self.commands_rad_s = np.zeros((self.n, 2))
+        self._episode: tuple | None = None
+        self._actions: list[np.ndarray] = []
+
+    # Pickling replays the episode: its seed, options and actions. pymunk can pickle a space,
+    # but not the solver's warm-start impulses, so a pickled space would drift from the original
+    # (by 1e-4 m within a step); a replay is exact, and costs about a millisecond per 10 steps.
+    def __getstate__(self):
+        return {"config": self._config, "episode": self._episode, "actions": self._actions}
+
+    def __setstate__(self, state):
+        self.__init__(**state["config"])
+        if state["episode"] is not None:
+            self.reset(*state["episode"])
+            for action in state["actions"]:
+                self.step(action)
 
     # ------------------------------------------------------------------ episode
     @property
@@ -111,8 +130,15 @@ class TeamSim:
             raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected some of {list(RESET_OPTIONS)}")
-        layout_rng, pose_rng, fault_rng, noise_rng = (np.random.default_rng(s) for s in seed_seq.spawn(4))
+            # a warning, not an error: wrappers and checkers (PettingZoo's parallel_api_test) pass
+            # options of their own through reset
+            warnings.warn(f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}",
+                          stacklevel=3)
+        # children by spawn key, so the same SeedSequence gives the same episode however often used
+        layout_rng, pose_rng, fault_rng, noise_rng = (
+            np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
+            for k in range(4)
+        )
         layout = make_layout(self.arena, layout_rng)
         if options.get("poses") is not None:
             poses = parse_poses(options["poses"], self.agents, layout, self.arena, self.robot, pose_rng)
@@ -123,6 +149,7 @@ class TeamSim:
         else:
             faults = sample_faults(fault_rng, self.n, self.fault_distribution, self.robot.sonar_range_m)
         # all valid: commit
+        self._episode, self._actions = (seed_seq, copy.deepcopy(dict(options))), []
         self.layout, self.faults, self.step_count = layout, faults, 0
         self.plant.reset(layout, poses)
         self.sensors.reset(noise_rng, faults)
@@ -151,6 +178,7 @@ class TeamSim:
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """One control step with normalised, already validated and clipped commands (n, 2)."""
+        self._actions.append(action.copy())
         self._apply_actuator_faults()
         self.commands_rad_s = action * self.robot.max_wheel_speed_rad_s
         self.plant.step(self.commands_rad_s)

@@ -5,9 +5,10 @@ the four layer-2 sensor faults. A fault has an onset time; before it the robot i
 
 ``magnitude`` means, per fault:
 
-* slips: the traction fraction. The kinematic plant transmits exactly that fraction of the wheel's
-  rim speed (the paper's lambda or mu); the pymunk plant scales the wheel's friction limit by it,
-  so how much of the motion is lost emerges from the load on the wheel.
+* slips: the traction fraction, in (0, 1), default 0.4 (the paper's lambda, mu). The kinematic
+  plant transmits exactly that fraction of the wheel's rim speed; in the pymunk plant the wheel's
+  contact moves at that fraction of the rim speed and its friction limit is cut by it, so under
+  load (a wall, a peer, a locked partner wheel) it loses more.
 * ``sonar_offset``: metres added to every reading; ``compass_offset``: degrees added.
 * ``sonar_stuck``: the constant the sonar reads, metres; ``compass_stuck``: the constant heading
   the compass reads, degrees. A stuck sensor returns that one value, without noise.

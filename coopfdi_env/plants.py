@@ -5,8 +5,13 @@ body tied to the disc at the wheel's contact point by a ``PivotJoint`` with no p
 and a ``max_force`` equal to the wheel's friction limit (mu_tyre x its share of the weight): the
 joint drives the contact point towards the wheel's rim velocity (along the heading) and stops
 sideways sliding, in C, until the force needed exceeds the friction limit, and then the wheel
-slips. So slip emerges: a wheel with its friction cut (slip fault), a robot pushing a wall, or
-one dragging a locked wheel. A third joint to the static body is the caster's drag (Coulomb,
+slips. So slip emerges: a robot pushing a wall, a robot dragging a locked wheel, a wheel on a
+slippery patch. A slip fault puts the wheel on such a patch: its contact transmits only the
+traction fraction of the rim speed (a slip ratio, as on a loose or slick floor) and its friction
+limit is cut by the same fraction. Cutting the friction alone is not enough: on a flat floor with
+a light caster a wheel with 40 % of its grip still pulls the robot to full speed after a short
+transient (measured: 1.86 rad/s against 1.875 commanded, turning on the spot), so the fault
+would be invisible; real slips need a load that the lowered grip cannot carry. A third joint to the static body is the caster's drag (Coulomb,
 ``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
 velocities per robot (the idea of pymunk's tank example, one control body per wheel).
 
@@ -106,12 +111,16 @@ class PymunkPlant(_PlantBase):
         self._touched = np.zeros(self.n, dtype=bool)
         self._robot_of = {s: i for i, s in enumerate(shapes)}
         space.on_collision(ROBOT_COLLISION_TYPE, None, begin=self._begin, separate=self._separate)
-        self._handles = [(b._body, w[0]._body, w[1]._body) for b, w in zip(self.bodies, self.wheels)]
+        self._bind()
         self.geometry = Geometry(space, shapes, robot)
         self.pose = np.array(poses, dtype=np.float64)
         self.wheel_speed = np.zeros((self.n, 2))
         self.in_collision = np.zeros(self.n, dtype=bool)
         self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
+
+    def _bind(self) -> None:
+        """C handles of the bodies, for the hot loop (rebuilt after unpickling)."""
+        self._handles = [(b._body, w[0]._body, w[1]._body) for b, w in zip(self.bodies, self.wheels)]
 
     def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         key = frozenset(arbiter.shapes)
@@ -138,7 +147,8 @@ class PymunkPlant(_PlantBase):
         speeds = u[None] + (w0 - u)[None] * self._pow[:, None, None]
         if self._any_locked:
             speeds[:, self.locked] = 0.0
-        rim = (speeds * self.robot.wheel_radius_m).tolist()
+        # a slipping wheel's contact moves at its traction fraction of the rim speed
+        rim = (speeds * (self.robot.wheel_radius_m * self.transmit)).tolist()
         self._touched[:] = False
         # pymunk's own C functions, called directly: the property wrappers cost 3x more here
         get_rot, set_vel = cp.cpBodyGetRotation, cp.cpBodySetVelocity
