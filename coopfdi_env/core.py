@@ -154,11 +154,16 @@ class TeamSim:
         self.plant.reset(layout, poses)
         self.sensors.reset(noise_rng, faults)
         self.commands_rad_s = np.zeros((self.n, 2))
+        self._n_active = 0  # the plant's reset leaves every wheel healthy
         self._apply_actuator_faults()
         self.last = self.sensors.read(0.0, self.plant.pose, self.plant.wheel_speed, self.plant.geometry)
         return self.observations()
 
     def _apply_actuator_faults(self) -> None:
+        active = sum(1 for spec in self.faults if self.time_s >= spec.onset_s)
+        if active == self._n_active:
+            return  # nothing has started since the last step
+        self._n_active = active
         transmit = np.ones((self.n, 2))
         locked = np.zeros((self.n, 2), dtype=bool)
         for spec in self.faults:
@@ -173,8 +178,7 @@ class TeamSim:
                 locked[i, 0] = True
             if fault in ("left_wheel_stuck", "both_wheels_stuck"):
                 locked[i, 1] = True
-        if not (np.array_equal(transmit, self.plant.transmit) and np.array_equal(locked, self.plant.locked)):
-            self.plant.set_faults(transmit, locked)
+        self.plant.set_faults(transmit, locked)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """One control step with normalised, already validated and clipped commands (n, 2)."""

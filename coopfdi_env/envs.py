@@ -115,7 +115,22 @@ def as_commands(action, shape: tuple[int, ...], what: str = "action") -> np.ndar
     arr = raw.astype(np.float64)
     if not np.isfinite(arr).all():
         raise ValueError(f"{what}: expected finite values in [-1, 1], got {arr.tolist()}")
-    return np.clip(arr, -1.0, 1.0)
+    return np.minimum(np.maximum(arr, -1.0, out=arr), 1.0, out=arr)
+
+
+def stack_commands(actions: Mapping, agents: list[str]) -> np.ndarray:
+    """The agents' actions as one validated, clipped (n, 2) array (one vectorised check for all)."""
+    rows = []
+    for a in agents:
+        act = actions[a]
+        if not (type(act) is np.ndarray and act.shape == (2,) and act.dtype.kind in "iuf"):
+            act = as_commands(act, (2,), f"actions[{a!r}]")  # the slow road, with its error messages
+        rows.append(act)
+    arr = np.array(rows, dtype=np.float64)
+    if not np.isfinite(arr).all():
+        bad = agents[int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])]
+        as_commands(actions[bad], (2,), f"actions[{bad!r}]")  # raises, naming the agent
+    return np.minimum(np.maximum(arr, -1.0, out=arr), 1.0, out=arr)
 
 
 def _episode_seed(np_random: np.random.Generator, seed: int | None) -> np.random.SeedSequence:
@@ -220,7 +235,7 @@ class CoopFDIParallelEnv(_Rendering, ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions: missing agent(s) {missing}; expected one action for each of {self.agents}")
-        return np.stack([as_commands(actions[a], (2,), f"actions[{a!r}]") for a in self.possible_agents])
+        return stack_commands(actions, self.possible_agents)
 
     def step(self, actions):
         obs = self.sim.step(self._commands(actions))

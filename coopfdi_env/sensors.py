@@ -13,6 +13,7 @@ the FDI layers use.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,21 +36,36 @@ class Measurements:
 
 
 class Sensors:
+    """All robots' sensors, read in one flat buffer per step.
+
+    Layout of the buffer: encoders (2n, right and left of each robot), rate (n), compass (n),
+    sonar (n), bearings (n x n). One noise draw fills it all, in a fixed order, so the noise
+    stream does not depend on what is in view.
+    """
+
     def __init__(self, robot: RobotParams, noise: NoiseParams, dt_s: float, n_robots: int):
         self.robot, self.noise, self.dt_s, self.n = robot, noise, dt_s, n_robots
         self.encoder_limit = 2.0 * robot.max_wheel_speed_rad_s
         self.rate_limit = 4.0 * robot.max_turn_rate_rad_s
-        self._fov_deg = robot.camera_half_fov_deg
         n = n_robots
-        self._scale = np.concatenate(
-            [
-                np.full(2 * n, noise.encoder_rad_s),
-                np.full(n, noise.rate_rad_s),
-                np.full(n, noise.compass_deg),
-                np.full(n, noise.sonar_m),
-                np.full(n * n, noise.camera_bearing_deg),
-            ]
-        )
+        self._slices = {
+            "enc": slice(0, 2 * n),
+            "rate": slice(2 * n, 3 * n),
+            "compass": slice(3 * n, 4 * n),
+            "sonar": slice(4 * n, 5 * n),
+            "bearing": slice(5 * n, 5 * n + n * n),
+        }
+        parts = [  # (noise std, low, high) per block
+            (noise.encoder_rad_s, -self.encoder_limit, self.encoder_limit, 2 * n),
+            (noise.rate_rad_s, -self.rate_limit, self.rate_limit, n),
+            (noise.compass_deg, 0.0, 360.0, n),
+            (noise.sonar_m, 0.0, robot.sonar_range_m, n),
+            (noise.camera_bearing_deg, -robot.camera_half_fov_deg, robot.camera_half_fov_deg, n * n),
+        ]
+        self._scale = np.concatenate([np.full(k, sd) for sd, _, _, k in parts])
+        self._low = np.concatenate([np.full(k, lo) for _, lo, _, k in parts])
+        self._high = np.concatenate([np.full(k, hi) for _, _, hi, k in parts])
+        self._rate_gain = math.pi / 180.0 / dt_s
 
     def reset(self, rng: np.random.Generator, faults: tuple[FaultSpec, ...]) -> None:
         self.rng = rng
@@ -57,39 +73,43 @@ class Sensors:
         self._prev_compass: np.ndarray | None = None
 
     def read(self, time_s: float, pose: np.ndarray, wheel_speed: np.ndarray, geometry: Geometry) -> Measurements:
-        n = self.n
-        e = self.rng.standard_normal(self._scale.size) * self._scale
-        encoders = wheel_speed + e[: 2 * n].reshape(n, 2)
-        rate_noise = e[2 * n : 3 * n]
-        compass = np.degrees(pose[:, 2]) + e[3 * n : 4 * n]
-        sonar = geometry.sonar(pose) + e[4 * n : 5 * n]
+        n, sl = self.n, self._slices
+        v = self.rng.standard_normal(self._scale.size)
+        v *= self._scale
+        v[sl["enc"]] += wheel_speed.ravel()
+        v[sl["compass"]] += pose[:, 2] * _DEG
+        v[sl["sonar"]] += geometry.sonar(pose)
         visible, bearing = geometry.camera(pose)
-        bearing = np.where(visible, np.degrees(bearing) + e[5 * n :].reshape(n, n), 0.0)
+        b = v[sl["bearing"]]
+        b += bearing.ravel() * _DEG
+        b *= visible.ravel()
         for spec in self.faults:
             if time_s < spec.onset_s:
                 continue
             i, fault = spec.robot, spec.fault
             if fault == "right_encoder_zero":
-                encoders[i, 0] -= wheel_speed[i, 0]
+                v[2 * i] -= wheel_speed[i, 0]
             elif fault == "left_encoder_zero":
-                encoders[i, 1] -= wheel_speed[i, 1]
+                v[2 * i + 1] -= wheel_speed[i, 1]
             elif fault == "sonar_offset":
-                sonar[i] += spec.magnitude
+                v[4 * n + i] += spec.magnitude
             elif fault == "sonar_stuck":
-                sonar[i] = spec.magnitude
+                v[4 * n + i] = spec.magnitude
             elif fault == "compass_offset":
-                compass[i] += spec.magnitude
+                v[3 * n + i] += spec.magnitude
             elif fault == "compass_stuck":
-                compass[i] = spec.magnitude
+                v[3 * n + i] = spec.magnitude
+        compass = v[sl["compass"]]
         compass %= 360.0
         compass[compass >= 360.0] = 0.0  # -1e-17 % 360 rounds to 360
-        prev = compass if self._prev_compass is None else self._prev_compass
-        turned = (compass - prev + 180.0) % 360.0 - 180.0
-        rate = np.radians(turned) / self.dt_s + rate_noise
-        self._prev_compass = compass
-        np.clip(encoders, -self.encoder_limit, self.encoder_limit, out=encoders)
-        np.clip(rate, -self.rate_limit, self.rate_limit, out=rate)
-        np.clip(sonar, 0.0, self.robot.sonar_range_m, out=sonar)
-        np.clip(bearing, -self._fov_deg, self._fov_deg, out=bearing)
-        return Measurements(encoders, rate, compass, sonar, visible, bearing)
+        if self._prev_compass is not None:
+            turned = (compass - self._prev_compass + 180.0) % 360.0 - 180.0
+            v[sl["rate"]] += turned * self._rate_gain
+        self._prev_compass = compass.copy()
+        np.minimum(v, self._high, out=v)
+        np.maximum(v, self._low, out=v)
+        return Measurements(v[sl["enc"]].reshape(n, 2), v[sl["rate"]], compass, v[sl["sonar"]], visible,
+                            v[sl["bearing"]].reshape(n, n))
 
+
+_DEG = 180.0 / math.pi

@@ -162,7 +162,7 @@ class Geometry:
         self._filters = [ffi.new("cpShapeFilter *", (i + 1, 0xFFFFFFFF, 0xFFFFFFFF))[0] for i in range(self.n)]
         self._robot_ptrs = [s._shape for s in robot_shapes]
         half = math.radians(robot.sonar_half_angle_deg)
-        self._ray_angles = np.linspace(-half, half, self.N_SONAR_RAYS).tolist()
+        self._rays = [(math.cos(a), math.sin(a)) for a in np.linspace(-half, half, self.N_SONAR_RAYS).tolist()]
         self._pairs = [(i, j) for i in range(self.n) for j in range(i + 1, self.n)]
         self._half_fov = math.radians(robot.camera_half_fov_deg)
 
@@ -181,13 +181,15 @@ class Geometry:
         reach = rad + self.robot.sonar_range_m
         out = [0.0] * self.n
         query, space, info, null = cp.cpSpaceSegmentQueryFirst, self._space_ptr, self._info, ffi.NULL
+        rays = self._rays
         for i, (x, y, phi) in enumerate(pose.tolist()):
             best = 1.0
             flt = self._filters[i]
-            for a in self._ray_angles:
-                if query(space, (x, y), (x + reach * math.cos(phi + a), y + reach * math.sin(phi + a)), 0.0, flt,
-                         info) != null and info.alpha < best:
-                    best = info.alpha
+            c, s = reach * math.cos(phi), reach * math.sin(phi)
+            for ca, sa in rays:  # the ray at phi + a, by the angle-sum rule
+                if query(space, (x, y), (x + c * ca - s * sa, y + s * ca + c * sa), 0.0, flt, info) != null:
+                    if info.alpha < best:
+                        best = info.alpha
             out[i] = max(best * reach - rad, 0.0)
         return np.array(out)
 
