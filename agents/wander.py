@@ -1,0 +1,40 @@
+"""A scripted wander policy: drive ahead, turn away from what the sonar sees, and vary a little.
+
+It reads only the robot's own observation (index 4 is the sonar distance), so it works on any of
+the envs, wrapped or not. Deterministic given its seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class WanderPolicy:
+    """Forward at ``speed``; when the sonar reads less than ``avoid_m``, spin away for a while.
+
+    The wheels get different speeds now and then so that both wheels are excited, which the
+    layer-1 detector needs (a robot driving dead straight tells it little about a slip).
+    """
+
+    def __init__(self, n_agents: int = 3, speed: float = 0.6, avoid_m: float = 0.45, seed: int = 0):
+        self.speed, self.avoid_m = speed, avoid_m
+        self.rng = np.random.default_rng(seed)
+        self.turning = np.zeros(n_agents, dtype=int)
+        self.turn_sign = np.ones(n_agents)
+        self.bias = np.zeros(n_agents)
+
+    def act(self, i: int, obs: np.ndarray) -> np.ndarray:
+        if self.turning[i] == 0 and obs[4] < self.avoid_m:
+            self.turning[i] = int(self.rng.integers(8, 20))
+            self.turn_sign[i] = 1.0 if self.rng.random() < 0.5 else -1.0
+        if self.turning[i] > 0:
+            self.turning[i] -= 1
+            s = self.turn_sign[i] * self.speed
+            return np.array([s, -s], dtype=np.float32)
+        if self.rng.random() < 0.1:
+            self.bias[i] = self.rng.uniform(-0.3, 0.3)
+        return np.array([self.speed + self.bias[i], self.speed - self.bias[i]], dtype=np.float32).clip(-1, 1)
+
+    def __call__(self, observations: dict) -> dict:
+        """Actions for a PettingZoo parallel env's observation dict (agents robot_0, robot_1, ...)."""
+        return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in observations.items()}
