@@ -17,7 +17,7 @@ def test_demo_writes_frame_and_summary(tmp_path, capsys):
 
 def test_demo_is_deterministic(tmp_path):
     for name in ("a", "b"):
-        cli.main(["demo", "--seed", "4", "--steps", "40", "--out", str(tmp_path / name)])
+        assert cli.main(["demo", "--seed", "4", "--steps", "40", "--onset-s", "1", "--out", str(tmp_path / name)]) == 0
     a, b = (json.loads((tmp_path / n / "summary.json").read_text()) for n in ("a", "b"))
     a.pop("frame"), b.pop("frame")
     assert a == b
