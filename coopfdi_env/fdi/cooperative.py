@@ -1,0 +1,973 @@
+"""Layer 2: cooperative FDI of the team's redundant sonars and compasses (paper section 4).
+
+A plain class, :class:`CooperativeDiagnoser`; it knows nothing of Gymnasium or PettingZoo (the
+wrappers are thin adapters around it).
+
+Method
+======
+When two robots *meet* (each sees the other in its camera, squarely in front, close enough) each
+takes n readings of its sonar and its compass; the averages are exchanged, and each robot runs
+two pairwise tests (section 4.1):
+
+* **sonar**: the two distances must agree, ``d = mean_sonar_i - mean_sonar_j``;
+* **compass**: the two headings must differ by 180 deg. Robots are never perfectly aligned, so
+  each heading is corrected by that robot's own camera bearing to its peer, which turns it into
+  the world direction of the line between them:
+  ``d = wrap180(h_i + b_i - h_j - b_j - 180)`` (direction i->j minus direction j->i minus 180).
+  Bearings are relative to the robot's own heading, counter-clockwise positive, in degrees.
+
+A test fails when ``|d| > D_TH``. For both sensors ``d`` estimates ``delta_i - delta_j``, the
+error of i's sensor minus the error of j's ("i minus j").
+
+Sample count, eqs. 14-18
+------------------------
+``sigma_d^2 = sigma_i^2 + sigma_j^2`` (eq. 14), ``sigma_n = D_TH / D_P`` (eqs. 15-16) and
+``n = ceil(sigma_d^2 / sigma_n^2)``, where ``D_P`` solves eq. 17, ``P(|Z| < D_P) = P_n``
+(3.89 for 99.99 %). ``sample_count="paper"`` uses one sensor's sigma instead of ``sigma_d``,
+which is what reproduces the paper's n = 2 (compass) and n = 3 (sonar); eq. 14 as written gives
+3 and 5 for the same values. An int fixes n. ``max_samples`` caps n; a capped test raises its
+threshold by eq. 18, ``D_TH = sigma_d D_P / sqrt(n_max)``, to keep the false-alarm rate.
+
+The compass test compares *measured directions* ``h + b``, so its per-robot sigma is
+``sqrt(compass_deg^2 + camera_bearing_deg^2)``: the bearing correction brings the camera's noise
+into the test, and eq. 14 is applied to what is actually compared. With
+``camera_bearing_deg = 0`` this is the compass alone (the paper's setting). A camera much noisier
+than the compass makes n large (1 deg of bearing noise needs n = 124 at D_THc = 0.5 deg).
+
+Meetings
+========
+Robots i and j meet while, at the same step, each sees the other with
+``|bearing| <= bearing_tolerance_deg`` and the pair is near: the *smaller* of the two sonar
+readings (and every camera distance reported) is ``<= meeting_range_m``. The smaller, because
+one of the two sonars may be the faulty one: a sonar stuck at its maximum range, or offset
+upwards, must still be tested.
+
+While a meeting holds, each robot appends its own compass, sonar and bearing-to-the-peer to its
+own buffer. After ``n = max(n_sonar, n_compass)`` steps it completes (each test uses its first
+``n_sonar`` or ``n_compass`` readings): each robot puts a :class:`MeetingMessage` with its
+averages in its outbox, the messages are delivered to the peer's inbox, and each robot computes
+both tests from its own averages and the message it received; no robot reads another's state.
+The robots report their outcomes (:class:`TestReport`) to the team's coordination layer (the
+paper's Fig. 1 multirobot coordination layer, here centralised), which keeps the statuses.
+
+* A meeting broken before n readings is abandoned and counts for nothing.
+* After completing, the same pair does not meet again until it has separated (the meeting
+  condition went false for at least one step): robots holding still in front of each other give
+  one test, not many correlated ones that would pass for independent evidence.
+* A robot is in at most one meeting at a time; among the pairs that could start at a step, the
+  nearer pair (smaller distance estimate) goes first, then the lower indices.
+
+Statuses
+========
+Per robot and sensor: ``unknown`` (never tested), ``ok``, ``suspect``, ``faulty``; with
+``kind`` (None, "offset", "stuck") and ``magnitude`` (the signed offset, m or deg; None
+otherwise).
+
+Assumption: **at most one faulty sensor of each type in the team at a time** (one faulty sonar
+and one faulty compass may coexist, on the same robot or on two). Faults are persistent from
+their onset.
+
+The coordination layer explains the history of one sensor type by the cheapest hypothesis:
+"no fault" or "robot c's sensor is faulty since its k-th test". A failing test the hypothesis
+does not explain costs ``-ln(1 - P_n)`` (a false alarm); a passing test of the faulty sensor
+after its onset costs ``-ln(missed_detection_prob)`` (a stuck value close to the truth, by
+coincidence). If one hypothesis "c is faulty" is strictly the cheapest, c is ``faulty`` and
+every other tested robot is ``ok``; if several tie, the tied robots are ``suspect``. This gives
+the paper's rules and a little more:
+
+* i disagrees with j: both suspect (the third robot, untested, stays unknown);
+* then j agrees with k: i faulty, j and k ok; or i also disagrees with k: i faulty, j, k ok;
+* a robot that agrees with a peer (ok or not yet tested) is ok;
+* with only two robots ever meeting, a fault leaves both suspect, never faulty;
+* agreement before a fault's onset does not clear the robot afterwards; a coincidental pass of
+  a stuck sensor does not undo an isolation supported by more tests; a single failing test
+  against later agreements (three by each robot, with the default weights) is taken for the
+  false alarm it is.
+
+Only the pass/fail outcomes isolate. The flat-readings evidence below only identifies the kind,
+so that isolation keeps the paper's logic (two robots alone never isolate).
+
+Offset or stuck (section 4.1): the faulty robot's tests since its onset against ``ok`` peers
+give differences "this robot minus the truth" (all of them, passed or failed: dropping the
+passes would bias a small offset's size upwards). With two or more from different meetings, the
+kind is ``offset`` when they are consistent, with their mean as the magnitude; ``stuck`` when
+not. Consistent, for two: ``|d1 - d2| <= k sigma_t sqrt 2``, where ``sigma_t = sigma_d /
+sqrt(n)`` is one test's standard deviation and ``k = consistency_sigmas`` (default D_P, so two
+honest estimates of one offset agree with probability P_n). For m > 2 the same rule as one
+chi-square test of the scatter, ``sum (d - mean)^2 / sigma_t^2 ~ chi-square(m - 1)``, at the same
+false-"stuck" rate, so more tests refine the magnitude without raising that rate. A sonar test in
+which the faulty robot's readings were clipped at 0 m (a negative offset larger than the gap)
+says nothing of the offset's size and is left out. Supporting evidence
+(``use_flat_readings``): a stuck sensor returns one constant, so its readings within a meeting
+have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
+(false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
+its tests is ``stuck`` even when its differences happen to agree (a stuck sonar meeting peers
+at nearly the same distance twice). Until there are two differences, ``kind`` stays None.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from statistics import NormalDist
+from types import MappingProxyType
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..config import NoiseParams
+
+__all__ = [
+    "SENSORS",
+    "STATUSES",
+    "KINDS",
+    "CoopParams",
+    "PeerSighting",
+    "Reading",
+    "MeetingMessage",
+    "TestReport",
+    "MeetingRecord",
+    "CooperativeDiagnoser",
+    "readings_from_arrays",
+    "d_p",
+    "sample_count",
+    "threshold_for_samples",
+    "false_alarm_rate",
+    "wrap180",
+    "angle_mean_deg",
+    "sonar_mean_m",
+    "sonar_difference",
+    "compass_difference",
+    "pair_test",
+]
+
+SENSORS = ("sonar", "compass")
+STATUSES = ("unknown", "ok", "suspect", "faulty")
+KINDS = ("offset", "stuck")
+_SAMPLE_MODES = ("eq14", "paper")
+_STD_NORMAL = NormalDist()
+
+
+# --------------------------------------------------------------------------------------------
+# Eqs. 14-18: how many readings, and what false-alarm rate they give
+# --------------------------------------------------------------------------------------------
+
+
+def d_p(p_n: float) -> float:
+    """D_P of eq. 17: ``P(|Z| < D_P) = P_n`` for a standard normal Z (3.89 for 99.99 %)."""
+    if isinstance(p_n, bool) or not isinstance(p_n, numbers.Real) or not 0.0 < p_n < 1.0:
+        raise ValueError(f"p_n: expected a probability in (0, 1), got {p_n!r}")
+    return _STD_NORMAL.inv_cdf((1.0 + float(p_n)) / 2.0)
+
+
+def _mode_variance(sigma_i: float, sigma_j: float, mode: str) -> float:
+    """The variance eq. 16 divides: sigma_d^2 (eq. 14) or, for "paper", one sensor's sigma^2."""
+    for name, s in (("sigma_i", sigma_i), ("sigma_j", sigma_j)):
+        if isinstance(s, bool) or not isinstance(s, numbers.Real) or not math.isfinite(s) or s < 0:
+            raise ValueError(f"{name}: expected a finite standard deviation >= 0, got {s!r}")
+    if mode == "eq14":
+        return sigma_i**2 + sigma_j**2  # eq. 14
+    if mode == "paper":
+        return max(sigma_i, sigma_j) ** 2
+    raise ValueError(f"mode: expected one of {', '.join(_SAMPLE_MODES)}, got {mode!r}")
+
+
+def sample_count(sigma_i: float, sigma_j: float, threshold: float, p_n: float, mode: str | int = "eq14") -> int:
+    """Readings per test so that a healthy pair fails with probability ``1 - P_n`` (eq. 16).
+
+    ``mode="eq14"``: ``n = ceil(sigma_d^2 / sigma_n^2)`` with ``sigma_d^2 = sigma_i^2 + sigma_j^2``
+    (eq. 14) and ``sigma_n = threshold / D_P`` (eqs. 15-17). ``mode="paper"``: the same with one
+    sensor's sigma for sigma_d (the paper's reported counts). An int: that n.
+    """
+    if isinstance(mode, numbers.Integral) and not isinstance(mode, bool):
+        if mode < 1:
+            raise ValueError(f"mode: expected an int >= 1, 'eq14' or 'paper', got {mode!r}")
+        return int(mode)
+    variance = _mode_variance(sigma_i, sigma_j, mode)
+    _check_threshold(threshold)
+    sigma_n = threshold / d_p(p_n)  # eq. 16
+    ratio = variance / sigma_n**2  # eq. 16: n = sigma_d^2 / sigma_n^2
+    return max(1, math.ceil(ratio - 1e-9))
+
+
+def threshold_for_samples(sigma_i: float, sigma_j: float, n: int, p_n: float, mode: str = "eq14") -> float:
+    """Eq. 18: the threshold that keeps the false-alarm rate ``1 - P_n`` with only n readings."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    return math.sqrt(_mode_variance(sigma_i, sigma_j, mode)) * d_p(p_n) / math.sqrt(n)
+
+
+def false_alarm_rate(sigma_i: float, sigma_j: float, threshold: float, n: int) -> float:
+    """Predicted P(healthy pair fails) = ``2 (1 - Phi(D_TH / (sigma_d / sqrt n)))``, sigma_d of eq. 14."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    _check_threshold(threshold)
+    sigma_t = math.sqrt(_mode_variance(sigma_i, sigma_j, "eq14") / n)
+    if sigma_t == 0.0:
+        return 0.0
+    return math.erfc(threshold / sigma_t / math.sqrt(2.0))  # = 2 (1 - Phi(threshold / sigma_t))
+
+
+def _check_threshold(threshold: float) -> None:
+    if (
+        isinstance(threshold, bool)
+        or not isinstance(threshold, numbers.Real)
+        or not math.isfinite(threshold)
+        or threshold <= 0
+    ):
+        raise ValueError(f"threshold: expected a finite value > 0, got {threshold!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# The pairwise tests. Scalars or NumPy arrays alike: the class and the vectorised tests share them.
+# --------------------------------------------------------------------------------------------
+
+
+def wrap180(angle_deg: Any) -> Any:
+    """Wrap degrees into [-180, 180)."""
+    return (angle_deg + 180.0) % 360.0 - 180.0
+
+
+def angle_mean_deg(angles_deg: Any, axis: int = -1) -> Any:
+    """Mean of headings along ``axis``, in [0, 360), safe across the 0/360 seam.
+
+    Averages the wrapped deviations from the first reading, then adds that reading back: exact
+    for readings that spread over less than 180 deg, which n readings of one heading do.
+    """
+    a = np.asarray(angles_deg, dtype=float)
+    ref = np.take(a, [0], axis=axis)
+    mean = np.squeeze(ref, axis=axis) + np.mean(wrap180(a - ref), axis=axis)
+    mean = mean % 360.0
+    return float(mean) if np.ndim(mean) == 0 else mean
+
+
+def sonar_mean_m(distances_m: Any, axis: int = -1) -> Any:
+    """Mean of sonar readings along ``axis``."""
+    mean = np.mean(np.asarray(distances_m, dtype=float), axis=axis)
+    return float(mean) if np.ndim(mean) == 0 else mean
+
+
+def sonar_difference(mean_i_m: Any, mean_j_m: Any) -> Any:
+    """Sonar test statistic: i's mean distance to j minus j's mean distance to i, m."""
+    return mean_i_m - mean_j_m
+
+
+def compass_difference(heading_i_deg: Any, bearing_i_deg: Any, heading_j_deg: Any, bearing_j_deg: Any) -> Any:
+    """Compass test statistic, deg: world direction i->j minus direction j->i minus 180, wrapped.
+
+    ``h + b`` is the world direction in which a robot sees its peer (its heading plus its camera
+    bearing, counter-clockwise positive). For healthy sensors the two directions differ by 180
+    deg; the result estimates ``delta_i - delta_j``, compass error of i minus that of j.
+    """
+    return wrap180(heading_i_deg + bearing_i_deg - heading_j_deg - bearing_j_deg - 180.0)
+
+
+def pair_test(difference: Any, threshold: float) -> Any:
+    """True where the pair passes (``|difference| <= threshold``), False where a fault is detected."""
+    return np.abs(difference) <= threshold
+
+
+def _chi2_sf(stat: float, dof: int) -> float:
+    """P(X >= stat) for X ~ chi-square(dof), in closed form (dof is an integer).
+
+    Even dof: ``exp(-x) sum_{i < dof/2} x^i / i!``; odd dof: ``erfc(sqrt x)`` plus
+    ``exp(-x) sum_{i=1}^{(dof-1)/2} x^(i-1/2) / Gamma(i+1/2)``, with ``x = stat / 2``.
+    """
+    if stat <= 0.0:
+        return 1.0
+    x = stat / 2.0
+    log_x = math.log(x)
+    if dof % 2 == 0:
+        total = math.fsum(math.exp(i * log_x - math.lgamma(i + 1.0) - x) for i in range(dof // 2))
+    else:
+        total = math.erfc(math.sqrt(x)) + math.fsum(
+            math.exp((i - 0.5) * log_x - math.lgamma(i + 0.5) - x) for i in range(1, (dof - 1) // 2 + 1)
+        )
+    return min(1.0, total)
+
+
+def _is_flat(values: Sequence[float], sigma: float, alpha: float, angular: bool) -> bool:
+    """True when readings spread far less than noise of std ``sigma`` allows (a stuck sensor).
+
+    Chi-square test of ``sum (x - mean)^2 / sigma^2`` with n - 1 degrees of freedom: a healthy
+    sensor is called flat with probability ``alpha``.
+    """
+    n = len(values)
+    if n < 2 or sigma <= 0.0:
+        return False
+    if angular:
+        ref = values[0]
+        values = [wrap180(v - ref) for v in values]
+    mean = math.fsum(values) / n
+    stat = math.fsum((v - mean) ** 2 for v in values) / sigma**2
+    return 1.0 - _chi2_sf(stat, n - 1) < alpha
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+
+def _real(obj: str, name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{obj}.{name}: expected a real number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{obj}.{name}: expected a finite value, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class CoopParams:
+    """Parameters of the cooperative layer (units in the names)."""
+
+    p_n: float = 0.9999
+    """P_n of eq. 17: probability that a healthy pair passes a test."""
+    threshold_sonar_m: float = 0.05
+    """D_THs: largest tolerated difference of the two sonar distances, m."""
+    threshold_compass_deg: float = 0.5
+    """D_THc: largest tolerated deviation of the two directions from 180 deg, deg."""
+    sample_count: str | int = "eq14"
+    """"eq14" (eq. 14 as written), "paper" (one sensor's sigma: the paper's n) or an int >= 1."""
+    max_samples: int | None = None
+    """n_max: cap on n; a capped test raises its threshold by eq. 18. None: no cap."""
+    bearing_tolerance_deg: float = 7.5
+    """How squarely two robots must face each other to meet, |bearing| <= this, deg.
+
+    7.5 deg is the sonar cone's half-angle (RobotParams.sonar_half_angle_deg): within it the
+    peer's centre lies inside the cone, so the echo comes from the peer's nearest face and both
+    sonars measure the same gap (a wider tolerance lets the cone graze the peer's flank, a
+    centimetre-scale bias against a 5 cm threshold). The compass test is corrected by the
+    bearings, so it does not need the robots aligned better than this."""
+    meeting_range_m: float = 1.5
+    """A meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
+    consistency_sigmas: float | None = None
+    """k: two offset estimates agree when |d1 - d2| <= k sigma_t sqrt 2 (m > 2: the chi-square
+    test at the same rate); None: D_P, so one offset is called "stuck" with probability 1 - P_n."""
+    missed_detection_prob: float = 0.02
+    """Assumed chance that a faulty sensor passes a test by coincidence; weighs a pass (-ln of
+    this, 3.9) against an unexplained fail (-ln(1 - P_n), 9.2). A stuck sonar agrees by chance
+    when its constant lies within D_THs of the gap (about 10 % for gaps spread over a metre), a
+    stuck compass about 2 D_THc / 360 deg = 0.3 %, an offset of twice the threshold almost never.
+    With 0.02 a fault hypothesis survives two coincidental passes per unexplained fail, and a
+    lone disagreement is taken for a false alarm once both robots have agreed three times since."""
+    use_flat_readings: bool = True
+    """Take a sensor whose readings within a meeting show no noise as evidence of "stuck"."""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        p_n = _real(name, "p_n", self.p_n)
+        if not 0.0 < p_n < 1.0:
+            raise ValueError(f"{name}.p_n: expected a probability in (0, 1), got {self.p_n!r}")
+        for f in ("threshold_sonar_m", "threshold_compass_deg", "meeting_range_m"):
+            if _real(name, f, getattr(self, f)) <= 0:
+                raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
+        sc = self.sample_count
+        if isinstance(sc, str):
+            if sc not in _SAMPLE_MODES:
+                raise ValueError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
+        elif isinstance(sc, bool) or not isinstance(sc, numbers.Integral):
+            raise TypeError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
+        elif sc < 1:
+            raise ValueError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
+        ms = self.max_samples
+        if ms is not None:
+            if isinstance(ms, bool) or not isinstance(ms, numbers.Integral):
+                raise TypeError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
+            if ms < 1:
+                raise ValueError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
+        tol = _real(name, "bearing_tolerance_deg", self.bearing_tolerance_deg)
+        if not 0.0 < tol < 90.0:
+            raise ValueError(f"{name}.bearing_tolerance_deg: expected a value in (0, 90), got {tol!r}")
+        if self.consistency_sigmas is not None and _real(name, "consistency_sigmas", self.consistency_sigmas) <= 0:
+            raise ValueError(
+                f"{name}.consistency_sigmas: expected a value > 0 or None, got {self.consistency_sigmas!r}"
+            )
+        mdp = _real(name, "missed_detection_prob", self.missed_detection_prob)
+        if not 0.0 < mdp < 1.0:
+            raise ValueError(f"{name}.missed_detection_prob: expected a probability in (0, 1), got {mdp!r}")
+        if not isinstance(self.use_flat_readings, bool):
+            raise TypeError(f"{name}.use_flat_readings: expected a bool, got {self.use_flat_readings!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# What a robot reads, sends and reports
+# --------------------------------------------------------------------------------------------
+
+
+class PeerSighting(NamedTuple):
+    """A peer in view: bearing from the viewer's heading (CCW positive, deg), distance (m) if known."""
+
+    bearing_deg: float
+    distance_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What one robot's own sensors report this step.
+
+    ``peers`` maps a peer's index to its :class:`PeerSighting` (or a ``(bearing_deg,
+    distance_m_or_None)`` pair) for the peers the camera sees with line of sight; ``sonar_m`` is
+    the distance to the nearest thing ahead (the sonar's maximum range when nothing).
+    """
+
+    compass_deg: float
+    sonar_m: float
+    peers: Mapping[int, PeerSighting] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        compass = _real("Reading", "compass_deg", self.compass_deg)
+        sonar = _real("Reading", "sonar_m", self.sonar_m)
+        if sonar < 0:
+            raise ValueError(f"Reading.sonar_m: expected a distance >= 0, got {self.sonar_m!r}")
+        if not isinstance(self.peers, Mapping):
+            raise TypeError(
+                f"Reading.peers: expected a mapping peer index -> (bearing_deg, distance_m), got {self.peers!r}"
+            )
+        peers = {}
+        for key, value in self.peers.items():
+            if isinstance(key, bool) or not isinstance(key, numbers.Integral) or key < 0:
+                raise TypeError(f"Reading.peers: expected int peer indices >= 0, got key {key!r}")
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != 2:
+                raise TypeError(f"Reading.peers[{key}]: expected (bearing_deg, distance_m or None), got {value!r}")
+            bearing = _real("Reading", f"peers[{key}].bearing_deg", value[0])
+            distance = value[1]
+            if distance is not None:
+                distance = _real("Reading", f"peers[{key}].distance_m", distance)
+                if distance < 0:
+                    raise ValueError(f"Reading.peers[{key}].distance_m: expected >= 0 or None, got {value[1]!r}")
+            peers[int(key)] = PeerSighting(bearing, distance)
+        object.__setattr__(self, "compass_deg", compass)
+        object.__setattr__(self, "sonar_m", sonar)
+        object.__setattr__(self, "peers", MappingProxyType(peers))
+
+
+def readings_from_arrays(
+    compass_deg: Sequence[float],
+    sonar_m: Sequence[float],
+    visible: Any,
+    bearing_deg: Any,
+    distance_m: Any = None,
+) -> list[Reading]:
+    """One :class:`Reading` per robot from team arrays (the simulator's ``Measurements`` layout).
+
+    ``visible[i][j]``: robot i sees robot j; ``bearing_deg[i][j]``: its bearing, deg, CCW
+    positive; ``distance_m[i][j]`` (optional): a camera distance estimate, m.
+    """
+    n = len(compass_deg)
+    vis = np.asarray(visible, dtype=bool)
+    bearing = np.asarray(bearing_deg, dtype=float)
+    if len(sonar_m) != n or vis.shape != (n, n) or bearing.shape != (n, n):
+        raise ValueError(
+            f"readings_from_arrays: expected compass_deg and sonar_m of length n and (n, n) visible and "
+            f"bearing_deg, got lengths {n}, {len(sonar_m)} and shapes {vis.shape}, {bearing.shape}"
+        )
+    dist = None if distance_m is None else np.asarray(distance_m, dtype=float)
+    out = []
+    for i in range(n):
+        peers = {
+            j: (float(bearing[i, j]), None if dist is None else float(dist[i, j]))
+            for j in range(n)
+            if j != i and vis[i, j]
+        }
+        out.append(Reading(float(compass_deg[i]), float(sonar_m[i]), peers))
+    return out
+
+
+@dataclass(frozen=True)
+class MeetingMessage:
+    """What a robot sends its peer when a meeting completes: its own averages."""
+
+    sender: int
+    receiver: int
+    meeting_id: int
+    n_sonar: int
+    n_compass: int
+    sonar_mean_m: float  # mean of the sender's first n_sonar sonar readings
+    heading_mean_deg: float  # mean of the sender's first n_compass compass readings
+    bearing_mean_deg: float  # mean of the sender's bearing to the receiver over the same readings
+
+
+@dataclass(frozen=True)
+class TestReport:
+    """One robot's outcome of one pairwise test, as reported to the coordination layer."""
+
+    __test__ = False  # not a pytest test class
+
+    meeting_id: int
+    robot: int
+    peer: int
+    sensor: str  # "sonar" | "compass"
+    passed: bool
+    difference: float  # own minus peer: m for the sonar, deg for the compass
+    threshold: float
+    flat: bool  # the robot's own readings of this sensor showed no noise (stuck evidence)
+    saturated: bool = False  # some of its own readings sat at the sensor's limit (a sonar at 0 m)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "meeting_id": self.meeting_id,
+            "robot": self.robot,
+            "peer": self.peer,
+            "sensor": self.sensor,
+            "passed": self.passed,
+            "difference": self.difference,
+            "threshold": self.threshold,
+            "flat": self.flat,
+            "saturated": self.saturated,
+        }
+
+
+@dataclass(frozen=True)
+class MeetingRecord:
+    """A completed meeting: who, when (step indices from 0), the two messages and the four reports."""
+
+    meeting_id: int
+    robots: tuple[int, int]
+    start_step: int
+    end_step: int
+    messages: tuple[MeetingMessage, MeetingMessage]
+    reports: tuple[TestReport, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain Python objects, fresh on every call (for an env's info)."""
+        return {
+            "meeting_id": self.meeting_id,
+            "robots": list(self.robots),
+            "start_step": self.start_step,
+            "end_step": self.end_step,
+            "tests": [r.as_dict() for r in self.reports],
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# The robots' side: buffers, messages, tests
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _TestSpec:
+    n_sonar: int
+    n_compass: int
+    threshold_sonar_m: float
+    threshold_compass_deg: float
+    sigma_sonar_m: float  # one robot's sonar noise, for the flat-readings check
+    sigma_compass_deg: float  # one robot's compass noise, ditto
+    flat_alpha: float | None  # None: no flat-readings check
+
+
+class _RobotNode:
+    """One robot's share of layer 2: its meeting buffer, outbox and inbox. Sees only its own data."""
+
+    def __init__(self, index: int, spec: _TestSpec):
+        self.index, self.spec = index, spec
+        self.outbox: list[MeetingMessage] = []
+        self.inbox: list[MeetingMessage] = []
+        self.end_meeting()
+
+    def start_meeting(self, meeting_id: int, peer: int) -> None:
+        self.meeting_id, self.peer = meeting_id, peer
+        self.compass: list[float] = []
+        self.sonar: list[float] = []
+        self.bearing: list[float] = []
+
+    def end_meeting(self) -> None:
+        self.meeting_id: int | None = None
+        self.peer: int | None = None
+        self.compass, self.sonar, self.bearing = [], [], []
+
+    def record(self, reading: Reading) -> None:
+        self.compass.append(reading.compass_deg)
+        self.sonar.append(reading.sonar_m)
+        self.bearing.append(reading.peers[self.peer].bearing_deg)
+
+    def _averages(self) -> tuple[float, float, float]:
+        s = self.spec
+        return (
+            sonar_mean_m(self.sonar[: s.n_sonar]),
+            angle_mean_deg(self.compass[: s.n_compass]),
+            sonar_mean_m(self.bearing[: s.n_compass]),  # bearings stay within the camera's view: plain mean
+        )
+
+    def send(self) -> None:
+        sonar, heading, bearing = self._averages()
+        s = self.spec
+        self.outbox.append(
+            MeetingMessage(self.index, self.peer, self.meeting_id, s.n_sonar, s.n_compass, sonar, heading, bearing)
+        )
+
+    def evaluate(self) -> tuple[TestReport, TestReport]:
+        """Both tests from this robot's own averages and the peer's message in the inbox."""
+        s = self.spec
+        matching = [m for m in self.inbox if m.meeting_id == self.meeting_id and m.sender == self.peer]
+        assert len(matching) == 1, "exactly one message from the peer per meeting"
+        msg = matching[0]
+        self.inbox.remove(msg)
+        sonar, heading, bearing = self._averages()
+        d_sonar = float(sonar_difference(sonar, msg.sonar_mean_m))
+        d_compass = float(compass_difference(heading, bearing, msg.heading_mean_deg, msg.bearing_mean_deg))
+        flat_sonar = flat_compass = False
+        if s.flat_alpha is not None:
+            flat_sonar = _is_flat(self.sonar, s.sigma_sonar_m, s.flat_alpha, angular=False)
+            flat_compass = _is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
+        # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
+        saturated = min(self.sonar[: s.n_sonar]) <= 0.0
+        mid, i, j = self.meeting_id, self.index, self.peer
+        return (
+            TestReport(mid, i, j, "sonar", bool(pair_test(d_sonar, s.threshold_sonar_m)), d_sonar,
+                       s.threshold_sonar_m, flat_sonar, saturated),
+            TestReport(mid, i, j, "compass", bool(pair_test(d_compass, s.threshold_compass_deg)), d_compass,
+                       s.threshold_compass_deg, flat_compass),
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# The coordination layer's side: evidence and statuses
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _PairTest:
+    step: int
+    meeting_id: int
+    i: int
+    j: int
+    passed: bool
+    d_ij: float  # i minus j
+    flat: tuple[bool, bool]  # (i's readings flat, j's readings flat)
+    saturated: tuple[bool, bool]  # (i's readings clipped at the sensor's limit, j's)
+
+
+@dataclass
+class _SensorStatus:
+    status: str = "unknown"
+    kind: str | None = None
+    magnitude: float | None = None
+
+
+class _SensorLedger:
+    """The coordination layer's record of one sensor type: every test, and the statuses it implies."""
+
+    def __init__(self, sensor: str, n_robots: int, w_fail: float, w_pass: float, sigma_test: float, k: float):
+        self.sensor, self.n = sensor, n_robots
+        self.w_fail, self.w_pass = w_fail, w_pass
+        self.sigma_test = sigma_test
+        self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
+        self.tests: list[_PairTest] = []
+        self.status = [_SensorStatus() for _ in range(n_robots)]
+
+    def add(self, test: _PairTest) -> None:
+        self.tests.append(test)
+        self._update()
+
+    def _hypothesis_costs(self) -> tuple[float, dict[int, tuple[float, int]]]:
+        """Cost of "no fault", and per robot c the cheapest "c faulty from its k-th test" (cost, index)."""
+        tests = self.tests
+        n_fail = sum(not t.passed for t in tests)
+        cost_none = self.w_fail * n_fail
+        per_robot: dict[int, list[int]] = {}
+        for idx, t in enumerate(tests):
+            per_robot.setdefault(t.i, []).append(idx)
+            per_robot.setdefault(t.j, []).append(idx)
+        costs = {}
+        for c, idxs in per_robot.items():
+            # Onset at c's k-th test: c's later fails are explained, its later passes are misses,
+            # every other fail is a false alarm. Scan k backwards with suffix counts.
+            fails_after = passes_after = 0
+            best = (math.inf, -1)
+            for k in range(len(idxs) - 1, -1, -1):
+                if tests[idxs[k]].passed:
+                    passes_after += 1
+                else:
+                    fails_after += 1
+                cost = self.w_fail * (n_fail - fails_after) + self.w_pass * passes_after
+                if cost <= best[0] + 1e-9:  # ties: the earliest onset
+                    best = (cost, idxs[k])
+            costs[c] = best
+        return cost_none, costs
+
+    def _update(self) -> None:
+        cost_none, costs = self._hypothesis_costs()
+        lowest = min([cost_none] + [c for c, _ in costs.values()])
+        tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
+        none_tied = cost_none <= lowest + 1e-9
+        new = [_SensorStatus() for _ in range(self.n)]
+        for c in costs:
+            new[c].status = "ok"
+        if len(tied) == 1 and not none_tied:
+            c = tied[0]
+            new[c].status = "faulty"
+            new[c].kind, new[c].magnitude = self._identify(c, costs[c][1], new)
+        else:  # several explanations equally good (or none and "no fault" tie): no isolation
+            for c in tied:
+                new[c].status = "suspect"
+        self.status = new
+
+    def _identify(self, c: int, onset_index: int, status: list[_SensorStatus]) -> tuple[str | None, float | None]:
+        """Offset or stuck, from c's tests since onset against ok peers (section 4.1)."""
+        diffs, flats = [], []
+        for t in self.tests[onset_index:]:
+            if c not in (t.i, t.j):
+                continue
+            peer = t.j if t.i == c else t.i
+            if status[peer].status != "ok" or t.saturated[0 if t.i == c else 1]:
+                continue
+            diffs.append(t.d_ij if t.i == c else -t.d_ij)  # c minus peer ~ c minus the truth
+            flats.append(t.flat[0] if t.i == c else t.flat[1])
+        m = len(diffs)
+        if m < 2:
+            return None, None
+        if self.sensor == "compass":
+            mean = float(wrap180(angle_mean_deg(diffs)))
+            scatter = math.fsum(wrap180(d - mean) ** 2 for d in diffs)
+        else:
+            mean = math.fsum(diffs) / m
+            scatter = math.fsum((d - mean) ** 2 for d in diffs)
+        # One offset seen m times: scatter / sigma_t^2 ~ chi-square(m - 1). For m = 2 the test is
+        # |d1 - d2| > k sigma_t sqrt(2).
+        if self.sigma_test > 0.0:
+            consistent = _chi2_sf(scatter / self.sigma_test**2, m - 1) >= self.alpha_consistency
+        else:  # noise-free sensors: an offset repeats exactly
+            consistent = scatter <= 1e-18 * m
+        if not consistent or 2 * sum(flats) >= m:
+            return "stuck", None
+        return "offset", mean
+
+
+# --------------------------------------------------------------------------------------------
+# The diagnoser
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Meeting:
+    meeting_id: int
+    i: int
+    j: int
+    start_step: int
+    readings: int = 0
+
+
+class CooperativeDiagnoser:
+    """Layer 2 for a team of ``n_robots``: meetings, messages, pairwise tests and team statuses.
+
+    Call :meth:`reset` at the start of an episode and :meth:`step` once per control step with one
+    :class:`Reading` per robot. :meth:`report` gives a robot's statuses; :attr:`last_meetings`
+    the meetings completed at the last step, :attr:`meetings` all since reset.
+
+    Attributes fixed at construction: ``n_sonar``, ``n_compass`` (readings per test),
+    ``n_readings`` (their maximum, a meeting's length in steps), ``threshold_sonar_m``,
+    ``threshold_compass_deg`` (as used, after eq. 18 if ``max_samples`` capped n),
+    ``sigma_sonar_m``, ``sigma_compass_deg`` (one robot's sigma in each test; the compass one
+    includes the camera bearing), ``sigma_test_sonar_m``, ``sigma_test_compass_deg`` (standard
+    deviation of one test's difference, ``sigma_d / sqrt(n)``), ``false_alarm_sonar``,
+    ``false_alarm_compass`` (predicted probability that a healthy pair fails each test).
+
+    The single-fault assumption, the status rules and the meeting protocol are in the module
+    docstring. ``step`` raises ``ValueError``/``TypeError`` for a wrong number of readings, a
+    reading that is not a :class:`Reading`, or a peer index that is the robot itself or out of
+    range; :class:`Reading` itself rejects non-finite or negative values.
+    """
+
+    def __init__(self, n_robots: int, noise: NoiseParams, params: CoopParams | None = None):
+        if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral):
+            raise TypeError(f"n_robots: expected an int >= 2, got {n_robots!r}")
+        if n_robots < 2:
+            raise ValueError(f"n_robots: expected an int >= 2, got {n_robots!r}")
+        if not isinstance(noise, NoiseParams):
+            raise TypeError(f"noise: expected a NoiseParams, got {type(noise).__name__} {noise!r}")
+        params = CoopParams() if params is None else params
+        if not isinstance(params, CoopParams):
+            raise TypeError(f"params: expected a CoopParams or None, got {type(params).__name__} {params!r}")
+        self.n_robots, self.noise, self.params = int(n_robots), noise, params
+        self.d_p = d_p(params.p_n)
+        self.sigma_sonar_m = noise.sonar_m
+        self.sigma_compass_deg = math.hypot(noise.compass_deg, noise.camera_bearing_deg)
+        mode = params.sample_count
+
+        def count_and_threshold(sigma: float, threshold: float) -> tuple[int, float]:
+            n = sample_count(sigma, sigma, threshold, params.p_n, mode)
+            if params.max_samples is not None and n > params.max_samples:
+                n = params.max_samples
+                eq18 = threshold_for_samples(sigma, sigma, n, params.p_n, mode if isinstance(mode, str) else "eq14")
+                threshold = max(threshold, eq18)
+            return n, threshold
+
+        self.n_sonar, self.threshold_sonar_m = count_and_threshold(self.sigma_sonar_m, params.threshold_sonar_m)
+        self.n_compass, self.threshold_compass_deg = count_and_threshold(
+            self.sigma_compass_deg, params.threshold_compass_deg
+        )
+        self.n_readings = max(self.n_sonar, self.n_compass)
+        s, c = self.sigma_sonar_m, self.sigma_compass_deg
+        self.false_alarm_sonar = false_alarm_rate(s, s, self.threshold_sonar_m, self.n_sonar)
+        self.false_alarm_compass = false_alarm_rate(c, c, self.threshold_compass_deg, self.n_compass)
+        # One test's standard deviation (eqs. 14-15), for the offset-consistency tolerance.
+        self.sigma_test_sonar_m = math.sqrt(2.0 * s**2 / self.n_sonar)
+        self.sigma_test_compass_deg = math.sqrt(2.0 * c**2 / self.n_compass)
+        self._sigma_test = {"sonar": self.sigma_test_sonar_m, "compass": self.sigma_test_compass_deg}
+        self._spec = _TestSpec(
+            self.n_sonar,
+            self.n_compass,
+            self.threshold_sonar_m,
+            self.threshold_compass_deg,
+            noise.sonar_m,
+            noise.compass_deg,
+            (1.0 - params.p_n) if params.use_flat_readings else None,
+        )
+        self.reset()
+
+    # ----------------------------------------------------------------------------------- API
+
+    def reset(self) -> None:
+        """Forget every meeting, message and status."""
+        p = self.params
+        k = self.d_p if p.consistency_sigmas is None else float(p.consistency_sigmas)
+        w_fail, w_pass = -math.log(1.0 - p.p_n), -math.log(p.missed_detection_prob)
+        self._nodes = [_RobotNode(i, self._spec) for i in range(self.n_robots)]
+        self._ledgers = {
+            s: _SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS
+        }
+        self._active: dict[tuple[int, int], _Meeting] = {}
+        self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet
+        self._meetings: list[MeetingRecord] = []
+        self._last: tuple[MeetingRecord, ...] = ()
+        self._next_id = 0
+        self._t = -1
+
+    def step(self, readings: Sequence[Reading]) -> tuple[MeetingRecord, ...]:
+        """Advance one control step; returns the meetings completed at this step."""
+        readings = self._check(readings)
+        self._t += 1
+        t, params = self._t, self.params
+        tol, reach = params.bearing_tolerance_deg, params.meeting_range_m
+
+        # Each robot, from its own camera: the peers it faces squarely.
+        facing = [
+            {j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings
+        ]
+        # Handshake: a pair meets when both face each other and the pair is near.
+        holds: dict[tuple[int, int], float] = {}
+        for i in range(self.n_robots):
+            for j, sight in facing[i].items():
+                if j <= i or i not in facing[j]:
+                    continue
+                gap = min(readings[i].sonar_m, readings[j].sonar_m)
+                cams = [d for d in (sight.distance_m, facing[j][i].distance_m) if d is not None]
+                if gap <= reach and all(d <= reach for d in cams):
+                    holds[(i, j)] = sum(cams) / len(cams) if cams else gap
+        self._blocked = {pair for pair in self._blocked if pair in holds}  # separated pairs may meet again
+
+        completed: list[MeetingRecord] = []
+        for pair, meeting in list(self._active.items()):
+            if pair in holds:
+                self._record(meeting, readings)
+                if meeting.readings >= self.n_readings:
+                    completed.append(self._complete(meeting, t))
+            else:  # broken before n readings: abandoned, counts for nothing
+                del self._active[pair]
+                self._nodes[meeting.i].end_meeting()
+                self._nodes[meeting.j].end_meeting()
+
+        busy = {r for pair in self._active for r in pair}
+        for pair in sorted(holds, key=lambda p: (holds[p], p)):
+            i, j = pair
+            if pair in self._blocked or i in busy or j in busy:
+                continue
+            meeting = _Meeting(self._next_id, i, j, t)
+            self._next_id += 1
+            self._active[pair] = meeting
+            busy.update(pair)
+            self._nodes[i].start_meeting(meeting.meeting_id, j)
+            self._nodes[j].start_meeting(meeting.meeting_id, i)
+            self._record(meeting, readings)
+            if meeting.readings >= self.n_readings:
+                completed.append(self._complete(meeting, t))
+
+        self._last = tuple(completed)
+        self._meetings.extend(completed)
+        return self._last
+
+    def report(self, i: int) -> dict[str, dict[str, Any]]:
+        """Robot i's statuses: ``{"sonar": {"status", "kind", "magnitude"}, "compass": {...}}``, fresh."""
+        self._check_index(i)
+        out = {}
+        for sensor in SENSORS:
+            s = self._ledgers[sensor].status[i]
+            out[sensor] = {
+                "status": str(s.status),
+                "kind": None if s.kind is None else str(s.kind),
+                "magnitude": None if s.magnitude is None else float(s.magnitude),
+            }
+        return out
+
+    @property
+    def last_meetings(self) -> tuple[MeetingRecord, ...]:
+        """Meetings completed at the last step (empty tuple if none)."""
+        return self._last
+
+    @property
+    def meetings(self) -> tuple[MeetingRecord, ...]:
+        """Every meeting completed since reset, in order."""
+        return tuple(self._meetings)
+
+    @property
+    def active_meetings(self) -> tuple[tuple[int, int, int], ...]:
+        """Meetings in progress as ``(i, j, readings so far)``."""
+        return tuple((m.i, m.j, m.readings) for m in self._active.values())
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _record(self, meeting: _Meeting, readings: Sequence[Reading]) -> None:
+        self._nodes[meeting.i].record(readings[meeting.i])
+        self._nodes[meeting.j].record(readings[meeting.j])
+        meeting.readings += 1
+
+    def _complete(self, meeting: _Meeting, t: int) -> MeetingRecord:
+        a, b = self._nodes[meeting.i], self._nodes[meeting.j]
+        a.send()
+        b.send()
+        messages = (a.outbox[-1], b.outbox[-1])
+        self._deliver()
+        reports = a.evaluate() + b.evaluate()
+        for sensor, (ra, rb) in zip(SENSORS, ((reports[0], reports[2]), (reports[1], reports[3]))):
+            assert ra.sensor == rb.sensor == sensor
+            # The two robots computed the same test from mirrored data.
+            assert abs(wrap180(ra.difference + rb.difference)) < 1e-6
+            assert ra.passed == rb.passed or abs(abs(ra.difference) - ra.threshold) < 1e-6
+            self._ledgers[sensor].add(
+                _PairTest(t, meeting.meeting_id, a.index, b.index, ra.passed, ra.difference, (ra.flat, rb.flat),
+                          (ra.saturated, rb.saturated))
+            )
+        a.end_meeting()
+        b.end_meeting()
+        del self._active[(meeting.i, meeting.j)]
+        self._blocked.add((meeting.i, meeting.j))
+        return MeetingRecord(meeting.meeting_id, (meeting.i, meeting.j), meeting.start_step, t, messages, reports)
+
+    def _deliver(self) -> None:
+        """The radio link: every outbox message goes to its receiver's inbox."""
+        for node in self._nodes:
+            for msg in node.outbox:
+                self._nodes[msg.receiver].inbox.append(msg)
+            node.outbox.clear()
+
+    def _check_index(self, i: int) -> None:
+        if isinstance(i, bool) or not isinstance(i, numbers.Integral) or not 0 <= i < self.n_robots:
+            raise ValueError(f"robot index: expected an int in [0, {self.n_robots}), got {i!r}")
+
+    def _check(self, readings: Sequence[Reading]) -> Sequence[Reading]:
+        if isinstance(readings, (str, bytes)) or not isinstance(readings, Sequence):
+            raise TypeError(f"readings: expected a sequence of {self.n_robots} Reading, got {type(readings).__name__}")
+        if len(readings) != self.n_robots:
+            raise ValueError(f"readings: expected {self.n_robots} readings (one per robot), got {len(readings)}")
+        for i, r in enumerate(readings):
+            if not isinstance(r, Reading):
+                raise TypeError(f"readings[{i}]: expected a Reading, got {type(r).__name__} {r!r}")
+            for j in r.peers:
+                if j == i or j >= self.n_robots:
+                    raise ValueError(
+                        f"readings[{i}].peers: expected peer indices in [0, {self.n_robots}) other than {i}, got {j}"
+                    )
+        return readings
