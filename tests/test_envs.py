@@ -67,7 +67,7 @@ def _rollout(env, seed, steps, options=None):
         if not env.agents:
             obs, infos = env.reset()
             trace.append(("reset", obs, infos))
-        actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+        actions = {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
         trace.append(env.step(actions))
     return trace
 

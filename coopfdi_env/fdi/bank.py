@@ -1,0 +1,511 @@
+"""A bank of eight Kalman filters per robot and the hypothesis probabilities (paper eqs. 2-10).
+
+``KalmanBank(models, n_robots, backend="numpy")`` runs the eight models of
+:func:`coopfdi_env.fdi.models.build_models` for ``n_robots`` robots. Each ``update(y, u)``:
+
+* predicts with the command ``u`` applied during the step (eq. 2),
+* updates with the measurement ``y`` that followed (eqs. 3-5; Joseph form, then symmetrised),
+* weighs the residual r with the innovation covariance S, D = r' S^-1 r (eq. 8), where r is the
+  innovation Y - C X^- (default, Maybeck and Hanlon) or the posterior residual Y - C X (eq. 10 as
+  printed), selected by ``BankParams.residual``,
+* turns D into log-likelihoods, log f = -(D + log((2 pi)^m |S|)) / 2 (eqs. 7, 9), and the
+  posterior probabilities of eq. 6 in log space (log-sum-exp), floored at ``prob_floor`` exactly.
+
+Two backends compute the same numbers:
+
+* ``"numpy"``: one batched update for all robots and models. A, C, Q and R are constant per model,
+  so P, S and K follow a recursion that does not depend on the data. It is run once at
+  construction until it has converged to machine precision; every robot starts from the same P0
+  and reuses that table (then its fixed point), so an update is only state and residual work: one
+  stacked matrix product gives the new states and the whitened residuals of all filters.
+* ``"filterpy"``: ``n_robots * 8`` :class:`filterpy.kalman.KalmanFilter` objects, the per-filter
+  reference that the tests pin the fast path against.
+
+Shapes (n = n_robots, 8 models in ``HYPOTHESES`` order): ``y`` (n, 3) = [phi_dot, w_right,
+w_left] in rad/s, ``u`` (n, 2) = commanded [u_right, u_left] in rad/s; ``x`` (n, 8, 3), ``P`` and
+``S`` (n, 8, 3, 3), ``log_likelihoods`` and ``probabilities`` (n, 8).
+
+Inputs are checked: NaN is a ``ValueError``; finite values beyond ``+-measurement_clip`` and
+``+-inf`` are clipped, so any measurement keeps every number finite.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from coopfdi_env.fdi.models import N_HYPOTHESES, ModelSet
+
+__all__ = [
+    "BACKENDS",
+    "KalmanBank",
+    "NumpyKalmanBank",
+    "FilterpyKalmanBank",
+    "gaussian_log_likelihood",
+    "posterior_probabilities",
+    "floor_normalise",
+]
+
+BACKENDS: tuple[str, ...] = ("numpy", "filterpy")
+_DIM_X = 3  # [phi_dot, w1, w2]
+_DIM_Z = 3  # the same, measured (eq. 11)
+_DIM_U = 2  # commanded [u1, u2]
+_LOG_2PI = math.log(2.0 * math.pi)
+# T[i, k] = 1 for i >= k: (sorted weights) @ T gives the suffix sums sum_{i >= k} w_(i).
+_SUFFIX = np.tril(np.ones((N_HYPOTHESES, N_HYPOTHESES)))
+_RANKS = np.arange(N_HYPOTHESES, dtype=float)
+_RICCATI_MAX_STEPS = 100_000
+
+
+# --------------------------------------------------------------------------------------------
+# Probability code shared by both backends (one implementation).
+
+
+def gaussian_log_likelihood(D: np.ndarray, log_norm: np.ndarray) -> np.ndarray:
+    """log f of eqs. 7 and 9: -(D + log((2 pi)^m |S|)) / 2, with ``log_norm`` = log((2 pi)^m |S|)."""
+    return -0.5 * (D + log_norm)
+
+
+def _keep(floor: float, n: int) -> np.ndarray:
+    """(n, 8) rows of 1 - k floor, k = 0..7: the mass left to the others when the k smallest sit on the floor."""
+    key = (floor, n)
+    keep = _KEEP_CACHE.get(key)
+    if keep is None:
+        keep = _KEEP_CACHE[key] = np.tile(1.0 - _RANKS * floor, (n, 1))
+        keep.flags.writeable = False
+    return keep
+
+
+_KEEP_CACHE: dict[tuple[float, int], np.ndarray] = {}
+
+
+def _floor_scale(w_sorted: np.ndarray, floor: float) -> np.ndarray:
+    """The s of :func:`floor_normalise` per row, (n, 1), from the weights sorted ascending."""
+    suffix = np.dot(w_sorted, _SUFFIX)  # sum_{i >= k} w_(i), k = 0..7
+    ratio = _keep(floor, w_sorted.shape[0]) / suffix
+    return ratio.min(axis=1, keepdims=True)
+
+
+def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
+    """Normalise non-negative weights ``w`` (n, 8) to probabilities q with q >= floor exactly.
+
+    q_i = max(floor, s w_i) with the one s that makes each row sum to 1: the hypotheses pushed
+    under the floor sit exactly on it, the others keep their ratios. Solved in closed form, not by
+    repeated clip-and-renormalise (which can push a floored value under the floor again): with
+    the weights sorted ascending, flooring the k smallest needs s_k = (1 - k floor) / sum_{i >= k}
+    w_(i), and the right s is min_k s_k (flooring too few or too many gives a larger s_k). Each row
+    needs a positive maximum.
+    """
+    w = np.asarray(w, dtype=float)
+    return np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
+
+
+def posterior_probabilities(
+    log_prior: np.ndarray, log_likelihood: np.ndarray, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6 in log space, then the probability floor: returns (P_{k+1}(H_i), its log), each (n, 8).
+
+    ``log_prior`` is log P_k(H_i), ``log_likelihood`` is log f(Y_{k+1} | M_i, Y_0..Y_k). The row
+    maximum is subtracted before exp (log-sum-exp), so exp(-D/2) cannot underflow to 0/0 for the
+    large Mahalanobis distances a fault gives; the normalisation and the floor are then those of
+    :func:`floor_normalise` (the sort it needs also gives the maximum).
+    """
+    log_post = log_prior + log_likelihood  # numerator of eq. 6, in log space
+    w_sorted = log_post.copy()
+    w_sorted.sort(axis=1)
+    top = w_sorted[:, -1:].copy()  # row maximum
+    w_sorted -= top
+    np.exp(w_sorted, out=w_sorted)
+    s = _floor_scale(w_sorted, floor)
+    log_post -= top
+    np.exp(log_post, out=log_post)
+    log_post *= s
+    p = np.maximum(log_post, floor)
+    return p, np.log(p)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _check_n_robots(n_robots: object) -> int:
+    if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral):
+        raise TypeError(f"n_robots: expected an int, got {type(n_robots).__name__} {n_robots!r}")
+    if n_robots < 1:
+        raise ValueError(f"n_robots: expected an int >= 1, got {n_robots!r}")
+    return int(n_robots)
+
+
+class KalmanBank:
+    """Eight Kalman filters (H0..H7) for each of ``n_robots`` robots, and their probabilities.
+
+    ``KalmanBank(models, n_robots, backend="numpy")`` returns a :class:`NumpyKalmanBank` or a
+    :class:`FilterpyKalmanBank`. See the module docstring for the equations and shapes.
+
+    Attributes and properties after ``update``: ``x`` (n, 8, 3) posterior states, ``P`` (n, 8, 3, 3)
+    posterior covariances, ``S`` (n, 8, 3, 3) innovation covariances (eq. 5), ``log_likelihoods``
+    (n, 8), ``probabilities`` (n, 8), ``steps`` (updates since reset). Properties return fresh or
+    read-only arrays. Before the first update S and the log-likelihoods are zeros.
+    """
+
+    backend: str = ""
+
+    def __new__(cls, models: ModelSet, n_robots: int = 3, backend: str = "numpy"):
+        if cls is KalmanBank:
+            if not isinstance(backend, str) or backend not in BACKENDS:
+                raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+            cls = NumpyKalmanBank if backend == "numpy" else FilterpyKalmanBank
+        return super().__new__(cls)
+
+    def __init__(self, models: ModelSet, n_robots: int = 3, backend: str | None = None) -> None:
+        if backend is not None and backend != self.backend:
+            raise ValueError(f"backend: {type(self).__name__} is the {self.backend!r} backend, got {backend!r}")
+        if not isinstance(models, ModelSet):
+            raise TypeError(f"models: expected a ModelSet (from build_models), got {type(models).__name__}")
+        self.models = models
+        self.n_robots = _check_n_robots(n_robots)
+        self.params = models.params
+        self._floor = models.params.prob_floor
+        self._clip = models.params.measurement_clip
+        self._posterior = models.params.residual == "posterior"
+        n = self.n_robots
+        self._uy = np.zeros((n, _DIM_U + _DIM_Z))  # [u1, u2, phi_dot, w1, w2], checked and clipped
+        self._p = np.full((n, N_HYPOTHESES), 1.0 / N_HYPOTHESES)
+        self._log_p = np.log(self._p)
+        self._loglik = np.zeros((n, N_HYPOTHESES))
+        self.steps = 0
+
+    # ---- shared pieces ----------------------------------------------------------------------
+
+    def _initial_state(self, x0: object) -> np.ndarray:
+        n = self.n_robots
+        if x0 is None:
+            return np.zeros((n, N_HYPOTHESES, _DIM_X))
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape == (_DIM_X,):
+            x0 = np.broadcast_to(x0, (n, N_HYPOTHESES, _DIM_X))
+        elif x0.shape == (n, _DIM_X):
+            x0 = np.broadcast_to(x0[:, None, :], (n, N_HYPOTHESES, _DIM_X))
+        elif x0.shape != (n, N_HYPOTHESES, _DIM_X):
+            raise ValueError(
+                f"x0: expected shape (3,), ({n}, 3) or ({n}, {N_HYPOTHESES}, 3), got {x0.shape}"
+            )
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("x0: expected finite values")
+        return np.array(x0, dtype=float)
+
+    def _reset_probabilities(self, prior: object) -> None:
+        n = self.n_robots
+        if prior is None:
+            p = np.full((n, N_HYPOTHESES), 1.0 / N_HYPOTHESES)
+        else:
+            p = np.asarray(prior, dtype=float)
+            if p.shape not in ((N_HYPOTHESES,), (n, N_HYPOTHESES)):
+                raise ValueError(f"prior: expected shape (8,) or ({n}, 8), got {p.shape}")
+            p = np.broadcast_to(p, (n, N_HYPOTHESES))
+            if not (np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p.sum(axis=1) > 0)):
+                raise ValueError(f"prior: expected non-negative weights with a positive sum per robot, got {p.tolist()!r}")
+            p = floor_normalise(p, self._floor)
+        self._p = p
+        self._log_p = np.log(p)
+        self._loglik = np.zeros((self.n_robots, N_HYPOTHESES))
+        self.steps = 0
+
+    def _check_shapes(self, y: np.ndarray, u: np.ndarray) -> None:
+        n = self.n_robots
+        if y.shape != (n, _DIM_Z):
+            raise ValueError(f"y: expected shape ({n}, {_DIM_Z}) = [phi_dot, w_right, w_left] per robot, got {y.shape}")
+        if u.shape != (n, _DIM_U):
+            raise ValueError(f"u: expected shape ({n}, {_DIM_U}) = [u_right, u_left] per robot, got {u.shape}")
+
+    def _sanitise(self, uy: np.ndarray) -> np.ndarray:
+        """[u, y] rows (n, 5): NaN is a ValueError; +-inf and values beyond +-clip are clipped."""
+        if np.isnan(uy).any():
+            bad = "u" if np.isnan(uy[:, :_DIM_U]).any() else "y"
+            raise ValueError(f"{bad}: expected numbers, got NaN in [u, y] = {uy.tolist()!r}")
+        return np.clip(uy, -self._clip, self._clip)
+
+    def _load_inputs(self, y: object, u: object) -> np.ndarray:
+        """Check y (n, 3) and u (n, 2); return the (n, 5) rows [u, y], sanitised."""
+        y = np.asarray(y, dtype=float)
+        u = np.asarray(u, dtype=float)
+        self._check_shapes(y, u)
+        uy = self._uy
+        uy[:, :_DIM_U] = u
+        uy[:, _DIM_U:] = y
+        if not np.all(np.abs(uy) <= self._clip):
+            uy[...] = self._sanitise(uy)
+        return uy
+
+    def _finish(self, loglik: np.ndarray) -> np.ndarray:
+        """Eq. 6 and the floor; store and return the probabilities."""
+        self._loglik = loglik
+        self._p, self._log_p = posterior_probabilities(self._log_p, loglik, self._floor)
+        self.steps += 1
+        return self._p
+
+    # ---- public -----------------------------------------------------------------------------
+
+    def reset(self, x0: object = None, prior: object = None) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def update(self, y: object, u: object) -> np.ndarray:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        """P(H_i) per robot, (n, 8); each row sums to 1 and no entry is below ``prob_floor``."""
+        return self._p.copy()
+
+    @property
+    def log_likelihoods(self) -> np.ndarray:
+        """log f(Y | M_i, past) of the last update (eqs. 7, 9), (n, 8)."""
+        return self._loglik.copy()
+
+
+class NumpyKalmanBank(KalmanBank):
+    """The batched bank: two small dense products per update for all robots and models.
+
+    Per model and step k the data-independent part is tabulated at construction (eqs. 2-5):
+
+    * P^-_k = A P_{k-1} A' + Q,  S_k = C P^-_k C' + R,  K_k = P^-_k C' S_k^-1,
+    * P_k = (I - K_k C) P^-_k (I - K_k C)' + K_k R K_k'  (Joseph form), symmetrised,
+
+    from P_{-1} = P0 until P stops changing (change <= a few machine epsilons); later steps reuse
+    the last entry, the fixed point. The update of filter i is then linear in [x_{k-1}, u, y] ::
+
+        x_k = F_k x_{k-1} + G_k u + K_k y,   F_k = (I - K_k C) A,  G_k = (I - K_k C) B
+        e   = L_k^-1 r,                       r = y - C x^-  (or y - C x_k),  S_k = L_k L_k'
+        D   = |e|^2                                                               (eq. 8)
+
+    All eight models of a robot are one block matrix M_k (48, 29) acting on the column
+    v = [x_0 .. x_7, u, y] (29,), and the robots are the columns of v, so one ``np.dot`` gives
+    every new state and whitened residual.
+    """
+
+    backend = "numpy"
+
+    def __init__(self, models: ModelSet, n_robots: int = 3, backend: str | None = None) -> None:
+        super().__init__(models, n_robots, backend)
+        self._build_table()
+        nx = N_HYPOTHESES * _DIM_X
+        self._v = np.zeros((nx + _DIM_U + _DIM_Z, self.n_robots))  # columns [x_0..x_7, u, y]
+        self._vx = self._v[:nx]
+        self._vu = self._v[nx : nx + _DIM_U]
+        self._vy = self._v[nx + _DIM_U :]
+        self._uy_rows = self._v[nx:]  # contiguous (5, n): [u; y]
+        self._uy_abs = np.empty_like(self._uy_rows)
+        self.reset()
+
+    def _build_table(self) -> None:
+        m = self.models
+        A, B, C, Q, R = m.A, m.B, m.C, m.Q, m.R
+        eye = np.eye(_DIM_X)
+        eps = np.finfo(float).eps
+        scale = max(float(np.abs(R).max()), float(np.abs(Q).max()))
+        P = np.broadcast_to(m.P0, (N_HYPOTHESES, _DIM_X, _DIM_X)).copy()
+        rows: list[tuple[np.ndarray, ...]] = []
+        for _ in range(_RICCATI_MAX_STEPS):
+            Pm = A @ P @ A.transpose(0, 2, 1) + Q  # P^- = A P A' + Q             (eq. 2)
+            PCt = Pm @ C.transpose(0, 2, 1)
+            S = C @ PCt + R  # S = C P^- C' + R                                  (eq. 5)
+            S = 0.5 * (S + S.transpose(0, 2, 1))
+            K = PCt @ np.linalg.inv(S)  # K = P^- C' S^-1                        (eq. 4)
+            IKC = eye - K @ C
+            P_new = IKC @ Pm @ IKC.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)  # (eq. 3), Joseph
+            P_new = 0.5 * (P_new + P_new.transpose(0, 2, 1))
+            rows.append((S, K, P_new))
+            change = float(np.abs(P_new - P).max())
+            P = P_new
+            if change <= 4.0 * eps * max(scale, float(np.abs(P).max())):
+                break
+        else:  # the models are stable and Q, R > 0: this does not happen
+            raise RuntimeError(f"the Riccati recursion did not converge in {_RICCATI_MAX_STEPS} steps")
+
+        S_t, K_t, P_t = (np.stack(col) for col in zip(*rows))  # (N, 8, 3, 3) each
+        n_steps = S_t.shape[0]
+        L = np.linalg.cholesky(S_t)
+        W = np.linalg.inv(L)  # whitening: D = r' S^-1 r = |L^-1 r|^2
+        log_det_S = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
+        IKC = eye - K_t @ C
+        F = IKC @ A  # x_k = F x_{k-1} + G u + K y
+        G = IKC @ B
+        if self._posterior:  # r = y - C x_k                                    (eq. 10)
+            Rx, Ru, Ry = -(C @ F), -(C @ G), eye - C @ K_t
+        else:  # r = y - C x^- = y - C A x_{k-1} - C B u
+            shape = (n_steps,) + F.shape[1:]
+            Rx = np.broadcast_to(-(C @ A), shape)
+            Ru = np.broadcast_to(-(C @ B), (n_steps,) + G.shape[1:])
+            Ry = np.broadcast_to(eye, shape)
+        Ex, Eu, Ey = W @ Rx, W @ Ru, W @ Ry
+
+        nx = N_HYPOTHESES * _DIM_X
+        M = np.zeros((n_steps, 2 * nx, nx + _DIM_U + _DIM_Z))
+        for i in range(N_HYPOTHESES):
+            rx = slice(_DIM_X * i, _DIM_X * (i + 1))  # x_i rows and columns
+            re = slice(nx + _DIM_X * i, nx + _DIM_X * (i + 1))  # e_i rows
+            M[:, rx, rx] = F[:, i]
+            M[:, rx, nx : nx + _DIM_U] = G[:, i]
+            M[:, rx, nx + _DIM_U :] = K_t[:, i]
+            M[:, re, rx] = Ex[:, i]
+            M[:, re, nx : nx + _DIM_U] = Eu[:, i]
+            M[:, re, nx + _DIM_U :] = Ey[:, i]
+
+        self.riccati_steps = n_steps  # table length; step >= n_steps - 1 uses the fixed point
+        self._M = M
+        self._log_norm = log_det_S + _DIM_Z * _LOG_2PI  # log((2 pi)^m |S|)         (eq. 9)
+        self._S_t = S_t
+        self._P_t = P_t
+        self._K_t = K_t
+        # (e * e) summed per model: D (n, 8) = (e^2)' @ _block_sum
+        self._block_sum = np.kron(np.eye(N_HYPOTHESES), np.ones((_DIM_X, 1)))
+        for a in (self._M, self._log_norm, self._S_t, self._P_t, self._K_t, self._block_sum):
+            a.flags.writeable = False
+
+    def reset(self, x0: object = None, prior: object = None) -> None:
+        """States to ``x0`` (default zeros; shape (3,), (n, 3) or (n, 8, 3)), P to P0, probabilities to ``prior``.
+
+        ``prior``: None for uniform (1/8 each), or weights of shape (8,) or (n, 8), normalised and
+        floored here.
+        """
+        x0 = self._initial_state(x0)
+        self._vx[...] = x0.reshape(self.n_robots, -1).T
+        self._reset_probabilities(prior)
+
+    def update(self, y: object, u: object) -> np.ndarray:
+        """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied. Returns P(H_i), (n, 8)."""
+        n = self.n_robots
+        y = np.asarray(y, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if y.shape != (n, _DIM_Z) or u.shape != (n, _DIM_U):
+            self._check_shapes(y, u)
+        self._vu[...] = u.T
+        self._vy[...] = y.T
+        if not np.abs(self._uy_rows, out=self._uy_abs).max() <= self._clip:  # NaN, inf, huge
+            self._uy_rows[...] = self._sanitise(self._uy_rows.T).T
+        k = self.steps if self.steps < self.riccati_steps else self.riccati_steps - 1
+        out = np.dot(self._M[k], self._v)  # (48, n): [x_k of the 8 models; e of the 8 models]
+        nx = N_HYPOTHESES * _DIM_X
+        self._vx[...] = out[:nx]
+        e = out[nx:]
+        D = np.dot((e * e).T, self._block_sum)  # Mahalanobis distances, (n, 8)  (eq. 8)
+        return self._finish(gaussian_log_likelihood(D, self._log_norm[k]))
+
+    def _table_index(self) -> int:
+        return min(self.steps, self.riccati_steps) - 1
+
+    @property
+    def x(self) -> np.ndarray:
+        """Posterior state estimates X_k per robot and model, (n, 8, 3)."""
+        return self._vx.T.reshape(self.n_robots, N_HYPOTHESES, _DIM_X).copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """Posterior covariances P_k, (n, 8, 3, 3), read-only (shared by all robots)."""
+        k = self._table_index()
+        P = self.models.P0 if k < 0 else self._P_t[k]
+        return np.broadcast_to(P, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_X))
+
+    @property
+    def S(self) -> np.ndarray:
+        """Innovation covariances S_k of the last update (eq. 5), (n, 8, 3, 3), read-only."""
+        k = self._table_index()
+        S = np.zeros((N_HYPOTHESES, _DIM_X, _DIM_X)) if k < 0 else self._S_t[k]
+        return np.broadcast_to(S, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_X))
+
+    @property
+    def K(self) -> np.ndarray:
+        """Kalman gains of the last update (eq. 4), (n, 8, 3, 3), read-only."""
+        k = self._table_index()
+        K = np.zeros((N_HYPOTHESES, _DIM_X, _DIM_Z)) if k < 0 else self._K_t[k]
+        return np.broadcast_to(K, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_Z))
+
+
+class FilterpyKalmanBank(KalmanBank):
+    """The reference bank: one :class:`filterpy.kalman.KalmanFilter` per robot and model.
+
+    filterpy's ``update`` uses the Joseph form already; its P is symmetrised after each update as
+    in the batched bank. The log-likelihoods are filterpy's own (``log_likelihood`` for the
+    innovation, ``log_likelihood_of(y)`` for the posterior residual; both scipy's multivariate
+    normal with S), so they check the batched bank's D and log|S| independently. The
+    probabilities go through the same function as the batched bank.
+    """
+
+    backend = "filterpy"
+
+    def __init__(self, models: ModelSet, n_robots: int = 3, backend: str | None = None) -> None:
+        from filterpy.kalman import KalmanFilter  # the reference needs filterpy; the fast path does not
+
+        super().__init__(models, n_robots, backend)
+        m = models
+        self._filters: list[list[KalmanFilter]] = []
+        for _ in range(self.n_robots):
+            row = []
+            for i in range(N_HYPOTHESES):
+                kf = KalmanFilter(dim_x=_DIM_X, dim_z=_DIM_Z, dim_u=_DIM_U)
+                kf.F = np.array(m.A[i])
+                kf.B = np.array(m.B[i])
+                kf.H = np.array(m.C[i])
+                kf.Q = np.array(m.Q[i])
+                kf.R = np.array(m.R[i])
+                row.append(kf)
+            self._filters.append(row)
+        self._x = np.zeros((self.n_robots, N_HYPOTHESES, _DIM_X))
+        self._P = np.zeros((self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_X))
+        self._S = np.zeros_like(self._P)
+        self._K = np.zeros_like(self._P)
+        self.reset()
+
+    def reset(self, x0: object = None, prior: object = None) -> None:
+        """States to ``x0`` (default zeros; shape (3,), (n, 3) or (n, 8, 3)), P to P0, probabilities to ``prior``.
+
+        ``prior``: None for uniform (1/8 each), or weights of shape (8,) or (n, 8), normalised and
+        floored here.
+        """
+        x0 = self._initial_state(x0)
+        for r, row in enumerate(self._filters):
+            for i, kf in enumerate(row):
+                kf.x = x0[r, i].reshape(_DIM_X, 1).copy()
+                kf.P = np.array(self.models.P0)
+        self._x[...] = x0
+        self._P[...] = self.models.P0
+        self._S[...] = 0.0
+        self._K[...] = 0.0
+        self._reset_probabilities(prior)
+
+    def update(self, y: object, u: object) -> np.ndarray:
+        """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied. Returns P(H_i), (n, 8)."""
+        uy = self._load_inputs(y, u)
+        loglik = np.zeros((self.n_robots, N_HYPOTHESES))
+        for r, row in enumerate(self._filters):
+            u_r = uy[r, :_DIM_U].reshape(_DIM_U, 1)
+            y_r = uy[r, _DIM_U:].reshape(_DIM_Z, 1)
+            for i, kf in enumerate(row):
+                kf.predict(u=u_r)  # eq. 2
+                kf.update(y_r)  # eqs. 3-5
+                kf.P = 0.5 * (kf.P + kf.P.T)
+                # eqs. 7-9 by filterpy (scipy's multivariate normal): with the innovation kf.y,
+                # or with the posterior residual y - H x (eq. 10), both weighed with S
+                loglik[r, i] = kf.log_likelihood_of(y_r) if self._posterior else kf.log_likelihood
+                self._x[r, i] = kf.x[:, 0]
+                self._P[r, i] = kf.P
+                self._S[r, i] = kf.S
+                self._K[r, i] = kf.K
+        return self._finish(loglik)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._P.copy()
+
+    @property
+    def S(self) -> np.ndarray:
+        return self._S.copy()
+
+    @property
+    def K(self) -> np.ndarray:
+        return self._K.copy()

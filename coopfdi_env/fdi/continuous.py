@@ -1,0 +1,274 @@
+"""Layer 1 of the paper: continuous FDI per robot, with the virtual-bumper probe (sections 3.2, 3.4).
+
+:class:`ContinuousDetector` owns a :class:`~coopfdi_env.fdi.bank.KalmanBank` for the whole team and
+the decision state of every robot. It knows nothing of Gymnasium or PettingZoo; the env wrappers
+call it like this every control step::
+
+    u = det.command_override(u_cmd)      # the commands the robots must actually send
+    y = plant_step(u)                    # measurements [phi_dot, w_right, w_left] per robot
+    det.step(y, u)                       # or det.step(y, u, probe_request) with probe="policy"
+    info = det.report(i)                 # per robot
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from coopfdi_env.config import NoiseParams, RobotParams
+from coopfdi_env.fdi.bank import BACKENDS, KalmanBank
+from coopfdi_env.fdi.models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
+
+__all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "ContinuousDetector"]
+
+PROBE_MODES: tuple[str, ...] = ("off", "auto", "policy")
+PROBE_STATES: tuple[str, ...] = ("idle", "running", "collision", "confirmed")
+# Hypotheses a probe can test (H1..H5) and the wheels (right, left) whose command it reverses.
+PROBE_WHEELS: dict[int, tuple[bool, bool]] = {
+    1: (True, False),  # right_wheel_slip
+    2: (False, True),  # left_wheel_slip
+    3: (True, False),  # right_wheel_stuck
+    4: (False, True),  # left_wheel_stuck
+    5: (True, True),  # both_wheels_stuck
+}
+_FIRST_SENSOR_FAULT = 6  # H6, H7 (encoders) are never probed
+
+
+class ContinuousDetector:
+    """Continuous FDI for ``n_robots`` robots: the Kalman bank plus the paper's decisions.
+
+    **Detection** (section 3.2): robot i is detected faulty when P(H0) < ``p_detect`` (P_DT) for
+    ``detect_steps`` consecutive steps. **Isolation**: after detection (the same step included),
+    fault j is isolated when P(H_j) > ``p_isolate`` (P_IS), j = 1..7.
+
+    **Probe modes** (the virtual bumper of section 3.4):
+
+    * ``"off"``: H1..H7 isolate directly (the paper's plain simulation setting).
+    * ``"auto"``: a slip or stuck hypothesis (H1..H5) above P_IS after detection is not isolated;
+      it starts a probe instead. The probe reverses the command sign of the affected wheel(s)
+      (both for ``both_wheels_stuck``; see :meth:`command_override`) for ``probe_steps`` steps.
+      If P(H0) climbs above ``p_recover`` during the window, the fault-like behaviour went away
+      when the wheel turned the other way: outcome ``"collision"``, ``virtual_bumper`` True, and
+      detection is re-armed (``detected`` False, the consecutive-step counter cleared). If the
+      window ends without that and the most probable fault is still above P_IS and is one the
+      reversal tested (the probed hypothesis, or another slip/stuck fault of the reversed
+      wheel(s): a right-wheel probe tests H1 and H3, a both-wheel probe H1..H5), the fault
+      stays: outcome ``"confirmed"``, that fault is isolated. Otherwise the probe was
+      inconclusive: the state returns to ``"idle"`` and the usual rules go on (a new probe on
+      the new leader, or an encoder fault isolated directly). This matters when a robot spins in
+      place: H1 and H2 then predict nearly the same phi_dot, and the first probe may reverse the
+      wrong wheel. Encoder faults (H6, H7) isolate without a probe.
+    * ``"policy"``: the same probe, started only when ``probe_request[i]`` is True: at any time,
+      also before detection, on the most probable of H1..H5. H1..H5 are never isolated without a
+      confirming probe; H6 and H7 isolate as in ``"auto"``. A probe on a robot that showed no
+      fault evidence (P(H0) never below P_DT during the window) cannot report a collision; if no
+      fault exceeds P_IS at the end either, it ends inconclusive and the state returns to
+      ``"idle"``. Requests while a probe runs, or after isolation, are ignored.
+
+    **After isolation** the diagnosis latches until :meth:`reset`: faults in this benchmark are
+    permanent and the benchmark scores the final diagnosis. Detection latches as well, except
+    that a ``"collision"`` outcome re-arms it. The probe state ``"collision"`` (with
+    ``virtual_bumper`` True) holds until the next probe starts; ``"confirmed"`` holds until reset.
+
+    Per-robot results: :meth:`report` ``(i)``, or the team-wide properties ``probabilities``
+    (n, 8), ``detected`` (n,), ``isolated`` (names or None), ``probe`` (states),
+    ``virtual_bumper`` (n,). The decision thresholds, the probe window and ``p_recover`` live in
+    :class:`~coopfdi_env.fdi.models.BankParams`.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        dt_s: float,
+        noise: NoiseParams,
+        params: BankParams = BankParams(),
+        n_robots: int = 3,
+        backend: str = "numpy",
+        probe: str = "off",
+    ) -> None:
+        if not isinstance(probe, str) or probe not in PROBE_MODES:
+            raise ValueError(f"probe: expected one of {', '.join(PROBE_MODES)}, got {probe!r}")
+        if not isinstance(backend, str) or backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.models: ModelSet = build_models(robot, dt_s, noise, params)
+        self.bank = KalmanBank(self.models, n_robots, backend)
+        self.params = params
+        self.probe_mode = probe
+        self.n_robots = self.bank.n_robots
+        self.reset()
+
+    # ---- state ------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Filters to their initial state, probabilities uniform, every decision cleared."""
+        n = self.n_robots
+        if self.params.initial_prior == "nominal":
+            prior = np.zeros(N_HYPOTHESES)
+            prior[0] = 1.0  # floored by the bank: P(H0) = 1 - 7 floor
+            self.bank.reset(prior=prior)
+        else:
+            self.bank.reset()
+        self._low_steps = [0] * n  # consecutive steps with P(H0) < P_DT
+        self._detected = [False] * n
+        self._isolated: list[int | None] = [None] * n  # hypothesis index 1..7
+        self._probe_state = ["idle"] * n
+        self._bumper = [False] * n
+        self._probe_hyp = [0] * n  # hypothesis under test while running
+        self._probe_left = [0] * n  # steps left in the window
+        self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
+        self._sign = np.ones((n, 2))  # command multipliers, -1 on reversed wheels
+        self._p = self.bank.probabilities
+        self.steps = 0
+
+    def command_override(self, u_cmd: object) -> np.ndarray:
+        """The commands (n, 2) = [u_right, u_left] per robot to send this step.
+
+        ``u_cmd`` unchanged, except that a running probe reverses the sign of its wheel(s). Returns
+        a new array; ``u_cmd`` is not modified.
+        """
+        u = np.array(u_cmd, dtype=float)
+        if u.shape != (self.n_robots, 2):
+            raise ValueError(f"u_cmd: expected shape ({self.n_robots}, 2) = [u_right, u_left], got {u.shape}")
+        return u * self._sign
+
+    def step(self, y: object, u_sent: object, probe_request: object = None) -> None:
+        """Advance one step: ``y`` (n, 3) measured after the commands ``u_sent`` (n, 2) were applied.
+
+        ``probe_request`` (bool (n,) or None) is used in ``probe="policy"`` mode only.
+        """
+        requests = self._check_requests(probe_request)
+        p = self.bank.update(y, u_sent)
+        self._p = p
+        for i in range(self.n_robots):
+            self._decide(i, p[i], requests[i] if requests is not None else False)
+        self.steps += 1
+
+    def _check_requests(self, probe_request: object) -> np.ndarray | None:
+        if probe_request is None:
+            return None
+        req = np.asarray(probe_request)
+        if req.shape != (self.n_robots,):
+            raise ValueError(f"probe_request: expected a bool array of shape ({self.n_robots},), got shape {req.shape}")
+        if req.dtype != bool:
+            raise TypeError(f"probe_request: expected a bool array, got dtype {req.dtype}")
+        return req if self.probe_mode == "policy" else None
+
+    # ---- decisions (sections 3.2 and 3.4) ---------------------------------------------------
+
+    def _decide(self, i: int, p: np.ndarray, request: bool) -> None:
+        prm = self.params
+        p0 = p[0]
+        low = p0 < prm.p_detect
+        self._low_steps[i] = self._low_steps[i] + 1 if low else 0
+        if self._isolated[i] is not None:  # the diagnosis has latched
+            return
+        if not self._detected[i] and self._low_steps[i] >= prm.detect_steps:
+            self._detected[i] = True
+
+        if self._probe_state[i] == "running":
+            self._probe_evidence[i] = self._probe_evidence[i] or low
+            if self._probe_evidence[i] and p0 > prm.p_recover:  # the fault went away: a collision
+                self._end_probe(i, "collision")
+                self._bumper[i] = True
+                self._detected[i] = False
+                self._low_steps[i] = 0
+                return
+            self._probe_left[i] -= 1
+            if self._probe_left[i] > 0:
+                return
+            j = self._best_fault(p)
+            if p[j] > prm.p_isolate and self._probe_covers(self._probe_hyp[i], j):  # the fault stayed
+                self._end_probe(i, "confirmed")
+                self._isolated[i] = j
+                self._detected[i] = True
+            else:  # inconclusive: no fault stands out, or one the reversal did not test
+                self._end_probe(i, "idle")
+            return
+
+        if request and self.probe_mode == "policy":
+            self._start_probe(i, 1 + int(np.argmax(p[1:_FIRST_SENSOR_FAULT])), low)
+            return
+        if not self._detected[i]:
+            return
+        j = self._best_fault(p)
+        if p[j] <= prm.p_isolate:
+            return
+        if self.probe_mode == "off" or j >= _FIRST_SENSOR_FAULT:
+            self._isolated[i] = j
+        elif self.probe_mode == "auto":
+            self._start_probe(i, j, low)
+        # "policy": H1..H5 wait for a probe request
+
+    @staticmethod
+    def _best_fault(p: np.ndarray) -> int:
+        return 1 + int(np.argmax(p[1:]))
+
+    @staticmethod
+    def _probe_covers(probed: int, j: int) -> bool:
+        """A probe of ``probed`` also tests fault ``j`` (1..5) if it reversed every wheel j involves."""
+        if j not in PROBE_WHEELS:
+            return False
+        return all(r or not w for r, w in zip(PROBE_WHEELS[probed], PROBE_WHEELS[j]))
+
+    def _start_probe(self, i: int, j: int, low: bool) -> None:
+        self._probe_state[i] = "running"
+        self._bumper[i] = False
+        self._probe_hyp[i] = j
+        self._probe_left[i] = self.params.probe_steps
+        self._probe_evidence[i] = bool(low)
+        right, left = PROBE_WHEELS[j]
+        self._sign[i] = (-1.0 if right else 1.0, -1.0 if left else 1.0)
+
+    def _end_probe(self, i: int, outcome: str) -> None:
+        self._probe_state[i] = outcome
+        self._probe_left[i] = 0
+        self._sign[i] = 1.0
+
+    # ---- results ----------------------------------------------------------------------------
+
+    def report(self, i: int) -> dict:
+        """Robot ``i``'s layer-1 result, fresh objects every call::
+
+        {"probabilities": [8 floats, H0..H7], "detected": bool, "isolated": name or None,
+         "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool}
+        """
+        if isinstance(i, bool) or not isinstance(i, numbers.Integral):
+            raise TypeError(f"i: expected a robot index (int), got {type(i).__name__} {i!r}")
+        if not 0 <= i < self.n_robots:
+            raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")
+        j = self._isolated[i]
+        return {
+            "probabilities": [float(v) for v in self._p[i]],
+            "detected": bool(self._detected[i]),
+            "isolated": None if j is None else HYPOTHESES[j],
+            "probe": str(self._probe_state[i]),
+            "virtual_bumper": bool(self._bumper[i]),
+        }
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        """P(H0..H7) per robot, (n, 8), a copy."""
+        return np.array(self._p, dtype=float).reshape(self.n_robots, N_HYPOTHESES)
+
+    @property
+    def detected(self) -> np.ndarray:
+        return np.array(self._detected, dtype=bool)
+
+    @property
+    def isolated(self) -> tuple[str | None, ...]:
+        return tuple(None if j is None else HYPOTHESES[j] for j in self._isolated)
+
+    @property
+    def probe(self) -> tuple[str, ...]:
+        """Probe state per robot: ``"idle"``, ``"running"``, ``"collision"`` or ``"confirmed"``."""
+        return tuple(self._probe_state)
+
+    @property
+    def virtual_bumper(self) -> np.ndarray:
+        return np.array(self._bumper, dtype=bool)
+
+    @property
+    def probing(self) -> np.ndarray:
+        """(n,) bool: a probe is running (its wheel commands are being reversed)."""
+        return np.array([s == "running" for s in self._probe_state], dtype=bool)

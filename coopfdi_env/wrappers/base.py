@@ -1,0 +1,192 @@
+"""Thin adapters that run one FDI layer (a plain class) on a PettingZoo or a Gymnasium env.
+
+An FDI layer (``Layer``) knows nothing of either API. It sees what the robots could see: the
+measurements of the step (``sim.last``), the commands that were actually sent
+(``sim.commands_rad_s``), and whatever it is told by peers; it may reverse a wheel's command (the
+probe), add components to the action, append features to the observation, and writes a report per
+robot. ``ParallelFDIWrapper`` and ``GymFDIWrapper`` do the API work and nothing else, so that the
+PettingZoo side and the Gymnasium side share one implementation of each layer.
+
+Wrappers compose in either order: each writes its own key under ``info[agent]["fdi"]`` (and checks
+that the key is free), appends its own features after the inner env's observation (so a robot's
+raw readings always lead), and strips its own action components before passing the wheel
+commands inward.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from ..core import TeamSim
+from ..envs import as_commands
+
+
+class Layer:
+    """The interface an FDI layer implements for the adapters (see the module docstring)."""
+
+    key: str = ""
+    action_extra: int = 0  # extra action components per robot, each in [-1, 1]
+
+    def bind(self, sim: TeamSim) -> None:
+        """Called once, with the env's simulation (for n, dt, robot and noise parameters)."""
+        raise NotImplementedError
+
+    def feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Low and high of the features this layer appends per robot (empty when it appends none)."""
+        return np.zeros(0, np.float32), np.zeros(0, np.float32)
+
+    def reset(self) -> None:
+        raise NotImplementedError
+
+    def before_step(self, commands: np.ndarray, extra: np.ndarray | None) -> np.ndarray:
+        """Normalised wheel commands (n, 2) to send, given the policy's (and its extra components)."""
+        return commands
+
+    def after_step(self, sim: TeamSim) -> None:
+        raise NotImplementedError
+
+    def report(self, i: int) -> dict:
+        raise NotImplementedError
+
+    def features(self) -> np.ndarray:
+        """(n, k) float32, the appended observation features of every robot."""
+        return np.zeros((0, 0), np.float32)
+
+
+def _sim_of(env) -> TeamSim:
+    sim = getattr(env.unwrapped, "sim", None)
+    if not isinstance(sim, TeamSim):
+        raise TypeError(f"expected a coopfdi env (parallel_env() or a coopfdi_env/* gym id), got {env!r}")
+    return sim
+
+
+def _add_report(info: dict, key: str, report: dict) -> None:
+    fdi = info.setdefault("fdi", {})
+    assert key not in fdi, f"info['fdi'][{key!r}] is already taken: the same FDI layer is wrapped twice"
+    fdi[key] = report
+
+
+class _Driver:
+    """The per-step work both adapters share."""
+
+    def __init__(self, env, layer: Layer, observe: bool):
+        self.sim = _sim_of(env)
+        self.layer, self.observe = layer, observe
+        layer.bind(self.sim)
+        self.n, self.width = self.sim.n, 2 + layer.action_extra
+        self.feat_low, self.feat_high = layer.feature_bounds()
+
+    def split(self, actions: np.ndarray) -> np.ndarray:
+        """(n, width) validated actions -> (n, 2) wheel commands for the inner env."""
+        extra = actions[:, 2:] if self.layer.action_extra else None
+        return self.layer.before_step(actions[:, :2], extra)
+
+    def augment(self, obs: np.ndarray) -> np.ndarray:
+        """(n, d) inner observations -> (n, d + k) with this layer's features, float32."""
+        if not self.observe:
+            return obs
+        return np.concatenate([obs, self.layer.features()], axis=1).astype(np.float32, copy=False)
+
+    def annotate(self, infos: list[dict]) -> None:
+        for i, info in enumerate(infos):
+            _add_report(info, self.layer.key, self.layer.report(i))
+
+
+class ParallelFDIWrapper(BaseParallelWrapper):
+    """A PettingZoo ``BaseParallelWrapper`` running one FDI layer (see the module docstring)."""
+
+    def __init__(self, env, layer: Layer, observe: bool = False):
+        super().__init__(env)
+        self._driver = _Driver(env, layer, observe)
+        self.metadata = env.metadata
+        self._index = {a: i for i, a in enumerate(env.possible_agents)}
+        inner_obs = env.observation_space(env.possible_agents[0])
+        inner_act = env.action_space(env.possible_agents[0])
+        if observe:
+            d = self._driver
+            box = spaces.Box(np.concatenate([inner_obs.low, d.feat_low]).astype(np.float32),
+                             np.concatenate([inner_obs.high, d.feat_high]).astype(np.float32), dtype=np.float32)
+        else:
+            box = inner_obs
+        self._obs_spaces = {a: box for a in env.possible_agents}
+        act = spaces.Box(-1.0, 1.0, (self._driver.width,), np.float32) if layer.action_extra else inner_act
+        self._act_spaces = {a: act for a in env.possible_agents}
+
+    def observation_space(self, agent):
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent):
+        return self._act_spaces[agent]
+
+    def _finish(self, obs: dict, infos: dict) -> tuple[dict, dict]:
+        d = self._driver
+        d.annotate([infos[a] for a in obs])
+        if d.observe and obs:
+            agents = list(obs)
+            rows = d.augment(np.stack([obs[a] for a in agents]))
+            feats = {a: rows[k] for k, a in enumerate(agents)}
+            obs = feats
+        return obs, infos
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._driver.layer.reset()
+        obs, infos = self.env.reset(seed=seed, options=options)
+        return self._finish(obs, infos)
+
+    def step(self, actions: dict):
+        d = self._driver
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
+        live = [a for a in self.env.agents]
+        unknown = [a for a in actions if a not in live]
+        missing = [a for a in live if a not in actions]
+        if unknown or missing:
+            raise ValueError(f"actions: expected one action for each of {live}; "
+                             f"unknown {unknown}, missing {missing}")
+        if len(live) != d.n:
+            raise ValueError("step() after the episode ended; call reset()")
+        rows = np.stack([as_commands(actions[a], (d.width,), f"actions[{a!r}]") for a in live])
+        commands = d.split(rows)
+        obs, rewards, terms, truncs, infos = self.env.step({a: commands[self._index[a]] for a in live})
+        d.layer.after_step(d.sim)
+        obs, infos = self._finish(obs, infos)
+        return obs, rewards, terms, truncs, infos
+
+
+class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+    """A ``gymnasium.Wrapper`` running one FDI layer on ``SingleRobot-v0`` or ``CoopRobots-v0``."""
+
+    def __init__(self, env: gymnasium.Env, layer: Layer, observe: bool = False):
+        # Subclasses record their own constructor arguments first (RecordConstructorArgs), so
+        # that Gymnasium can rebuild the wrapper stack from env.spec.
+        gymnasium.Wrapper.__init__(self, env)
+        self._driver = d = _Driver(env, layer, observe)
+        n = d.n
+        if observe:
+            low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(d.feat_low, (n, 1))], axis=1)
+            high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(d.feat_high, (n, 1))], axis=1)
+            self.observation_space = spaces.Box(low.reshape(-1).astype(np.float32),
+                                                high.reshape(-1).astype(np.float32), dtype=np.float32)
+        if layer.action_extra:
+            self.action_space = spaces.Box(-1.0, 1.0, (n * d.width,), np.float32)
+
+    def _finish(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        d = self._driver
+        d.annotate([info[a] for a in d.sim.agents])
+        return d.augment(obs.reshape(d.n, -1)).reshape(-1)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._driver.layer.reset()
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._finish(obs, info), info
+
+    def step(self, action):
+        d = self._driver
+        rows = as_commands(action, self.action_space.shape).reshape(d.n, d.width)
+        commands = d.split(rows)
+        obs, reward, terminated, truncated, info = self.env.step(commands.reshape(-1))
+        d.layer.after_step(d.sim)
+        return self._finish(obs, info), reward, terminated, truncated, info

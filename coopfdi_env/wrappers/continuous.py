@@ -1,0 +1,142 @@
+"""``ContinuousFDI``: layer 1 of the paper (section 3) as a wrapper of any coopfdi env.
+
+Description
+===========
+Runs a :class:`~coopfdi_env.fdi.continuous.ContinuousDetector` (a bank of 8 Kalman filters per
+robot on Y = [phi_dot, w_right, w_left], hypothesis probabilities, the paper's detection and
+isolation rules, and the virtual-bumper probe) on the robots' own readings and the commands they
+actually sent. Every step, for every live agent::
+
+    info[agent]["fdi"]["continuous"] = {
+        "probabilities": [8 floats, H0..H7],   # nominal, right_wheel_slip, left_wheel_slip,
+                                               # right_wheel_stuck, left_wheel_stuck,
+                                               # both_wheels_stuck, right_encoder_zero, left_encoder_zero
+        "detected": bool, "isolated": name or None,
+        "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool}
+
+Arguments
+=========
+| argument | meaning |
+|---|---|
+| ``env`` | ``coopfdi_env.parallel_env(...)`` (or a wrapper of it), or a ``coopfdi_env/*`` gym env |
+| ``probe`` | ``"off"`` (the paper's simulations), ``"auto"`` (the virtual bumper of section 3.4), ``"policy"`` (the agent asks for the probe) |
+| ``observe`` | append the 8 probabilities and the probe state (one-hot of the 4 states) to each robot's observation |
+| ``backend`` | ``"numpy"`` (batched, fast) or ``"filterpy"`` (the reference: 8 ``KalmanFilter`` per robot) |
+| ``residual`` | ``"innovation"`` (default) or ``"posterior"`` (eq. 10 as printed) |
+| ``params`` | a ``BankParams`` (P_DT, P_IS, detection steps, floor, probe window, ...) |
+
+Action space
+============
+Unchanged, except with ``probe="policy"``: each robot's action becomes ``Box(-1, 1, (3,))``,
+``[right, left, probe]``; a probe component > 0 asks for the wheel-reversal probe this step
+(ignored while a probe runs or after isolation). The gym envs take the robots' triples
+concatenated.
+
+Observation space
+=================
+Unchanged, or with ``observe=True`` each robot's observation is followed by 12 entries in [0, 1]:
+P(H0)..P(H7), then the probe state one-hot (idle, running, collision, confirmed).
+
+Version history
+===============
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+
+from ..fdi.continuous import PROBE_MODES, PROBE_STATES, ContinuousDetector
+from ..fdi.models import BankParams
+from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
+
+N_FEATURES = 8 + len(PROBE_STATES)
+
+
+class ContinuousLayer(Layer):
+    """The adapter between a ContinuousDetector and the env wrappers."""
+
+    key = "continuous"
+
+    def __init__(self, probe: str = "off", backend: str = "numpy", residual: str | None = None,
+                 params: BankParams | None = None):
+        if params is None:
+            params = BankParams()
+        if not isinstance(params, BankParams):
+            raise TypeError(f"params: expected a BankParams, got {type(params).__name__}")
+        if residual is not None:
+            params = dataclasses.replace(params, residual=residual)  # validated by BankParams
+        if not isinstance(probe, str) or probe not in PROBE_MODES:
+            raise ValueError(f"probe: expected one of {', '.join(PROBE_MODES)}, got {probe!r}")
+        self.probe, self.backend, self.params = probe, backend, params
+        self.action_extra = 1 if probe == "policy" else 0
+        self._request: np.ndarray | None = None
+
+    def bind(self, sim) -> None:
+        self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend,
+                                           self.probe)
+        self._eye = np.eye(len(PROBE_STATES), dtype=np.float32)
+        self._state_index = {s: k for k, s in enumerate(PROBE_STATES)}
+
+    def feature_bounds(self):
+        return np.zeros(N_FEATURES, np.float32), np.ones(N_FEATURES, np.float32)
+
+    def reset(self) -> None:
+        self.detector.reset()
+        self._request = None
+
+    def before_step(self, commands, extra):
+        self._request = None if extra is None else extra[:, 0] > 0.0
+        return self.detector.command_override(commands)
+
+    def after_step(self, sim) -> None:
+        m = sim.last
+        y = np.column_stack([m.rate_rad_s, m.encoders_rad_s])
+        self.detector.step(y, sim.commands_rad_s, self._request)
+
+    def report(self, i: int) -> dict:
+        return self.detector.report(i)
+
+    def features(self) -> np.ndarray:
+        probe = self._eye[[self._state_index[s] for s in self.detector.probe]]
+        return np.concatenate([self.detector.probabilities.astype(np.float32), probe], axis=1)
+
+
+class GymContinuousFDI(GymFDIWrapper):
+    """ContinuousFDI on a coopfdi gym env (a ``gymnasium.Wrapper``); see the module docstring."""
+
+    def __init__(self, env, probe: str = "off", observe: bool = False, backend: str = "numpy",
+                 residual: str = "innovation", params: BankParams | None = None):
+        gymnasium.utils.RecordConstructorArgs.__init__(self, probe=probe, observe=observe, backend=backend,
+                                                       residual=residual, params=params)
+        _check_observe(observe)
+        super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
+
+
+class ParallelContinuousFDI(ParallelFDIWrapper):
+    """ContinuousFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
+
+    def __init__(self, env, probe: str = "off", observe: bool = False, backend: str = "numpy",
+                 residual: str = "innovation", params: BankParams | None = None):
+        _check_observe(observe)
+        super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
+
+
+def _check_observe(observe) -> None:
+    if not isinstance(observe, bool):
+        raise TypeError(f"observe: expected a bool, got {observe!r}")
+
+
+def ContinuousFDI(env, probe: str = "off", observe: bool = False, backend: str = "numpy",
+                  residual: str = "innovation", params: BankParams | None = None):
+    """Wrap ``env`` with the continuous FDI layer (see the module docstring for the manual).
+
+    Returns a :class:`ParallelContinuousFDI` (a PettingZoo ``BaseParallelWrapper``) for a
+    parallel env and a :class:`GymContinuousFDI` (a ``gymnasium.Wrapper``) for a gym env; the
+    layer inside is the same class either way.
+    """
+    cls = ParallelContinuousFDI if hasattr(env, "possible_agents") else GymContinuousFDI
+    return cls(env, probe=probe, observe=observe, backend=backend, residual=residual, params=params)

@@ -1,0 +1,139 @@
+"""``CooperativeFDI``: layer 2 of the paper (section 4) as a wrapper of the team envs.
+
+Description
+===========
+Runs a :class:`~coopfdi_env.fdi.cooperative.CooperativeDiagnoser` on the robots' own readings:
+two robots meet while each sees the other in its camera, facing it within
+``CoopParams.bearing_tolerance_deg``, within sonar range; during a meeting each takes n sonar and
+compass readings (n from eqs. 14-18), the averages are exchanged as messages, the sonar distances
+must agree within D_THs and the headings (corrected by the bearings) differ by 180 deg within
+D_THc. A third robot isolates the faulty one; two consistent differences make an offset (whose
+size they give), inconsistent ones a stuck sensor. Every step, for every live agent::
+
+    info[agent]["fdi"]["cooperative"] = {
+        "sonar":   {"status": "unknown" | "ok" | "suspect" | "faulty",
+                    "kind": None | "offset" | "stuck", "magnitude": float or None},
+        "compass": {... the same ...}}
+
+``magnitude`` is the signed offset (m for the sonar, degrees for the compass) once identified.
+
+Arguments
+=========
+| argument | meaning |
+|---|---|
+| ``env`` | ``coopfdi_env.parallel_env(...)`` (or a wrapper of it) or ``gym.make("coopfdi_env/CoopRobots-v0")`` |
+| ``sample_count`` | ``"eq14"`` (eq. 14 as written, default), ``"paper"`` (the paper's n = 2 and 3), or an int |
+| ``observe`` | append each sensor's status and, per peer, in view / bearing / distance to the observation |
+| ``params`` | a ``CoopParams`` (P_n, thresholds, meeting tolerances, ...); ``sample_count`` overrides its field |
+
+Observation space
+=================
+Unchanged, or with ``observe=True`` followed by, per robot: the sonar's and the compass's status
+one-hot (unknown, ok, suspect, faulty: 8 entries in [0, 1]), then for each peer (in the core
+env's cyclic order): in view (0 or 1), bearing (deg, +-camera_half_fov_deg), and the sonar
+distance to it when it is inside the sonar cone (m; the sonar's range otherwise).
+
+Action space
+============
+Unchanged: this layer only observes.
+
+Version history
+===============
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+
+from ..fdi.cooperative import SENSORS, STATUSES, CooperativeDiagnoser, CoopParams, readings_from_arrays
+from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
+
+
+class CooperativeLayer(Layer):
+    """The adapter between a CooperativeDiagnoser and the env wrappers."""
+
+    key = "cooperative"
+
+    def __init__(self, sample_count: str | int = "eq14", params: CoopParams | None = None):
+        params = CoopParams() if params is None else params
+        if not isinstance(params, CoopParams):
+            raise TypeError(f"params: expected a CoopParams, got {type(params).__name__}")
+        self.params = dataclasses.replace(params, sample_count=sample_count)  # validated there
+
+    def bind(self, sim) -> None:
+        if sim.n < 2:
+            raise ValueError(f"CooperativeFDI needs a team of at least 2 robots, got an env with {sim.n}")
+        self.sim = sim
+        self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
+        self._eye = np.eye(len(STATUSES), dtype=np.float32)
+        self._status_index = {s: k for k, s in enumerate(STATUSES)}
+        self._rows = np.arange(sim.n)[:, None]
+        self._sonar_half = sim.robot.sonar_half_angle_deg
+
+    def feature_bounds(self):
+        robot = self.sim.robot
+        peers = self.sim.n - 1
+        low = [0.0] * (2 * len(STATUSES)) + [0.0, -robot.camera_half_fov_deg, 0.0] * peers
+        high = [1.0] * (2 * len(STATUSES)) + [1.0, robot.camera_half_fov_deg, robot.sonar_range_m] * peers
+        return np.array(low, np.float32), np.array(high, np.float32)
+
+    def reset(self) -> None:
+        self.diagnoser.reset()
+
+    def after_step(self, sim) -> None:
+        m = sim.last
+        self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg))
+
+    def report(self, i: int) -> dict:
+        return self.diagnoser.report(i)
+
+    def features(self) -> np.ndarray:
+        sim, m = self.sim, self.sim.last
+        status = np.stack([
+            np.concatenate([self._eye[self._status_index[self.diagnoser.report(i)[s]["status"]]] for s in SENSORS])
+            for i in range(sim.n)
+        ])
+        order = sim.peer_order
+        visible = m.visible[self._rows, order]
+        bearing = m.bearing_deg[self._rows, order]
+        ahead = visible & (np.abs(bearing) <= self._sonar_half)
+        distance = np.where(ahead, m.sonar_m[:, None], sim.robot.sonar_range_m)
+        peers = np.stack([visible, bearing, distance], axis=2).reshape(sim.n, -1)
+        return np.concatenate([status, peers], axis=1).astype(np.float32)
+
+
+def _check_observe(observe) -> None:
+    if not isinstance(observe, bool):
+        raise TypeError(f"observe: expected a bool, got {observe!r}")
+
+
+class GymCooperativeFDI(GymFDIWrapper):
+    """CooperativeFDI on ``coopfdi_env/CoopRobots-v0`` (a ``gymnasium.Wrapper``); see the module docstring."""
+
+    def __init__(self, env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+        gymnasium.utils.RecordConstructorArgs.__init__(self, sample_count=sample_count, observe=observe,
+                                                       params=params)
+        _check_observe(observe)
+        super().__init__(env, CooperativeLayer(sample_count, params), observe)
+
+
+class ParallelCooperativeFDI(ParallelFDIWrapper):
+    """CooperativeFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
+
+    def __init__(self, env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+        _check_observe(observe)
+        super().__init__(env, CooperativeLayer(sample_count, params), observe)
+
+
+def CooperativeFDI(env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+    """Wrap ``env`` with the cooperative FDI layer (see the module docstring for the manual).
+
+    Returns a :class:`ParallelCooperativeFDI` for a parallel env, a :class:`GymCooperativeFDI`
+    for a gym env; composable with ``ContinuousFDI`` in either order.
+    """
+    cls = ParallelCooperativeFDI if hasattr(env, "possible_agents") else GymCooperativeFDI
+    return cls(env, sample_count=sample_count, observe=observe, params=params)
