@@ -118,18 +118,19 @@ def as_commands(action, shape: tuple[int, ...], what: str = "action") -> np.ndar
     return np.minimum(np.maximum(arr, -1.0, out=arr), 1.0, out=arr)
 
 
-def stack_commands(actions: Mapping, agents: list[str]) -> np.ndarray:
-    """The agents' actions as one validated, clipped (n, 2) array (one vectorised check for all)."""
+def stack_commands(actions: Mapping, agents: list[str], width: int = 2) -> np.ndarray:
+    """The agents' actions as one validated, clipped (n, width) array (one vectorised check for all)."""
     rows = []
+    shape = (width,)
     for a in agents:
         act = actions[a]
-        if not (type(act) is np.ndarray and act.shape == (2,) and act.dtype.kind in "iuf"):
-            act = as_commands(act, (2,), f"actions[{a!r}]")  # the slow road, with its error messages
+        if not (type(act) is np.ndarray and act.shape == shape and act.dtype.kind in "iuf"):
+            act = as_commands(act, shape, f"actions[{a!r}]")  # the slow road, with its error messages
         rows.append(act)
     arr = np.array(rows, dtype=np.float64)
     if not np.isfinite(arr).all():
         bad = agents[int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])]
-        as_commands(actions[bad], (2,), f"actions[{bad!r}]")  # raises, naming the agent
+        as_commands(actions[bad], shape, f"actions[{bad!r}]")  # raises, naming the agent
     return np.minimum(np.maximum(arr, -1.0, out=arr), 1.0, out=arr)
 
 

@@ -109,20 +109,13 @@ def posterior_probabilities(
 
     ``log_prior`` is log P_k(H_i), ``log_likelihood`` is log f(Y_{k+1} | M_i, Y_0..Y_k). The row
     maximum is subtracted before exp (log-sum-exp), so exp(-D/2) cannot underflow to 0/0 for the
-    large Mahalanobis distances a fault gives; the normalisation and the floor are then those of
-    :func:`floor_normalise` (the sort it needs also gives the maximum).
+    large Mahalanobis distances a fault gives; the normalisation by the denominator of eq. 6 and
+    the floor are then :func:`floor_normalise`.
     """
-    log_post = log_prior + log_likelihood  # numerator of eq. 6, in log space
-    w_sorted = log_post.copy()
-    w_sorted.sort(axis=1)
-    top = w_sorted[:, -1:].copy()  # row maximum
-    w_sorted -= top
-    np.exp(w_sorted, out=w_sorted)
-    s = _floor_scale(w_sorted, floor)
-    log_post -= top
-    np.exp(log_post, out=log_post)
-    log_post *= s
-    p = np.maximum(log_post, floor)
+    log_post = log_prior + log_likelihood  # log of the numerator of eq. 6
+    log_post -= log_post.max(axis=1, keepdims=True)  # the largest weight is exp(0) = 1
+    w = np.exp(log_post, out=log_post)
+    p = np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
     return p, np.log(p)
 
 
@@ -374,7 +367,11 @@ class NumpyKalmanBank(KalmanBank):
         self._reset_probabilities(prior)
 
     def update(self, y: object, u: object) -> np.ndarray:
-        """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied. Returns P(H_i), (n, 8)."""
+        """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied.
+
+        Returns P(H_i), (n, 8): a new array every step, kept by the bank until the next one (the
+        ``probabilities`` property returns a copy).
+        """
         n = self.n_robots
         y = np.asarray(y, dtype=float)
         u = np.asarray(u, dtype=float)

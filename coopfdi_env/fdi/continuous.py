@@ -66,6 +66,10 @@ class ContinuousDetector:
       fault exceeds P_IS at the end either, it ends inconclusive and the state returns to
       ``"idle"``. Requests while a probe runs, or after isolation, are ignored.
 
+    **Start**: :meth:`reset` puts every robot at ``BankParams.initial_prior``, by default
+    "nominal" (P(H0) = 1 - 7 floor): robots start healthy, which removes the start-up false
+    alarms a uniform prior gives (see :class:`~coopfdi_env.fdi.models.BankParams`).
+
     **After isolation** the diagnosis latches until :meth:`reset`: faults in this benchmark are
     permanent and the benchmark scores the final diagnosis. Detection latches as well, except
     that a ``"collision"`` outcome re-arms it. The probe state ``"collision"`` (with
@@ -101,7 +105,7 @@ class ContinuousDetector:
     # ---- state ------------------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Filters to their initial state, probabilities uniform, every decision cleared."""
+        """Filters to their initial state, probabilities to ``initial_prior``, every decision cleared."""
         n = self.n_robots
         if self.params.initial_prior == "nominal":
             prior = np.zeros(N_HYPOTHESES)

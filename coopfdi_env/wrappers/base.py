@@ -21,7 +21,7 @@ from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from ..core import TeamSim
-from ..envs import as_commands
+from ..envs import as_commands, stack_commands
 
 
 class Layer:
@@ -102,7 +102,6 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         super().__init__(env)
         self._driver = _Driver(env, layer, observe)
         self.metadata = env.metadata
-        self._index = {a: i for i, a in enumerate(env.possible_agents)}
         inner_obs = env.observation_space(env.possible_agents[0])
         inner_act = env.action_space(env.possible_agents[0])
         if observe:
@@ -125,10 +124,8 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         d = self._driver
         d.annotate([infos[a] for a in obs])
         if d.observe and obs:
-            agents = list(obs)
-            rows = d.augment(np.stack([obs[a] for a in agents]))
-            feats = {a: rows[k] for k, a in enumerate(agents)}
-            obs = feats
+            rows = d.augment(np.stack(list(obs.values())))
+            obs = dict(zip(obs, rows))
         return obs, infos
 
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -140,7 +137,7 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         d = self._driver
         if not isinstance(actions, dict):
             raise TypeError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
-        live = [a for a in self.env.agents]
+        live = list(self.env.agents)  # all robots or none: the team lives and ends together
         unknown = [a for a in actions if a not in live]
         missing = [a for a in live if a not in actions]
         if unknown or missing:
@@ -148,9 +145,9 @@ class ParallelFDIWrapper(BaseParallelWrapper):
                              f"unknown {unknown}, missing {missing}")
         if len(live) != d.n:
             raise ValueError("step() after the episode ended; call reset()")
-        rows = np.stack([as_commands(actions[a], (d.width,), f"actions[{a!r}]") for a in live])
+        rows = stack_commands(actions, live, d.width)
         commands = d.split(rows)
-        obs, rewards, terms, truncs, infos = self.env.step({a: commands[self._index[a]] for a in live})
+        obs, rewards, terms, truncs, infos = self.env.step({a: commands[k] for k, a in enumerate(live)})
         d.layer.after_step(d.sim)
         obs, infos = self._finish(obs, infos)
         return obs, rewards, terms, truncs, infos
