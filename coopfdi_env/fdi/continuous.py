@@ -144,8 +144,9 @@ class ContinuousDetector:
         requests = self._check_requests(probe_request)
         p = self.bank.update(y, u_sent)
         self._p = p
+        rows = p.tolist()  # python floats: the decisions below are scalar work
         for i in range(self.n_robots):
-            self._decide(i, p[i], requests[i] if requests is not None else False)
+            self._decide(i, rows[i], bool(requests[i]) if requests is not None else False)
         self.steps += 1
 
     def _check_requests(self, probe_request: object) -> np.ndarray | None:
@@ -160,7 +161,7 @@ class ContinuousDetector:
 
     # ---- decisions (sections 3.2 and 3.4) ---------------------------------------------------
 
-    def _decide(self, i: int, p: np.ndarray, request: bool) -> None:
+    def _decide(self, i: int, p: list[float], request: bool) -> None:
         prm = self.params
         p0 = p[0]
         low = p0 < prm.p_detect
@@ -191,7 +192,7 @@ class ContinuousDetector:
             return
 
         if request and self.probe_mode == "policy":
-            self._start_probe(i, 1 + int(np.argmax(p[1:_FIRST_SENSOR_FAULT])), low)
+            self._start_probe(i, max(range(1, _FIRST_SENSOR_FAULT), key=p.__getitem__), low)
             return
         if not self._detected[i]:
             return
@@ -205,8 +206,8 @@ class ContinuousDetector:
         # "policy": H1..H5 wait for a probe request
 
     @staticmethod
-    def _best_fault(p: np.ndarray) -> int:
-        return 1 + int(np.argmax(p[1:]))
+    def _best_fault(p: list[float]) -> int:
+        return max(range(1, N_HYPOTHESES), key=p.__getitem__)  # the first of equals, as argmax
 
     @staticmethod
     def _probe_covers(probed: int, j: int) -> bool:
@@ -243,7 +244,7 @@ class ContinuousDetector:
             raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")
         j = self._isolated[i]
         return {
-            "probabilities": [float(v) for v in self._p[i]],
+            "probabilities": self._p[i].tolist(),
             "detected": bool(self._detected[i]),
             "isolated": None if j is None else HYPOTHESES[j],
             "probe": str(self._probe_state[i]),
