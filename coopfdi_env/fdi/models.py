@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopfdi_env.config import NoiseParams, RobotParams
+from coopfdi_env.faults import ACTUATOR_FAULTS
 
 __all__ = [
     "HYPOTHESES",
@@ -54,16 +55,8 @@ __all__ = [
     "build_models",
 ]
 
-HYPOTHESES: tuple[str, ...] = (
-    "nominal",
-    "right_wheel_slip",
-    "left_wheel_slip",
-    "right_wheel_stuck",
-    "left_wheel_stuck",
-    "both_wheels_stuck",
-    "right_encoder_zero",
-    "left_encoder_zero",
-)
+# H0..H7 in the paper's order (eq. 12): the nominal model, then the seven layer-1 faults
+HYPOTHESES: tuple[str, ...] = ("nominal",) + ACTUATOR_FAULTS
 N_HYPOTHESES = len(HYPOTHESES)
 
 RESIDUALS: tuple[str, ...] = ("innovation", "posterior")
