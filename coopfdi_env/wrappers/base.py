@@ -69,20 +69,40 @@ def _add_report(info: dict, key: str, report: dict) -> None:
     fdi[key] = report
 
 
-class _Driver:
-    """The per-step work both adapters share."""
+def find_layer(env, cls: type) -> Layer | None:
+    """The first FDI layer of type ``cls`` in ``env``'s wrapper stack, or None."""
+    e = env
+    while e is not None:
+        layer = e.__dict__.get("layer") if hasattr(e, "__dict__") else None
+        if isinstance(layer, cls):
+            return layer
+        inner = e.__dict__.get("env") if hasattr(e, "__dict__") else None
+        e = None if inner is e else inner
+    return None
 
-    def __init__(self, env, layer: Layer, observe: bool):
+
+class _Driver:
+    """The per-step work both adapters share.
+
+    A robot's action is the inner env's action (its first two entries the wheel commands) with
+    this layer's extra components after it; ``split`` peels those off and lets the layer adjust
+    the wheel commands (the probe) before the rest goes inward.
+    """
+
+    def __init__(self, env, layer: Layer, observe: bool, inner_width: int):
         self.sim = _sim_of(env)
         self.layer, self.observe = layer, observe
         layer.bind(self.sim)
-        self.n, self.width = self.sim.n, 2 + layer.action_extra
+        self.n, self.inner_width = self.sim.n, inner_width
+        self.width = inner_width + layer.action_extra
         self.feat_low, self.feat_high = layer.feature_bounds()
 
     def split(self, actions: np.ndarray) -> np.ndarray:
-        """(n, width) validated actions -> (n, 2) wheel commands for the inner env."""
-        extra = actions[:, 2:] if self.layer.action_extra else None
-        return self.layer.before_step(actions[:, :2], extra)
+        """(n, width) validated actions -> (n, inner_width) actions for the inner env."""
+        extra = actions[:, self.inner_width:] if self.layer.action_extra else None
+        inner = actions[:, : self.inner_width].copy()
+        inner[:, :2] = self.layer.before_step(inner[:, :2], extra)
+        return inner
 
     def augment(self, obs: np.ndarray) -> np.ndarray:
         """(n, d) inner observations -> (n, d + k) with this layer's features, float32."""
@@ -100,7 +120,8 @@ class ParallelFDIWrapper(BaseParallelWrapper):
 
     def __init__(self, env, layer: Layer, observe: bool = False):
         super().__init__(env)
-        self._driver = _Driver(env, layer, observe)
+        self.layer = layer
+        self._driver = _Driver(env, layer, observe, env.action_space(env.possible_agents[0]).shape[0])
         self.metadata = env.metadata
         inner_obs = env.observation_space(env.possible_agents[0])
         inner_act = env.action_space(env.possible_agents[0])
@@ -160,8 +181,9 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         # Subclasses record their own constructor arguments first (RecordConstructorArgs), so
         # that Gymnasium can rebuild the wrapper stack from env.spec.
         gymnasium.Wrapper.__init__(self, env)
-        self._driver = d = _Driver(env, layer, observe)
-        n = d.n
+        self.layer = layer
+        n = _sim_of(env).n
+        self._driver = d = _Driver(env, layer, observe, env.action_space.shape[0] // n)
         if observe:
             low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(d.feat_low, (n, 1))], axis=1)
             high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(d.feat_high, (n, 1))], axis=1)

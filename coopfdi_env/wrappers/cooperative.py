@@ -22,9 +22,9 @@ Arguments
 | argument | meaning |
 |---|---|
 | ``env`` | ``coopfdi_env.parallel_env(...)`` (or a wrapper of it) or ``gym.make("coopfdi_env/CoopRobots-v0")`` |
-| ``sample_count`` | ``"eq14"`` (eq. 14 as written, default), ``"paper"`` (the paper's n = 2 and 3), or an int |
+| ``sample_count`` | ``"eq14"`` (eq. 14 as written), ``"paper"`` (the paper's n = 2 and 3), or an int; ``None`` (default): ``params.sample_count``, itself ``"eq14"`` by default |
 | ``observe`` | append each sensor's status and, per peer, in view / bearing / distance to the observation |
-| ``params`` | a ``CoopParams`` (P_n, thresholds, meeting tolerances, ...); ``sample_count`` overrides its field |
+| ``params`` | a ``CoopParams`` (P_n, thresholds, meeting tolerances, ...); a ``sample_count`` given overrides its field |
 
 Observation space
 =================
@@ -58,11 +58,13 @@ class CooperativeLayer(Layer):
 
     key = "cooperative"
 
-    def __init__(self, sample_count: str | int = "eq14", params: CoopParams | None = None):
+    def __init__(self, sample_count: str | int | None = None, params: CoopParams | None = None):
         params = CoopParams() if params is None else params
         if not isinstance(params, CoopParams):
             raise TypeError(f"params: expected a CoopParams, got {type(params).__name__}")
-        self.params = dataclasses.replace(params, sample_count=sample_count)  # validated there
+        if sample_count is not None:
+            params = dataclasses.replace(params, sample_count=sample_count)  # validated there
+        self.params = params
 
     def bind(self, sim) -> None:
         if sim.n < 2:
@@ -114,7 +116,7 @@ def _check_observe(observe) -> None:
 class GymCooperativeFDI(GymFDIWrapper):
     """CooperativeFDI on ``coopfdi_env/CoopRobots-v0`` (a ``gymnasium.Wrapper``); see the module docstring."""
 
-    def __init__(self, env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+    def __init__(self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
         gymnasium.utils.RecordConstructorArgs.__init__(self, sample_count=sample_count, observe=observe,
                                                        params=params)
         _check_observe(observe)
@@ -124,12 +126,12 @@ class GymCooperativeFDI(GymFDIWrapper):
 class ParallelCooperativeFDI(ParallelFDIWrapper):
     """CooperativeFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
 
-    def __init__(self, env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+    def __init__(self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
         _check_observe(observe)
         super().__init__(env, CooperativeLayer(sample_count, params), observe)
 
 
-def CooperativeFDI(env, sample_count: str | int = "eq14", observe: bool = False, params: CoopParams | None = None):
+def CooperativeFDI(env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
     """Wrap ``env`` with the cooperative FDI layer (see the module docstring for the manual).
 
     Returns a :class:`ParallelCooperativeFDI` for a parallel env, a :class:`GymCooperativeFDI`

@@ -1,0 +1,262 @@
+"""Meetings in the simulator: meeting poses, teleporting, and the scripted MeetingPolicy (closed loop)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import coopfdi_env
+from agents.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.config import ArenaParams, NoiseParams, RobotParams
+from coopfdi_env.meetings import find_diagnoser, meeting_poses, teleport
+from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
+from coopfdi_env.world import Layout, pose_is_free
+
+OPEN = ArenaParams(n_obstacles=0)
+SILENT = NoiseParams(0.0, 0.0, 0.0, 0.0, 0.0)
+ROBOT = RobotParams()
+PLANTS = ["pymunk", "kinematic"]
+
+
+def _rest(env):
+    return {a: np.zeros(2, np.float32) for a in env.possible_agents}
+
+
+# ------------------------------------------------------------------------------------------
+# meeting_poses
+# ------------------------------------------------------------------------------------------
+
+
+def test_meeting_poses_are_valid_and_face_each_other():
+    """200 draws, noise-free sensors: a valid reset option, the gap is what both sonars read,
+    the misalignment is the bearing each sees its partner at, the third robot is out of view."""
+    env = coopfdi_env.parallel_env(noise=SILENT, arena=OPEN)
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        pair = [(0, 1), (1, 2), (0, 2)][k % 3]
+        gap = float(rng.uniform(0.3, 1.2))
+        poses = meeting_poses(rng, pair, gap, OPEN, ROBOT, misalignment_deg=1.0)
+        assert set(poses) == {"robot_0", "robot_1", "robot_2"}
+        assert all(0.0 <= h < 360.0 for _, _, h in poses.values())
+        env.reset(seed=k, options={"faults": [], "poses": poses})  # raises if any pose overlaps
+        m = env.unwrapped.sim.last
+        i, j = pair
+        third = 3 - i - j
+        for a, b in ((i, j), (j, i)):
+            assert m.sonar_m[a] == pytest.approx(gap, abs=0.003)
+            assert m.visible[a, b] and abs(m.bearing_deg[a, b]) <= 1.0 + 1e-9
+            assert not m.visible[a, third]
+        (xi, yi, _), (xj, yj, _) = poses[f"robot_{i}"], poses[f"robot_{j}"]
+        assert math.hypot(xj - xi, yj - yi) == pytest.approx(gap + 2 * ROBOT.body_radius_m)
+
+
+def test_meeting_poses_avoid_the_pillars_of_the_episode():
+    env = CooperativeFDI(coopfdi_env.parallel_env(noise=SILENT))
+    rng = np.random.default_rng(1)
+    for seed in range(30):
+        env.reset(seed=seed, options={"faults": []})
+        sim = env.unwrapped.sim
+        assert sim.layout.obstacles  # the default arena draws pillars
+        poses = meeting_poses(rng, (0, 2), 1.2, sim.arena, sim.robot, layout=sim.layout)
+        teleport(env, poses)  # raises on an overlap
+        *_, infos = env.step(_rest(env))
+        m = sim.last
+        assert m.sonar_m[0] == pytest.approx(1.2, abs=0.003) and m.sonar_m[2] == pytest.approx(1.2, abs=0.003)
+        assert all(pose_is_free(x, y, [], sim.layout, sim.arena, sim.robot) for x, y, _ in poses.values())
+
+
+def test_meeting_poses_repeatable_and_general():
+    a = meeting_poses(np.random.default_rng(5), (1, 2), 0.8, OPEN, ROBOT)
+    b = meeting_poses(np.random.default_rng(5), (1, 2), 0.8, OPEN, ROBOT)
+    assert a == b
+    four = meeting_poses(np.random.default_rng(5), (3, 0), 0.5, OPEN, ROBOT, n_robots=4)
+    assert set(four) == {"robot_0", "robot_1", "robot_2", "robot_3"}
+    fixed = ArenaParams(obstacles=((2.0, 2.0, 0.3),))
+    poses = meeting_poses(np.random.default_rng(6), (0, 1), 1.0, fixed, ROBOT)
+    layout = Layout(fixed.obstacles)
+    assert all(pose_is_free(x, y, [], layout, fixed, ROBOT) for x, y, _ in poses.values())
+
+
+@pytest.mark.parametrize(
+    "kwargs,exc,match",
+    [
+        (dict(pair=(1, 1)), ValueError, r"pair: expected two different robot indices in \[0, 3\), got \(1, 1\)"),
+        (dict(pair=(0, 3)), ValueError, r"pair: expected two different robot indices"),
+        (dict(pair=5), TypeError, r"pair: expected two robot indices"),
+        (dict(distance_m=0.0), ValueError, r"distance_m: expected a gap in \(0, 3.0\) m, got 0.0"),
+        (dict(distance_m=3.5), ValueError, r"distance_m: expected a gap"),
+        (dict(misalignment_deg=8.0), ValueError, r"misalignment_deg: expected a value in \[0, 7.5\)"),
+        (dict(arena=ArenaParams()), ValueError, r"draws its pillars from each episode's seed; pass layout="),
+        (dict(layout=((1.0, 1.0, 0.2),)), TypeError, r"layout: expected a Layout"),
+        (dict(robot="small"), TypeError, r"robot: expected a RobotParams"),
+        (dict(n_robots=1), ValueError, r"n_robots: expected an int >= 2"),
+    ],
+)
+def test_meeting_poses_bad_arguments(kwargs, exc, match):
+    args = dict(pair=(0, 1), distance_m=0.6, arena=OPEN, robot=ROBOT)
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        meeting_poses(np.random.default_rng(0), **args)
+
+
+def test_meeting_poses_gives_up_clearly():
+    tiny = ArenaParams(width_m=1.0, height_m=1.0, n_obstacles=0)
+    with pytest.raises(ValueError, match="found no placement for pair"):
+        meeting_poses(np.random.default_rng(0), (0, 1), 0.9, tiny, ROBOT, max_attempts=50)
+
+
+# ------------------------------------------------------------------------------------------
+# teleport
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_teleport_moves_robots_in_the_running_episode(plant):
+    env = CooperativeFDI(coopfdi_env.parallel_env(plant=plant, noise="paper_layer2", arena=OPEN))
+    env.reset(seed=3, options={"faults": [{"agent": "robot_0", "fault": "compass_offset", "onset_s": 0.0,
+                                          "magnitude": 3.0}]})
+    sim, diag = env.unwrapped.sim, find_diagnoser(env)
+    rng = np.random.default_rng(3)
+    for _ in range(5):  # the robots drive about; the episode and the fault go on
+        env.step({a: np.array([0.8, 0.2], np.float32) for a in env.agents})
+    for step, pair in enumerate([(0, 1), (1, 2), (0, 2)]):
+        poses = meeting_poses(rng, pair, 0.7, OPEN, ROBOT)
+        teleport(env, poses)
+        for _ in range(diag.n_readings):
+            *_, infos = env.step(_rest(env))
+        target = np.array([(x, y, math.radians(h)) for x, y, h in poses.values()])
+        assert np.allclose(sim.plant.pose[:, :2], target[:, :2], atol=1e-6)
+        assert np.allclose(np.cos(sim.plant.pose[:, 2] - target[:, 2]), 1.0, atol=1e-9)
+        assert len(diag.meetings) == step + 1 and diag.meetings[-1].robots == pair
+    assert sim.step_count == 5 + 3 * diag.n_readings and sim.time_s > 0  # no reset happened
+    assert infos["robot_0"]["fdi"]["cooperative"]["compass"]["status"] == "faulty"
+    assert infos["robot_0"]["fdi"]["cooperative"]["compass"]["magnitude"] == pytest.approx(3.0, abs=0.3)
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_teleport_refuses_overlaps_and_changes_nothing(plant):
+    env = coopfdi_env.parallel_env(plant=plant, arena=OPEN)
+    with pytest.raises(ValueError, match="call reset"):
+        teleport(env, {})
+    env.reset(seed=0)
+    before = env.unwrapped.sim.plant.pose.copy()
+    x, y, _ = before[1]
+    with pytest.raises(ValueError, match="robot_0 at .* would overlap a wall, a pillar or a robot"):
+        teleport(env, {"robot_0": (x + 0.05, y, 0.0)})
+    with pytest.raises(ValueError, match="would overlap"):
+        teleport(env, {"robot_2": (0.05, 2.0, 0.0)})
+    with pytest.raises(ValueError, match="unknown agent 'robot_7'"):
+        teleport(env, {"robot_7": (1.0, 1.0, 0.0)})
+    with pytest.raises(TypeError, match=r"poses\['robot_0'\]: expected \(x_m, y_m, heading_deg\)"):
+        teleport(env, {"robot_0": (1.0, 1.0)})
+    with pytest.raises(ValueError, match="finite"):
+        teleport(env, {"robot_0": (1.0, math.nan, 0.0)})
+    with pytest.raises(TypeError, match="expected a coopfdi env"):
+        teleport(object(), {})
+    assert np.array_equal(env.unwrapped.sim.plant.pose, before)
+    env.step(_rest(env))
+
+
+def test_find_diagnoser_through_a_wrapper_stack():
+    inner = CooperativeFDI(coopfdi_env.parallel_env())
+    stack = ContinuousFDI(inner)
+    assert find_diagnoser(stack) is find_diagnoser(inner)
+    with pytest.raises(TypeError, match="expected an env wrapped in CooperativeFDI"):
+        find_diagnoser(ContinuousFDI(coopfdi_env.parallel_env()))
+
+
+# ------------------------------------------------------------------------------------------
+# MeetingPolicy, closed loop through the env and the wrapper
+# ------------------------------------------------------------------------------------------
+
+
+def _closed_loop(seed, steps, n_robots=3, arena=OPEN, faults=(), callback=True, until_all_pairs=True):
+    """Run MeetingPolicy; returns (step of the first completed meeting, step when every pair had met, diag)."""
+    env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=n_robots, noise="paper_layer2", arena=arena,
+                                                  max_cycles=steps))
+    diag = find_diagnoser(env)
+    done = (lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings)) if callback else None
+    policy = MeetingPolicy(n_agents=n_robots, seed=seed, done=done)
+    obs, _ = env.reset(seed=seed, options={"faults": list(faults)})
+    first = every = None
+    pairs = set()
+    for t in range(1, steps + 1):
+        obs, *_ = env.step(policy(obs))
+        if diag.last_meetings and first is None:
+            first = t
+        pairs.update(m.robots for m in diag.last_meetings)
+        if len(pairs) == n_robots * (n_robots - 1) // 2:
+            every = t
+            if until_all_pairs:
+                break
+    return first, every, diag
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_policy_brings_two_robots_into_a_completed_meeting(seed):
+    """Two robots from random poses in the open pymunk arena: a completed meeting within 30 s
+    (measured when written, seeds 0-9: 3-20 s)."""
+    first, _, diag = _closed_loop(seed, 300, n_robots=2)
+    assert first is not None and first <= 300
+    (m,) = diag.meetings[:1]
+    assert m.robots == (0, 1) and all(r.passed for r in m.reports)  # healthy sensors agree
+
+
+def test_policy_meets_among_the_pillars():
+    """The default arena (pillars drawn from the seed): a first meeting within 40 s (measured: 2-19 s)."""
+    for seed in range(5):
+        first, _, _ = _closed_loop(seed, 400, arena=ArenaParams(), until_all_pairs=False)
+        assert first is not None, seed
+
+
+@pytest.mark.slow
+def test_policy_rotates_the_pairs():
+    """Three robots: every pair has met within 80 s (measured for seeds 0-4: 12-66 s); without
+    the completion callback (holding for n_readings + a margin) within 130 s (measured 16-49 s);
+    the healthy sensors pass every test."""
+    for seed in range(5):
+        for callback, limit in ((True, 800), (False, 1300)):
+            _, every, diag = _closed_loop(seed, limit, callback=callback)
+            assert every is not None, (seed, callback)
+            assert all(r.passed for m in diag.meetings for r in m.reports), (seed, callback)
+
+
+@pytest.mark.parametrize("fault,magnitude", [("sonar_stuck", 2.5), ("sonar_stuck", 0.3), ("sonar_offset", 0.4)])
+def test_policy_still_meets_with_a_faulty_sonar(fault, magnitude):
+    """The policy steers by its own sonar; with that sonar faulty it must still get to a meeting."""
+    faults = [{"agent": "robot_0", "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
+    met = 0
+    for seed in range(3):
+        first, _, diag = _closed_loop(seed, 400, n_robots=2, faults=faults, until_all_pairs=False)
+        met += first is not None
+    assert met == 3, (fault, magnitude)
+
+
+def test_policy_is_deterministic_and_reads_its_own_observation_only():
+    env = coopfdi_env.parallel_env(arena=OPEN)
+    obs, _ = env.reset(seed=2)
+    a, b = MeetingPolicy(seed=2), MeetingPolicy(seed=2)
+    for _ in range(100):
+        act_a, act_b = a(obs), b(obs)
+        assert all(np.array_equal(act_a[k], act_b[k]) for k in act_a)
+        assert all(act.dtype == np.float32 and act.shape == (2,) and np.all(np.abs(act) <= 1) for act in act_a.values())
+        obs, *_ = env.step(act_a)
+    # it acts on an observation alone, and on wrapped observations (which only append features)
+    wrapped = CooperativeFDI(coopfdi_env.parallel_env(arena=OPEN), observe=True)
+    obs, _ = wrapped.reset(seed=2)
+    assert set(MeetingPolicy(seed=2)(obs)) == set(wrapped.possible_agents)
+
+
+def test_policy_bad_arguments():
+    with pytest.raises(ValueError, match="n_agents: expected an int >= 2"):
+        MeetingPolicy(n_agents=1)
+    with pytest.raises(ValueError, match=r"MeetingParams.distance_m: expected a gap in \(0, 1.5\) m"):
+        MeetingParams(distance_m=2.0)
+    with pytest.raises(TypeError, match=r"MeetingParams.hold_steps: expected an int, got float 2.5"):
+        MeetingParams(hold_steps=2.5)
+    with pytest.raises(ValueError, match=r"MeetingParams.speed: expected a finite value > 0, got -0.2"):
+        MeetingParams(speed=-0.2)
+    with pytest.raises(TypeError, match="params: expected a MeetingParams or None, got dict"):
+        MeetingPolicy(params={"distance_m": 0.5})
+    with pytest.raises(TypeError, match="done: expected a callable"):
+        MeetingPolicy(done=True)

@@ -1,0 +1,405 @@
+"""CooperativeFDI on the PettingZoo and Gymnasium envs: conformance, the info contract, campaigns.
+
+The campaigns run ``coopfdi_env.meetings.layer2_run``: three robots brought together in pairs
+inside one episode of the real env (teleported into meeting poses, paper section 4.2's "the
+robots are close together whenever a sensor check is made"), every reading from the robots'
+own sensors through the wrapper.
+"""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import coopfdi_env
+from agents.meeting import MeetingPolicy
+from coopfdi_env.config import ArenaParams
+from coopfdi_env.faults import SENSOR_FAULTS
+from coopfdi_env.fdi.cooperative import STATUSES, CoopParams
+from coopfdi_env.meetings import find_diagnoser, layer2_run, meeting_poses, teleport
+from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
+from test_envs import _rollout, _same
+
+SENSOR_KEYS = {"status", "kind", "magnitude"}
+TRUTH_KEYS = {"fault", "onset_s", "magnitude", "in_collision"}
+VARIANTS = [dict(), dict(observe=True), dict(sample_count="paper", observe=True), dict(sample_count=4)]
+N_FEATURES = 2 * len(STATUSES) + 3 * 2  # status one-hots, then per peer: in view, bearing, distance
+
+
+def _check_report(rep: dict) -> None:
+    assert set(rep) == {"sonar", "compass"}
+    for sensor in ("sonar", "compass"):
+        r = rep[sensor]
+        assert set(r) == SENSOR_KEYS
+        assert r["status"] in STATUSES and type(r["status"]) is str
+        assert r["kind"] in (None, "offset", "stuck")
+        assert r["magnitude"] is None or type(r["magnitude"]) is float
+
+
+# ------------------------------------------------------------------------------------------
+# Conformance
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kw", VARIANTS)
+def test_parallel_api_wrapped(kw):
+    parallel_api_test(CooperativeFDI(coopfdi_env.parallel_env(), **kw), num_cycles=300)
+
+
+@pytest.mark.parametrize("kw", [dict(observe=True), dict(observe=True, sample_count="paper")])
+def test_aec_api_wrapped_checks_bounds(kw):
+    api_test(parallel_to_aec(CooperativeFDI(coopfdi_env.parallel_env(), **kw)), num_cycles=300)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(observe=True)])
+def test_gym_checkers_wrapped(kw):
+    env = CooperativeFDI(gym.make("coopfdi_env/CoopRobots-v0").unwrapped, **kw)
+    check_env(env, skip_render_check=True)
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3_checker.check_env(env, warn=True)
+
+
+def test_gym_make_stack_and_spaces():
+    env = CooperativeFDI(gym.make("coopfdi_env/CoopRobots-v0"), observe=True)
+    assert env.observation_space.shape == (3 * (9 + N_FEATURES),) and env.action_space.shape == (6,)
+    assert np.isfinite(env.observation_space.low).all() and np.isfinite(env.observation_space.high).all()
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    for a in ("robot_0", "robot_1", "robot_2"):
+        _check_report(info[a]["fdi"]["cooperative"])
+    obs, *_, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+    # the constructor arguments are recorded for Gymnasium's wrapper stack
+    assert env.spec is not None
+
+
+def test_observe_features_follow_a_meeting():
+    base = coopfdi_env.parallel_env(noise="paper_layer2")
+    env = CooperativeFDI(base, observe=True)
+    space = env.observation_space("robot_0")
+    assert space.shape == (9 + N_FEATURES,) and space is env.observation_space("robot_0")
+    obs, _ = env.reset(seed=5, options={"faults": []})
+    unknown = np.array([1, 0, 0, 0] * 2, np.float32)
+    assert all(np.array_equal(o[9:17], unknown) for o in obs.values())
+    sim = env.unwrapped.sim
+    teleport(env, meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
+    rest = {a: np.zeros(2, np.float32) for a in env.agents}
+    for _ in range(find_diagnoser(env).n_readings):
+        obs, *_ = env.step(rest)
+        assert all(space.contains(o) for o in obs.values())
+    ok = np.array([0, 1, 0, 0] * 2, np.float32)
+    assert np.array_equal(obs["robot_0"][9:17], ok) and np.array_equal(obs["robot_1"][9:17], ok)
+    assert np.array_equal(obs["robot_2"][9:17], unknown)
+    # robot_0's peer 0 is robot_1: in view, nearly dead ahead, and ranged by the sonar at ~0.5 m
+    in_view, bearing, distance = obs["robot_0"][17:20]
+    assert in_view == 1.0 and abs(bearing) <= 1.1 and distance == pytest.approx(0.5, abs=0.1)
+    assert obs["robot_0"][22] == sim.robot.sonar_range_m  # robot_2 is not ahead: the sonar's range
+
+
+def test_wrapped_determinism_random_actions():
+    make = lambda: CooperativeFDI(coopfdi_env.parallel_env(max_cycles=150), observe=True)  # noqa: E731
+    a, b = _rollout(make(), 4, 300), _rollout(make(), 4, 300)
+    assert _same(a, b)
+    assert not _same(a, _rollout(make(), 5, 300))
+
+
+def _policy_rollout(seed: int, steps: int):
+    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2", arena=ArenaParams(n_obstacles=0)),
+                         observe=True)
+    diag = find_diagnoser(env)
+    policy = MeetingPolicy(seed=seed, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+    faults = [{"agent": "robot_1", "fault": "compass_offset", "onset_s": 0.0, "magnitude": 2.0}]
+    obs, infos = env.reset(seed=seed, options={"faults": faults})
+    trace = [(obs, infos)]
+    for _ in range(steps):
+        out = env.step(policy(obs))
+        obs = out[0]
+        trace.append(out)
+    return trace, len(diag.meetings)
+
+
+def test_wrapped_determinism_through_meetings():
+    """The same seeds with meetings (and status changes) in them: identical to the bit."""
+    (a, meetings), (b, _) = _policy_rollout(3, 400), _policy_rollout(3, 400)
+    assert meetings >= 2
+    assert _same(a, b)
+    assert a[-1][-1]["robot_1"]["fdi"]["cooperative"] != {  # the statuses did move
+        "sonar": {"status": "unknown", "kind": None, "magnitude": None},
+        "compass": {"status": "unknown", "kind": None, "magnitude": None},
+    }
+
+
+def test_layer2_run_is_a_pure_function():
+    for fault in (None, "sonar_stuck", "compass_offset"):
+        assert layer2_run(7, fault) == layer2_run(7, fault)
+    assert layer2_run(7, "sonar_stuck") != layer2_run(8, "sonar_stuck")
+
+
+def test_info_contract_every_step():
+    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"))
+    _, infos = env.reset(seed=1, options={"faults": [{"agent": "robot_2", "fault": "sonar_offset",
+                                                     "onset_s": 0.0, "magnitude": 0.3}]})
+    sim, rng = env.unwrapped.sim, np.random.default_rng(1)
+    rest = {a: np.zeros(2, np.float32) for a in env.agents}
+    for k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
+        teleport(env, meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout))
+        for _ in range(6):
+            for a, info in infos.items():
+                assert set(info) == {"truth", "fdi"} and set(info["fdi"]) == {"cooperative"}
+                assert set(info["truth"]) == TRUTH_KEYS
+                _check_report(info["fdi"]["cooperative"])
+            *_, infos = env.step(rest)
+    assert infos["robot_2"]["fdi"]["cooperative"]["sonar"]["status"] == "faulty"
+    # fresh objects every step (Gymnasium's checker rejects reused ones)
+    *_, again = env.step(rest)
+    assert again["robot_2"]["fdi"]["cooperative"] is not infos["robot_2"]["fdi"]["cooperative"]
+
+
+# ------------------------------------------------------------------------------------------
+# Composition with ContinuousFDI
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("probe", ["off", "auto"])
+@pytest.mark.parametrize("order", ["cooperative_inside", "continuous_inside"])
+def test_composes_with_continuous_fdi(order, probe):
+    base = coopfdi_env.parallel_env()
+    inner_dim = base.observation_space("robot_0").shape[0]
+    if order == "cooperative_inside":
+        env = ContinuousFDI(CooperativeFDI(base, observe=True), probe=probe, observe=True)
+    else:
+        env = CooperativeFDI(ContinuousFDI(base, probe=probe, observe=True), observe=True)
+    continuous_dim = 12  # 8 probabilities, 4 probe states
+    space = env.observation_space("robot_0")
+    assert space.shape == (inner_dim + continuous_dim + N_FEATURES,)
+    assert env.action_space("robot_0").shape == (2,)
+    obs, infos = env.reset(seed=2)
+    for _ in range(30):
+        for a in env.agents:
+            assert set(infos[a]["fdi"]) == {"continuous", "cooperative"}
+            _check_report(infos[a]["fdi"]["cooperative"])
+            assert space.contains(obs[a])
+        obs, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    # the raw readings lead, then the features in wrapping order (inner first)
+    coop = slice(inner_dim, inner_dim + N_FEATURES) if order == "cooperative_inside" else slice(
+        inner_dim + continuous_dim, None)
+    assert np.allclose(obs["robot_0"][coop][:8].reshape(2, 4).sum(axis=1), 1.0)
+    parallel_api_test(env, num_cycles=100)
+
+
+def test_composes_on_gym_in_both_orders():
+    for make in (
+        lambda: ContinuousFDI(CooperativeFDI(gym.make("coopfdi_env/CoopRobots-v0"), observe=True), observe=True),
+        lambda: CooperativeFDI(ContinuousFDI(gym.make("coopfdi_env/CoopRobots-v0"), observe=True), observe=True),
+    ):
+        env = make()
+        assert env.observation_space.shape == (3 * (9 + 12 + N_FEATURES),)
+        obs, info = env.reset(seed=0)
+        obs, *_, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert set(info["robot_1"]["fdi"]) == {"continuous", "cooperative"}
+
+
+def test_policy_probe_outside_cooperative_fdi():
+    env = ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env()), probe="policy")
+    assert env.action_space("robot_0").shape == (3,)
+    env.reset(seed=0)
+    *_, infos = env.step({a: np.array([0.3, 0.3, -1.0], np.float32) for a in env.agents})
+    assert set(infos["robot_0"]["fdi"]) == {"continuous", "cooperative"}
+
+
+def test_cooperative_outside_a_policy_probe():
+    """An outer layer without action components passes the inner layer's through."""
+    env = CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env(plant="kinematic"), probe="policy"))
+    assert env.action_space("robot_0").shape == (3,)
+    env.reset(seed=0, options={"faults": [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.5}]})
+    for k in range(60):
+        ask = 1.0 if k == 20 else -1.0
+        *_, infos = env.step({a: np.array([0.6, 0.3, ask], np.float32) for a in env.agents})
+    assert infos["robot_0"]["fdi"]["continuous"]["isolated"] == "right_wheel_stuck"  # the request got through
+    gym_env = CooperativeFDI(ContinuousFDI(gym.make("coopfdi_env/CoopRobots-v0"), probe="policy"))
+    assert gym_env.action_space.shape == (9,)
+    gym_env.reset(seed=0)
+    gym_env.step(np.zeros(9, np.float32))
+
+
+def test_wrapped_twice_is_refused():
+    env = CooperativeFDI(CooperativeFDI(coopfdi_env.parallel_env()))
+    with pytest.raises(AssertionError, match="already taken"):
+        env.reset(seed=0)
+
+
+# ------------------------------------------------------------------------------------------
+# Bad input
+# ------------------------------------------------------------------------------------------
+
+
+def test_single_robot_env_is_refused():
+    with pytest.raises(ValueError, match="CooperativeFDI needs a team of at least 2 robots, got an env with 1"):
+        CooperativeFDI(gym.make("coopfdi_env/SingleRobot-v0"))
+    with pytest.raises(ValueError, match="at least 2 robots"):
+        CooperativeFDI(coopfdi_env.parallel_env(n_robots=1))
+
+
+@pytest.mark.parametrize(
+    "kwargs,exc,match",
+    [
+        (dict(sample_count="eq15"), ValueError, r"sample_count: expected 'eq14', 'paper' or an int >= 1, got 'eq15'"),
+        (dict(sample_count=0), ValueError, r"sample_count: expected .* got 0"),
+        (dict(sample_count=2.5), TypeError, r"sample_count: expected .* got 2.5"),
+        (dict(params={"p_n": 0.99}), TypeError, "params: expected a CoopParams, got dict"),
+        (dict(params=CoopParams), TypeError, "params: expected a CoopParams"),
+        (dict(observe="yes"), TypeError, "observe: expected a bool, got 'yes'"),
+        (dict(observe=1), TypeError, "observe: expected a bool, got 1"),
+    ],
+)
+@pytest.mark.parametrize("api", ["parallel", "gym"])
+def test_bad_wrapper_arguments(api, kwargs, exc, match):
+    env = coopfdi_env.parallel_env() if api == "parallel" else gym.make("coopfdi_env/CoopRobots-v0")
+    with pytest.raises(exc, match=match):
+        CooperativeFDI(env, **kwargs)
+
+
+def test_params_reach_the_diagnoser_and_sample_count_overrides():
+    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), sample_count="paper",
+                         params=CoopParams(threshold_sonar_m=0.08, sample_count=9))
+    diag = find_diagnoser(env)
+    assert diag.params.threshold_sonar_m == 0.08 and diag.params.sample_count == "paper"
+    assert (diag.n_sonar, diag.n_compass) == (1, 2)  # one sensor's sigma; D_THs = 8 cm needs one reading
+
+
+def test_not_a_coopfdi_env():
+    with pytest.raises(TypeError, match="expected a coopfdi env"):
+        CooperativeFDI(gym.make("CartPole-v1"))
+
+
+def test_layer2_run_bad_arguments():
+    with pytest.raises(ValueError, match="fault: expected None or one of sonar_offset"):
+        layer2_run(0, "right_wheel_stuck")
+    with pytest.raises(ValueError, match="rounds: expected an int >= 1, got 0"):
+        layer2_run(0, None, rounds=0)
+    with pytest.raises(ValueError, match="robot_index: expected None or a robot index"):
+        layer2_run(0, "sonar_stuck", robot_index=3)
+    with pytest.raises(ValueError, match="sample_count"):
+        layer2_run(0, None, sample_count="eq16")
+
+
+# ------------------------------------------------------------------------------------------
+# Env-level campaigns (layer2_run)
+# ------------------------------------------------------------------------------------------
+
+
+def _campaign(fault, runs, **kw):
+    return [layer2_run(30_000 + k, fault, **kw) for k in range(runs)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", SENSOR_FAULTS)
+def test_each_fault_is_isolated_and_identified_in_the_env(fault):
+    """200 seeded sequences per fault, pymunk plant, paper_layer2 noise, eq. 14 counts, 3 rounds.
+
+    Measured when written: 200/200 correct for each fault, no false alarm; offsets' size within
+    1.7 % (sonar) and 1.5 % (compass) on average, 9 % at worst."""
+    records = _campaign(fault, 200)
+    assert all(r.meetings == 9 and r.steps == 45 for r in records)
+    correct = sum(r.correct for r in records)
+    assert correct >= 198, [(r.seed, r.reports) for r in records if not r.correct][:3]
+    assert not any(r.false_alarm for r in records)
+    if fault.endswith("offset"):
+        errors = [r.magnitude_error_percent for r in records if r.magnitude_error_percent is not None]
+        assert len(errors) >= 198
+        assert float(np.mean(errors)) <= 5.0, np.mean(errors)
+    else:
+        assert all(r.reports[r.robot][fault.split("_")[0]]["magnitude"] is None for r in records if r.correct)
+
+
+@pytest.mark.slow
+def test_kinematic_plant_campaign():
+    for fault in SENSOR_FAULTS:
+        records = _campaign(fault, 25, plant="kinematic")
+        assert all(r.correct and not r.false_alarm for r in records), fault
+
+
+HEALTHY_SEEDS = range(20_000, 20_334)  # 334 healthy sequences of 9 meetings: 3,006 meetings
+EQ14_MAX_FAILURES = 2  # measured 1 (seed 20263, a compass test; expected 0.4)
+
+
+@pytest.mark.slow
+def test_a_thousand_healthy_meetings_raise_no_false_alarm():
+    """1,008 healthy meetings (112 sequences), eq. 14's counts: no false alarm, no failed test
+    (expected failing tests: 1008 x 1.3e-4 = 0.13)."""
+    records = [layer2_run(seed, None) for seed in HEALTHY_SEEDS[:112]]
+    assert sum(r.meetings for r in records) == 1008 and sum(r.healthy_tests for r in records) == 2016
+    assert not any(r.false_alarm for r in records)
+    assert sum(r.healthy_test_failures for r in records) == 0
+    assert all(rep[s]["status"] == "ok" for r in records for rep in r.reports for s in ("sonar", "compass"))
+
+
+@pytest.mark.slow
+def test_eq14_healthy_failures_over_3006_meetings():
+    """Eq. 14's counts (n = 5 sonar, 3 compass) over 3,006 healthy meetings: at most 2 failed tests
+    (predicted 1.3e-4 per meeting, 0.4 in all; measured when written: 1, which left one sequence
+    with a false alarm: a disagreement at a robot's last meetings cannot be outvoted)."""
+    records = [layer2_run(seed, None) for seed in HEALTHY_SEEDS]
+    assert sum(r.meetings for r in records) == 3006
+    assert sum(r.healthy_test_failures for r in records) <= EQ14_MAX_FAILURES
+    assert sum(r.false_alarm for r in records) <= EQ14_MAX_FAILURES
+
+
+@pytest.mark.slow
+def test_the_papers_sample_counts_raise_more_false_alarms():
+    """sample_count="paper" (n = 3 sonar, 2 compass: one sensor's sigma in eq. 16) over the same
+    3,006 healthy meetings fails healthy tests at its predicted, higher rate: 3.1e-3 per meeting,
+    9.5 expected, against at most 2 for eq. 14 (test above). Measured when written: 8 failed
+    tests, 4 sequences ending with a false alarm."""
+    records = [layer2_run(seed, None, sample_count="paper") for seed in HEALTHY_SEEDS]
+    meetings = sum(r.meetings for r in records)
+    failures = sum(r.healthy_test_failures for r in records)
+    assert meetings == 3006
+    diag = find_diagnoser(CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), sample_count="paper"))
+    expected = meetings * (diag.false_alarm_sonar + diag.false_alarm_compass)
+    assert 8.0 < expected < 11.0
+    assert abs(failures - expected) <= 4.0 * math.sqrt(expected), (failures, expected)
+    assert failures > EQ14_MAX_FAILURES + 3, failures
+    assert sum(r.false_alarm for r in records) >= 2
+
+
+@pytest.mark.parametrize("fault", SENSOR_FAULTS)
+def test_two_robots_only_leave_both_suspect_never_faulty(fault):
+    """Only robots 0 and 1 ever meet (six times): a fault on either leaves both suspect, never
+    faulty, at every step; robot 2, never tested, stays unknown."""
+    sensor = fault.split("_")[0]
+    for seed, faulty in ((0, 0), (1, 1)):
+        env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"))
+        magnitude = {"sonar_offset": 0.3, "sonar_stuck": 2.2, "compass_offset": -2.5, "compass_stuck": 40.0}[fault]
+        _, infos = env.reset(seed=seed, options={"faults": [{"agent": f"robot_{faulty}", "fault": fault,
+                                                            "onset_s": 0.0, "magnitude": magnitude}]})
+        sim, diag, rng = env.unwrapped.sim, find_diagnoser(env), np.random.default_rng(seed)
+        rest = {a: np.zeros(2, np.float32) for a in env.agents}
+        for _ in range(6):
+            poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.3, 1.2)), sim.arena, sim.robot, layout=sim.layout)
+            away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a != "robot_2"}
+            teleport(env, {**poses, **away})  # back to back for a step: the pair separates
+            for pose in (None, poses):
+                if pose is not None:
+                    teleport(env, pose)
+                for _ in range(diag.n_readings if pose is not None else 1):
+                    *_, infos = env.step(rest)
+                    assert all(infos[a]["fdi"]["cooperative"][s]["status"] != "faulty"
+                               for a in env.agents for s in ("sonar", "compass"))
+        assert len(diag.meetings) == 6 and all(m.robots == (0, 1) for m in diag.meetings)
+        reports = [infos[a]["fdi"]["cooperative"][sensor] for a in env.agents]
+        assert [r["status"] for r in reports] == ["suspect", "suspect", "unknown"], (fault, reports)
+        assert all(r["kind"] is None and r["magnitude"] is None for r in reports)
+
+
+def test_two_robots_only_through_layer2_run():
+    for fault in SENSOR_FAULTS:
+        r = layer2_run(4, fault, pairs=((0, 1),), rounds=4, robot_index=1)
+        sensor = fault.split("_")[0]
+        assert r.meetings == 4 and not r.correct
+        assert [rep[sensor]["status"] for rep in r.reports] == ["suspect", "suspect", "unknown"]
