@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/coopfdi demo --seed 0 --out runs/demo
+	$(VENV)/bin/coopfdi reproduce --out runs/reproduce
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q

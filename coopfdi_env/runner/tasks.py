@@ -1,0 +1,218 @@
+"""The unit of work: one seeded run of one campaign, as a JSON-able record.
+
+A task is ``(campaign, plant, variant, index)``; :func:`run_chunk` runs a list of them for one
+:class:`~coopfdi_env.runner.config.ReproduceConfig` (sent as its dict) and returns their records.
+Everything a run draws comes from ``numpy.random.default_rng([seed, campaign code, index])``,
+so a record depends on the config and the task alone, never on the worker, the backend or the
+order. The same index gives the same scenario on both plants (paired comparison).
+
+Campaign codes and draws:
+
+* ``layer1`` (code 1): the mode uniformly among M0..M7, then the run's seed; the rollout
+  (:func:`coopfdi_env.campaign.layer1_rollout`) draws the onset from that seed.
+* ``layer2`` (code 2; variant = the sample count): the mode uniformly among none and the 4
+  sensor faults, then the run's seed (:func:`coopfdi_env.meetings.layer2_run` draws the robot,
+  the magnitude and the meetings from it). The two sample counts share the seeds.
+* ``bumper`` (code 3, pymunk only): a collision with probability ``bumper_collision_fraction``,
+  else one of ``bumper_faults`` uniformly, then the seed (:func:`coopfdi_env.campaign.bumper_run`).
+* ``pairwise`` (code 4; variant = the sample count, one task): ``pairwise_draws`` synthetic
+  healthy pairwise tests of each sensor (:func:`pairwise_false_alarms`).
+* ``sweep`` (code 6; variant = the noise scale): ``coopfdi sweep``'s rollouts
+  (:func:`coopfdi_env.runner.sweep.sweep_record`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+
+__all__ = ["CODES", "LAYER1_MODES", "LAYER2_MODES", "Task", "task_key", "draw_scenario", "run_task", "run_chunk",
+           "pairwise_false_alarms", "pairwise_setup"]
+
+CODES = {"layer1": 1, "layer2": 2, "bumper": 3, "pairwise": 4, "sweep": 6}
+LAYER1_MODES: tuple[str | None, ...] = (None, *ACTUATOR_FAULTS)  # M0..M7
+LAYER2_MODES: tuple[str | None, ...] = (None, *SENSOR_FAULTS)
+
+Task = tuple[str, str, str, int]  # (campaign, plant, variant, index)
+
+
+def task_key(task: Sequence) -> str:
+    campaign, plant, variant, index = task
+    return f"{campaign}/{plant}/{variant or '-'}/{index}"
+
+
+def draw_scenario(config: dict, campaign: str, index: int) -> tuple[str | None, int]:
+    """(true mode or fault, run seed) of run ``index`` of ``campaign``."""
+    rng = np.random.default_rng([config["seed"], CODES[campaign], index])
+    if campaign == "layer1":
+        mode = LAYER1_MODES[int(rng.integers(len(LAYER1_MODES)))]
+    elif campaign == "layer2":
+        mode = LAYER2_MODES[int(rng.integers(len(LAYER2_MODES)))]
+    elif campaign == "bumper":
+        faults = config["bumper_faults"]
+        mode = None if rng.random() < config["bumper_collision_fraction"] else faults[int(rng.integers(len(faults)))]
+    else:
+        mode = None
+    return mode, int(rng.integers(2**31 - 1))
+
+
+# ---- per-process caches (a worker builds its detectors once) ------------------------------
+
+_DETECTORS: dict[tuple, dict[str, Any]] = {}
+
+
+def layer1_detectors(config: dict, plant: str) -> dict[str, Any]:
+    """This process's detectors for the layer-1 campaign on ``plant`` (built once, keyed by spec)."""
+    from ..campaign import layer1_env
+    from ..detectors import make_detector
+    from ..fdi.models import BankParams
+
+    specs = tuple(dict.fromkeys([config["detector"], *config["compare"]]))
+    bank = BankParams(**config["layer1_bank"])
+    key = (plant, config["layer1_noise"], specs, bank)
+    dets = _DETECTORS.get(key)
+    if dets is None:
+        sim = layer1_env(plant, config["layer1_noise"]).sim
+        dets = {}
+        for spec in specs:
+            options = {"params": bank} if spec in ("bank", "bank_posterior") else {}
+            dets[spec] = make_detector(spec, robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=1, **options)
+        _DETECTORS[key] = dets
+    return dets
+
+
+# ---- the runs ------------------------------------------------------------------------------
+
+
+def _layer1(config: dict, plant: str, index: int) -> dict:
+    from ..campaign import layer1_rollout
+
+    mode, seed = draw_scenario(config, "layer1", index)
+    run = layer1_rollout(seed, mode, layer1_detectors(config, plant), plant=plant, noise=config["layer1_noise"],
+                         onset_range_s=tuple(config["layer1_onset_range_s"]),
+                         after_onset_s=config["layer1_after_onset_s"], healthy_s=config["layer1_healthy_s"])
+    return {"seed": seed, "fault": mode, "onset_s": run.onset_s, "steps": run.steps,
+            "planned_steps": run.planned_steps,
+            "detectors": {name: o.as_dict() for name, o in run.outcomes.items()}}
+
+
+def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
+    from ..fdi.cooperative import CoopParams
+    from ..meetings import layer2_run
+
+    mode, seed = draw_scenario(config, "layer2", index)
+    params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
+    rec = layer2_run(seed, mode, plant=plant, noise=config["layer2_noise"], sample_count=sample_count,
+                     rounds=config["layer2_rounds"], params=params)
+    out = rec.as_dict()
+    out["reports"] = [dict(r) for r in out["reports"]]
+    return out
+
+
+def _bumper(config: dict, index: int) -> dict:
+    from ..campaign import bumper_run
+    from ..fdi.models import BankParams
+
+    mode, seed = draw_scenario(config, "bumper", index)
+    rec = bumper_run(seed, mode, max_steps=config["bumper_max_steps"], params=BankParams(**config["layer1_bank"]))
+    return rec.as_dict()
+
+
+def pairwise_setup(config: dict, sample_count: str):
+    """The diagnoser the layer-2 campaign uses with ``sample_count`` (its n, thresholds, predicted rates)."""
+    from ..config import RobotParams, noise_preset
+    from ..fdi.cooperative import CooperativeDiagnoser, CoopParams
+
+    params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
+    noise = noise_preset(config["layer2_noise"], RobotParams())
+    return CooperativeDiagnoser(3, noise, params), noise
+
+
+def pairwise_false_alarms(config: dict, sample_count: str, draws: int, rng: np.random.Generator,
+                          block: int = 200_000) -> dict:
+    """``draws`` synthetic pairwise tests of two healthy robots, per sensor: measured vs predicted.
+
+    Each test is built as the diagnoser builds it: each robot takes n readings (n from eqs.
+    14-16 for ``sample_count``) of its sonar (the gap plus its noise) and of its compass and its
+    camera bearing to the peer (plus their noise), averages them (``sonar_mean_m``,
+    ``angle_mean_deg``), and the pair fails when the difference (``sonar_difference``,
+    ``compass_difference``) exceeds the threshold (``pair_test``). The prediction is
+    ``false_alarm_rate`` (sigma_d of eq. 14 and the test's n).
+    """
+    from ..fdi.cooperative import angle_mean_deg, compass_difference, pair_test, sonar_difference, sonar_mean_m
+
+    diag, noise = pairwise_setup(config, sample_count)
+    out = {}
+    for sensor in ("sonar", "compass"):
+        n = diag.n_sonar if sensor == "sonar" else diag.n_compass
+        threshold = diag.threshold_sonar_m if sensor == "sonar" else diag.threshold_compass_deg
+        predicted = diag.false_alarm_sonar if sensor == "sonar" else diag.false_alarm_compass
+        failures, done = 0, 0
+        while done < draws:
+            m = min(block, draws - done)
+            if sensor == "sonar":
+                gap = rng.uniform(0.3, 1.2, size=(m, 1))
+                a = sonar_mean_m(gap + noise.sonar_m * rng.standard_normal((m, n)))
+                b = sonar_mean_m(gap + noise.sonar_m * rng.standard_normal((m, n)))
+                d = sonar_difference(a, b)
+            else:
+                heading = rng.uniform(0.0, 360.0, size=(m, 1))
+                bi, bj = rng.uniform(-1.0, 1.0, size=(m, 1)), rng.uniform(-1.0, 1.0, size=(m, 1))
+                # i sees j at bearing bi, j sees i at bj: direction i->j = h_i + bi = h_j + bj - 180
+                hj = heading + 180.0 + bi - bj
+                h_i = angle_mean_deg((heading + noise.compass_deg * rng.standard_normal((m, n))) % 360.0)
+                h_j = angle_mean_deg((hj + noise.compass_deg * rng.standard_normal((m, n))) % 360.0)
+                b_i = np.mean(bi + noise.camera_bearing_deg * rng.standard_normal((m, n)), axis=1)
+                b_j = np.mean(bj + noise.camera_bearing_deg * rng.standard_normal((m, n)), axis=1)
+                d = compass_difference(h_i, b_i, h_j, b_j)
+            failures += int(np.count_nonzero(~pair_test(d, threshold)))
+            done += m
+        rate = failures / draws
+        out[sensor] = {"n": int(n), "threshold": float(threshold), "draws": int(draws), "failures": failures,
+                       "measured_rate": rate, "predicted_rate": float(predicted),
+                       "measured_rate_ci95": list(_poisson_ci(failures, draws))}
+    return out
+
+
+def _poisson_ci(k: int, n: int) -> tuple[float, float]:
+    """An approximate 95 % interval for a rate k / n (Wilson score)."""
+    z = 1.959964
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _pairwise(config: dict, sample_count: str) -> dict:
+    rng = np.random.default_rng([config["seed"], CODES["pairwise"], 0 if sample_count == "eq14" else 1])
+    return {"sensors": pairwise_false_alarms(config, sample_count, config["pairwise_draws"], rng)}
+
+
+def run_task(config: dict, task: Sequence) -> dict:
+    """One task's record: ``{"key", "campaign", "plant", "variant", "index", ...the run's fields}``."""
+    campaign, plant, variant, index = task
+    if campaign == "layer1":
+        body = _layer1(config, plant, index)
+    elif campaign == "layer2":
+        body = _layer2(config, plant, variant, index)
+    elif campaign == "bumper":
+        body = _bumper(config, index)
+    elif campaign == "pairwise":
+        body = _pairwise(config, variant)
+    elif campaign == "sweep":
+        from .sweep import sweep_record
+
+        body = sweep_record(config, plant, float(variant), index)
+    else:
+        raise ValueError(f"campaign: expected one of {', '.join(CODES)}, got {campaign!r}")
+    return {"key": task_key(task), "campaign": campaign, "plant": plant, "variant": variant, "index": index, **body}
+
+
+def run_chunk(config: dict, tasks: Sequence[Sequence]) -> list[dict]:
+    """The records of ``tasks``, in order (what a worker process or a Ray task runs)."""
+    return [run_task(config, t) for t in tasks]
