@@ -18,11 +18,12 @@ the four layer-2 sensor faults. A fault has an onset time; before it the robot i
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from ._checks import real
 
 __all__ = [
     "ACTUATOR_FAULTS",
@@ -71,13 +72,7 @@ class FaultSpec:
         return time_s >= self.onset_s
 
 
-def _real(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{what}: expected a real number, got {type(value).__name__} {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{what}: expected a finite number, got {value!r}")
-    return value
+_real = real
 
 
 def check_magnitude(fault: str, magnitude, what: str, sonar_range_m: float) -> float | None:

@@ -117,6 +117,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._checks import real
 from ..config import NoiseParams
 
 __all__ = [
@@ -311,12 +312,7 @@ def _is_flat(values: Sequence[float], sigma: float, alpha: float, angular: bool)
 
 
 def _real(obj: str, name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{obj}.{name}: expected a real number, got {type(value).__name__} {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{obj}.{name}: expected a finite value, got {value!r}")
-    return value
+    return real(value, f"{obj}.{name}")
 
 
 @dataclass(frozen=True)

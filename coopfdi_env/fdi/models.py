@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coopfdi_env._checks import integer, real
 from coopfdi_env.config import NoiseParams, RobotParams
 from coopfdi_env.faults import ACTUATOR_FAULTS
 
@@ -69,22 +70,11 @@ _ZERO_ROW = (None, None, None, None, None, None, 1, 2)
 
 
 def _real(obj: object, name: str) -> float:
-    value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"BankParams.{name}: expected a real number, got {type(value).__name__} {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"BankParams.{name}: expected a finite number, got {value!r}")
-    return value
+    return real(getattr(obj, name), f"BankParams.{name}")
 
 
 def _integer(obj: object, name: str, minimum: int) -> int:
-    value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"BankParams.{name}: expected an int, got {type(value).__name__} {value!r}")
-    if value < minimum:
-        raise ValueError(f"BankParams.{name}: expected an int >= {minimum}, got {value!r}")
-    return int(value)
+    return integer(getattr(obj, name), f"BankParams.{name}", minimum)
 
 
 @dataclass(frozen=True)

@@ -141,7 +141,7 @@ def test_models_reproduce_the_synthetic_plant_exactly(models, index):
         (dict(p_recover=0.005), r"expected p_recover in \(p_detect"),
         (dict(slip_factor=1.0), r"expected slip_factor in \(0, 1\)"),
         (dict(q_rate_rad_s=0.0), r"q_rate_rad_s: expected a value > 0, got 0\.0"),
-        (dict(q_wheel_rad_s=float("nan")), r"q_wheel_rad_s: expected a finite number, got nan"),
+        (dict(q_wheel_rad_s=float("nan")), r"q_wheel_rad_s: expected a finite value, got nan"),
     ],
 )
 def test_bank_params_value_errors(kwargs, match):
