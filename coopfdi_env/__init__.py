@@ -37,3 +37,7 @@ for _id, _entry in (
 ):
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
+
+from .task import register_task_envs  # noqa: E402  (the RL task's ids, after the core's)
+
+register_task_envs()

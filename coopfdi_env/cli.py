@@ -259,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="runs/sweep", help="folder for sweep.csv, sweep.json, the plot")
     _add_execution(sw)
     sw.set_defaults(func=cmd_sweep)
+    from coopfdi_env.rl_cli import add_subcommands as add_rl_subcommands
+
+    add_rl_subcommands(sub)  # train, evaluate (the RL baseline)
     return parser
 
 

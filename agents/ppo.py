@@ -1,0 +1,489 @@
+"""PPO (stable-baselines3) on the active-diagnosis task, one policy shared by the three robots.
+
+In the manner of CleanRL's single-file scripts: :class:`TrainArgs` holds the arguments (one
+docstring per field), :func:`train` seeds once, builds the env, trains and saves. The
+hyperparameters live in ``agents/hyperparams/ppo.yml`` (rl-baselines3-zoo style); the section
+used, with the arguments, is saved as ``config.yml`` beside the model. ``coopfdi train --algo
+ppo`` and ``python -m agents.ppo`` are the ways in.
+
+Parameter sharing: every robot of every parallel env is one sub-env of a
+:class:`~coopfdi_env.vec.ParallelVecEnv`, so one network drives the three robots from each
+robot's own observation. Observations are scaled to [-1, 1] by the observation space's bounds
+(:func:`scale_obs`; fixed, so no statistics to save). Training episodes are seeded from
+``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from evaluation seeds.
+
+A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
+the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
+``progress.csv`` (SB3's logger: rollout/ep_rew_mean is the mean return per robot over the last
+100 episodes), ``learning_curve.png`` (from that CSV, when matplotlib is installed),
+``tensorboard/`` when tensorboard is installed, and ``train.json`` (wall time, steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "ppo.yml"
+SECTION = "coopfdi_task"
+PPO_KEYS = {"policy", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
+            "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start"}
+WARM_START_KEYS = {"episodes", "epochs", "batch_size", "learning_rate", "probe_weight", "dagger_rounds",
+                   "dagger_episodes"}
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of one training run."""
+
+    timesteps: int = 1_000_000
+    """Robot-steps to train for (each team step is three: one per robot)."""
+    seed: int = 0
+    """Seeds torch, numpy and the training envs (their episodes: DRAWN_SEED_LOW + 1000 seed + k, then drawn)."""
+    out: str = "runs/ppo"
+    """The run folder (created; a run there is overwritten)."""
+    hyperparams: str = str(HYPERPARAMS)
+    """The YAML file of hyperparameters."""
+    section: str = SECTION
+    """Its section to use."""
+    checkpoint_every: int = 200_000
+    """Save a checkpoint every this many robot-steps (0: none)."""
+    progress_bar: bool = True
+    """Show a tqdm progress bar on stderr."""
+    n_envs: int | None = None
+    """Parallel team envs, overriding the YAML's n_envs."""
+    threads: int = 1
+    """torch threads (the machine is shared: 1)."""
+    run_name: str = field(default="", init=False)
+    """Set by train(): env, seed and start time."""
+
+
+def load_hyperparams(path: str | Path = HYPERPARAMS, section: str = SECTION) -> dict:
+    """The section of the YAML file, checked against the keys this script knows."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"hyperparams: expected a YAML file, got {str(path)!r} (not found)")
+    data = yaml.safe_load(path.read_text()) or {}
+    if section not in data:
+        raise ValueError(f"hyperparams: {path} has no section {section!r}; it has {sorted(data)}")
+    config = dict(data[section])
+    unknown = set(config) - CONFIG_KEYS
+    if unknown:
+        raise ValueError(f"hyperparams [{section}]: unknown key(s) {sorted(unknown)}; expected some of {sorted(CONFIG_KEYS)}")
+    return config
+
+
+def env_kwargs_from(config: dict) -> dict:
+    """``make_task_parallel_env`` keywords from a config's ``env_kwargs`` (rewards as a RewardParams)."""
+    from coopfdi_env.task import RewardParams, TaskFaults
+
+    kw = dict(config.get("env_kwargs") or {})
+    if "rewards" in kw:
+        kw["rewards"] = RewardParams(**(kw["rewards"] or {}))
+    if "faults" in kw:
+        kw["faults"] = TaskFaults(**(kw["faults"] or {}))
+    return kw
+
+
+# --------------------------------------------------------------------------------------------
+# Observation scaling
+# --------------------------------------------------------------------------------------------
+
+
+def scale_obs(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Affine map of the observation space's box onto [-1, 1] (float32)."""
+    return ((2.0 * (obs - low) / (high - low)) - 1.0).astype(np.float32)
+
+
+def _vec_scale_class():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class VecScaleObs(VecEnvWrapper):
+        """Observations scaled to [-1, 1] by the wrapped VecEnv's observation bounds."""
+
+        def __init__(self, venv):
+            from gymnasium import spaces
+
+            space = venv.observation_space
+            self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
+            super().__init__(venv, observation_space=spaces.Box(-1.0, 1.0, space.shape, np.float32))
+
+        def reset(self):
+            return scale_obs(self.venv.reset(), self.low, self.high)
+
+        def step_wait(self):
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for info in infos:
+                if "terminal_observation" in info:
+                    info["terminal_observation"] = scale_obs(info["terminal_observation"], self.low, self.high)
+            return scale_obs(obs, self.low, self.high), rewards, dones, infos
+
+    return VecScaleObs
+
+
+def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None):
+    """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from coopfdi_env.task import make_task_parallel_env
+    from coopfdi_env.vec import ParallelVecEnv
+
+    kw = dict(env_kwargs or {})
+    venv = ParallelVecEnv([lambda: make_task_parallel_env(**kw) for _ in range(int(n_envs))])
+    if seed is not None:
+        venv.seed(training_seed(seed))
+    return VecMonitor(_vec_scale_class()(venv))
+
+
+def training_seed(seed: int) -> int:
+    """The first training episode's seed for run seed ``seed``, in the training range."""
+    from coopfdi_env.task import DRAWN_SEED_LOW
+
+    return DRAWN_SEED_LOW + 1000 * int(seed)
+
+
+# --------------------------------------------------------------------------------------------
+# Warm start: behaviour cloning of the scripted policy
+# --------------------------------------------------------------------------------------------
+
+
+def _collect(env, model, seeds, gamma: float, learner: bool, low, high):
+    """Episodes on ``seeds`` labelled by the scripted policy: (scaled obs, scripted action, return).
+
+    ``learner=False``: the scripted policy drives. ``learner=True`` (DAgger): the model's
+    deterministic policy drives and a scripted policy rides along, its state following the
+    observations the learner produces, to say what it would have done.
+    """
+    import torch
+
+    from agents.scripted import ScriptedPolicy
+
+    agents = list(env.possible_agents)
+    xs, ys, gs = [], [], []
+    for episode_seed in seeds:
+        expert = ScriptedPolicy(len(agents), seed=episode_seed)
+        obs, _ = env.reset(seed=episode_seed)
+        ep_x, ep_y, ep_r = [], [], []
+        while env.agents:
+            label = expert(obs)
+            x = np.stack([obs[a] for a in agents])
+            ep_x.append(x)
+            ep_y.append(np.stack([label[a] for a in agents]))
+            if learner:
+                with torch.no_grad():
+                    act, _ = model.predict(scale_obs(x, low, high), deterministic=True)
+                act = {a: np.clip(act[k], -1.0, 1.0).astype(np.float32) for k, a in enumerate(agents)}
+            else:
+                act = label
+            obs, rew, *_ = env.step(act)
+            ep_r.append([rew[a] for a in agents])
+        r = np.array(ep_r)
+        g = np.zeros_like(r)
+        acc = np.zeros(len(agents))
+        for t in range(len(r) - 1, -1, -1):
+            acc = r[t] + gamma * acc
+            g[t] = acc
+        xs.append(scale_obs(np.concatenate(ep_x), low, high))
+        ys.append(np.concatenate(ep_y).astype(np.float32))
+        gs.append(g.reshape(-1).astype(np.float32))
+    return xs, ys, gs
+
+
+def _fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, probe_weight: float,
+         seed: int) -> tuple[float, float]:
+    """Adam on the actor's mean (weighted MSE to the labels) and the critic (MSE to the returns)."""
+    import torch
+
+    x, y, g = (torch.as_tensor(np.concatenate(a)) for a in (xs, ys, gs))
+    # probe requests are rare (a few steps an episode): weigh them up, or the mean never crosses 0
+    w = torch.ones_like(y)
+    w[:, 2] = torch.where(y[:, 2] > 0, float(probe_weight), 1.0)
+    pol = model.policy
+    params = [p for name, p in pol.named_parameters() if name != "log_std"]
+    opt = torch.optim.Adam(params, lr=float(learning_rate))
+    gen = torch.Generator().manual_seed(int(seed))
+    n = len(x)
+    loss_pi = loss_v = torch.zeros(())
+    for _ in range(int(epochs)):
+        order = torch.randperm(n, generator=gen)
+        for b in range(0, n, int(batch_size)):
+            idx = order[b:b + int(batch_size)]
+            mean = pol.get_distribution(x[idx]).distribution.mean
+            values = pol.predict_values(x[idx]).squeeze(-1)
+            loss_pi = torch.mean(w[idx] * (mean - y[idx]) ** 2)
+            loss_v = torch.mean((values - g[idx]) ** 2)
+            opt.zero_grad()
+            (loss_pi + 0.5 * loss_v).backward()
+            opt.step()
+    return float(loss_pi.detach()), float(loss_v.detach())
+
+
+def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, batch_size: int = 1024,
+               learning_rate: float = 1e-3, probe_weight: float = 10.0, dagger_rounds: int = 0,
+               dagger_episodes: int = 50) -> dict:
+    """Fit the policy's action means to the scripted policy's actions, and its values to returns.
+
+    ``episodes`` scripted team episodes on training-range seeds give (observation, action,
+    discounted return) per robot-step; ``epochs`` passes of Adam fit the actor's mean (MSE to the
+    action; the steps where it asks for a probe weigh ``probe_weight`` times more in the probe
+    component) and the critic (MSE to the return). Then ``dagger_rounds`` rounds of DAgger: the
+    fitted policy drives ``dagger_episodes`` episodes, the scripted policy riding along labels
+    them, the data are pooled and fitted again (``epochs // 2`` passes), which teaches the policy
+    what to do in the states its own mistakes lead to. The log-std is left alone, so PPO still
+    explores. Returns figures for the config (samples, final losses, seconds).
+    """
+    from coopfdi_env.task import make_task_parallel_env
+
+    start = time.perf_counter()
+    env = make_task_parallel_env(**env_kwargs)
+    space = env.observation_space(env.possible_agents[0])
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    gamma = float(model.gamma)
+    base = training_seed(seed) + 500_000
+    xs, ys, gs = _collect(env, model, [base + k for k in range(int(episodes))], gamma, False, low, high)
+    fit = dict(batch_size=int(batch_size), learning_rate=float(learning_rate), probe_weight=float(probe_weight),
+               seed=int(seed))
+    loss_pi, loss_v = _fit(model, xs, ys, gs, int(epochs), **fit)
+    for r in range(int(dagger_rounds)):
+        first = base + int(episodes) + r * int(dagger_episodes)
+        more = _collect(env, model, [first + k for k in range(int(dagger_episodes))], gamma, True, low, high)
+        for pool, new in zip((xs, ys, gs), more):
+            pool.extend(new)
+        loss_pi, loss_v = _fit(model, xs, ys, gs, max(1, int(epochs) // 2), **fit)
+    env.close()
+    return {"samples": int(sum(len(x) for x in xs)), "actor_mse": round(loss_pi, 4), "value_mse": round(loss_v, 4),
+            "dagger_rounds": int(dagger_rounds), "seconds": round(time.perf_counter() - start, 1)}
+
+
+# --------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------
+
+
+def _progress_callback(total: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TqdmProgress(BaseCallback):
+        """A plain tqdm bar (SB3's own needs rich as well)."""
+
+        def _on_training_start(self) -> None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="step", smoothing=0.05, mininterval=2.0)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return TqdmProgress()
+
+
+def _FirstSeeds():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class FirstSeeds(BaseCallback):
+        """Records the seeds of the first training episodes (to show they lie in the training range)."""
+
+        seeds: list[int] = []
+
+        def _on_training_start(self) -> None:
+            infos = self.training_env.unwrapped.reset_infos
+            self.seeds = sorted({int(i["task"]["episode_seed"]) for i in infos if "task" in i})
+
+        def _on_step(self) -> bool:
+            return True
+
+    return FirstSeeds()
+
+
+def _tensorboard_available() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def train(args: TrainArgs) -> Path:
+    """Train PPO as ``args`` and the YAML say; returns the run folder."""
+    import torch
+    import yaml
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import set_random_seed
+
+    if isinstance(args.timesteps, bool) or not isinstance(args.timesteps, int) or args.timesteps < 1:
+        raise ValueError(f"timesteps: expected an int >= 1, got {args.timesteps!r}")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) or not 0 <= args.seed < 10**6:
+        raise ValueError(f"seed: expected an int in [0, 1000000), got {args.seed!r}")
+    config = load_hyperparams(args.hyperparams, args.section)
+    n_envs = int(args.n_envs if args.n_envs is not None else config.get("n_envs", 8))
+    if n_envs < 1:
+        raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
+    env_kwargs = env_kwargs_from(config)
+    warm = dict(config.get("warm_start") or {})
+    if set(warm) - WARM_START_KEYS:
+        raise ValueError(f"hyperparams [{args.section}] warm_start: unknown key(s) {sorted(set(warm) - WARM_START_KEYS)}; "
+                         f"expected some of {sorted(WARM_START_KEYS)}")
+    ppo_kwargs = {k: v for k, v in config.items() if k in PPO_KEYS}
+    policy = ppo_kwargs.pop("policy", "MlpPolicy")
+    pk = dict(ppo_kwargs.pop("policy_kwargs", {}) or {})
+    if isinstance(pk.get("activation_fn"), str):
+        pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[pk["activation_fn"]]
+
+    # --- seeding: one block ---
+    torch.set_num_threads(int(args.threads))
+    set_random_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    saved = {"args": dataclasses.asdict(args), "algo": "ppo", "section": args.section, "hyperparams": config,
+             "n_envs": n_envs}
+    (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
+
+    venv = make_vec_env(n_envs, args.seed, env_kwargs)
+    formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+    logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
+    model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
+    venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
+    model.set_logger(logger)
+    first_seeds = _FirstSeeds()
+    callbacks = [first_seeds]
+    if args.checkpoint_every:
+        callbacks.append(CheckpointCallback(max(1, args.checkpoint_every // venv.num_envs), str(out / "checkpoints"),
+                                            name_prefix="ppo"))
+    if args.progress_bar:
+        callbacks.append(_progress_callback(args.timesteps))
+    start = time.perf_counter()
+    warm_figures = None
+    if warm.get("episodes"):
+        warm_figures = warm_start(model, env_kwargs, args.seed, warm["episodes"], warm.get("epochs", 10),
+                                  warm.get("batch_size", 1024), warm.get("learning_rate", 1e-3),
+                                  warm.get("probe_weight", 10.0), warm.get("dagger_rounds", 0),
+                                  warm.get("dagger_episodes", 50))
+        model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
+    model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
+    wall = time.perf_counter() - start
+    model.save(out / "model.zip")
+    venv.close()
+    csv = out / "progress.csv"
+    if not csv.exists():  # with tensorboard on, the csv sits in the run's log folder
+        found = sorted((out / "tensorboard").glob("*/progress.csv"))
+        if found:
+            csv.write_text(found[-1].read_text())
+    (out / "train.json").write_text(json.dumps({"run_name": args.run_name, "wall_time_s": round(wall, 1),
+                                                "timesteps": int(model.num_timesteps), "seed": args.seed,
+                                                "first_episode_seeds": first_seeds.seeds,
+                                                "warm_start": warm_figures}, indent=2))
+    plot_learning_curve(csv, out / "learning_curve.png")
+    return out
+
+
+def plot_learning_curve(csv: Path, png: Path) -> bool:
+    """Mean episode return per robot against robot-steps, from SB3's progress.csv; False without matplotlib."""
+    import csv as csvlib
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    if not Path(csv).exists():
+        return False
+    with open(csv) as fh:
+        rows = [r for r in csvlib.DictReader(fh) if r.get("rollout/ep_rew_mean")]
+    if not rows:
+        return False
+    steps = [float(r["time/total_timesteps"]) for r in rows]
+    ret = [float(r["rollout/ep_rew_mean"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    ax.plot(steps, ret)
+    ax.set_xlabel("robot-steps")
+    ax.set_ylabel("training return per robot")
+    ax.set_title("PPO on the active-diagnosis task: training reward\n(with its shaping terms; mean of the last 100 episodes)",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return True
+
+
+# --------------------------------------------------------------------------------------------
+# The trained policy, for evaluation
+# --------------------------------------------------------------------------------------------
+
+
+class PPOPolicy:
+    """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env."""
+
+    name = "ppo"
+
+    def __init__(self, path: str | Path, observation_space=None):
+        import torch
+        from stable_baselines3 import PPO
+
+        path = Path(path)
+        model_file = path / "model.zip" if path.is_dir() else path
+        if not model_file.is_file():
+            raise ValueError(f"policy: expected a model .zip or a run folder holding model.zip, got {str(path)!r}")
+        torch.set_num_threads(1)
+        self.model = PPO.load(model_file, device="cpu")
+        self.path = model_file
+        if observation_space is None:
+            from coopfdi_env.task import make_task_parallel_env
+
+            env = make_task_parallel_env()
+            observation_space = env.observation_space(env.possible_agents[0])
+            env.close()
+        self.low = observation_space.low.astype(np.float64)
+        self.high = observation_space.high.astype(np.float64)
+        if self.model.observation_space.shape != observation_space.shape:
+            raise ValueError(f"policy {str(model_file)!r}: trained on observations of shape "
+                             f"{self.model.observation_space.shape}, the task has {observation_space.shape}")
+
+    def reset(self, seed: int) -> None:
+        """Nothing to reset: the policy is memoryless and deterministic."""
+
+    def __call__(self, observations: dict) -> dict:
+        agents = sorted(observations)
+        obs = scale_obs(np.stack([observations[a] for a in agents]), self.low, self.high)
+        actions, _ = self.model.predict(obs, deterministic=True)
+        actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
+        return dict(zip(agents, actions))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.ppo", description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(TrainArgs):
+        if not f.init:
+            continue
+        kind = type(f.default) if f.default is not None else int
+        if kind is bool:
+            parser.add_argument(f"--{f.name.replace('_', '-')}", action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default)
+    ns = parser.parse_args(argv)
+    out = train(TrainArgs(**vars(ns)))
+    print(f"model saved to {out / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

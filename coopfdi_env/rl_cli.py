@@ -1,0 +1,200 @@
+"""``coopfdi train`` and ``coopfdi evaluate``: the RL baseline's subcommands.
+
+``add_subcommands(subparsers)`` adds both to the ``coopfdi`` parser (``coopfdi_env.cli``);
+:func:`main` runs them on their own (``python -m coopfdi_env.rl_cli``), the way ``cli.main``
+does: a bad argument exits with code 2 and a message naming what was expected.
+
+* ``coopfdi train --algo ppo --timesteps N --seed S --out DIR``: ``agents.ppo.train``
+  (hyperparameters from ``agents/hyperparams/ppo.yml``, config saved beside the model,
+  checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
+* ``coopfdi evaluate --policy random|scripted|ppo-baseline|PATH --episodes N --seed S [--quick]
+  [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
+  policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+POLICIES = ("random", "scripted", "ppo-baseline")
+ALGOS = ("ppo",)
+BASELINE_DIR = Path(__file__).resolve().parent.parent / "agents" / "baselines" / "ppo-baseline"
+QUICK_EPISODES = 3
+
+
+# --------------------------------------------------------------------------------------------
+# train
+# --------------------------------------------------------------------------------------------
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train an RL baseline on the active-diagnosis task (one policy shared by the robots)."""
+    _check_int(args, "timesteps", 1)
+    _check_int(args, "checkpoint_every", 0)
+    if not 0 <= args.seed < 10**6:
+        _fail(args, f"--seed: expected an int in [0, 1000000), got {args.seed}")
+    if args.n_envs is not None:
+        _check_int(args, "n_envs", 1)
+    from agents.ppo import TrainArgs, train
+
+    targs = TrainArgs(timesteps=args.timesteps, seed=args.seed, out=args.out, hyperparams=args.hyperparams,
+                      checkpoint_every=args.checkpoint_every, progress_bar=args.progress_bar, n_envs=args.n_envs)
+    out = train(targs)
+    info = json.loads((out / "train.json").read_text())
+    print(f"coopfdi train: ppo, {info['timesteps']} robot-steps in {info['wall_time_s']:.0f} s; "
+          f"model {out / 'model.zip'}, config {out / 'config.yml'}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# evaluate
+# --------------------------------------------------------------------------------------------
+
+
+def make_policy(spec: str, env, seed: int = 0):
+    """A policy for the task's parallel env ``env`` from a ``--policy`` value."""
+    if spec == "random":
+        from agents.random_policy import RandomPolicy
+
+        return RandomPolicy(env.action_space(env.possible_agents[0]), seed=seed)
+    if spec == "scripted":
+        from agents.scripted import ScriptedPolicy
+
+        return ScriptedPolicy(len(env.possible_agents), seed=seed)
+    path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
+    if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
+        raise ValueError(f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
+                         f"holding model.zip, got {spec!r}")
+    from agents.ppo import PPOPolicy
+
+    return PPOPolicy(path, env.observation_space(env.possible_agents[0]))
+
+
+def evaluate(spec: str, episodes: int, seed: int) -> dict:
+    """``episodes`` episodes of policy ``spec`` on seeds ``seed`` ..; the summary and every record."""
+    from coopfdi_env.task import make_task_parallel_env, run_episode, summarise
+
+    env = make_task_parallel_env()
+    policy = make_policy(spec, env, seed)
+    start = time.perf_counter()
+    runs = [run_episode(env, policy, seed + k) for k in range(episodes)]
+    env.close()
+    summary = summarise(runs)
+    summary = {"policy": spec, "seeds": [seed, seed + episodes - 1], **summary,
+               "wall_time_s": round(time.perf_counter() - start, 2),
+               "records": [[r.as_dict() for r in ep] for ep in runs]}
+    return summary
+
+
+def _fmt(value, digits: int = 2, percent: bool = False) -> str:
+    if value is None:
+        return "-"
+    return f"{100 * value:.0f} %" if percent else f"{value:.{digits}f}"
+
+
+def format_table(summary: dict) -> str:
+    """The summary as a plain-text table."""
+    lines = [f"coopfdi evaluate: policy {summary['policy']}, {summary['episodes']} episodes, "
+             f"seeds {summary['seeds'][0]}..{summary['seeds'][1]}",
+             f"{'fault class':14s} {'n':>4s} {'accuracy':>9s} {'time to correct s':>18s}"]
+    for cls, a in summary["accuracy"].items():
+        t = summary["time_to_correct_s"].get(cls)
+        lines.append(f"{cls:14s} {a['n']:4d} {_fmt(a['accuracy'], percent=True):>9s} {_fmt(t, 1):>18s}")
+    lines.append(f"{'all faults':14s} {sum(a['n'] for c, a in summary['accuracy'].items() if c != 'healthy'):4d} "
+                 f"{_fmt(summary['accuracy_faulty'], percent=True):>9s} "
+                 f"{_fmt(summary['time_to_correct_s']['overall'], 1):>18s}")
+    ret = summary["episode_return"]
+    lines += [
+        f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}",
+        f"collisions misdiagnosed as faults, per episode: {summary['collisions_misdiagnosed_per_episode']:.3f}",
+        f"episode return (team): {_fmt(ret['mean'])} +- {_fmt(ret['std'])}",
+        f"per episode: {summary['probes_per_episode']:.1f} probes, {summary['collisions_per_episode']:.2f} "
+        f"collisions, {summary['meetings_per_episode']:.1f} meetings",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluate a policy on the active-diagnosis task: accuracy per fault class and more, as JSON and a table."""
+    from coopfdi_env.task import DRAWN_SEED_LOW
+
+    episodes = args.episodes if args.episodes is not None else (QUICK_EPISODES if args.quick else 200)
+    if episodes < 1:
+        _fail(args, f"--episodes: expected an int >= 1, got {episodes}")
+    if not 0 <= args.seed <= DRAWN_SEED_LOW - episodes:
+        _fail(args, f"--seed: expected an int in [0, {DRAWN_SEED_LOW - episodes}] (evaluation seeds lie below "
+                    f"{DRAWN_SEED_LOW}, the training range), got {args.seed}")
+    if args.policy not in POLICIES:
+        path = Path(args.policy)
+        if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
+            _fail(args, f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
+                        f"holding model.zip, got {args.policy!r}")
+    summary = evaluate(args.policy, episodes, args.seed)
+    out = Path(args.json) if args.json else Path("runs") / "evaluate" / f"{Path(args.policy).stem}-s{args.seed}-n{episodes}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(summary, indent=1))
+    print(format_table(summary))
+    print(f"figures and every robot's record in {out}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# wiring
+# --------------------------------------------------------------------------------------------
+
+
+def _fail(args: argparse.Namespace, message: str):
+    args._parser.error(message)  # exits with code 2
+
+
+def _check_int(args: argparse.Namespace, name: str, minimum: int) -> None:
+    value = getattr(args, name)
+    if value < minimum:
+        _fail(args, f"--{name.replace('_', '-')}: expected an int >= {minimum}, got {value}")
+
+
+def add_subcommands(subparsers) -> None:
+    """Add ``train`` and ``evaluate`` to the ``coopfdi`` parser's subparsers."""
+    from agents.ppo import HYPERPARAMS
+
+    train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
+    train.add_argument("--algo", choices=ALGOS, default="ppo")
+    train.add_argument("--timesteps", type=int, required=True, help="robot-steps to train for (3 per team step)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--out", required=True, help="run folder: model.zip, config.yml, checkpoints/, logs")
+    train.add_argument("--hyperparams", default=str(HYPERPARAMS), help="YAML file of hyperparameters")
+    train.add_argument("--n-envs", type=int, default=None, help="parallel team envs (overrides the YAML)")
+    train.add_argument("--checkpoint-every", type=int, default=200_000, help="robot-steps between checkpoints (0: none)")
+    train.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
+    train.set_defaults(func=cmd_train, _parser=train)
+
+    ev = subparsers.add_parser("evaluate", help=cmd_evaluate.__doc__, description=cmd_evaluate.__doc__)
+    ev.add_argument("--policy", required=True, help=f"{', '.join(POLICIES)}, or a model .zip / run folder")
+    ev.add_argument("--episodes", type=int, default=None, help=f"episodes (default 200; {QUICK_EPISODES} with --quick)")
+    ev.add_argument("--seed", type=int, default=0, help="first seed; episode k uses seed + k")
+    ev.add_argument("--quick", action="store_true", help=f"{QUICK_EPISODES} episodes, for CI")
+    ev.add_argument("--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)")
+    ev.set_defaults(func=cmd_evaluate, _parser=ev)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="coopfdi", description="coopfdi RL baseline: train and evaluate")
+    add_subcommands(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, TypeError) as err:
+        print(f"coopfdi {args.command}: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,246 @@
+"""The active-diagnosis task (coopfdi_env.task): API checkers, seeding, fault draws, reward terms, summary."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import coopfdi_env
+from coopfdi_env.faults import SENSOR_FAULTS
+from coopfdi_env.task import (
+    DRAWN_SEED_LOW,
+    SINGLE_ID,
+    TEAM_ID,
+    RewardParams,
+    RobotRecord,
+    TaskFaults,
+    TaskReward,
+    TaskScorer,
+    make_task_gym_env,
+    make_task_parallel_env,
+    obs_layout,
+    register_task_envs,
+    summarise,
+)
+from coopfdi_env.wrappers import ContinuousFDI
+
+register_task_envs()
+
+
+def test_parallel_api_and_aec_bounds():
+    parallel_api_test(make_task_parallel_env(max_cycles=40), num_cycles=40)
+    api_test(parallel_to_aec(make_task_parallel_env(max_cycles=40)), num_cycles=20)
+
+
+@pytest.mark.parametrize("env_id,obs_dim,act_dim", [(TEAM_ID, 3 * 41, 9), (SINGLE_ID, 18, 3)])
+def test_gym_ids_pass_the_checkers(env_id, obs_dim, act_dim):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id)
+    assert env.observation_space.shape == (obs_dim,) and env.action_space.shape == (act_dim,)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make(env_id), warn=True)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    total, steps, truncated = 0.0, 0, False
+    while not truncated:
+        obs, r, terminated, truncated, info = env.step(env.action_space.sample())
+        total += r
+        steps += 1
+        assert not terminated
+    assert steps == 300 and np.isfinite(total)
+    assert set(info["robot_0"]["task"]["terms"]) >= {"correct_isolation", "probe", "undiagnosed"}
+
+
+def test_spaces_and_layout():
+    env = make_task_parallel_env()
+    lay = obs_layout(3)
+    space = env.observation_space("robot_0")
+    assert space.shape == (lay["all"].stop,) == (41,)
+    assert env.observation_space("robot_2") is space
+    assert env.action_space("robot_1").shape == (3,)
+    obs, infos = env.reset(seed=0)
+    o = obs["robot_0"]
+    assert space.contains(o)
+    assert o[lay["probabilities"]].sum() == pytest.approx(1.0, abs=1e-5)
+    assert o[lay["probe"]].tolist() == [1.0, 0.0, 0.0, 0.0]  # idle
+    assert o[lay["progress"]][0] == 0.0 and o[lay["since_met"]].tolist() == [1.0, 1.0]
+    assert o[lay["last_partner"]].tolist() == [0.0, 0.0]
+
+
+def _rollout(env, seed, steps=60):
+    rng = np.random.default_rng(seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    for _ in range(steps):
+        out = env.step({a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents})
+        trace.append(out)
+    return trace
+
+
+def _equal(a, b):
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
+def test_same_seed_same_episode_and_faults_from_the_seed_alone():
+    t1 = _rollout(make_task_parallel_env(), 11)
+    t2 = _rollout(make_task_parallel_env(), 11)
+    assert _equal(t1, t2)
+    other = _rollout(make_task_parallel_env(), 12, steps=1)
+    assert not _equal(t1[0][0], other[0][0])
+    assert t1[0][1]["robot_0"]["task"]["episode_seed"] == 11
+
+
+def test_unseeded_resets_draw_from_the_training_range_and_follow_the_seed():
+    env = make_task_parallel_env(max_cycles=5)
+    env.reset(seed=4)
+    drawn = []
+    for _ in range(3):
+        _, infos = env.reset()
+        drawn.append(infos["robot_0"]["task"]["episode_seed"])
+    assert all(DRAWN_SEED_LOW <= s < 2**62 for s in drawn) and len(set(drawn)) == 3
+    env.reset(seed=4)
+    assert [env.reset()[1]["robot_0"]["task"]["episode_seed"] for _ in range(3)] == drawn
+
+
+def test_fault_draws_keep_one_faulty_sensor_of_each_type():
+    faults = TaskFaults()
+    agents = ("robot_0", "robot_1", "robot_2")
+    kinds = {"healthy": 0, "actuator": 0, "sensor": 0}
+    for seed in range(400):
+        drawn = faults.sample(seed, agents, 3.0)
+        sensors = [f["fault"].split("_")[0] for f in drawn if f["fault"] in SENSOR_FAULTS]
+        assert len(sensors) == len(set(sensors)), drawn
+        assert all(1.0 <= f["onset_s"] <= 10.0 for f in drawn)
+        kinds["healthy"] += 3 - len(drawn)
+        kinds["sensor"] += len(sensors)
+        kinds["actuator"] += len(drawn) - len(sensors)
+        assert faults.sample(seed, agents, 3.0) == drawn
+        alone = faults.sample(seed, ("robot_0",), 3.0, sensors=False)
+        assert all(f["fault"] not in SENSOR_FAULTS for f in alone)
+    total = sum(kinds.values())
+    assert 0.25 < kinds["healthy"] / total < 0.35 and 0.22 < kinds["sensor"] / total < 0.32
+
+
+def test_given_faults_override_the_draw():
+    env = make_task_parallel_env(max_cycles=5)
+    _, infos = env.reset(seed=1, options={"faults": []})
+    assert all(infos[a]["truth"]["fault"] is None for a in env.possible_agents)
+
+
+def test_scripted_team_isolates_a_stuck_wheel_and_is_rewarded():
+    from agents.scripted import ScriptedPolicy
+
+    env = make_task_parallel_env(max_cycles=120)
+    policy = ScriptedPolicy(3, seed=0)
+    obs, _ = env.reset(seed=5, options={"faults": [{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0}]})
+    got = None
+    while env.agents:
+        obs, rewards, _, _, infos = env.step(policy(obs))
+        terms = infos["robot_1"]["task"]["terms"]
+        if terms["correct_isolation"]:
+            got = terms
+        assert rewards["robot_1"] == pytest.approx(sum(terms.values()))
+    rec = env.records[1]
+    assert got is not None and got["correct_isolation"] == 5.0
+    assert rec.correct and rec.isolated == "right_wheel_stuck" and rec.probes >= 1
+    assert rec.correct_s is not None and rec.correct_s - 1.0 < 8.0
+    assert env.records[0].correct and env.records[2].correct  # healthy, nothing diagnosed
+
+
+# ---- the scorer on synthetic infos: each term ----------------------------------------------
+
+def _info(fault=None, onset=None, iso=None, probe="idle", contact=False, sonar="unknown", kind=None):
+    return {"truth": {"fault": fault, "onset_s": onset, "magnitude": None, "in_collision": contact},
+            "fdi": {"continuous": {"probabilities": [1.0] + [0.0] * 7, "detected": False, "isolated": iso,
+                                   "probe": probe, "virtual_bumper": probe == "collision"},
+                    "cooperative": {"sonar": {"status": sonar, "kind": kind, "magnitude": None},
+                                    "compass": {"status": "ok", "kind": None, "magnitude": None}}}}
+
+
+def test_scorer_terms():
+    p = RewardParams()
+    sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=True)
+    faults = [dict(fault="left_wheel_slip", onset=1.0), dict(fault="sonar_offset", onset=0.0)]
+    sc.reset([_info(**f) for f in faults])
+    # before the slip's onset: only the sonar fault is undiagnosed (a team term: both robots pay)
+    r = sc.step([_info(**faults[0]), _info(**faults[1])], 0.5, 0.6)
+    assert r.tolist() == pytest.approx([p.undiagnosed_per_step] * 2)
+    # a probe starts on robot 0 while in contact
+    infos = [_info(**faults[0], probe="running", contact=True), _info(**faults[1])]
+    r = sc.step(infos, 1.0, 1.1)
+    t = infos[0]["task"]["terms"]
+    assert t["probe"] == p.probe and t["collision"] == p.collision and t["contact"] == p.contact_per_step
+    assert t["undiagnosed"] == pytest.approx(2 * p.undiagnosed_per_step)
+    # confirmed: the right fault; the sonar marked faulty with the right kind (team terms)
+    infos = [_info(**faults[0], probe="confirmed", iso="left_wheel_slip"),
+             _info(**faults[1], sonar="faulty", kind="offset")]
+    r = sc.step(infos, 1.1, 1.2)
+    t0, t1 = infos[0]["task"]["terms"], infos[1]["task"]["terms"]
+    assert t0["correct_isolation"] == p.correct_isolation and t1["correct_isolation"] == 0.0
+    assert t0["correct_sensor"] == t1["correct_sensor"] == p.correct_sensor
+    assert t0["correct_kind"] == t1["correct_kind"] == p.correct_kind
+    assert t0["undiagnosed"] == t1["undiagnosed"] == 0.0
+    # the status withdrawn: the team terms come back out
+    infos = [_info(**faults[0], probe="confirmed", iso="left_wheel_slip"), _info(**faults[1], sonar="suspect")]
+    sc.step(infos, 1.2, 1.3)
+    assert infos[1]["task"]["terms"]["correct_sensor"] == -p.correct_sensor
+    assert sc.records[0].correct and not sc.records[1].correct and sc.records[1].sensor_isolated_s == pytest.approx(1.2)
+    assert sc.records[0].correct_s == pytest.approx(1.2)
+
+
+def test_scorer_wrong_isolation_after_contact_is_a_misdiagnosed_collision_and_dismissals():
+    p = RewardParams()
+    sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=False)
+    sc.reset([_info(), _info(fault="right_wheel_stuck", onset=0.0)])
+    sc.step([_info(contact=True, probe="running"), _info(fault="right_wheel_stuck", onset=0.0, probe="running")], 0, 0.1)
+    infos = [_info(probe="collision"), _info(fault="right_wheel_stuck", onset=0.0, probe="collision")]
+    sc.step(infos, 0.1, 0.2)
+    assert infos[0]["task"]["terms"]["dismissal"] == p.dismissal
+    assert infos[1]["task"]["terms"]["wrong_dismissal"] == p.wrong_dismissal
+    infos = [_info(iso="right_wheel_slip"), _info(fault="right_wheel_stuck", onset=0.0)]
+    sc.step(infos, 0.2, 0.3)
+    assert infos[0]["task"]["terms"]["wrong_isolation"] == p.wrong_isolation
+    assert sc.records[0].misdiagnosed_collisions == 1 and sc.records[0].dismissals == 1
+    assert sc.records[0].diagnoses() == ["right_wheel_slip"] and not sc.records[0].correct
+
+
+def test_summarise():
+    ok = RobotRecord("right_wheel_stuck", 2.0, isolated="right_wheel_stuck", isolated_s=3.0, correct_s=3.0,
+                     episode_return=4.0)
+    miss = RobotRecord("sonar_stuck", 1.0, sensors={"sonar": {"status": "faulty", "kind": None, "magnitude": None},
+                                                     "compass": {"status": "ok", "kind": None, "magnitude": None}},
+                       sensor_isolated_s=5.0, episode_return=-1.0)
+    healthy = RobotRecord(None, None, episode_return=0.5, collisions=2)
+    s = summarise([[ok, miss, healthy]])
+    assert s["accuracy"]["wheel_stuck"] == {"n": 1, "accuracy": 1.0}
+    assert s["accuracy"]["sonar"] == {"n": 1, "accuracy": 0.0}
+    assert s["accuracy"]["healthy"]["accuracy"] == 1.0 and s["accuracy"]["compass"]["accuracy"] is None
+    assert s["accuracy_faulty"] == 0.5 and s["sensor_isolated"] == 1.0
+    assert s["time_to_correct_s"]["overall"] == pytest.approx(1.0)
+    assert s["episode_return"]["mean"] == pytest.approx(3.5) and s["collisions_per_episode"] == 2
+
+
+def test_bad_arguments():
+    with pytest.raises(TypeError, match="RewardParams.probe: expected a real number"):
+        RewardParams(probe="high")
+    with pytest.raises(ValueError, match="p_healthy"):
+        TaskFaults(p_healthy=-0.1)
+    with pytest.raises(ValueError, match="n_robots: expected 3"):
+        make_task_gym_env(n_robots=2)
+    with pytest.raises(TypeError, match="probe='policy'"):
+        TaskReward(ContinuousFDI(coopfdi_env.parallel_env(), probe="auto"))
+    with pytest.raises(ValueError, match="memory_steps"):
+        make_task_parallel_env(memory_steps=0)
+    with pytest.raises(TypeError):
+        make_task_parallel_env(nosie="paper_layer1")  # a typo is not swallowed
+    with pytest.raises(ValueError, match="seed: expected an int >= 0"):
+        make_task_parallel_env().reset(seed=-3)
