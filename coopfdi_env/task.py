@@ -131,6 +131,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from ._checks import real
 from .core import TeamSim
 from .envs import CoopRobotsEnv, SingleRobotEnv, parallel_env
 from .faults import ACTUATOR_FAULTS, FAULTS, SENSOR_FAULTS, FaultDistribution, sample_faults
@@ -222,12 +223,7 @@ def obs_layout(n_robots: int = 3) -> dict[str, slice]:
 
 
 def _real(obj: str, name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{obj}.{name}: expected a real number, got {type(value).__name__} {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{obj}.{name}: expected a finite number, got {value!r}")
-    return value
+    return real(value, f"{obj}.{name}")
 
 
 @dataclass(frozen=True)
