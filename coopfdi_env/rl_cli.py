@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -181,19 +180,11 @@ def add_subcommands(subparsers) -> None:
     ev.set_defaults(func=cmd_evaluate, _parser=ev)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="coopfdi", description="coopfdi RL baseline: train and evaluate")
-    add_subcommands(parser.add_subparsers(dest="command", required=True))
-    return parser
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, TypeError) as err:
-        print(f"coopfdi {args.command}: {err}", file=sys.stderr)
-        return 2
+    """The ``coopfdi`` command line (this module's subcommands are two of its own)."""
+    from .cli import main as coopfdi_main
+
+    return coopfdi_main(argv)
 
 
 if __name__ == "__main__":
