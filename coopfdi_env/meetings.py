@@ -45,7 +45,7 @@ from .envs import CoopFDIParallelEnv
 from .faults import SENSOR_FAULTS
 from .fdi.cooperative import SENSORS, CooperativeDiagnoser, CoopParams
 from .plants import KinematicPlant, PymunkPlant
-from .world import Layout, make_layout, pose_is_free
+from .world import Layout, make_layout, parse_pose_entry, pose_is_free
 from .wrappers.base import find_layer
 from .wrappers.cooperative import CooperativeFDI, CooperativeLayer
 
@@ -227,14 +227,7 @@ def teleport(env, poses: Mapping[str, Sequence[float]]) -> None:
         raise TypeError(f"poses: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {poses!r}")
     target = plant.pose.copy()
     for agent, pose in poses.items():
-        if agent not in sim.agents:
-            raise ValueError(f"poses: unknown agent {agent!r}; expected one of {', '.join(sim.agents)}")
-        try:
-            x, y, heading_deg = (float(v) for v in pose)
-        except (TypeError, ValueError):
-            raise TypeError(f"poses[{agent!r}]: expected (x_m, y_m, heading_deg), got {pose!r}") from None
-        if not all(math.isfinite(v) for v in (x, y, heading_deg)):
-            raise ValueError(f"poses[{agent!r}]: expected finite numbers, got {pose!r}")
+        x, y, heading_deg = parse_pose_entry(agent, pose, sim.agents, "poses")
         target[sim.agents.index(agent)] = (x, y, math.radians(heading_deg))
     for k, (x, y, _) in enumerate(target):
         others = [tuple(target[m, :2]) for m in range(sim.n) if m != k]

@@ -77,6 +77,19 @@ def sample_poses(rng: np.random.Generator, n: int, layout: Layout, arena: ArenaP
     return np.array(poses, dtype=np.float64)
 
 
+def parse_pose_entry(agent, pose, agents: Sequence[str], what: str) -> tuple[float, float, float]:
+    """One ``agent: (x_m, y_m, heading_deg)`` entry, checked: the agent exists, three finite numbers."""
+    if agent not in agents:
+        raise ValueError(f"{what}: unknown agent {agent!r}; expected one of {', '.join(agents)}")
+    try:
+        x, y, heading_deg = (float(v) for v in pose)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what}[{agent!r}]: expected (x_m, y_m, heading_deg), got {pose!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, heading_deg)):
+        raise ValueError(f"{what}[{agent!r}]: expected finite numbers, got {pose!r}")
+    return x, y, heading_deg
+
+
 def parse_poses(value, agents: Sequence[str], layout: Layout, arena: ArenaParams, robot: RobotParams,
                 rng: np.random.Generator) -> np.ndarray:
     """Validate ``options["poses"]``: ``{agent: (x_m, y_m, heading_deg)}`` for some or all agents.
@@ -87,14 +100,7 @@ def parse_poses(value, agents: Sequence[str], layout: Layout, arena: ArenaParams
         raise TypeError(f"options['poses']: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {value!r}")
     given: dict[int, tuple[float, float, float]] = {}
     for agent, pose in value.items():
-        if agent not in agents:
-            raise ValueError(f"options['poses']: unknown agent {agent!r}; expected one of {', '.join(agents)}")
-        try:
-            x, y, heading_deg = (float(v) for v in pose)
-        except (TypeError, ValueError):
-            raise TypeError(f"options['poses'][{agent!r}]: expected (x_m, y_m, heading_deg), got {pose!r}") from None
-        if not all(math.isfinite(v) for v in (x, y, heading_deg)):
-            raise ValueError(f"options['poses'][{agent!r}]: expected finite numbers, got {pose!r}")
+        x, y, heading_deg = parse_pose_entry(agent, pose, agents, "options['poses']")
         others = [p[:2] for p in given.values()]
         if not pose_is_free(x, y, others, layout, arena, robot, clearance=0.0):
             raise ValueError(
