@@ -359,6 +359,7 @@ class RobotRecord:
     misdiagnosed_collisions: int = 0  # layer-1 isolations on a fault-free wheel soon after a contact
     meetings: int = 0
     episode_return: float = 0.0
+    end_s: float | None = None  # the time of the episode's last step so far
 
     def diagnoses(self) -> list[str]:
         """The final diagnoses: layer 1's isolation, and ``<sensor>_<kind>`` (or ``<sensor>_fault``)."""
@@ -421,6 +422,7 @@ class TaskScorer:
         team = dict.fromkeys(_TERMS, 0.0)
         for i, info in enumerate(infos):
             rec, truth, t = self.records[i], info["truth"], terms[i]
+            rec.end_s = time_after_s
             fault, onset = truth["fault"], truth["onset_s"]
             active = fault if fault is not None and time_before_s + 1e-9 >= onset else None
             cont = info["fdi"]["continuous"]
@@ -765,7 +767,12 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
       exactly the fault (kind included for sensors; nothing at all for a healthy robot), with
       ``n``; ``accuracy_faulty``: the same over every faulty robot.
     * ``time_to_correct_s[class]``: mean time from onset to the first exactly right diagnosis,
-      over the robots diagnosed right at the end; ``overall`` over every class.
+      over the robots diagnosed right at the end; ``overall`` over every class. A conditional
+      mean: a policy that also diagnoses the slow classes (sensors) gets a larger ``overall``.
+    * ``time_to_diagnosis_s[class]``: the same time over *every* faulty robot whose fault began
+      within the episode, a robot not diagnosed right at the end counting the time from its onset
+      to the episode's end (right-censored); the same robots for every policy, so comparable
+      across policies; ``overall`` over every class.
     * ``sensor_isolated``: share of sensor faults whose sensor ends ``faulty`` (kind or not).
     * ``collisions_misdiagnosed_per_episode``: layer-1 isolations on a robot without an actuator
       fault within 3 s of a contact, per episode (team).
@@ -774,8 +781,8 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     """
     robots = [r for ep in episodes for r in ep]
     n_ep = max(1, len(episodes))
-    acc, times = {}, {}
-    all_times = []
+    acc, times, censored = {}, {}, {}
+    all_times, all_censored = [], []
     for cls in FAULT_CLASSES:
         rs = [r for r in robots if fault_class(r.fault) == cls]
         acc[cls] = {"n": len(rs), "accuracy": _mean([r.correct for r in rs])}
@@ -783,7 +790,12 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
             ts = [r.correct_s - r.onset_s for r in rs if r.correct and r.correct_s is not None]
             all_times += ts
             times[cls] = _mean(ts)
+            cs = [(r.correct_s if r.correct and r.correct_s is not None else r.end_s) - r.onset_s
+                  for r in rs if r.end_s is not None and r.onset_s < r.end_s]
+            all_censored += cs
+            censored[cls] = _mean(cs)
     times["overall"] = _mean(all_times)
+    censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
     sensor = [r for r in robots if r.fault in SENSOR_FAULTS]
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
@@ -793,6 +805,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "accuracy": acc,
         "accuracy_faulty": _mean([r.correct for r in faulty]),
         "time_to_correct_s": times,
+        "time_to_diagnosis_s": censored,
         "sensor_isolated": _mean([(r.sensors or {}).get(_sensor_of(r.fault), {}).get("status") == "faulty"
                                   for r in sensor]),
         "collisions_misdiagnosed_per_episode": sum(r.misdiagnosed_collisions for r in robots) / n_ep,

@@ -215,17 +215,22 @@ def test_scorer_wrong_isolation_after_contact_is_a_misdiagnosed_collision_and_di
 
 def test_summarise():
     ok = RobotRecord("right_wheel_stuck", 2.0, isolated="right_wheel_stuck", isolated_s=3.0, correct_s=3.0,
-                     episode_return=4.0)
+                     episode_return=4.0, end_s=30.0)
     miss = RobotRecord("sonar_stuck", 1.0, sensors={"sonar": {"status": "faulty", "kind": None, "magnitude": None},
                                                      "compass": {"status": "ok", "kind": None, "magnitude": None}},
-                       sensor_isolated_s=5.0, episode_return=-1.0)
-    healthy = RobotRecord(None, None, episode_return=0.5, collisions=2)
+                       sensor_isolated_s=5.0, episode_return=-1.0, end_s=30.0)
+    healthy = RobotRecord(None, None, episode_return=0.5, collisions=2, end_s=30.0)
     s = summarise([[ok, miss, healthy]])
     assert s["accuracy"]["wheel_stuck"] == {"n": 1, "accuracy": 1.0}
     assert s["accuracy"]["sonar"] == {"n": 1, "accuracy": 0.0}
     assert s["accuracy"]["healthy"]["accuracy"] == 1.0 and s["accuracy"]["compass"]["accuracy"] is None
     assert s["accuracy_faulty"] == 0.5 and s["sensor_isolated"] == 1.0
     assert s["time_to_correct_s"]["overall"] == pytest.approx(1.0)
+    # censored: the sonar fault never diagnosed right counts from its onset (1 s) to the end (30 s)
+    assert s["time_to_diagnosis_s"]["wheel_stuck"] == pytest.approx(1.0)
+    assert s["time_to_diagnosis_s"]["sonar"] == pytest.approx(29.0)
+    assert s["time_to_diagnosis_s"]["overall"] == pytest.approx(15.0)
+    assert s["time_to_diagnosis_s"]["compass"] is None
     assert s["episode_return"]["mean"] == pytest.approx(3.5) and s["collisions_per_episode"] == 2
 
 
