@@ -9,8 +9,14 @@ ppo`` and ``python -m agents.ppo`` are the ways in.
 Parameter sharing: every robot of every parallel env is one sub-env of a
 :class:`~coopfdi_env.vec.ParallelVecEnv`, so one network drives the three robots from each
 robot's own observation. Observations are scaled to [-1, 1] by the observation space's bounds
-(:func:`scale_obs`; fixed, so no statistics to save). Training episodes are seeded from
-``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from evaluation seeds.
+(:func:`scale_obs`; fixed, so no statistics to save), and the last ``frame_stack`` of them are
+stacked (SB3's ``VecFrameStack``; :class:`FrameStack` does the same at evaluation): the scripted
+policy's probe rule counts three steps of alarm, which one observation cannot show. Training
+episodes are seeded from ``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from
+evaluation seeds.
+
+Training is behaviour cloning of the scripted policy (:func:`warm_start`), then PPO with the
+cloning loss kept in every gradient step (``warm_start.bc_coef``; :func:`_bc_anchored_adam`).
 
 A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
 the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
@@ -35,9 +41,9 @@ HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "ppo.yml"
 SECTION = "coopfdi_task"
 PPO_KEYS = {"policy", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
             "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage"}
-CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack"}
 WARM_START_KEYS = {"episodes", "epochs", "batch_size", "learning_rate", "probe_weight", "dagger_rounds",
-                   "dagger_episodes"}
+                   "dagger_episodes", "bc_coef"}
 
 
 @dataclass
@@ -105,6 +111,28 @@ def scale_obs(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     return ((2.0 * (obs - low) / (high - low)) - 1.0).astype(np.float32)
 
 
+class FrameStack:
+    """The last ``k`` scaled observations of each robot, oldest first, zeros before the episode's first.
+
+    The same layout as SB3's ``VecFrameStack`` over the training VecEnv (which pads with zeros at a
+    reset), so a policy trained there sees the same input here: in the warm start's data and at
+    evaluation.
+    """
+
+    def __init__(self, k: int, n_robots: int, dim: int):
+        self.k, self.n, self.dim = int(k), int(n_robots), int(dim)
+        self.reset()
+
+    def reset(self) -> None:
+        self.frames = np.zeros((self.n, self.k, self.dim), np.float32)
+
+    def push(self, scaled: np.ndarray) -> np.ndarray:
+        """Add one (n_robots, dim) observation; the stacked (n_robots, k * dim) input."""
+        self.frames[:, :-1] = self.frames[:, 1:]
+        self.frames[:, -1] = scaled
+        return self.frames.reshape(self.n, -1).copy()
+
+
 def _vec_scale_class():
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -131,9 +159,10 @@ def _vec_scale_class():
     return VecScaleObs
 
 
-def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None):
-    """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored."""
-    from stable_baselines3.common.vec_env import VecMonitor
+def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1):
+    """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
+    the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor
 
     from coopfdi_env.task import make_task_parallel_env
     from coopfdi_env.vec import ParallelVecEnv
@@ -142,7 +171,8 @@ def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None):
     venv = ParallelVecEnv([lambda: make_task_parallel_env(**kw) for _ in range(int(n_envs))])
     if seed is not None:
         venv.seed(training_seed(seed))
-    return VecMonitor(_vec_scale_class()(venv))
+    venv = VecMonitor(_vec_scale_class()(venv))
+    return VecFrameStack(venv, int(frame_stack)) if int(frame_stack) > 1 else venv
 
 
 def training_seed(seed: int) -> int:
@@ -157,12 +187,19 @@ def training_seed(seed: int) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _collect(env, model, seeds, gamma: float, learner: bool, low, high):
-    """Episodes on ``seeds`` labelled by the scripted policy: (scaled obs, scripted action, return).
+def _collect(env, model, seeds, gamma: float, learner: bool, low, high, frame_stack: int = 1):
+    """Episodes on ``seeds`` labelled by the scripted policy: (policy input, scripted action, return).
+
+    The policy input is the scaled observation, or the last ``frame_stack`` of them
+    (:class:`FrameStack`).
 
     ``learner=False``: the scripted policy drives. ``learner=True`` (DAgger): the model's
     deterministic policy drives and a scripted policy rides along, its state following the
-    observations the learner produces, to say what it would have done.
+    observations the learner produces, to say what it would have done. Only its probe decision
+    is kept as a label there (the wheel labels are NaN: no label): the probe rule depends on the
+    last three steps' readings alone, which the stacked input shows, so its label is right in
+    any state; the wheel commands come from the meeting state machine, whose state drifts from
+    what the learner actually does (measured: DAgger with wheel labels lowered the accuracy).
     """
     import torch
 
@@ -170,21 +207,25 @@ def _collect(env, model, seeds, gamma: float, learner: bool, low, high):
 
     agents = list(env.possible_agents)
     xs, ys, gs = [], [], []
+    frames = FrameStack(frame_stack, len(agents), len(low))
     for episode_seed in seeds:
         expert = ScriptedPolicy(len(agents), seed=episode_seed)
         obs, _ = env.reset(seed=episode_seed)
+        frames.reset()
         ep_x, ep_y, ep_r = [], [], []
         while env.agents:
             label = expert(obs)
-            x = np.stack([obs[a] for a in agents])
+            x = frames.push(scale_obs(np.stack([obs[a] for a in agents]), low, high))
             ep_x.append(x)
-            ep_y.append(np.stack([label[a] for a in agents]))
+            y = np.stack([label[a] for a in agents])
             if learner:
+                y[:, :2] = np.nan
                 with torch.no_grad():
-                    act, _ = model.predict(scale_obs(x, low, high), deterministic=True)
+                    act, _ = model.predict(x, deterministic=True)
                 act = {a: np.clip(act[k], -1.0, 1.0).astype(np.float32) for k, a in enumerate(agents)}
             else:
                 act = label
+            ep_y.append(y)
             obs, rew, *_ = env.step(act)
             ep_r.append([rew[a] for a in agents])
         r = np.array(ep_r)
@@ -193,10 +234,55 @@ def _collect(env, model, seeds, gamma: float, learner: bool, low, high):
         for t in range(len(r) - 1, -1, -1):
             acc = r[t] + gamma * acc
             g[t] = acc
-        xs.append(scale_obs(np.concatenate(ep_x), low, high))
+        xs.append(np.concatenate(ep_x))
         ys.append(np.concatenate(ep_y).astype(np.float32))
         gs.append(g.reshape(-1).astype(np.float32))
     return xs, ys, gs
+
+
+def _demo_tensors(xs, ys, probe_weight: float):
+    """The demonstrations as tensors: inputs, scripted actions, and the per-component loss weights.
+
+    Probe requests are rare (a few steps an episode): they weigh ``probe_weight`` times more in
+    the probe component, or the fitted mean never crosses 0. A NaN label (none) weighs 0.
+    """
+    import torch
+
+    x, y = torch.as_tensor(np.concatenate(xs)), torch.as_tensor(np.concatenate(ys))
+    w = torch.ones_like(y)
+    w[:, 2] = torch.where(y[:, 2] > 0, float(probe_weight), 1.0)
+    missing = torch.isnan(y)
+    w[missing], y[missing] = 0.0, 0.0
+    return x, y, w
+
+
+def _bc_anchored_adam(policy, demos, coef: float, batch_size: int, seed: int):
+    """The policy's Adam, with a behaviour-cloning term added to every PPO gradient step.
+
+    Fine-tuning the cloned policy by PPO alone loses what the cloning gave (measured: the
+    deterministic policy's accuracy and return both fall within 200k steps, the advantages being
+    noisy), so, as in DAPG (Rajeswaran et al., 2018), each optimiser step also descends ``coef``
+    times the cloning loss (the warm start's weighted MSE) on a fresh minibatch of the
+    demonstrations. SB3's PPO computes, clips and applies its own gradient as usual; this step
+    adds the cloning gradient just before Adam's update. :func:`train` hands the state reached to
+    the policy's plain Adam before saving, so a saved model needs nothing of this.
+    """
+    import torch
+
+    x, y, w = demos
+    gen = torch.Generator().manual_seed(int(seed))
+    lr = policy.optimizer.param_groups[0]["lr"]
+
+    class BCAnchoredAdam(torch.optim.Adam):
+        def step(self, closure=None):
+            idx = torch.randint(len(x), (int(batch_size),), generator=gen)
+            with torch.enable_grad():
+                mean = policy.get_distribution(x[idx]).distribution.mean
+                loss = float(coef) * torch.mean(w[idx] * (mean - y[idx]) ** 2)
+                loss.backward()
+            return super().step(closure)
+
+    return BCAnchoredAdam(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
 
 
 def _fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, probe_weight: float,
@@ -204,10 +290,8 @@ def _fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, 
     """Adam on the actor's mean (weighted MSE to the labels) and the critic (MSE to the returns)."""
     import torch
 
-    x, y, g = (torch.as_tensor(np.concatenate(a)) for a in (xs, ys, gs))
-    # probe requests are rare (a few steps an episode): weigh them up, or the mean never crosses 0
-    w = torch.ones_like(y)
-    w[:, 2] = torch.where(y[:, 2] > 0, float(probe_weight), 1.0)
+    x, y, w = _demo_tensors(xs, ys, probe_weight)
+    g = torch.as_tensor(np.concatenate(gs))
     pol = model.policy
     params = [p for name, p in pol.named_parameters() if name != "log_std"]
     opt = torch.optim.Adam(params, lr=float(learning_rate))
@@ -230,7 +314,7 @@ def _fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, 
 
 def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, batch_size: int = 1024,
                learning_rate: float = 1e-3, probe_weight: float = 10.0, dagger_rounds: int = 0,
-               dagger_episodes: int = 50) -> dict:
+               dagger_episodes: int = 50, frame_stack: int = 1) -> tuple[dict, tuple]:
     """Fit the policy's action means to the scripted policy's actions, and its values to returns.
 
     ``episodes`` scripted team episodes on training-range seeds give (observation, action,
@@ -238,9 +322,12 @@ def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, b
     action; the steps where it asks for a probe weigh ``probe_weight`` times more in the probe
     component) and the critic (MSE to the return). Then ``dagger_rounds`` rounds of DAgger: the
     fitted policy drives ``dagger_episodes`` episodes, the scripted policy riding along labels
-    them, the data are pooled and fitted again (``epochs // 2`` passes), which teaches the policy
-    what to do in the states its own mistakes lead to. The log-std is left alone, so PPO still
-    explores. Returns figures for the config (samples, final losses, seconds).
+    their probe decisions (see :func:`_collect`), the data are pooled and fitted again
+    (``epochs // 2`` passes), which teaches the policy when to probe in the states its own
+    mistakes lead to. The log-std is left alone, so PPO still
+    explores. ``frame_stack``: the policy's input is the last that many observations, as in
+    training. Returns figures for the config (samples, final losses, seconds) and the
+    demonstrations (:func:`_demo_tensors`), for the cloning term during PPO.
     """
     from coopfdi_env.task import make_task_parallel_env
 
@@ -250,19 +337,22 @@ def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, b
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
     gamma = float(model.gamma)
     base = training_seed(seed) + 500_000
-    xs, ys, gs = _collect(env, model, [base + k for k in range(int(episodes))], gamma, False, low, high)
+    xs, ys, gs = _collect(env, model, [base + k for k in range(int(episodes))], gamma, False, low, high, frame_stack)
     fit = dict(batch_size=int(batch_size), learning_rate=float(learning_rate), probe_weight=float(probe_weight),
                seed=int(seed))
     loss_pi, loss_v = _fit(model, xs, ys, gs, int(epochs), **fit)
     for r in range(int(dagger_rounds)):
         first = base + int(episodes) + r * int(dagger_episodes)
-        more = _collect(env, model, [first + k for k in range(int(dagger_episodes))], gamma, True, low, high)
+        more = _collect(env, model, [first + k for k in range(int(dagger_episodes))], gamma, True, low, high,
+                        frame_stack)
         for pool, new in zip((xs, ys, gs), more):
             pool.extend(new)
         loss_pi, loss_v = _fit(model, xs, ys, gs, max(1, int(epochs) // 2), **fit)
     env.close()
-    return {"samples": int(sum(len(x) for x in xs)), "actor_mse": round(loss_pi, 4), "value_mse": round(loss_v, 4),
-            "dagger_rounds": int(dagger_rounds), "seconds": round(time.perf_counter() - start, 1)}
+    figures = {"samples": int(sum(len(x) for x in xs)), "actor_mse": round(loss_pi, 4),
+               "value_mse": round(loss_v, 4), "dagger_rounds": int(dagger_rounds),
+               "seconds": round(time.perf_counter() - start, 1)}
+    return figures, _demo_tensors(xs, ys, probe_weight)
 
 
 # --------------------------------------------------------------------------------------------
@@ -334,6 +424,9 @@ def train(args: TrainArgs) -> Path:
     n_envs = int(args.n_envs if args.n_envs is not None else config.get("n_envs", 8))
     if n_envs < 1:
         raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
+    frame_stack = config.get("frame_stack", 1)
+    if isinstance(frame_stack, bool) or not isinstance(frame_stack, int) or frame_stack < 1:
+        raise ValueError(f"hyperparams [{args.section}] frame_stack: expected an int >= 1, got {frame_stack!r}")
     env_kwargs = env_kwargs_from(config)
     warm = dict(config.get("warm_start") or {})
     if set(warm) - WARM_START_KEYS:
@@ -355,7 +448,7 @@ def train(args: TrainArgs) -> Path:
              "n_envs": n_envs}
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
-    venv = make_vec_env(n_envs, args.seed, env_kwargs)
+    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack)
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
     model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
@@ -370,14 +463,21 @@ def train(args: TrainArgs) -> Path:
         callbacks.append(_progress_callback(args.timesteps))
     start = time.perf_counter()
     warm_figures = None
+    plain = model.policy.optimizer
     if warm.get("episodes"):
-        warm_figures = warm_start(model, env_kwargs, args.seed, warm["episodes"], warm.get("epochs", 10),
-                                  warm.get("batch_size", 1024), warm.get("learning_rate", 1e-3),
-                                  warm.get("probe_weight", 10.0), warm.get("dagger_rounds", 0),
-                                  warm.get("dagger_episodes", 50))
+        warm_figures, demos = warm_start(model, env_kwargs, args.seed, warm["episodes"], warm.get("epochs", 10),
+                                         warm.get("batch_size", 1024), warm.get("learning_rate", 1e-3),
+                                         warm.get("probe_weight", 10.0), warm.get("dagger_rounds", 0),
+                                         warm.get("dagger_episodes", 50), frame_stack)
         model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
+        if warm.get("bc_coef"):
+            model.policy.optimizer = _bc_anchored_adam(model.policy, demos, warm["bc_coef"],
+                                                       warm.get("batch_size", 1024), args.seed)
     model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - start
+    if model.policy.optimizer is not plain:  # the saved model holds a plain Adam, with the state reached
+        plain.load_state_dict(model.policy.optimizer.state_dict())
+        model.policy.optimizer = plain
     model.save(out / "model.zip")
     venv.close()
     csv = out / "progress.csv"
@@ -416,7 +516,7 @@ def plot_learning_curve(csv: Path, png: Path) -> bool:
     ax.plot(steps, ret)
     ax.set_xlabel("robot-steps")
     ax.set_ylabel("training return per robot")
-    ax.set_title("PPO on the active-diagnosis task: training reward\n(with its shaping terms; mean of the last 100 episodes)",
+    ax.set_title("PPO on the active-diagnosis task: training reward\n(the training env's reward; mean of the last 100 episodes)",
                  fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -431,7 +531,11 @@ def plot_learning_curve(csv: Path, png: Path) -> bool:
 
 
 class PPOPolicy:
-    """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env."""
+    """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env.
+
+    A model trained on stacked observations (``frame_stack`` in the YAML) gets them here too: the
+    stack depth follows from the model's input size, and ``reset`` empties it at each episode.
+    """
 
     name = "ppo"
 
@@ -454,17 +558,23 @@ class PPOPolicy:
             env.close()
         self.low = observation_space.low.astype(np.float64)
         self.high = observation_space.high.astype(np.float64)
-        if self.model.observation_space.shape != observation_space.shape:
+        dim, size = observation_space.shape[0], int(np.prod(self.model.observation_space.shape))
+        if len(self.model.observation_space.shape) != 1 or size < dim or size % dim:
             raise ValueError(f"policy {str(model_file)!r}: trained on observations of shape "
                              f"{self.model.observation_space.shape}, the task has {observation_space.shape}")
+        self.frame_stack = size // dim
+        self.frames: FrameStack | None = None
 
     def reset(self, seed: int) -> None:
-        """Nothing to reset: the policy is memoryless and deterministic."""
+        """A new episode: the frame stack starts empty (the policy itself is deterministic)."""
+        self.frames = None
 
     def __call__(self, observations: dict) -> dict:
         agents = sorted(observations)
         obs = scale_obs(np.stack([observations[a] for a in agents]), self.low, self.high)
-        actions, _ = self.model.predict(obs, deterministic=True)
+        if self.frames is None:
+            self.frames = FrameStack(self.frame_stack, len(agents), obs.shape[1])
+        actions, _ = self.model.predict(self.frames.push(obs), deterministic=True)
         actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
         return dict(zip(agents, actions))
 

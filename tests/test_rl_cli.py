@@ -39,6 +39,12 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
 
     assert train["first_episode_seeds"] and min(train["first_episode_seeds"]) >= DRAWN_SEED_LOW
     assert "model" in capsys.readouterr().out
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "model.zip", device="cpu")  # a plain Adam is saved, whatever trained it
+    assert type(model.policy.optimizer) is torch.optim.Adam
+    assert model.observation_space.shape == (config["hyperparams"]["frame_stack"] * 41,)
     # the trained model evaluates through the PATH route
     assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["episodes"] == 1
@@ -50,7 +56,8 @@ def test_evaluate_quick_on_the_shipped_model(tmp_path, capsys):
     summary = json.loads(path.read_text())
     assert summary["episodes"] == rl_cli.QUICK_EPISODES and summary["robots"] == 3 * rl_cli.QUICK_EPISODES
     assert set(summary["accuracy"]) == {"healthy", "wheel_slip", "wheel_stuck", "encoder_zero", "sonar", "compass"}
-    for key in ("time_to_correct_s", "sensor_isolated", "collisions_misdiagnosed_per_episode", "episode_return"):
+    for key in ("time_to_correct_s", "time_to_diagnosis_s", "sensor_isolated", "collisions_misdiagnosed_per_episode",
+                "episode_return"):
         assert key in summary
     out = capsys.readouterr().out
     assert "fault class" in out and "episode return" in out
@@ -103,3 +110,75 @@ def test_bad_hyperparams_file_is_a_clear_error(tmp_path, capsys):
     code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(bad)])
     assert code == 2
     assert "unknown key(s) ['n_stepz']" in capsys.readouterr().err
+
+
+def test_policy_frame_stack_matches_the_training_vecenv():
+    """PPOPolicy's FrameStack gives the input VecFrameStack gave in training, step for step."""
+    import numpy as np
+
+    from agents.ppo import FrameStack, make_vec_env, scale_obs
+    from coopfdi_env.task import make_task_parallel_env
+
+    venv = make_vec_env(1, None, {"max_cycles": 10}, frame_stack=3)
+    venv.seed(11)
+    env = make_task_parallel_env(max_cycles=10)
+    space = env.observation_space("robot_0")
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    frames = FrameStack(3, 3, space.shape[0])
+    stacked = venv.reset()
+    obs, _ = env.reset(seed=11)
+    rng = np.random.default_rng(2)
+    for step in range(10):
+        mine = frames.push(scale_obs(np.stack([obs[a] for a in env.possible_agents]), low, high))
+        assert stacked.shape == (3, 3 * space.shape[0])
+        assert np.allclose(stacked, mine, atol=1e-6), step
+        if step == 0:  # the frames before the episode's first are zeros
+            assert not mine[:, :2 * space.shape[0]].any()
+        actions = rng.uniform(-1, 1, (3, 3)).astype(np.float32)
+        stacked, *_ = venv.step(actions)
+        obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
+    frames.reset()
+    assert not frames.frames.any()
+
+
+def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.ppo import _bc_anchored_adam, _demo_tensors, make_vec_env
+
+    model = PPO("MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu",
+                policy_kwargs={"net_arch": [16]})
+    rng = np.random.default_rng(0)
+    xs = [rng.uniform(-1, 1, (64, 41)).astype(np.float32)]
+    ys = [np.clip(xs[0][:, :3] * 0.8, -1, 1).astype(np.float32)]  # a target the net can fit
+    ys[0][:8, :2] = np.nan  # unlabelled wheels (a DAgger sample) weigh nothing
+    x, y, w = _demo_tensors(xs, ys, probe_weight=10.0)
+    assert (w[:8, :2] == 0).all() and not torch.isnan(y).any()
+
+    def loss():
+        with torch.no_grad():
+            return float(torch.mean(w * (model.policy.get_distribution(x).distribution.mean - y) ** 2))
+
+    before = loss()
+    for opt in (model.policy.optimizer, _bc_anchored_adam(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0)):
+        for _ in range(400):  # no PPO gradient at all: only the cloning term can move the policy
+            opt.zero_grad()
+            opt.step()
+        if opt is model.policy.optimizer:
+            assert loss() == before  # SB3's plain Adam, zero gradients: nothing moves
+    assert loss() < 0.5 * before
+
+
+def test_a_model_of_another_observation_size_is_refused(tmp_path):
+    import gymnasium
+    from stable_baselines3 import PPO
+
+    import coopfdi_env.task as task
+    from agents.ppo import PPOPolicy
+
+    task.register_task_envs()
+    PPO("MlpPolicy", gymnasium.make(task.SINGLE_ID), device="cpu", n_steps=64).save(tmp_path / "single.zip")
+    with pytest.raises(ValueError, match=r"trained on observations of shape \(18,\), the task has \(41,\)"):
+        PPOPolicy(tmp_path / "single.zip")

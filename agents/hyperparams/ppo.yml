@@ -2,10 +2,10 @@
 # Read by agents/ppo.py (`coopfdi train --algo ppo`); the section used is saved beside each model.
 # The shipped baseline (agents/baselines/ppo-baseline) was trained with this section:
 #   coopfdi train --algo ppo --timesteps 399360 --seed 0 --out runs/ppo-baseline
-# (399360 = 65 PPO updates of 6144 samples; longer fine-tuning, up to 3.4M steps, did not raise
-# the validation accuracy: see the README.)
+# (399360 = 65 PPO updates of 6144 samples.) What was tried, and measured, is in the README.
 coopfdi_task:
   n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
+  frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
   policy: MlpPolicy
   n_steps: 256              # per sub-env and rollout: 24 x 256 = 6144 samples
   batch_size: 1024
@@ -27,9 +27,7 @@ coopfdi_task:
     batch_size: 1024
     learning_rate: 1.0e-3
     probe_weight: 10.0      # the rare probe requests weigh this much more
-    dagger_rounds: 0        # DAgger rounds after the cloning (tried: 4 x 75 episodes made it worse)
-    dagger_episodes: 75
-  env_kwargs:               # keywords of coopfdi_env.task.make_task_parallel_env, for training only
-    rewards:                # RewardParams fields that differ from the task's defaults (shaping)
-      meeting: 2.0          # a completed meeting with a new partner
-      repeat_meeting: -1.0  # the same partner again (two robots alone never isolate a sensor)
+    dagger_rounds: 0        # DAgger rounds after the cloning, probe labels only (1 x 100 tried: lower accuracy)
+    dagger_episodes: 100
+    bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
+  env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
