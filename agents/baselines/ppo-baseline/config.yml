@@ -1,18 +1,19 @@
 args:
   timesteps: 399360
   seed: 0
-  out: /tmp/ppo_ship
+  out: /tmp/s2/final
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
   progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-130017
+  run_name: coopfdi_task__ppo__s0__20261213-142258
 algo: ppo
 section: coopfdi_task
 hyperparams:
   n_envs: 8
+  frame_stack: 4
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -37,9 +38,7 @@ hyperparams:
     learning_rate: 0.001
     probe_weight: 10.0
     dagger_rounds: 0
-    dagger_episodes: 75
-  env_kwargs:
-    rewards:
-      meeting: 2.0
-      repeat_meeting: -1.0
+    dagger_episodes: 100
+    bc_coef: 1.0
+  env_kwargs: {}
 n_envs: 8
