@@ -182,3 +182,21 @@ def test_a_model_of_another_observation_size_is_refused(tmp_path):
     PPO("MlpPolicy", gymnasium.make(task.SINGLE_ID), device="cpu", n_steps=64).save(tmp_path / "single.zip")
     with pytest.raises(ValueError, match=r"trained on observations of shape \(18,\), the task has \(41,\)"):
         PPOPolicy(tmp_path / "single.zip")
+
+
+def test_warm_start_with_a_dagger_round_on_stacked_observations():
+    import math
+
+    from stable_baselines3 import PPO
+
+    from agents.ppo import make_vec_env, warm_start
+
+    kw = {"max_cycles": 20}
+    model = PPO("MlpPolicy", make_vec_env(1, 0, kw, frame_stack=2), seed=0, device="cpu",
+                policy_kwargs={"net_arch": [16]})
+    figures, (x, y, w) = warm_start(model, kw, seed=0, episodes=1, epochs=2, batch_size=16, dagger_rounds=1,
+                                    dagger_episodes=1, frame_stack=2)
+    assert figures["samples"] == 2 * 20 * 3 == len(x) and x.shape[1] == 2 * 41
+    assert math.isfinite(figures["actor_mse"]) and math.isfinite(figures["value_mse"])
+    # the DAgger half carries probe labels only: its wheel components weigh nothing
+    assert (w[60:, :2] == 0).all() and (w[:60, :2] == 1).all() and (w[60:, 2] > 0).all()
