@@ -115,7 +115,8 @@ def format_table(summary: dict) -> str:
         f"collisions misdiagnosed as faults, per episode: {summary['collisions_misdiagnosed_per_episode']:.3f}",
         f"episode return (team): {_fmt(ret['mean'])} +- {_fmt(ret['std'])}",
         f"per episode: {summary['probes_per_episode']:.1f} probes, {summary['collisions_per_episode']:.2f} "
-        f"collisions, {summary['meetings_per_episode']:.1f} meetings",
+        f"collisions, {summary['meetings_per_episode']:.1f} meetings "
+        f"({summary['repeat_meetings_per_episode']:.1f} robot-meetings with the previous partner again)",
     ]
     return "\n".join(lines)
 

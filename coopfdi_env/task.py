@@ -358,6 +358,7 @@ class RobotRecord:
     collisions: int = 0  # contacts started
     misdiagnosed_collisions: int = 0  # layer-1 isolations on a fault-free wheel soon after a contact
     meetings: int = 0
+    repeat_meetings: int = 0  # meetings with the same partner as this robot's previous one
     episode_return: float = 0.0
     end_s: float | None = None  # the time of the episode's last step so far
 
@@ -499,6 +500,7 @@ class TaskScorer:
                     terms[a]["meeting"] += p.meeting
                 else:
                     terms[a]["repeat_meeting"] += p.repeat_meeting
+                    self.records[a].repeat_meetings += 1
                 self._partner[a] = b
         rewards = np.zeros(n)
         for i in range(n):
@@ -777,7 +779,9 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     * ``collisions_misdiagnosed_per_episode``: layer-1 isolations on a robot without an actuator
       fault within 3 s of a contact, per episode (team).
     * ``episode_return``: mean and std of the team's return (sum over robots).
-    * per episode (team): ``probes``, ``collisions``, ``meetings`` (each meeting counts for both robots).
+    * per episode (team): ``probes``, ``collisions``, ``meetings`` (each meeting counts for both
+      robots), ``repeat_meetings`` (meetings of a robot with its previous partner again, counted
+      per robot: two robots alone never isolate a sensor, so these are wasted).
     """
     robots = [r for ep in episodes for r in ep]
     n_ep = max(1, len(episodes))
@@ -813,6 +817,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "probes_per_episode": sum(r.probes for r in robots) / n_ep,
         "collisions_per_episode": sum(r.collisions for r in robots) / n_ep,
         "meetings_per_episode": sum(r.meetings for r in robots) / n_ep / 2,
+        "repeat_meetings_per_episode": sum(r.repeat_meetings for r in robots) / n_ep,
     }
 
 

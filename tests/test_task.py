@@ -197,6 +197,23 @@ def test_scorer_terms():
     assert sc.records[0].correct_s == pytest.approx(1.2)
 
 
+def test_scorer_meeting_terms_and_repeated_partners():
+    p = RewardParams(meeting=2.0, repeat_meeting=-1.0)
+    sc = TaskScorer(["robot_0", "robot_1", "robot_2"], p, cooperative=True)
+    sc.reset([_info() for _ in range(3)])
+    seen = []
+    for k, meetings in enumerate([[(0, 1)], [(0, 1)], [(1, 2)]]):
+        infos = [_info() for _ in range(3)]
+        sc.step(infos, 0.1 * k, 0.1 * (k + 1), meetings)
+        seen.append([(i["task"]["terms"]["meeting"], i["task"]["terms"]["repeat_meeting"]) for i in infos])
+    assert seen == [[(2.0, 0.0), (2.0, 0.0), (0.0, 0.0)],
+                    [(0.0, -1.0), (0.0, -1.0), (0.0, 0.0)],  # the same pair again
+                    [(0.0, 0.0), (2.0, 0.0), (2.0, 0.0)]]  # robot 1 with a new partner
+    assert [r.meetings for r in sc.records] == [2, 3, 1] and [r.repeat_meetings for r in sc.records] == [1, 1, 0]
+    s = summarise([sc.records])
+    assert s["meetings_per_episode"] == 3 and s["repeat_meetings_per_episode"] == 2
+
+
 def test_scorer_wrong_isolation_after_contact_is_a_misdiagnosed_collision_and_dismissals():
     p = RewardParams()
     sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=False)
