@@ -33,7 +33,6 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -256,6 +255,13 @@ def _demo_tensors(xs, ys, probe_weight: float):
     return x, y, w
 
 
+def cloning_loss(policy, x, y, w):
+    """The weighted MSE of the policy's action means to the demonstrated actions (a tensor)."""
+    import torch
+
+    return torch.mean(w * (policy.get_distribution(x).distribution.mean - y) ** 2)
+
+
 def _bc_anchored_adam(policy, demos, coef: float, batch_size: int, seed: int):
     """The policy's Adam, with a behaviour-cloning term added to every PPO gradient step.
 
@@ -264,8 +270,8 @@ def _bc_anchored_adam(policy, demos, coef: float, batch_size: int, seed: int):
     noisy), so, as in DAPG (Rajeswaran et al., 2018), each optimiser step also descends ``coef``
     times the cloning loss (the warm start's weighted MSE) on a fresh minibatch of the
     demonstrations. SB3's PPO computes, clips and applies its own gradient as usual; this step
-    adds the cloning gradient just before Adam's update. :func:`train` hands the state reached to
-    the policy's plain Adam before saving, so a saved model needs nothing of this.
+    adds the cloning gradient just before Adam's update. A saved model holds only the optimiser's
+    state, so it loads as plain PPO.
     """
     import torch
 
@@ -277,9 +283,7 @@ def _bc_anchored_adam(policy, demos, coef: float, batch_size: int, seed: int):
         def step(self, closure=None):
             idx = torch.randint(len(x), (int(batch_size),), generator=gen)
             with torch.enable_grad():
-                mean = policy.get_distribution(x[idx]).distribution.mean
-                loss = float(coef) * torch.mean(w[idx] * (mean - y[idx]) ** 2)
-                loss.backward()
+                (float(coef) * cloning_loss(policy, x[idx], y[idx], w[idx])).backward()
             return super().step(closure)
 
     return BCAnchoredAdam(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
@@ -302,9 +306,8 @@ def _fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, 
         order = torch.randperm(n, generator=gen)
         for b in range(0, n, int(batch_size)):
             idx = order[b:b + int(batch_size)]
-            mean = pol.get_distribution(x[idx]).distribution.mean
             values = pol.predict_values(x[idx]).squeeze(-1)
-            loss_pi = torch.mean(w[idx] * (mean - y[idx]) ** 2)
+            loss_pi = cloning_loss(pol, x[idx], y[idx], w[idx])
             loss_v = torch.mean((values - g[idx]) ** 2)
             opt.zero_grad()
             (loss_pi + 0.5 * loss_v).backward()
@@ -463,7 +466,6 @@ def train(args: TrainArgs) -> Path:
         callbacks.append(_progress_callback(args.timesteps))
     start = time.perf_counter()
     warm_figures = None
-    plain = model.policy.optimizer
     if warm.get("episodes"):
         warm_figures, demos = warm_start(model, env_kwargs, args.seed, warm["episodes"], warm.get("epochs", 10),
                                          warm.get("batch_size", 1024), warm.get("learning_rate", 1e-3),
@@ -475,9 +477,6 @@ def train(args: TrainArgs) -> Path:
                                                        warm.get("batch_size", 1024), args.seed)
     model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - start
-    if model.policy.optimizer is not plain:  # the saved model holds a plain Adam, with the state reached
-        plain.load_state_dict(model.policy.optimizer.state_dict())
-        model.policy.optimizer = plain
     model.save(out / "model.zip")
     venv.close()
     csv = out / "progress.csv"

@@ -101,8 +101,9 @@ def format_table(summary: dict) -> str:
              f"seeds {summary['seeds'][0]}..{summary['seeds'][1]}",
              f"{'fault class':14s} {'n':>4s} {'accuracy':>9s} {'time to correct s':>18s} {'time to diagnosis s':>20s}"]
     for cls, a in summary["accuracy"].items():
-        t, c = summary["time_to_correct_s"].get(cls), summary["time_to_diagnosis_s"].get(cls)
-        lines.append(f"{cls:14s} {a['n']:4d} {_fmt(a['accuracy'], percent=True):>9s} {_fmt(t, 1):>18s} {_fmt(c, 1):>20s}")
+        t, censored = summary["time_to_correct_s"].get(cls), summary["time_to_diagnosis_s"].get(cls)
+        lines.append(f"{cls:14s} {a['n']:4d} {_fmt(a['accuracy'], percent=True):>9s} {_fmt(t, 1):>18s} "
+                     f"{_fmt(censored, 1):>20s}")
     lines.append(f"{'all faults':14s} {sum(a['n'] for c, a in summary['accuracy'].items() if c != 'healthy'):4d} "
                  f"{_fmt(summary['accuracy_faulty'], percent=True):>9s} "
                  f"{_fmt(summary['time_to_correct_s']['overall'], 1):>18s} "

@@ -791,11 +791,12 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         rs = [r for r in robots if fault_class(r.fault) == cls]
         acc[cls] = {"n": len(rs), "accuracy": _mean([r.correct for r in rs])}
         if cls != "healthy":
-            ts = [r.correct_s - r.onset_s for r in rs if r.correct and r.correct_s is not None]
+            right = [r.correct and r.correct_s is not None for r in rs]
+            ts = [r.correct_s - r.onset_s for r, ok in zip(rs, right) if ok]
             all_times += ts
             times[cls] = _mean(ts)
-            cs = [(r.correct_s if r.correct and r.correct_s is not None else r.end_s) - r.onset_s
-                  for r in rs if r.end_s is not None and r.onset_s < r.end_s]
+            cs = [(r.correct_s if ok else r.end_s) - r.onset_s
+                  for r, ok in zip(rs, right) if r.end_s is not None and r.onset_s < r.end_s]
             all_censored += cs
             censored[cls] = _mean(cs)
     times["overall"] = _mean(all_times)

@@ -39,11 +39,9 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
 
     assert train["first_episode_seeds"] and min(train["first_episode_seeds"]) >= DRAWN_SEED_LOW
     assert "model" in capsys.readouterr().out
-    import torch
     from stable_baselines3 import PPO
 
-    model = PPO.load(out / "model.zip", device="cpu")  # a plain Adam is saved, whatever trained it
-    assert type(model.policy.optimizer) is torch.optim.Adam
+    model = PPO.load(out / "model.zip", device="cpu")  # plain PPO, whatever optimiser trained it
     assert model.observation_space.shape == (config["hyperparams"]["frame_stack"] * 41,)
     # the trained model evaluates through the PATH route
     assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0
@@ -146,7 +144,7 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
     import torch
     from stable_baselines3 import PPO
 
-    from agents.ppo import _bc_anchored_adam, _demo_tensors, make_vec_env
+    from agents.ppo import _bc_anchored_adam, _demo_tensors, cloning_loss, make_vec_env
 
     model = PPO("MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu",
                 policy_kwargs={"net_arch": [16]})
@@ -159,7 +157,7 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
 
     def loss():
         with torch.no_grad():
-            return float(torch.mean(w * (model.policy.get_distribution(x).distribution.mean - y) ** 2))
+            return float(cloning_loss(model.policy, x, y, w))
 
     before = loss()
     for opt in (model.policy.optimizer, _bc_anchored_adam(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0)):
