@@ -15,8 +15,18 @@ policy's probe rule counts three steps of alarm, which one observation cannot sh
 episodes are seeded from ``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from
 evaluation seeds.
 
-Training is behaviour cloning of the scripted policy (:func:`warm_start`), then PPO with the
-cloning loss kept in every gradient step (``warm_start.bc_coef``; :func:`_bc_anchored_adam`).
+Two ways to start from the scripted policy, one per YAML section:
+
+* ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base: scripted}``;
+  ``agents.residual``). The policy's action is added to the scripted policy's, which it also
+  sees; the action mean's last layer starts at zero, so training starts exactly at the scripted
+  behaviour, and for the first ``critic_warmup`` robot-steps only the critic learns
+  (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. The log-std is
+  set per action component (``residual.log_std``): wheel noise must stay small, a meeting needs
+  the robots aligned within degrees.
+* ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
+  PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
+  :func:`_bc_anchored_adam`); the policy acts from observations alone.
 
 A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
 the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
@@ -40,7 +50,8 @@ HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "ppo.yml"
 SECTION = "coopfdi_task"
 PPO_KEYS = {"policy", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
             "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage"}
-CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual"}
+RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
 WARM_START_KEYS = {"episodes", "epochs", "batch_size", "learning_rate", "probe_weight", "dagger_rounds",
                    "dagger_episodes", "bc_coef"}
 
@@ -158,16 +169,24 @@ def _vec_scale_class():
     return VecScaleObs
 
 
-def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1):
+def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1,
+                 residual: bool = False):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
-    the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1."""
+    the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
+    ``residual``: each task env wrapped in ``agents.residual.ScriptedResidual``."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor
 
+    from agents.residual import ScriptedResidual
     from coopfdi_env.task import make_task_parallel_env
     from coopfdi_env.vec import ParallelVecEnv
 
     kw = dict(env_kwargs or {})
-    venv = ParallelVecEnv([lambda: make_task_parallel_env(**kw) for _ in range(int(n_envs))])
+
+    def make():
+        env = make_task_parallel_env(**kw)
+        return ScriptedResidual(env) if residual else env
+
+    venv = ParallelVecEnv([make for _ in range(int(n_envs))])
     if seed is not None:
         venv.seed(training_seed(seed))
     venv = VecMonitor(_vec_scale_class()(venv))
@@ -363,6 +382,68 @@ def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, b
 # --------------------------------------------------------------------------------------------
 
 
+def _residual_config(value, section: str) -> dict | None:
+    """The YAML's ``residual`` mapping, checked: ``{base: scripted, log_std: [3 numbers], critic_warmup:
+    robot-steps}`` or None."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") != "scripted":
+        raise ValueError(f"hyperparams [{section}] residual: expected a mapping with base: scripted and "
+                         f"optionally log_std: [right, left, probe], got {value!r}")
+    log_std = value.get("log_std")
+    if log_std is not None and (not isinstance(log_std, list) or len(log_std) != 3
+                                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)):
+        raise ValueError(f"hyperparams [{section}] residual.log_std: expected 3 numbers (per action component), "
+                         f"got {log_std!r}")
+    warmup = value.get("critic_warmup", 0)
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
+        raise ValueError(f"hyperparams [{section}] residual.critic_warmup: expected an int >= 0 (robot-steps), "
+                         f"got {warmup!r}")
+    return dict(value)
+
+
+def _actor_parameters(policy) -> list:
+    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+
+def _critic_warmup(steps: int):
+    """A callback that freezes the actor for the first ``steps`` robot-steps: PPO's updates then fit
+    only the critic, to the returns of the starting policy, so that the first actor updates follow
+    advantages from a fitted critic rather than from a random one."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        def _set(self, trainable: bool) -> None:
+            for p in _actor_parameters(self.model.policy):
+                p.requires_grad_(trainable)
+
+        def _on_training_start(self) -> None:
+            self._set(self.model.num_timesteps >= steps)
+
+        def _on_rollout_end(self) -> None:
+            self._set(self.model.num_timesteps >= steps)
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_training_end(self) -> None:
+            self._set(True)
+
+    return CriticWarmup()
+
+
+def _start_residual(policy, log_std) -> None:
+    """A residual policy starts as the scripted one: the action mean's layer zeroed (mean 0 everywhere);
+    ``log_std`` per component (exploration: small on the wheels, larger on the probe request)."""
+    import torch
+
+    with torch.no_grad():
+        policy.action_net.weight.zero_()
+        policy.action_net.bias.zero_()
+        if log_std is not None:
+            policy.log_std.copy_(torch.as_tensor(log_std, dtype=policy.log_std.dtype))
+
+
 def _progress_callback(total: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -435,6 +516,10 @@ def train(args: TrainArgs) -> Path:
     if set(warm) - WARM_START_KEYS:
         raise ValueError(f"hyperparams [{args.section}] warm_start: unknown key(s) {sorted(set(warm) - WARM_START_KEYS)}; "
                          f"expected some of {sorted(WARM_START_KEYS)}")
+    residual = _residual_config(config.get("residual"), args.section)
+    if residual and warm.get("episodes"):
+        raise ValueError(f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
+                         "(a residual policy starts as the scripted one; there is nothing to clone)")
     ppo_kwargs = {k: v for k, v in config.items() if k in PPO_KEYS}
     policy = ppo_kwargs.pop("policy", "MlpPolicy")
     pk = dict(ppo_kwargs.pop("policy_kwargs", {}) or {})
@@ -451,11 +536,13 @@ def train(args: TrainArgs) -> Path:
              "n_envs": n_envs}
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
-    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack)
+    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack, residual=bool(residual))
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
     model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
     venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
+    if residual:
+        _start_residual(model.policy, residual.get("log_std"))
     model.set_logger(logger)
     first_seeds = _FirstSeeds()
     callbacks = [first_seeds]
@@ -464,6 +551,8 @@ def train(args: TrainArgs) -> Path:
                                             name_prefix="ppo"))
     if args.progress_bar:
         callbacks.append(_progress_callback(args.timesteps))
+    if residual and residual.get("critic_warmup"):
+        callbacks.append(_critic_warmup(residual["critic_warmup"]))
     start = time.perf_counter()
     warm_figures = None
     if warm.get("episodes"):
@@ -542,6 +631,8 @@ class PPOPolicy:
         import torch
         from stable_baselines3 import PPO
 
+        from agents.residual import RESIDUAL_ACTION_SPACE, ScriptedBase, residual_observation_space
+
         path = Path(path)
         model_file = path / "model.zip" if path.is_dir() else path
         if not model_file.is_file():
@@ -555,6 +646,11 @@ class PPOPolicy:
             env = make_task_parallel_env()
             observation_space = env.observation_space(env.possible_agents[0])
             env.close()
+        # A residual model (agents.residual) acts in the residual's box and sees the scripted action too.
+        self.base = None
+        if np.allclose(self.model.action_space.high, RESIDUAL_ACTION_SPACE.high):
+            self.base = ScriptedBase()
+            observation_space = residual_observation_space(observation_space)
         self.low = observation_space.low.astype(np.float64)
         self.high = observation_space.high.astype(np.float64)
         dim, size = observation_space.shape[0], int(np.prod(self.model.observation_space.shape))
@@ -565,17 +661,24 @@ class PPOPolicy:
         self.frames: FrameStack | None = None
 
     def reset(self, seed: int) -> None:
-        """A new episode: the frame stack starts empty (the policy itself is deterministic)."""
+        """A new episode: the frame stack starts empty (the policy itself is deterministic); a
+        residual model's scripted base restarts from the episode's seed, as in training."""
         self.frames = None
+        if self.base is not None:
+            self.base.reset(seed)
 
     def __call__(self, observations: dict) -> dict:
         agents = sorted(observations)
+        if self.base is not None:
+            observations = self.base.observe(observations)
         obs = scale_obs(np.stack([observations[a] for a in agents]), self.low, self.high)
         if self.frames is None:
             self.frames = FrameStack(self.frame_stack, len(agents), obs.shape[1])
         actions, _ = self.model.predict(self.frames.push(obs), deterministic=True)
-        actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
-        return dict(zip(agents, actions))
+        actions = dict(zip(agents, actions))
+        if self.base is not None:
+            return self.base.compose(actions)
+        return {a: np.clip(act, -1.0, 1.0).astype(np.float32) for a, act in actions.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,7 +41,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from agents.ppo import TrainArgs, train
 
     targs = TrainArgs(timesteps=args.timesteps, seed=args.seed, out=args.out, hyperparams=args.hyperparams,
-                      checkpoint_every=args.checkpoint_every, progress_bar=args.progress_bar, n_envs=args.n_envs)
+                      section=args.section, checkpoint_every=args.checkpoint_every, progress_bar=args.progress_bar, n_envs=args.n_envs)
     out = train(targs)
     info = json.loads((out / "train.json").read_text())
     print(f"coopfdi train: ppo, {info['timesteps']} robot-steps in {info['wall_time_s']:.0f} s; "
@@ -163,7 +163,7 @@ def _check_int(args: argparse.Namespace, name: str, minimum: int) -> None:
 
 def add_subcommands(subparsers) -> None:
     """Add ``train`` and ``evaluate`` to the ``coopfdi`` parser's subparsers."""
-    from agents.ppo import HYPERPARAMS
+    from agents.ppo import HYPERPARAMS, SECTION
 
     train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
     train.add_argument("--algo", choices=ALGOS, default="ppo")
@@ -171,6 +171,8 @@ def add_subcommands(subparsers) -> None:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--out", required=True, help="run folder: model.zip, config.yml, checkpoints/, logs")
     train.add_argument("--hyperparams", default=str(HYPERPARAMS), help="YAML file of hyperparameters")
+    train.add_argument("--section", default=SECTION,
+                       help=f"the YAML's section to use (default {SECTION}: the shipped baseline's)")
     train.add_argument("--n-envs", type=int, default=None, help="parallel team envs (overrides the YAML)")
     train.add_argument("--checkpoint-every", type=int, default=200_000, help="robot-steps between checkpoints (0: none)")
     train.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)

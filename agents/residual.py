@@ -1,0 +1,110 @@
+"""Residual control over the scripted policy: the policy's action is a correction to the scripted one.
+
+Residual policy learning (Silver et al. 2018, "Residual Policy Learning"; Johannink et al. 2019,
+"Residual Reinforcement Learning for Robot Control"): a learned policy adds its action to a
+hand-written controller's, so learning starts from the controller's behaviour, not from nothing,
+and has to learn only what the controller gets wrong. Here the controller is
+``agents.scripted.ScriptedPolicy`` (probe at an alarm, meet the peers in turn) and the learner is
+PPO (``residual: scripted`` in ``agents/hyperparams/ppo.yml``).
+
+Per robot:
+
+* **observation**: the task observation (``coopfdi_env.task``, 41 entries) followed by the
+  scripted action for it (3 entries in [-1, 1]: right wheel, left wheel, probe request);
+* **action**: ``Box(-2, 2, (3,))``, the residual; the env gets ``clip(base + residual, -1, 1)``,
+  where the base is the scripted action with its probe request (+1) lowered to ``PROBE_ON``
+  (0.25), just above the env's threshold (a probe starts when the component is > 0). A probe
+  request not made stays at -1. So exploration noise on the probe component often withholds a
+  requested probe (which the scripted policy asks for again at the next step: a cheap delay)
+  and rarely starts one nobody asked for (a probe stops the robot's meeting: measured with the
+  scripted policy plus Gaussian noise on 100 validation episodes, a probe noise of 0.3 on the
+  plain +-1 scale left the accuracy at 68.5 %, 0.5 brought it to 60 %). The bound 2 lets a
+  residual turn any command into any other.
+
+One implementation of the composition, :class:`ScriptedBase`, serves the training env
+(:class:`ScriptedResidual`, a PettingZoo parallel wrapper over the task env) and the evaluation
+(``agents.ppo.PPOPolicy``, which runs its own :class:`ScriptedBase` beside the plain task env).
+The scripted policy is reset with the episode's seed (the task wrapper's ``episode_seed``, which
+``reset(seed)`` sets and ``reset()`` draws), so an episode is a function of its seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from agents.scripted import ScriptedPolicy
+
+RESIDUAL_BOUND = 2.0
+BASE_DIM = 3  # the scripted action appended to the observation
+PROBE_ON = 0.25  # a requested probe's base level: just above the env's threshold, 0
+
+
+class ScriptedBase:
+    """The scripted policy's actions as the base of residual control, and the composition."""
+
+    def __init__(self, n_agents: int = 3):
+        self.scripted = ScriptedPolicy(n_agents)
+        self.base: dict[str, np.ndarray] = {}
+
+    def reset(self, seed: int) -> None:
+        self.scripted.reset(int(seed))
+        self.base = {}
+
+    def observe(self, observations: dict) -> dict:
+        """The scripted actions for these observations (the robot's next base) appended to them."""
+        self.base = self.scripted(observations) if observations else {}
+        for b in self.base.values():
+            b[2] = PROBE_ON if b[2] > 0 else -1.0
+        return {a: np.concatenate([o, self.base[a]]).astype(np.float32) for a, o in observations.items()}
+
+    def compose(self, residuals: dict) -> dict:
+        """The actions the env gets: ``clip(base + residual, -1, 1)`` per robot."""
+        out = {}
+        for a, r in residuals.items():
+            r = np.asarray(r, dtype=np.float64)
+            if r.shape != (BASE_DIM,) or not np.all(np.isfinite(r)):
+                raise ValueError(f"residual action of {a!r}: expected {BASE_DIM} finite numbers, got {r!r}")
+            out[a] = np.clip(self.base[a] + r, -1.0, 1.0).astype(np.float32)
+        return out
+
+
+def residual_observation_space(inner: spaces.Box) -> spaces.Box:
+    """The task's observation box followed by the scripted action's [-1, 1]^3."""
+    return spaces.Box(np.concatenate([inner.low, -np.ones(BASE_DIM)]).astype(np.float32),
+                      np.concatenate([inner.high, np.ones(BASE_DIM)]).astype(np.float32), dtype=np.float32)
+
+
+RESIDUAL_ACTION_SPACE = spaces.Box(-RESIDUAL_BOUND, RESIDUAL_BOUND, (BASE_DIM,), np.float32)
+
+
+class ScriptedResidual(BaseParallelWrapper):
+    """The task's parallel env with residual actions over the scripted policy (see the module docstring)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.metadata = env.metadata
+        self._base = ScriptedBase(len(env.possible_agents))
+        self._obs_spaces = {a: residual_observation_space(env.observation_space(a)) for a in env.possible_agents}
+
+    def observation_space(self, agent):
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent):
+        return RESIDUAL_ACTION_SPACE
+
+    @property
+    def records(self):
+        return self.env.records
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self._base.reset(self.env.episode_seed)
+        return self._base.observe(obs), infos
+
+    def step(self, actions: dict):
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions: expected a dict of residual actions per agent, got {type(actions).__name__}")
+        obs, rewards, terms, truncs, infos = self.env.step(self._base.compose(actions))
+        return self._base.observe(obs), rewards, terms, truncs, infos
