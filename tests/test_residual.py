@@ -89,14 +89,15 @@ def test_bad_residual_actions_are_clear_errors_and_leave_the_env_usable():
 
 
 def _residual_hyperparams(tmp_path, **residual):
+    """The shipped (residual) section with short episodes and a critic warm-up of 1024 steps."""
     import yaml
 
     from agents.ppo import HYPERPARAMS
 
     data = yaml.safe_load(HYPERPARAMS.read_text())
     section = data["coopfdi_task"]
-    section.pop("warm_start", None)
-    section["residual"] = {"base": "scripted", "log_std": [-3.9, -3.9, -1.2], "critic_warmup": 1024, **residual}
+    assert section["residual"]["base"] == "scripted" and "warm_start" not in section
+    section["residual"].update({"critic_warmup": 1024, **residual})
     section["env_kwargs"] = {"max_cycles": 100}
     path = tmp_path / "residual.yml"
     path.write_text(yaml.safe_dump(data))

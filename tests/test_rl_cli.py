@@ -8,14 +8,14 @@ from coopfdi_env import rl_cli
 
 
 def _small_hyperparams(tmp_path):
-    """The shipped YAML with a warm start of one short episode (the full one takes minutes)."""
+    """The YAML's cloning section with a warm start of one short episode (the full one takes minutes)."""
     import yaml
 
     from agents.ppo import HYPERPARAMS
 
     data = yaml.safe_load(HYPERPARAMS.read_text())
-    data["coopfdi_task"]["warm_start"].update(episodes=1, epochs=1)
-    data["coopfdi_task"]["env_kwargs"]["max_cycles"] = 100
+    data["coopfdi_task_clone"]["warm_start"].update(episodes=1, epochs=1)
+    data["coopfdi_task_clone"]["env_kwargs"]["max_cycles"] = 100
     path = tmp_path / "ppo.yml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -25,7 +25,7 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
     out = tmp_path / "run"
     code = rl_cli.main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "3", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "1024", "--no-progress-bar",
-                        "--hyperparams", str(_small_hyperparams(tmp_path))])
+                        "--hyperparams", str(_small_hyperparams(tmp_path)), "--section", "coopfdi_task_clone"])
     assert code == 0
     assert (out / "model.zip").is_file() and (out / "config.yml").is_file() and (out / "progress.csv").is_file()
     assert sorted(p.name for p in (out / "checkpoints").iterdir())  # at least one checkpoint
@@ -108,6 +108,12 @@ def test_bad_hyperparams_file_is_a_clear_error(tmp_path, capsys):
     code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(bad)])
     assert code == 2
     assert "unknown key(s) ['n_stepz']" in capsys.readouterr().err
+
+
+def test_an_unknown_hyperparams_section_is_a_clear_error(tmp_path, capsys):
+    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--section", "nope"])
+    assert code == 2
+    assert "has no section 'nope'" in capsys.readouterr().err
 
 
 def test_policy_frame_stack_matches_the_training_vecenv():

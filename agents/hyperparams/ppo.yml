@@ -1,9 +1,37 @@
 # PPO for the active-diagnosis task (coopfdi_env.task), one policy shared by the three robots.
-# Read by agents/ppo.py (`coopfdi train --algo ppo`); the section used is saved beside each model.
-# The shipped baseline (agents/baselines/ppo-baseline) was trained with this section:
-#   coopfdi train --algo ppo --timesteps 399360 --seed 0 --out runs/ppo-baseline
-# (399360 = 65 PPO updates of 6144 samples.) What was tried, and measured, is in the README.
+# Read by agents/ppo.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
+# What was tried, and measured, is in the README.
+
+# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the scripted policy (agents/residual.py),
+#   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
+# (3600000 = 586 PPO updates of 6144 samples, rounded up by SB3 to 3600384.)
 coopfdi_task:
+  n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
+  frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
+  policy: MlpPolicy
+  n_steps: 256              # per sub-env and rollout: 24 x 256 = 6144 samples
+  batch_size: 1024
+  n_epochs: 5
+  learning_rate: 1.0e-4     # 3e-4 tried: better at 1M steps, then the meetings broke down (README)
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [256, 256]
+    activation_fn: tanh
+  residual:
+    base: scripted          # the policy's action is added to agents/scripted.py's, which it also sees
+    log_std: [-3.9, -3.9, -1.2]   # std 0.02 on the wheels (meetings need alignment within degrees), 0.3 on the probe
+    critic_warmup: 61440    # robot-steps (10 updates) fitting only the critic before the actor moves
+  env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
+
+# Behaviour cloning of the scripted policy, then PPO with the cloning loss kept (a policy acting from
+# observations alone); the former baseline:
+#   coopfdi train --algo ppo --section coopfdi_task_clone --timesteps 399360 --seed 0 --out runs/ppo-clone
+coopfdi_task_clone:
   n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
   frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
   policy: MlpPolicy
