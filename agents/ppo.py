@@ -22,8 +22,7 @@ Two ways to start from the scripted policy, one per YAML section:
   sees; the action mean's last layer starts at zero, so training starts exactly at the scripted
   behaviour, and for the first ``critic_warmup`` robot-steps only the critic learns
   (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. The log-std is
-  set per action component (``residual.log_std``): wheel noise must stay small, a meeting needs
-  the robots aligned within degrees.
+  set per action component (``residual.log_std``).
 * ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
   PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
   :func:`_bc_anchored_adam`); the policy acts from observations alone.

@@ -17,9 +17,10 @@ Per robot:
   request not made stays at -1. So exploration noise on the probe component often withholds a
   requested probe (which the scripted policy asks for again at the next step: a cheap delay)
   and rarely starts one nobody asked for (a probe stops the robot's meeting: measured with the
-  scripted policy plus Gaussian noise on 100 validation episodes, a probe noise of 0.3 on the
-  plain +-1 scale left the accuracy at 68.5 %, 0.5 brought it to 60 %). The bound 2 lets a
-  residual turn any command into any other.
+  scripted policy plus Gaussian noise on 100 validation episodes, on the plain +-1 scale, a
+  probe noise of 0.3 with 0.02 on the wheels left the accuracy at 68.5 % and 2.6 meetings per
+  episode, 0.4 alone brought them to 64.0 % and 1.8). The bound 2 lets a residual turn any
+  command into any other.
 
 One implementation of the composition, :class:`ScriptedBase`, serves the training env
 (:class:`ScriptedResidual`, a PettingZoo parallel wrapper over the task env) and the evaluation

@@ -24,7 +24,7 @@ coopfdi_task:
     activation_fn: tanh
   residual:
     base: scripted          # the policy's action is added to agents/scripted.py's, which it also sees
-    log_std: [-3.9, -3.9, -1.2]   # std 0.02 on the wheels (meetings need alignment within degrees), 0.3 on the probe
+    log_std: [-3.9, -3.9, -1.2]   # std 0.02 on the wheels, 0.3 on the probe (spurious probes stop meetings)
     critic_warmup: 61440    # robot-steps (10 updates) fitting only the critic before the actor moves
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 

@@ -1,14 +1,14 @@
 args:
-  timesteps: 399360
+  timesteps: 3600000
   seed: 0
-  out: /tmp/s2/final
+  out: runs/ppo-baseline
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
-  progress_bar: true
+  progress_bar: false
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-142258
+  run_name: coopfdi_task__ppo__s0__20261213-155829
 algo: ppo
 section: coopfdi_task
 hyperparams:
@@ -18,7 +18,7 @@ hyperparams:
   n_steps: 256
   batch_size: 1024
   n_epochs: 5
-  learning_rate: 3.0e-05
+  learning_rate: 0.0001
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.1
@@ -29,16 +29,13 @@ hyperparams:
     net_arch:
     - 256
     - 256
-    log_std_init: -1.6
     activation_fn: tanh
-  warm_start:
-    episodes: 300
-    epochs: 60
-    batch_size: 1024
-    learning_rate: 0.001
-    probe_weight: 10.0
-    dagger_rounds: 0
-    dagger_episodes: 100
-    bc_coef: 1.0
+  residual:
+    base: scripted
+    log_std:
+    - -3.9
+    - -3.9
+    - -1.2
+    critic_warmup: 61440
   env_kwargs: {}
 n_envs: 8
