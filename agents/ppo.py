@@ -621,7 +621,9 @@ class PPOPolicy:
     """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env.
 
     A model trained on stacked observations (``frame_stack`` in the YAML) gets them here too: the
-    stack depth follows from the model's input size, and ``reset`` empties it at each episode.
+    stack depth follows from the model's input size, and ``reset`` empties it at each episode. A
+    residual model (its action space is ``agents.residual.RESIDUAL_ACTION_SPACE``) gets the
+    scripted policy beside it, reset with the episode's seed, as the training wrapper does.
     """
 
     name = "ppo"
