@@ -64,6 +64,8 @@ class ScriptedBase:
         """The actions the env gets: ``clip(base + residual, -1, 1)`` per robot."""
         out = {}
         for a, r in residuals.items():
+            if a not in self.base:
+                raise ValueError(f"residual action for {a!r}: expected one of the live agents {sorted(self.base)}")
             r = np.asarray(r, dtype=np.float64)
             if r.shape != (BASE_DIM,) or not np.all(np.isfinite(r)):
                 raise ValueError(f"residual action of {a!r}: expected {BASE_DIM} finite numbers, got {r!r}")

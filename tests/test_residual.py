@@ -84,6 +84,8 @@ def test_bad_residual_actions_are_clear_errors_and_leave_the_env_usable():
         env.step({a: np.array([0.0, np.nan, 0.0]) for a in env.agents})
     with pytest.raises(ValueError, match="expected 3 finite numbers"):
         env.step({a: np.zeros(2) for a in env.agents})
+    with pytest.raises(ValueError, match="expected one of the live agents"):
+        env.step({"robot_9": np.zeros(3)})
     obs, rewards, *_ = env.step(_zeros(env.agents))
     assert set(obs) == set(rewards) == {"robot_0", "robot_1", "robot_2"}
 
