@@ -388,7 +388,7 @@ def _residual_config(value, section: str) -> dict | None:
         return None
     if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") != "scripted":
         raise ValueError(f"hyperparams [{section}] residual: expected a mapping with base: scripted and "
-                         f"optionally log_std: [right, left, probe], got {value!r}")
+                         f"optionally log_std: [right, left, probe] and critic_warmup: robot-steps, got {value!r}")
     log_std = value.get("log_std")
     if log_std is not None and (not isinstance(log_std, list) or len(log_std) != 3
                                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)):
@@ -649,7 +649,7 @@ class PPOPolicy:
             env.close()
         # A residual model (agents.residual) acts in the residual's box and sees the scripted action too.
         self.base = None
-        if np.allclose(self.model.action_space.high, RESIDUAL_ACTION_SPACE.high):
+        if self.model.action_space == RESIDUAL_ACTION_SPACE:
             self.base = ScriptedBase()
             observation_space = residual_observation_space(observation_space)
         self.low = observation_space.low.astype(np.float64)
