@@ -114,6 +114,8 @@ def format_table(summary: dict) -> str:
     lines += [
         f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}",
         f"collisions misdiagnosed as faults, per episode: {summary['collisions_misdiagnosed_per_episode']:.3f}",
+        f"false alarms (layer-1 isolations before any fault began), per episode: "
+        f"{summary['false_alarms_per_episode']:.2f}",
         f"episode return (team): {_fmt(ret['mean'])} +- {_fmt(ret['std'])}",
         f"per episode: {summary['probes_per_episode']:.1f} probes, {summary['collisions_per_episode']:.2f} "
         f"collisions, {summary['meetings_per_episode']:.1f} meetings "

@@ -62,13 +62,13 @@ step are in ``info[agent]["task"]["terms"]``:
 | term | when | default |
 |---|---|---|
 | ``correct_isolation`` | layer 1 isolates the robot's active actuator fault (a slip or stuck confirmed by the probe, or a dead encoder) | +5 |
-| ``wrong_isolation`` | layer 1 isolates a fault the robot does not have (mostly a collision taken for a slip or stuck) | -5 |
+| ``wrong_isolation`` | layer 1 isolates a fault the robot does not have, or before its fault began (mostly a collision taken for a slip or stuck) | -5 |
 | ``dismissal`` | a probe ends ``"collision"`` (virtual bumper) and the robot has no slip or stuck wheel | +0.5 |
 | ``wrong_dismissal`` | a probe ends ``"collision"`` although a slip or stuck wheel is active | -1 |
 | ``correct_sensor`` | layer 2 marks the truly faulty sensor ``faulty`` (team term; reverted if the status is withdrawn) | +5 |
 | ``correct_kind`` | ... and names its kind (offset or stuck) right (team term, reverted likewise) | +1 |
 | ``wrong_sensor`` | layer 2 marks a healthy sensor ``faulty`` (team term, reverted likewise) | -5 |
-| ``undiagnosed`` | per step while the robot's active fault is not correctly diagnosed (a sensor fault: a team term) | -0.02 |
+| ``undiagnosed`` | per step while the robot's active fault is not correctly diagnosed (a sensor fault: a team term; a layer-1 isolation made before the onset does not count) | -0.02 |
 | ``collision`` | the robot's first step of a contact (with a wall, a pillar or a robot) | -0.5 |
 | ``contact`` | per step in contact | -0.02 |
 | ``probe`` | per probe started | -0.2 |
@@ -361,6 +361,7 @@ class RobotRecord:
     repeat_meetings: int = 0  # meetings with the same partner as this robot's previous one
     episode_return: float = 0.0
     end_s: float | None = None  # the time of the episode's last step so far
+    false_alarm: bool = False  # layer 1 isolated during normal operation, before any fault of this robot began
 
     def diagnoses(self) -> list[str]:
         """The final diagnoses: layer 1's isolation, and ``<sensor>_<kind>`` (or ``<sensor>_fault``)."""
@@ -372,8 +373,11 @@ class RobotRecord:
 
     @property
     def correct(self) -> bool:
-        """The final diagnosis names exactly the robot's fault (nothing, for a healthy robot)."""
-        return self.diagnoses() == ([] if self.fault is None else [self.fault])
+        """The final diagnosis names exactly the robot's fault (nothing, for a healthy robot), and
+        was not a false alarm: a layer-1 isolation made before the fault began (the paper's false
+        alarm, section 5: "faults detected while on normal operation") latches, and does not count
+        as a diagnosis of the fault that comes later, even when it happens to name it."""
+        return self.diagnoses() == ([] if self.fault is None else [self.fault]) and not self.false_alarm
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -451,6 +455,7 @@ class TaskScorer:
             iso = cont["isolated"]
             if iso is not None and self._isolated[i] is None:
                 rec.isolated, rec.isolated_s = iso, time_after_s
+                rec.false_alarm = active is None
                 if iso == active:
                     t["correct_isolation"] += p.correct_isolation
                 else:
@@ -480,11 +485,11 @@ class TaskScorer:
                 self._sensor_score[i] = scores
             # undiagnosed time, and the first time the diagnosis was exactly right
             if active is not None:
-                right = rec.diagnoses() == [active]
+                right = rec.diagnoses() == [active] and not rec.false_alarm
                 if right and rec.correct_s is None:
                     rec.correct_s = time_after_s
                 if active in ACTUATOR_FAULTS:
-                    solved = iso == active
+                    solved = iso == active and not rec.false_alarm
                 else:
                     solved = sensors.get(_sensor_of(active), {}).get("status") == "faulty"
                 if not solved:
@@ -778,6 +783,10 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     * ``sensor_isolated``: share of sensor faults whose sensor ends ``faulty`` (kind or not).
     * ``collisions_misdiagnosed_per_episode``: layer-1 isolations on a robot without an actuator
       fault within 3 s of a contact, per episode (team).
+    * ``false_alarms_per_episode``: layer-1 isolations made during normal operation (a healthy
+      robot, or before the robot's fault began; the paper's false alarms), per episode (team).
+      Such an isolation latches and never counts as a correct diagnosis, even when it names the
+      fault that begins later (:attr:`RobotRecord.correct`).
     * ``episode_return``: mean and std of the team's return (sum over robots).
     * per episode (team): ``probes``, ``collisions``, ``meetings`` (each meeting counts for both
       robots), ``repeat_meetings`` (meetings of a robot with its previous partner again, counted
@@ -814,6 +823,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "sensor_isolated": _mean([(r.sensors or {}).get(_sensor_of(r.fault), {}).get("status") == "faulty"
                                   for r in sensor]),
         "collisions_misdiagnosed_per_episode": sum(r.misdiagnosed_collisions for r in robots) / n_ep,
+        "false_alarms_per_episode": sum(r.false_alarm for r in robots) / n_ep,
         "episode_return": {"mean": _mean(returns), "std": float(np.std(returns)) if returns else None},
         "probes_per_episode": sum(r.probes for r in robots) / n_ep,
         "collisions_per_episode": sum(r.collisions for r in robots) / n_ep,

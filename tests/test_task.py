@@ -230,6 +230,33 @@ def test_scorer_wrong_isolation_after_contact_is_a_misdiagnosed_collision_and_di
     assert sc.records[0].diagnoses() == ["right_wheel_slip"] and not sc.records[0].correct
 
 
+def test_an_isolation_before_the_onset_is_a_false_alarm_even_when_it_names_the_later_fault():
+    """Layer-1 isolations latch: one made during normal operation stays, and the fault that begins
+    later may be the one it named. It is still a false alarm (paper section 5), not a diagnosis."""
+    p = RewardParams()
+    sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=False)
+    faults = [dict(fault="right_wheel_slip", onset=2.0), dict(fault="right_wheel_slip", onset=0.5)]
+    sc.reset([_info(**f) for f in faults])
+    infos = [_info(**faults[0], iso="right_wheel_slip"), _info(**faults[1], iso="right_wheel_slip")]
+    sc.step(infos, 1.0, 1.1)  # robot 0 before its onset, robot 1 after its own
+    assert infos[0]["task"]["terms"]["wrong_isolation"] == p.wrong_isolation
+    assert infos[1]["task"]["terms"]["correct_isolation"] == p.correct_isolation
+    for k in range(11, 30):  # past robot 0's onset, the latched isolation now names its fault
+        infos = [_info(**faults[0], iso="right_wheel_slip"), _info(**faults[1], iso="right_wheel_slip")]
+        sc.step(infos, k / 10, (k + 1) / 10)
+    assert infos[0]["task"]["terms"]["undiagnosed"] == p.undiagnosed_per_step  # still undiagnosed
+    assert infos[1]["task"]["terms"]["undiagnosed"] == 0.0
+    false, right = sc.records
+    assert false.false_alarm and false.diagnoses() == ["right_wheel_slip"]
+    assert not false.correct and false.correct_s is None
+    assert not right.false_alarm and right.correct and right.correct_s == pytest.approx(1.1)
+    s = summarise([sc.records])
+    assert s["false_alarms_per_episode"] == 1 and s["accuracy"]["wheel_slip"] == {"n": 2, "accuracy": 0.5}
+    assert s["time_to_correct_s"]["wheel_slip"] == pytest.approx(0.6)
+    # censored: robot 0 counts from its onset (2 s) to the end (3 s)
+    assert s["time_to_diagnosis_s"]["wheel_slip"] == pytest.approx((0.6 + 1.0) / 2)
+
+
 def test_summarise():
     ok = RobotRecord("right_wheel_stuck", 2.0, isolated="right_wheel_stuck", isolated_s=3.0, correct_s=3.0,
                      episode_return=4.0, end_s=30.0)
