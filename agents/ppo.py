@@ -48,7 +48,8 @@ import numpy as np
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "ppo.yml"
 SECTION = "coopfdi_task"
 PPO_KEYS = {"policy", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
-            "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage"}
+            "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage",
+            "use_sde", "sde_sample_freq"}
 CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual"}
 RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
 WARM_START_KEYS = {"episodes", "epochs", "batch_size", "learning_rate", "probe_weight", "dagger_rounds",
@@ -433,14 +434,22 @@ def _critic_warmup(steps: int):
 
 def _start_residual(policy, log_std) -> None:
     """A residual policy starts as the scripted one: the action mean's layer zeroed (mean 0 everywhere);
-    ``log_std`` per component (exploration: small on the wheels, larger on the probe request)."""
+    ``log_std`` per component (exploration: small on the wheels, larger on the probe request).
+
+    With gSDE (``use_sde``) the noise is ``latent(s) @ W``, W drawn per rollout (or every
+    ``sde_sample_freq`` steps) with one log-std per entry: ``log_std`` then sets W's columns (needs
+    ``policy_kwargs.full_std``, the default), and the action noise's std is exp(log_std) x |latent(s)|."""
     import torch
 
     with torch.no_grad():
         policy.action_net.weight.zero_()
         policy.action_net.bias.zero_()
         if log_std is not None:
-            policy.log_std.copy_(torch.as_tensor(log_std, dtype=policy.log_std.dtype))
+            if policy.log_std.shape[-1] != len(log_std):
+                raise ValueError(f"residual.log_std: expected one log-std column per action component "
+                                 f"(gSDE needs policy_kwargs.full_std: true), got log-std shape "
+                                 f"{tuple(policy.log_std.shape)}")
+            policy.log_std.copy_(torch.as_tensor(log_std, dtype=policy.log_std.dtype).expand_as(policy.log_std))
 
 
 def _progress_callback(total: int):

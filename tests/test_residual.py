@@ -131,6 +131,43 @@ def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     assert first["records"] == again["records"]
 
 
+def _with_gsde(path, **policy_kwargs):
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    data["coopfdi_task"].update({"use_sde": True, "sde_sample_freq": -1})
+    data["coopfdi_task"]["policy_kwargs"].update(policy_kwargs)
+    data["coopfdi_task"]["residual"]["log_std"] = [-6.0, -6.0, -3.5]
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
+    """gSDE (SB3's use_sde): the noise is latent(s) @ W with one log-std per entry of W; the
+    residual's log_std sets W's columns (wheels, wheels, probe), and evaluation uses the mean."""
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "run"
+    path = _with_gsde(_residual_hyperparams(tmp_path, critic_warmup=10**6))
+    assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "1024", "--seed", "3", "--out", str(out),
+                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
+    model = PPO.load(out / "model.zip", device="cpu")
+    assert model.use_sde and model.action_space == RESIDUAL_ACTION_SPACE
+    log_std = model.policy.log_std.detach().numpy()
+    assert log_std.shape == (256, 3) and (log_std == np.array([-6.0, -6.0, -3.5], np.float32)).all()
+    assert not model.policy.action_net.weight.detach().numpy().any()  # the warm-up kept the actor frozen
+    ours = rl_cli.evaluate(str(out), 1, 300)
+    assert ours["records"] == rl_cli.evaluate("scripted", 1, 300)["records"]  # a zero mean is the scripted policy
+
+
+def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, capsys):
+    path = _with_gsde(_residual_hyperparams(tmp_path), full_std=False)
+    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--n-envs", "1",
+                        "--no-progress-bar", "--hyperparams", str(path)])
+    assert code == 2
+    assert "residual.log_std: expected one log-std column per action component" in capsys.readouterr().err
+
+
 def test_a_zero_residual_model_evaluates_as_the_scripted_policy(tmp_path):
     """PPOPolicy composes the scripted base as the training wrapper does: a model whose action mean
     is 0 everywhere gives the scripted policy's episodes exactly."""
