@@ -15,7 +15,7 @@ policy's probe rule counts three steps of alarm, which one observation cannot sh
 episodes are seeded from ``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from
 evaluation seeds.
 
-Two ways to start from the scripted policy, one per YAML section:
+Ways to start from the scripted policy, one per YAML section:
 
 * ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base: scripted}``;
   ``agents.residual``). The policy's action is added to the scripted policy's, which it also
@@ -23,6 +23,8 @@ Two ways to start from the scripted policy, one per YAML section:
   behaviour, and for the first ``critic_warmup`` robot-steps only the critic learns
   (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. The log-std is
   set per action component (``residual.log_std``).
+* ``coopfdi_task_gsde``: the same residual PPO with gSDE exploration (SB3's ``use_sde``), tried
+  and not shipped (README).
 * ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
   PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
   :func:`_bc_anchored_adam`); the policy acts from observations alone.

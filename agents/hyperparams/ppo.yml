@@ -59,3 +59,31 @@ coopfdi_task_clone:
     dagger_episodes: 100
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
+
+# Tried, not shipped (README): the shipped section with gSDE exploration (SB3's use_sde), noise that stays the
+# same function of the state for a whole rollout, so that a probe can be withheld over a whole alarm:
+#   coopfdi train --algo ppo --section coopfdi_task_gsde --timesteps 3600000 --seed 0 --out runs/ppo-gsde
+coopfdi_task_gsde:
+  n_envs: 8
+  frame_stack: 4
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 5
+  learning_rate: 1.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: -1       # W drawn once per rollout (256 steps)
+  policy_kwargs:
+    net_arch: [256, 256]
+    activation_fn: tanh
+  residual:
+    base: scripted
+    log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so std 0.02 / 0.3 as above
+    critic_warmup: 61440
+  env_kwargs: {}
