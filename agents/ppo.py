@@ -21,10 +21,10 @@ Ways to start from the scripted policy, one per YAML section:
   ``agents.residual``). The policy's action is added to the scripted policy's, which it also
   sees; the action mean's last layer starts at zero, so training starts exactly at the scripted
   behaviour, and for the first ``critic_warmup`` robot-steps only the critic learns
-  (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. The log-std is
-  set per action component (``residual.log_std``).
-* ``coopfdi_task_gsde``: the same residual PPO with gSDE exploration (SB3's ``use_sde``), tried
-  and not shipped (README).
+  (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. It explores with
+  gSDE (SB3's ``use_sde``), whose noise columns ``residual.log_std`` sets per action component.
+* ``coopfdi_task_step_noise``: the former baseline, the same residual PPO with per-step Gaussian
+  noise (``residual.log_std``: one log-std per action component) and rollouts of 256 steps.
 * ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
   PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
   :func:`_bc_anchored_adam`); the policy acts from observations alone.

@@ -90,20 +90,28 @@ def test_bad_residual_actions_are_clear_errors_and_leave_the_env_usable():
     assert set(obs) == set(rewards) == {"robot_0", "robot_1", "robot_2"}
 
 
-def _residual_hyperparams(tmp_path, **residual):
-    """The shipped (residual) section with short episodes and a critic warm-up of 1024 steps."""
+def _residual_hyperparams(tmp_path, section="coopfdi_task", **residual):
+    """A residual section of the shipped YAML (by default the shipped one, gSDE), as the default section,
+    with short episodes and a critic warm-up of 1024 steps."""
     import yaml
 
     from agents.ppo import HYPERPARAMS
 
-    data = yaml.safe_load(HYPERPARAMS.read_text())
-    section = data["coopfdi_task"]
-    assert section["residual"]["base"] == "scripted" and "warm_start" not in section
-    section["residual"].update({"critic_warmup": 1024, **residual})
-    section["env_kwargs"] = {"max_cycles": 100}
+    config = yaml.safe_load(HYPERPARAMS.read_text())[section]
+    assert config["residual"]["base"] == "scripted" and "warm_start" not in config
+    config["residual"].update({"critic_warmup": 1024, **residual})
+    config["env_kwargs"] = {"max_cycles": 100}
     path = tmp_path / "residual.yml"
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(yaml.safe_dump({"coopfdi_task": config}))
     return path
+
+
+def _yaml_log_std(section="coopfdi_task"):
+    import yaml
+
+    from agents.ppo import HYPERPARAMS
+
+    return np.array(yaml.safe_load(HYPERPARAMS.read_text())[section]["residual"]["log_std"])
 
 
 def test_residual_training_through_the_cli_then_evaluation(tmp_path):
@@ -120,7 +128,9 @@ def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     assert not (out / "warm_start.zip").exists()
     # the critic warm-up froze the actor for the first 1024 robot-steps only: the actor moved after it
     assert np.abs(model.policy.action_net.weight.detach().numpy()).max() > 0
-    assert np.allclose(np.exp(model.policy.log_std.detach().numpy()), [0.02, 0.02, 0.3], rtol=0.2)
+    log_std = model.policy.log_std.detach().numpy()
+    assert model.use_sde and log_std.shape == (256, 3)  # the shipped section explores with gSDE
+    assert np.abs(log_std - _yaml_log_std()).max() < 0.2  # one update moved it a little
     policy = PPOPolicy(out)
     assert policy.base is not None and policy.frame_stack == 4
     path = tmp_path / "e.json"
@@ -218,15 +228,17 @@ def test_residual_and_a_warm_start_exclude_each_other(tmp_path, capsys):
 
 
 def test_the_critic_warmup_freezes_the_actor_only(tmp_path):
+    """On the former baseline's section (per-step noise: one log-std per action component)."""
     from stable_baselines3 import PPO
 
     out = tmp_path / "run"
+    path = _residual_hyperparams(tmp_path, section="coopfdi_task_step_noise", critic_warmup=10**6)
     assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "1536", "--seed", "2", "--out", str(out),
-                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar",
-                        "--hyperparams", str(_residual_hyperparams(tmp_path, critic_warmup=10**6))]) == 0
+                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
     policy = PPO.load(out / "model.zip", device="cpu").policy
     assert not policy.action_net.weight.detach().numpy().any() and not policy.action_net.bias.detach().numpy().any()
-    assert np.allclose(policy.log_std.detach().numpy(), [-3.9, -3.9, -1.2])
+    log_std = policy.log_std.detach().numpy()
+    assert log_std.shape == (3,) and np.allclose(log_std, _yaml_log_std("coopfdi_task_step_noise"))
     train = json.loads((out / "train.json").read_text())
     assert train["timesteps"] >= 1536
     import csv

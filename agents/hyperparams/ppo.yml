@@ -3,9 +3,39 @@
 # What was tried, and measured, is in the README.
 
 # The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the scripted policy (agents/residual.py),
+# exploring with gSDE, trained by
 #   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
-# (3600000 = 586 PPO updates of 6144 samples, rounded up by SB3 to 3600384.)
+# (3600000 robot-steps, rounded up by SB3 to 147 rollouts of 24576 samples: 3612672.)
 coopfdi_task:
+  n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
+  frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
+  policy: MlpPolicy
+  n_steps: 1024             # per sub-env and rollout: 24 x 1024 = 24576 samples (256 tried: the policy drifted, README)
+  batch_size: 1024
+  n_epochs: 5
+  learning_rate: 1.0e-4     # 3e-4 tried: better at 1M steps, then the meetings broke down (README)
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  use_sde: true             # gSDE: noise = last hidden layer x a matrix W, the same function of the state for a
+  sde_sample_freq: -1       # whole rollout (W drawn once per rollout), so a probe can be withheld over a whole alarm
+  policy_kwargs:
+    net_arch: [256, 256]
+    activation_fn: tanh
+  residual:
+    base: scripted          # the policy's action is added to agents/scripted.py's, which it also sees
+    log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so action noise std 0.02 on
+                            # the wheels and 0.3 on the probe (spurious probes stop meetings)
+    critic_warmup: 61440    # robot-steps fitting only the critic before the actor moves
+  env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
+
+# The former baseline: the same residual PPO with per-step Gaussian noise and rollouts of 256 steps,
+#   coopfdi train --algo ppo --section coopfdi_task_step_noise --timesteps 3600000 --seed 0 --out runs/ppo-step-noise
+# (3600000 = 586 PPO updates of 6144 samples, rounded up by SB3 to 3600384.)
+coopfdi_task_step_noise:
   n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
   frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
   policy: MlpPolicy
@@ -59,31 +89,3 @@ coopfdi_task_clone:
     dagger_episodes: 100
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
-
-# Tried, not shipped (README): the shipped section with gSDE exploration (SB3's use_sde), noise that stays the
-# same function of the state for a whole rollout, so that a probe can be withheld over a whole alarm:
-#   coopfdi train --algo ppo --section coopfdi_task_gsde --timesteps 3600000 --seed 0 --out runs/ppo-gsde
-coopfdi_task_gsde:
-  n_envs: 8
-  frame_stack: 4
-  policy: MlpPolicy
-  n_steps: 256
-  batch_size: 1024
-  n_epochs: 5
-  learning_rate: 1.0e-4
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.1
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  use_sde: true
-  sde_sample_freq: -1       # W drawn once per rollout (256 steps)
-  policy_kwargs:
-    net_arch: [256, 256]
-    activation_fn: tanh
-  residual:
-    base: scripted
-    log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so std 0.02 / 0.3 as above
-    critic_warmup: 61440
-  env_kwargs: {}
