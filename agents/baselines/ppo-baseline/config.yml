@@ -5,17 +5,17 @@ args:
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
-  progress_bar: false
+  progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-155829
+  run_name: coopfdi_task__ppo__s0__20261213-191711
 algo: ppo
 section: coopfdi_task
 hyperparams:
   n_envs: 8
   frame_stack: 4
   policy: MlpPolicy
-  n_steps: 256
+  n_steps: 1024
   batch_size: 1024
   n_epochs: 5
   learning_rate: 0.0001
@@ -25,6 +25,8 @@ hyperparams:
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: -1
   policy_kwargs:
     net_arch:
     - 256
@@ -33,9 +35,9 @@ hyperparams:
   residual:
     base: scripted
     log_std:
-    - -3.9
-    - -3.9
-    - -1.2
+    - -6.17
+    - -6.17
+    - -3.46
     critic_warmup: 61440
   env_kwargs: {}
 n_envs: 8
