@@ -90,16 +90,22 @@ def test_bad_residual_actions_are_clear_errors_and_leave_the_env_usable():
     assert set(obs) == set(rewards) == {"robot_0", "robot_1", "robot_2"}
 
 
-def _residual_hyperparams(tmp_path, section="coopfdi_task", **residual):
-    """A residual section of the shipped YAML (by default the shipped one, gSDE), as the default section,
-    with short episodes and a critic warm-up of 1024 steps."""
+def _shipped(section="coopfdi_task"):
+    """A section of the shipped YAML (by default the shipped one: residual, gSDE)."""
+    from agents.ppo import load_hyperparams
+
+    return load_hyperparams(section=section)
+
+
+def _residual_hyperparams(tmp_path, section="coopfdi_task", policy_kwargs=None, **residual):
+    """A residual section of the shipped YAML as the default section, with short episodes, a critic
+    warm-up of 1024 steps, and the given overrides."""
     import yaml
 
-    from agents.ppo import HYPERPARAMS
-
-    config = yaml.safe_load(HYPERPARAMS.read_text())[section]
+    config = _shipped(section)
     assert config["residual"]["base"] == "scripted" and "warm_start" not in config
     config["residual"].update({"critic_warmup": 1024, **residual})
+    config["policy_kwargs"].update(policy_kwargs or {})
     config["env_kwargs"] = {"max_cycles": 100}
     path = tmp_path / "residual.yml"
     path.write_text(yaml.safe_dump({"coopfdi_task": config}))
@@ -107,11 +113,7 @@ def _residual_hyperparams(tmp_path, section="coopfdi_task", **residual):
 
 
 def _yaml_log_std(section="coopfdi_task"):
-    import yaml
-
-    from agents.ppo import HYPERPARAMS
-
-    return np.array(yaml.safe_load(HYPERPARAMS.read_text())[section]["residual"]["log_std"])
+    return np.array(_shipped(section)["residual"]["log_std"])
 
 
 def test_residual_training_through_the_cli_then_evaluation(tmp_path):
@@ -141,24 +143,14 @@ def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     assert first["records"] == again["records"]
 
 
-def _with_gsde(path, **policy_kwargs):
-    import yaml
-
-    data = yaml.safe_load(path.read_text())
-    data["coopfdi_task"].update({"use_sde": True, "sde_sample_freq": -1})
-    data["coopfdi_task"]["policy_kwargs"].update(policy_kwargs)
-    data["coopfdi_task"]["residual"]["log_std"] = [-6.0, -6.0, -3.5]
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
 def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
     """gSDE (SB3's use_sde): the noise is latent(s) @ W with one log-std per entry of W; the
     residual's log_std sets W's columns (wheels, wheels, probe), and evaluation uses the mean."""
     from stable_baselines3 import PPO
 
     out = tmp_path / "run"
-    path = _with_gsde(_residual_hyperparams(tmp_path, critic_warmup=10**6))
+    assert _shipped()["use_sde"] and _shipped()["sde_sample_freq"] == -1
+    path = _residual_hyperparams(tmp_path, critic_warmup=10**6, log_std=[-6.0, -6.0, -3.5])
     assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "1024", "--seed", "3", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
     model = PPO.load(out / "model.zip", device="cpu")
@@ -171,7 +163,7 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
 
 
 def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, capsys):
-    path = _with_gsde(_residual_hyperparams(tmp_path), full_std=False)
+    path = _residual_hyperparams(tmp_path, policy_kwargs={"full_std": False})
     code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--n-envs", "1",
                         "--no-progress-bar", "--hyperparams", str(path)])
     assert code == 2
