@@ -172,10 +172,11 @@ def _vec_scale_class():
 
 
 def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1,
-                 residual: bool = False):
+                 residual: str | None = None):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
-    ``residual``: each task env wrapped in ``agents.residual.ScriptedResidual``."""
+    ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped
+    in ``agents.residual.ScriptedResidual`` over that base."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor
 
     from agents.residual import ScriptedResidual
@@ -186,7 +187,7 @@ def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, 
 
     def make():
         env = make_task_parallel_env(**kw)
-        return ScriptedResidual(env) if residual else env
+        return ScriptedResidual(env, residual) if residual else env
 
     venv = ParallelVecEnv([make for _ in range(int(n_envs))])
     if seed is not None:
@@ -385,13 +386,16 @@ def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, b
 
 
 def _residual_config(value, section: str) -> dict | None:
-    """The YAML's ``residual`` mapping, checked: ``{base: scripted, log_std: [3 numbers], critic_warmup:
-    robot-steps}`` or None."""
+    """The YAML's ``residual`` mapping, checked: ``{base: a scripted variant, log_std: [3 numbers],
+    critic_warmup: robot-steps}`` or None."""
+    from agents.scripted import VARIANTS
+
     if value is None:
         return None
-    if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") != "scripted":
-        raise ValueError(f"hyperparams [{section}] residual: expected a mapping with base: scripted and "
-                         f"optionally log_std: [right, left, probe] and critic_warmup: robot-steps, got {value!r}")
+    if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") not in VARIANTS:
+        raise ValueError(f"hyperparams [{section}] residual: expected a mapping with base: one of "
+                         f"{', '.join(VARIANTS)}, and optionally log_std: [right, left, probe] and "
+                         f"critic_warmup: robot-steps, got {value!r}")
     log_std = value.get("log_std")
     if log_std is not None and (not isinstance(log_std, list) or len(log_std) != 3
                                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)):
@@ -546,13 +550,14 @@ def train(args: TrainArgs) -> Path:
              "n_envs": n_envs}
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
-    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack, residual=bool(residual))
+    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack, residual=residual and residual["base"])
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
     model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
     venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
     if residual:
         _start_residual(model.policy, residual.get("log_std"))
+        model.residual_base = residual["base"]  # saved in model.zip: PPOPolicy runs the same base
     model.set_logger(logger)
     first_seeds = _FirstSeeds()
     callbacks = [first_seeds]
@@ -634,7 +639,8 @@ class PPOPolicy:
     A model trained on stacked observations (``frame_stack`` in the YAML) gets them here too: the
     stack depth follows from the model's input size, and ``reset`` empties it at each episode. A
     residual model (its action space is ``agents.residual.RESIDUAL_ACTION_SPACE``) gets the
-    scripted policy beside it, reset with the episode's seed, as the training wrapper does.
+    scripted policy beside it (the variant it was trained over, which training saves in the zip as
+    ``residual_base``), reset with the episode's seed, as the training wrapper does.
     """
 
     name = "ppo"
@@ -661,7 +667,8 @@ class PPOPolicy:
         # A residual model (agents.residual) acts in the residual's box and sees the scripted action too.
         self.base = None
         if self.model.action_space == RESIDUAL_ACTION_SPACE:
-            self.base = ScriptedBase()
+            # models saved before the base was named (2026-12-13) ran over the plain scripted policy
+            self.base = ScriptedBase(base=getattr(self.model, "residual_base", "scripted"))
             observation_space = residual_observation_space(observation_space)
         self.low = observation_space.low.astype(np.float64)
         self.high = observation_space.high.astype(np.float64)

@@ -4,8 +4,10 @@ Residual policy learning (Silver et al. 2018, "Residual Policy Learning"; Johann
 "Residual Reinforcement Learning for Robot Control"): a learned policy adds its action to a
 hand-written controller's, so learning starts from the controller's behaviour, not from nothing,
 and has to learn only what the controller gets wrong. Here the controller is
-``agents.scripted.ScriptedPolicy`` (probe at an alarm, meet the peers in turn) and the learner is
-PPO (``residual: scripted`` in ``agents/hyperparams/ppo.yml``).
+``agents.scripted.ScriptedPolicy`` (probe at an alarm, meet the peers in turn), in one of its named
+variants (``agents.scripted.VARIANTS``: the plain ``scripted``, or ``scripted-investigate``, which
+drives straight while a wheel slip is suspected), and the learner is PPO (``residual: {base: NAME}``
+in ``agents/hyperparams/ppo.yml``; training saves the name in the model as ``residual_base``).
 
 Per robot:
 
@@ -35,7 +37,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from agents.scripted import ScriptedPolicy
+from agents.scripted import make_scripted
 
 RESIDUAL_BOUND = 2.0
 BASE_DIM = 3  # the scripted action appended to the observation
@@ -43,10 +45,14 @@ PROBE_ON = 0.25  # a requested probe's base level: just above the env's threshol
 
 
 class ScriptedBase:
-    """The scripted policy's actions as the base of residual control, and the composition."""
+    """The scripted policy's actions as the base of residual control, and the composition.
 
-    def __init__(self, n_agents: int = 3):
-        self.scripted = ScriptedPolicy(n_agents)
+    ``base``: the scripted variant (``agents.scripted.VARIANTS``): ``"scripted"``, or
+    ``"scripted-investigate"``, which drives straight while a wheel slip is suspected."""
+
+    def __init__(self, n_agents: int = 3, base: str = "scripted"):
+        self.name = base
+        self.scripted = make_scripted(base, n_agents)
         self.base: dict[str, np.ndarray] = {}
 
     def reset(self, seed: int) -> None:
@@ -85,10 +91,10 @@ RESIDUAL_ACTION_SPACE = spaces.Box(-RESIDUAL_BOUND, RESIDUAL_BOUND, (BASE_DIM,),
 class ScriptedResidual(BaseParallelWrapper):
     """The task's parallel env with residual actions over the scripted policy (see the module docstring)."""
 
-    def __init__(self, env):
+    def __init__(self, env, base: str = "scripted"):
         super().__init__(env)
         self.metadata = env.metadata
-        self._base = ScriptedBase(len(env.possible_agents))
+        self._base = ScriptedBase(len(env.possible_agents), base)
         self._obs_spaces = {a: residual_observation_space(env.observation_space(a)) for a in env.possible_agents}
 
     def observation_space(self, agent):

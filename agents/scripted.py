@@ -11,6 +11,27 @@ From each robot's own task observation only (layout: ``coopfdi_env.task.obs_layo
   meeting with this peer" drops to 0), backs off, and takes the peers in turn; it scans and
   wanders when no peer is in view.
 
+That is the scripted baseline of the task as specified, and the default. One option goes
+beyond it (used as the base of the shipped residual PPO baseline, ``agents.residual``):
+
+* **Investigate** (``investigate_below``, off by default): while P(H0) is below this, with a
+  wheel slip (H1 or H2) the most probable fault and no probe running or confirmed,
+  drive straight at ``investigate_speed`` (ahead; back when the sonar reads under
+  ``INVESTIGATE_CLEAR_M``) instead of meeting, until the alarm (then probe as above) or until
+  the evidence fades. Layer 1 sees a slip only in the heading rate the wheels should have
+  produced and did not, so a robot that stands still in a meeting hold, or turns slowly while
+  approaching, shows it late; driving both wheels hard and straight also separates the wheels
+  (spinning on the spot makes H1 and H2 predict nearly the same turn rate). Measured with
+  robot_0 given a right-wheel slip at 1 s, and a probe requested at the alarm (10 seeds): still,
+  no alarm in 29 s; straight at 0.5, the alarm 1.2 s after the onset and the slip confirmed at
+  2.7 s; straight at 1.0, 0.6 s and 2.1 s; spinning at 0.3, the alarm after 2.6 s and no
+  confirmation. On the task (200 validation episodes) the option also lets a stuck compass,
+  which looks like a slip to layer 1 while the robot turns, agree with the wheels again:
+  P(H0) recovers instead of ending in a probe that confirms a slip. Stuck wheels (H3..H5) are
+  left out: layer 1 alarms on them soon anyway, and a stuck wheel driven hard and straight was
+  taken for a dead encoder (which isolates without a probe): 10 stuck wheels in 200 validation
+  episodes.
+
 Deterministic given its seed (``reset(seed)`` at each episode).
 """
 
@@ -22,6 +43,12 @@ from agents.meeting import MeetingPolicy
 from coopfdi_env.task import obs_layout
 
 P_DETECT = 0.01  # BankParams.p_detect
+INVESTIGATE_CLEAR_M = 0.6  # investigating, drive back instead of ahead when the sonar reads less
+INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant, chosen on validation seeds (README)
+
+# The named variants (``coopfdi evaluate --policy NAME``; ``residual.base`` in agents/hyperparams/ppo.yml):
+# ScriptedPolicy keywords.
+VARIANTS: dict[str, dict] = {"scripted": {}, "scripted-investigate": {"investigate_below": INVESTIGATE_BELOW}}
 
 
 class ScriptedPolicy:
@@ -29,10 +56,21 @@ class ScriptedPolicy:
 
     name = "scripted"
 
-    def __init__(self, n_agents: int = 3, seed: int = 0, alarm_steps: int = 3, probe_speed: float = 0.5):
+    def __init__(self, n_agents: int = 3, seed: int = 0, alarm_steps: int = 3, probe_speed: float = 0.5,
+                 investigate_below: float | None = None, investigate_speed: float = 1.0):
         if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 2:
             raise ValueError(f"n_agents: expected an int >= 2 (the team task), got {n_agents!r}")
+        if investigate_below is not None and (isinstance(investigate_below, bool)
+                                              or not isinstance(investigate_below, (int, float))
+                                              or not P_DETECT < investigate_below < 1):
+            raise ValueError(f"investigate_below: expected None or a P(H0) level in ({P_DETECT}, 1), "
+                             f"got {investigate_below!r}")
+        if (isinstance(investigate_speed, bool) or not isinstance(investigate_speed, (int, float))
+                or not 0 < investigate_speed <= 1):
+            raise ValueError(f"investigate_speed: expected a wheel command in (0, 1], got {investigate_speed!r}")
         self.n, self.alarm_steps, self.probe_speed = n_agents, int(alarm_steps), float(probe_speed)
+        self.investigate_below = None if investigate_below is None else float(investigate_below)
+        self.investigate_speed = float(investigate_speed)
         self.layout = obs_layout(n_agents)
         self.reset(seed)
 
@@ -59,7 +97,20 @@ class ScriptedPolicy:
         probe = alarm and not running and not confirmed
         if running or probe:
             wheels = np.array([self.probe_speed, self.probe_speed], np.float32)
+        elif (self.investigate_below is not None and p[0] < self.investigate_below and not confirmed
+              and 1 <= int(np.argmax(p[1:])) + 1 <= 2):  # a slip leads
+            v = self.investigate_speed if obs[lay["core"]][4] > INVESTIGATE_CLEAR_M else -self.investigate_speed
+            wheels = np.array([v, v], np.float32)
         return np.array([wheels[0], wheels[1], 1.0 if probe else -1.0], dtype=np.float32)
 
     def __call__(self, observations: dict) -> dict:
         return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
+
+
+def make_scripted(variant: str = "scripted", n_agents: int = 3, seed: int = 0) -> ScriptedPolicy:
+    """The scripted policy of a named variant (``VARIANTS``)."""
+    if not isinstance(variant, str) or variant not in VARIANTS:
+        raise ValueError(f"scripted variant: expected one of {', '.join(VARIANTS)}, got {variant!r}")
+    policy = ScriptedPolicy(n_agents, seed=seed, **VARIANTS[variant])
+    policy.name = variant
+    return policy

@@ -7,7 +7,7 @@ does: a bad argument exits with code 2 and a message naming what was expected.
 * ``coopfdi train --algo ppo --timesteps N --seed S --out DIR [--section NAME]``: ``agents.ppo.train``
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
   checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
-* ``coopfdi evaluate --policy random|scripted|ppo-baseline|PATH --episodes N --seed S [--quick]
+* ``coopfdi evaluate --policy random|scripted|scripted-investigate|ppo-baseline|PATH --episodes N --seed S [--quick]
   [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
 """
@@ -19,7 +19,7 @@ import json
 import time
 from pathlib import Path
 
-POLICIES = ("random", "scripted", "ppo-baseline")
+POLICIES = ("random", "scripted", "scripted-investigate", "ppo-baseline")
 ALGOS = ("ppo",)
 BASELINE_DIR = Path(__file__).resolve().parent.parent / "agents" / "baselines" / "ppo-baseline"
 QUICK_EPISODES = 3
@@ -60,10 +60,10 @@ def make_policy(spec: str, env, seed: int = 0):
         from agents.random_policy import RandomPolicy
 
         return RandomPolicy(env.action_space(env.possible_agents[0]), seed=seed)
-    if spec == "scripted":
-        from agents.scripted import ScriptedPolicy
+    if spec in ("scripted", "scripted-investigate"):
+        from agents.scripted import make_scripted
 
-        return ScriptedPolicy(len(env.possible_agents), seed=seed)
+        return make_scripted(spec, len(env.possible_agents), seed=seed)
     path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
         raise ValueError(f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "

@@ -8,7 +8,7 @@ from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from agents.residual import PROBE_ON, RESIDUAL_ACTION_SPACE, ScriptedResidual
-from agents.scripted import ScriptedPolicy
+from agents.scripted import VARIANTS, make_scripted
 from coopfdi_env import rl_cli
 from coopfdi_env.task import make_task_parallel_env, run_episode
 
@@ -25,11 +25,12 @@ def test_the_wrapper_passes_the_pettingzoo_api_test():
     assert env.observation_space("robot_0").shape == (44,)
 
 
-def test_a_zero_residual_is_the_scripted_policy_step_for_step():
+@pytest.mark.parametrize("base", list(VARIANTS))
+def test_a_zero_residual_is_the_scripted_policy_step_for_step(base):
     """The same episode, bit for bit: scripted on the task env, and zero residuals on the wrapper."""
     plain = make_task_parallel_env(max_cycles=120)
-    records = run_episode(plain, ScriptedPolicy(3), seed=21)
-    wrapped = ScriptedResidual(make_task_parallel_env(max_cycles=120))
+    records = run_episode(plain, make_scripted(base), seed=21)
+    wrapped = ScriptedResidual(make_task_parallel_env(max_cycles=120), base)
     obs, _ = wrapped.reset(seed=21)
     while wrapped.agents:
         for o in obs.values():  # the base is in the observation: wheels in [-1, 1], probe -1 or PROBE_ON
@@ -103,7 +104,7 @@ def _residual_hyperparams(tmp_path, section="coopfdi_task", policy_kwargs=None, 
     import yaml
 
     config = _shipped(section)
-    assert config["residual"]["base"] == "scripted" and "warm_start" not in config
+    assert config["residual"]["base"] in VARIANTS and "warm_start" not in config
     config["residual"].update({"critic_warmup": 1024, **residual})
     config["policy_kwargs"].update(policy_kwargs or {})
     config["env_kwargs"] = {"max_cycles": 100}
@@ -134,7 +135,8 @@ def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     assert model.use_sde and log_std.shape == (256, 3)  # the shipped section explores with gSDE
     assert np.abs(log_std - _yaml_log_std()).max() < 0.2  # one update moved it a little
     policy = PPOPolicy(out)
-    assert policy.base is not None and policy.frame_stack == 4
+    base = _shipped()["residual"]["base"]
+    assert model.residual_base == base and policy.base.name == base and policy.frame_stack == 4  # saved, and run
     path = tmp_path / "e.json"
     assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--seed", "5", "--json", str(path)]) == 0
     first = json.loads(path.read_text())
@@ -159,7 +161,8 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
     assert log_std.shape == (256, 3) and (log_std == np.array([-6.0, -6.0, -3.5], np.float32)).all()
     assert not model.policy.action_net.weight.detach().numpy().any()  # the warm-up kept the actor frozen
     ours = rl_cli.evaluate(str(out), 1, 300)
-    assert ours["records"] == rl_cli.evaluate("scripted", 1, 300)["records"]  # a zero mean is the scripted policy
+    base = _shipped()["residual"]["base"]
+    assert ours["records"] == rl_cli.evaluate(base, 1, 300)["records"]  # a zero mean is the scripted base
 
 
 def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, capsys):
@@ -170,33 +173,38 @@ def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, c
     assert "residual.log_std: expected one log-std column per action component" in capsys.readouterr().err
 
 
-def test_a_zero_residual_model_evaluates_as_the_scripted_policy(tmp_path):
+@pytest.mark.parametrize("base", [None, *VARIANTS])
+def test_a_zero_residual_model_evaluates_as_its_scripted_base(tmp_path, base):
     """PPOPolicy composes the scripted base as the training wrapper does: a model whose action mean
-    is 0 everywhere gives the scripted policy's episodes exactly."""
+    is 0 everywhere gives its base's episodes exactly. The base is the model's ``residual_base``
+    (training saves it); a model without one (saved before the base was named) ran over the
+    plain scripted policy."""
     import torch
     from stable_baselines3 import PPO
 
     from agents.ppo import make_vec_env
 
-    venv = make_vec_env(1, 0, {"max_cycles": 100}, frame_stack=4, residual=True)
+    venv = make_vec_env(1, 0, {"max_cycles": 100}, frame_stack=4, residual=base or "scripted")
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, device="cpu", seed=0)
     with torch.no_grad():
         model.policy.action_net.weight.zero_()
         model.policy.action_net.bias.zero_()
+    if base is not None:
+        model.residual_base = base
     model.save(tmp_path / "zero.zip")
     venv.close()
     ours = rl_cli.evaluate(str(tmp_path / "zero.zip"), 2, 300)
-    scripted = rl_cli.evaluate("scripted", 2, 300)
+    scripted = rl_cli.evaluate(base or "scripted", 2, 300)
     assert ours["records"] == scripted["records"]
 
 
 @pytest.mark.parametrize(
     "residual,match",
     [
-        ({"base": "random"}, "expected a mapping with base: scripted"),
+        ({"base": "random"}, "expected a mapping with base: one of scripted, scripted-investigate"),
         ({"base": "scripted", "log_std": [-1.0, -1.0]}, "residual.log_std: expected 3 numbers"),
         ({"base": "scripted", "critic_warmup": -1}, "residual.critic_warmup: expected an int >= 0"),
-        ({"base": "scripted", "speed": 1}, "expected a mapping with base: scripted"),
+        ({"base": "scripted", "speed": 1}, "expected a mapping with base: one of scripted, scripted-investigate"),
     ],
 )
 def test_bad_residual_settings_are_clear_errors(tmp_path, capsys, residual, match):

@@ -83,7 +83,7 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
 @pytest.mark.parametrize(
     "argv,match",
     [
-        (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, ppo-baseline"),
+        (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, scripted-investigate, ppo-baseline"),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
         (["evaluate", "--policy", "random", "--seed", str(2**32)], "the training range"),
