@@ -17,13 +17,16 @@ evaluation seeds.
 
 Ways to start from the scripted policy, one per YAML section:
 
-* ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base: scripted}``;
-  ``agents.residual``). The policy's action is added to the scripted policy's, which it also
-  sees; the action mean's last layer starts at zero, so training starts exactly at the scripted
-  behaviour, and for the first ``critic_warmup`` robot-steps only the critic learns
-  (:func:`_critic_warmup`), so the first actor updates follow a fitted critic. It explores with
-  gSDE (SB3's ``use_sde``), whose noise columns ``residual.log_std`` sets per action component.
-* ``coopfdi_task_step_noise``: the former baseline, the same residual PPO with per-step Gaussian
+* ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base:
+  scripted-investigate}``; ``agents.residual``). The policy's action is added to that scripted
+  variant's (``agents.scripted.VARIANTS``), which it also sees; the action mean's last layer
+  starts at zero, so training starts exactly at the base behaviour, and for the first
+  ``critic_warmup`` robot-steps only the critic learns (:func:`_critic_warmup`), so the first
+  actor updates follow a fitted critic. It explores with gSDE (SB3's ``use_sde``), whose noise
+  columns ``residual.log_std`` sets per action component. The base's name is saved in the model
+  (``residual_base``), for :class:`PPOPolicy`.
+* ``coopfdi_task_plain_base``: the same over the plain scripted policy (shipped until 2026-12-13).
+* ``coopfdi_task_step_noise``: the same over the plain scripted policy with per-step Gaussian
   noise (``residual.log_std``: one log-std per action component) and rollouts of 256 steps.
 * ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
   PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;

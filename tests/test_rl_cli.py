@@ -62,12 +62,20 @@ def test_evaluate_quick_on_the_shipped_model(tmp_path, capsys):
 
 
 def test_the_shipped_baseline_is_small_and_complete():
+    import yaml
+
+    from agents.ppo import PPOPolicy, load_hyperparams
+
     folder = rl_cli.BASELINE_DIR
     assert (folder / "model.zip").stat().st_size < 5 * 2**20
     assert (folder / "config.yml").is_file() and (folder / "learning_curve.png").is_file()
+    config = yaml.safe_load((folder / "config.yml").read_text())
+    assert config["hyperparams"] == load_hyperparams(section=config["section"])  # the YAML still holds its settings
+    base = config["hyperparams"]["residual"]["base"]
+    assert PPOPolicy(folder).base.name == base  # evaluation runs the base it was trained over
 
 
-@pytest.mark.parametrize("policy", ["scripted", "random"])
+@pytest.mark.parametrize("policy", ["scripted", "scripted-investigate", "random"])
 def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     runs = []
     for name in ("a", "b"):

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from agents.scripted import INVESTIGATE_BELOW, VARIANTS, ScriptedPolicy, make_scripted
-from coopfdi_env import rl_cli
 from coopfdi_env.task import make_task_parallel_env, obs_layout
 
 LAY = obs_layout(3)
@@ -64,7 +63,7 @@ def test_the_alarm_still_starts_a_probe_while_investigating():
     assert np.array_equal(running, [0.5, 0.5, -1.0])  # the probe runs: drive ahead, no new request
 
 
-def test_an_investigating_team_confirms_a_slip_and_evaluates_deterministically():
+def test_an_investigating_team_confirms_a_slip():
     env = make_task_parallel_env(max_cycles=150)
     policy = make_scripted("scripted-investigate", seed=3)
     obs, _ = env.reset(seed=3, options={"faults": [{"agent": "robot_2", "fault": "left_wheel_slip", "onset_s": 2.0}]})
@@ -73,8 +72,6 @@ def test_an_investigating_team_confirms_a_slip_and_evaluates_deterministically()
     rec = env.records[2]
     assert rec.correct and rec.isolated == "left_wheel_slip" and rec.probes >= 1
     assert all(env.records[i].correct for i in (0, 1))  # healthy, nothing diagnosed
-    first = rl_cli.evaluate("scripted-investigate", 2, 700)
-    assert first["policy"] == "scripted-investigate" and first["records"] == rl_cli.evaluate("scripted-investigate", 2, 700)["records"]
 
 
 @pytest.mark.parametrize(

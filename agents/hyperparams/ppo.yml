@@ -2,11 +2,11 @@
 # Read by agents/ppo.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
 # What was tried, and measured, is in the README.
 
-# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the scripted policy (agents/residual.py),
-# exploring with gSDE, trained by
+# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the investigating scripted policy
+# (agents/residual.py, agents/scripted.py), exploring with gSDE, trained by
 #   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
 # (3600000 robot-steps, rounded up by SB3 to 147 rollouts of 24576 samples: 3612672.)
-coopfdi_task:
+coopfdi_task: &shipped
   n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
   frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
   policy: MlpPolicy
@@ -26,11 +26,20 @@ coopfdi_task:
     net_arch: [256, 256]
     activation_fn: tanh
   residual:
-    base: scripted          # the policy's action is added to agents/scripted.py's, which it also sees
+    base: scripted-investigate  # the policy's action is added to this scripted variant's, which it also sees
     log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so action noise std 0.02 on
                             # the wheels and 0.3 on the probe (spurious probes stop meetings)
     critic_warmup: 61440    # robot-steps fitting only the critic before the actor moves
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
+
+# The baseline shipped until 2026-12-13: the same, over the plain scripted policy,
+#   coopfdi train --algo ppo --section coopfdi_task_plain_base --timesteps 3600000 --seed 0 --out runs/ppo-plain-base
+coopfdi_task_plain_base:
+  <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead
+  residual:
+    base: scripted
+    log_std: [-6.17, -6.17, -3.46]
+    critic_warmup: 61440
 
 # The former baseline: the same residual PPO with per-step Gaussian noise and rollouts of 256 steps,
 #   coopfdi train --algo ppo --section coopfdi_task_step_noise --timesteps 3600000 --seed 0 --out runs/ppo-step-noise

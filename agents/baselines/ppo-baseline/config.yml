@@ -8,7 +8,7 @@ args:
   progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-191711
+  run_name: coopfdi_task__ppo__s0__20261213-203508
 algo: ppo
 section: coopfdi_task
 hyperparams:
@@ -33,7 +33,7 @@ hyperparams:
     - 256
     activation_fn: tanh
   residual:
-    base: scripted
+    base: scripted-investigate
     log_std:
     - -6.17
     - -6.17
