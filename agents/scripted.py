@@ -25,9 +25,10 @@ beyond it (used as the base of the shipped residual PPO baseline, ``agents.resid
   robot_0 given a right-wheel slip at 1 s, and a probe requested at the alarm (10 seeds): still,
   no alarm in 29 s; straight at 0.5, the alarm 1.2 s after the onset and the slip confirmed at
   2.7 s; straight at 1.0, 0.6 s and 2.1 s; spinning at 0.3, the alarm after 2.6 s and no
-  confirmation. On the task (200 validation episodes) the option also lets a stuck compass,
-  which looks like a slip to layer 1 while the robot turns, agree with the wheels again:
-  P(H0) recovers instead of ending in a probe that confirms a slip. Stuck wheels (H3..H5) are
+  confirmation. The option also lets a stuck compass, which looks like a slip to layer 1 while
+  the robot turns, agree with the wheels again, so that no alarm comes: on 200 validation
+  episodes, 10 of the 42 robots with a stuck compass were probed (all 42 under the plain
+  policy) and 4 ended with a slip isolation (20). Stuck wheels (H3..H5) are
   left out: layer 1 alarms on them soon anyway, and a stuck wheel driven hard and straight was
   taken for a dead encoder (which isolates without a probe): 10 stuck wheels in 200 validation
   episodes.
