@@ -51,9 +51,13 @@ class ScriptedBase:
     ``"scripted-investigate"``, which drives straight while a wheel slip is suspected."""
 
     def __init__(self, n_agents: int = 3, base: str = "scripted"):
-        self.name = base
         self.scripted = make_scripted(base, n_agents)
         self.base: dict[str, np.ndarray] = {}
+
+    @property
+    def name(self) -> str:
+        """The scripted variant's name."""
+        return self.scripted.name
 
     def reset(self, seed: int) -> None:
         self.scripted.reset(int(seed))

@@ -60,9 +60,9 @@ def make_policy(spec: str, env, seed: int = 0):
         from agents.random_policy import RandomPolicy
 
         return RandomPolicy(env.action_space(env.possible_agents[0]), seed=seed)
-    if spec in ("scripted", "scripted-investigate"):
-        from agents.scripted import make_scripted
+    from agents.scripted import VARIANTS, make_scripted
 
+    if spec in VARIANTS:
         return make_scripted(spec, len(env.possible_agents), seed=seed)
     path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():

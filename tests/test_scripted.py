@@ -25,7 +25,9 @@ def _act(policy: ScriptedPolicy, obs: np.ndarray) -> np.ndarray:
 
 
 def test_the_variants_are_named_and_the_plain_one_is_the_default():
-    assert list(VARIANTS) == ["scripted", "scripted-investigate"]
+    from coopfdi_env.rl_cli import POLICIES
+
+    assert list(VARIANTS) == ["scripted", "scripted-investigate"] and set(VARIANTS) <= set(POLICIES)
     assert make_scripted().investigate_below is None and make_scripted().name == "scripted"
     inv = make_scripted("scripted-investigate", 3, seed=4)
     assert inv.investigate_below == INVESTIGATE_BELOW and inv.name == "scripted-investigate"
