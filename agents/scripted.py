@@ -22,10 +22,10 @@ beyond it (used as the base of the shipped residual PPO baseline, ``agents.resid
   produced and did not, so a robot that stands still in a meeting hold, or turns slowly while
   approaching, shows it late; driving both wheels hard and straight also separates the wheels
   (spinning on the spot makes H1 and H2 predict nearly the same turn rate). Measured with
-  robot_0 given a right-wheel slip at 1 s, and a probe requested at the alarm (10 seeds): still,
-  no alarm in 29 s; straight at 0.5, the alarm 1.2 s after the onset and the slip confirmed at
-  2.7 s; straight at 1.0, 0.6 s and 2.1 s; spinning at 0.3, the alarm after 2.6 s and no
-  confirmation. The option also lets a stuck compass, which looks like a slip to layer 1 while
+  robot_0 given a right-wheel slip at 1 s, and a probe requested as soon as P(H0) < 0.01 (10
+  seeds): standing still, P(H0) never got there in 29 s; straight at 0.5, it did 1.2 s after the
+  onset and the slip was confirmed at 2.7 s; straight at 1.0, 0.6 s and 2.1 s; spinning at 0.3,
+  2.6 s and no confirmation within the episode. The option also lets a stuck compass, which looks like a slip to layer 1 while
   the robot turns, agree with the wheels again, so that no alarm comes: on 200 validation
   episodes, 10 of the 42 robots with a stuck compass were probed (all 42 under the plain
   policy) and 4 ended with a slip isolation (20). Stuck wheels (H3..H5) are
