@@ -94,12 +94,13 @@ class ScriptedPolicy:
         idle, running, _, confirmed = obs[lay["probe"]] > 0.5
         self.low_steps[i] = self.low_steps[i] + 1 if p[0] < P_DETECT else 0
         wheels = self.meeting.act(i, obs[lay["core"]])
-        alarm = self.low_steps[i] >= self.alarm_steps and 1 <= int(np.argmax(p[1:])) + 1 <= 5
+        lead = int(np.argmax(p[1:])) + 1  # the most probable fault, H1..H7
+        alarm = self.low_steps[i] >= self.alarm_steps and lead <= 5  # one the probe tests
         probe = alarm and not running and not confirmed
         if running or probe:
             wheels = np.array([self.probe_speed, self.probe_speed], np.float32)
         elif (self.investigate_below is not None and p[0] < self.investigate_below and not confirmed
-              and 1 <= int(np.argmax(p[1:])) + 1 <= 2):  # a slip leads
+              and lead <= 2):  # a slip leads
             v = self.investigate_speed if obs[lay["core"]][4] > INVESTIGATE_CLEAR_M else -self.investigate_speed
             wheels = np.array([v, v], np.float32)
         return np.array([wheels[0], wheels[1], 1.0 if probe else -1.0], dtype=np.float32)
