@@ -205,6 +205,35 @@ class MeetingPolicy:
         self.mode[i], self.target[i] = SEARCH, None
         self.search_phase[i], self.timer[i] = "scan", self.p.scan_steps
 
+    def _start_approach(self, i: int) -> None:
+        self.squaring[i], self.approach_age[i], self.still_count[i] = False, 0, 0
+        self.last_sonar[i] = math.nan
+
+    def _close_in(self, i: int, bearing: float, sonar: float) -> np.ndarray | None:
+        """One step of the far approach to the peer at ``bearing``; None once there (or stuck).
+
+        Keeps the peer just outside the meeting tolerance, at the cone's edge, where the sonar's
+        outermost ray still ranges it (no meeting starts on the way in), and drives by the sonar
+        to ``distance_m``. Done when arrived (within ``distance_tol_m``), when the robot's own sonar
+        repeats one value exactly for 3 steps with the peer in its cone (stuck: a healthy one has
+        noise; the maximum range, "nothing ahead", repeats exactly and says nothing), or after
+        ``square_after_steps``.
+        """
+        aim = math.copysign(self.p.offset_deg, bearing if bearing != 0.0 else 1.0)
+        off = bearing - aim
+        self.approach_age[i] += 1
+        error = sonar - self.p.distance_m  # the peer's distance error, when the sonar sees it
+        still = abs(off) < 3.0 and sonar == self.last_sonar[i] and sonar < self.p.sonar_range_m
+        self.last_sonar[i] = sonar
+        self.still_count[i] = self.still_count[i] + 1 if still else 0
+        arrived = abs(off) < 2.0 and abs(error) <= self.p.distance_tol_m
+        if arrived or self.still_count[i] >= 3 or self.approach_age[i] >= self.p.square_after_steps:
+            return None
+        forward = 0.0
+        if abs(off) < 3.0:  # the peer in the cone's edge: drive by the sonar, briskly to the end
+            forward = math.copysign(min(self.p.speed, max(0.15, 2.0 * abs(error))), error)
+        return self._wheels(forward, self._turn(off))
+
     # ------------------------------------------------------------------ the behaviour
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
@@ -227,8 +256,7 @@ class MeetingPolicy:
             if eligible:
                 self.target[i] = min(eligible, key=lambda j: (abs(eligible[j]), j))
                 self.mode[i], self.lost[i], self.timer[i] = APPROACH, 0, self.p.approach_steps
-                self.squaring[i], self.approach_age[i], self.still_count[i] = False, 0, 0
-                self.last_sonar[i] = math.nan
+                self._start_approach(i)
                 mode = APPROACH
             else:
                 self.timer[i] -= 1
@@ -254,7 +282,6 @@ class MeetingPolicy:
         self.lost[i] = 0
         bearing = peers[target]
         self.last_bearing[i] = bearing
-        error = sonar - self.p.distance_m  # the peer's distance error, when the sonar sees it
 
         if mode == APPROACH:
             self.timer[i] -= 1
@@ -266,26 +293,11 @@ class MeetingPolicy:
                     self.mode[i], self.timer[i] = HOLD, self.p.hold_steps
                     return self._wheels(0.0, 0.0)
                 return self._wheels(0.0, self._turn(bearing))
-            # Far: keep the peer just outside the meeting tolerance, at the cone's edge, where
-            # the sonar's outermost ray still ranges it; no meeting starts on the way in.
-            aim = math.copysign(self.p.offset_deg, bearing if bearing != 0.0 else 1.0)
-            off = bearing - aim
-            self.approach_age[i] += 1
-            # A sonar that repeats one value exactly, with the peer in its cone, is stuck (a healthy
-            # one has noise; the maximum range, "nothing ahead", repeats exactly and says nothing).
-            still = abs(off) < 3.0 and sonar == self.last_sonar[i] and sonar < self.p.sonar_range_m
-            self.last_sonar[i] = sonar
-            self.still_count[i] = self.still_count[i] + 1 if still else 0
-            arrived = abs(off) < 2.0 and abs(error) <= self.p.distance_tol_m
-            # own sonar useless (stuck) or the approach going nowhere: face the peer where it stands
-            give_up = self.still_count[i] >= 3 or self.approach_age[i] >= self.p.square_after_steps
-            if arrived or give_up:
+            wheels = self._close_in(i, bearing, sonar)
+            if wheels is None:  # arrived, or the approach cannot get nearer: face the peer where it stands
                 self.squaring[i] = True
                 return self._wheels(0.0, self._turn(bearing))
-            forward = 0.0
-            if abs(off) < 3.0:  # the peer in the cone's edge: drive by the sonar, briskly to the end
-                forward = math.copysign(min(self.p.speed, max(0.15, 2.0 * abs(error))), error)
-            return self._wheels(forward, self._turn(off))
+            return wheels
 
         # HOLD
         self.timer[i] -= 1

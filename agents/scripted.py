@@ -33,6 +33,10 @@ beyond it (used as the base of the shipped residual PPO baseline, ``agents.resid
   taken for a dead encoder (which isolates without a probe): 10 stuck wheels in 200 validation
   episodes.
 
+A second option replaces the meetings (``meeting="huddle"``): ``agents.huddle.HuddlePolicy``, in
+which the pairs take turns by the clock, the team stays together, and robots rock in place
+instead of standing still (about twice as many meetings per episode; README).
+
 Deterministic given its seed (``reset(seed)`` at each episode).
 """
 
@@ -40,6 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.huddle import HuddlePolicy
 from agents.meeting import MeetingPolicy
 from coopfdi_env.task import obs_layout
 
@@ -49,7 +54,12 @@ INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant, cho
 
 # The named variants (``coopfdi evaluate --policy NAME``; ``residual.base`` in agents/hyperparams/ppo.yml):
 # ScriptedPolicy keywords.
-VARIANTS: dict[str, dict] = {"scripted": {}, "scripted-investigate": {"investigate_below": INVESTIGATE_BELOW}}
+VARIANTS: dict[str, dict] = {
+    "scripted": {},
+    "scripted-investigate": {"investigate_below": INVESTIGATE_BELOW},
+    "scripted-huddle": {"investigate_below": INVESTIGATE_BELOW, "meeting": "huddle"},
+}
+MEETINGS = {"nearest": MeetingPolicy, "huddle": HuddlePolicy}  # ScriptedPolicy(meeting=...)
 
 
 class ScriptedPolicy:
@@ -58,7 +68,7 @@ class ScriptedPolicy:
     name = "scripted"
 
     def __init__(self, n_agents: int = 3, seed: int = 0, alarm_steps: int = 3, probe_speed: float = 0.5,
-                 investigate_below: float | None = None, investigate_speed: float = 1.0):
+                 investigate_below: float | None = None, investigate_speed: float = 1.0, meeting: str = "nearest"):
         if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 2:
             raise ValueError(f"n_agents: expected an int >= 2 (the team task), got {n_agents!r}")
         if investigate_below is not None and (isinstance(investigate_below, bool)
@@ -69,6 +79,9 @@ class ScriptedPolicy:
         if (isinstance(investigate_speed, bool) or not isinstance(investigate_speed, (int, float))
                 or not 0 < investigate_speed <= 1):
             raise ValueError(f"investigate_speed: expected a wheel command in (0, 1], got {investigate_speed!r}")
+        if not isinstance(meeting, str) or meeting not in MEETINGS:
+            raise ValueError(f"meeting: expected one of {', '.join(MEETINGS)}, got {meeting!r}")
+        self.meeting_kind = meeting
         self.n, self.alarm_steps, self.probe_speed = n_agents, int(alarm_steps), float(probe_speed)
         self.investigate_below = None if investigate_below is None else float(investigate_below)
         self.investigate_speed = float(investigate_speed)
@@ -78,7 +91,7 @@ class ScriptedPolicy:
     def reset(self, seed: int) -> None:
         """A new episode."""
         self._obs: list[np.ndarray | None] = [None] * self.n
-        self.meeting = MeetingPolicy(self.n, seed=int(seed), done=self._met)
+        self.meeting = MEETINGS[self.meeting_kind](self.n, seed=int(seed), done=self._met)
         self.low_steps = np.zeros(self.n, dtype=int)
 
     def _met(self, i: int, j: int) -> bool:

@@ -19,7 +19,7 @@ import json
 import time
 from pathlib import Path
 
-POLICIES = ("random", "scripted", "scripted-investigate", "ppo-baseline")
+POLICIES = ("random", "scripted", "scripted-investigate", "scripted-huddle", "ppo-baseline")
 ALGOS = ("ppo",)
 BASELINE_DIR = Path(__file__).resolve().parent.parent / "agents" / "baselines" / "ppo-baseline"
 QUICK_EPISODES = 3

@@ -75,7 +75,7 @@ def test_the_shipped_baseline_is_small_and_complete():
     assert PPOPolicy(folder).base.name == base  # evaluation runs the base it was trained over
 
 
-@pytest.mark.parametrize("policy", ["scripted", "scripted-investigate", "random"])
+@pytest.mark.parametrize("policy", ["scripted", "scripted-investigate", "scripted-huddle", "random"])
 def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     runs = []
     for name in ("a", "b"):
@@ -91,7 +91,7 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
 @pytest.mark.parametrize(
     "argv,match",
     [
-        (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, scripted-investigate, ppo-baseline"),
+        (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, ppo-baseline"),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
         (["evaluate", "--policy", "random", "--seed", str(2**32)], "the training range"),

@@ -1,4 +1,4 @@
-"""The scripted policy's variants (agents.scripted): the plain baseline and the investigating one."""
+"""The scripted policy's variants (agents.scripted): the plain baseline, the investigating one, the huddling one."""
 
 import numpy as np
 import pytest
@@ -27,11 +27,15 @@ def _act(policy: ScriptedPolicy, obs: np.ndarray) -> np.ndarray:
 def test_the_variants_are_named_and_the_plain_one_is_the_default():
     from coopfdi_env.rl_cli import POLICIES
 
-    assert list(VARIANTS) == ["scripted", "scripted-investigate"] and set(VARIANTS) <= set(POLICIES)
+    assert list(VARIANTS) == ["scripted", "scripted-investigate", "scripted-huddle"] and set(VARIANTS) <= set(POLICIES)
     assert make_scripted().investigate_below is None and make_scripted().name == "scripted"
     inv = make_scripted("scripted-investigate", 3, seed=4)
     assert inv.investigate_below == INVESTIGATE_BELOW and inv.name == "scripted-investigate"
-    with pytest.raises(ValueError, match="scripted variant: expected one of scripted, scripted-investigate, got 'x'"):
+    huddle = make_scripted("scripted-huddle", 3, seed=4)
+    assert huddle.investigate_below == INVESTIGATE_BELOW and huddle.meeting_kind == "huddle"
+    assert type(huddle.meeting).__name__ == "HuddlePolicy" and type(inv.meeting).__name__ == "MeetingPolicy"
+    with pytest.raises(ValueError, match="scripted variant: expected one of scripted, scripted-investigate, "
+                                         "scripted-huddle, got 'x'"):
         make_scripted("x")
 
 

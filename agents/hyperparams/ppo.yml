@@ -32,6 +32,15 @@ coopfdi_task: &shipped
     critic_warmup: 61440    # robot-steps fitting only the critic before the actor moves
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 
+# The same over the huddling scripted policy (agents/huddle.py),
+#   coopfdi train --algo ppo --section coopfdi_task_huddle --timesteps 3600000 --seed 0 --out runs/ppo-huddle
+coopfdi_task_huddle:
+  <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead
+  residual:
+    base: scripted-huddle
+    log_std: [-6.17, -6.17, -3.46]
+    critic_warmup: 61440
+
 # The baseline shipped until 2026-12-13: the same, over the plain scripted policy,
 #   coopfdi train --algo ppo --section coopfdi_task_plain_base --timesteps 3600000 --seed 0 --out runs/ppo-plain-base
 coopfdi_task_plain_base:

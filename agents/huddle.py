@@ -1,0 +1,210 @@
+"""A scheduled meeting behaviour: the team gathers and the pairs take turns by the clock.
+
+``agents.meeting.MeetingPolicy`` lets every robot pick the nearest peer it has not met; with three
+robots their choices often cross (0 waits for 1, 1 for 2, 2 for 0) and a meeting takes 10 s or
+more. ``HuddlePolicy`` removes the choice: time is cut into slots of ``slot_steps`` and in each
+slot the pairs of a round-robin schedule meet (``round_robin``: with three robots, one pair per
+slot and the third robot idle), the same schedule for every robot, from the step count alone (each
+robot counts its own steps from the episode's start; no message is needed). Per robot and step:
+
+* **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
+  (``MeetingPolicy._close_in``: the peer kept just outside the meeting tolerance, the gap closed
+  by the sonar to ``distance_m``), then face it squarely and hold until the meeting completes
+  (``done(i, j)``); then hold on to the end of the slot. A robot that has met its partner stays
+  where it is, and the next slot's partner is near: once the team has gathered (a huddle), a
+  meeting often completes about 1 s into its slot (traced episodes).
+* **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
+  faces that partner, which is busy facing another robot; when the partner turns to it (its own
+  meeting over, or in the next slot) their meeting starts at once.
+* **partner not in view**: turn toward the direction it was last seen in (compass heading plus
+  camera bearing, remembered per peer), for at most ``recall_steps``; then, and when it was never
+  seen, alternately spin on the spot (``search_steps``) and wander (``agents.wander.WanderPolicy``).
+* **rock** wherever the robot would otherwise stand still (holding, waiting for the slot's end):
+  both wheels at ``rock_speed``, back for ``rock_steps`` then ahead as long, and so on (counted
+  on the episode's clock, so two robots facing each other move apart and together in step).
+  Layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not; a
+  robot standing still shows nothing. Rocking straight keeps the heading and the bearing to the
+  peer, so it does not disturb the sonar and compass tests (both robots' readings are taken at
+  the same steps, so they range the same gap). Measured with robot_0 given a right-wheel slip at
+  1 s, and a probe requested as soon as P(H0) < 0.01 (10 seeds): standing still, P(H0) never got
+  there in 29 s; rocking at 1.0 with 5 steps each way, 0.6 s after the onset, and the slip was
+  confirmed 2.1 s after it in 8 of 10 runs (driving straight at 1.0: 0.6 s and 2.1 s, 10 of 10);
+  rocking at 0.6, 1.4 s and 2.9 s (9 of 10). A left wheel stuck was confirmed 1.7 s after its
+  onset with either.
+
+Measured on the 400 validation episodes (README, "The RL task and baseline"), inside
+``agents.scripted`` (variant ``scripted-huddle``): about twice as many meetings per episode as
+with ``MeetingPolicy``, about seven in ten of them with the previous partner again
+(the idle robot's approach often completes the next slot's meeting ahead of time, and the slot
+then repeats it); the
+share of healthy sonar tests that fail is the same, about 7 % (58 of 794 against 29 of 368 on
+200 episodes: a pillar or the third robot in one sonar's cone).
+
+Known limits: a robot with a stuck wheel cannot turn to face its partner (layer 1 isolates that
+fault anyway), so its slots are lost; a team that never gathers (peers out of the cameras' 3 m,
+behind pillars) meets little, and some sensor faults are never tested at all.
+
+Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from agents.meeting import MeetingParams, MeetingPolicy
+
+
+@dataclass(frozen=True)
+class HuddleParams:
+    """The schedule's settings (steps are control steps of 0.1 s)."""
+
+    slot_steps: int = 40
+    """Steps per slot of the schedule: a meeting's time, with room to gather at first."""
+    rock_speed: float = 0.6
+    """Wheel command while rocking in place; 0 holds still instead."""
+    rock_steps: int = 5
+    """Steps of each half of a rock (back, then ahead)."""
+    seek_turn: float = 0.5
+    """Turn command while looking for the partner."""
+    recall_steps: int = 40
+    """Steps to turn toward the partner's remembered direction before searching."""
+    search_steps: int = 30
+    """Steps of each search phase (spin, then wander)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            kind, what = (int, "an int") if f.type == "int" else ((int, float), "a real number")
+            if isinstance(value, bool) or not isinstance(value, kind):
+                raise TypeError(f"HuddleParams.{f.name}: expected {what}, got {type(value).__name__} {value!r}")
+            low_ok = value >= 0 if f.name == "rock_speed" else value > 0
+            if not math.isfinite(value) or not low_ok:
+                bound = ">= 0" if f.name == "rock_speed" else "> 0"
+                raise ValueError(f"HuddleParams.{f.name}: expected a finite value {bound}, got {value!r}")
+        for name in ("rock_speed", "seek_turn"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"HuddleParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
+
+
+def round_robin(n: int) -> list[list[tuple[int, int]]]:
+    """The rounds of a round-robin schedule of ``n`` robots (the circle method): every pair once.
+
+    With an odd ``n`` one robot sits out each round. ``round_robin(3)`` is
+    ``[[(1, 2)], [(0, 2)], [(0, 1)]]``.
+    """
+    slots: list[int | None] = list(range(n)) + ([None] if n % 2 else [])
+    m, rounds = len(slots), []
+    for _ in range(m - 1):
+        pairs = [(slots[k], slots[m - 1 - k]) for k in range(m // 2)]
+        rounds.append([(min(a, b), max(a, b)) for a, b in pairs if a is not None and b is not None])
+        slots = [slots[0], slots[-1]] + slots[1:-1]
+    return rounds
+
+
+class HuddlePolicy(MeetingPolicy):
+    """Scheduled meetings for ``n_agents`` robots; see the module docstring.
+
+    Same interface as ``MeetingPolicy``: ``act(i, obs)`` gives robot i's normalised wheel commands
+    from its own observation (the core layout), ``done(i, j)`` says whether robot i's meeting with
+    robot j has just completed. ``params`` are the approach's settings (``MeetingParams``),
+    ``huddle`` the schedule's (``HuddleParams``).
+    """
+
+    def __init__(
+        self,
+        n_agents: int = 3,
+        *,
+        params: MeetingParams | None = None,
+        huddle: HuddleParams | None = None,
+        done: Callable[[int, int], bool] | None = None,
+        seed: int = 0,
+    ):
+        huddle = HuddleParams() if huddle is None else huddle
+        if not isinstance(huddle, HuddleParams):
+            raise TypeError(f"huddle: expected a HuddleParams or None, got {type(huddle).__name__}")
+        self.h = huddle
+        super().__init__(n_agents, params=params, done=done, seed=seed)
+        self.rounds = round_robin(self.n)
+
+    def reset(self) -> None:
+        super().reset()
+        n = self.n
+        self.steps = [0] * n  # each robot's clock: steps since the episode's start
+        self.slot = [-1] * n
+        self.seen_deg: list[list[float | None]] = [[None] * n for _ in range(n)]  # world direction of each peer
+        self.unseen = [0] * n
+        self.finished = [False] * n
+
+    def partner(self, i: int, slot: int) -> int | None:
+        """Robot i's partner in schedule slot ``slot`` (None: idle)."""
+        for a, b in self.rounds[slot % len(self.rounds)]:
+            if i in (a, b):
+                return b if a == i else a
+        return None
+
+    def _rock(self, i: int) -> np.ndarray:
+        v = self.h.rock_speed if ((self.steps[i] - 1) // self.h.rock_steps) % 2 else -self.h.rock_speed
+        return self._wheels(v, 0.0)
+
+    def _set_target(self, i: int, j: int | None) -> None:
+        if j != self.target[i]:
+            self.target[i], self.unseen[i] = j, 0
+            self._start_approach(i)
+
+    def act(self, i: int, obs: np.ndarray) -> np.ndarray:
+        """Robot i's wheel commands from its own observation ``obs``."""
+        self.steps[i] += 1
+        slot = (self.steps[i] - 1) // self.h.slot_steps
+        peers = self._peers(i, obs)
+        for j, bearing in peers.items():
+            self.seen_deg[i][j] = float(obs[3]) + bearing  # compass heading + camera bearing
+        if slot != self.slot[i]:
+            self.slot[i], self.finished[i], self.target[i] = slot, False, None
+
+        j = self._choose(i, slot)
+        if j is None:
+            return self._rock(i)
+        self._set_target(i, j)
+        return self._go(i, j, peers, obs)
+
+    def _choose(self, i: int, slot: int) -> int | None:
+        """The peer robot i goes to now (None: rock in place)."""
+        j = self.partner(i, slot)
+        if j is not None and (self.finished[i] or (self.done is not None and self.done(i, j))):
+            if not self.finished[i]:
+                self.finished[i] = True
+                self.holds_completed[i] += 1
+            return None
+        if j is None:  # idle: get near the next slot's partner, if any
+            j = self.partner(i, slot + 1)
+        return j
+
+    def _go(self, i: int, j: int, peers: dict[int, float], obs: np.ndarray) -> np.ndarray:
+        """Robot i's step toward peer j: look for it, approach it, face it, then rock in place."""
+        compass, sonar = float(obs[3]), float(obs[4])
+        if j not in peers:
+            self.unseen[i] += 1
+            last = self.seen_deg[i][j]
+            if last is not None and self.unseen[i] < self.h.recall_steps:
+                error = (last - compass + 180.0) % 360.0 - 180.0
+                if abs(error) >= 15.0:  # else it should be in view and is not: keep turning
+                    self.spin_sign[i] = 1.0 if error > 0 else -1.0
+                return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
+            if (self.unseen[i] // self.h.search_steps) % 2 == 0:
+                return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
+            return self.wander.act(i, obs)
+        self.unseen[i] = 0
+        bearing = peers[j]
+        if not self.squaring[i]:
+            wheels = self._close_in(i, bearing, sonar)
+            if wheels is not None:
+                return wheels
+            self.squaring[i] = True
+            return self._wheels(0.0, self._turn(bearing))
+        if abs(bearing) > self.p.align_deg:
+            return self._wheels(0.0, self._turn(bearing))
+        return self._rock(i)

@@ -1,0 +1,128 @@
+"""The scheduled meeting behaviour (agents.huddle): the schedule, the approach, the rocking, a team."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from agents.huddle import HuddleParams, HuddlePolicy, round_robin
+from agents.scripted import make_scripted
+from coopfdi_env.task import make_task_parallel_env
+
+
+def _core(peer_bearings: dict[int, float] | None = None, sonar: float = 2.5, compass: float = 90.0) -> np.ndarray:
+    """Robot 0's core observation (3 robots): {peer k: bearing} in view, the sonar, the compass."""
+    obs = np.zeros(9, np.float32)
+    obs[3], obs[4] = compass, sonar
+    for k, bearing in (peer_bearings or {}).items():
+        obs[5 + 2 * k], obs[6 + 2 * k] = 1.0, bearing
+    return obs
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
+def test_the_round_robin_meets_every_pair_once_and_nobody_twice_in_a_round(n):
+    rounds = round_robin(n)
+    pairs = [p for r in rounds for p in r]
+    assert sorted(pairs) == list(itertools.combinations(range(n), 2))
+    for r in rounds:
+        robots = [i for p in r for i in p]
+        assert len(robots) == len(set(robots)) and len(r) == n // 2
+
+
+def test_each_robot_has_one_partner_per_slot_and_the_idle_one_seeks_the_next():
+    policy = HuddlePolicy(3, seed=0)
+    assert round_robin(3) == [[(1, 2)], [(0, 2)], [(0, 1)]]
+    assert [policy.partner(0, s) for s in range(4)] == [None, 2, 1, None]
+    policy.act(0, _core({0: 20.0}))  # robot 0, idle in slot 0, sees peer 0 (robot 1) and aims at robot 2
+    assert policy.target[0] == 2
+
+
+def test_a_robot_approaches_faces_and_then_rocks_in_place():
+    h = HuddleParams(slot_steps=40, rock_speed=0.6, rock_steps=5)
+    policy = HuddlePolicy(3, huddle=h, done=lambda i, j: False, seed=0)
+    policy.steps[0] = h.slot_steps  # slot 1: robot 0 meets robot 2, its peer 1
+    far = policy.act(0, _core({1: 9.0}, sonar=1.5))
+    assert far[0] == far[1] == pytest.approx(0.6)  # the peer at the cone's edge, far: ahead at full approach speed
+    square = policy.act(0, _core({1: 9.0}, sonar=0.6))
+    assert square[0] == -square[1] and square[0] > 0  # arrived: turns to face the peer (counter-clockwise)
+    rock = [policy.act(0, _core({1: 0.5}, sonar=0.6)) for _ in range(8)]
+    assert [float(a[0]) for a in rock] == pytest.approx([-0.6, -0.6, -0.6, 0.6, 0.6, 0.6, 0.6, 0.6])  # steps 43-50
+    assert all(a[0] == a[1] for a in rock)  # straight: the heading and the bearing stay
+
+
+def test_after_the_meeting_the_robot_rocks_until_the_next_slot_and_then_turns_to_the_next_partner():
+    met = {"now": False}
+    policy = HuddlePolicy(3, done=lambda i, j: met["now"] and j == 2, seed=0)
+    policy.steps[0] = 40  # slot 1: partner robot 2
+    policy.act(0, _core({1: 0.5}, sonar=0.6))
+    met["now"] = True
+    a = policy.act(0, _core({1: 0.5}, sonar=0.6))
+    met["now"] = False
+    assert policy.finished[0] and policy.holds_completed[0] == 1 and a[0] == a[1]
+    for _ in range(79 - policy.steps[0]):
+        a = policy.act(0, _core({1: 0.5}, sonar=0.6))
+        assert a[0] == a[1]  # rocking, whatever the peer does
+    policy.act(0, _core(compass=90.0))  # step 80, the last of slot 1
+    # slot 2: partner robot 1 (peer 0), last seen nowhere: the robot spins to look for it
+    turn = policy.act(0, _core(compass=90.0))
+    assert policy.target[0] == 1 and turn[0] == -turn[1] and abs(turn[0]) == pytest.approx(0.5)
+
+
+def test_a_robot_turns_toward_where_it_last_saw_its_partner():
+    policy = HuddlePolicy(3, seed=0)
+    policy.steps[0] = 80  # slot 2: partner robot 1 (peer 0)
+    policy.act(0, _core({0: -20.0}, compass=100.0))  # seen at 80 deg (world)
+    right = policy.act(0, _core(compass=170.0))  # now heading 170: robot 1 is 90 deg clockwise
+    assert right[0] < 0 < right[1]
+    left = policy.act(0, _core(compass=10.0))  # heading 10: 70 deg counter-clockwise
+    assert left[0] > 0 > left[1]
+
+
+@pytest.mark.parametrize(
+    "kwargs,error,match",
+    [
+        ({"slot_steps": 0}, ValueError, r"HuddleParams.slot_steps: expected a finite value > 0, got 0"),
+        ({"slot_steps": 4.5}, TypeError, "HuddleParams.slot_steps: expected an int, got float 4.5"),
+        ({"rock_speed": -0.1}, ValueError, r"HuddleParams.rock_speed: expected a finite value >= 0, got -0.1"),
+        ({"rock_speed": 1.5}, ValueError, r"HuddleParams.rock_speed: expected a wheel command <= 1, got 1.5"),
+        ({"seek_turn": float("nan")}, ValueError, "HuddleParams.seek_turn: expected a finite value > 0"),
+        ({"recall_steps": True}, TypeError, "HuddleParams.recall_steps: expected an int, got bool"),
+    ],
+)
+def test_bad_settings_are_clear_errors(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        HuddleParams(**kwargs)
+
+
+def test_bad_arguments_are_clear_errors():
+    with pytest.raises(TypeError, match="huddle: expected a HuddleParams or None, got dict"):
+        HuddlePolicy(3, huddle={"slot_steps": 10})
+    with pytest.raises(ValueError, match="n_agents: expected an int >= 2"):
+        HuddlePolicy(1)
+    with pytest.raises(ValueError, match="meeting: expected one of nearest, huddle, got 'circle'"):
+        make_scripted("scripted").__class__(3, meeting="circle")
+
+
+def test_no_rocking_holds_still():
+    policy = HuddlePolicy(3, huddle=HuddleParams(rock_speed=0.0), seed=0)
+    policy.steps[0] = 40
+    policy.act(0, _core({1: 9.0}, sonar=0.6))
+    assert np.array_equal(policy.act(0, _core({1: 0.5}, sonar=0.6)), [0.0, 0.0])
+
+
+def test_a_huddling_team_meets_more_than_the_nearest_peer_rule_and_isolates_a_sonar_offset():
+    """One seeded episode, as an example (the figures over 400 validation episodes are in the README)."""
+    faults = [{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 2.0, "magnitude": 0.2}]
+    env = make_task_parallel_env()
+    meetings = {}
+    for variant in ("scripted-investigate", "scripted-huddle"):
+        policy = make_scripted(variant, seed=1)
+        policy.reset(1)
+        obs, _ = env.reset(seed=1, options={"faults": faults})
+        while env.agents:
+            obs, *_ = env.step(policy(obs))
+        meetings[variant] = sum(r.meetings for r in env.records) // 2
+        rec = env.records[1]
+    assert meetings["scripted-huddle"] >= 2 * max(1, meetings["scripted-investigate"])
+    assert rec.correct and rec.sensors["sonar"] == {"status": "faulty", "kind": "offset", "magnitude": pytest.approx(0.2, abs=0.03)}
+    assert all(env.records[i].correct for i in (0, 2))  # healthy: every sensor ends ok
