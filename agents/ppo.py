@@ -18,7 +18,7 @@ evaluation seeds.
 Ways to start from the scripted policy, one per YAML section:
 
 * ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base:
-  scripted-investigate}``; ``agents.residual``). The policy's action is added to that scripted
+  scripted-huddle}``; ``agents.residual``). The policy's action is added to that scripted
   variant's (``agents.scripted.VARIANTS``), which it also sees; the action mean's last layer
   starts at zero, so training starts exactly at the base behaviour, and for the first
   ``critic_warmup`` robot-steps only the critic learns (:func:`_critic_warmup`), so the first

@@ -5,8 +5,9 @@ Residual policy learning (Silver et al. 2018, "Residual Policy Learning"; Johann
 hand-written controller's, so learning starts from the controller's behaviour, not from nothing,
 and has to learn only what the controller gets wrong. Here the controller is
 ``agents.scripted.ScriptedPolicy`` (probe at an alarm, meet the peers in turn), in one of its named
-variants (``agents.scripted.VARIANTS``: the plain ``scripted``, or ``scripted-investigate``, which
-drives straight while a wheel slip is suspected), and the learner is PPO (``residual: {base: NAME}``
+variants (``agents.scripted.VARIANTS``: the plain ``scripted``; ``scripted-investigate``, which
+drives straight while a wheel slip is suspected; ``scripted-huddle``, which also meets by a
+schedule and rocks in place, ``agents.huddle``), and the learner is PPO (``residual: {base: NAME}``
 in ``agents/hyperparams/ppo.yml``; training saves the name in the model as ``residual_base``).
 
 Per robot:
@@ -47,8 +48,7 @@ PROBE_ON = 0.25  # a requested probe's base level: just above the env's threshol
 class ScriptedBase:
     """The scripted policy's actions as the base of residual control, and the composition.
 
-    ``base``: the scripted variant (``agents.scripted.VARIANTS``): ``"scripted"``, or
-    ``"scripted-investigate"``, which drives straight while a wheel slip is suspected."""
+    ``base``: the scripted variant's name (``agents.scripted.VARIANTS``)."""
 
     def __init__(self, n_agents: int = 3, base: str = "scripted"):
         self.scripted = make_scripted(base, n_agents)

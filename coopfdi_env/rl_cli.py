@@ -7,7 +7,7 @@ does: a bad argument exits with code 2 and a message naming what was expected.
 * ``coopfdi train --algo ppo --timesteps N --seed S --out DIR [--section NAME]``: ``agents.ppo.train``
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
   checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
-* ``coopfdi evaluate --policy random|scripted|scripted-investigate|ppo-baseline|PATH --episodes N --seed S [--quick]
+* ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|ppo-baseline|PATH --episodes N --seed S [--quick]
   [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
 """

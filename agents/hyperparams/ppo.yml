@@ -2,8 +2,8 @@
 # Read by agents/ppo.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
 # What was tried, and measured, is in the README.
 
-# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the investigating scripted policy
-# (agents/residual.py, agents/scripted.py), exploring with gSDE, trained by
+# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the huddling scripted policy
+# (agents/residual.py, agents/scripted.py, agents/huddle.py), exploring with gSDE, trained by
 #   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
 # (3600000 robot-steps, rounded up by SB3 to 147 rollouts of 24576 samples: 3612672.)
 coopfdi_task: &shipped
@@ -26,22 +26,22 @@ coopfdi_task: &shipped
     net_arch: [256, 256]
     activation_fn: tanh
   residual:
-    base: scripted-investigate  # the policy's action is added to this scripted variant's, which it also sees
+    base: scripted-huddle   # the policy's action is added to this scripted variant's, which it also sees
     log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so action noise std 0.02 on
                             # the wheels and 0.3 on the probe (spurious probes stop meetings)
     critic_warmup: 61440    # robot-steps fitting only the critic before the actor moves
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 
-# The same over the huddling scripted policy (agents/huddle.py),
-#   coopfdi train --algo ppo --section coopfdi_task_huddle --timesteps 3600000 --seed 0 --out runs/ppo-huddle
-coopfdi_task_huddle:
+# The baseline shipped until the huddle (2026-12-13): the same, over the investigating scripted policy,
+#   coopfdi train --algo ppo --section coopfdi_task_investigate_base --timesteps 3600000 --seed 0 --out runs/ppo-investigate-base
+coopfdi_task_investigate_base:
   <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead
   residual:
-    base: scripted-huddle
+    base: scripted-investigate
     log_std: [-6.17, -6.17, -3.46]
     critic_warmup: 61440
 
-# The baseline shipped until 2026-12-13: the same, over the plain scripted policy,
+# The baseline shipped before that (until 2026-12-13): the same, over the plain scripted policy,
 #   coopfdi train --algo ppo --section coopfdi_task_plain_base --timesteps 3600000 --seed 0 --out runs/ppo-plain-base
 coopfdi_task_plain_base:
   <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead

@@ -1,14 +1,14 @@
 args:
   timesteps: 3600000
   seed: 0
-  out: runs/ppo-baseline
+  out: /tmp/s6/ship
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
-  progress_bar: true
+  progress_bar: false
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-203508
+  run_name: coopfdi_task__ppo__s0__20261213-224053
 algo: ppo
 section: coopfdi_task
 hyperparams:
@@ -33,7 +33,7 @@ hyperparams:
     - 256
     activation_fn: tanh
   residual:
-    base: scripted-investigate
+    base: scripted-huddle
     log_std:
     - -6.17
     - -6.17
