@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agents.huddle import HuddleParams, HuddlePolicy, round_robin
-from agents.scripted import make_scripted
+from agents.scripted import ScriptedPolicy, make_scripted
 from coopfdi_env.task import make_task_parallel_env
 
 
@@ -100,7 +100,7 @@ def test_bad_arguments_are_clear_errors():
     with pytest.raises(ValueError, match="n_agents: expected an int >= 2"):
         HuddlePolicy(1)
     with pytest.raises(ValueError, match="meeting: expected one of nearest, huddle, got 'circle'"):
-        make_scripted("scripted").__class__(3, meeting="circle")
+        ScriptedPolicy(3, meeting="circle")
 
 
 def test_no_rocking_holds_still():
