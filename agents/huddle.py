@@ -50,13 +50,13 @@ Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from agents.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env._checks import positive_fields
 
 
 @dataclass(frozen=True)
@@ -77,15 +77,7 @@ class HuddleParams:
     """Steps of each search phase (spin, then wander)."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            kind, what = (int, "an int") if f.type == "int" else ((int, float), "a real number")
-            if isinstance(value, bool) or not isinstance(value, kind):
-                raise TypeError(f"HuddleParams.{f.name}: expected {what}, got {type(value).__name__} {value!r}")
-            low_ok = value >= 0 if f.name == "rock_speed" else value > 0
-            if not math.isfinite(value) or not low_ok:
-                bound = ">= 0" if f.name == "rock_speed" else "> 0"
-                raise ValueError(f"HuddleParams.{f.name}: expected a finite value {bound}, got {value!r}")
+        positive_fields(self, zero_ok=("rock_speed",))
         for name in ("rock_speed", "seek_turn"):
             if getattr(self, name) > 1:
                 raise ValueError(f"HuddleParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")

@@ -69,11 +69,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from agents.wander import WanderPolicy
+from coopfdi_env._checks import positive_fields
 
 SEARCH, APPROACH, HOLD, LEAVE = "search", "approach", "hold", "leave"
 
@@ -116,13 +117,7 @@ class MeetingParams:
     """The sonar's maximum (RobotParams.sonar_range_m): a reading there means "nothing ahead"."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            kind, what = (int, "an int") if f.type == "int" else ((int, float), "a real number")
-            if isinstance(value, bool) or not isinstance(value, kind):
-                raise TypeError(f"MeetingParams.{f.name}: expected {what}, got {type(value).__name__} {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"MeetingParams.{f.name}: expected a finite value > 0, got {value!r}")
+        positive_fields(self)
         if self.distance_m >= 1.5:
             raise ValueError(
                 f"MeetingParams.distance_m: expected a gap in (0, 1.5) m (the diagnoser's meeting range), "

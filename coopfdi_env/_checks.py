@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from dataclasses import fields
 
 
 def real(value, what: str) -> float:
@@ -27,3 +28,19 @@ def integer(value, what: str, minimum: int) -> int:
     if value < minimum:
         raise ValueError(f"{what}: expected an int >= {minimum}, got {value!r}")
     return int(value)
+
+
+def positive_fields(params, zero_ok: tuple[str, ...] = ()) -> None:
+    """Every field of the dataclass ``params`` finite and > 0 (>= 0 for those in ``zero_ok``).
+
+    A field annotated ``int`` must be an int; any other, a real number (bools are refused in both).
+    """
+    cls = type(params).__name__
+    for f in fields(params):
+        value = getattr(params, f.name)
+        kind, what = (numbers.Integral, "an int") if f.type == "int" else (numbers.Real, "a real number")
+        if isinstance(value, bool) or not isinstance(value, kind):
+            raise TypeError(f"{cls}.{f.name}: expected {what}, got {type(value).__name__} {value!r}")
+        zero = f.name in zero_ok
+        if not math.isfinite(value) or value < 0 or (value == 0 and not zero):
+            raise ValueError(f"{cls}.{f.name}: expected a finite value {'>=' if zero else '>'} 0, got {value!r}")
