@@ -57,6 +57,7 @@ import numpy as np
 
 from agents.meeting import MeetingParams, MeetingPolicy
 from coopfdi_env._checks import positive_fields
+from coopfdi_env.fdi.cooperative import wrap180
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,8 @@ class HuddlePolicy(MeetingPolicy):
             raise TypeError(f"huddle: expected a HuddleParams or None, got {type(huddle).__name__}")
         self.h = huddle
         super().__init__(n_agents, params=params, done=done, seed=seed)
-        self.rounds = round_robin(self.n)
+        # per round, {robot: its partner}; a robot absent from a round is idle in it
+        self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]
 
     def reset(self) -> None:
         super().reset()
@@ -134,16 +136,13 @@ class HuddlePolicy(MeetingPolicy):
 
     def partner(self, i: int, slot: int) -> int | None:
         """Robot i's partner in schedule slot ``slot`` (None: idle)."""
-        for a, b in self.rounds[slot % len(self.rounds)]:
-            if i in (a, b):
-                return b if a == i else a
-        return None
+        return self.partners[slot % len(self.partners)].get(i)
 
     def _rock(self, i: int) -> np.ndarray:
         v = self.h.rock_speed if ((self.steps[i] - 1) // self.h.rock_steps) % 2 else -self.h.rock_speed
         return self._wheels(v, 0.0)
 
-    def _set_target(self, i: int, j: int | None) -> None:
+    def _set_target(self, i: int, j: int) -> None:
         if j != self.target[i]:
             self.target[i], self.unseen[i] = j, 0
             self._start_approach(i)
@@ -183,7 +182,7 @@ class HuddlePolicy(MeetingPolicy):
             self.unseen[i] += 1
             last = self.seen_deg[i][j]
             if last is not None and self.unseen[i] < self.h.recall_steps:
-                error = (last - compass + 180.0) % 360.0 - 180.0
+                error = wrap180(last - compass)
                 if abs(error) >= 15.0:  # else it should be in view and is not: keep turning
                     self.spin_sign[i] = 1.0 if error > 0 else -1.0
                 return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
