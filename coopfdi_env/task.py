@@ -388,6 +388,33 @@ class RobotRecord:
         d["correct"] = self.correct
         return d
 
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "RobotRecord":
+        """The record back from :meth:`as_dict` (an evaluate JSON's ``records``); derived keys are ignored."""
+        if not isinstance(d, Mapping):
+            raise TypeError(f"a robot record: expected a mapping, got {type(d).__name__}")
+        names = [f.name for f in fields(cls)]
+        missing = [n for n in ("fault", "onset_s") if n not in d]
+        if missing:
+            raise ValueError(f"a robot record: expected the keys of RobotRecord.as_dict, missing {missing}")
+        return cls(**{n: d[n] for n in names if n in d})
+
+    @property
+    def time_to_correct_s(self) -> float | None:
+        """Onset to the first exactly right diagnosis, for a robot diagnosed right at the end; else None."""
+        if self.fault is None or not self.correct or self.correct_s is None:
+            return None
+        return self.correct_s - self.onset_s
+
+    @property
+    def time_to_diagnosis_s(self) -> float | None:
+        """Like :attr:`time_to_correct_s`, a robot not diagnosed right counting until the episode's end
+        (right-censored); None for a healthy robot or a fault that did not begin within the episode."""
+        if self.fault is None or self.end_s is None or not self.onset_s < self.end_s:
+            return None
+        t = self.time_to_correct_s
+        return self.end_s - self.onset_s if t is None else t
+
 
 def _sensor_of(fault: str | None) -> str | None:
     return fault.split("_")[0] if fault in SENSOR_FAULTS else None
@@ -802,12 +829,10 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         rs = [r for r in robots if fault_class(r.fault) == cls]
         acc[cls] = {"n": len(rs), "accuracy": _mean([r.correct for r in rs])}
         if cls != "healthy":
-            right = [r.correct and r.correct_s is not None for r in rs]
-            ts = [r.correct_s - r.onset_s for r, ok in zip(rs, right) if ok]
+            ts = [t for t in (r.time_to_correct_s for r in rs) if t is not None]
             all_times += ts
             times[cls] = _mean(ts)
-            cs = [(r.correct_s if ok else r.end_s) - r.onset_s
-                  for r, ok in zip(rs, right) if r.end_s is not None and r.onset_s < r.end_s]
+            cs = [t for t in (r.time_to_diagnosis_s for r in rs) if t is not None]
             all_censored += cs
             censored[cls] = _mean(cs)
     times["overall"] = _mean(all_times)
