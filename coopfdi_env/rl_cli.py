@@ -1,6 +1,6 @@
-"""``coopfdi train`` and ``coopfdi evaluate``: the RL baseline's subcommands.
+"""``coopfdi train``, ``coopfdi evaluate`` and ``coopfdi compare``: the RL baseline's subcommands.
 
-``add_subcommands(subparsers)`` adds both to the ``coopfdi`` parser (``coopfdi_env.cli``);
+``add_subcommands(subparsers)`` adds them to the ``coopfdi`` parser (``coopfdi_env.cli``);
 :func:`main` runs them on their own (``python -m coopfdi_env.rl_cli``), the way ``cli.main``
 does: a bad argument exits with code 2 and a message naming what was expected.
 
@@ -10,6 +10,8 @@ does: a bad argument exits with code 2 and a message naming what was expected.
 * ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|ppo-baseline|PATH --episodes N --seed S [--quick]
   [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
+* ``coopfdi compare A.json B.json [--resamples R] [--seed S] [--json FILE]``: two evaluate JSONs on
+  the same seeds, A minus B with paired bootstrap intervals (``coopfdi_env.compare``).
 """
 
 from __future__ import annotations
@@ -149,6 +151,35 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# compare
+# --------------------------------------------------------------------------------------------
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Compare two `coopfdi evaluate` JSONs on the same seeds: A minus B, with paired bootstrap intervals."""
+    from .compare import compare, format_comparison
+
+    _check_int(args, "resamples", 100)
+    _check_int(args, "seed", 0)
+    results = []
+    for name, path in (("A", args.a), ("B", args.b)):
+        try:
+            results.append(json.loads(Path(path).read_text()))
+        except (OSError, ValueError) as exc:
+            _fail(args, f"{name}: expected a JSON file written by `coopfdi evaluate`, got {path!r} ({exc})")
+    try:
+        comparison = compare(*results, resamples=args.resamples, seed=args.seed)
+    except (TypeError, ValueError) as exc:
+        _fail(args, str(exc))
+    if args.json:
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(comparison, indent=1))
+    print(format_comparison(comparison))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
 # wiring
 # --------------------------------------------------------------------------------------------
 
@@ -164,7 +195,7 @@ def _check_int(args: argparse.Namespace, name: str, minimum: int) -> None:
 
 
 def add_subcommands(subparsers) -> None:
-    """Add ``train`` and ``evaluate`` to the ``coopfdi`` parser's subparsers."""
+    """Add ``train``, ``evaluate`` and ``compare`` to the ``coopfdi`` parser's subparsers."""
     from agents.ppo import HYPERPARAMS, SECTION
 
     train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
@@ -187,6 +218,14 @@ def add_subcommands(subparsers) -> None:
     ev.add_argument("--quick", action="store_true", help=f"{QUICK_EPISODES} episodes, for CI")
     ev.add_argument("--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)")
     ev.set_defaults(func=cmd_evaluate, _parser=ev)
+
+    cmp = subparsers.add_parser("compare", help=cmd_compare.__doc__, description=cmd_compare.__doc__)
+    cmp.add_argument("a", metavar="A.json", help="an evaluate JSON (A)")
+    cmp.add_argument("b", metavar="B.json", help="an evaluate JSON of the same seeds (B)")
+    cmp.add_argument("--resamples", type=int, default=4000, help="bootstrap resamples of the episodes")
+    cmp.add_argument("--seed", type=int, default=0, help="the bootstrap's seed")
+    cmp.add_argument("--json", default=None, help="also write the comparison here")
+    cmp.set_defaults(func=cmd_compare, _parser=cmp)
 
 
 def main(argv: list[str] | None = None) -> int:
