@@ -260,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
     from coopfdi_env.rl_cli import add_subcommands as add_rl_subcommands
 
-    add_rl_subcommands(sub)  # train, evaluate (the RL baseline)
+    add_rl_subcommands(sub)  # train, evaluate, compare (the RL baseline)
     return parser
 
 

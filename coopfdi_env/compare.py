@@ -37,6 +37,9 @@ def _episodes(result: object, name: str) -> list[list[RobotRecord]]:
     if not isinstance(result, Mapping):
         raise TypeError(f"{name}: expected an evaluate result (a mapping, as `coopfdi evaluate` writes it), "
                         f"got {type(result).__name__}")
+    seeds = result.get("seeds")
+    if not (isinstance(seeds, list) and len(seeds) == 2 and all(isinstance(x, int) for x in seeds)):
+        raise ValueError(f"{name}: expected 'seeds', the first and last seed [S, S + N - 1], got {seeds!r}")
     records = result.get("records")
     if not isinstance(records, list) or not records or not all(isinstance(ep, list) for ep in records):
         raise ValueError(f"{name}: expected 'records', a non-empty list of episodes (lists of robot records), "

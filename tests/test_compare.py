@@ -114,6 +114,8 @@ def test_different_seeds_or_robots_are_refused():
         compare([1, 2], b)
     with pytest.raises(ValueError, match="'records'"):
         compare({"seeds": [100, 101]}, b)
+    with pytest.raises(ValueError, match="'seeds'"):
+        compare({k: v for k, v in a.items() if k != "seeds"}, b)
     with pytest.raises(ValueError, match="resamples: expected an int >= 100"):
         compare(a, b, resamples=10)
     with pytest.raises(ValueError, match="seed: expected an int >= 0"):
