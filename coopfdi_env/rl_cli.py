@@ -8,7 +8,7 @@ does: a bad argument exits with code 2 and a message naming what was expected.
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
   checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
 * ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|ppo-baseline|PATH --episodes N --seed S [--quick]
-  [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
+  [--workers W] [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
 * ``coopfdi compare A.json B.json [--resamples R] [--seed S] [--json FILE]``: two evaluate JSONs on
   the same seeds, A minus B with paired bootstrap intervals (``coopfdi_env.compare``).
@@ -75,15 +75,56 @@ def make_policy(spec: str, env, seed: int = 0):
     return PPOPolicy(path, env.observation_space(env.possible_agents[0]))
 
 
-def evaluate(spec: str, episodes: int, seed: int) -> dict:
-    """``episodes`` episodes of policy ``spec`` on seeds ``seed`` ..; the summary and every record."""
-    from coopfdi_env.task import make_task_parallel_env, run_episode, summarise
+def _run_seeds(spec: str, seeds: list[int]) -> list:
+    """The records of policy ``spec`` on each of ``seeds`` (one fresh env and policy; what a worker runs).
+
+    Each episode resets the env and the policy from its own seed, so the records do not depend on
+    how the seeds are split between workers."""
+    from coopfdi_env.task import make_task_parallel_env, run_episode
 
     env = make_task_parallel_env()
-    policy = make_policy(spec, env, seed)
-    start = time.perf_counter()
-    runs = [run_episode(env, policy, seed + k) for k in range(episodes)]
+    policy = make_policy(spec, env, seeds[0])
+    runs = [run_episode(env, policy, s) for s in seeds]
     env.close()
+    return runs
+
+
+def _worker_init(uses_torch: bool) -> None:
+    """One thread of torch per worker process: the workers already fill the cores."""
+    if uses_torch:
+        import torch
+
+        torch.set_num_threads(1)
+
+
+def _pool_context():
+    """forkserver where there is one (the parent may hold torch's thread pools, which fork does not
+    carry safely), else the platform's default."""
+    import multiprocessing
+
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else None)
+
+
+def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
+    """``episodes`` episodes of policy ``spec`` on seeds ``seed`` ..; the summary and every record.
+
+    ``workers`` > 1 runs chunks of seeds in a process pool; the records are the same as with one."""
+    from coopfdi_env.task import summarise
+
+    seeds = list(range(seed, seed + episodes))
+    start = time.perf_counter()
+    if workers == 1:
+        runs = _run_seeds(spec, seeds)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        size = max(1, -(-episodes // (4 * workers)))  # about four chunks per worker, for balance
+        chunks = [seeds[k:k + size] for k in range(0, episodes, size)]
+        uses_torch = spec == "ppo-baseline" or spec not in POLICIES  # a PPO model
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_worker_init,
+                                 initargs=(uses_torch,)) as pool:
+            runs = [run for part in pool.map(_run_seeds, [spec] * len(chunks), chunks) for run in part]
     summary = summarise(runs)
     summary = {"policy": spec, "seeds": [seed, seed + episodes - 1], **summary,
                "wall_time_s": round(time.perf_counter() - start, 2),
@@ -141,7 +182,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
             _fail(args, f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
                         f"holding model.zip, got {args.policy!r}")
-    summary = evaluate(args.policy, episodes, args.seed)
+    _check_int(args, "workers", 1)
+    summary = evaluate(args.policy, episodes, args.seed, workers=min(args.workers, episodes))
     out = Path(args.json) if args.json else Path("runs") / "evaluate" / f"{Path(args.policy).stem}-s{args.seed}-n{episodes}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1))
@@ -216,6 +258,8 @@ def add_subcommands(subparsers) -> None:
     ev.add_argument("--episodes", type=int, default=None, help=f"episodes (default 200; {QUICK_EPISODES} with --quick)")
     ev.add_argument("--seed", type=int, default=0, help="first seed; episode k uses seed + k")
     ev.add_argument("--quick", action="store_true", help=f"{QUICK_EPISODES} episodes, for CI")
+    ev.add_argument("--workers", type=int, default=1,
+                    help="processes to run the episodes in (the records do not depend on it)")
     ev.add_argument("--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)")
     ev.set_defaults(func=cmd_evaluate, _parser=ev)
 

@@ -88,9 +88,17 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     assert len(runs[0]["records"][0]) == 3 and runs[0]["seeds"] == [7, 7]
 
 
+@pytest.mark.parametrize("policy", ["random", "scripted-huddle", "ppo-baseline"])
+def test_workers_give_the_same_records_as_one_process(policy):
+    serial = rl_cli.evaluate(policy, 3, 100000)
+    pooled = rl_cli.evaluate(policy, 3, 100000, workers=2)
+    assert pooled["records"] == serial["records"] and pooled["seeds"] == serial["seeds"] == [100000, 100002]
+
+
 @pytest.mark.parametrize(
     "argv,match",
     [
+        (["evaluate", "--policy", "random", "--workers", "0"], "--workers: expected an int >= 1"),
         (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, ppo-baseline"),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
