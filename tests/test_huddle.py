@@ -111,7 +111,7 @@ def test_no_rocking_holds_still():
 
 
 def test_a_huddling_team_meets_more_than_the_nearest_peer_rule_and_isolates_a_sonar_offset():
-    """One seeded episode, as an example (the figures over 400 validation episodes are in the README)."""
+    """One seeded episode, as an example (the figures over 400 validation episodes are in the README and docs/rl_baseline.md)."""
     faults = [{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 2.0, "magnitude": 0.2}]
     env = make_task_parallel_env()
     meetings = {}
