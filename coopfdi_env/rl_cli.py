@@ -97,9 +97,10 @@ def _worker_init(uses_torch: bool) -> None:
         torch.set_num_threads(1)
 
 
-def _pool_context():
-    """forkserver where there is one (the parent may hold torch's thread pools, which fork does not
-    carry safely), else the platform's default."""
+def _torch_safe_pool_context():
+    """forkserver where there is one, else the platform's default. Not fork, which the reproduce
+    runner uses (``coopfdi_env.runner.execute``): the parent may hold torch's OpenMP thread pool,
+    which a forked child that runs torch can hang on."""
     import multiprocessing
 
     methods = multiprocessing.get_all_start_methods()
@@ -122,7 +123,7 @@ def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
         size = max(1, -(-episodes // (4 * workers)))  # about four chunks per worker, for balance
         chunks = [seeds[k:k + size] for k in range(0, episodes, size)]
         uses_torch = spec == "ppo-baseline" or spec not in POLICIES  # a PPO model
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_worker_init,
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_torch_safe_pool_context(), initializer=_worker_init,
                                  initargs=(uses_torch,)) as pool:
             runs = [run for part in pool.map(_run_seeds, [spec] * len(chunks), chunks) for run in part]
     summary = summarise(runs)
@@ -273,7 +274,7 @@ def add_subcommands(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The ``coopfdi`` command line (this module's subcommands are two of its own)."""
+    """The ``coopfdi`` command line (this module's subcommands are three of its own)."""
     from .cli import main as coopfdi_main
 
     return coopfdi_main(argv)
