@@ -74,10 +74,10 @@ def test_the_figures_by_hand():
 
 def test_the_per_robot_times_are_the_summary_s():
     a, _ = _pair()
+    c = compare(a, a, resamples=100)
     for cls in ("wheel_slip", "sonar", "overall"):
-        fig = compare(a, a, resamples=100)
-        assert fig["time_to_diagnosis_s"][cls]["a"] == pytest.approx(a["time_to_diagnosis_s"][cls])
-    assert compare(a, a, resamples=100)["accuracy"]["all faulty"]["a"] == pytest.approx(a["accuracy_faulty"])
+        assert c["time_to_diagnosis_s"][cls]["a"] == pytest.approx(a["time_to_diagnosis_s"][cls])
+    assert c["accuracy"]["all faulty"]["a"] == pytest.approx(a["accuracy_faulty"])
 
 
 def test_a_policy_against_itself_differs_by_zero():
