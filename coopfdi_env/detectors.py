@@ -164,6 +164,7 @@ class BankDetector:
         self.detector = ContinuousDetector(robot, dt_s, noise, params, int(n_robots), backend, probe)
         self.params = params
         self.n_robots = int(n_robots)
+        self._unit_rad_s = robot.max_wheel_speed_rad_s
 
     @property
     def probes(self) -> bool:
@@ -174,8 +175,8 @@ class BankDetector:
         self.detector.reset()
 
     def command_override(self, u: np.ndarray) -> np.ndarray:
-        """The probe's sign flips on ``u`` (n, 2); unchanged unless a probe runs."""
-        return self.detector.command_override(u)
+        """``u`` (n, 2, normalised) with the probe's reversal; unchanged unless a probe runs."""
+        return self.detector.command_override(u, self._unit_rad_s)
 
     def update(self, y: np.ndarray, u: np.ndarray) -> Decision:
         det = self.detector

@@ -143,6 +143,27 @@ def test_policy_probe_confirms_a_stuck_wheel():
     assert states[-1] == "confirmed"
 
 
+def test_a_policy_cannot_undo_the_probe_in_the_env():
+    """Whatever the policy commands during the window, the probed wheel(s) stay at the opposite
+    of the last command before the probe; the other wheel follows the policy."""
+    env = ContinuousFDI(coopfdi_env.parallel_env(plant="kinematic"), probe="policy")
+    env.reset(seed=3)
+    sim = env.unwrapped.sim
+    before, during = np.array([0.6, 0.3]), np.array([-0.2, 0.8])  # a sign flip would send +2 right
+    held_sets = []
+    for k in range(30):
+        running = env.layer.detector.probe[0] == "running"
+        wheels = during if running else before
+        env.step({a: np.array([*wheels, 1.0 if k == 5 else -1.0], np.float32) for a in env.agents})
+        if running:
+            sent = sim.commands_rad_s[0]
+            held = np.isclose(sent, -10.0 * before, rtol=1e-6)
+            np.testing.assert_allclose(sent[~held], 10.0 * during[~held], rtol=1e-6)
+            held_sets.append(tuple(held))
+    assert len(held_sets) == BankParams().probe_steps
+    assert len(set(held_sets)) == 1 and any(held_sets[0])  # the same wheel(s) held all along
+
+
 def _campaign(plant, runs, residual="innovation"):
     confusion = collections.defaultdict(collections.Counter)
     false_alarms = 0

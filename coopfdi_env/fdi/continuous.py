@@ -4,7 +4,7 @@
 the decision state of every robot. It knows nothing of Gymnasium or PettingZoo; the env wrappers
 call it like this every control step::
 
-    u = det.command_override(u_cmd)      # the commands the robots must actually send
+    u = det.command_override(u_cmd)      # the commands the robots must actually send (rad/s)
     y = plant_step(u)                    # measurements [phi_dot, w_right, w_left] per robot
     det.step(y, u)                       # or det.step(y, u, probe_request) with probe="policy"
     info = det.report(i)                 # per robot
@@ -46,8 +46,10 @@ class ContinuousDetector:
 
     * ``"off"``: H1..H7 isolate directly (the paper's plain simulation setting).
     * ``"auto"``: a slip or stuck hypothesis (H1..H5) above P_IS after detection is not isolated;
-      it starts a probe instead. The probe reverses the command sign of the affected wheel(s)
-      (both for ``both_wheels_stuck``; see :meth:`command_override`) for ``probe_steps`` steps.
+      it starts a probe instead. The probe reverses the affected wheel(s) (both for
+      ``both_wheels_stuck``) for ``probe_steps`` steps: each is held at the opposite of its last
+      command before the probe, whatever the controller asks meanwhile (see
+      :meth:`command_override`).
       If P(H0) climbs above ``p_recover`` during the window, the fault-like behaviour went away
       when the wheel turned the other way: outcome ``"collision"``, ``virtual_bumper`` True, and
       detection is re-armed (``detected`` False, the consecutive-step counter cleared). If the
@@ -121,20 +123,32 @@ class ContinuousDetector:
         self._probe_hyp = [0] * n  # hypothesis under test while running
         self._probe_left = [0] * n  # steps left in the window
         self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
-        self._sign = np.ones((n, 2))  # command multipliers, -1 on reversed wheels
+        self._probed = np.zeros((n, 2), dtype=bool)  # the wheels a running probe holds
+        self._held = np.zeros((n, 2))  # their commands, rad/s
+        self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
         self._p = self.bank.probabilities
         self.steps = 0
 
-    def command_override(self, u_cmd: object) -> np.ndarray:
+    def command_override(self, u_cmd: object, unit_rad_s: float = 1.0) -> np.ndarray:
         """The commands (n, 2) = [u_right, u_left] per robot to send this step.
 
-        ``u_cmd`` unchanged, except that a running probe reverses the sign of its wheel(s). Returns
-        a new array; ``u_cmd`` is not modified.
+        ``u_cmd`` unchanged, except on the wheel(s) of a running probe: for the whole window those
+        are held at the opposite of their last nonzero command sent before the probe started,
+        and at least ``BankParams.probe_min_speed_rad_s`` fast (backwards if the wheel was never
+        commanded). The controller cannot undo the reversal, by commanding the wheel backwards
+        (which a plain sign flip would turn forwards again) or by stopping it. ``u_cmd`` is in
+        units of ``unit_rad_s`` rad/s: 1 (default) for rad/s, the unit of :meth:`step`'s
+        ``u_sent``; the robot's ``max_wheel_speed_rad_s`` for the envs' normalised actions.
+        Returns a new array; ``u_cmd`` is not modified.
         """
         u = np.array(u_cmd, dtype=float)
         if u.shape != (self.n_robots, 2):
             raise ValueError(f"u_cmd: expected shape ({self.n_robots}, 2) = [u_right, u_left], got {u.shape}")
-        return u * self._sign
+        if isinstance(unit_rad_s, bool) or not isinstance(unit_rad_s, numbers.Real) or not unit_rad_s > 0.0:
+            raise ValueError(f"unit_rad_s: expected a real number > 0, got {unit_rad_s!r}")
+        if self._probed.any():
+            np.copyto(u, self._held / unit_rad_s, where=self._probed)
+        return u
 
     def step(self, y: object, u_sent: object, probe_request: object = None) -> None:
         """Advance one step: ``y`` (n, 3) measured after the commands ``u_sent`` (n, 2) were applied.
@@ -142,8 +156,10 @@ class ContinuousDetector:
         ``probe_request`` (bool (n,) or None) is used in ``probe="policy"`` mode only.
         """
         requests = self._check_requests(probe_request)
-        p = self.bank.update(y, u_sent)
+        p = self.bank.update(y, u_sent)  # checks the shapes
         self._p = p
+        u = np.asarray(u_sent, dtype=float)
+        np.copyto(self._last_u, u, where=(u != 0.0) & np.isfinite(u))
         rows = p.tolist()  # python floats: the decisions below are scalar work
         for i in range(self.n_robots):
             self._decide(i, rows[i], bool(requests[i]) if requests is not None else False)
@@ -222,13 +238,15 @@ class ContinuousDetector:
         self._probe_hyp[i] = j
         self._probe_left[i] = self.params.probe_steps
         self._probe_evidence[i] = bool(low)
-        right, left = PROBE_WHEELS[j]
-        self._sign[i] = (-1.0 if right else 1.0, -1.0 if left else 1.0)
+        last = self._last_u[i]
+        speed = np.maximum(np.abs(last), self.params.probe_min_speed_rad_s)
+        self._probed[i] = PROBE_WHEELS[j]
+        self._held[i] = np.where(last < 0.0, speed, -speed)
 
     def _end_probe(self, i: int, outcome: str) -> None:
         self._probe_state[i] = outcome
         self._probe_left[i] = 0
-        self._sign[i] = 1.0
+        self._probed[i] = False
 
     # ---- results ----------------------------------------------------------------------------
 
@@ -275,5 +293,5 @@ class ContinuousDetector:
 
     @property
     def probing(self) -> np.ndarray:
-        """(n,) bool: a probe is running (its wheel commands are being reversed)."""
+        """(n,) bool: a probe is running (its wheel(s) held reversed)."""
         return np.array([s == "running" for s in self._probe_state], dtype=bool)

@@ -106,6 +106,13 @@ class BankParams:
       (state zero at reset). Defaults near the robot's limits: the first update takes the data.
     * ``probe_steps``: length of the wheel-reversal probe window of the virtual bumper (15 steps,
       1.5 s at dt = 0.1 s).
+    * ``probe_min_speed_rad_s``: the slowest a probe turns a wheel. For the whole window the probed
+      wheel is held at the opposite of its last command before the probe, and at least this fast
+      (default 2 rad/s, twice the encoder noise of ``paper_layer1``, and the slowest command of
+      the virtual-bumper campaign, so its figures are those of a plain sign flip). The controller
+      has no say in it meanwhile: commanding the wheel backwards (which a sign flip would turn
+      forwards again) or stopping it would keep a robot that pushes a wall pushing, and the
+      collision would be "confirmed" as a fault. 0 lets a wheel that was stopped stay stopped.
     * ``p_recover``: during a probe, P(H0) > ``p_recover`` means the fault-like behaviour went away
       when the wheel was reversed: a collision (virtual bumper), not a fault. Default 0.9. From
       the floor, that takes ~11 nats of evidence for H0 over the leading fault: a freed robot
@@ -138,6 +145,7 @@ class BankParams:
     p0_rate_rad_s: float = 4.0
     p0_wheel_rad_s: float = 10.0
     probe_steps: int = 15
+    probe_min_speed_rad_s: float = 2.0
     p_recover: float = 0.9
     measurement_clip: float = 1e9
     initial_prior: str = "nominal"
@@ -145,7 +153,7 @@ class BankParams:
     def __post_init__(self) -> None:
         for name in (
             "p_detect", "p_isolate", "prob_floor", "slip_factor", "q_rate_rad_s", "q_wheel_rad_s",
-            "p0_rate_rad_s", "p0_wheel_rad_s", "p_recover", "measurement_clip",
+            "p0_rate_rad_s", "p0_wheel_rad_s", "p_recover", "measurement_clip", "probe_min_speed_rad_s",
         ):  # fmt: skip
             object.__setattr__(self, name, _real(self, name))
         for name, minimum in (("detect_steps", 1), ("probe_steps", 1)):
@@ -192,6 +200,11 @@ class BankParams:
         for name in ("q_rate_rad_s", "q_wheel_rad_s", "p0_rate_rad_s", "p0_wheel_rad_s", "measurement_clip"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"BankParams.{name}: expected a value > 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.probe_min_speed_rad_s < self.measurement_clip:
+            raise ValueError(
+                f"BankParams.probe_min_speed_rad_s: expected a value in [0, measurement_clip), "
+                f"got {self.probe_min_speed_rad_s!r}"
+            )
 
 
 def lambda_mu(slip_factor: float = 0.4) -> np.ndarray:

@@ -78,6 +78,7 @@ class ContinuousLayer(Layer):
     def bind(self, sim) -> None:
         self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend,
                                            self.probe)
+        self._unit_rad_s = sim.robot.max_wheel_speed_rad_s
         self._eye = np.eye(len(PROBE_STATES), dtype=np.float32)
         self._state_index = {s: k for k, s in enumerate(PROBE_STATES)}
 
@@ -90,7 +91,7 @@ class ContinuousLayer(Layer):
 
     def before_step(self, commands, extra):
         self._request = None if extra is None else extra[:, 0] > 0.0
-        return self.detector.command_override(commands)
+        return self.detector.command_override(commands, self._unit_rad_s)  # normalised commands
 
     def after_step(self, sim) -> None:
         m = sim.last

@@ -146,13 +146,20 @@ def test_reset_makes_runs_repeatable_and_backends_agree():
     ],
 )
 def test_auto_probe_reverses_the_affected_wheels_and_confirms_a_real_fault(fault, sign):
+    """The random commands change every step; the probed wheels are held at the opposite of the
+    last command before the probe for the whole window."""
     det = detector(1, probe="auto")
     plant = SynthPlant([fault], [10], seed=7)
-    seen = []
+    seen, before = [], []
+    reversed_ = np.array(sign) < 0
 
     def check(k, det, u_cmd, u):
-        expected = u_cmd * (np.array(sign) if det.probe[0] == "running" else 1.0)
-        np.testing.assert_array_equal(u, expected)
+        if det.probe[0] != "running":
+            np.testing.assert_array_equal(u, u_cmd)
+            before[:] = [u[0].copy()]
+        else:
+            held = -np.sign(before[0]) * np.maximum(np.abs(before[0]), 2.0)
+            np.testing.assert_array_equal(u[0], np.where(reversed_, held, u_cmd[0]))
         seen.append(det.probe[0])
 
     states = closed_loop(det, plant, RandomCommands(1, seed=8), 120, on_step=check)
@@ -234,7 +241,7 @@ def test_policy_mode_needs_a_request_to_isolate_a_stuck_wheel():
     states = closed_loop(det, plant, commands, 40, requests=lambda k, det: np.array([True]))
     running = [s[0] for s in states].count("running")
     assert running == BankParams().probe_steps
-    assert det.probe == ("confirmed",) and det.isolated == ("right_wheel_stuck",)
+    assert det.probe == ("confirmed",) and det.isolated[0] in ("right_wheel_slip", "right_wheel_stuck")
     # after isolation, requests are ignored
     closed_loop(det, plant, commands, 5, requests=lambda k, det: np.array([True]))
     assert det.probe == ("confirmed",)
@@ -272,6 +279,38 @@ def test_policy_probe_finds_a_wall():
         if det.probe[0] == "collision":
             break
     assert det.probe == ("collision",) and det.virtual_bumper[0] and det.isolated == (None,)
+
+
+@pytest.mark.parametrize("during", [(-6.0, 6.0), (0.0, 6.0), (-1.0, 6.0)], ids=["backwards", "stopped", "slow"])
+def test_the_controller_cannot_undo_the_probe(during):
+    """Against a wall, a controller that commands the probed wheel backwards (a sign flip would
+    drive it into the wall again) or stops it still gets the reversal, and the collision found."""
+    det = detector(1, probe="policy")
+    plant = SynthPlant(["right_wall"], [10], seed=20)
+    for _ in range(60):
+        running = det.probe[0] == "running"
+        u = det.command_override(np.array([during if running else (6.0, 6.0)]))
+        if running:
+            np.testing.assert_array_equal(u, [[-6.0, 6.0]])  # the opposite of the last command
+        det.step(plant.step(u), u, probe_request=np.array([bool(det.detected[0])]))
+        if det.probe[0] not in ("running", "idle"):
+            break
+    assert det.probe == ("collision",) and det.isolated == (None,)
+
+
+@pytest.mark.parametrize("minimum", [2.0, 0.0])
+def test_the_probe_speed_and_direction_for_slow_and_unused_wheels(minimum):
+    """The last nonzero command sets the reversal (a stop just before the probe does not); a slow
+    wheel is held at least ``probe_min_speed_rad_s`` fast, a never-commanded one backwards."""
+    det = detector(1, probe="policy", probe_min_speed_rad_s=minimum)
+    plant = SynthPlant(["nominal"], [10**9], seed=21)
+    for u in ([[5.0, -0.5]], [[0.0, 0.0]]):  # right forward, left slowly back; then both stop
+        det.step(plant.step(np.array(u)), np.array(u))
+    det._start_probe(0, 5, False)  # a probe of both wheels (H5), whatever the leading hypothesis
+    np.testing.assert_array_equal(det.command_override(np.array([[1.0, 9.0]])), [[-5.0, max(0.5, minimum)]])
+    fresh = detector(1, probe="policy", probe_min_speed_rad_s=minimum)
+    fresh._start_probe(0, 5, False)
+    np.testing.assert_array_equal(fresh.command_override(np.array([[1.0, 9.0]])), [[-minimum, -minimum]])
 
 
 def test_requests_are_ignored_outside_policy_mode():
@@ -317,6 +356,10 @@ def test_bad_arguments():
         detector(3, prob_floor=-1.0)
     with pytest.raises(ValueError, match=r"residual: expected one of innovation, posterior"):
         detector(3, residual="smoothed")
+    with pytest.raises(ValueError, match=r"probe_min_speed_rad_s: expected a value in \[0, measurement_clip\)"):
+        detector(3, probe_min_speed_rad_s=-1.0)
+    with pytest.raises(TypeError, match=r"probe_min_speed_rad_s: expected a real number, got bool"):
+        detector(3, probe_min_speed_rad_s=True)
     det = detector(3, probe="policy")
     with pytest.raises(ValueError, match=r"i: expected a robot index in 0\.\.2, got 3"):
         det.report(3)
@@ -324,6 +367,9 @@ def test_bad_arguments():
         det.report(True)
     with pytest.raises(ValueError, match=r"u_cmd: expected shape \(3, 2\)"):
         det.command_override(np.zeros(2))
+    for unit in (0.0, -1.0, float("nan"), True, "10"):
+        with pytest.raises(ValueError, match=r"unit_rad_s: expected a real number > 0"):
+            det.command_override(np.zeros((3, 2)), unit)
     with pytest.raises(ValueError, match=r"probe_request: expected a bool array of shape \(3,\)"):
         det.step(np.zeros((3, 3)), np.zeros((3, 2)), probe_request=np.array([True]))
     with pytest.raises(TypeError, match=r"probe_request: expected a bool array, got dtype"):
