@@ -30,6 +30,11 @@ Per robot ``Box(-1, 1, (3,), float32)``:
 | 1 | left wheel speed command | x max wheel speed | [-1, 1] |
 | 2 | probe request: > 0 asks for the wheel-reversal probe (ignored while one runs, or after isolation) | - | [-1, 1] |
 
+While a robot's probe runs (1.5 s), its probed wheel(s) ignore indices 0-1: layer 1 holds them
+at the opposite of their last command before the probe (see
+:meth:`~coopfdi_env.fdi.continuous.ContinuousDetector.command_override`), so that no policy can
+undo the test.
+
 ``coopfdi_env/TeamDiagnosis-v0`` takes the three robots' triples concatenated, ``(9,)``;
 ``coopfdi_env/SingleDiagnosis-v0`` one triple.
 

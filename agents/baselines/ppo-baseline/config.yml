@@ -1,14 +1,14 @@
 args:
   timesteps: 3600000
   seed: 0
-  out: /tmp/s6/ship
+  out: /tmp/s8/ship
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
-  progress_bar: false
+  progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261213-224053
+  run_name: coopfdi_task__ppo__s0__20261214-011245
 algo: ppo
 section: coopfdi_task
 hyperparams:
