@@ -12,6 +12,7 @@ call it like this every control step::
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -123,8 +124,7 @@ class ContinuousDetector:
         self._probe_hyp = [0] * n  # hypothesis under test while running
         self._probe_left = [0] * n  # steps left in the window
         self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
-        self._probed = np.zeros((n, 2), dtype=bool)  # the wheels a running probe holds
-        self._held = np.zeros((n, 2))  # their commands, rad/s
+        self._holds: dict[int, tuple[float | None, float | None]] = {}  # robot: held (right, left), rad/s
         self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
         self._p = self.bank.probabilities
         self.steps = 0
@@ -146,8 +146,10 @@ class ContinuousDetector:
             raise ValueError(f"u_cmd: expected shape ({self.n_robots}, 2) = [u_right, u_left], got {u.shape}")
         if isinstance(unit_rad_s, bool) or not isinstance(unit_rad_s, numbers.Real) or not unit_rad_s > 0.0:
             raise ValueError(f"unit_rad_s: expected a real number > 0, got {unit_rad_s!r}")
-        if self._probed.any():
-            np.copyto(u, self._held / unit_rad_s, where=self._probed)
+        for i, held in self._holds.items():
+            for w, value in enumerate(held):
+                if value is not None:
+                    u[i, w] = value / unit_rad_s
         return u
 
     def step(self, y: object, u_sent: object, probe_request: object = None) -> None:
@@ -159,7 +161,7 @@ class ContinuousDetector:
         p = self.bank.update(y, u_sent)  # checks the shapes
         self._p = p
         u = np.asarray(u_sent, dtype=float)
-        np.copyto(self._last_u, u, where=(u != 0.0) & np.isfinite(u))
+        np.copyto(self._last_u, u, where=u != 0.0)
         rows = p.tolist()  # python floats: the decisions below are scalar work
         for i in range(self.n_robots):
             self._decide(i, rows[i], bool(requests[i]) if requests is not None else False)
@@ -238,15 +240,21 @@ class ContinuousDetector:
         self._probe_hyp[i] = j
         self._probe_left[i] = self.params.probe_steps
         self._probe_evidence[i] = bool(low)
-        last = self._last_u[i]
-        speed = np.maximum(np.abs(last), self.params.probe_min_speed_rad_s)
-        self._probed[i] = PROBE_WHEELS[j]
-        self._held[i] = np.where(last < 0.0, speed, -speed)
+        minimum = self.params.probe_min_speed_rad_s
+        held = []
+        for last, reversed_ in zip(self._last_u[i].tolist(), PROBE_WHEELS[j]):
+            if not reversed_:
+                held.append(None)
+                continue
+            last = last if math.isfinite(last) else 0.0
+            speed = max(abs(last), minimum)
+            held.append(speed if last < 0.0 else -speed)
+        self._holds[i] = (held[0], held[1])
 
     def _end_probe(self, i: int, outcome: str) -> None:
         self._probe_state[i] = outcome
         self._probe_left[i] = 0
-        self._probed[i] = False
+        self._holds.pop(i, None)
 
     # ---- results ----------------------------------------------------------------------------
 
