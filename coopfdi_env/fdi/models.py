@@ -112,7 +112,8 @@ class BankParams:
       the virtual-bumper campaign, so its figures are those of a plain sign flip). The controller
       has no say in it meanwhile: commanding the wheel backwards (which a sign flip would turn
       forwards again) or stopping it would keep a robot that pushes a wall pushing, and the
-      collision would be "confirmed" as a fault. 0 lets a wheel that was stopped stay stopped.
+      collision would be "confirmed" as a fault. With 0, a wheel never commanded before the probe
+      stays still through it.
     * ``p_recover``: during a probe, P(H0) > ``p_recover`` means the fault-like behaviour went away
       when the wheel was reversed: a collision (virtual bumper), not a fault. Default 0.9. From
       the floor, that takes ~11 nats of evidence for H0 over the leading fault: a freed robot

@@ -241,7 +241,7 @@ def test_policy_mode_needs_a_request_to_isolate_a_stuck_wheel():
     states = closed_loop(det, plant, commands, 40, requests=lambda k, det: np.array([True]))
     running = [s[0] for s in states].count("running")
     assert running == BankParams().probe_steps
-    assert det.probe == ("confirmed",) and det.isolated[0] in ("right_wheel_slip", "right_wheel_stuck")
+    assert det.probe == ("confirmed",) and det.isolated == ("right_wheel_stuck",)
     # after isolation, requests are ignored
     closed_loop(det, plant, commands, 5, requests=lambda k, det: np.array([True]))
     assert det.probe == ("confirmed",)
