@@ -157,6 +157,10 @@ def format_table(summary: dict) -> str:
     ret = summary["episode_return"]
     lines += [
         f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}",
+        "layer 1 alone right (its isolation, whatever layer 2 adds): "
+        + ", ".join(f"{cls} {_fmt(v, percent=True)}" for cls, v in summary["layer1_right"].items()),
+        f"healthy sensors isolated as faulty (layer 2), per episode: "
+        f"{summary['false_sensor_isolations_per_episode']:.2f}",
         f"collisions misdiagnosed as faults, per episode: {summary['collisions_misdiagnosed_per_episode']:.3f}",
         f"false alarms (layer-1 isolations before any fault began), per episode: "
         f"{summary['false_alarms_per_episode']:.2f}",

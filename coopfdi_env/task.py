@@ -158,6 +158,7 @@ __all__ = [
     "make_task_gym_env",
     "register_task_envs",
     "FAULT_CLASSES",
+    "LAYER1_CLASSES",
     "obs_layout",
     "fault_class",
     "TEAM_ID",
@@ -180,6 +181,7 @@ _COLLISION_WINDOW_S = 3.0  # an isolation this soon after a contact counts as a 
 
 # Fault classes for the evaluation table.
 FAULT_CLASSES = ("healthy", "wheel_slip", "wheel_stuck", "encoder_zero", "sonar", "compass")
+LAYER1_CLASSES = ("wheel_slip", "wheel_stuck", "encoder_zero")  # the classes layer 1 isolates
 
 
 def fault_class(fault: str | None) -> str:
@@ -815,6 +817,13 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
       to the episode's end (right-censored); the same robots for every policy, so comparable
       across policies; ``overall`` over every class.
     * ``sensor_isolated``: share of sensor faults whose sensor ends ``faulty`` (kind or not).
+    * ``layer1_right[class]``, for the classes layer 1 diagnoses (slip, stuck, encoder): share of
+      those robots whose layer-1 isolation at the end names their fault and was not a false alarm,
+      whatever layer 2 adds. A robot right here but not in ``accuracy`` has a healthy sensor
+      marked ``faulty`` beside it.
+    * ``false_sensor_isolations_per_episode``: sensors that end ``faulty`` on a robot whose fault
+      is not that sensor's, per episode (team): layer 2's false isolations, which cost accuracy on
+      every class (a policy that never meets has none).
     * ``collisions_misdiagnosed_per_episode``: layer-1 isolations on a robot without an actuator
       fault within 3 s of a contact, per episode (team).
     * ``false_alarms_per_episode``: layer-1 isolations made during normal operation (a healthy
@@ -840,6 +849,8 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
             cs = [t for t in (r.time_to_diagnosis_s for r in rs) if t is not None]
             all_censored += cs
             censored[cls] = _mean(cs)
+    layer1 = {cls: _mean([r.isolated == r.fault and not r.false_alarm for r in robots if fault_class(r.fault) == cls])
+              for cls in LAYER1_CLASSES}
     times["overall"] = _mean(all_times)
     censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
@@ -854,6 +865,10 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "time_to_diagnosis_s": censored,
         "sensor_isolated": _mean([(r.sensors or {}).get(_sensor_of(r.fault), {}).get("status") == "faulty"
                                   for r in sensor]),
+        "layer1_right": layer1,
+        "false_sensor_isolations_per_episode": sum(
+            rep["status"] == "faulty" and sensor != _sensor_of(r.fault)
+            for r in robots for sensor, rep in (r.sensors or {}).items()) / n_ep,
         "collisions_misdiagnosed_per_episode": sum(r.misdiagnosed_collisions for r in robots) / n_ep,
         "false_alarms_per_episode": sum(r.false_alarm for r in robots) / n_ep,
         "episode_return": {"mean": _mean(returns), "std": float(np.std(returns)) if returns else None},

@@ -55,10 +55,12 @@ def test_evaluate_quick_on_the_shipped_model(tmp_path, capsys):
     assert summary["episodes"] == rl_cli.QUICK_EPISODES and summary["robots"] == 3 * rl_cli.QUICK_EPISODES
     assert set(summary["accuracy"]) == {"healthy", "wheel_slip", "wheel_stuck", "encoder_zero", "sonar", "compass"}
     for key in ("time_to_correct_s", "time_to_diagnosis_s", "sensor_isolated", "collisions_misdiagnosed_per_episode",
-                "false_alarms_per_episode", "episode_return"):
+                "false_alarms_per_episode", "episode_return", "false_sensor_isolations_per_episode"):
         assert key in summary
+    assert set(summary["layer1_right"]) == {"wheel_slip", "wheel_stuck", "encoder_zero"}
     out = capsys.readouterr().out
     assert "fault class" in out and "episode return" in out
+    assert "layer 1 alone right" in out and "healthy sensors isolated as faulty" in out
 
 
 def test_the_shipped_baseline_is_small_and_complete():

@@ -276,6 +276,22 @@ def test_summarise():
     assert s["time_to_diagnosis_s"]["overall"] == pytest.approx(15.0)
     assert s["time_to_diagnosis_s"]["compass"] is None
     assert s["episode_return"]["mean"] == pytest.approx(3.5) and s["collisions_per_episode"] == 2
+    assert s["layer1_right"] == {"wheel_slip": None, "wheel_stuck": 1.0, "encoder_zero": None}
+    assert s["false_sensor_isolations_per_episode"] == 0  # the faulty sonar is the robot's own fault
+
+
+def test_summarise_splits_the_layers():
+    """A slip isolated right beside a healthy sonar marked faulty: layer 1 right, not the diagnosis."""
+    faulty, ok = {"status": "faulty", "kind": "stuck", "magnitude": None}, {"status": "ok", "kind": None, "magnitude": None}
+    slip = RobotRecord("left_wheel_slip", 2.0, isolated="left_wheel_slip", isolated_s=3.0, correct_s=3.0,
+                       sensors={"sonar": faulty, "compass": ok}, end_s=30.0)
+    wrong = RobotRecord("left_wheel_slip", 2.0, isolated="right_wheel_slip", isolated_s=3.0, end_s=30.0)
+    early = RobotRecord("left_wheel_stuck", 9.0, isolated="left_wheel_stuck", isolated_s=1.0, false_alarm=True, end_s=30.0)
+    healthy = RobotRecord(None, None, sensors={"sonar": ok, "compass": faulty}, end_s=30.0)
+    s = summarise([[slip, wrong, healthy], [early]])
+    assert s["accuracy"]["wheel_slip"]["accuracy"] == 0.0 and s["accuracy"]["healthy"]["accuracy"] == 0.0
+    assert s["layer1_right"] == {"wheel_slip": 0.5, "wheel_stuck": 0.0, "encoder_zero": None}
+    assert s["false_sensor_isolations_per_episode"] == 1.0  # two in two episodes
 
 
 def test_bad_arguments():
