@@ -837,11 +837,13 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     """
     robots = [r for ep in episodes for r in ep]
     n_ep = max(1, len(episodes))
-    acc, times, censored = {}, {}, {}
+    acc, times, censored, layer1 = {}, {}, {}, {}
     all_times, all_censored = [], []
     for cls in FAULT_CLASSES:
         rs = [r for r in robots if fault_class(r.fault) == cls]
         acc[cls] = {"n": len(rs), "accuracy": _mean([r.correct for r in rs])}
+        if cls in LAYER1_CLASSES:
+            layer1[cls] = _mean([r.isolated == r.fault and not r.false_alarm for r in rs])
         if cls != "healthy":
             ts = [t for t in (r.time_to_correct_s for r in rs) if t is not None]
             all_times += ts
@@ -849,8 +851,6 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
             cs = [t for t in (r.time_to_diagnosis_s for r in rs) if t is not None]
             all_censored += cs
             censored[cls] = _mean(cs)
-    layer1 = {cls: _mean([r.isolated == r.fault and not r.false_alarm for r in robots if fault_class(r.fault) == cls])
-              for cls in LAYER1_CLASSES}
     times["overall"] = _mean(all_times)
     censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
