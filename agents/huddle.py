@@ -1,6 +1,6 @@
 """A scheduled meeting behaviour: the team gathers and the pairs take turns by the clock.
 
-``agents.meeting.MeetingPolicy`` lets every robot pick the nearest peer it has not met; with three
+``coopfdi_env.control.meeting.MeetingPolicy`` lets every robot pick the nearest peer it has not met; with three
 robots their choices often cross (0 waits for 1, 1 for 2, 2 for 0) and a meeting takes 10 s or
 more. ``HuddlePolicy`` removes the choice: time is cut into slots of ``slot_steps`` and in each
 slot the pairs of a round-robin schedule meet (``round_robin``: with three robots, one pair per
@@ -18,7 +18,7 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   meeting over, or in the next slot) their meeting starts at once.
 * **partner not in view**: turn toward the direction it was last seen in (compass heading plus
   camera bearing, remembered per peer), for at most ``recall_steps``; then, and when it was never
-  seen, alternately spin on the spot (``search_steps``) and wander (``agents.wander.WanderPolicy``).
+  seen, alternately spin on the spot (``search_steps``) and wander (``coopfdi_env.control.wander.WanderPolicy``).
 * **rock** wherever the robot would otherwise stand still (holding, waiting for the slot's end):
   both wheels at ``rock_speed``, back for ``rock_steps`` then ahead as long, and so on (counted
   on the episode's clock, so two robots facing each other move apart and together in step).
@@ -55,9 +55,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.meeting import MeetingParams, MeetingPolicy
 from coopfdi_env._checks import positive_fields
-from coopfdi_env.fdi.cooperative import wrap180
+from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.fdi.pairwise import wrap180
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ From each robot's own task observation only (layout: ``coopfdi_env.task.obs_layo
   P_DT (0.01) for ``alarm_steps`` (3) steps in a row, with the most probable fault one of
   H1..H5 (the faults the probe can test), and no probe running or confirmed. While a probe runs
   the robot drives ahead, so that reversing a wheel shows in the readings.
-* **Meet** otherwise: ``agents.meeting.MeetingPolicy`` turns toward a visible peer, approaches,
+* **Meet** otherwise: ``coopfdi_env.control.meeting.MeetingPolicy`` turns toward a visible peer, approaches,
   holds facing it until the meeting completes (the task observation's "steps since the last
   meeting with this peer" drops to 0), backs off, and takes the peers in turn; it scans and
   wanders when no peer is in view.
@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.huddle import HuddlePolicy
-from agents.meeting import MeetingPolicy
+from coopfdi_env.control.meeting import MeetingPolicy
 from coopfdi_env.task import obs_layout
 
 P_DETECT = 0.01  # BankParams.p_detect

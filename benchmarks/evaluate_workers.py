@@ -3,7 +3,7 @@
     python benchmarks/evaluate_workers.py [--policy scripted-huddle] [--episodes 200] [--seed 100000]
                                           [--workers 2] [--json out.json]
 
-Runs the same seeds with ``workers=1`` and with ``--workers`` (``coopfdi_env.rl_cli.evaluate``,
+Runs the same seeds with ``workers=1`` and with ``--workers`` (``coopfdi_env.cli.rl.evaluate``,
 the pool's start-up included), checks that both give the same records, and prints both wall
 times and their ratio. Absolute times drift on a shared machine; the ratio, measured in the
 same run, is the number to compare.
@@ -15,7 +15,7 @@ import argparse
 import json
 import time
 
-from coopfdi_env.rl_cli import evaluate
+from coopfdi_env.cli.rl import evaluate
 
 
 def main() -> None:

@@ -22,9 +22,9 @@ import time
 
 import numpy as np
 
-from coopfdi_env.config import RobotParams, noise_preset
 from coopfdi_env.fdi.bank import KalmanBank
 from coopfdi_env.fdi.models import RESIDUALS, BankParams, build_models
+from coopfdi_env.sim.config import RobotParams, noise_preset
 
 N_ROBOTS = 3
 DT_S = 0.1

@@ -2,10 +2,10 @@
 
     python benchmarks/throughput.py [--steps 20000] [--repeats 3] [--json out.json]
 
-The code lives in ``coopfdi_env.bench`` so that the console script and this file are one thing.
+The code lives in ``coopfdi_env.cli.bench`` so that the console script and this file are one thing.
 """
 
-from coopfdi_env.bench import main
+from coopfdi_env.cli.bench import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

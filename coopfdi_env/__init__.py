@@ -1,23 +1,60 @@
 """coopfdi: a simulation benchmark for fault detection and isolation in teams of mobile robots.
 
 ``coopfdi_env.parallel_env(**config)`` is the PettingZoo parallel env; ``import coopfdi_env``
-registers the Gymnasium ids ``coopfdi_env/SingleRobot-v0`` and ``coopfdi_env/CoopRobots-v0``.
+registers the Gymnasium ids ``coopfdi_env/SingleRobot-v0``, ``coopfdi_env/CoopRobots-v0`` (the
+core envs), ``coopfdi_env/TeamDiagnosis-v0`` and ``coopfdi_env/SingleDiagnosis-v0`` (the RL task).
+
+The package, top to bottom (a module imports only from the layers below its own; ``make test``
+checks this with import-linter, see ``[tool.importlinter]`` in pyproject.toml):
+
+============  ====================================================================================
+``cli``       the ``coopfdi`` command line (the only part that imports ``agents/``)
+``runner``    ``coopfdi reproduce`` and ``sweep``: the paper's campaigns, seeded run by run
+``task``      the RL task: env factories, task faults, reward, evaluation records, ``compare``
+``wrappers``  the FDI layers as Gymnasium / PettingZoo wrappers (thin adapters over ``fdi``)
+``control``   closed-loop behaviours (wander, meet a peer) that campaigns and policies drive with
+``fdi``       the FDI layers as plain classes: the Kalman bank, the detectors, the diagnoser
+``sim``       the simulation core: parameters, arena, plants, sensors, faults, envs, renderer
+============  ====================================================================================
 """
+
+from importlib.metadata import PackageNotFoundError, version
 
 from gymnasium.envs.registration import register, registry
 
-from .config import ArenaParams, NoiseParams, RobotParams, noise_preset
-from .envs import CoopFDIParallelEnv, CoopRobotsEnv, SingleRobotEnv, parallel_env
 from .errors import CoopFDIError
-from .faults import ACTUATOR_FAULTS, FAULTS, SENSOR_FAULTS, FaultDistribution
+from .sim import (
+    ACTUATOR_FAULTS,
+    FAULTS,
+    SENSOR_FAULTS,
+    ArenaParams,
+    CoopFDIParallelEnv,
+    CoopRobotsEnv,
+    FaultDistribution,
+    NoiseParams,
+    RobotParams,
+    SingleRobotEnv,
+    noise_preset,
+    parallel_env,
+)
+from .task import make_task_gym_env, make_task_parallel_env, register_task_envs
+from .wrappers import ContinuousFDI, CooperativeFDI
 
-__version__ = "0.1.0"
+try:
+    __version__ = version("coopfdi-env")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
+    "__version__",
     "parallel_env",
     "CoopFDIParallelEnv",
     "SingleRobotEnv",
     "CoopRobotsEnv",
+    "ContinuousFDI",
+    "CooperativeFDI",
+    "make_task_parallel_env",
+    "make_task_gym_env",
     "RobotParams",
     "ArenaParams",
     "NoiseParams",
@@ -32,12 +69,9 @@ __all__ = [
 MAX_EPISODE_STEPS = 600  # 60 s at dt = 0.1 s
 
 for _id, _entry in (
-    ("coopfdi_env/SingleRobot-v0", "coopfdi_env.envs:SingleRobotEnv"),
-    ("coopfdi_env/CoopRobots-v0", "coopfdi_env.envs:CoopRobotsEnv"),
+    ("coopfdi_env/SingleRobot-v0", "coopfdi_env.sim.envs:SingleRobotEnv"),
+    ("coopfdi_env/CoopRobots-v0", "coopfdi_env.sim.envs:CoopRobotsEnv"),
 ):
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
-
-from .task import register_task_envs  # noqa: E402  (the RL task's ids, after the core's)
-
 register_task_envs()

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import coopfdi_env
-from coopfdi_env.config import ArenaParams, NoiseParams, RobotParams
-from coopfdi_env.faults import FaultDistribution
+from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
+from coopfdi_env.sim.faults import FaultDistribution
 
 GOOD = {a: np.array([0.2, 0.3], np.float32) for a in ("robot_0", "robot_1", "robot_2")}
 

@@ -1,12 +1,12 @@
-"""``coopfdi compare`` (coopfdi_env.compare): paired figures of two evaluations on the same seeds."""
+"""``coopfdi compare`` (coopfdi_env.task.compare): paired figures of two evaluations on the same seeds."""
 
 import json
 
 import pytest
 
-from coopfdi_env import rl_cli
-from coopfdi_env.compare import compare, format_comparison
+from coopfdi_env.cli import main as coopfdi_main
 from coopfdi_env.task import RobotRecord, summarise
+from coopfdi_env.task.compare import compare, format_comparison
 
 OK = {"status": "ok", "kind": None, "magnitude": None}
 
@@ -140,7 +140,7 @@ def test_the_cli_prints_and_writes_the_comparison(tmp_path, capsys):
     pa, pb, out = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "cmp" / "c.json"
     pa.write_text(json.dumps(a))
     pb.write_text(json.dumps(b))
-    assert rl_cli.main(["compare", str(pa), str(pb), "--resamples", "200", "--json", str(out)]) == 0
+    assert coopfdi_main(["compare", str(pa), str(pb), "--resamples", "200", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert text.startswith("coopfdi compare: A = A, B = B, 2 episodes")
     assert "accuracy, all faulty (%)" in text and "time to correct, wheel_slip (s)" in text
@@ -159,6 +159,6 @@ def test_bad_cli_arguments_exit_2_with_a_message(tmp_path, capsys, argv, message
     (tmp_path / "b.json").write_text(json.dumps(b))
     (tmp_path / "other.json").write_text(json.dumps(dict(b, seeds=[5, 6])))
     with pytest.raises(SystemExit) as exc:
-        rl_cli.main([x.format(tmp=tmp_path) for x in argv])
+        coopfdi_main([x.format(tmp=tmp_path) for x in argv])
     assert exc.value.code == 2
     assert message in capsys.readouterr().err

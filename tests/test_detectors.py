@@ -5,13 +5,21 @@ import collections
 import numpy as np
 import pytest
 
-from coopfdi_env.campaign import layer1_env, layer1_rollout, layer1_run
-from coopfdi_env.config import RobotParams, noise_preset
-from coopfdi_env.detectors import (BankDetector, BankPosteriorDetector, CusumDetector, CusumParams, Decision,
-                                   check_decision, make_detector, resolve_detector)
-from coopfdi_env.envs import SingleRobotEnv
-from coopfdi_env.faults import ACTUATOR_FAULTS
+from coopfdi_env.fdi.detectors import (
+    BankDetector,
+    BankPosteriorDetector,
+    CusumDetector,
+    CusumParams,
+    Decision,
+    check_decision,
+    make_detector,
+    resolve_detector,
+)
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
+from coopfdi_env.runner.layer1 import layer1_env, layer1_rollout, layer1_run
+from coopfdi_env.sim.config import RobotParams, noise_preset
+from coopfdi_env.sim.envs import SingleRobotEnv
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers import ContinuousFDI
 
 ROBOT, NOISE = RobotParams(), noise_preset("paper_layer1")
@@ -56,7 +64,7 @@ def test_interface(cls):
 
 def _wrapper_run(seed, fault, plant):
     """layer1_run as it was written on the ContinuousFDI wrapper (before the plugin interface)."""
-    from agents.wander import WanderPolicy
+    from coopfdi_env.control.wander import WanderPolicy
 
     rng = np.random.default_rng([seed, 1])
     env = ContinuousFDI(SingleRobotEnv(plant=plant, noise="paper_layer1"), probe="off")
@@ -191,9 +199,9 @@ def test_bank_params_reach_the_bank():
         ("kalman", "expected 'bank' or 'bank_posterior' or 'cusum' or 'module:Class', got 'kalman'"),
         ("", "expected 'bank' or 'bank_posterior' or 'cusum'"),
         ("no_such_module_xyz:Detector", "cannot import module 'no_such_module_xyz'"),
-        ("coopfdi_env.detectors:Nope", "has no attribute 'Nope'"),
-        ("coopfdi_env.detectors:Decision", "expected a class with reset\\(\\) and update"),
-        ("coopfdi_env.detectors:check_decision", "expected a class"),
+        ("coopfdi_env.fdi.detectors:Nope", "has no attribute 'Nope'"),
+        ("coopfdi_env.fdi.detectors:Decision", "expected a class with reset\\(\\) and update"),
+        ("coopfdi_env.fdi.detectors:check_decision", "expected a class"),
     ],
 )
 def test_resolve_detector_errors(spec, match):
@@ -203,7 +211,7 @@ def test_resolve_detector_errors(spec, match):
 
 def test_resolve_detector():
     assert resolve_detector("cusum") is CusumDetector
-    assert resolve_detector("coopfdi_env.detectors:BankDetector") is BankDetector
+    assert resolve_detector("coopfdi_env.fdi.detectors:BankDetector") is BankDetector
     assert resolve_detector("test_detectors:NeverAlarms").name == "never"
 
 

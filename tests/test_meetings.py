@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 import coopfdi_env
-from agents.meeting import MeetingParams, MeetingPolicy
-from coopfdi_env.config import ArenaParams, NoiseParams, RobotParams
-from coopfdi_env.meetings import find_diagnoser, meeting_poses, teleport
-from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
-from coopfdi_env.world import Layout, pose_is_free
+from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
+from coopfdi_env.sim.world import Layout, meeting_poses, pose_is_free
+from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
 
 OPEN = ArenaParams(n_obstacles=0)
 SILENT = NoiseParams(0.0, 0.0, 0.0, 0.0, 0.0)
@@ -58,7 +57,7 @@ def test_meeting_poses_avoid_the_pillars_of_the_episode():
         sim = env.unwrapped.sim
         assert sim.layout.obstacles  # the default arena draws pillars
         poses = meeting_poses(rng, (0, 2), 1.2, sim.arena, sim.robot, layout=sim.layout)
-        teleport(env, poses)  # raises on an overlap
+        env.unwrapped.sim.teleport(poses)  # raises on an overlap
         *_, infos = env.step(_rest(env))
         m = sim.last
         assert m.sonar_m[0] == pytest.approx(1.2, abs=0.003) and m.sonar_m[2] == pytest.approx(1.2, abs=0.003)
@@ -121,7 +120,7 @@ def test_teleport_moves_robots_in_the_running_episode(plant):
         env.step({a: np.array([0.8, 0.2], np.float32) for a in env.agents})
     for step, pair in enumerate([(0, 1), (1, 2), (0, 2)]):
         poses = meeting_poses(rng, pair, 0.7, OPEN, ROBOT)
-        teleport(env, poses)
+        env.unwrapped.sim.teleport(poses)
         for _ in range(diag.n_readings):
             *_, infos = env.step(_rest(env))
         target = np.array([(x, y, math.radians(h)) for x, y, h in poses.values()])
@@ -137,22 +136,20 @@ def test_teleport_moves_robots_in_the_running_episode(plant):
 def test_teleport_refuses_overlaps_and_changes_nothing(plant):
     env = coopfdi_env.parallel_env(plant=plant, arena=OPEN)
     with pytest.raises(ValueError, match="call reset"):
-        teleport(env, {})
+        env.unwrapped.sim.teleport({})
     env.reset(seed=0)
     before = env.unwrapped.sim.plant.pose.copy()
     x, y, _ = before[1]
     with pytest.raises(ValueError, match="robot_0 at .* would overlap a wall, a pillar or a robot"):
-        teleport(env, {"robot_0": (x + 0.05, y, 0.0)})
+        env.unwrapped.sim.teleport({"robot_0": (x + 0.05, y, 0.0)})
     with pytest.raises(ValueError, match="would overlap"):
-        teleport(env, {"robot_2": (0.05, 2.0, 0.0)})
+        env.unwrapped.sim.teleport({"robot_2": (0.05, 2.0, 0.0)})
     with pytest.raises(ValueError, match="unknown agent 'robot_7'"):
-        teleport(env, {"robot_7": (1.0, 1.0, 0.0)})
+        env.unwrapped.sim.teleport({"robot_7": (1.0, 1.0, 0.0)})
     with pytest.raises(TypeError, match=r"poses\['robot_0'\]: expected \(x_m, y_m, heading_deg\)"):
-        teleport(env, {"robot_0": (1.0, 1.0)})
+        env.unwrapped.sim.teleport({"robot_0": (1.0, 1.0)})
     with pytest.raises(ValueError, match="finite"):
-        teleport(env, {"robot_0": (1.0, math.nan, 0.0)})
-    with pytest.raises(TypeError, match="expected a coopfdi env"):
-        teleport(object(), {})
+        env.unwrapped.sim.teleport({"robot_0": (1.0, math.nan, 0.0)})
     assert np.array_equal(env.unwrapped.sim.plant.pose, before)
     env.step(_rest(env))
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from coopfdi_env.envs import SingleRobotEnv
+from coopfdi_env.sim.envs import SingleRobotEnv
 
 MAX_W = 10.0  # RobotParams().max_wheel_speed_rad_s
 
@@ -97,7 +97,7 @@ def test_encoder_zero_signature(plant, fault, wheel):
 
 
 def _sensor_series(fault, magnitude, plant="pymunk", steps=100):
-    from coopfdi_env.config import ArenaParams
+    from coopfdi_env.sim.config import ArenaParams
 
     env = SingleRobotEnv(plant=plant, noise="paper_layer2", arena=ArenaParams(n_obstacles=0))
     faults = [] if fault is None else [{"agent": "robot_0", "fault": fault, "onset_s": 1.0, "magnitude": magnitude}]
@@ -163,7 +163,7 @@ def test_robots_collide_with_each_other():
 
 def test_camera_sees_peer_and_pillar_blocks():
     import coopfdi_env
-    from coopfdi_env.config import ArenaParams
+    from coopfdi_env.sim.config import ArenaParams
 
     arena = ArenaParams(obstacles=((2.0, 1.0, 0.2),))
     env = coopfdi_env.parallel_env(arena=arena, noise="paper_layer2")

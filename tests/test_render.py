@@ -1,4 +1,4 @@
-"""Tests for coopfdi_env.render: modes, frame shape and freshness, colours, window, PNG output."""
+"""Tests for coopfdi_env.sim.render: modes, frame shape and freshness, colours, window, PNG output."""
 
 import os
 
@@ -8,15 +8,14 @@ import math
 import sys
 
 import numpy as np
+import pygame  # noqa: E402  (the [test] extra installs it; a missing pygame fails, never skips)
 import pytest
 
-import pygame  # noqa: E402  (the [test] extra installs it; a missing pygame fails, never skips)
-
-from coopfdi_env import render as render_mod  # noqa: E402
-from coopfdi_env.render import (  # noqa: E402
+from coopfdi_env.sim import render as render_mod  # noqa: E402
+from coopfdi_env.sim.render import (  # noqa: E402
+    COLLISION_RING,
     HEALTHY,
     PENDING_RING,
-    COLLISION_RING,
     Renderer,
     RobotView,
     SceneView,

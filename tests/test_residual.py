@@ -9,7 +9,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from agents.residual import PROBE_ON, RESIDUAL_ACTION_SPACE, ScriptedResidual
 from agents.scripted import VARIANTS, make_scripted
-from coopfdi_env import rl_cli
+from coopfdi_env.cli import main as coopfdi_main
+from coopfdi_env.cli import rl as rl_cli
 from coopfdi_env.task import make_task_parallel_env, run_episode
 
 
@@ -119,7 +120,7 @@ def _yaml_log_std(section="coopfdi_task"):
 
 def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     out = tmp_path / "run"
-    assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "1", "--out", str(out),
+    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "1", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar",
                         "--hyperparams", str(_residual_hyperparams(tmp_path))]) == 0
     from stable_baselines3 import PPO
@@ -138,9 +139,9 @@ def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     base = _shipped()["residual"]["base"]
     assert model.residual_base == base and policy.base.name == base and policy.frame_stack == 4  # saved, and run
     path = tmp_path / "e.json"
-    assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--seed", "5", "--json", str(path)]) == 0
+    assert coopfdi_main(["evaluate", "--policy", str(out), "--episodes", "1", "--seed", "5", "--json", str(path)]) == 0
     first = json.loads(path.read_text())
-    assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--seed", "5", "--json", str(path)]) == 0
+    assert coopfdi_main(["evaluate", "--policy", str(out), "--episodes", "1", "--seed", "5", "--json", str(path)]) == 0
     again = json.loads(path.read_text())
     assert first["records"] == again["records"]
 
@@ -153,7 +154,7 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
     out = tmp_path / "run"
     assert _shipped()["use_sde"] and _shipped()["sde_sample_freq"] == -1
     path = _residual_hyperparams(tmp_path, critic_warmup=10**6, log_std=[-6.0, -6.0, -3.5])
-    assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "1024", "--seed", "3", "--out", str(out),
+    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "1024", "--seed", "3", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
     model = PPO.load(out / "model.zip", device="cpu")
     assert model.use_sde and model.action_space == RESIDUAL_ACTION_SPACE
@@ -167,7 +168,7 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
 
 def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, capsys):
     path = _residual_hyperparams(tmp_path, policy_kwargs={"full_std": False})
-    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--n-envs", "1",
+    code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--n-envs", "1",
                         "--no-progress-bar", "--hyperparams", str(path)])
     assert code == 2
     assert "residual.log_std: expected one log-std column per action component" in capsys.readouterr().err
@@ -212,7 +213,7 @@ def test_bad_residual_settings_are_clear_errors(tmp_path, capsys, residual, matc
 
     path = tmp_path / "bad.yml"
     path.write_text(yaml.safe_dump({"coopfdi_task": {"n_envs": 1, "residual": residual}}))
-    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(path)])
+    code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(path)])
     assert code == 2
     assert match in capsys.readouterr().err
 
@@ -223,7 +224,7 @@ def test_residual_and_a_warm_start_exclude_each_other(tmp_path, capsys):
     path = tmp_path / "both.yml"
     path.write_text(yaml.safe_dump({"coopfdi_task": {"n_envs": 1, "residual": {"base": "scripted"},
                                                      "warm_start": {"episodes": 2}}}))
-    assert rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(path)]) == 2
+    assert coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(path)]) == 2
     assert "residual and warm_start.episodes exclude each other" in capsys.readouterr().err
 
 
@@ -233,7 +234,7 @@ def test_the_critic_warmup_freezes_the_actor_only(tmp_path):
 
     out = tmp_path / "run"
     path = _residual_hyperparams(tmp_path, section="coopfdi_task_step_noise", critic_warmup=10**6)
-    assert rl_cli.main(["train", "--algo", "ppo", "--timesteps", "1536", "--seed", "2", "--out", str(out),
+    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "1536", "--seed", "2", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
     policy = PPO.load(out / "model.zip", device="cpu").policy
     assert not policy.action_net.weight.detach().numpy().any() and not policy.action_net.bias.detach().numpy().any()

@@ -1,10 +1,11 @@
-"""``coopfdi train`` and ``coopfdi evaluate`` (coopfdi_env.rl_cli), end to end."""
+"""``coopfdi train`` and ``coopfdi evaluate`` (coopfdi_env.cli.rl), end to end."""
 
 import json
 
 import pytest
 
-from coopfdi_env import rl_cli
+from coopfdi_env.cli import main as coopfdi_main
+from coopfdi_env.cli import rl as rl_cli
 
 
 def _small_hyperparams(tmp_path):
@@ -23,7 +24,7 @@ def _small_hyperparams(tmp_path):
 
 def test_smoke_training_through_the_cli(tmp_path, capsys):
     out = tmp_path / "run"
-    code = rl_cli.main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "3", "--out", str(out),
+    code = coopfdi_main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "3", "--out", str(out),
                         "--n-envs", "1", "--checkpoint-every", "1024", "--no-progress-bar",
                         "--hyperparams", str(_small_hyperparams(tmp_path)), "--section", "coopfdi_task_clone"])
     assert code == 0
@@ -44,13 +45,13 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
     model = PPO.load(out / "model.zip", device="cpu")  # plain PPO, whatever optimiser trained it
     assert model.observation_space.shape == (config["hyperparams"]["frame_stack"] * 41,)
     # the trained model evaluates through the PATH route
-    assert rl_cli.main(["evaluate", "--policy", str(out), "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0
+    assert coopfdi_main(["evaluate", "--policy", str(out), "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["episodes"] == 1
 
 
 def test_evaluate_quick_on_the_shipped_model(tmp_path, capsys):
     path = tmp_path / "ppo.json"
-    assert rl_cli.main(["evaluate", "--policy", "ppo-baseline", "--quick", "--seed", "100000", "--json", str(path)]) == 0
+    assert coopfdi_main(["evaluate", "--policy", "ppo-baseline", "--quick", "--seed", "100000", "--json", str(path)]) == 0
     summary = json.loads(path.read_text())
     assert summary["episodes"] == rl_cli.QUICK_EPISODES and summary["robots"] == 3 * rl_cli.QUICK_EPISODES
     assert set(summary["accuracy"]) == {"healthy", "wheel_slip", "wheel_stuck", "encoder_zero", "sonar", "compass"}
@@ -82,7 +83,7 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     runs = []
     for name in ("a", "b"):
         path = tmp_path / f"{name}.json"
-        assert rl_cli.main(["evaluate", "--policy", policy, "--episodes", "1", "--seed", "7", "--json", str(path)]) == 0
+        assert coopfdi_main(["evaluate", "--policy", policy, "--episodes", "1", "--seed", "7", "--json", str(path)]) == 0
         summary = json.loads(path.read_text())
         summary.pop("wall_time_s")
         runs.append(summary)
@@ -115,7 +116,7 @@ def test_workers_give_the_same_records_as_one_process(policy):
 )
 def test_bad_arguments(argv, match, capsys):
     with pytest.raises(SystemExit) as exc:
-        rl_cli.main(argv)
+        coopfdi_main(argv)
     assert exc.value.code == 2
     assert match in capsys.readouterr().err
 
@@ -123,13 +124,13 @@ def test_bad_arguments(argv, match, capsys):
 def test_bad_hyperparams_file_is_a_clear_error(tmp_path, capsys):
     bad = tmp_path / "h.yml"
     bad.write_text("coopfdi_task:\n  n_stepz: 10\n")
-    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(bad)])
+    code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(bad)])
     assert code == 2
     assert "unknown key(s) ['n_stepz']" in capsys.readouterr().err
 
 
 def test_an_unknown_hyperparams_section_is_a_clear_error(tmp_path, capsys):
-    code = rl_cli.main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--section", "nope"])
+    code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--section", "nope"])
     assert code == 2
     assert "has no section 'nope'" in capsys.readouterr().err
 
@@ -168,7 +169,8 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
     import torch
     from stable_baselines3 import PPO
 
-    from agents.ppo import _bc_anchored_adam, _demo_tensors, cloning_loss, make_vec_env
+    from agents.ppo.cloning import BCAnchoredAdam, cloning_loss, demo_tensors
+    from agents.ppo.vec import make_vec_env
 
     model = PPO("MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu",
                 policy_kwargs={"net_arch": [16]})
@@ -176,7 +178,7 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
     xs = [rng.uniform(-1, 1, (64, 41)).astype(np.float32)]
     ys = [np.clip(xs[0][:, :3] * 0.8, -1, 1).astype(np.float32)]  # a target the net can fit
     ys[0][:8, :2] = np.nan  # unlabelled wheels (a DAgger sample) weigh nothing
-    x, y, w = _demo_tensors(xs, ys, probe_weight=10.0)
+    x, y, w = demo_tensors(xs, ys, probe_weight=10.0)
     assert (w[:8, :2] == 0).all() and not torch.isnan(y).any()
 
     def loss():
@@ -184,7 +186,7 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
             return float(cloning_loss(model.policy, x, y, w))
 
     before = loss()
-    for opt in (model.policy.optimizer, _bc_anchored_adam(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0)):
+    for opt in (model.policy.optimizer, BCAnchoredAdam.for_policy(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0)):
         for _ in range(400):  # no PPO gradient at all: only the cloning term can move the policy
             opt.zero_grad()
             opt.step()

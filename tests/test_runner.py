@@ -7,14 +7,13 @@ import numpy as np
 import pytest
 
 from coopfdi_env import cli
-from coopfdi_env.campaign import layer1_env, layer1_rollout
-from coopfdi_env.detectors import BankDetector
-from coopfdi_env.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+from coopfdi_env.fdi.detectors import BankDetector
 from coopfdi_env.fdi.models import BankParams
-from coopfdi_env.meetings import layer2_run
+from coopfdi_env.runner.layer1 import layer1_env, layer1_rollout, replay_decisions
+from coopfdi_env.runner.layer2 import layer2_run
 from coopfdi_env.runner.metrics import layer1_summary
-from coopfdi_env.runner.sweep import replay_decisions
 from coopfdi_env.runner.tasks import pairwise_false_alarms
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 
 SMALL = ["--runs", "6", "--pairwise-draws", "2000", "--no-figures", "--quiet"]
 

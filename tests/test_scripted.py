@@ -25,7 +25,7 @@ def _act(policy: ScriptedPolicy, obs: np.ndarray) -> np.ndarray:
 
 
 def test_the_variants_are_named_and_the_plain_one_is_the_default():
-    from coopfdi_env.rl_cli import POLICIES
+    from coopfdi_env.cli.rl import POLICIES
 
     assert list(VARIANTS) == ["scripted", "scripted-investigate", "scripted-huddle"] and set(VARIANTS) <= set(POLICIES)
     assert make_scripted().investigate_below is None and make_scripted().name == "scripted"

@@ -7,7 +7,7 @@ from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env
-from coopfdi_env.faults import SENSOR_FAULTS
+from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.task import (
     DRAWN_SEED_LOW,
     SINGLE_ID,

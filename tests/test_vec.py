@@ -1,10 +1,10 @@
-"""ParallelVecEnv (coopfdi_env.vec) against what stable-baselines3 expects of a VecEnv."""
+"""ParallelVecEnv (coopfdi_env.task.vec) against what stable-baselines3 expects of a VecEnv."""
 
 import numpy as np
 import pytest
 
 from coopfdi_env.task import make_task_parallel_env
-from coopfdi_env.vec import ParallelVecEnv
+from coopfdi_env.task.vec import ParallelVecEnv
 
 CYCLES = 12
 

@@ -6,9 +6,9 @@ import numpy as np
 import pymunk
 import pytest
 
-from coopfdi_env.config import ArenaParams, RobotParams
-from coopfdi_env.plants import KinematicPlant, PymunkPlant
-from coopfdi_env.world import make_layout, sample_poses
+from coopfdi_env.sim.config import ArenaParams, RobotParams
+from coopfdi_env.sim.plants import KinematicPlant, PymunkPlant
+from coopfdi_env.sim.world import make_layout, sample_poses
 
 
 @pytest.mark.parametrize("plant_cls", [PymunkPlant, KinematicPlant])

@@ -8,13 +8,13 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
+from test_envs import _rollout, _same
 
 import coopfdi_env
-from coopfdi_env.campaign import bumper_run, layer1_run
-from coopfdi_env.faults import ACTUATOR_FAULTS
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
+from coopfdi_env.runner.layer1 import bumper_run, layer1_run
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers import ContinuousFDI
-from test_envs import _rollout, _same
 
 CONTINUOUS_KEYS = {"probabilities", "detected", "isolated", "probe", "virtual_bumper"}
 VARIANTS = [dict(probe="off"), dict(probe="auto", observe=True), dict(probe="policy", observe=True)]
@@ -75,9 +75,8 @@ def test_observe_spaces_bounded_and_appended():
 
 
 def test_wrapped_twice_is_refused():
-    env = ContinuousFDI(ContinuousFDI(coopfdi_env.parallel_env()))
-    with pytest.raises(AssertionError, match="already taken"):
-        env.reset(seed=0)
+    with pytest.raises(ValueError, match="already wrapped in the same FDI layer"):
+        ContinuousFDI(ContinuousFDI(coopfdi_env.parallel_env()))
 
 
 @pytest.mark.parametrize(

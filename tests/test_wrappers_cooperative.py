@@ -1,6 +1,6 @@
 """CooperativeFDI on the PettingZoo and Gymnasium envs: conformance, the info contract, campaigns.
 
-The campaigns run ``coopfdi_env.meetings.layer2_run``: three robots brought together in pairs
+The campaigns run ``coopfdi_env.runner.layer2.layer2_run``: three robots brought together in pairs
 inside one episode of the real env (teleported into meeting poses, paper section 4.2's "the
 robots are close together whenever a sensor check is made"), every reading from the robots'
 own sensors through the wrapper.
@@ -14,15 +14,16 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
+from test_envs import _rollout, _same
 
 import coopfdi_env
-from agents.meeting import MeetingPolicy
-from coopfdi_env.config import ArenaParams
-from coopfdi_env.faults import SENSOR_FAULTS
+from coopfdi_env.control.meeting import MeetingPolicy
 from coopfdi_env.fdi.cooperative import STATUSES, CoopParams
-from coopfdi_env.meetings import find_diagnoser, layer2_run, meeting_poses, teleport
-from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
-from test_envs import _rollout, _same
+from coopfdi_env.runner.layer2 import layer2_run
+from coopfdi_env.sim.config import ArenaParams
+from coopfdi_env.sim.faults import SENSOR_FAULTS
+from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
 
 SENSOR_KEYS = {"status", "kind", "magnitude"}
 TRUTH_KEYS = {"fault", "onset_s", "magnitude", "in_collision"}
@@ -86,7 +87,7 @@ def test_observe_features_follow_a_meeting():
     unknown = np.array([1, 0, 0, 0] * 2, np.float32)
     assert all(np.array_equal(o[9:17], unknown) for o in obs.values())
     sim = env.unwrapped.sim
-    teleport(env, meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
+    env.unwrapped.sim.teleport(meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _ in range(find_diagnoser(env).n_readings):
         obs, *_ = env.step(rest)
@@ -146,7 +147,7 @@ def test_info_contract_every_step():
     sim, rng = env.unwrapped.sim, np.random.default_rng(1)
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
-        teleport(env, meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout))
+        env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout))
         for _ in range(6):
             for a, info in infos.items():
                 assert set(info) == {"truth", "fdi"} and set(info["fdi"]) == {"cooperative"}
@@ -228,9 +229,8 @@ def test_cooperative_outside_a_policy_probe():
 
 
 def test_wrapped_twice_is_refused():
-    env = CooperativeFDI(CooperativeFDI(coopfdi_env.parallel_env()))
-    with pytest.raises(AssertionError, match="already taken"):
-        env.reset(seed=0)
+    with pytest.raises(ValueError, match="already wrapped in the same FDI layer"):
+        CooperativeFDI(CooperativeFDI(coopfdi_env.parallel_env()))
 
 
 # ------------------------------------------------------------------------------------------
@@ -383,10 +383,10 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
         for _ in range(6):
             poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.3, 1.2)), sim.arena, sim.robot, layout=sim.layout)
             away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a != "robot_2"}
-            teleport(env, {**poses, **away})  # back to back for a step: the pair separates
+            env.unwrapped.sim.teleport({**poses, **away})  # back to back for a step: the pair separates
             for pose in (None, poses):
                 if pose is not None:
-                    teleport(env, pose)
+                    env.unwrapped.sim.teleport(pose)
                 for _ in range(diag.n_readings if pose is not None else 1):
                     *_, infos = env.step(rest)
                     assert all(infos[a]["fdi"]["cooperative"][s]["status"] != "faulty"

@@ -36,7 +36,7 @@ import numbers
 
 import numpy as np
 
-from coopfdi_env.fdi.models import N_HYPOTHESES, ModelSet
+from .models import N_HYPOTHESES, ModelSet
 
 __all__ = [
     "BACKENDS",

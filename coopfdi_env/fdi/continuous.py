@@ -17,9 +17,10 @@ import numbers
 
 import numpy as np
 
-from coopfdi_env.config import NoiseParams, RobotParams
-from coopfdi_env.fdi.bank import BACKENDS, KalmanBank
-from coopfdi_env.fdi.models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
+from coopfdi_env.sim.config import NoiseParams, RobotParams
+
+from .bank import BACKENDS, KalmanBank
+from .models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
 
 __all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "ContinuousDetector"]
 

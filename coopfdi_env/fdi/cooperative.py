@@ -109,201 +109,32 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from statistics import NormalDist
-from types import MappingProxyType
-from typing import Any, NamedTuple
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
-import numpy as np
+from coopfdi_env._checks import real
+from coopfdi_env.sim.config import NoiseParams
 
-from .._checks import real
-from ..config import NoiseParams
+from .ledger import KINDS, SENSORS, STATUSES, PairTest, SensorLedger
+from .messages import MeetingMessage, MeetingRecord, PeerSighting, Reading, TestReport, readings_from_arrays
+from .pairwise import (
+    SAMPLE_MODES,
+    angle_mean_deg,
+    compass_difference,
+    d_p,
+    false_alarm_rate,
+    is_flat,
+    pair_test,
+    sample_count,
+    sonar_difference,
+    sonar_mean_m,
+    threshold_for_samples,
+    wrap180,
+)
 
-__all__ = [
-    "SENSORS",
-    "STATUSES",
-    "KINDS",
-    "CoopParams",
-    "PeerSighting",
-    "Reading",
-    "MeetingMessage",
-    "TestReport",
-    "MeetingRecord",
-    "CooperativeDiagnoser",
-    "readings_from_arrays",
-    "d_p",
-    "sample_count",
-    "threshold_for_samples",
-    "false_alarm_rate",
-    "wrap180",
-    "angle_mean_deg",
-    "sonar_mean_m",
-    "sonar_difference",
-    "compass_difference",
-    "pair_test",
-]
-
-SENSORS = ("sonar", "compass")
-STATUSES = ("unknown", "ok", "suspect", "faulty")
-KINDS = ("offset", "stuck")
-_SAMPLE_MODES = ("eq14", "paper")
-_STD_NORMAL = NormalDist()
-
-
-# --------------------------------------------------------------------------------------------
-# Eqs. 14-18: how many readings, and what false-alarm rate they give
-# --------------------------------------------------------------------------------------------
-
-
-def d_p(p_n: float) -> float:
-    """D_P of eq. 17: ``P(|Z| < D_P) = P_n`` for a standard normal Z (3.89 for 99.99 %)."""
-    if isinstance(p_n, bool) or not isinstance(p_n, numbers.Real) or not 0.0 < p_n < 1.0:
-        raise ValueError(f"p_n: expected a probability in (0, 1), got {p_n!r}")
-    return _STD_NORMAL.inv_cdf((1.0 + float(p_n)) / 2.0)
-
-
-def _mode_variance(sigma_i: float, sigma_j: float, mode: str) -> float:
-    """The variance eq. 16 divides: sigma_d^2 (eq. 14) or, for "paper", one sensor's sigma^2."""
-    for name, s in (("sigma_i", sigma_i), ("sigma_j", sigma_j)):
-        if isinstance(s, bool) or not isinstance(s, numbers.Real) or not math.isfinite(s) or s < 0:
-            raise ValueError(f"{name}: expected a finite standard deviation >= 0, got {s!r}")
-    if mode == "eq14":
-        return sigma_i**2 + sigma_j**2  # eq. 14
-    if mode == "paper":
-        return max(sigma_i, sigma_j) ** 2
-    raise ValueError(f"mode: expected one of {', '.join(_SAMPLE_MODES)}, got {mode!r}")
-
-
-def sample_count(sigma_i: float, sigma_j: float, threshold: float, p_n: float, mode: str | int = "eq14") -> int:
-    """Readings per test so that a healthy pair fails with probability ``1 - P_n`` (eq. 16).
-
-    ``mode="eq14"``: ``n = ceil(sigma_d^2 / sigma_n^2)`` with ``sigma_d^2 = sigma_i^2 + sigma_j^2``
-    (eq. 14) and ``sigma_n = threshold / D_P`` (eqs. 15-17). ``mode="paper"``: the same with one
-    sensor's sigma for sigma_d (the paper's reported counts). An int: that n.
-    """
-    if isinstance(mode, numbers.Integral) and not isinstance(mode, bool):
-        if mode < 1:
-            raise ValueError(f"mode: expected an int >= 1, 'eq14' or 'paper', got {mode!r}")
-        return int(mode)
-    variance = _mode_variance(sigma_i, sigma_j, mode)
-    _check_threshold(threshold)
-    sigma_n = threshold / d_p(p_n)  # eq. 16
-    ratio = variance / sigma_n**2  # eq. 16: n = sigma_d^2 / sigma_n^2
-    return max(1, math.ceil(ratio - 1e-9))
-
-
-def threshold_for_samples(sigma_i: float, sigma_j: float, n: int, p_n: float, mode: str = "eq14") -> float:
-    """Eq. 18: the threshold that keeps the false-alarm rate ``1 - P_n`` with only n readings."""
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: expected an int >= 1, got {n!r}")
-    return math.sqrt(_mode_variance(sigma_i, sigma_j, mode)) * d_p(p_n) / math.sqrt(n)
-
-
-def false_alarm_rate(sigma_i: float, sigma_j: float, threshold: float, n: int) -> float:
-    """Predicted P(healthy pair fails) = ``2 (1 - Phi(D_TH / (sigma_d / sqrt n)))``, sigma_d of eq. 14."""
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: expected an int >= 1, got {n!r}")
-    _check_threshold(threshold)
-    sigma_t = math.sqrt(_mode_variance(sigma_i, sigma_j, "eq14") / n)
-    if sigma_t == 0.0:
-        return 0.0
-    return math.erfc(threshold / sigma_t / math.sqrt(2.0))  # = 2 (1 - Phi(threshold / sigma_t))
-
-
-def _check_threshold(threshold: float) -> None:
-    if (
-        isinstance(threshold, bool)
-        or not isinstance(threshold, numbers.Real)
-        or not math.isfinite(threshold)
-        or threshold <= 0
-    ):
-        raise ValueError(f"threshold: expected a finite value > 0, got {threshold!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# The pairwise tests. Scalars or NumPy arrays alike: the class and the vectorised tests share them.
-# --------------------------------------------------------------------------------------------
-
-
-def wrap180(angle_deg: Any) -> Any:
-    """Wrap degrees into [-180, 180)."""
-    return (angle_deg + 180.0) % 360.0 - 180.0
-
-
-def angle_mean_deg(angles_deg: Any, axis: int = -1) -> Any:
-    """Mean of headings along ``axis``, in [0, 360), safe across the 0/360 seam.
-
-    Averages the wrapped deviations from the first reading, then adds that reading back: exact
-    for readings that spread over less than 180 deg, which n readings of one heading do.
-    """
-    a = np.asarray(angles_deg, dtype=float)
-    ref = np.take(a, [0], axis=axis)
-    mean = np.squeeze(ref, axis=axis) + np.mean(wrap180(a - ref), axis=axis)
-    mean = mean % 360.0
-    return float(mean) if np.ndim(mean) == 0 else mean
-
-
-def sonar_mean_m(distances_m: Any, axis: int = -1) -> Any:
-    """Mean of sonar readings along ``axis``."""
-    mean = np.mean(np.asarray(distances_m, dtype=float), axis=axis)
-    return float(mean) if np.ndim(mean) == 0 else mean
-
-
-def sonar_difference(mean_i_m: Any, mean_j_m: Any) -> Any:
-    """Sonar test statistic: i's mean distance to j minus j's mean distance to i, m."""
-    return mean_i_m - mean_j_m
-
-
-def compass_difference(heading_i_deg: Any, bearing_i_deg: Any, heading_j_deg: Any, bearing_j_deg: Any) -> Any:
-    """Compass test statistic, deg: world direction i->j minus direction j->i minus 180, wrapped.
-
-    ``h + b`` is the world direction in which a robot sees its peer (its heading plus its camera
-    bearing, counter-clockwise positive). For healthy sensors the two directions differ by 180
-    deg; the result estimates ``delta_i - delta_j``, compass error of i minus that of j.
-    """
-    return wrap180(heading_i_deg + bearing_i_deg - heading_j_deg - bearing_j_deg - 180.0)
-
-
-def pair_test(difference: Any, threshold: float) -> Any:
-    """True where the pair passes (``|difference| <= threshold``), False where a fault is detected."""
-    return np.abs(difference) <= threshold
-
-
-def _chi2_sf(stat: float, dof: int) -> float:
-    """P(X >= stat) for X ~ chi-square(dof), in closed form (dof is an integer).
-
-    Even dof: ``exp(-x) sum_{i < dof/2} x^i / i!``; odd dof: ``erfc(sqrt x)`` plus
-    ``exp(-x) sum_{i=1}^{(dof-1)/2} x^(i-1/2) / Gamma(i+1/2)``, with ``x = stat / 2``.
-    """
-    if stat <= 0.0:
-        return 1.0
-    x = stat / 2.0
-    log_x = math.log(x)
-    if dof % 2 == 0:
-        total = math.fsum(math.exp(i * log_x - math.lgamma(i + 1.0) - x) for i in range(dof // 2))
-    else:
-        total = math.erfc(math.sqrt(x)) + math.fsum(
-            math.exp((i - 0.5) * log_x - math.lgamma(i + 0.5) - x) for i in range(1, (dof - 1) // 2 + 1)
-        )
-    return min(1.0, total)
-
-
-def _is_flat(values: Sequence[float], sigma: float, alpha: float, angular: bool) -> bool:
-    """True when readings spread far less than noise of std ``sigma`` allows (a stuck sensor).
-
-    Chi-square test of ``sum (x - mean)^2 / sigma^2`` with n - 1 degrees of freedom: a healthy
-    sensor is called flat with probability ``alpha``.
-    """
-    n = len(values)
-    if n < 2 or sigma <= 0.0:
-        return False
-    if angular:
-        ref = values[0]
-        values = [wrap180(v - ref) for v in values]
-    mean = math.fsum(values) / n
-    stat = math.fsum((v - mean) ** 2 for v in values) / sigma**2
-    return 1.0 - _chi2_sf(stat, n - 1) < alpha
+__all__ = ["CoopParams", "CooperativeDiagnoser", "SENSORS", "STATUSES", "KINDS", "Reading", "PeerSighting",
+           "readings_from_arrays", "MeetingRecord"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -362,7 +193,7 @@ class CoopParams:
                 raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
         sc = self.sample_count
         if isinstance(sc, str):
-            if sc not in _SAMPLE_MODES:
+            if sc not in SAMPLE_MODES:
                 raise ValueError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
         elif isinstance(sc, bool) or not isinstance(sc, numbers.Integral):
             raise TypeError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
@@ -387,155 +218,6 @@ class CoopParams:
         if not isinstance(self.use_flat_readings, bool):
             raise TypeError(f"{name}.use_flat_readings: expected a bool, got {self.use_flat_readings!r}")
 
-
-# --------------------------------------------------------------------------------------------
-# What a robot reads, sends and reports
-# --------------------------------------------------------------------------------------------
-
-
-class PeerSighting(NamedTuple):
-    """A peer in view: bearing from the viewer's heading (CCW positive, deg), distance (m) if known."""
-
-    bearing_deg: float
-    distance_m: float | None = None
-
-
-@dataclass(frozen=True)
-class Reading:
-    """What one robot's own sensors report this step.
-
-    ``peers`` maps a peer's index to its :class:`PeerSighting` (or a ``(bearing_deg,
-    distance_m_or_None)`` pair) for the peers the camera sees with line of sight; ``sonar_m`` is
-    the distance to the nearest thing ahead (the sonar's maximum range when nothing).
-    """
-
-    compass_deg: float
-    sonar_m: float
-    peers: Mapping[int, PeerSighting] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        compass = _real("Reading", "compass_deg", self.compass_deg)
-        sonar = _real("Reading", "sonar_m", self.sonar_m)
-        if sonar < 0:
-            raise ValueError(f"Reading.sonar_m: expected a distance >= 0, got {self.sonar_m!r}")
-        if not isinstance(self.peers, Mapping):
-            raise TypeError(
-                f"Reading.peers: expected a mapping peer index -> (bearing_deg, distance_m), got {self.peers!r}"
-            )
-        peers = {}
-        for key, value in self.peers.items():
-            if isinstance(key, bool) or not isinstance(key, numbers.Integral) or key < 0:
-                raise TypeError(f"Reading.peers: expected int peer indices >= 0, got key {key!r}")
-            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != 2:
-                raise TypeError(f"Reading.peers[{key}]: expected (bearing_deg, distance_m or None), got {value!r}")
-            bearing = _real("Reading", f"peers[{key}].bearing_deg", value[0])
-            distance = value[1]
-            if distance is not None:
-                distance = _real("Reading", f"peers[{key}].distance_m", distance)
-                if distance < 0:
-                    raise ValueError(f"Reading.peers[{key}].distance_m: expected >= 0 or None, got {value[1]!r}")
-            peers[int(key)] = PeerSighting(bearing, distance)
-        object.__setattr__(self, "compass_deg", compass)
-        object.__setattr__(self, "sonar_m", sonar)
-        object.__setattr__(self, "peers", MappingProxyType(peers))
-
-
-def readings_from_arrays(
-    compass_deg: Sequence[float],
-    sonar_m: Sequence[float],
-    visible: Any,
-    bearing_deg: Any,
-    distance_m: Any = None,
-) -> list[Reading]:
-    """One :class:`Reading` per robot from team arrays (the simulator's ``Measurements`` layout).
-
-    ``visible[i][j]``: robot i sees robot j; ``bearing_deg[i][j]``: its bearing, deg, CCW
-    positive; ``distance_m[i][j]`` (optional): a camera distance estimate, m.
-    """
-    n = len(compass_deg)
-    vis = np.asarray(visible, dtype=bool)
-    bearing = np.asarray(bearing_deg, dtype=float)
-    if len(sonar_m) != n or vis.shape != (n, n) or bearing.shape != (n, n):
-        raise ValueError(
-            f"readings_from_arrays: expected compass_deg and sonar_m of length n and (n, n) visible and "
-            f"bearing_deg, got lengths {n}, {len(sonar_m)} and shapes {vis.shape}, {bearing.shape}"
-        )
-    dist = None if distance_m is None else np.asarray(distance_m, dtype=float)
-    out = []
-    for i in range(n):
-        peers = {
-            j: (float(bearing[i, j]), None if dist is None else float(dist[i, j]))
-            for j in range(n)
-            if j != i and vis[i, j]
-        }
-        out.append(Reading(float(compass_deg[i]), float(sonar_m[i]), peers))
-    return out
-
-
-@dataclass(frozen=True)
-class MeetingMessage:
-    """What a robot sends its peer when a meeting completes: its own averages."""
-
-    sender: int
-    receiver: int
-    meeting_id: int
-    n_sonar: int
-    n_compass: int
-    sonar_mean_m: float  # mean of the sender's first n_sonar sonar readings
-    heading_mean_deg: float  # mean of the sender's first n_compass compass readings
-    bearing_mean_deg: float  # mean of the sender's bearing to the receiver over the same readings
-
-
-@dataclass(frozen=True)
-class TestReport:
-    """One robot's outcome of one pairwise test, as reported to the coordination layer."""
-
-    __test__ = False  # not a pytest test class
-
-    meeting_id: int
-    robot: int
-    peer: int
-    sensor: str  # "sonar" | "compass"
-    passed: bool
-    difference: float  # own minus peer: m for the sonar, deg for the compass
-    threshold: float
-    flat: bool  # the robot's own readings of this sensor showed no noise (stuck evidence)
-    saturated: bool = False  # some of its own readings sat at the sensor's limit (a sonar at 0 m)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "meeting_id": self.meeting_id,
-            "robot": self.robot,
-            "peer": self.peer,
-            "sensor": self.sensor,
-            "passed": self.passed,
-            "difference": self.difference,
-            "threshold": self.threshold,
-            "flat": self.flat,
-            "saturated": self.saturated,
-        }
-
-
-@dataclass(frozen=True)
-class MeetingRecord:
-    """A completed meeting: who, when (step indices from 0), the two messages and the four reports."""
-
-    meeting_id: int
-    robots: tuple[int, int]
-    start_step: int
-    end_step: int
-    messages: tuple[MeetingMessage, MeetingMessage]
-    reports: tuple[TestReport, ...]
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain Python objects, fresh on every call (for an env's info)."""
-        return {
-            "meeting_id": self.meeting_id,
-            "robots": list(self.robots),
-            "start_step": self.start_step,
-            "end_step": self.end_step,
-            "tests": [r.as_dict() for r in self.reports],
-        }
 
 
 # --------------------------------------------------------------------------------------------
@@ -606,8 +288,8 @@ class _RobotNode:
         d_compass = float(compass_difference(heading, bearing, msg.heading_mean_deg, msg.bearing_mean_deg))
         flat_sonar = flat_compass = False
         if s.flat_alpha is not None:
-            flat_sonar = _is_flat(self.sonar, s.sigma_sonar_m, s.flat_alpha, angular=False)
-            flat_compass = _is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
+            flat_sonar = is_flat(self.sonar, s.sigma_sonar_m, s.flat_alpha, angular=False)
+            flat_compass = is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
         # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
         mid, i, j = self.meeting_id, self.index, self.peer
@@ -618,118 +300,6 @@ class _RobotNode:
                        s.threshold_compass_deg, flat_compass),
         )
 
-
-# --------------------------------------------------------------------------------------------
-# The coordination layer's side: evidence and statuses
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _PairTest:
-    step: int
-    meeting_id: int
-    i: int
-    j: int
-    passed: bool
-    d_ij: float  # i minus j
-    flat: tuple[bool, bool]  # (i's readings flat, j's readings flat)
-    saturated: tuple[bool, bool]  # (i's readings clipped at the sensor's limit, j's)
-
-
-@dataclass
-class _SensorStatus:
-    status: str = "unknown"
-    kind: str | None = None
-    magnitude: float | None = None
-
-
-class _SensorLedger:
-    """The coordination layer's record of one sensor type: every test, and the statuses it implies."""
-
-    def __init__(self, sensor: str, n_robots: int, w_fail: float, w_pass: float, sigma_test: float, k: float):
-        self.sensor, self.n = sensor, n_robots
-        self.w_fail, self.w_pass = w_fail, w_pass
-        self.sigma_test = sigma_test
-        self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
-        self.tests: list[_PairTest] = []
-        self.status = [_SensorStatus() for _ in range(n_robots)]
-
-    def add(self, test: _PairTest) -> None:
-        self.tests.append(test)
-        self._update()
-
-    def _hypothesis_costs(self) -> tuple[float, dict[int, tuple[float, int]]]:
-        """Cost of "no fault", and per robot c the cheapest "c faulty from its k-th test" (cost, index)."""
-        tests = self.tests
-        n_fail = sum(not t.passed for t in tests)
-        cost_none = self.w_fail * n_fail
-        per_robot: dict[int, list[int]] = {}
-        for idx, t in enumerate(tests):
-            per_robot.setdefault(t.i, []).append(idx)
-            per_robot.setdefault(t.j, []).append(idx)
-        costs = {}
-        for c, idxs in per_robot.items():
-            # Onset at c's k-th test: c's later fails are explained, its later passes are misses,
-            # every other fail is a false alarm. Scan k backwards with suffix counts.
-            fails_after = passes_after = 0
-            best = (math.inf, -1)
-            for k in range(len(idxs) - 1, -1, -1):
-                if tests[idxs[k]].passed:
-                    passes_after += 1
-                else:
-                    fails_after += 1
-                cost = self.w_fail * (n_fail - fails_after) + self.w_pass * passes_after
-                if cost <= best[0] + 1e-9:  # ties: the earliest onset
-                    best = (cost, idxs[k])
-            costs[c] = best
-        return cost_none, costs
-
-    def _update(self) -> None:
-        cost_none, costs = self._hypothesis_costs()
-        lowest = min([cost_none] + [c for c, _ in costs.values()])
-        tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
-        none_tied = cost_none <= lowest + 1e-9
-        new = [_SensorStatus() for _ in range(self.n)]
-        for c in costs:
-            new[c].status = "ok"
-        if len(tied) == 1 and not none_tied:
-            c = tied[0]
-            new[c].status = "faulty"
-            new[c].kind, new[c].magnitude = self._identify(c, costs[c][1], new)
-        else:  # several explanations equally good (or none and "no fault" tie): no isolation
-            for c in tied:
-                new[c].status = "suspect"
-        self.status = new
-
-    def _identify(self, c: int, onset_index: int, status: list[_SensorStatus]) -> tuple[str | None, float | None]:
-        """Offset or stuck, from c's tests since onset against ok peers (section 4.1)."""
-        diffs, flats = [], []
-        for t in self.tests[onset_index:]:
-            if c not in (t.i, t.j):
-                continue
-            peer = t.j if t.i == c else t.i
-            if status[peer].status != "ok" or t.saturated[0 if t.i == c else 1]:
-                continue
-            diffs.append(t.d_ij if t.i == c else -t.d_ij)  # c minus peer ~ c minus the truth
-            flats.append(t.flat[0] if t.i == c else t.flat[1])
-        m = len(diffs)
-        if m < 2:
-            return None, None
-        if self.sensor == "compass":
-            mean = float(wrap180(angle_mean_deg(diffs)))
-            scatter = math.fsum(wrap180(d - mean) ** 2 for d in diffs)
-        else:
-            mean = math.fsum(diffs) / m
-            scatter = math.fsum((d - mean) ** 2 for d in diffs)
-        # One offset seen m times: scatter / sigma_t^2 ~ chi-square(m - 1). For m = 2 the test is
-        # |d1 - d2| > k sigma_t sqrt(2).
-        if self.sigma_test > 0.0:
-            consistent = _chi2_sf(scatter / self.sigma_test**2, m - 1) >= self.alpha_consistency
-        else:  # noise-free sensors: an offset repeats exactly
-            consistent = scatter <= 1e-18 * m
-        if not consistent or 2 * sum(flats) >= m:
-            return "stuck", None
-        return "offset", mean
 
 
 # --------------------------------------------------------------------------------------------
@@ -823,7 +393,7 @@ class CooperativeDiagnoser:
         w_fail, w_pass = -math.log(1.0 - p.p_n), -math.log(p.missed_detection_prob)
         self._nodes = [_RobotNode(i, self._spec) for i in range(self.n_robots)]
         self._ledgers = {
-            s: _SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS
+            s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS
         }
         self._active: dict[tuple[int, int], _Meeting] = {}
         self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet
@@ -933,7 +503,7 @@ class CooperativeDiagnoser:
             assert abs(wrap180(ra.difference + rb.difference)) < 1e-6
             assert ra.passed == rb.passed or abs(abs(ra.difference) - ra.threshold) < 1e-6
             self._ledgers[sensor].add(
-                _PairTest(t, meeting.meeting_id, a.index, b.index, ra.passed, ra.difference, (ra.flat, rb.flat),
+                PairTest(t, meeting.meeting_id, a.index, b.index, ra.passed, ra.difference, (ra.flat, rb.flat),
                           (ra.saturated, rb.saturated))
             )
         a.end_meeting()

@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopfdi_env._checks import integer, real
-from coopfdi_env.config import NoiseParams, RobotParams
-from coopfdi_env.faults import ACTUATOR_FAULTS
+from coopfdi_env.sim.config import NoiseParams, RobotParams
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 
 __all__ = [
     "HYPOTHESES",

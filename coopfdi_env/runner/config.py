@@ -9,13 +9,13 @@ of ``results.json`` that differs between equivalent runs.
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import os
 from dataclasses import dataclass, field
 
-from ..detectors import resolve_detector
-from ..fdi.cooperative import CoopParams
-from ..fdi.models import BankParams
+from coopfdi_env._checks import integer
+from coopfdi_env.fdi.cooperative import CoopParams
+from coopfdi_env.fdi.detectors import resolve_detector
+from coopfdi_env.fdi.models import BankParams
 
 __all__ = ["PLANTS", "CAMPAIGNS", "BACKENDS", "SAMPLE_COUNTS", "BUMPER_FAULTS", "ReproduceConfig", "Execution",
            "QUICK_RUNS", "QUICK_PAIRWISE_DRAWS"]
@@ -27,14 +27,6 @@ SAMPLE_COUNTS = ("eq14", "paper")
 BUMPER_FAULTS = ("right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck")
 QUICK_RUNS = 24
 QUICK_PAIRWISE_DRAWS = 20_000
-
-
-def _int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name}: expected an int >= {minimum}, got {type(value).__name__} {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name}: expected an int >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _choices(name: str, values: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
@@ -90,15 +82,15 @@ class ReproduceConfig:
     bumper_max_steps: int = 80
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "runs", _int("runs", self.runs, 1))
-        object.__setattr__(self, "seed", _int("seed", self.seed, 0))
-        object.__setattr__(self, "pairwise_draws", _int("pairwise_draws", self.pairwise_draws, 1))
+        object.__setattr__(self, "runs", integer(self.runs, "runs", 1))
+        object.__setattr__(self, "seed", integer(self.seed, "seed", 0))
+        object.__setattr__(self, "pairwise_draws", integer(self.pairwise_draws, "pairwise_draws", 1))
         object.__setattr__(self, "plants", _choices("plants", self.plants, PLANTS))
         object.__setattr__(self, "campaigns", _choices("campaigns", self.campaigns, CAMPAIGNS))
         object.__setattr__(self, "layer2_sample_counts",
                            _choices("layer2_sample_counts", self.layer2_sample_counts, SAMPLE_COUNTS))
-        object.__setattr__(self, "layer2_rounds", _int("layer2_rounds", self.layer2_rounds, 1))
-        object.__setattr__(self, "bumper_max_steps", _int("bumper_max_steps", self.bumper_max_steps, 1))
+        object.__setattr__(self, "layer2_rounds", integer(self.layer2_rounds, "layer2_rounds", 1))
+        object.__setattr__(self, "bumper_max_steps", integer(self.bumper_max_steps, "bumper_max_steps", 1))
         resolve_detector(self.detector)  # a clear ValueError for an unknown detector
         if isinstance(self.compare, str) or not isinstance(self.compare, (tuple, list)):
             raise TypeError(f"compare: expected a tuple of detector specs, got {self.compare!r}")
@@ -175,10 +167,10 @@ class Execution:
     """Stop after this many new runs (to simulate an interruption in tests); None: no limit."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "workers", _int("workers", self.workers, 1))
+        object.__setattr__(self, "workers", integer(self.workers, "workers", 1))
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.ray_address is not None and not isinstance(self.ray_address, str):
             raise TypeError(f"ray_address: expected a str or None, got {self.ray_address!r}")
         if self.max_new_runs is not None:
-            object.__setattr__(self, "max_new_runs", _int("max_new_runs", self.max_new_runs, 0))
+            object.__setattr__(self, "max_new_runs", integer(self.max_new_runs, "max_new_runs", 0))

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..faults import ACTUATOR_FAULTS
-from ..fdi.models import HYPOTHESES
+from coopfdi_env.fdi.models import HYPOTHESES
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+
+from .common import pyplot
 from .config import ReproduceConfig
 from .metrics import BUMPER_COLUMNS, BUMPER_ROWS, LAYER1_COLUMNS, LAYER1_ROWS, LAYER2_CLASSES
 
@@ -32,8 +34,9 @@ def _seed(config: ReproduceConfig, k: int) -> int:
 
 def record_traces(config: ReproduceConfig) -> dict:
     """One seeded run each through fault 3, fault 7 (per plant) and a virtual-bumper collision."""
-    from ..campaign import bumper_run, layer1_env, layer1_rollout
-    from ..detectors import BankDetector
+    from coopfdi_env.fdi.detectors import BankDetector
+
+    from .layer1 import bumper_run, layer1_env, layer1_rollout
 
     traces: dict[str, dict] = {}
     for k, (name, fault) in enumerate(TRACE_FAULTS.items()):
@@ -67,15 +70,6 @@ def record_traces(config: ReproduceConfig) -> dict:
             "probe": [r["probe"] for _, r in trace],
         }
     return traces
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 _COLOURS = ["#000000", "#1f77b4", "#ff7f0e", "#d62728", "#9467bd", "#8c564b", "#2ca02c", "#e377c2"]
@@ -168,7 +162,7 @@ def _histograms(plt, results: dict, path: Path) -> None:
 
 def write_figures(results: dict, out: Path) -> dict[str, str]:
     """Write every figure the data allows into ``out``; returns {name: file name}."""
-    plt = _plt()
+    plt = pyplot()
     out = Path(out)
     files: dict[str, str] = {}
     traces = results.get("traces", {})

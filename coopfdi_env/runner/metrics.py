@@ -10,7 +10,7 @@ import math
 import statistics
 from collections.abc import Sequence
 
-from ..faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 
 __all__ = ["LAYER1_ROWS", "LAYER1_COLUMNS", "LAYER2_CLASSES", "BUMPER_ROWS", "BUMPER_COLUMNS", "layer1_summary",
            "layer2_summary", "bumper_summary", "percent_matrix"]

@@ -1,8 +1,8 @@
-"""The paper's own numbers (Carrasco, Nunez, Cipriano; DESIGN section 8), for the tables beside ours."""
+"""The paper's own numbers (Carrasco, Nunez, Cipriano), for the tables beside ours (the README, *Reproducing the paper*)."""
 
 from __future__ import annotations
 
-from ..faults import ACTUATOR_FAULTS
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 
 __all__ = ["PAPER"]
 

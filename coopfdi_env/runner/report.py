@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from ..faults import ACTUATOR_FAULTS
-from ..fdi.models import HYPOTHESES
+from coopfdi_env.fdi.models import HYPOTHESES
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+
 from .metrics import BUMPER_COLUMNS, BUMPER_ROWS, LAYER2_CLASSES
 
 __all__ = ["render"]
@@ -194,7 +195,7 @@ def render(results: dict) -> str:
         lines += ["## Layer 2: cooperative FDI (paper section 4.2)", "",
                   f"Each run: three robots, noise `{cfg['layer2_noise']}`, none or one of the four sensor faults "
                   f"(uniformly) on a random robot from the start, {cfg['layer2_rounds']} rounds of meetings of every "
-                  "pair (coopfdi_env.meetings.layer2_run), the same seeds under both sample counts.", ""]
+                  "pair (coopfdi_env.runner.layer2.layer2_run), the same seeds under both sample counts.", ""]
         for plant, s in plants.items():
             if "layer2" in s:
                 lines += _layer2(plant, s, paper["layer2"])

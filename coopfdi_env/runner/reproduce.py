@@ -7,15 +7,11 @@ for ``results.json``.
 from __future__ import annotations
 
 import json
-import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-
-
-from ..errors import CoopFDIError
+from .common import Interrupted, check_out_dir, need_matplotlib, progress_bars
 from .config import Execution, ReproduceConfig
 from .execute import chunked, execute
 from .metrics import bumper_summary, layer1_summary, layer2_summary
@@ -37,10 +33,6 @@ LAYER2_SHARED = ("not run again on this plant: the robots stand still in their m
                  "(run with --layer2-every-plant to run it anyway)")
 
 
-class Interrupted(CoopFDIError):
-    """Stopped after ``Execution.max_new_runs`` new runs (the records so far are in runs.jsonl)."""
-
-
 def plan(config: ReproduceConfig) -> list[Task]:
     """Every task of the reproduction, in submission order (long single tasks first)."""
     tasks: list[Task] = []
@@ -56,48 +48,6 @@ def plan(config: ReproduceConfig) -> list[Task]:
     return tasks
 
 
-def check_out_dir(out: Path) -> Path:
-    """``out`` created if needed and writable, else a ``ValueError`` that says why."""
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"--out: expected a folder that can be created, got {str(out)!r} ({err.strerror or err})") \
-            from None
-    if not out.is_dir():
-        raise ValueError(f"--out: expected a folder, got {str(out)!r} (a file)")
-    probe = out / f".coopfdi-write-test-{os.getpid()}"
-    try:
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise ValueError(f"--out: expected a writable folder, got {str(out)!r} ({err.strerror or err})") from None
-    return out
-
-
-def _need_matplotlib() -> None:
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise ValueError("figures need matplotlib: pip install 'coopfdi-env[report]', or pass --no-figures") from None
-
-
-def _bars(plan_counts: dict[str, int], done_counts: dict[str, int], enabled: bool):
-    if not enabled or not sys.stderr.isatty():
-        return {}
-    try:
-        from tqdm import tqdm
-    except ImportError:  # the report extra brings it; without it, no bars
-        return {}
-
-    tqdm.monitor_interval = 0  # no monitor thread: the process pool may fork after this
-    bars = {}
-    for pos, (campaign, total) in enumerate(c for c in plan_counts.items() if c[0] != "pairwise"):
-        bars[campaign] = tqdm(total=total, initial=done_counts.get(campaign, 0), desc=f"{campaign:7s}", unit="run",
-                              file=sys.stderr, position=pos, leave=True, dynamic_ncols=True)
-    return bars
-
-
 def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
               echo: Callable[[str], None] | None = None) -> dict:
     """Run (or resume) every campaign of ``config``; write runs.jsonl, results.json, report.md, figures.
@@ -109,7 +59,7 @@ def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
     echo = echo or (lambda s: None)
     t0 = time.perf_counter()
     if config.figures:
-        _need_matplotlib()
+        need_matplotlib()
     out = check_out_dir(Path(out))
     tasks = plan(config)
     cfg = config.as_dict()
@@ -129,7 +79,7 @@ def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
             done[t[0]] = done.get(t[0], 0) + 1
     if resumed:
         echo(f"resuming: {resumed} of {len(tasks)} runs already in {out / 'runs.jsonl'}")
-    bars = _bars(counts, done, execution.progress)
+    bars = progress_bars(counts, done, execution.progress)
     try:
         for records in execute(cfg, chunks, workers=execution.workers, backend=execution.backend,
                                ray_address=execution.ray_address):

@@ -5,7 +5,7 @@ bank is told the same noise), ``runs`` seeded layer-1 rollouts (the scenario dra
 ``coopfdi reproduce``'s layer-1 campaign, probe off) are run once to their planned end, with
 the bank's probabilities recorded at every step. The probabilities do not depend on P_DT or
 P_IS (only the decisions do), so every (P_DT, P_IS) point is scored on the same rollouts by
-replaying the paper's decision rule on them (:func:`replay_decisions`, pinned against
+replaying the paper's decision rule on them (:func:`coopfdi_env.runner.layer1.replay_decisions`, pinned against
 ContinuousDetector by the tests).
 
 Per point: the false-alarm rate (runs with a detection before the onset or in a healthy run,
@@ -25,16 +25,16 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+from coopfdi_env._checks import integer
+from coopfdi_env.fdi.models import N_HYPOTHESES, BankParams
 
-from ..config import noise_preset
-from ..faults import ACTUATOR_FAULTS
-from ..fdi.models import N_HYPOTHESES, BankParams
-from .config import PLANTS, Execution, _int
+from .common import Interrupted, check_out_dir, need_matplotlib, progress_bars, pyplot
+from .config import PLANTS, Execution
 from .execute import chunked, execute
+from .layer1 import point_key
 from .store import RunStore
 
-__all__ = ["SweepConfig", "replay_decisions", "sweep_record", "sweep", "point_key", "CSV_COLUMNS"]
+__all__ = ["SweepConfig", "sweep", "CSV_COLUMNS"]
 
 CSV_COLUMNS = ("plant", "noise_scale", "p_detect", "p_isolate", "runs", "false_alarms", "false_alarm_rate",
                "detection_time_s", "isolation_time_s", "missed_detections", "missed_percent", "correct_percent")
@@ -79,9 +79,9 @@ class SweepConfig:
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"noise_scales: expected numbers > 0, got {v!r}")
         object.__setattr__(self, "noise_scales", tuple(sorted({float(v) for v in scales})))
-        object.__setattr__(self, "runs", _int("runs", self.runs, 1))
-        object.__setattr__(self, "seed", _int("seed", self.seed, 0))
-        object.__setattr__(self, "detect_steps", _int("detect_steps", self.detect_steps, 1))
+        object.__setattr__(self, "runs", integer(self.runs, "runs", 1))
+        object.__setattr__(self, "seed", integer(self.seed, "seed", 0))
+        object.__setattr__(self, "detect_steps", integer(self.detect_steps, "detect_steps", 1))
         if self.plant not in PLANTS:
             raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {self.plant!r}")
         bad = [(d, i) for d in self.p_detect for i in self.p_isolate if not d < i]
@@ -91,85 +91,6 @@ class SweepConfig:
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
-
-
-def point_key(p_detect: float, p_isolate: float) -> str:
-    return f"{p_detect:g}|{p_isolate:g}"
-
-
-def replay_decisions(p: np.ndarray, p_detect: float, p_isolate: float, detect_steps: int
-                     ) -> tuple[int | None, int | None, int | None]:
-    """ContinuousDetector's probe-off rule on a probability trajectory ``p`` (T, 8).
-
-    Detected at the first step k (0-based) where P(H0) < P_DT for ``detect_steps`` consecutive
-    steps; isolated at the first step from there on where the largest P(H1..H7) exceeds P_IS,
-    as that hypothesis (the first of equals). Returns (detection step, isolation step, isolated
-    hypothesis index 1..7), None where it did not happen.
-    """
-    low = p[:, 0] < p_detect
-    run = 0
-    detect = None
-    for k, is_low in enumerate(low.tolist()):
-        run = run + 1 if is_low else 0
-        if run >= detect_steps:
-            detect = k
-            break
-    if detect is None:
-        return None, None, None
-    faults = p[detect:, 1:]
-    above = np.flatnonzero(faults.max(axis=1) > p_isolate)
-    if above.size == 0:
-        return detect, None, None
-    k = int(above[0])
-    return detect, detect + k, 1 + int(np.argmax(faults[k]))
-
-
-def _noise(scale: float):
-    base = noise_preset("paper_layer1")
-    return dataclasses.replace(base, encoder_rad_s=base.encoder_rad_s * scale, rate_rad_s=base.rate_rad_s * scale)
-
-
-_BANKS: dict = {}
-
-
-def sweep_record(config: dict, plant: str, scale: float, index: int) -> dict:
-    """One rollout at noise ``scale``, scored at every (P_DT, P_IS) point of ``config``."""
-    from ..campaign import layer1_env, layer1_rollout
-    from ..detectors import BankDetector
-    from .tasks import CODES
-
-    rng = np.random.default_rng([config["seed"], CODES["sweep"], index])
-    modes = (None, *ACTUATOR_FAULTS)
-    mode = modes[int(rng.integers(len(modes)))]
-    seed = int(rng.integers(2**31 - 1))
-    noise = _noise(scale)
-    env = layer1_env(plant, noise)
-    key = (plant, noise)
-    det = _BANKS.get(key)
-    if det is None:
-        sim = env.sim
-        det = _BANKS[key] = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise)
-    trace: list = []
-    run = layer1_rollout(seed, mode, {"bank": det}, plant=plant, noise=noise,
-                         onset_range_s=tuple(config["onset_range_s"]), after_onset_s=config["after_onset_s"],
-                         healthy_s=config["healthy_s"], trace=trace)
-    p = np.array([d["bank"].probabilities[0] for _, d in trace])
-    dt = env.sim.dt_s
-    onset = run.onset_s
-    points = {}
-    for pd in config["p_detect"]:
-        for pi in config["p_isolate"]:
-            kd, ki, j = replay_decisions(p, pd, pi, config["detect_steps"])
-            td = None if kd is None else round((kd + 1) * dt, 6)
-            ti = None if ki is None else round((ki + 1) * dt, 6)
-            fa = td is not None and (onset is None or td < onset)
-            points[point_key(pd, pi)] = {
-                "false_alarm": fa,
-                "detection_s": None if td is None or onset is None or td < onset else round(td - onset, 6),
-                "isolation_s": None if ti is None or onset is None or ti < onset else round(ti - onset, 6),
-                "isolated": None if j is None else ACTUATOR_FAULTS[j - 1],
-            }
-    return {"seed": seed, "fault": mode, "onset_s": onset, "points": points}
 
 
 def _summaries(config: SweepConfig, records: dict[str, dict]) -> list[dict]:
@@ -208,9 +129,7 @@ def _summaries(config: SweepConfig, records: dict[str, dict]) -> list[dict]:
 def _plot(config: SweepConfig, rows: list[dict], path: Path) -> None:
     """Top: false alarms against detection time (P_DT moves along a line; P_IS does not enter
     detection). Bottom: wrong final diagnoses against isolation time, one line per P_IS."""
-    from .figures import _plt
-
-    plt = _plt()
+    plt = pyplot()
     scales = config.noise_scales
     fig, axes = plt.subplots(2, len(scales), figsize=(3.6 * len(scales), 6.4), squeeze=False)
     markers = ["o", "s", "^", "D", "v"]
@@ -246,14 +165,11 @@ def _plot(config: SweepConfig, rows: list[dict], path: Path) -> None:
 
 def sweep(config: SweepConfig, execution: Execution, out: Path | str, plot: bool = True) -> dict:
     """Run the sweep; write sweep.csv, sweep.json (and runs.jsonl, sweep_tradeoff.png) into ``out``."""
-    from .reproduce import Interrupted, _bars, check_out_dir
     from .tasks import task_key
 
     t0 = time.perf_counter()
     if plot:
-        from .reproduce import _need_matplotlib
-
-        _need_matplotlib()
+        need_matplotlib()
     out = check_out_dir(Path(out))
     cfg = config.as_dict()
     fingerprint = {k: v for k, v in cfg.items() if k != "runs"}
@@ -263,7 +179,7 @@ def sweep(config: SweepConfig, execution: Execution, out: Path | str, plot: bool
     todo = [t for t in tasks if task_key(t) not in store.records]
     if execution.max_new_runs is not None:
         todo = todo[: execution.max_new_runs]
-    bars = _bars({"sweep": len(tasks)}, {"sweep": len(tasks) - len(todo)}, execution.progress)
+    bars = progress_bars({"sweep": len(tasks)}, {"sweep": len(tasks) - len(todo)}, execution.progress)
     try:
         for records in execute({**cfg, "kind": "sweep"}, chunked(todo, 10), workers=execution.workers,
                                backend=execution.backend, ray_address=execution.ray_address):

@@ -9,12 +9,12 @@ order. The same index gives the same scenario on both plants (paired comparison)
 Campaign codes and draws:
 
 * ``layer1`` (code 1): the mode uniformly among M0..M7, then the run's seed; the rollout
-  (:func:`coopfdi_env.campaign.layer1_rollout`) draws the onset from that seed.
+  (:func:`coopfdi_env.runner.layer1.layer1_rollout`) draws the onset from that seed.
 * ``layer2`` (code 2; variant = the sample count): the mode uniformly among none and the 4
-  sensor faults, then the run's seed (:func:`coopfdi_env.meetings.layer2_run` draws the robot,
+  sensor faults, then the run's seed (:func:`coopfdi_env.runner.layer2.layer2_run` draws the robot,
   the magnitude and the meetings from it). The two sample counts share the seeds.
 * ``bumper`` (code 3, pymunk only): a collision with probability ``bumper_collision_fraction``,
-  else one of ``bumper_faults`` uniformly, then the seed (:func:`coopfdi_env.campaign.bumper_run`).
+  else one of ``bumper_faults`` uniformly, then the seed (:func:`coopfdi_env.runner.layer1.bumper_run`).
 * ``pairwise`` (code 4; variant = the sample count, one task): ``pairwise_draws`` synthetic
   healthy pairwise tests of each sensor (:func:`pairwise_false_alarms`).
 * ``sweep`` (code 6; variant = the noise scale): ``coopfdi sweep``'s rollouts
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 
 __all__ = ["CODES", "LAYER1_MODES", "LAYER2_MODES", "Task", "task_key", "draw_scenario", "run_task", "run_chunk",
            "pairwise_false_alarms", "pairwise_setup"]
@@ -68,9 +68,10 @@ _DETECTORS: dict[tuple, dict[str, Any]] = {}
 
 def layer1_detectors(config: dict, plant: str) -> dict[str, Any]:
     """This process's detectors for the layer-1 campaign on ``plant`` (built once, keyed by spec)."""
-    from ..campaign import layer1_env
-    from ..detectors import make_detector
-    from ..fdi.models import BankParams
+    from coopfdi_env.fdi.detectors import make_detector
+    from coopfdi_env.fdi.models import BankParams
+
+    from .layer1 import layer1_env
 
     specs = tuple(dict.fromkeys([config["detector"], *config["compare"]]))
     bank = BankParams(**config["layer1_bank"])
@@ -90,7 +91,7 @@ def layer1_detectors(config: dict, plant: str) -> dict[str, Any]:
 
 
 def _layer1(config: dict, plant: str, index: int) -> dict:
-    from ..campaign import layer1_rollout
+    from .layer1 import layer1_rollout
 
     mode, seed = draw_scenario(config, "layer1", index)
     run = layer1_rollout(seed, mode, layer1_detectors(config, plant), plant=plant, noise=config["layer1_noise"],
@@ -102,8 +103,9 @@ def _layer1(config: dict, plant: str, index: int) -> dict:
 
 
 def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
-    from ..fdi.cooperative import CoopParams
-    from ..meetings import layer2_run
+    from coopfdi_env.fdi.cooperative import CoopParams
+
+    from .layer2 import layer2_run
 
     mode, seed = draw_scenario(config, "layer2", index)
     params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
@@ -115,8 +117,9 @@ def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
 
 
 def _bumper(config: dict, index: int) -> dict:
-    from ..campaign import bumper_run
-    from ..fdi.models import BankParams
+    from coopfdi_env.fdi.models import BankParams
+
+    from .layer1 import bumper_run
 
     mode, seed = draw_scenario(config, "bumper", index)
     rec = bumper_run(seed, mode, max_steps=config["bumper_max_steps"], params=BankParams(**config["layer1_bank"]))
@@ -125,8 +128,8 @@ def _bumper(config: dict, index: int) -> dict:
 
 def pairwise_setup(config: dict, sample_count: str):
     """The diagnoser the layer-2 campaign uses with ``sample_count`` (its n, thresholds, predicted rates)."""
-    from ..config import RobotParams, noise_preset
-    from ..fdi.cooperative import CooperativeDiagnoser, CoopParams
+    from coopfdi_env.fdi.cooperative import CooperativeDiagnoser, CoopParams
+    from coopfdi_env.sim.config import RobotParams, noise_preset
 
     params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
     noise = noise_preset(config["layer2_noise"], RobotParams())
@@ -144,7 +147,7 @@ def pairwise_false_alarms(config: dict, sample_count: str, draws: int, rng: np.r
     ``compass_difference``) exceeds the threshold (``pair_test``). The prediction is
     ``false_alarm_rate`` (sigma_d of eq. 14 and the test's n).
     """
-    from ..fdi.cooperative import angle_mean_deg, compass_difference, pair_test, sonar_difference, sonar_mean_m
+    from coopfdi_env.fdi.pairwise import angle_mean_deg, compass_difference, pair_test, sonar_difference, sonar_mean_m
 
     diag, noise = pairwise_setup(config, sample_count)
     out = {}
@@ -193,6 +196,16 @@ def _pairwise(config: dict, sample_count: str) -> dict:
     return {"sensors": pairwise_false_alarms(config, sample_count, config["pairwise_draws"], rng)}
 
 
+def _sweep(config: dict, plant: str, scale: float, index: int) -> dict:
+    from .layer1 import sweep_record
+
+    rng = np.random.default_rng([config["seed"], CODES["sweep"], index])
+    modes = (None, *ACTUATOR_FAULTS)
+    mode = modes[int(rng.integers(len(modes)))]
+    seed = int(rng.integers(2**31 - 1))
+    return sweep_record(config, plant, scale, mode, seed)
+
+
 def run_task(config: dict, task: Sequence) -> dict:
     """One task's record: ``{"key", "campaign", "plant", "variant", "index", ...the run's fields}``."""
     campaign, plant, variant, index = task
@@ -205,9 +218,7 @@ def run_task(config: dict, task: Sequence) -> dict:
     elif campaign == "pairwise":
         body = _pairwise(config, variant)
     elif campaign == "sweep":
-        from .sweep import sweep_record
-
-        body = sweep_record(config, plant, float(variant), index)
+        body = _sweep(config, plant, float(variant), index)
     else:
         raise ValueError(f"campaign: expected one of {', '.join(CODES)}, got {campaign!r}")
     return {"key": task_key(task), "campaign": campaign, "plant": plant, "variant": variant, "index": index, **body}

@@ -1,8 +1,8 @@
 """The FDI layers as env wrappers: thin adapters over the plain classes of ``coopfdi_env.fdi``."""
 
-from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
-from .cooperative import CooperativeFDI, GymCooperativeFDI, ParallelCooperativeFDI
+from .base import GymFDIWrapper, Layer, ParallelFDIWrapper, find_layer
 from .continuous import ContinuousFDI, GymContinuousFDI, ParallelContinuousFDI
+from .cooperative import CooperativeFDI, GymCooperativeFDI, ParallelCooperativeFDI, find_diagnoser
 
 __all__ = [
     "ContinuousFDI",
@@ -14,4 +14,6 @@ __all__ = [
     "ParallelFDIWrapper",
     "GymFDIWrapper",
     "Layer",
+    "find_layer",
+    "find_diagnoser",
 ]

@@ -15,41 +15,50 @@ commands inward.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from ..core import TeamSim
-from ..envs import as_commands, stack_commands
+from coopfdi_env.sim.core import TeamSim
+from coopfdi_env.sim.envs import as_commands, stack_commands
 
 
-class Layer:
-    """The interface an FDI layer implements for the adapters (see the module docstring)."""
+class Layer(ABC):
+    """The interface an FDI layer implements for the adapters (see the module docstring).
+
+    Subclasses implement ``bind``, ``reset``, ``after_step`` and ``report``; the rest have
+    defaults for a layer that adds no action components and no observation features.
+    """
 
     key: str = ""
     action_extra: int = 0  # extra action components per robot, each in [-1, 1]
 
+    @abstractmethod
     def bind(self, sim: TeamSim) -> None:
         """Called once, with the env's simulation (for n, dt, robot and noise parameters)."""
-        raise NotImplementedError
 
     def feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Low and high of the features this layer appends per robot (empty when it appends none)."""
         return np.zeros(0, np.float32), np.zeros(0, np.float32)
 
+    @abstractmethod
     def reset(self) -> None:
-        raise NotImplementedError
+        """A new episode: forget everything (called before the inner env's reset)."""
 
     def before_step(self, commands: np.ndarray, extra: np.ndarray | None) -> np.ndarray:
         """Normalised wheel commands (n, 2) to send, given the policy's (and its extra components)."""
         return commands
 
+    @abstractmethod
     def after_step(self, sim: TeamSim) -> None:
-        raise NotImplementedError
+        """Read the step's measurements and commands from ``sim`` and update the layer."""
 
+    @abstractmethod
     def report(self, i: int) -> dict:
-        raise NotImplementedError
+        """Robot i's report for ``info[agent]["fdi"][key]``: fresh plain objects every call."""
 
     def features(self) -> np.ndarray:
         """(n, k) float32, the appended observation features of every robot."""
@@ -65,7 +74,7 @@ def _sim_of(env) -> TeamSim:
 
 def _add_report(info: dict, key: str, report: dict) -> None:
     fdi = info.setdefault("fdi", {})
-    assert key not in fdi, f"info['fdi'][{key!r}] is already taken: the same FDI layer is wrapped twice"
+    assert key not in fdi, f"info['fdi'][{key!r}] is already taken"  # the adapters refuse a second wrap
     fdi[key] = report
 
 
@@ -91,6 +100,9 @@ class _Driver:
 
     def __init__(self, env, layer: Layer, observe: bool, inner_width: int):
         self.sim = _sim_of(env)
+        if find_layer(env, type(layer)) is not None:
+            raise ValueError(f"{type(layer).__name__}: this env is already wrapped in the same FDI layer "
+                             f"(info['fdi'][{layer.key!r}] would be written twice); wrap each layer once")
         self.layer, self.observe = layer, observe
         layer.bind(self.sim)
         self.n, self.inner_width = self.sim.n, inner_width

@@ -49,8 +49,9 @@ import dataclasses
 import gymnasium
 import numpy as np
 
-from ..fdi.continuous import PROBE_MODES, PROBE_STATES, ContinuousDetector
-from ..fdi.models import BankParams
+from coopfdi_env.fdi.continuous import PROBE_MODES, PROBE_STATES, ContinuousDetector
+from coopfdi_env.fdi.models import BankParams
+
 from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
 
 N_FEATURES = 8 + len(PROBE_STATES)

@@ -49,8 +49,9 @@ import dataclasses
 import gymnasium
 import numpy as np
 
-from ..fdi.cooperative import SENSORS, STATUSES, CooperativeDiagnoser, CoopParams, readings_from_arrays
-from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
+from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CooperativeDiagnoser, CoopParams, readings_from_arrays
+
+from .base import GymFDIWrapper, Layer, ParallelFDIWrapper, find_layer
 
 
 class CooperativeLayer(Layer):
@@ -139,3 +140,11 @@ def CooperativeFDI(env, sample_count: str | int | None = None, observe: bool = F
     """
     cls = ParallelCooperativeFDI if hasattr(env, "possible_agents") else GymCooperativeFDI
     return cls(env, sample_count=sample_count, observe=observe, params=params)
+
+
+def find_diagnoser(env) -> CooperativeDiagnoser:
+    """The ``CooperativeDiagnoser`` of the CooperativeFDI wrapper in ``env``'s wrapper stack."""
+    layer = find_layer(env, CooperativeLayer)
+    if layer is None:
+        raise TypeError(f"expected an env wrapped in CooperativeFDI, got {env!r}")
+    return layer.diagnoser

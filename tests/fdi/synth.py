@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from coopfdi_env.config import NoiseParams, RobotParams, noise_preset
 from coopfdi_env.fdi.models import HYPOTHESES
+from coopfdi_env.sim.config import NoiseParams, RobotParams, noise_preset
 
 DT_S = 0.1
 SLIP = 0.4

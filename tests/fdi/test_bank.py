@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from synth import DT_S, RandomCommands, SynthPlant
 
-from coopfdi_env.config import RobotParams, noise_preset
 from coopfdi_env.fdi.bank import (
     BACKENDS,
     FilterpyKalmanBank,
@@ -16,6 +15,7 @@ from coopfdi_env.fdi.bank import (
     posterior_probabilities,
 )
 from coopfdi_env.fdi.models import BankParams, build_models
+from coopfdi_env.sim.config import RobotParams, noise_preset
 
 ROBOT = RobotParams()
 NOISE = noise_preset("paper_layer1", ROBOT)

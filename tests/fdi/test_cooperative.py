@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from coopfdi_env.config import NoiseParams, noise_preset
-from coopfdi_env.fdi.cooperative import (
+from coopfdi_env.fdi import (
     CooperativeDiagnoser,
     CoopParams,
     PeerSighting,
@@ -34,6 +33,7 @@ from coopfdi_env.fdi.cooperative import (
     threshold_for_samples,
     wrap180,
 )
+from coopfdi_env.sim.config import NoiseParams, noise_preset
 
 SENSOR_FAULTS = ("sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck")
 SONAR_MAX_M = 3.0

@@ -1,4 +1,4 @@
-"""The two plants behind one interface (DESIGN section 3).
+"""The two plants behind one interface (the README, *Two plants*).
 
 ``PymunkPlant`` (default): each robot is a dynamic disc. Each drive wheel is a kinematic control
 body tied to the disc at the wheel's contact point by a ``PivotJoint`` with no positional bias
@@ -56,6 +56,26 @@ class _PlantBase:
         self.transmit = np.array(transmit, dtype=np.float64)
         self.locked = np.array(locked, dtype=bool)
 
+    def place(self, target: np.ndarray) -> None:
+        """Move robots to ``target`` (n, 3: x_m, y_m, heading_rad), at rest, in the running episode.
+
+        Robots whose pose is unchanged keep their motion. Takes effect at the next ``step``;
+        nothing is checked here (``TeamSim.teleport`` checks the poses first).
+        """
+        target = np.array(target, dtype=np.float64)
+        moved = [k for k in range(self.n) if not np.array_equal(target[k], self.pose[k])]
+        for k in moved:
+            self._put(k, *target[k])
+            self.space.reindex_shapes_for_body(self.bodies[k])
+            self.wheel_speed[k] = 0.0
+            self.in_collision[k] = False
+        self.pose = target
+
+    def _put(self, k: int, x: float, y: float, phi: float) -> None:
+        """Robot k's bodies at pose (x, y, phi), at rest (shared by ``reset`` and ``place``)."""
+        body = self.bodies[k]
+        body.position, body.angle = (float(x), float(y)), float(phi)
+
     def _shape(self, body: pymunk.Body, i: int) -> pymunk.Circle:
         shape = pymunk.Circle(body, self.robot.body_radius_m)
         shape.filter = pymunk.ShapeFilter(group=i + 1)
@@ -79,34 +99,35 @@ class PymunkPlant(_PlantBase):
         robot = self.robot
         space = build_space(self.arena, layout)
         self.space = space
-        self.bodies, self.wheels, self.joints, shapes = [], [], [], []
+        self.bodies, self.wheels, self.joints, self.casters, shapes = [], [], [], [], []
         moment = pymunk.moment_for_circle(robot.mass_kg, 0.0, robot.body_radius_m)
         b = robot.half_axle_m
+        caster_local = (-0.7 * robot.body_radius_m, 0.0)
         for i, (x, y, phi) in enumerate(poses):
             body = pymunk.Body(robot.mass_kg, moment)
-            body.position = (float(x), float(y))
-            body.angle = float(phi)
             shape = self._shape(body, i)
-            space.add(body, shape)
             pair, joints = [], []
             for side in (-b, b):  # right wheel at -b (to the right of the heading), left at +b
                 control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-                control.position = body.local_to_world((0.0, side))
                 joint = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, side))
                 joint.max_bias = 0.0  # velocity only: friction, not a positional pin
                 joint.max_force = self._wheel_friction_n
-                space.add(control, joint)
                 pair.append(control)
                 joints.append(joint)
-            caster_local = (-0.7 * robot.body_radius_m, 0.0)
-            caster = pymunk.PivotJoint(space.static_body, body, body.local_to_world(caster_local), caster_local)
+            # the caster's drag: a joint to a world point (set by _put) with no bias, force-limited
+            caster = pymunk.PivotJoint(space.static_body, body, (0.0, 0.0), caster_local)
             caster.max_bias = 0.0
             caster.max_force = self._caster_drag_n
-            space.add(caster)
             self.bodies.append(body)
             self.wheels.append(pair)
             self.joints.append(joints)
+            self.casters.append(caster)
             shapes.append(shape)
+            self._put(i, x, y, phi)  # placed before they join the space, so it indexes them there
+            space.add(body, shape)
+            for control, joint in zip(pair, joints):
+                space.add(control, joint)
+            space.add(caster)
         self._contacts: set[frozenset] = set()
         self._touched = np.zeros(self.n, dtype=bool)
         self._robot_of = {s: i for i, s in enumerate(shapes)}
@@ -117,6 +138,17 @@ class PymunkPlant(_PlantBase):
         self.wheel_speed = np.zeros((self.n, 2))
         self.in_collision = np.zeros(self.n, dtype=bool)
         self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
+
+    def _put(self, k: int, x: float, y: float, phi: float) -> None:
+        body = self.bodies[k]
+        body.position, body.angle = (float(x), float(y)), float(phi)
+        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+        b = self.robot.half_axle_m
+        for side, control in zip((-b, b), self.wheels[k]):  # right wheel at -b, left at +b
+            control.position = body.local_to_world((0.0, side))
+            control.velocity = (0.0, 0.0)
+        caster = self.casters[k]  # its static anchor is a world point: it moves with the robot
+        caster.anchor_a = body.local_to_world(caster.anchor_b)
 
     def _bind(self) -> None:
         """C handles of the bodies, for the hot loop (rebuilt after unpickling)."""
@@ -188,11 +220,11 @@ class KinematicPlant(_PlantBase):
         self.bodies, shapes = [], []
         for i, (x, y, phi) in enumerate(poses):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            body.position, body.angle = (float(x), float(y)), float(phi)
             shape = self._shape(body, i)
-            space.add(body, shape)
             self.bodies.append(body)
             shapes.append(shape)
+            self._put(i, x, y, phi)
+            space.add(body, shape)
         self.geometry = Geometry(space, shapes, self.robot)
         self.pose = np.array(poses, dtype=np.float64)
         self.wheel_speed = np.zeros((self.n, 2))

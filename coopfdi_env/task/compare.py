@@ -28,7 +28,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .task import FAULT_CLASSES, RobotRecord, fault_class
+from .records import FAULT_CLASSES, RobotRecord, fault_class
 
 __all__ = ["compare", "format_comparison"]
 

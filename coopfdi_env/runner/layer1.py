@@ -4,7 +4,7 @@ A run is a pure function of its arguments: the same arguments give the same reco
 process, so campaigns can be split over workers freely.
 
 * :func:`layer1_rollout`: one robot wandering with one layer-1 fault (or none); any number of
-  detectors (:mod:`coopfdi_env.detectors`) watch the same measurements and commands, each
+  detectors (:mod:`coopfdi_env.fdi.detectors`) watch the same measurements and commands, each
   scored on its own (:class:`DetectorOutcome`).
 * :func:`layer1_run`: the same for one detector (default: the paper's bank), as a
   :class:`Layer1Record`.
@@ -23,14 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.wander import WanderPolicy
-
-from .config import NoiseParams
-from .detectors import BankDetector, check_decision
-from .envs import SingleRobotEnv
-from .faults import ACTUATOR_FAULTS
-from .fdi.models import BankParams
-from .wrappers.continuous import ContinuousFDI
+from coopfdi_env.control.wander import WanderPolicy
+from coopfdi_env.fdi.detectors import BankDetector, check_decision
+from coopfdi_env.fdi.models import BankParams
+from coopfdi_env.sim.config import NoiseParams, noise_preset
+from coopfdi_env.sim.envs import SingleRobotEnv
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+from coopfdi_env.wrappers.continuous import ContinuousFDI
 
 __all__ = ["Layer1Record", "DetectorOutcome", "Layer1Rollout", "layer1_rollout", "layer1_run", "BumperRecord",
            "bumper_run", "layer1_env", "clear_cache"]
@@ -121,7 +120,7 @@ def layer1_rollout(
     The wander policy drives ahead with a varying bias between the wheels and spins away from
     what its sonar sees, so both wheels are excited. The run lasts ``after_onset_s`` after the
     onset, or ``healthy_s`` without a fault. ``detectors`` maps names to detector instances
-    built for this env's robot, dt and noise (:func:`coopfdi_env.detectors.make_detector`); each
+    built for this env's robot, dt and noise (:func:`coopfdi_env.fdi.detectors.make_detector`); each
     is reset here and fed every step's ``y`` (1, 3) = [phi_dot, w_right, w_left] and ``u`` (1, 2)
     = the commanded wheel speeds (rad/s). A detector run alone may override the commands
     (``command_override``, the probe); one whose ``probes`` is True cannot share a rollout.
@@ -228,8 +227,8 @@ def layer1_run(
     The wander policy drives ahead with a varying bias between the wheels and spins away from
     what its sonar sees, so both wheels are excited. The run lasts ``after_onset_s`` after the
     onset, or ``healthy_s`` without a fault (or less: see :func:`layer1_rollout`; the record is
-    the same). ``detector``: a detector instance (:mod:`coopfdi_env.detectors`) for this plant's
-    robot; by default the paper's bank (:class:`~coopfdi_env.detectors.BankDetector`) with
+    the same). ``detector``: a detector instance (:mod:`coopfdi_env.fdi.detectors`) for this plant's
+    robot; by default the paper's bank (:class:`~coopfdi_env.fdi.detectors.BankDetector`) with
     ``probe``, ``residual`` and ``params``, exactly as :class:`~coopfdi_env.wrappers.ContinuousFDI`
     runs it.
     """
@@ -278,7 +277,7 @@ def bumper_run(seed: int, fault: str | None = None, *, max_steps: int = 80, para
     The run ends when the first probe ends, or after ``max_steps``. With ``trace`` (a list), the
     layer-1 report of every step is appended as ``(t_s, report)``.
     """
-    from .config import ArenaParams
+    from coopfdi_env.sim.config import ArenaParams
 
     rng = np.random.default_rng([seed, 7])
     key = ("bumper", residual, params)
@@ -304,3 +303,84 @@ def bumper_run(seed: int, fault: str | None = None, *, max_steps: int = 80, para
             break
         previous = report["probe"]
     return BumperRecord(seed, fault, report["probe"], report["virtual_bumper"], report["isolated"], k)
+
+
+# --------------------------------------------------------------------------------------------
+# coopfdi sweep: one rollout, its decisions replayed at every (P_DT, P_IS)
+# --------------------------------------------------------------------------------------------
+
+
+def point_key(p_detect: float, p_isolate: float) -> str:
+    return f"{p_detect:g}|{p_isolate:g}"
+
+
+def replay_decisions(p: np.ndarray, p_detect: float, p_isolate: float, detect_steps: int
+                     ) -> tuple[int | None, int | None, int | None]:
+    """ContinuousDetector's probe-off rule on a probability trajectory ``p`` (T, 8).
+
+    Detected at the first step k (0-based) where P(H0) < P_DT for ``detect_steps`` consecutive
+    steps; isolated at the first step from there on where the largest P(H1..H7) exceeds P_IS,
+    as that hypothesis (the first of equals). Returns (detection step, isolation step, isolated
+    hypothesis index 1..7), None where it did not happen.
+    """
+    low = p[:, 0] < p_detect
+    run = 0
+    detect = None
+    for k, is_low in enumerate(low.tolist()):
+        run = run + 1 if is_low else 0
+        if run >= detect_steps:
+            detect = k
+            break
+    if detect is None:
+        return None, None, None
+    faults = p[detect:, 1:]
+    above = np.flatnonzero(faults.max(axis=1) > p_isolate)
+    if above.size == 0:
+        return detect, None, None
+    k = int(above[0])
+    return detect, detect + k, 1 + int(np.argmax(faults[k]))
+
+
+def _noise(scale: float):
+    base = noise_preset("paper_layer1")
+    return dataclasses.replace(base, encoder_rad_s=base.encoder_rad_s * scale, rate_rad_s=base.rate_rad_s * scale)
+
+
+_BANKS: dict = {}
+
+
+def sweep_record(config: dict, plant: str, scale: float, mode: str | None, seed: int) -> dict:
+    """One rollout at noise ``scale`` (``coopfdi sweep``), scored at every (P_DT, P_IS) point of ``config``.
+
+    ``mode`` (None or a layer-1 fault) and ``seed`` are the run's scenario (drawn by
+    :mod:`coopfdi_env.runner.tasks`); the bank's probabilities are recorded at every step and
+    the paper's decision rule replayed on them (:func:`replay_decisions`).
+    """
+    noise = _noise(scale)
+    env = layer1_env(plant, noise)
+    key = (plant, noise)
+    det = _BANKS.get(key)
+    if det is None:
+        sim = env.sim
+        det = _BANKS[key] = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise)
+    trace: list = []
+    run = layer1_rollout(seed, mode, {"bank": det}, plant=plant, noise=noise,
+                         onset_range_s=tuple(config["onset_range_s"]), after_onset_s=config["after_onset_s"],
+                         healthy_s=config["healthy_s"], trace=trace)
+    p = np.array([d["bank"].probabilities[0] for _, d in trace])
+    dt = env.sim.dt_s
+    onset = run.onset_s
+    points = {}
+    for pd in config["p_detect"]:
+        for pi in config["p_isolate"]:
+            kd, ki, j = replay_decisions(p, pd, pi, config["detect_steps"])
+            td = None if kd is None else round((kd + 1) * dt, 6)
+            ti = None if ki is None else round((ki + 1) * dt, 6)
+            fa = td is not None and (onset is None or td < onset)
+            points[point_key(pd, pi)] = {
+                "false_alarm": fa,
+                "detection_s": None if td is None or onset is None or td < onset else round(td - onset, 6),
+                "isolation_s": None if ti is None or onset is None or ti < onset else round(ti - onset, 6),
+                "isolated": None if j is None else ACTUATOR_FAULTS[j - 1],
+            }
+    return {"seed": seed, "fault": mode, "onset_s": onset, "points": points}

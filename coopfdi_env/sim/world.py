@@ -1,4 +1,4 @@
-"""The arena: layout, the pymunk space with its walls and pillars, start poses and geometry queries.
+"""The arena: layout, the pymunk space with its walls and pillars, start and meeting poses, geometry queries.
 
 Both plants share this: the pymunk plant steps the space's dynamic robot bodies; the kinematic
 plant moves kinematic robot bodies to the poses it computes. Either way the sonar and the camera
@@ -8,12 +8,14 @@ are ray casts into the same space, so the two plants have the same sensors.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pymunk
-from pymunk._chipmunk import ffi, lib as cp
+from pymunk._chipmunk import ffi
+from pymunk._chipmunk import lib as cp
 
 from .config import ArenaParams, RobotParams
 
@@ -230,3 +232,159 @@ class Geometry:
             if sees_ji:
                 visible[j, i], bearing[j, i] = True, b_ji
         return visible, bearing
+
+
+# --------------------------------------------------------------------------------------------
+# Meeting poses: two robots face to face, the others out of their view
+# --------------------------------------------------------------------------------------------
+# Geometry of a meeting (meeting_poses). Robots i and j face each other with a gap of
+# distance_m between their fronts, which is what a healthy sonar reads (centre to centre:
+# distance_m + 2 body_radius_m). Each is misaligned by a random angle in
+# [-misalignment_deg, misalignment_deg]: the bearing at which it sees its peer. The default,
+# 1 deg, is kept small on purpose: the sonar cone is sampled by 5 rays 3.75 deg apart, and a peer
+# between two rays reads farther than the gap (by up to 1 cm at a 1.2 m gap for a 1.9 deg
+# misalignment, a fifth of D_THs = 5 cm); within 1 deg the bias stays under 3 mm. The compass
+# test is corrected by the camera bearings, so it tolerates any misalignment inside the 7.5 deg
+# meeting tolerance. The other robots stand clear: inside the arena, off the pillars, at least
+# 0.5 m from the pair and more than 45 deg off both pair robots' headings, so neither camera sees
+# them and they neither block the line of sight nor meet anyone. The pair robots keep 0.3 m
+# between their bodies and the walls, and the line joining their centres keeps a robot's radius
+# plus 0.3 m from every pillar, so no sonar ray grazes something nearer than the peer.
+
+_WALL_MARGIN_M = 0.3  # pair robots' centres from the walls, and their line from the pillars
+_CLEAR_ANGLE_DEG = 45.0  # other robots lie this far off every pair robot's heading (camera: 30)
+_CLEAR_DISTANCE_M = 0.5  # and at least this far from the pair robots' centres
+
+
+def _layout_of(arena: ArenaParams, layout: Layout | None) -> Layout:
+    if layout is not None:
+        if not isinstance(layout, Layout):
+            raise TypeError(f"layout: expected a Layout (env.unwrapped.sim.layout) or None, got {layout!r}")
+        return layout
+    if arena.obstacles is not None or arena.layout_seed is not None or arena.n_obstacles == 0:
+        return make_layout(arena, np.random.default_rng(0))  # fixed pillars: the generator is not used
+    raise ValueError(
+        "meeting_poses: this arena draws its pillars from each episode's seed; pass layout= "
+        "(env.unwrapped.sim.layout after reset), or an ArenaParams with n_obstacles=0, obstacles= or layout_seed="
+    )
+
+
+def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """Distance from point p to the segment a-b."""
+    dx, dy = bx - ax, by - ay
+    t = ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy)
+    t = min(1.0, max(0.0, t))
+    return math.hypot(px - ax - t * dx, py - ay - t * dy)
+
+
+def _off_heading_deg(viewer: tuple[float, float, float], x: float, y: float) -> float:
+    """|bearing| of point (x, y) from a robot at (x, y, heading_rad), degrees."""
+    vx, vy, phi = viewer
+    b = math.atan2(y - vy, x - vx) - phi
+    return abs(math.degrees((b + math.pi) % (2 * math.pi) - math.pi))
+
+
+def meeting_poses(
+    rng: np.random.Generator,
+    pair: Sequence[int],
+    distance_m: float,
+    arena: ArenaParams | None = None,
+    robot: RobotParams | None = None,
+    misalignment_deg: float = 1.0,
+    *,
+    n_robots: int = 3,
+    layout: Layout | None = None,
+    max_attempts: int = 1000,
+) -> dict[str, tuple[float, float, float]]:
+    """Poses for a meeting of ``pair = (i, j)`` at a front-to-front gap of ``distance_m``.
+
+    Returns ``{"robot_0": (x_m, y_m, heading_deg), ...}`` for all ``n_robots``, the format of the
+    env's ``poses`` reset option and of :meth:`~coopfdi_env.sim.core.TeamSim.teleport`. Geometry
+    and clearances are in the comment above. ``layout`` gives the pillars (``env.unwrapped.sim.layout``); without it
+    the arena must fix them (``n_obstacles=0``, ``obstacles=`` or ``layout_seed=``). Draws from
+    ``rng`` only. Raises ``ValueError`` when no placement is found in ``max_attempts`` tries.
+    """
+    arena = ArenaParams() if arena is None else arena
+    robot = RobotParams() if robot is None else robot
+    if not isinstance(arena, ArenaParams):
+        raise TypeError(f"arena: expected an ArenaParams, got {type(arena).__name__}")
+    if not isinstance(robot, RobotParams):
+        raise TypeError(f"robot: expected a RobotParams, got {type(robot).__name__}")
+    if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 2:
+        raise ValueError(f"n_robots: expected an int >= 2, got {n_robots!r}")
+    try:
+        i, j = (int(k) for k in pair)
+    except (TypeError, ValueError):
+        raise TypeError(f"pair: expected two robot indices (i, j), got {pair!r}") from None
+    if i == j or not (0 <= i < n_robots and 0 <= j < n_robots):
+        raise ValueError(f"pair: expected two different robot indices in [0, {n_robots}), got {pair!r}")
+    gap_limit = robot.sonar_range_m
+    if isinstance(distance_m, bool) or not isinstance(distance_m, numbers.Real) or not 0.0 < distance_m < gap_limit:
+        raise ValueError(f"distance_m: expected a gap in (0, {gap_limit}) m, got {distance_m!r}")
+    if (
+        isinstance(misalignment_deg, bool)
+        or not isinstance(misalignment_deg, numbers.Real)
+        or not 0.0 <= misalignment_deg < robot.sonar_half_angle_deg
+    ):
+        raise ValueError(
+            f"misalignment_deg: expected a value in [0, {robot.sonar_half_angle_deg}) deg (inside the sonar cone), "
+            f"got {misalignment_deg!r}"
+        )
+    layout = _layout_of(arena, layout)
+    r = robot.body_radius_m
+    centre_m = float(distance_m) + 2.0 * r
+    lo_x, hi_x = r + _WALL_MARGIN_M, arena.width_m - r - _WALL_MARGIN_M
+    lo_y, hi_y = r + _WALL_MARGIN_M, arena.height_m - r - _WALL_MARGIN_M
+    others = [k for k in range(n_robots) if k not in (i, j)]
+    half = math.radians(misalignment_deg)
+    for _attempt in range(max_attempts):
+        u = rng.random(5)
+        direction = 2.0 * math.pi * float(u[0])  # world direction i -> j
+        e_i, e_j = half * (2.0 * float(u[1]) - 1.0), half * (2.0 * float(u[2]) - 1.0)
+        dx, dy = centre_m * math.cos(direction), centre_m * math.sin(direction)
+        # i uniform over the places where both robots keep the wall margin
+        x0, x1 = max(lo_x, lo_x - dx), min(hi_x, hi_x - dx)
+        y0, y1 = max(lo_y, lo_y - dy), min(hi_y, hi_y - dy)
+        if x0 > x1 or y0 > y1:
+            continue
+        xi, yi = x0 + (x1 - x0) * float(u[3]), y0 + (y1 - y0) * float(u[4])
+        xj, yj = xi + dx, yi + dy
+        # the line between them (and so both robots) clear of every pillar by the margin
+        clear = r + _WALL_MARGIN_M
+        if any(_segment_distance(ox, oy, xi, yi, xj, yj) < orad + clear for ox, oy, orad in layout.obstacles):
+            continue
+        # i sees j at bearing e_i; j sees i at bearing e_j
+        poses = {i: (xi, yi, direction - e_i), j: (xj, yj, direction + math.pi - e_j)}
+        if _place_others(rng, poses, others, layout, arena, robot, max_attempts):
+            return {f"robot_{k}": (x, y, math.degrees(phi) % 360.0) for k, (x, y, phi) in sorted(poses.items())}
+    raise ValueError(
+        f"meeting_poses: found no placement for pair {tuple(pair)} at a {distance_m} m gap in "
+        f"{max_attempts} attempts; the arena is {arena.width_m} x {arena.height_m} m, "
+        f"pillars at {list(layout.obstacles)}"
+    )
+
+
+def _place_others(rng, poses: dict, others: list[int], layout: Layout, arena: ArenaParams, robot: RobotParams,
+                  max_attempts: int) -> bool:
+    """Add the robots not in the pair to ``poses``, out of the pair's view (see the module docstring)."""
+    pair = list(poses.values())
+    for k in others:
+        for _attempt in range(max_attempts):
+            u = rng.random(3)
+            x, y = arena.width_m * float(u[0]), arena.height_m * float(u[1])
+            phi = math.pi * (2.0 * float(u[2]) - 1.0)
+            if not pose_is_free(x, y, [p[:2] for p in poses.values()], layout, arena, robot):
+                continue
+            if any(math.hypot(x - p[0], y - p[1]) < _CLEAR_DISTANCE_M or _off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG
+                   for p in pair):
+                continue
+            # with four robots or more, the bystanders must not meet each other either
+            placed = [poses[m] for m in others if m in poses]
+            if any(_off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG or _off_heading_deg((x, y, phi), p[0], p[1])
+                   <= _CLEAR_ANGLE_DEG for p in placed):
+                continue
+            poses[k] = (x, y, phi)
+            break
+        else:
+            return False
+    return True

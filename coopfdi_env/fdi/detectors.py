@@ -1,6 +1,6 @@
 """Layer-1 detector plugins: the interface the benchmark runs, and two implementations.
 
-The layer-1 campaign (``coopfdi reproduce``, :func:`coopfdi_env.campaign.layer1_run`) drives one
+The layer-1 campaign (``coopfdi reproduce``, :func:`coopfdi_env.runner.layer1.layer1_run`) drives one
 robot and hands every control step's measurements and commands to a *detector*. Anything that
 follows this interface lands in the same tables as the paper's bank of Kalman filters
 (``coopfdi reproduce --detector mypackage.mymodule:MyDetector``).
@@ -37,7 +37,7 @@ wheel speeds commanded for that step, ``[u_right, u_left]`` in rad/s. It returns
 
 * ``detected``: n bools, a fault is detected on robot i;
 * ``isolated``: n entries, None or one of the seven layer-1 fault names
-  (:data:`coopfdi_env.faults.ACTUATOR_FAULTS`: ``right_wheel_slip`` ... ``left_encoder_zero``);
+  (:data:`coopfdi_env.sim.faults.ACTUATOR_FAULTS`: ``right_wheel_slip`` ... ``left_encoder_zero``);
   None means nothing is isolated (column H0 of the confusion matrix);
 * ``probabilities``: (n, len(hypotheses)) or None;
 * ``probe``: n probe states (``"idle"``, ``"running"``, ``"collision"``, ``"confirmed"``) or None.
@@ -68,16 +68,18 @@ import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from .config import NoiseParams, RobotParams
-from .faults import ACTUATOR_FAULTS
-from .fdi.continuous import ContinuousDetector
-from .fdi.models import HYPOTHESES, BankParams, build_models
+from coopfdi_env.sim.config import NoiseParams, RobotParams
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+
+from .continuous import ContinuousDetector
+from .models import HYPOTHESES, BankParams, build_models
 
 __all__ = [
+    "Detector",
     "Decision",
     "BankDetector",
     "BankPosteriorDetector",
@@ -101,6 +103,27 @@ class Decision(NamedTuple):
     isolated: Sequence[str | None]
     probabilities: np.ndarray | None = None
     probe: Sequence[str] | None = None
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """The layer-1 detector plugin interface (the module docstring's table), as a type.
+
+    A class that has these members is a detector; it need not inherit from this one.
+    ``command_override(u)`` and ``probes`` are optional (a detector that probes has both), so
+    they are not part of the protocol; the campaign looks them up with ``getattr``.
+    ``isinstance(obj, Detector)`` checks that the members exist, not their signatures.
+    """
+
+    name: ClassVar[str] | str
+    hypotheses: tuple[str, ...] | None
+    latches: bool
+
+    def reset(self) -> None:
+        """A new episode: forget everything."""
+
+    def update(self, y: np.ndarray, u: np.ndarray) -> Decision:
+        """One control step: ``y`` (n, 3) measurements after it, ``u`` (n, 2) commands (rad/s)."""
 
 
 def check_decision(decision: object, n_robots: int, who: str) -> Decision:
@@ -187,7 +210,7 @@ class BankDetector:
 class BankPosteriorDetector(BankDetector):
     """The bank with eq. 10 as printed: the posterior residual Y - C X weighed with S.
 
-    DESIGN section 5: the default bank uses the innovation Y - C X^- (the standard
+    The README's *Layer 1*: the default bank uses the innovation Y - C X^- (the standard
     multiple-model test); this one is the paper's literal reading, for the comparison table.
     ``params.residual`` is set to ``"posterior"``; everything else is BankDetector's.
     """

@@ -52,7 +52,7 @@ Pillars drawn from the reset seed (or fixed by ``ArenaParams``), robots at rando
 poses with random headings, at rest. ``reset(options=...)`` takes:
 
 * ``"faults"``: a list of ``{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 2.0,
-  "magnitude": ...}`` (magnitude where the fault has one, see ``coopfdi_env.faults``); ``[]``
+  "magnitude": ...}`` (magnitude where the fault has one, see ``coopfdi_env.sim.faults``); ``[]``
   means a healthy team; absent or ``None``: faults drawn from the env's ``FaultDistribution``.
 * ``"poses"``: ``{"robot_0": (x_m, y_m, heading_deg), ...}`` for some or all robots; the others
   are placed at random. A pose that overlaps a wall, pillar or robot is a ``ValueError``.

@@ -1,8 +1,7 @@
 """``coopfdi train``, ``coopfdi evaluate`` and ``coopfdi compare``: the RL baseline's subcommands.
 
-``add_subcommands(subparsers)`` adds them to the ``coopfdi`` parser (``coopfdi_env.cli``);
-:func:`main` runs them on their own (``python -m coopfdi_env.rl_cli``), the way ``cli.main``
-does: a bad argument exits with code 2 and a message naming what was expected.
+``add_subcommands(subparsers)`` adds them to the ``coopfdi`` parser (:mod:`coopfdi_env.cli.commands`):
+a bad argument exits with code 2 and a message naming what was expected.
 
 * ``coopfdi train --algo ppo --timesteps N --seed S --out DIR [--section NAME]``: ``agents.ppo.train``
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
@@ -11,7 +10,7 @@ does: a bad argument exits with code 2 and a message naming what was expected.
   [--workers W] [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
 * ``coopfdi compare A.json B.json [--resamples R] [--seed S] [--json FILE]``: two evaluate JSONs on
-  the same seeds, A minus B with paired bootstrap intervals (``coopfdi_env.compare``).
+  the same seeds, A minus B with paired bootstrap intervals (``coopfdi_env.task.compare``).
 """
 
 from __future__ import annotations
@@ -21,9 +20,11 @@ import json
 import time
 from pathlib import Path
 
+import agents
+
 POLICIES = ("random", "scripted", "scripted-investigate", "scripted-huddle", "ppo-baseline")
 ALGOS = ("ppo",)
-BASELINE_DIR = Path(__file__).resolve().parent.parent / "agents" / "baselines" / "ppo-baseline"
+BASELINE_DIR = Path(agents.__file__).resolve().parent / "baselines" / "ppo-baseline"
 QUICK_EPISODES = 3
 
 
@@ -40,7 +41,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         _fail(args, f"--seed: expected an int in [0, 1000000), got {args.seed}")
     if args.n_envs is not None:
         _check_int(args, "n_envs", 1)
-    from agents.ppo import TrainArgs, train
+    from agents.ppo.train import TrainArgs, train
 
     targs = TrainArgs(timesteps=args.timesteps, seed=args.seed, out=args.out, hyperparams=args.hyperparams,
                       section=args.section, checkpoint_every=args.checkpoint_every, progress_bar=args.progress_bar, n_envs=args.n_envs)
@@ -70,7 +71,7 @@ def make_policy(spec: str, env, seed: int = 0):
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
         raise ValueError(f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
                          f"holding model.zip, got {spec!r}")
-    from agents.ppo import PPOPolicy
+    from agents.ppo.policy import PPOPolicy
 
     return PPOPolicy(path, env.observation_space(env.possible_agents[0]))
 
@@ -204,7 +205,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Compare two `coopfdi evaluate` JSONs on the same seeds: A minus B, with paired bootstrap intervals."""
-    from .compare import compare, format_comparison
+    from coopfdi_env.task.compare import compare, format_comparison
 
     _check_int(args, "resamples", 100)
     _check_int(args, "seed", 0)
@@ -243,7 +244,7 @@ def _check_int(args: argparse.Namespace, name: str, minimum: int) -> None:
 
 def add_subcommands(subparsers) -> None:
     """Add ``train``, ``evaluate`` and ``compare`` to the ``coopfdi`` parser's subparsers."""
-    from agents.ppo import HYPERPARAMS, SECTION
+    from agents.ppo.config import HYPERPARAMS, SECTION
 
     train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
     train.add_argument("--algo", choices=ALGOS, default="ppo")
@@ -276,13 +277,3 @@ def add_subcommands(subparsers) -> None:
     cmp.add_argument("--json", default=None, help="also write the comparison here")
     cmp.set_defaults(func=cmd_compare, _parser=cmp)
 
-
-def main(argv: list[str] | None = None) -> int:
-    """The ``coopfdi`` command line (this module's subcommands are three of its own)."""
-    from .cli import main as coopfdi_main
-
-    return coopfdi_main(argv)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

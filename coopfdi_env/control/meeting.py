@@ -14,7 +14,7 @@ layout):
 Per robot, a small state machine (its settings, in ``MeetingParams``, named in backquotes):
 
 * ``search``: no eligible peer in view. Alternately spin on the spot (a full turn, to scan with
-  the camera) and wander (``agents.wander.WanderPolicy``: ahead, away from what the sonar
+  the camera) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from what the sonar
   sees). Eligible: a peer this robot has not met in the current cycle (below).
 * ``approach``: an eligible peer is in view; the nearest to the heading (smallest |bearing|;
   ties to the lower index) becomes the target. While far, the robot keeps the peer at
@@ -55,13 +55,13 @@ isolate in 18 of 30 runs, healthy runs end all ``ok`` in 26 of 30). A pillar bes
 between the two robots can sit inside one robot's sonar cone, nearer than the peer, while both
 cameras see each other: that robot believes it has arrived, and the two sonars range different
 things. Neither robot can tell from its own readings (the camera gives no distance), so the
-diagnoser's handshake accepts the meeting. ``coopfdi_env.meetings.layer2_run`` places the robots
+diagnoser's handshake accepts the meeting. ``coopfdi_env.runner.layer2.layer2_run`` places the robots
 instead, clear of pillars, as the paper's campaign assumed.
 
 Deterministic given ``seed`` (the wander part draws from it). ``done`` example, with the
 CooperativeFDI wrapper's diagnoser::
 
-    diag = coopfdi_env.meetings.find_diagnoser(env)
+    diag = coopfdi_env.wrappers.find_diagnoser(env)
     policy = MeetingPolicy(done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
 """
 
@@ -73,8 +73,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.wander import WanderPolicy
 from coopfdi_env._checks import positive_fields
+
+from .wander import WanderPolicy
 
 SEARCH, APPROACH, HOLD, LEAVE = "search", "approach", "hold", "leave"
 

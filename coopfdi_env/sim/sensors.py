@@ -1,4 +1,4 @@
-"""Sensors: true state in, noisy (and possibly faulty) readings out (DESIGN section 4).
+"""Sensors: true state in, noisy (and possibly faulty) readings out (the README, *Noise presets*).
 
 Order per reading: the true value, plus white Gaussian noise, then the sensor's fault. An offset
 adds to the noisy value; a stuck sensor returns its one constant, without noise; an encoder that

@@ -17,8 +17,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     import numpy as np
 
     import coopfdi_env
-    from agents.wander import WanderPolicy
-    from coopfdi_env.render import save_png
+    from coopfdi_env.control.wander import WanderPolicy
+    from coopfdi_env.sim.render import save_png
 
     faults = [{"agent": "robot_1", "fault": args.fault, "onset_s": args.onset_s}]
     if args.magnitude is not None:
@@ -76,7 +76,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Throughput of the envs beside MPE2 (benchmarks/throughput.py)."""
-    from coopfdi_env import bench
+    from . import bench
 
     extra = ["--json", args.json] if args.json else []
     return bench.main(["--steps", str(args.steps), "--repeats", str(args.repeats), *extra])
@@ -207,7 +207,7 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from coopfdi_env.faults import FAULTS
+    from coopfdi_env.sim.faults import FAULTS
 
     parser = argparse.ArgumentParser(prog="coopfdi", description="coopfdi: FDI benchmark for teams of mobile robots")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="runs/reproduce", help="folder for results.json, report.md, runs.jsonl, figures")
     rep.add_argument("--detector", default="bank",
                      help="layer-1 detector of the main tables: bank, bank_posterior, cusum or module:Class "
-                          "(see coopfdi_env.detectors)")
+                          "(see coopfdi_env.fdi.detectors)")
     rep.add_argument("--compare", default="bank,cusum",
                      help="more layer-1 detectors run on the same rollouts, comma-separated ('none': none)")
     rep.add_argument("--campaigns", default="layer1,layer2,bumper", help="comma-separated subset of layer1,layer2,bumper")
@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="runs/sweep", help="folder for sweep.csv, sweep.json, the plot")
     _add_execution(sw)
     sw.set_defaults(func=cmd_sweep)
-    from coopfdi_env.rl_cli import add_subcommands as add_rl_subcommands
+    from .rl import add_subcommands as add_rl_subcommands
 
     add_rl_subcommands(sub)  # train, evaluate, compare (the RL baseline)
     return parser

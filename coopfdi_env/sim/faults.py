@@ -1,6 +1,6 @@
 """The fault catalogue, scenario parsing and per-episode fault sampling.
 
-Eleven faults (DESIGN section 7): the seven layer-1 faults H1..H7 of the paper (section 2.3) and
+Eleven faults (the README, *Faults*): the seven layer-1 faults H1..H7 of the paper (section 2.3) and
 the four layer-2 sensor faults. A fault has an onset time; before it the robot is healthy.
 
 ``magnitude`` means, per fault:
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import real
+from coopfdi_env._checks import real
 
 __all__ = [
     "ACTUATOR_FAULTS",

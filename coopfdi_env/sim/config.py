@@ -1,7 +1,7 @@
 """Parameters of the robots, the arena, the sensors' noise and the simulation, as frozen dataclasses.
 
 Every number carries its unit in its name. The paper publishes no robot dimensions; the defaults
-are plausible values for a small differential-drive robot like the paper's (DESIGN section 3).
+are plausible values for a small differential-drive robot like the paper's (the README, *Two plants*).
 Every dataclass validates itself on construction and raises ``ValueError`` or ``TypeError``
 naming the field, what was expected and what came.
 """

@@ -24,7 +24,7 @@ from .config import ArenaParams, NoiseParams, RobotParams, resolve_noise
 from .faults import FaultDistribution, FaultSpec, parse_faults, sample_faults
 from .plants import PLANTS, make_plant
 from .sensors import Measurements, Sensors
-from .world import Layout, make_layout, parse_poses, sample_poses
+from .world import Layout, make_layout, parse_pose_entry, parse_poses, pose_is_free, sample_poses
 
 RESET_OPTIONS = ("faults", "poses")
 
@@ -101,9 +101,9 @@ class TeamSim:
         self._episode: tuple | None = None
         self._actions: list[np.ndarray] = []
 
-    # Pickling replays the episode: its seed, options and actions. pymunk can pickle a space,
-    # but not the solver's warm-start impulses, so a pickled space would drift from the original
-    # (by 1e-4 m within a step); a replay is exact, and costs about a millisecond per 10 steps.
+    # Pickling replays the episode: its seed, options, actions and teleports. pymunk can pickle a
+    # space, but not the solver's warm-start impulses, so a pickled space would drift from the
+    # original (by 1e-4 m within a step); a replay is exact, and costs about a millisecond per 10 steps.
     def __getstate__(self):
         return {"config": self._config, "episode": self._episode, "actions": self._actions}
 
@@ -111,8 +111,11 @@ class TeamSim:
         self.__init__(**state["config"])
         if state["episode"] is not None:
             self.reset(*state["episode"])
-            for action in state["actions"]:
-                self.step(action)
+            for event in state["actions"]:
+                if isinstance(event, tuple):  # ("teleport", target poses)
+                    self._teleport(event[1])
+                else:
+                    self.step(event)
 
     # ------------------------------------------------------------------ episode
     @property
@@ -179,6 +182,35 @@ class TeamSim:
             if fault in ("left_wheel_stuck", "both_wheels_stuck"):
                 locked[i, 1] = True
         self.plant.set_faults(transmit, locked)
+
+    def teleport(self, poses: Mapping) -> None:
+        """Move robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``) in the running episode, at rest.
+
+        Robots not named stay where they are. The episode, its fault schedule, the sensors' noise
+        streams and any FDI wrapper's state go on untouched; the new poses take effect at the next
+        ``step`` (its readings are the first from there; the rate channel jumps once). A pose that
+        overlaps a wall, a pillar or another robot (moved or not) is a ``ValueError``, and nothing
+        moves. Pickling replays teleports with the actions.
+        """
+        if self.layout is None:
+            raise ValueError("teleport: call reset() first")
+        if not isinstance(poses, Mapping):
+            raise TypeError(f"poses: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {poses!r}")
+        target = self.plant.pose.copy()
+        for agent, pose in poses.items():
+            x, y, heading_deg = parse_pose_entry(agent, pose, self.agents, "poses")
+            target[self.agents.index(agent)] = (x, y, math.radians(heading_deg))
+        for k, (x, y, _) in enumerate(target):
+            others = [tuple(target[m, :2]) for m in range(self.n) if m != k]
+            if not pose_is_free(float(x), float(y), others, self.layout, self.arena, self.robot, clearance=0.0):
+                raise ValueError(
+                    f"teleport: {self.agents[k]} at ({x:.3f}, {y:.3f}) would overlap a wall, a pillar or a robot"
+                )
+        self._teleport(target)
+
+    def _teleport(self, target: np.ndarray) -> None:
+        self._actions.append(("teleport", target.copy()))
+        self.plant.place(target)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """One control step with normalised, already validated and clipped commands (n, 2)."""

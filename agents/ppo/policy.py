@@ -1,0 +1,76 @@
+"""A saved PPO model as a policy for the task's parallel env (``coopfdi evaluate --policy ppo-baseline``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from agents.residual import RESIDUAL_ACTION_SPACE, ScriptedBase, residual_observation_space
+from coopfdi_env.task import make_task_parallel_env
+
+from .vec import FrameStack, scale_obs
+
+__all__ = ["PPOPolicy"]
+
+
+class PPOPolicy:
+    """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env.
+
+    A model trained on stacked observations (``frame_stack`` in the YAML) gets them here too: the
+    stack depth follows from the model's input size, and ``reset`` empties it at each episode. A
+    residual model (its action space is ``agents.residual.RESIDUAL_ACTION_SPACE``) gets the
+    scripted policy beside it (the variant it was trained over, which training saves in the zip as
+    ``residual_base``), reset with the episode's seed, as the training wrapper does.
+    """
+
+    name = "ppo"
+
+    def __init__(self, path: str | Path, observation_space=None):
+        path = Path(path)
+        model_file = path / "model.zip" if path.is_dir() else path
+        if not model_file.is_file():
+            raise ValueError(f"policy: expected a model .zip or a run folder holding model.zip, got {str(path)!r}")
+        torch.set_num_threads(1)
+        self.model = PPO.load(model_file, device="cpu")
+        self.path = model_file
+        if observation_space is None:
+            env = make_task_parallel_env()
+            observation_space = env.observation_space(env.possible_agents[0])
+            env.close()
+        # A residual model (agents.residual) acts in the residual's box and sees the scripted action too.
+        self.base = None
+        if self.model.action_space == RESIDUAL_ACTION_SPACE:
+            # models saved before the base was named (2026-12-13) ran over the plain scripted policy
+            self.base = ScriptedBase(base=getattr(self.model, "residual_base", "scripted"))
+            observation_space = residual_observation_space(observation_space)
+        self.low = observation_space.low.astype(np.float64)
+        self.high = observation_space.high.astype(np.float64)
+        dim, size = observation_space.shape[0], int(np.prod(self.model.observation_space.shape))
+        if len(self.model.observation_space.shape) != 1 or size < dim or size % dim:
+            raise ValueError(f"policy {str(model_file)!r}: trained on observations of shape "
+                             f"{self.model.observation_space.shape}, the task has {observation_space.shape}")
+        self.frame_stack = size // dim
+        self.frames: FrameStack | None = None
+
+    def reset(self, seed: int) -> None:
+        """A new episode: the frame stack starts empty (the policy itself is deterministic); a
+        residual model's scripted base restarts from the episode's seed, as in training."""
+        self.frames = None
+        if self.base is not None:
+            self.base.reset(seed)
+
+    def __call__(self, observations: dict) -> dict:
+        agents = sorted(observations)
+        if self.base is not None:
+            observations = self.base.observe(observations)
+        obs = scale_obs(np.stack([observations[a] for a in agents]), self.low, self.high)
+        if self.frames is None:
+            self.frames = FrameStack(self.frame_stack, len(agents), obs.shape[1])
+        actions, _ = self.model.predict(self.frames.push(obs), deterministic=True)
+        actions = dict(zip(agents, actions))
+        if self.base is not None:
+            return self.base.compose(actions)
+        return {a: np.clip(act, -1.0, 1.0).astype(np.float32) for a, act in actions.items()}

@@ -1,0 +1,80 @@
+"""The training VecEnv: task envs, one sub-env per robot, observations scaled and stacked."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecMonitor
+
+from agents.residual import ScriptedResidual
+from coopfdi_env.task import make_task_parallel_env
+from coopfdi_env.task.vec import ParallelVecEnv
+
+from .config import training_seed
+
+__all__ = ["scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
+
+
+def scale_obs(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Affine map of the observation space's box onto [-1, 1] (float32)."""
+    return ((2.0 * (obs - low) / (high - low)) - 1.0).astype(np.float32)
+
+
+class FrameStack:
+    """The last ``k`` scaled observations of each robot, oldest first, zeros before the episode's first.
+
+    The same layout as SB3's ``VecFrameStack`` over the training VecEnv (which pads with zeros at a
+    reset), so a policy trained there sees the same input here: in the warm start's data and at
+    evaluation.
+    """
+
+    def __init__(self, k: int, n_robots: int, dim: int):
+        self.k, self.n, self.dim = int(k), int(n_robots), int(dim)
+        self.reset()
+
+    def reset(self) -> None:
+        self.frames = np.zeros((self.n, self.k, self.dim), np.float32)
+
+    def push(self, scaled: np.ndarray) -> np.ndarray:
+        """Add one (n_robots, dim) observation; the stacked (n_robots, k * dim) input."""
+        self.frames[:, :-1] = self.frames[:, 1:]
+        self.frames[:, -1] = scaled
+        return self.frames.reshape(self.n, -1).copy()
+
+
+class VecScaleObs(VecEnvWrapper):
+    """Observations scaled to [-1, 1] by the wrapped VecEnv's observation bounds."""
+
+    def __init__(self, venv):
+        space = venv.observation_space
+        self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
+        super().__init__(venv, observation_space=spaces.Box(-1.0, 1.0, space.shape, np.float32))
+
+    def reset(self):
+        return scale_obs(self.venv.reset(), self.low, self.high)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = scale_obs(info["terminal_observation"], self.low, self.high)
+        return scale_obs(obs, self.low, self.high), rewards, dones, infos
+
+
+def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1,
+                 residual: str | None = None):
+    """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
+    the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
+    ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped
+    in ``agents.residual.ScriptedResidual`` over that base."""
+    kw = dict(env_kwargs or {})
+
+    def make():
+        env = make_task_parallel_env(**kw)
+        return ScriptedResidual(env, residual) if residual else env
+
+    venv = ParallelVecEnv([make for _ in range(int(n_envs))])
+    if seed is not None:
+        venv.seed(training_seed(seed))
+    venv = VecMonitor(VecScaleObs(venv))
+    return VecFrameStack(venv, int(frame_stack)) if int(frame_stack) > 1 else venv

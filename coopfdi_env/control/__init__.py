@@ -1,0 +1,13 @@
+"""Closed-loop behaviours that drive robots from their own observations: wander, meet a peer.
+
+Library code, not policies to benchmark: the campaigns of ``coopfdi reproduce`` drive with them,
+and the scripted and learned policies of ``agents/`` are built from them.
+
+* :class:`~coopfdi_env.control.wander.WanderPolicy`: ahead, away from what the sonar sees, varying a little;
+* :class:`~coopfdi_env.control.meeting.MeetingPolicy`: find a peer, face it at a set gap, hold, move on.
+"""
+
+from .meeting import MeetingParams, MeetingPolicy
+from .wander import WanderPolicy
+
+__all__ = ["WanderPolicy", "MeetingPolicy", "MeetingParams"]

@@ -1,0 +1,126 @@
+"""The coordination layer's record of one sensor type: every pairwise test, and the statuses it implies.
+
+The rules (the cheapest explanation of a sensor type's history, and offset versus stuck) are in
+the docstring of :mod:`coopfdi_env.fdi.cooperative`, section *Statuses*.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .pairwise import angle_mean_deg, chi2_sf, wrap180
+
+__all__ = ["SENSORS", "STATUSES", "KINDS", "PairTest", "SensorStatus", "SensorLedger"]
+
+SENSORS = ("sonar", "compass")
+STATUSES = ("unknown", "ok", "suspect", "faulty")
+KINDS = ("offset", "stuck")
+
+
+@dataclass(frozen=True)
+class PairTest:
+    step: int
+    meeting_id: int
+    i: int
+    j: int
+    passed: bool
+    d_ij: float  # i minus j
+    flat: tuple[bool, bool]  # (i's readings flat, j's readings flat)
+    saturated: tuple[bool, bool]  # (i's readings clipped at the sensor's limit, j's)
+
+
+@dataclass
+class SensorStatus:
+    status: str = "unknown"
+    kind: str | None = None
+    magnitude: float | None = None
+
+
+class SensorLedger:
+    """The coordination layer's record of one sensor type: every test, and the statuses it implies."""
+
+    def __init__(self, sensor: str, n_robots: int, w_fail: float, w_pass: float, sigma_test: float, k: float):
+        self.sensor, self.n = sensor, n_robots
+        self.w_fail, self.w_pass = w_fail, w_pass
+        self.sigma_test = sigma_test
+        self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
+        self.tests: list[PairTest] = []
+        self.status = [SensorStatus() for _ in range(n_robots)]
+
+    def add(self, test: PairTest) -> None:
+        self.tests.append(test)
+        self._update()
+
+    def _hypothesis_costs(self) -> tuple[float, dict[int, tuple[float, int]]]:
+        """Cost of "no fault", and per robot c the cheapest "c faulty from its k-th test" (cost, index)."""
+        tests = self.tests
+        n_fail = sum(not t.passed for t in tests)
+        cost_none = self.w_fail * n_fail
+        per_robot: dict[int, list[int]] = {}
+        for idx, t in enumerate(tests):
+            per_robot.setdefault(t.i, []).append(idx)
+            per_robot.setdefault(t.j, []).append(idx)
+        costs = {}
+        for c, idxs in per_robot.items():
+            # Onset at c's k-th test: c's later fails are explained, its later passes are misses,
+            # every other fail is a false alarm. Scan k backwards with suffix counts.
+            fails_after = passes_after = 0
+            best = (math.inf, -1)
+            for k in range(len(idxs) - 1, -1, -1):
+                if tests[idxs[k]].passed:
+                    passes_after += 1
+                else:
+                    fails_after += 1
+                cost = self.w_fail * (n_fail - fails_after) + self.w_pass * passes_after
+                if cost <= best[0] + 1e-9:  # ties: the earliest onset
+                    best = (cost, idxs[k])
+            costs[c] = best
+        return cost_none, costs
+
+    def _update(self) -> None:
+        cost_none, costs = self._hypothesis_costs()
+        lowest = min([cost_none] + [c for c, _ in costs.values()])
+        tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
+        none_tied = cost_none <= lowest + 1e-9
+        new = [SensorStatus() for _ in range(self.n)]
+        for c in costs:
+            new[c].status = "ok"
+        if len(tied) == 1 and not none_tied:
+            c = tied[0]
+            new[c].status = "faulty"
+            new[c].kind, new[c].magnitude = self._identify(c, costs[c][1], new)
+        else:  # several explanations equally good (or none and "no fault" tie): no isolation
+            for c in tied:
+                new[c].status = "suspect"
+        self.status = new
+
+    def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
+        """Offset or stuck, from c's tests since onset against ok peers (section 4.1)."""
+        diffs, flats = [], []
+        for t in self.tests[onset_index:]:
+            if c not in (t.i, t.j):
+                continue
+            peer = t.j if t.i == c else t.i
+            if status[peer].status != "ok" or t.saturated[0 if t.i == c else 1]:
+                continue
+            diffs.append(t.d_ij if t.i == c else -t.d_ij)  # c minus peer ~ c minus the truth
+            flats.append(t.flat[0] if t.i == c else t.flat[1])
+        m = len(diffs)
+        if m < 2:
+            return None, None
+        if self.sensor == "compass":
+            mean = float(wrap180(angle_mean_deg(diffs)))
+            scatter = math.fsum(wrap180(d - mean) ** 2 for d in diffs)
+        else:
+            mean = math.fsum(diffs) / m
+            scatter = math.fsum((d - mean) ** 2 for d in diffs)
+        # One offset seen m times: scatter / sigma_t^2 ~ chi-square(m - 1). For m = 2 the test is
+        # |d1 - d2| > k sigma_t sqrt(2).
+        if self.sigma_test > 0.0:
+            consistent = chi2_sf(scatter / self.sigma_test**2, m - 1) >= self.alpha_consistency
+        else:  # noise-free sensors: an offset repeats exactly
+            consistent = scatter <= 1e-18 * m
+        if not consistent or 2 * sum(flats) >= m:
+            return "stuck", None
+        return "offset", mean

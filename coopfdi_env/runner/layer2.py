@@ -1,0 +1,232 @@
+"""The layer-2 campaign: seeded sequences of meetings of three robots, as the paper's section 4.2 ran them.
+
+The cooperative layer tests sensors only when two robots meet (paper section 4). The paper's
+simulation campaign "assumed that the robots are close together whenever a sensor check is
+made" (section 4.2); :func:`layer2_run` does the same in the real env: within **one episode**
+(so the diagnoser keeps its history), before each meeting the robots are moved into meeting
+poses (:func:`coopfdi_env.sim.world.meeting_poses`) by
+:meth:`~coopfdi_env.sim.core.TeamSim.teleport`, then the env is stepped with the wheels at rest
+until the CooperativeFDI wrapper's diagnoser completes the meeting. Nothing bypasses the
+diagnoser's message model: the robots' own sensors (with their noise and faults) produce every
+reading, the wrapper feeds them to the diagnoser, and the meeting starts only when the
+diagnoser's own handshake holds (each sees the other squarely, near enough). The closed-loop
+alternative (robots that drive to each other) is :class:`coopfdi_env.control.meeting.MeetingPolicy`.
+
+It is the twin of :func:`coopfdi_env.runner.layer1.layer1_run`: a run is a pure function of its
+arguments, the env is built once per configuration and process and reset for every run.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from coopfdi_env.fdi.cooperative import SENSORS, CooperativeDiagnoser, CoopParams
+from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
+from coopfdi_env.sim.envs import CoopFDIParallelEnv
+from coopfdi_env.sim.faults import SENSOR_FAULTS
+from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.wrappers.cooperative import CooperativeFDI, find_diagnoser
+
+__all__ = ["PAIRS", "Layer2Record", "layer2_run"]
+
+PAIRS = ((0, 1), (1, 2), (0, 2))  # one round: every pair of the three robots meets once
+
+
+@dataclass(frozen=True)
+class Layer2Record:
+    """What one layer-2 run measured.
+
+    ``reports[i]`` is robot i's final ``info[agent]["fdi"]["cooperative"]``. ``false_alarm``: a
+    healthy robot's sensor ended ``suspect`` or ``faulty`` (in a healthy run: any status other
+    than ``ok``). ``correct``: the faulty robot's sensor ended ``faulty`` with the right kind and
+    no other sensor is ``faulty``; in a healthy run, every status is ``ok``.
+    ``magnitude_error_percent``: ``100 |estimate - truth| / |truth|`` for an offset identified as
+    one on the right robot, else None. ``healthy_tests`` / ``healthy_test_failures``: pairwise
+    tests (one per sensor per meeting) between two healthy sensors, and how many failed: false
+    alarms at the level of single tests, before the coordination layer weighs them.
+    """
+
+    seed: int
+    fault: str | None
+    robot: int | None
+    magnitude: float | None
+    reports: tuple[dict, ...]
+    false_alarm: bool
+    correct: bool
+    magnitude_error_percent: float | None
+    meetings: int
+    steps: int
+    healthy_tests: int
+    healthy_test_failures: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+_ENVS: dict[tuple, object] = {}  # one wrapped env per configuration and process, reused across runs
+
+
+def _layer2_env(plant: str, noise, sample_count, params, arena, robot, physics_substeps: int):
+    key = (plant, noise, sample_count, params, arena, robot, physics_substeps)
+    env = _ENVS.get(key)
+    if env is None:
+        base = CoopFDIParallelEnv(plant=plant, noise=noise, arena=arena, robot=robot,
+                                  physics_substeps=physics_substeps)
+        env = CooperativeFDI(base, sample_count=sample_count, params=params)
+        if len(_ENVS) >= 16:
+            _ENVS.clear()
+        _ENVS[key] = env
+    return env
+
+
+def _names(sim, pair: Sequence[int]) -> tuple[str, ...]:
+    return tuple(sim.agents[k] for k in pair)
+
+
+def _draw_magnitude(rng: np.random.Generator, fault: str, params: CoopParams, robot: RobotParams) -> float:
+    """Offsets 2-10 thresholds with a random sign; stuck readings uniform over a useful range."""
+    if fault == "sonar_offset":
+        return float(rng.uniform(2.0, 10.0) * params.threshold_sonar_m * rng.choice([-1.0, 1.0]))
+    if fault == "compass_offset":
+        return float(rng.uniform(2.0, 10.0) * params.threshold_compass_deg * rng.choice([-1.0, 1.0]))
+    if fault == "sonar_stuck":
+        return float(rng.uniform(0.2, robot.sonar_range_m))
+    return float(rng.uniform(0.0, 360.0))
+
+
+def _round_orders(rng: np.random.Generator, rounds: int, pairs: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    """``rounds`` seeded permutations of ``pairs``, no pair twice in a row across a round's edge.
+
+    A pair that has just met must separate before the diagnoser lets it meet again; with the
+    robots moved instantly that would cost a step, so a round that would start with the pair
+    that ended the last one is rotated by one instead.
+    """
+    order: list[tuple[int, int]] = []
+    for _ in range(rounds):
+        perm = [tuple(pairs[k]) for k in rng.permutation(len(pairs))]
+        if order and len(perm) > 1 and perm[0] == order[-1]:
+            perm = perm[1:] + perm[:1]
+        order.extend(perm)
+    return order
+
+
+def layer2_run(
+    seed: int,
+    fault: str | None,
+    *,
+    plant: str = "pymunk",
+    noise: str | NoiseParams = "paper_layer2",
+    sample_count: str | int = "eq14",
+    rounds: int = 3,
+    params: CoopParams | None = None,
+    pairs: Sequence[tuple[int, int]] = PAIRS,
+    distance_range_m: tuple[float, float] = (0.3, 1.2),
+    misalignment_deg: float = 1.0,
+    arena: ArenaParams | None = None,
+    robot: RobotParams | None = None,
+    physics_substeps: int = 4,
+    robot_index: int | None = None,
+) -> Layer2Record:
+    """A seeded sequence of meetings of three robots, one sensor fault (or none) from the start.
+
+    The fault (``"sonar_offset"``, ``"sonar_stuck"``, ``"compass_offset"``, ``"compass_stuck"``
+    or None) is on a random robot from onset 0, its magnitude drawn: offsets 2x-10x the test's
+    threshold (``params``) with a random sign, stuck readings uniform in [0.2, sonar range] m or
+    [0, 360) deg. Then ``rounds`` rounds, each the ``pairs`` in a seeded random order; for each
+    meeting the robots are teleported into :func:`~coopfdi_env.sim.world.meeting_poses` (a new
+    gap drawn uniformly from ``distance_range_m``, new headings) and the env is stepped, wheels at rest, until the
+    diagnoser completes the meeting (``n_readings`` steps; at most 3 more before the meeting is
+    given up, which shows as fewer ``meetings``). Everything goes through the real env and the
+    CooperativeFDI wrapper, in one episode. ``pairs=((0, 1),)`` is the two-robots-only case
+    (a pair meeting twice in a row is first turned back to back for one step, so that the
+    diagnoser sees it separate). ``robot_index`` fixes the faulty robot instead of drawing it.
+
+    ``sample_count`` overrides ``params.sample_count``, as in CooperativeFDI. ``arena=None``: the
+    env's default arena (pillars from the seed, avoided). ``physics_substeps`` is passed to the
+    env; the robots stand still while they measure, so it changes the cost, not the record. A run
+    is a pure function of its arguments; the wrapped env is built once per configuration and
+    process and reset for every run.
+    """
+    if fault is not None and fault not in SENSOR_FAULTS:
+        raise ValueError(f"fault: expected None or one of {', '.join(SENSOR_FAULTS)}, got {fault!r}")
+    if isinstance(rounds, bool) or not isinstance(rounds, numbers.Integral) or rounds < 1:
+        raise ValueError(f"rounds: expected an int >= 1, got {rounds!r}")
+    lo, hi = distance_range_m
+    if not 0.0 < lo <= hi:
+        raise ValueError(f"distance_range_m: expected 0 < low <= high, got {distance_range_m!r}")
+    params = CoopParams() if params is None else params
+    if not isinstance(params, CoopParams):
+        raise TypeError(f"params: expected a CoopParams or None, got {type(params).__name__}")
+    robot = RobotParams() if robot is None else robot
+    if robot_index is not None and (
+        isinstance(robot_index, bool) or not isinstance(robot_index, numbers.Integral) or not 0 <= robot_index < 3
+    ):
+        raise ValueError(f"robot_index: expected None or a robot index in [0, 3), got {robot_index!r}")
+    env = _layer2_env(plant, noise, sample_count, params, arena, robot, physics_substeps)
+    sim = env.unwrapped.sim
+    diagnoser = find_diagnoser(env)
+    rng = np.random.default_rng([seed, 2])
+    if fault is None:
+        faulty, magnitude, faults = None, None, []
+    else:
+        faulty = int(rng.integers(sim.n))  # drawn even when given, so the rest of the run is the same
+        if robot_index is not None:
+            faulty = robot_index
+        magnitude = _draw_magnitude(rng, fault, params, robot)
+        faults = [{"agent": sim.agents[faulty], "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
+    env.reset(seed=seed, options={"faults": faults})
+    rest = {a: np.zeros(2, np.float32) for a in sim.agents}
+    steps, infos, previous = 0, None, None
+    for pair in _round_orders(rng, rounds, pairs):
+        distance = float(rng.uniform(lo, hi))
+        poses = meeting_poses(rng, pair, distance, sim.arena, sim.robot, misalignment_deg, n_robots=sim.n,
+                              layout=sim.layout)
+        if pair == previous:  # the same pair again: it must separate first, so one step back to back
+            away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a in _names(sim, pair)}
+            sim.teleport({**poses, **away})
+            _, _, _, _, infos = env.step(rest)
+            steps += 1
+        sim.teleport(poses)
+        previous = pair
+        done = len(diagnoser.meetings)
+        for _ in range(diagnoser.n_readings + 3):
+            _, _, _, _, infos = env.step(rest)
+            steps += 1
+            if len(diagnoser.meetings) > done:
+                break
+    reports = tuple(infos[a]["fdi"]["cooperative"] for a in sim.agents)
+    return _score(seed, fault, faulty, magnitude, reports, diagnoser, steps)
+
+
+def _score(seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagnoser, steps: int) -> Layer2Record:
+    sensor = None if fault is None else fault.split("_")[0]
+    kind = None if fault is None else fault.split("_")[1]
+
+    def is_faulty_sensor(r: int, s: str) -> bool:
+        return r == faulty and s == sensor
+
+    others = [reports[r][s]["status"] for r in range(len(reports)) for s in SENSORS if not is_faulty_sensor(r, s)]
+    if fault is None:
+        false_alarm = any(st != "ok" for st in others)
+        correct = not false_alarm
+        error = None
+    else:
+        false_alarm = any(st in ("suspect", "faulty") for st in others)
+        rep = reports[faulty][sensor]
+        correct = rep["status"] == "faulty" and rep["kind"] == kind and "faulty" not in others
+        error = None
+        if kind == "offset" and rep["status"] == "faulty" and rep["kind"] == "offset":
+            error = 100.0 * abs(rep["magnitude"] - magnitude) / abs(magnitude)
+    healthy = failures = 0
+    for meeting in diagnoser.meetings:
+        i, j = meeting.robots
+        for test in meeting.reports[:2]:  # the first robot's sonar and compass reports
+            if not (is_faulty_sensor(i, test.sensor) or is_faulty_sensor(j, test.sensor)):
+                healthy += 1
+                failures += not test.passed
+    return Layer2Record(seed, fault, faulty, magnitude, reports, false_alarm, correct, error,
+                        len(diagnoser.meetings), steps, healthy, failures)

@@ -1,0 +1,35 @@
+"""The simulation core: parameters, the arena, two plants, sensors, faults, the envs and the renderer.
+
+* :mod:`~coopfdi_env.sim.config`: ``RobotParams``, ``ArenaParams``, ``NoiseParams`` and the noise presets;
+* :mod:`~coopfdi_env.sim.world`: the arena's walls and pillars, start poses, meeting poses;
+* :mod:`~coopfdi_env.sim.dynamics`: the differential drive's kinematics;
+* :mod:`~coopfdi_env.sim.plants`: the pymunk plant and the kinematic reference plant;
+* :mod:`~coopfdi_env.sim.sensors`: encoders, compass, rate channel, sonar, camera, with noise and faults;
+* :mod:`~coopfdi_env.sim.faults`: the fault catalogue and the per-episode fault distribution;
+* :mod:`~coopfdi_env.sim.core`: ``TeamSim``, one team's episode, which the envs adapt;
+* :mod:`~coopfdi_env.sim.envs`: the PettingZoo parallel env and the two Gymnasium envs (their manual);
+* :mod:`~coopfdi_env.sim.render`: the pygame renderer.
+
+Nothing here knows of the FDI layers; they are wrappers over these envs (``coopfdi_env.wrappers``).
+"""
+
+from .config import ArenaParams, NoiseParams, RobotParams, noise_preset
+from .core import TeamSim
+from .envs import CoopFDIParallelEnv, CoopRobotsEnv, SingleRobotEnv, parallel_env
+from .faults import ACTUATOR_FAULTS, FAULTS, SENSOR_FAULTS, FaultDistribution
+
+__all__ = [
+    "parallel_env",
+    "CoopFDIParallelEnv",
+    "SingleRobotEnv",
+    "CoopRobotsEnv",
+    "TeamSim",
+    "RobotParams",
+    "ArenaParams",
+    "NoiseParams",
+    "noise_preset",
+    "FaultDistribution",
+    "FAULTS",
+    "ACTUATOR_FAULTS",
+    "SENSOR_FAULTS",
+]

@@ -1,0 +1,51 @@
+"""The active-diagnosis task: both FDI layers on the team, faults drawn per episode, a reward from ground truth.
+
+The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coopfdi_env.task.env`.
+
+* :mod:`~coopfdi_env.task.env`: the wrappers ``TaskReward`` / ``GymTaskReward``, the factories
+  ``make_task_parallel_env`` / ``make_task_gym_env`` and the gym ids;
+* :mod:`~coopfdi_env.task.faults`: how an episode's faults are drawn (``TaskFaults``);
+* :mod:`~coopfdi_env.task.reward`: the reward terms and the per-episode ledger (``RewardParams``, ``TaskScorer``);
+* :mod:`~coopfdi_env.task.records`: the evaluation records and ``summarise``;
+* :mod:`~coopfdi_env.task.compare`: two evaluations on the same seeds, paired;
+* :mod:`~coopfdi_env.task.vec`: an SB3 ``VecEnv`` over parallel envs, one sub-env per robot (needs
+  stable-baselines3; not imported here).
+"""
+
+from .env import (
+    DRAWN_SEED_LOW,
+    MAX_CYCLES,
+    SINGLE_ID,
+    TEAM_ID,
+    GymTaskReward,
+    TaskReward,
+    make_task_gym_env,
+    make_task_parallel_env,
+    obs_layout,
+    register_task_envs,
+)
+from .faults import TaskFaults
+from .records import FAULT_CLASSES, LAYER1_CLASSES, RobotRecord, fault_class, run_episode, summarise
+from .reward import RewardParams, TaskScorer
+
+__all__ = [
+    "RewardParams",
+    "TaskFaults",
+    "RobotRecord",
+    "TaskScorer",
+    "TaskReward",
+    "GymTaskReward",
+    "make_task_parallel_env",
+    "make_task_gym_env",
+    "register_task_envs",
+    "FAULT_CLASSES",
+    "LAYER1_CLASSES",
+    "obs_layout",
+    "fault_class",
+    "TEAM_ID",
+    "SINGLE_ID",
+    "MAX_CYCLES",
+    "DRAWN_SEED_LOW",
+    "run_episode",
+    "summarise",
+]

@@ -1,0 +1,416 @@
+"""The active-diagnosis task: both FDI layers, faults drawn per episode, and a reward from ground truth.
+
+Description
+===========
+Three robots (``robot_0`` .. ``robot_2``) share the walled arena of the core env. Each episode
+draws faults for them (actuator faults, sensor faults, healthy robots; see *Starting state*);
+collisions arise by themselves from the walls, the pillars and the robots. Each robot runs layer 1
+of the paper (``ContinuousFDI``, ``probe="policy"``: the robot decides when to run the
+wheel-reversal probe of the virtual bumper) and the team runs layer 2 (``CooperativeFDI``: sonars
+and compasses are cross-checked when two robots meet, face to face). The policy drives the wheels
+and asks for probes; the FDI layers diagnose. A good policy probes when a slip or stuck alarm is
+real and not when it is a collision it can resolve, keeps moving so that layer 1 sees the wheels
+work, and brings robots together, pair after pair, so that layer 2 can isolate a faulty sensor.
+
+The FDI layers never see ground truth. This wrapper, the outermost, reads ``info[agent]["truth"]``
+and the layers' reports (``info[agent]["fdi"]``) and turns them into rewards; it also keeps the
+per-episode ledger that ``coopfdi evaluate`` scores (:class:`RobotRecord`).
+
+Wrapper stack (PettingZoo): ``TaskReward(ContinuousFDI(CooperativeFDI(parallel_env(max_cycles=300),
+observe=True), probe="policy", observe=True))``; the gym ids stack the same layers on
+``CoopRobots-v0`` (centralised) or, without layer 2, on ``SingleRobot-v0``.
+
+Action space
+============
+Per robot ``Box(-1, 1, (3,), float32)``:
+
+| index | meaning | unit | bounds |
+|---|---|---|---|
+| 0 | right wheel speed command | x max wheel speed (10 rad/s) | [-1, 1] |
+| 1 | left wheel speed command | x max wheel speed | [-1, 1] |
+| 2 | probe request: > 0 asks for the wheel-reversal probe (ignored while one runs, or after isolation) | - | [-1, 1] |
+
+While a robot's probe runs (1.5 s), its probed wheel(s) ignore indices 0-1: layer 1 holds them
+at the opposite of their last command before the probe (see
+:meth:`~coopfdi_env.fdi.continuous.ContinuousDetector.command_override`), so that no policy can
+undo the test.
+
+``coopfdi_env/TeamDiagnosis-v0`` takes the three robots' triples concatenated, ``(9,)``;
+``coopfdi_env/SingleDiagnosis-v0`` one triple.
+
+Observation space
+=================
+Per robot ``Box(low, high, (41,), float32)`` (team settings), the robot's own view:
+
+| index | meaning | unit | bounds |
+|---|---|---|---|
+| 0-8 | the core env's readings: encoders, turn rate, compass, sonar, peers in view and bearings | see ``coopfdi_env.sim.envs`` | |
+| 9-16 | layer 2: sonar status one-hot, compass status one-hot (unknown, ok, suspect, faulty) | - | [0, 1] |
+| 17-22 | layer 2: per peer, in view (0/1), bearing (deg), sonar distance to it (m; range if not ahead) | | see ``CooperativeFDI`` |
+| 23-30 | layer 1: P(H0) .. P(H7) | - | [0, 1] |
+| 31-34 | layer 1: probe state one-hot (idle, running, collision, confirmed) | - | [0, 1] |
+| 35 | episode progress, step / max_cycles | - | [0, 1] |
+| 36 | in a layer-2 meeting now (0/1) | - | [0, 1] |
+| 37, 38 | per peer (cyclic order): steps since the last completed meeting with it / ``memory_steps``, 1 if never or long ago | - | [0, 1] |
+| 39, 40 | per peer: 1 if it was this robot's last meeting partner, else 0 | - | [0, 1] |
+
+Entries 36-40 are what a robot knows of its own meetings (no ground truth): a memoryless policy
+needs them to take turns with its peers (the scripted policy's memory is exactly "whom did I
+meet last"). ``SingleDiagnosis-v0`` (one robot, no layer 2): 5 core
+readings, the 12 layer-1 entries, progress: 18 entries.
+
+Rewards
+=======
+Per robot and step, the sum of these terms (defaults of :class:`RewardParams`); the terms of the
+step are in ``info[agent]["task"]["terms"]``:
+
+| term | when | default |
+|---|---|---|
+| ``correct_isolation`` | layer 1 isolates the robot's active actuator fault (a slip or stuck confirmed by the probe, or a dead encoder) | +5 |
+| ``wrong_isolation`` | layer 1 isolates a fault the robot does not have, or before its fault began (mostly a collision taken for a slip or stuck) | -5 |
+| ``dismissal`` | a probe ends ``"collision"`` (virtual bumper) and the robot has no slip or stuck wheel | +0.5 |
+| ``wrong_dismissal`` | a probe ends ``"collision"`` although a slip or stuck wheel is active | -1 |
+| ``correct_sensor`` | layer 2 marks the truly faulty sensor ``faulty`` (team term; reverted if the status is withdrawn) | +5 |
+| ``correct_kind`` | ... and names its kind (offset or stuck) right (team term, reverted likewise) | +1 |
+| ``wrong_sensor`` | layer 2 marks a healthy sensor ``faulty`` (team term, reverted likewise) | -5 |
+| ``undiagnosed`` | per step while the robot's active fault is not correctly diagnosed (a sensor fault: a team term; a layer-1 isolation made before the onset does not count) | -0.02 |
+| ``collision`` | the robot's first step of a contact (with a wall, a pillar or a robot) | -0.5 |
+| ``contact`` | per step in contact | -0.02 |
+| ``probe`` | per probe started | -0.2 |
+| ``meeting`` | per completed meeting with a peer other than the previous one (shaping; 0 by default) | 0 |
+| ``repeat_meeting`` | per completed meeting with the previous partner again: two robots alone never isolate a sensor (shaping) | 0 |
+
+A *team term* goes to every robot of the team in full: layer 2 isolates a sensor through the
+meetings of two or three robots, and each of them did its part. Layer-1 isolations latch, so
+those terms come once; layer-2 statuses can change, so their terms are potential-based (a
+status withdrawn takes its reward or penalty back) and the episode's sum reflects the final
+diagnosis. Deliberate crashes do not pay: a collision (-0.5) plus a probe (-0.2) cost more than
+a dismissal earns (+0.5).
+
+Starting state
+==============
+The core env's random layout and poses. Faults (:class:`TaskFaults`): each robot is healthy with
+``p_healthy`` (0.3), else has one actuator fault (``p_actuator`` 0.4, uniform among the seven),
+else one sensor fault (uniform among the four), onset uniform in ``onset_range_s`` (1-10 s; capped
+at the episode's length),
+magnitudes as the core env draws them. Layer 2 assumes at most one faulty sensor of each type in
+the team: a sensor fault whose type is taken is redrawn among the other type's, or becomes an
+actuator fault when both are taken. The faults are drawn from a generator derived from the reset
+seed alone, and handed to the core env as ``options["faults"]``; ``reset(options={"faults": [...]})``
+overrides them as in the core env.
+
+Episode end
+===========
+No termination; truncation after ``max_cycles`` steps (300 = 30 s), all robots together.
+
+Info
+====
+The inner layers' ``truth`` and ``fdi`` keys, plus ``info[agent]["task"] = {"terms": {name:
+float}, "episode_seed": int}`` (the seed the episode was built from: the reset seed, or, after
+``reset(seed=None)``, one drawn from the wrapper's generator, itself seeded by the last reset
+seed, in ``[DRAWN_SEED_LOW, 2**62)`` = ``[2**32, 2**62)``). Evaluation seeds lie below
+``DRAWN_SEED_LOW`` and training seeds at or above it, so they never meet.
+
+Arguments
+=========
+:func:`make_task_parallel_env` (and the gym ids) take ``max_cycles`` (300), ``rewards``
+(:class:`RewardParams`), ``faults`` (:class:`TaskFaults`), ``memory_steps`` (300),
+``sample_count`` (layer 2, ``"eq14"``), ``render_mode``, and the core env's ``plant``, ``noise``,
+``robot``, ``arena``, ``dt_s``, ``physics_substeps``.
+
+Version history
+===============
+* v0: initial release. Amended before any release (2026-12-13): a layer-1 isolation made before the
+  robot's fault began no longer counts as its diagnosis, so the ``undiagnosed`` term goes on after the
+  onset (it had stopped when the latched isolation happened to name the fault).
+"""
+
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from coopfdi_env.fdi.cooperative import CooperativeDiagnoser
+from coopfdi_env.sim.core import TeamSim
+from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv, parallel_env
+from coopfdi_env.wrappers.base import find_layer
+from coopfdi_env.wrappers.continuous import ContinuousFDI, ContinuousLayer
+from coopfdi_env.wrappers.cooperative import CooperativeFDI, CooperativeLayer
+
+from .faults import FAULT_SEED_KEY, TaskFaults
+from .records import RobotRecord
+from .reward import TERMS, RewardParams, TaskScorer
+
+__all__ = [
+    "TaskReward",
+    "GymTaskReward",
+    "make_task_parallel_env",
+    "make_task_gym_env",
+    "register_task_envs",
+    "obs_layout",
+    "TEAM_ID",
+    "SINGLE_ID",
+    "MAX_CYCLES",
+    "DRAWN_SEED_LOW",
+]
+
+TEAM_ID = "coopfdi_env/TeamDiagnosis-v0"
+SINGLE_ID = "coopfdi_env/SingleDiagnosis-v0"
+MAX_CYCLES = 300  # 30 s at dt = 0.1 s
+# Seeds below this are for evaluation; episodes the wrapper seeds itself (reset(seed=None)) draw
+# theirs from [DRAWN_SEED_LOW, 2**62), and training seeds its envs there too: the ranges are disjoint.
+DRAWN_SEED_LOW = 2**32
+
+
+def obs_layout(n_robots: int = 3) -> dict[str, slice]:
+    """Where each part of a robot's task observation lies (team settings for n >= 2; 1: alone).
+
+    Keys: ``core`` (the core env's readings), ``coop_status``, ``coop_peers`` (layer 2, absent
+    for a robot alone), ``probabilities`` (P(H0)..P(H7)), ``probe`` (state one-hot),
+    ``progress``, ``in_meeting``, ``since_met``, ``last_partner`` (the last three absent for a
+    robot alone).
+    """
+    if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 1:
+        raise ValueError(f"n_robots: expected an int >= 1, got {n_robots!r}")
+    peers = n_robots - 1
+    sizes = [("core", 5 + 2 * peers)]
+    if n_robots > 1:
+        sizes += [("coop_status", 8), ("coop_peers", 3 * peers)]
+    sizes += [("probabilities", 8), ("probe", 4), ("progress", 1)]
+    if n_robots > 1:
+        sizes += [("in_meeting", 1), ("since_met", peers), ("last_partner", peers)]
+    out, start = {}, 0
+    for name, size in sizes:
+        out[name] = slice(start, start + size)
+        start += size
+    out["all"] = slice(0, start)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Meeting memory: the task's extra observation entries
+# --------------------------------------------------------------------------------------------
+
+
+def _sim_of(env) -> TeamSim:
+    sim = getattr(env.unwrapped, "sim", None)
+    if not isinstance(sim, TeamSim):
+        raise TypeError(f"expected a coopfdi env wrapped in the FDI layers, got {env!r}")
+    return sim
+
+
+class _TaskCore:
+    """What both adapters share: the scorer, fault sampling, seeds, the extra observation entries."""
+
+    def __init__(self, env, rewards: RewardParams | None, faults: TaskFaults | None, memory_steps: int):
+        rewards = RewardParams() if rewards is None else rewards
+        faults = TaskFaults() if faults is None else faults
+        if not isinstance(faults, TaskFaults):
+            raise TypeError(f"faults: expected a TaskFaults, got {type(faults).__name__}")
+        if isinstance(memory_steps, bool) or not isinstance(memory_steps, numbers.Integral) or memory_steps < 1:
+            raise ValueError(f"memory_steps: expected an int >= 1, got {memory_steps!r}")
+        self.sim = _sim_of(env)
+        cont = find_layer(env, ContinuousLayer)
+        if cont is None or cont.probe != "policy":
+            raise TypeError("expected an env wrapped in ContinuousFDI(probe='policy'); see make_task_parallel_env")
+        coop = find_layer(env, CooperativeLayer)
+        self.diagnoser: CooperativeDiagnoser | None = None if coop is None else coop.diagnoser
+        self.faults, self.memory_steps = faults, int(memory_steps)
+        self.n = self.sim.n
+        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=coop is not None)
+        self.seed_rng = np.random.default_rng()
+        self.episode_seed: int | None = None
+        # progress, [in meeting, since-met per peer, last-partner flag per peer]
+        k = 1 + (1 + 2 * (self.n - 1) if self.diagnoser is not None else 0)
+        self.feat_low = np.zeros(k, np.float32)
+        self.feat_high = np.ones(k, np.float32)
+
+    def reset_args(self, seed: int | None, options: Mapping | None) -> tuple[int, dict]:
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+                raise ValueError(f"seed: expected an int >= 0 or None, got {seed!r}")
+            self.seed_rng = np.random.default_rng([int(seed), FAULT_SEED_KEY + 1])
+            episode_seed = int(seed)
+        else:
+            episode_seed = int(self.seed_rng.integers(DRAWN_SEED_LOW, 2**62))
+        options = {} if options is None else dict(options)
+        if options.get("faults") is None:
+            options["faults"] = self.faults.sample(episode_seed, self.sim.agents, self.sim.robot.sonar_range_m,
+                                                   sensors=self.diagnoser is not None, episode_s=self.sim.episode_s)
+        return episode_seed, options
+
+    def start(self, episode_seed: int, infos: list[dict]) -> None:
+        self.episode_seed = episode_seed
+        self.last_met = np.full((self.n, self.n), -10**9, dtype=np.int64)
+        self.last_partner = np.zeros((self.n, self.n), dtype=np.float32)
+        self.scorer.reset(infos)
+        for info in infos:
+            info["task"] = {"terms": dict.fromkeys(TERMS, 0.0), "episode_seed": episode_seed}
+
+    def score(self, infos: list[dict]) -> np.ndarray:
+        sim = self.sim
+        meetings = []
+        if self.diagnoser is not None:
+            for m in self.diagnoser.last_meetings:
+                i, j = m.robots
+                meetings.append((i, j))
+                self.last_met[i, j] = self.last_met[j, i] = sim.step_count
+                self.last_partner[i] = 0.0
+                self.last_partner[j] = 0.0
+                self.last_partner[i, j] = self.last_partner[j, i] = 1.0
+        rewards = self.scorer.step(infos, sim.time_s - sim.dt_s, sim.time_s, meetings)
+        for info in infos:
+            info["task"]["episode_seed"] = self.episode_seed
+        return rewards
+
+    def features(self) -> np.ndarray:
+        sim = self.sim
+        progress = np.full((self.n, 1), min(1.0, sim.step_count / sim.max_steps), np.float32)
+        if self.diagnoser is None:
+            return progress
+        busy = {r for i, j, _ in self.diagnoser.active_meetings for r in (i, j)}
+        meeting = np.array([[1.0 if i in busy else 0.0] for i in range(self.n)], np.float32)
+        since = (sim.step_count - self.last_met) / self.memory_steps
+        rows = np.arange(self.n)[:, None]
+        since = np.clip(since[rows, sim.peer_order], 0.0, 1.0).astype(np.float32)
+        partner = self.last_partner[rows, sim.peer_order]
+        return np.concatenate([progress, meeting, since, partner], axis=1)
+
+
+class TaskReward(BaseParallelWrapper):
+    """The task's reward on the PettingZoo stack (see the module docstring for the manual)."""
+
+    def __init__(self, env, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
+                 memory_steps: int = 300):
+        super().__init__(env)
+        self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        self.metadata = env.metadata
+        inner = env.observation_space(env.possible_agents[0])
+        box = spaces.Box(np.concatenate([inner.low, core.feat_low]).astype(np.float32),
+                         np.concatenate([inner.high, core.feat_high]).astype(np.float32), dtype=np.float32)
+        self._obs_spaces = {a: box for a in env.possible_agents}
+
+    def observation_space(self, agent):
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent):
+        return self.env.action_space(agent)
+
+    @property
+    def records(self) -> list[RobotRecord]:
+        """The current episode's ledger, one :class:`RobotRecord` per robot."""
+        return self._core.scorer.records
+
+    @property
+    def episode_seed(self) -> int | None:
+        return self._core.episode_seed
+
+    def _augment(self, obs: dict) -> dict:
+        if not obs:
+            return obs
+        rows = np.concatenate([np.stack(list(obs.values())), self._core.features()], axis=1).astype(np.float32)
+        return dict(zip(obs, rows))
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        episode_seed, options = self._core.reset_args(seed, options)
+        obs, infos = self.env.reset(seed=episode_seed, options=options)
+        self._core.start(episode_seed, [infos[a] for a in self.env.possible_agents])
+        return self._augment(obs), infos
+
+    def step(self, actions: dict):
+        obs, _, terms, truncs, infos = self.env.step(actions)
+        agents = list(infos)
+        r = self._core.score([infos[a] for a in agents])
+        rewards = {a: float(r[k]) for k, a in enumerate(agents)}
+        return self._augment(obs), rewards, terms, truncs, infos
+
+
+class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+    """The task's reward on a coopfdi gym stack; the reward is the sum over the robots."""
+
+    def __init__(self, env: gymnasium.Env, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
+                 memory_steps: int = 300):
+        gymnasium.utils.RecordConstructorArgs.__init__(self, rewards=rewards, faults=faults, memory_steps=memory_steps)
+        gymnasium.Wrapper.__init__(self, env)
+        self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        n = core.n
+        low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(core.feat_low, (n, 1))], axis=1)
+        high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(core.feat_high, (n, 1))], axis=1)
+        self.observation_space = spaces.Box(low.reshape(-1).astype(np.float32), high.reshape(-1).astype(np.float32),
+                                            dtype=np.float32)
+
+    @property
+    def records(self) -> list[RobotRecord]:
+        return self._core.scorer.records
+
+    def _augment(self, obs: np.ndarray) -> np.ndarray:
+        n = self._core.n
+        return np.concatenate([obs.reshape(n, -1), self._core.features()], axis=1).reshape(-1).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        episode_seed, options = self._core.reset_args(seed, options)
+        obs, info = self.env.reset(seed=episode_seed, options=options)
+        self._core.start(episode_seed, [info[a] for a in self._core.sim.agents])
+        return self._augment(obs), info
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        r = self._core.score([info[a] for a in self._core.sim.agents])
+        return self._augment(obs), float(r.sum()), terminated, truncated, info
+
+
+# --------------------------------------------------------------------------------------------
+# Factories and gym ids
+# --------------------------------------------------------------------------------------------
+
+
+def make_task_parallel_env(*, max_cycles: int = MAX_CYCLES, rewards: RewardParams | None = None,
+                           faults: TaskFaults | None = None, memory_steps: int = 300,
+                           sample_count: str | int = "eq14", render_mode: str | None = None,
+                           **env_config) -> TaskReward:
+    """The task as a PettingZoo parallel env (see the module docstring for the manual).
+
+    ``env_config``: the core env's keywords (``plant``, ``noise``, ``robot``, ``arena``,
+    ``dt_s``, ``physics_substeps``); the core env rejects any other. Its ``faults`` keyword is
+    replaced by the task's own (:class:`TaskFaults`).
+    """
+    core = parallel_env(max_cycles=max_cycles, render_mode=render_mode, **env_config)
+    env = ContinuousFDI(CooperativeFDI(core, sample_count=sample_count, observe=True), probe="policy", observe=True)
+    return TaskReward(env, rewards=rewards, faults=faults, memory_steps=memory_steps)
+
+
+def make_task_gym_env(*, n_robots: int = 3, max_cycles: int = MAX_CYCLES, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
+                      memory_steps: int = 300, sample_count: str | int = "eq14", render_mode: str | None = None,
+                      **env_config) -> GymTaskReward:
+    """The task as a gym env: the centralised team (``n_robots=3``) or one robot alone (1, layer 1 only).
+
+    ``max_cycles`` sets the progress entry's scale and the longest valid onset; the episode ends
+    at the TimeLimit of the gym id (300 steps). Build through
+    ``gymnasium.make(TEAM_ID)`` or ``gymnasium.make(SINGLE_ID)``.
+    """
+    if n_robots == 3:
+        env = CoopRobotsEnv(render_mode=render_mode, max_steps=max_cycles, **env_config)
+        env = CooperativeFDI(env, sample_count=sample_count, observe=True)
+    elif n_robots == 1:
+        env = SingleRobotEnv(render_mode=render_mode, max_steps=max_cycles, **env_config)
+    else:
+        raise ValueError(f"n_robots: expected 3 (the team, centralised) or 1 (a robot alone), got {n_robots!r}")
+    env = ContinuousFDI(env, probe="policy", observe=True)
+    return GymTaskReward(env, rewards=rewards, faults=faults, memory_steps=memory_steps)
+
+
+def register_task_envs() -> None:
+    """Register ``coopfdi_env/TeamDiagnosis-v0`` and ``coopfdi_env/SingleDiagnosis-v0`` (idempotent)."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, n in ((TEAM_ID, 3), (SINGLE_ID, 1)):
+        if env_id not in registry:
+            register(id=env_id, entry_point="coopfdi_env.task:make_task_gym_env", max_episode_steps=MAX_CYCLES,
+                     kwargs={"n_robots": n})
+
