@@ -17,6 +17,9 @@ run: $(STAMP)
 	$(VENV)/bin/coopfdi reproduce --out runs/reproduce
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -n 2 -q
 
 bench: $(STAMP)

@@ -85,8 +85,11 @@ class ScriptedBase:
 
 def residual_observation_space(inner: spaces.Box) -> spaces.Box:
     """The task's observation box followed by the scripted action's [-1, 1]^3."""
-    return spaces.Box(np.concatenate([inner.low, -np.ones(BASE_DIM)]).astype(np.float32),
-                      np.concatenate([inner.high, np.ones(BASE_DIM)]).astype(np.float32), dtype=np.float32)
+    return spaces.Box(
+        np.concatenate([inner.low, -np.ones(BASE_DIM)]).astype(np.float32),
+        np.concatenate([inner.high, np.ones(BASE_DIM)]).astype(np.float32),
+        dtype=np.float32,
+    )
 
 
 RESIDUAL_ACTION_SPACE = spaces.Box(-RESIDUAL_BOUND, RESIDUAL_BOUND, (BASE_DIM,), np.float32)

@@ -67,17 +67,31 @@ class ScriptedPolicy:
 
     name = "scripted"
 
-    def __init__(self, n_agents: int = 3, seed: int = 0, alarm_steps: int = 3, probe_speed: float = 0.5,
-                 investigate_below: float | None = None, investigate_speed: float = 1.0, meeting: str = "nearest"):
+    def __init__(
+        self,
+        n_agents: int = 3,
+        seed: int = 0,
+        alarm_steps: int = 3,
+        probe_speed: float = 0.5,
+        investigate_below: float | None = None,
+        investigate_speed: float = 1.0,
+        meeting: str = "nearest",
+    ):
         if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 2:
             raise ValueError(f"n_agents: expected an int >= 2 (the team task), got {n_agents!r}")
-        if investigate_below is not None and (isinstance(investigate_below, bool)
-                                              or not isinstance(investigate_below, (int, float))
-                                              or not P_DETECT < investigate_below < 1):
-            raise ValueError(f"investigate_below: expected None or a P(H0) level in ({P_DETECT}, 1), "
-                             f"got {investigate_below!r}")
-        if (isinstance(investigate_speed, bool) or not isinstance(investigate_speed, (int, float))
-                or not 0 < investigate_speed <= 1):
+        if investigate_below is not None and (
+            isinstance(investigate_below, bool)
+            or not isinstance(investigate_below, (int, float))
+            or not P_DETECT < investigate_below < 1
+        ):
+            raise ValueError(
+                f"investigate_below: expected None or a P(H0) level in ({P_DETECT}, 1), got {investigate_below!r}"
+            )
+        if (
+            isinstance(investigate_speed, bool)
+            or not isinstance(investigate_speed, (int, float))
+            or not 0 < investigate_speed <= 1
+        ):
             raise ValueError(f"investigate_speed: expected a wheel command in (0, 1], got {investigate_speed!r}")
         if not isinstance(meeting, str) or meeting not in MEETINGS:
             raise ValueError(f"meeting: expected one of {', '.join(MEETINGS)}, got {meeting!r}")
@@ -112,8 +126,9 @@ class ScriptedPolicy:
         probe = alarm and not running and not confirmed
         if running or probe:
             wheels = np.array([self.probe_speed, self.probe_speed], np.float32)
-        elif (self.investigate_below is not None and p[0] < self.investigate_below and not confirmed
-              and lead <= 2):  # a slip leads
+        elif (
+            self.investigate_below is not None and p[0] < self.investigate_below and not confirmed and lead <= 2
+        ):  # a slip leads
             v = self.investigate_speed if obs[lay["core"]][4] > INVESTIGATE_CLEAR_M else -self.investigate_speed
             wheels = np.array([v, v], np.float32)
         return np.array([wheels[0], wheels[1], 1.0 if probe else -1.0], dtype=np.float32)

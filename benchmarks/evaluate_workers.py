@@ -34,8 +34,10 @@ def main() -> None:
     if records[1] != records[args.workers]:
         raise SystemExit("the pooled evaluation gave other records than the serial one")
     ratio = times[1] / times[args.workers]
-    print(f"{args.policy}, {args.episodes} episodes: 1 process {times[1]:.1f} s, {args.workers} workers "
-          f"{times[args.workers]:.1f} s, speed-up x{ratio:.2f} (same records)")
+    print(
+        f"{args.policy}, {args.episodes} episodes: 1 process {times[1]:.1f} s, {args.workers} workers "
+        f"{times[args.workers]:.1f} s, speed-up x{ratio:.2f} (same records)"
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"policy": args.policy, "episodes": args.episodes, "seconds": times, "speedup": ratio}, f)

@@ -69,8 +69,14 @@ def _bare_filterpy(bank) -> callable:
 def run(steps: int, repeats: int, filterpy_steps: int, seed: int = 0) -> dict:
     robot = RobotParams()
     noise = noise_preset("paper_layer1", robot)
-    results: dict = {"n_robots": N_ROBOTS, "n_models": 8, "steps": steps, "filterpy_steps": filterpy_steps,
-                     "repeats": repeats, "median_us": {}}
+    results: dict = {
+        "n_robots": N_ROBOTS,
+        "n_models": 8,
+        "steps": steps,
+        "filterpy_steps": filterpy_steps,
+        "repeats": repeats,
+        "median_us": {},
+    }
     timings: dict[str, list[float]] = {}
     for rep in range(repeats):
         for residual in RESIDUALS:
@@ -98,8 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=20000, help="timed NumPy updates per repeat (default 20000)")
     parser.add_argument("--repeats", type=int, default=3, help="repeats; medians of the per-repeat medians (default 3)")
-    parser.add_argument("--filterpy-steps", type=int, default=None,
-                        help="timed filterpy updates per repeat (default steps / 40, at least 100)")
+    parser.add_argument(
+        "--filterpy-steps",
+        type=int,
+        default=None,
+        help="timed filterpy updates per repeat (default steps / 40, at least 100)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
     parser.add_argument("--quick", action="store_true", help="a short run for CI: 2000 steps, 1 repeat")
@@ -114,10 +124,14 @@ def main(argv: list[str] | None = None) -> int:
     med = res["median_us"]
     print(f"Kalman bank update, {N_ROBOTS} robots x 8 models, median over {args.repeats} repeat(s)")
     for r in RESIDUALS:
-        print(f"  residual={r:10s}  numpy {med[f'numpy_{r}']:8.1f} us   filterpy {med[f'filterpy_{r}']:9.1f} us"
-              f"   ratio {res['ratio'][r]:6.1f}x")
-    print(f"  filterpy predict + update alone (no log-likelihood, no probabilities): "
-          f"{med['filterpy_predict_update_only']:.1f} us, {res['ratio_vs_bare_filterpy']:.1f}x the numpy update")
+        print(
+            f"  residual={r:10s}  numpy {med[f'numpy_{r}']:8.1f} us   filterpy {med[f'filterpy_{r}']:9.1f} us"
+            f"   ratio {res['ratio'][r]:6.1f}x"
+        )
+    print(
+        f"  filterpy predict + update alone (no log-likelihood, no probabilities): "
+        f"{med['filterpy_predict_update_only']:.1f} us, {res['ratio_vs_bare_filterpy']:.1f}x the numpy update"
+    )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=2)

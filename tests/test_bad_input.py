@@ -67,23 +67,56 @@ def test_out_of_range_clipped_and_float64_accepted(env):
 @pytest.mark.parametrize(
     "faults,exc,match",
     [
-        ([{"agent": "robot_1", "fault": "wheel_gone", "onset_s": 1.0}], ValueError, "unknown fault 'wheel_gone'.*right_wheel_slip"),
-        ([{"agent": "robot_9", "fault": "sonar_stuck", "onset_s": 1.0, "magnitude": 1.0}], ValueError,
-         "unknown agent 'robot_9'.*robot_0, robot_1, robot_2"),
-        ([{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": -1.0}], ValueError, r"expected onset_s >= 0, got -1.0"),
-        ([{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0, "magnitude": 0.3}], ValueError,
-         "right_wheel_stuck takes no magnitude"),
-        ([{"agent": "robot_1", "fault": "left_encoder_zero", "onset_s": 1.0, "magnitude": 2.0}], ValueError,
-         "takes no magnitude"),
+        (
+            [{"agent": "robot_1", "fault": "wheel_gone", "onset_s": 1.0}],
+            ValueError,
+            "unknown fault 'wheel_gone'.*right_wheel_slip",
+        ),
+        (
+            [{"agent": "robot_9", "fault": "sonar_stuck", "onset_s": 1.0, "magnitude": 1.0}],
+            ValueError,
+            "unknown agent 'robot_9'.*robot_0, robot_1, robot_2",
+        ),
+        (
+            [{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": -1.0}],
+            ValueError,
+            r"expected onset_s >= 0, got -1.0",
+        ),
+        (
+            [{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0, "magnitude": 0.3}],
+            ValueError,
+            "right_wheel_stuck takes no magnitude",
+        ),
+        (
+            [{"agent": "robot_1", "fault": "left_encoder_zero", "onset_s": 1.0, "magnitude": 2.0}],
+            ValueError,
+            "takes no magnitude",
+        ),
         ([{"agent": "robot_1", "fault": "compass_offset", "onset_s": 1.0}], ValueError, "needs a magnitude"),
-        ([{"agent": "robot_1", "fault": "right_wheel_slip", "onset_s": 1.0, "magnitude": 1.5}], ValueError,
-         r"traction fraction in \(0, 1\)"),
+        (
+            [{"agent": "robot_1", "fault": "right_wheel_slip", "onset_s": 1.0, "magnitude": 1.5}],
+            ValueError,
+            r"traction fraction in \(0, 1\)",
+        ),
         ([{"agent": "robot_1", "fault": "compass_stuck", "onset_s": 1.0, "magnitude": 400}], ValueError, r"\[0, 360\)"),
-        ([{"agent": "robot_1", "fault": "sonar_offset", "onset_s": "soon", "magnitude": 0.1}], TypeError, "real number"),
-        ([{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1, "size": 2}], ValueError,
-         "unknown key"),
-        ([{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1},
-          {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0}], ValueError, "at most one fault per robot"),
+        (
+            [{"agent": "robot_1", "fault": "sonar_offset", "onset_s": "soon", "magnitude": 0.1}],
+            TypeError,
+            "real number",
+        ),
+        (
+            [{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1, "size": 2}],
+            ValueError,
+            "unknown key",
+        ),
+        (
+            [
+                {"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1},
+                {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0},
+            ],
+            ValueError,
+            "at most one fault per robot",
+        ),
         ("right_wheel_stuck", TypeError, "list of fault dicts"),
         ([{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1e6}], ValueError, "episode length"),
     ],
@@ -137,10 +170,18 @@ def test_bad_config(kwargs, exc, match):
 @pytest.mark.parametrize(
     "make,exc,match",
     [
-        (lambda: RobotParams(wheel_radius_m=-0.1), ValueError, r"wheel_radius_m: expected a finite value > 0, got -0.1"),
+        (
+            lambda: RobotParams(wheel_radius_m=-0.1),
+            ValueError,
+            r"wheel_radius_m: expected a finite value > 0, got -0.1",
+        ),
         (lambda: RobotParams(mass_kg="1"), TypeError, "mass_kg: expected a real number"),
         (lambda: RobotParams(axle_length_m=0.5), ValueError, "wheels must sit under the body"),
-        (lambda: RobotParams(sonar_half_angle_deg=95), ValueError, r"sonar_half_angle_deg: expected a value in \(0, 90\)"),
+        (
+            lambda: RobotParams(sonar_half_angle_deg=95),
+            ValueError,
+            r"sonar_half_angle_deg: expected a value in \(0, 90\)",
+        ),
         (lambda: ArenaParams(width_m=0.5), ValueError, "width_m and height_m >= 1.0"),
         (lambda: ArenaParams(n_obstacles=50), ValueError, "n_obstacles: expected 0..12"),
         (lambda: ArenaParams(obstacles=((9.0, 1.0, 0.2),)), ValueError, "outside the arena"),

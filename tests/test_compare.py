@@ -17,8 +17,12 @@ def _sensors(sonar=OK, compass=OK):
 
 def _result(policy, episodes, seeds=(100, 101)):
     """An evaluate-like result: what `coopfdi evaluate` writes, from robot records."""
-    return {"policy": policy, "seeds": list(seeds), **summarise(episodes),
-            "records": [[r.as_dict() for r in ep] for ep in episodes]}
+    return {
+        "policy": policy,
+        "seeds": list(seeds),
+        **summarise(episodes),
+        "records": [[r.as_dict() for r in ep] for ep in episodes],
+    }
 
 
 def _pair():
@@ -26,21 +30,36 @@ def _pair():
     slip, stuck, sonar = "right_wheel_slip", "left_wheel_stuck", "sonar_offset"
     offset = {"status": "faulty", "kind": "offset", "magnitude": 0.2}
     a = [
-        [RobotRecord(slip, 2.0, isolated=slip, correct_s=3.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
-         RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0),
-         RobotRecord(sonar, 5.0, sensors=_sensors(sonar=offset), correct_s=13.0, end_s=30.0, episode_return=3.0)],
-        [RobotRecord(stuck, 1.0, isolated="left_wheel_slip", sensors=_sensors(), end_s=30.0, episode_return=-5.0),
-         RobotRecord(slip, 4.0, isolated=slip, correct_s=8.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
-         RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0)],
+        [
+            RobotRecord(slip, 2.0, isolated=slip, correct_s=3.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
+            RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0),
+            RobotRecord(sonar, 5.0, sensors=_sensors(sonar=offset), correct_s=13.0, end_s=30.0, episode_return=3.0),
+        ],
+        [
+            RobotRecord(stuck, 1.0, isolated="left_wheel_slip", sensors=_sensors(), end_s=30.0, episode_return=-5.0),
+            RobotRecord(slip, 4.0, isolated=slip, correct_s=8.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
+            RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0),
+        ],
     ]
     b = [
-        [RobotRecord(slip, 2.0, isolated=slip, correct_s=4.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
-         RobotRecord(None, None, isolated="left_wheel_stuck", sensors=_sensors(), end_s=30.0, false_alarm=True,
-                     episode_return=-5.0),
-         RobotRecord(sonar, 5.0, sensors=_sensors(), end_s=30.0, episode_return=-1.0)],
-        [RobotRecord(stuck, 1.0, isolated=stuck, correct_s=3.5, sensors=_sensors(), end_s=30.0, episode_return=5.0),
-         RobotRecord(slip, 4.0, isolated=slip, correct_s=6.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
-         RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0)],
+        [
+            RobotRecord(slip, 2.0, isolated=slip, correct_s=4.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
+            RobotRecord(
+                None,
+                None,
+                isolated="left_wheel_stuck",
+                sensors=_sensors(),
+                end_s=30.0,
+                false_alarm=True,
+                episode_return=-5.0,
+            ),
+            RobotRecord(sonar, 5.0, sensors=_sensors(), end_s=30.0, episode_return=-1.0),
+        ],
+        [
+            RobotRecord(stuck, 1.0, isolated=stuck, correct_s=3.5, sensors=_sensors(), end_s=30.0, episode_return=5.0),
+            RobotRecord(slip, 4.0, isolated=slip, correct_s=6.0, sensors=_sensors(), end_s=30.0, episode_return=4.0),
+            RobotRecord(None, None, sensors=_sensors(), end_s=30.0, episode_return=0.0),
+        ],
     ]
     return _result("A", a), _result("B", b)
 
@@ -148,11 +167,14 @@ def test_the_cli_prints_and_writes_the_comparison(tmp_path, capsys):
     assert format_comparison(compare(a, b, resamples=200)) in text
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["compare", "{tmp}/missing.json", "{tmp}/b.json"], "A: expected a JSON file written by `coopfdi evaluate`"),
-    (["compare", "{tmp}/a.json", "{tmp}/other.json"], "same seeds"),
-    (["compare", "{tmp}/a.json", "{tmp}/b.json", "--resamples", "5"], "--resamples: expected an int >= 100"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["compare", "{tmp}/missing.json", "{tmp}/b.json"], "A: expected a JSON file written by `coopfdi evaluate`"),
+        (["compare", "{tmp}/a.json", "{tmp}/other.json"], "same seeds"),
+        (["compare", "{tmp}/a.json", "{tmp}/b.json", "--resamples", "5"], "--resamples: expected an int >= 100"),
+    ],
+)
 def test_bad_cli_arguments_exit_2_with_a_message(tmp_path, capsys, argv, message):
     a, b = _pair()
     (tmp_path / "a.json").write_text(json.dumps(a))

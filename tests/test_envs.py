@@ -107,8 +107,9 @@ def test_determinism_across_processes(plant):
     import os
 
     here = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run([sys.executable, "-c", _CHILD.format(tests=here, plant=plant)], capture_output=True,
-                         check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD.format(tests=here, plant=plant)], capture_output=True, check=True
+    )
     other = pickle.loads(out.stdout)
     mine = _rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
     assert _same(mine, other)
@@ -153,8 +154,9 @@ def test_gym_pickling_and_seeding():
 
 def test_info_keys_stable_and_fresh():
     env = coopfdi_env.parallel_env()
-    _, infos = env.reset(seed=0, options={"faults": [{"agent": "robot_2", "fault": "sonar_offset",
-                                                      "onset_s": 0.5, "magnitude": 0.2}]})
+    _, infos = env.reset(
+        seed=0, options={"faults": [{"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.5, "magnitude": 0.2}]}
+    )
     keys = {a: set(i["truth"]) for a, i in infos.items()}
     assert keys["robot_0"] == {"fault", "onset_s", "magnitude", "in_collision"}
     assert infos["robot_2"]["truth"]["fault"] == "sonar_offset"
@@ -169,7 +171,7 @@ def test_info_keys_stable_and_fresh():
 def test_truncation_after_max_cycles():
     env = coopfdi_env.parallel_env(max_cycles=5)
     env.reset(seed=0)
-    for k in range(5):
+    for _k in range(5):
         _, _, term, trunc, _ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
         assert not any(term.values())
     assert all(trunc.values()) and env.agents == []

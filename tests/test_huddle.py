@@ -124,5 +124,9 @@ def test_a_huddling_team_meets_more_than_the_nearest_peer_rule_and_isolates_a_so
         meetings[variant] = sum(r.meetings for r in env.records) // 2
         rec = env.records[1]
     assert meetings["scripted-huddle"] >= 2 * max(1, meetings["scripted-investigate"])
-    assert rec.correct and rec.sensors["sonar"] == {"status": "faulty", "kind": "offset", "magnitude": pytest.approx(0.2, abs=0.03)}
+    assert rec.correct and rec.sensors["sonar"] == {
+        "status": "faulty",
+        "kind": "offset",
+        "magnitude": pytest.approx(0.2, abs=0.03),
+    }
     assert all(env.records[i].correct for i in (0, 2))  # healthy: every sensor ends ok

@@ -112,8 +112,9 @@ def test_meeting_poses_gives_up_clearly():
 @pytest.mark.parametrize("plant", PLANTS)
 def test_teleport_moves_robots_in_the_running_episode(plant):
     env = CooperativeFDI(coopfdi_env.parallel_env(plant=plant, noise="paper_layer2", arena=OPEN))
-    env.reset(seed=3, options={"faults": [{"agent": "robot_0", "fault": "compass_offset", "onset_s": 0.0,
-                                          "magnitude": 3.0}]})
+    env.reset(
+        seed=3, options={"faults": [{"agent": "robot_0", "fault": "compass_offset", "onset_s": 0.0, "magnitude": 3.0}]}
+    )
     sim, diag = env.unwrapped.sim, find_diagnoser(env)
     rng = np.random.default_rng(3)
     for _ in range(5):  # the robots drive about; the episode and the fault go on
@@ -169,8 +170,9 @@ def test_find_diagnoser_through_a_wrapper_stack():
 
 def _closed_loop(seed, steps, n_robots=3, arena=OPEN, faults=(), callback=True, until_all_pairs=True):
     """Run MeetingPolicy; returns (step of the first completed meeting, step when every pair had met, diag)."""
-    env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=n_robots, noise="paper_layer2", arena=arena,
-                                                  max_cycles=steps))
+    env = CooperativeFDI(
+        coopfdi_env.parallel_env(n_robots=n_robots, noise="paper_layer2", arena=arena, max_cycles=steps)
+    )
     diag = find_diagnoser(env)
     done = (lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings)) if callback else None
     policy = MeetingPolicy(n_agents=n_robots, seed=seed, done=done)

@@ -149,12 +149,22 @@ def test_robots_collide_with_each_other():
     import coopfdi_env
 
     env = coopfdi_env.parallel_env()
-    env.reset(seed=0, options={"faults": [], "poses": {"robot_0": (1.0, 2.0, 0.0), "robot_1": (1.6, 2.0, 180.0),
-                                                       "robot_2": (3.0, 3.5, 0.0)}})
+    env.reset(
+        seed=0,
+        options={
+            "faults": [],
+            "poses": {"robot_0": (1.0, 2.0, 0.0), "robot_1": (1.6, 2.0, 180.0), "robot_2": (3.0, 3.5, 0.0)},
+        },
+    )
     hit = False
     for _ in range(40):
-        *_, infos = env.step({"robot_0": np.array([0.6, 0.6], np.float32),
-                              "robot_1": np.array([0.6, 0.6], np.float32), "robot_2": np.zeros(2, np.float32)})
+        *_, infos = env.step(
+            {
+                "robot_0": np.array([0.6, 0.6], np.float32),
+                "robot_1": np.array([0.6, 0.6], np.float32),
+                "robot_2": np.zeros(2, np.float32),
+            }
+        )
         hit |= infos["robot_0"]["truth"]["in_collision"] and infos["robot_1"]["truth"]["in_collision"]
     p = env.sim.plant.pose
     assert hit
@@ -167,8 +177,13 @@ def test_camera_sees_peer_and_pillar_blocks():
 
     arena = ArenaParams(obstacles=((2.0, 1.0, 0.2),))
     env = coopfdi_env.parallel_env(arena=arena, noise="paper_layer2")
-    obs, _ = env.reset(seed=0, options={"faults": [], "poses": {
-        "robot_0": (1.0, 3.0, 0.0), "robot_1": (2.0, 3.0, 180.0), "robot_2": (3.0, 1.0, 180.0)}})
+    obs, _ = env.reset(
+        seed=0,
+        options={
+            "faults": [],
+            "poses": {"robot_0": (1.0, 3.0, 0.0), "robot_1": (2.0, 3.0, 180.0), "robot_2": (3.0, 1.0, 180.0)},
+        },
+    )
     # robot_0 faces robot_1 one metre away: peer 0 of robot_0 is robot_1, in view at bearing ~0
     assert obs["robot_0"][5] == 1.0 and abs(obs["robot_0"][6]) < 0.5
     assert obs["robot_0"][4] == pytest.approx(0.8, abs=0.08)  # sonar: front to front

@@ -151,7 +151,14 @@ def test_faulty_robot_colour_differs_from_healthy(rgb):
 
 @pytest.mark.parametrize(
     "fault",
-    ["right_wheel_slip", "left_wheel_stuck", "both_wheels_stuck", "right_encoder_zero", "sonar_offset", "compass_stuck"],
+    [
+        "right_wheel_slip",
+        "left_wheel_stuck",
+        "both_wheels_stuck",
+        "right_encoder_zero",
+        "sonar_offset",
+        "compass_stuck",
+    ],
 )
 def test_each_fault_is_drawn_in_its_colour(rgb, fault):
     r = robot(0, 2.0, 2.0, heading=1.0, fault=fault)
@@ -161,8 +168,7 @@ def test_each_fault_is_drawn_in_its_colour(rgb, fault):
 
 def test_fault_colour_families():
     actuator = {
-        fault_colour(f)
-        for f in ("right_wheel_slip", "right_wheel_stuck", "both_wheels_stuck", "left_encoder_zero")
+        fault_colour(f) for f in ("right_wheel_slip", "right_wheel_stuck", "both_wheels_stuck", "left_encoder_zero")
     }
     assert len(actuator) == 4  # slip, stuck, both stuck, encoder: distinct shades
     assert fault_colour("left_wheel_slip") == fault_colour("right_wheel_slip")

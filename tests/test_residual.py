@@ -120,9 +120,29 @@ def _yaml_log_std(section="coopfdi_task"):
 
 def test_residual_training_through_the_cli_then_evaluation(tmp_path):
     out = tmp_path / "run"
-    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "1", "--out", str(out),
-                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar",
-                        "--hyperparams", str(_residual_hyperparams(tmp_path))]) == 0
+    assert (
+        coopfdi_main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--timesteps",
+                "2048",
+                "--seed",
+                "1",
+                "--out",
+                str(out),
+                "--n-envs",
+                "1",
+                "--checkpoint-every",
+                "0",
+                "--no-progress-bar",
+                "--hyperparams",
+                str(_residual_hyperparams(tmp_path)),
+            ]
+        )
+        == 0
+    )
     from stable_baselines3 import PPO
 
     from agents.ppo import PPOPolicy
@@ -154,8 +174,29 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
     out = tmp_path / "run"
     assert _shipped()["use_sde"] and _shipped()["sde_sample_freq"] == -1
     path = _residual_hyperparams(tmp_path, critic_warmup=10**6, log_std=[-6.0, -6.0, -3.5])
-    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "1024", "--seed", "3", "--out", str(out),
-                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
+    assert (
+        coopfdi_main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--timesteps",
+                "1024",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+                "--n-envs",
+                "1",
+                "--checkpoint-every",
+                "0",
+                "--no-progress-bar",
+                "--hyperparams",
+                str(path),
+            ]
+        )
+        == 0
+    )
     model = PPO.load(out / "model.zip", device="cpu")
     assert model.use_sde and model.action_space == RESIDUAL_ACTION_SPACE
     log_std = model.policy.log_std.detach().numpy()
@@ -168,8 +209,20 @@ def test_a_residual_with_gsde_sets_the_noise_columns_and_evaluates(tmp_path):
 
 def test_gsde_without_one_log_std_column_per_action_is_a_clear_error(tmp_path, capsys):
     path = _residual_hyperparams(tmp_path, policy_kwargs={"full_std": False})
-    code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--n-envs", "1",
-                        "--no-progress-bar", "--hyperparams", str(path)])
+    code = coopfdi_main(
+        [
+            "train",
+            "--timesteps",
+            "10",
+            "--out",
+            str(tmp_path / "r"),
+            "--n-envs",
+            "1",
+            "--no-progress-bar",
+            "--hyperparams",
+            str(path),
+        ]
+    )
     assert code == 2
     assert "residual.log_std: expected one log-std column per action component" in capsys.readouterr().err
 
@@ -222,8 +275,9 @@ def test_residual_and_a_warm_start_exclude_each_other(tmp_path, capsys):
     import yaml
 
     path = tmp_path / "both.yml"
-    path.write_text(yaml.safe_dump({"coopfdi_task": {"n_envs": 1, "residual": {"base": "scripted"},
-                                                     "warm_start": {"episodes": 2}}}))
+    path.write_text(
+        yaml.safe_dump({"coopfdi_task": {"n_envs": 1, "residual": {"base": "scripted"}, "warm_start": {"episodes": 2}}})
+    )
     assert coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(path)]) == 2
     assert "residual and warm_start.episodes exclude each other" in capsys.readouterr().err
 
@@ -234,8 +288,29 @@ def test_the_critic_warmup_freezes_the_actor_only(tmp_path):
 
     out = tmp_path / "run"
     path = _residual_hyperparams(tmp_path, section="coopfdi_task_step_noise", critic_warmup=10**6)
-    assert coopfdi_main(["train", "--algo", "ppo", "--timesteps", "1536", "--seed", "2", "--out", str(out),
-                        "--n-envs", "1", "--checkpoint-every", "0", "--no-progress-bar", "--hyperparams", str(path)]) == 0
+    assert (
+        coopfdi_main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--timesteps",
+                "1536",
+                "--seed",
+                "2",
+                "--out",
+                str(out),
+                "--n-envs",
+                "1",
+                "--checkpoint-every",
+                "0",
+                "--no-progress-bar",
+                "--hyperparams",
+                str(path),
+            ]
+        )
+        == 0
+    )
     policy = PPO.load(out / "model.zip", device="cpu").policy
     assert not policy.action_net.weight.detach().numpy().any() and not policy.action_net.bias.detach().numpy().any()
     log_std = policy.log_std.detach().numpy()

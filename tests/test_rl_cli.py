@@ -24,9 +24,28 @@ def _small_hyperparams(tmp_path):
 
 def test_smoke_training_through_the_cli(tmp_path, capsys):
     out = tmp_path / "run"
-    code = coopfdi_main(["train", "--algo", "ppo", "--timesteps", "2048", "--seed", "3", "--out", str(out),
-                        "--n-envs", "1", "--checkpoint-every", "1024", "--no-progress-bar",
-                        "--hyperparams", str(_small_hyperparams(tmp_path)), "--section", "coopfdi_task_clone"])
+    code = coopfdi_main(
+        [
+            "train",
+            "--algo",
+            "ppo",
+            "--timesteps",
+            "2048",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--n-envs",
+            "1",
+            "--checkpoint-every",
+            "1024",
+            "--no-progress-bar",
+            "--hyperparams",
+            str(_small_hyperparams(tmp_path)),
+            "--section",
+            "coopfdi_task_clone",
+        ]
+    )
     assert code == 0
     assert (out / "model.zip").is_file() and (out / "config.yml").is_file() and (out / "progress.csv").is_file()
     assert sorted(p.name for p in (out / "checkpoints").iterdir())  # at least one checkpoint
@@ -51,12 +70,21 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
 
 def test_evaluate_quick_on_the_shipped_model(tmp_path, capsys):
     path = tmp_path / "ppo.json"
-    assert coopfdi_main(["evaluate", "--policy", "ppo-baseline", "--quick", "--seed", "100000", "--json", str(path)]) == 0
+    assert (
+        coopfdi_main(["evaluate", "--policy", "ppo-baseline", "--quick", "--seed", "100000", "--json", str(path)]) == 0
+    )
     summary = json.loads(path.read_text())
     assert summary["episodes"] == rl_cli.QUICK_EPISODES and summary["robots"] == 3 * rl_cli.QUICK_EPISODES
     assert set(summary["accuracy"]) == {"healthy", "wheel_slip", "wheel_stuck", "encoder_zero", "sonar", "compass"}
-    for key in ("time_to_correct_s", "time_to_diagnosis_s", "sensor_isolated", "collisions_misdiagnosed_per_episode",
-                "false_alarms_per_episode", "episode_return", "false_sensor_isolations_per_episode"):
+    for key in (
+        "time_to_correct_s",
+        "time_to_diagnosis_s",
+        "sensor_isolated",
+        "collisions_misdiagnosed_per_episode",
+        "false_alarms_per_episode",
+        "episode_return",
+        "false_sensor_isolations_per_episode",
+    ):
         assert key in summary
     assert set(summary["layer1_right"]) == {"wheel_slip", "wheel_stuck", "encoder_zero"}
     out = capsys.readouterr().out
@@ -83,7 +111,9 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     runs = []
     for name in ("a", "b"):
         path = tmp_path / f"{name}.json"
-        assert coopfdi_main(["evaluate", "--policy", policy, "--episodes", "1", "--seed", "7", "--json", str(path)]) == 0
+        assert (
+            coopfdi_main(["evaluate", "--policy", policy, "--episodes", "1", "--seed", "7", "--json", str(path)]) == 0
+        )
         summary = json.loads(path.read_text())
         summary.pop("wall_time_s")
         runs.append(summary)
@@ -102,7 +132,10 @@ def test_workers_give_the_same_records_as_one_process(policy):
     "argv,match",
     [
         (["evaluate", "--policy", "random", "--workers", "0"], "--workers: expected an int >= 1"),
-        (["evaluate", "--policy", "nope"], "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, ppo-baseline"),
+        (
+            ["evaluate", "--policy", "nope"],
+            "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, ppo-baseline",
+        ),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
         (["evaluate", "--policy", "random", "--seed", str(2**32)], "the training range"),
@@ -156,7 +189,7 @@ def test_policy_frame_stack_matches_the_training_vecenv():
         assert stacked.shape == (3, 3 * space.shape[0])
         assert np.allclose(stacked, mine, atol=1e-6), step
         if step == 0:  # the frames before the episode's first are zeros
-            assert not mine[:, :2 * space.shape[0]].any()
+            assert not mine[:, : 2 * space.shape[0]].any()
         actions = rng.uniform(-1, 1, (3, 3)).astype(np.float32)
         stacked, *_ = venv.step(actions)
         obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
@@ -172,8 +205,9 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
     from agents.ppo.cloning import BCAnchoredAdam, cloning_loss, demo_tensors
     from agents.ppo.vec import make_vec_env
 
-    model = PPO("MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu",
-                policy_kwargs={"net_arch": [16]})
+    model = PPO(
+        "MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu", policy_kwargs={"net_arch": [16]}
+    )
     rng = np.random.default_rng(0)
     xs = [rng.uniform(-1, 1, (64, 41)).astype(np.float32)]
     ys = [np.clip(xs[0][:, :3] * 0.8, -1, 1).astype(np.float32)]  # a target the net can fit
@@ -186,7 +220,10 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
             return float(cloning_loss(model.policy, x, y, w))
 
     before = loss()
-    for opt in (model.policy.optimizer, BCAnchoredAdam.for_policy(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0)):
+    for opt in (
+        model.policy.optimizer,
+        BCAnchoredAdam.for_policy(model.policy, (x, y, w), coef=1.0, batch_size=32, seed=0),
+    ):
         for _ in range(400):  # no PPO gradient at all: only the cloning term can move the policy
             opt.zero_grad()
             opt.step()
@@ -216,10 +253,12 @@ def test_warm_start_with_a_dagger_round_on_stacked_observations():
     from agents.ppo import make_vec_env, warm_start
 
     kw = {"max_cycles": 20}
-    model = PPO("MlpPolicy", make_vec_env(1, 0, kw, frame_stack=2), seed=0, device="cpu",
-                policy_kwargs={"net_arch": [16]})
-    figures, (x, y, w) = warm_start(model, kw, seed=0, episodes=1, epochs=2, batch_size=16, dagger_rounds=1,
-                                    dagger_episodes=1, frame_stack=2)
+    model = PPO(
+        "MlpPolicy", make_vec_env(1, 0, kw, frame_stack=2), seed=0, device="cpu", policy_kwargs={"net_arch": [16]}
+    )
+    figures, (x, y, w) = warm_start(
+        model, kw, seed=0, episodes=1, epochs=2, batch_size=16, dagger_rounds=1, dagger_episodes=1, frame_stack=2
+    )
     assert figures["samples"] == 2 * 20 * 3 == len(x) and x.shape[1] == 2 * 41
     assert math.isfinite(figures["actor_mse"]) and math.isfinite(figures["value_mse"])
     # the DAgger half carries probe labels only: its wheel components weigh nothing

@@ -51,8 +51,15 @@ def test_quick_end_to_end(quick, capsys):
     for name in ("results.json", "report.md", "runs.jsonl"):
         assert (quick / name).stat().st_size > 100
     res = json.loads((quick / "results.json").read_text())
-    assert set(res["figures"]) == {"probabilities_fault3", "probabilities_fault7", "probabilities_bumper",
-                                   "confusion_layer1", "confusion_layer2", "confusion_bumper", "detection_times"}
+    assert set(res["figures"]) == {
+        "probabilities_fault3",
+        "probabilities_fault7",
+        "probabilities_bumper",
+        "confusion_layer1",
+        "confusion_layer2",
+        "confusion_bumper",
+        "detection_times",
+    }
     for fname in res["figures"].values():
         assert (quick / fname).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (quick / "report.md").read_text()
@@ -79,7 +86,9 @@ def test_results_schema(quick):
         assert set(l1["detection_time_s"]) == set(l1["isolation_time_s"]) == set(ACTUATOR_FAULTS)
         assert set(sec["layer1_comparison"]) == {"bank", "cusum"}
         l2 = sec["layer2"]
-        assert l2["runs"] == 24 and len(l2["confusion_percent"]) == 5 and all(len(r) == 5 for r in l2["confusion_percent"])
+        assert (
+            l2["runs"] == 24 and len(l2["confusion_percent"]) == 5 and all(len(r) == 5 for r in l2["confusion_percent"])
+        )
         assert isinstance(l2["false_alarms"], int) and "mean" in l2["magnitude_error_percent"]
         assert set(sec["layer2_by_sample_count"]) == {"eq14", "paper"}
         assert "confusion_percent" in sec["bumper"] or "skipped" in sec["bumper"]
@@ -165,15 +174,29 @@ def test_bad_out_folders(tmp_path, capsys):
 
 
 def test_user_detector_lands_in_the_tables(tmp_path):
-    argv = ["reproduce", "--runs", "8", "--campaigns", "layer1", "--plant", "kinematic", "--no-figures", "--quiet",
-            "--workers", "1", "--detector", "test_detectors:NeverAlarms", "--out", str(tmp_path)]
+    argv = [
+        "reproduce",
+        "--runs",
+        "8",
+        "--campaigns",
+        "layer1",
+        "--plant",
+        "kinematic",
+        "--no-figures",
+        "--quiet",
+        "--workers",
+        "1",
+        "--detector",
+        "test_detectors:NeverAlarms",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli.main(argv) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     l1 = res["plants"]["kinematic"]["layer1"]
     assert l1["detector"] == "test_detectors:NeverAlarms"
     assert all(row[0] in (100.0, None) for row in l1["confusion_percent"])  # never isolates: column H0
-    assert set(res["plants"]["kinematic"]["layer1_comparison"]) == {"test_detectors:NeverAlarms", "bank",
-                                                                     "cusum"}
+    assert set(res["plants"]["kinematic"]["layer1_comparison"]) == {"test_detectors:NeverAlarms", "bank", "cusum"}
     assert "`test_detectors:NeverAlarms`" in (tmp_path / "report.md").read_text()
 
 
@@ -181,8 +204,9 @@ def test_layer2_does_not_depend_on_the_plant():
     """Why layer 2 runs on one plant by default: the robots stand still while they measure."""
     for k, fault in enumerate((None, *SENSOR_FAULTS)):
         for sc in ("eq14", "paper"):
-            assert layer2_run(40 + k, fault, plant="pymunk", sample_count=sc) == \
-                layer2_run(40 + k, fault, plant="kinematic", sample_count=sc)
+            assert layer2_run(40 + k, fault, plant="pymunk", sample_count=sc) == layer2_run(
+                40 + k, fault, plant="kinematic", sample_count=sc
+            )
 
 
 def test_replay_matches_the_live_detector():
@@ -194,8 +218,9 @@ def test_replay_matches_the_live_detector():
         layer1_rollout(60 + k, fault, {"b": base}, plant="pymunk", trace=trace)
         p = np.array([d["b"].probabilities[0] for _, d in trace])
         for pd, pi in ((0.01, 0.99), (0.2, 0.9), (0.001, 0.999)):
-            live = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise,
-                                params=BankParams(p_detect=pd, p_isolate=pi))
+            live = BankDetector(
+                robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, params=BankParams(p_detect=pd, p_isolate=pi)
+            )
             run = layer1_rollout(60 + k, fault, {"b": live}, plant="pymunk", stop_early=False)
             kd, ki, j = replay_decisions(p, pd, pi, 3)
             o = run.outcomes["b"]
@@ -243,16 +268,38 @@ def test_pairwise_synthetic_rate_matches_the_prediction():
 
 def test_layer1_summary_counts():
     recs = [
-        {"index": 0, "fault": None, "steps": 300, "planned_steps": 300,
-         "detectors": {"d": {"isolated": None, "false_alarm": False, "detection_s": None, "isolation_s": None}}},
-        {"index": 1, "fault": "right_wheel_stuck", "steps": 30, "planned_steps": 90,
-         "detectors": {"d": {"isolated": "right_encoder_zero", "false_alarm": False, "detection_s": 0.3,
-                             "isolation_s": 0.4}}},
-        {"index": 2, "fault": "right_wheel_stuck", "steps": 30, "planned_steps": 90,
-         "detectors": {"d": {"isolated": "right_wheel_stuck", "false_alarm": False, "detection_s": 0.5,
-                             "isolation_s": 0.6}}},
-        {"index": 3, "fault": "left_wheel_slip", "steps": 90, "planned_steps": 90,
-         "detectors": {"d": {"isolated": None, "false_alarm": True, "detection_s": None, "isolation_s": None}}},
+        {
+            "index": 0,
+            "fault": None,
+            "steps": 300,
+            "planned_steps": 300,
+            "detectors": {"d": {"isolated": None, "false_alarm": False, "detection_s": None, "isolation_s": None}},
+        },
+        {
+            "index": 1,
+            "fault": "right_wheel_stuck",
+            "steps": 30,
+            "planned_steps": 90,
+            "detectors": {
+                "d": {"isolated": "right_encoder_zero", "false_alarm": False, "detection_s": 0.3, "isolation_s": 0.4}
+            },
+        },
+        {
+            "index": 2,
+            "fault": "right_wheel_stuck",
+            "steps": 30,
+            "planned_steps": 90,
+            "detectors": {
+                "d": {"isolated": "right_wheel_stuck", "false_alarm": False, "detection_s": 0.5, "isolation_s": 0.6}
+            },
+        },
+        {
+            "index": 3,
+            "fault": "left_wheel_slip",
+            "steps": 90,
+            "planned_steps": 90,
+            "detectors": {"d": {"isolated": None, "false_alarm": True, "detection_s": None, "isolation_s": None}},
+        },
     ]
     s = layer1_summary(recs, "d")
     assert s["confusion_percent"][3][3] == 50.0 and s["confusion_percent"][3][6] == 50.0

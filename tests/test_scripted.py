@@ -34,8 +34,9 @@ def test_the_variants_are_named_and_the_plain_one_is_the_default():
     huddle = make_scripted("scripted-huddle", 3, seed=4)
     assert huddle.investigate_below == INVESTIGATE_BELOW and huddle.meeting_kind == "huddle"
     assert type(huddle.meeting).__name__ == "HuddlePolicy" and type(inv.meeting).__name__ == "MeetingPolicy"
-    with pytest.raises(ValueError, match="scripted variant: expected one of scripted, scripted-investigate, "
-                                         "scripted-huddle, got 'x'"):
+    with pytest.raises(
+        ValueError, match="scripted variant: expected one of scripted, scripted-investigate, scripted-huddle, got 'x'"
+    ):
         make_scripted("x")
 
 
@@ -52,8 +53,13 @@ def test_a_suspected_slip_makes_the_investigating_robot_drive_straight(leader):
 @pytest.mark.parametrize(
     "obs",
     [_obs(0.97, 1), _obs(0.5, 3), _obs(0.5, 5), _obs(0.5, 6), _obs(0.5, 1, probe_state=3)],
-    ids=["P(H0) above the level", "a stuck wheel leads", "both wheels stuck lead", "an encoder leads",
-         "a probe confirmed"],
+    ids=[
+        "P(H0) above the level",
+        "a stuck wheel leads",
+        "both wheels stuck lead",
+        "an encoder leads",
+        "a probe confirmed",
+    ],
 )
 def test_otherwise_the_investigating_robot_acts_as_the_plain_one(obs):
     plain, inv = ScriptedPolicy(3, seed=0), make_scripted("scripted-investigate", seed=0)
@@ -83,7 +89,10 @@ def test_an_investigating_team_confirms_a_slip():
 @pytest.mark.parametrize(
     "kwargs,match",
     [
-        ({"investigate_below": 0.005}, r"investigate_below: expected None or a P\(H0\) level in \(0.01, 1\), got 0.005"),
+        (
+            {"investigate_below": 0.005},
+            r"investigate_below: expected None or a P\(H0\) level in \(0.01, 1\), got 0.005",
+        ),
         ({"investigate_below": 1.0}, r"investigate_below: expected None or a P\(H0\) level in \(0.01, 1\), got 1.0"),
         ({"investigate_below": "0.9"}, "investigate_below: expected None or a P"),
         ({"investigate_below": True}, "investigate_below: expected None or a P"),

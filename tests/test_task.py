@@ -158,12 +158,24 @@ def test_scripted_team_isolates_a_stuck_wheel_and_is_rewarded():
 
 # ---- the scorer on synthetic infos: each term ----------------------------------------------
 
+
 def _info(fault=None, onset=None, iso=None, probe="idle", contact=False, sonar="unknown", kind=None):
-    return {"truth": {"fault": fault, "onset_s": onset, "magnitude": None, "in_collision": contact},
-            "fdi": {"continuous": {"probabilities": [1.0] + [0.0] * 7, "detected": False, "isolated": iso,
-                                   "probe": probe, "virtual_bumper": probe == "collision"},
-                    "cooperative": {"sonar": {"status": sonar, "kind": kind, "magnitude": None},
-                                    "compass": {"status": "ok", "kind": None, "magnitude": None}}}}
+    return {
+        "truth": {"fault": fault, "onset_s": onset, "magnitude": None, "in_collision": contact},
+        "fdi": {
+            "continuous": {
+                "probabilities": [1.0] + [0.0] * 7,
+                "detected": False,
+                "isolated": iso,
+                "probe": probe,
+                "virtual_bumper": probe == "collision",
+            },
+            "cooperative": {
+                "sonar": {"status": sonar, "kind": kind, "magnitude": None},
+                "compass": {"status": "ok", "kind": None, "magnitude": None},
+            },
+        },
+    }
 
 
 def test_scorer_terms():
@@ -181,8 +193,10 @@ def test_scorer_terms():
     assert t["probe"] == p.probe and t["collision"] == p.collision and t["contact"] == p.contact_per_step
     assert t["undiagnosed"] == pytest.approx(2 * p.undiagnosed_per_step)
     # confirmed: the right fault; the sonar marked faulty with the right kind (team terms)
-    infos = [_info(**faults[0], probe="confirmed", iso="left_wheel_slip"),
-             _info(**faults[1], sonar="faulty", kind="offset")]
+    infos = [
+        _info(**faults[0], probe="confirmed", iso="left_wheel_slip"),
+        _info(**faults[1], sonar="faulty", kind="offset"),
+    ]
     r = sc.step(infos, 1.1, 1.2)
     t0, t1 = infos[0]["task"]["terms"], infos[1]["task"]["terms"]
     assert t0["correct_isolation"] == p.correct_isolation and t1["correct_isolation"] == 0.0
@@ -206,9 +220,11 @@ def test_scorer_meeting_terms_and_repeated_partners():
         infos = [_info() for _ in range(3)]
         sc.step(infos, 0.1 * k, 0.1 * (k + 1), meetings)
         seen.append([(i["task"]["terms"]["meeting"], i["task"]["terms"]["repeat_meeting"]) for i in infos])
-    assert seen == [[(2.0, 0.0), (2.0, 0.0), (0.0, 0.0)],
-                    [(0.0, -1.0), (0.0, -1.0), (0.0, 0.0)],  # the same pair again
-                    [(0.0, 0.0), (2.0, 0.0), (2.0, 0.0)]]  # robot 1 with a new partner
+    assert seen == [
+        [(2.0, 0.0), (2.0, 0.0), (0.0, 0.0)],
+        [(0.0, -1.0), (0.0, -1.0), (0.0, 0.0)],  # the same pair again
+        [(0.0, 0.0), (2.0, 0.0), (2.0, 0.0)],
+    ]  # robot 1 with a new partner
     assert [r.meetings for r in sc.records] == [2, 3, 1] and [r.repeat_meetings for r in sc.records] == [1, 1, 0]
     s = summarise([sc.records])
     assert s["meetings_per_episode"] == 3 and s["repeat_meetings_per_episode"] == 2
@@ -218,7 +234,9 @@ def test_scorer_wrong_isolation_after_contact_is_a_misdiagnosed_collision_and_di
     p = RewardParams()
     sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=False)
     sc.reset([_info(), _info(fault="right_wheel_stuck", onset=0.0)])
-    sc.step([_info(contact=True, probe="running"), _info(fault="right_wheel_stuck", onset=0.0, probe="running")], 0, 0.1)
+    sc.step(
+        [_info(contact=True, probe="running"), _info(fault="right_wheel_stuck", onset=0.0, probe="running")], 0, 0.1
+    )
     infos = [_info(probe="collision"), _info(fault="right_wheel_stuck", onset=0.0, probe="collision")]
     sc.step(infos, 0.1, 0.2)
     assert infos[0]["task"]["terms"]["dismissal"] == p.dismissal
@@ -258,11 +276,26 @@ def test_an_isolation_before_the_onset_is_a_false_alarm_even_when_it_names_the_l
 
 
 def test_summarise():
-    ok = RobotRecord("right_wheel_stuck", 2.0, isolated="right_wheel_stuck", isolated_s=3.0, correct_s=3.0,
-                     episode_return=4.0, end_s=30.0)
-    miss = RobotRecord("sonar_stuck", 1.0, sensors={"sonar": {"status": "faulty", "kind": None, "magnitude": None},
-                                                     "compass": {"status": "ok", "kind": None, "magnitude": None}},
-                       sensor_isolated_s=5.0, episode_return=-1.0, end_s=30.0)
+    ok = RobotRecord(
+        "right_wheel_stuck",
+        2.0,
+        isolated="right_wheel_stuck",
+        isolated_s=3.0,
+        correct_s=3.0,
+        episode_return=4.0,
+        end_s=30.0,
+    )
+    miss = RobotRecord(
+        "sonar_stuck",
+        1.0,
+        sensors={
+            "sonar": {"status": "faulty", "kind": None, "magnitude": None},
+            "compass": {"status": "ok", "kind": None, "magnitude": None},
+        },
+        sensor_isolated_s=5.0,
+        episode_return=-1.0,
+        end_s=30.0,
+    )
     healthy = RobotRecord(None, None, episode_return=0.5, collisions=2, end_s=30.0)
     s = summarise([[ok, miss, healthy]])
     assert s["accuracy"]["wheel_stuck"] == {"n": 1, "accuracy": 1.0}
@@ -282,11 +315,23 @@ def test_summarise():
 
 def test_summarise_splits_the_layers():
     """A slip isolated right beside a healthy sonar marked faulty: layer 1 right, not the diagnosis."""
-    faulty, ok = {"status": "faulty", "kind": "stuck", "magnitude": None}, {"status": "ok", "kind": None, "magnitude": None}
-    slip = RobotRecord("left_wheel_slip", 2.0, isolated="left_wheel_slip", isolated_s=3.0, correct_s=3.0,
-                       sensors={"sonar": faulty, "compass": ok}, end_s=30.0)
+    faulty, ok = (
+        {"status": "faulty", "kind": "stuck", "magnitude": None},
+        {"status": "ok", "kind": None, "magnitude": None},
+    )
+    slip = RobotRecord(
+        "left_wheel_slip",
+        2.0,
+        isolated="left_wheel_slip",
+        isolated_s=3.0,
+        correct_s=3.0,
+        sensors={"sonar": faulty, "compass": ok},
+        end_s=30.0,
+    )
     wrong = RobotRecord("left_wheel_slip", 2.0, isolated="right_wheel_slip", isolated_s=3.0, end_s=30.0)
-    early = RobotRecord("left_wheel_stuck", 9.0, isolated="left_wheel_stuck", isolated_s=1.0, false_alarm=True, end_s=30.0)
+    early = RobotRecord(
+        "left_wheel_stuck", 9.0, isolated="left_wheel_stuck", isolated_s=1.0, false_alarm=True, end_s=30.0
+    )
     healthy = RobotRecord(None, None, sensors={"sonar": ok, "compass": faulty}, end_s=30.0)
     s = summarise([[slip, wrong, healthy], [early]])
     assert s["accuracy"]["wheel_slip"]["accuracy"] == 0.0 and s["accuracy"]["healthy"]["accuracy"] == 0.0

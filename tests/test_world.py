@@ -42,7 +42,7 @@ def test_layout_is_seeded_and_clear():
     b = make_layout(arena, np.random.default_rng(1))
     c = make_layout(arena, np.random.default_rng(2))
     assert a == b and a != c and len(a.obstacles) == 5
-    for x, y, r in a.obstacles:
+    for x, _y, r in a.obstacles:
         assert r + 0.45 <= x <= arena.width_m - r - 0.45
     fixed = ArenaParams(layout_seed=9)
     assert make_layout(fixed, np.random.default_rng(1)) == make_layout(fixed, np.random.default_rng(2))

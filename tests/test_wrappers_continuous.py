@@ -50,7 +50,7 @@ def test_info_contract_every_step():
     env = ContinuousFDI(coopfdi_env.parallel_env(), probe="auto")
     _, infos = env.reset(seed=1)
     for _ in range(50):
-        for a, info in infos.items():
+        for _a, info in infos.items():
             rep = info["fdi"]["continuous"]
             assert set(rep) == CONTINUOUS_KEYS
             assert len(rep["probabilities"]) == 8 and all(type(p) is float for p in rep["probabilities"])
@@ -202,8 +202,13 @@ def test_pymunk_campaign_accuracy_as_measured():
     confusion, false_alarms = _campaign("pymunk", 100)
     correct = sum(confusion[f][f] for f in ACTUATOR_FAULTS)
     assert correct >= 697, {f: dict(c) for f, c in confusion.items()}
-    for fault in ("right_wheel_slip", "left_wheel_slip", "both_wheels_stuck", "right_encoder_zero",
-                  "left_encoder_zero"):
+    for fault in (
+        "right_wheel_slip",
+        "left_wheel_slip",
+        "both_wheels_stuck",
+        "right_encoder_zero",
+        "left_encoder_zero",
+    ):
         assert confusion[fault][fault] == 100, (fault, dict(confusion[fault]))
     assert false_alarms == 0
 

@@ -87,7 +87,9 @@ def test_observe_features_follow_a_meeting():
     unknown = np.array([1, 0, 0, 0] * 2, np.float32)
     assert all(np.array_equal(o[9:17], unknown) for o in obs.values())
     sim = env.unwrapped.sim
-    env.unwrapped.sim.teleport(meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
+    env.unwrapped.sim.teleport(
+        meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout)
+    )
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _ in range(find_diagnoser(env).n_readings):
         obs, *_ = env.step(rest)
@@ -109,8 +111,7 @@ def test_wrapped_determinism_random_actions():
 
 
 def _policy_rollout(seed: int, steps: int):
-    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2", arena=ArenaParams(n_obstacles=0)),
-                         observe=True)
+    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2", arena=ArenaParams(n_obstacles=0)), observe=True)
     diag = find_diagnoser(env)
     policy = MeetingPolicy(seed=seed, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
     faults = [{"agent": "robot_1", "fault": "compass_offset", "onset_s": 0.0, "magnitude": 2.0}]
@@ -142,14 +143,15 @@ def test_layer2_run_is_a_pure_function():
 
 def test_info_contract_every_step():
     env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"))
-    _, infos = env.reset(seed=1, options={"faults": [{"agent": "robot_2", "fault": "sonar_offset",
-                                                     "onset_s": 0.0, "magnitude": 0.3}]})
+    _, infos = env.reset(
+        seed=1, options={"faults": [{"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.0, "magnitude": 0.3}]}
+    )
     sim, rng = env.unwrapped.sim, np.random.default_rng(1)
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
-    for k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
+    for _k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
         env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout))
         for _ in range(6):
-            for a, info in infos.items():
+            for _a, info in infos.items():
                 assert set(info) == {"truth", "fdi"} and set(info["fdi"]) == {"cooperative"}
                 assert set(info["truth"]) == TRUTH_KEYS
                 _check_report(info["fdi"]["cooperative"])
@@ -186,8 +188,11 @@ def test_composes_with_continuous_fdi(order, probe):
             assert space.contains(obs[a])
         obs, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
     # the raw readings lead, then the features in wrapping order (inner first)
-    coop = slice(inner_dim, inner_dim + N_FEATURES) if order == "cooperative_inside" else slice(
-        inner_dim + continuous_dim, None)
+    coop = (
+        slice(inner_dim, inner_dim + N_FEATURES)
+        if order == "cooperative_inside"
+        else slice(inner_dim + continuous_dim, None)
+    )
     assert np.allclose(obs["robot_0"][coop][:8].reshape(2, 4).sum(axis=1), 1.0)
     parallel_api_test(env, num_cycles=100)
 
@@ -265,8 +270,11 @@ def test_bad_wrapper_arguments(api, kwargs, exc, match):
 
 
 def test_params_reach_the_diagnoser_and_sample_count_overrides():
-    env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), sample_count="paper",
-                         params=CoopParams(threshold_sonar_m=0.08, sample_count=9))
+    env = CooperativeFDI(
+        coopfdi_env.parallel_env(noise="paper_layer2"),
+        sample_count="paper",
+        params=CoopParams(threshold_sonar_m=0.08, sample_count=9),
+    )
     diag = find_diagnoser(env)
     assert diag.params.threshold_sonar_m == 0.08 and diag.params.sample_count == "paper"
     assert (diag.n_sonar, diag.n_compass) == (1, 2)  # one sensor's sigma; D_THs = 8 cm needs one reading
@@ -376,8 +384,10 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
     for seed, faulty in ((0, 0), (1, 1)):
         env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"))
         magnitude = {"sonar_offset": 0.3, "sonar_stuck": 2.2, "compass_offset": -2.5, "compass_stuck": 40.0}[fault]
-        _, infos = env.reset(seed=seed, options={"faults": [{"agent": f"robot_{faulty}", "fault": fault,
-                                                            "onset_s": 0.0, "magnitude": magnitude}]})
+        _, infos = env.reset(
+            seed=seed,
+            options={"faults": [{"agent": f"robot_{faulty}", "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]},
+        )
         sim, diag, rng = env.unwrapped.sim, find_diagnoser(env), np.random.default_rng(seed)
         rest = {a: np.zeros(2, np.float32) for a in env.agents}
         for _ in range(6):
@@ -389,8 +399,11 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
                     env.unwrapped.sim.teleport(pose)
                 for _ in range(diag.n_readings if pose is not None else 1):
                     *_, infos = env.step(rest)
-                    assert all(infos[a]["fdi"]["cooperative"][s]["status"] != "faulty"
-                               for a in env.agents for s in ("sonar", "compass"))
+                    assert all(
+                        infos[a]["fdi"]["cooperative"][s]["status"] != "faulty"
+                        for a in env.agents
+                        for s in ("sonar", "compass")
+                    )
         assert len(diag.meetings) == 6 and all(m.robots == (0, 1) for m in diag.meetings)
         reports = [infos[a]["fdi"]["cooperative"][sensor] for a in env.agents]
         assert [r["status"] for r in reports] == ["suspect", "suspect", "unknown"], (fault, reports)

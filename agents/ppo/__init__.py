@@ -51,11 +51,27 @@ import importlib
 
 from .config import HYPERPARAMS, SECTION, TrainArgs, load_hyperparams
 
-__all__ = ["HYPERPARAMS", "SECTION", "TrainArgs", "load_hyperparams", "train", "PPOPolicy", "make_vec_env",
-           "FrameStack", "scale_obs", "warm_start"]
+__all__ = [
+    "HYPERPARAMS",
+    "SECTION",
+    "TrainArgs",
+    "load_hyperparams",
+    "train",
+    "PPOPolicy",
+    "make_vec_env",
+    "FrameStack",
+    "scale_obs",
+    "warm_start",
+]
 
-_LAZY = {"train": "train", "PPOPolicy": "policy", "make_vec_env": "vec", "FrameStack": "vec", "scale_obs": "vec",
-         "warm_start": "cloning"}
+_LAZY = {
+    "train": "train",
+    "PPOPolicy": "policy",
+    "make_vec_env": "vec",
+    "FrameStack": "vec",
+    "scale_obs": "vec",
+    "warm_start": "cloning",
+}
 
 
 def __getattr__(name: str):

@@ -107,8 +107,16 @@ class BCAnchoredAdam(torch.optim.Adam):
     def for_policy(cls, policy, demos, coef: float, batch_size: int, seed: int) -> BCAnchoredAdam:
         """Replaces nothing itself: assign the result to ``policy.optimizer``."""
         lr = policy.optimizer.param_groups[0]["lr"]
-        return cls(policy.parameters(), policy=policy, demos=demos, coef=coef, batch_size=batch_size, seed=seed,
-                   lr=lr, **policy.optimizer_kwargs)
+        return cls(
+            policy.parameters(),
+            policy=policy,
+            demos=demos,
+            coef=coef,
+            batch_size=batch_size,
+            seed=seed,
+            lr=lr,
+            **policy.optimizer_kwargs,
+        )
 
     def step(self, closure=None):
         x, y, w = self.bc_demos
@@ -118,8 +126,9 @@ class BCAnchoredAdam(torch.optim.Adam):
         return super().step(closure)
 
 
-def fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, probe_weight: float,
-         seed: int) -> tuple[float, float]:
+def fit(
+    model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, probe_weight: float, seed: int
+) -> tuple[float, float]:
     """Adam on the actor's mean (weighted MSE to the labels) and the critic (MSE to the returns)."""
     x, y, w = demo_tensors(xs, ys, probe_weight)
     g = torch.as_tensor(np.concatenate(gs))
@@ -132,7 +141,7 @@ def fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, p
     for _ in range(int(epochs)):
         order = torch.randperm(n, generator=gen)
         for b in range(0, n, int(batch_size)):
-            idx = order[b:b + int(batch_size)]
+            idx = order[b : b + int(batch_size)]
             values = pol.predict_values(x[idx]).squeeze(-1)
             loss_pi = cloning_loss(pol, x[idx], y[idx], w[idx])
             loss_v = torch.mean((values - g[idx]) ** 2)
@@ -142,9 +151,19 @@ def fit(model, xs, ys, gs, epochs: int, batch_size: int, learning_rate: float, p
     return float(loss_pi.detach()), float(loss_v.detach())
 
 
-def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, batch_size: int = 1024,
-               learning_rate: float = 1e-3, probe_weight: float = 10.0, dagger_rounds: int = 0,
-               dagger_episodes: int = 50, frame_stack: int = 1) -> tuple[dict, tuple]:
+def warm_start(
+    model,
+    env_kwargs: dict,
+    seed: int,
+    episodes: int,
+    epochs: int,
+    batch_size: int = 1024,
+    learning_rate: float = 1e-3,
+    probe_weight: float = 10.0,
+    dagger_rounds: int = 0,
+    dagger_episodes: int = 50,
+    frame_stack: int = 1,
+) -> tuple[dict, tuple]:
     """Fit the policy's action means to the scripted policy's actions, and its values to returns.
 
     ``episodes`` scripted team episodes on training-range seeds give (observation, action,
@@ -166,18 +185,24 @@ def warm_start(model, env_kwargs: dict, seed: int, episodes: int, epochs: int, b
     gamma = float(model.gamma)
     base = training_seed(seed) + 500_000
     xs, ys, gs = collect(env, model, [base + k for k in range(int(episodes))], gamma, False, low, high, frame_stack)
-    settings = dict(batch_size=int(batch_size), learning_rate=float(learning_rate), probe_weight=float(probe_weight),
-               seed=int(seed))
+    settings = dict(
+        batch_size=int(batch_size), learning_rate=float(learning_rate), probe_weight=float(probe_weight), seed=int(seed)
+    )
     loss_pi, loss_v = fit(model, xs, ys, gs, int(epochs), **settings)
     for r in range(int(dagger_rounds)):
         first = base + int(episodes) + r * int(dagger_episodes)
-        more = collect(env, model, [first + k for k in range(int(dagger_episodes))], gamma, True, low, high,
-                        frame_stack)
+        more = collect(
+            env, model, [first + k for k in range(int(dagger_episodes))], gamma, True, low, high, frame_stack
+        )
         for pool, new in zip((xs, ys, gs), more):
             pool.extend(new)
         loss_pi, loss_v = fit(model, xs, ys, gs, max(1, int(epochs) // 2), **settings)
     env.close()
-    figures = {"samples": int(sum(len(x) for x in xs)), "actor_mse": round(loss_pi, 4),
-               "value_mse": round(loss_v, 4), "dagger_rounds": int(dagger_rounds),
-               "seconds": round(time.perf_counter() - start, 1)}
+    figures = {
+        "samples": int(sum(len(x) for x in xs)),
+        "actor_mse": round(loss_pi, 4),
+        "value_mse": round(loss_v, 4),
+        "dagger_rounds": int(dagger_rounds),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
     return figures, demo_tensors(xs, ys, probe_weight)

@@ -8,18 +8,50 @@ from pathlib import Path
 from agents.scripted import VARIANTS
 from coopfdi_env.task import DRAWN_SEED_LOW, RewardParams, TaskFaults
 
-__all__ = ["HYPERPARAMS", "SECTION", "PPO_KEYS", "CONFIG_KEYS", "TrainArgs", "load_hyperparams", "env_kwargs_from",
-           "residual_config", "training_seed"]
+__all__ = [
+    "HYPERPARAMS",
+    "SECTION",
+    "PPO_KEYS",
+    "CONFIG_KEYS",
+    "TrainArgs",
+    "load_hyperparams",
+    "env_kwargs_from",
+    "residual_config",
+    "training_seed",
+]
 
 HYPERPARAMS = Path(__file__).resolve().parent.parent / "hyperparams" / "ppo.yml"
 SECTION = "coopfdi_task"
-PPO_KEYS = {"policy", "n_steps", "batch_size", "n_epochs", "learning_rate", "gamma", "gae_lambda", "clip_range",
-            "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs", "target_kl", "normalize_advantage",
-            "use_sde", "sde_sample_freq"}
+PPO_KEYS = {
+    "policy",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "learning_rate",
+    "gamma",
+    "gae_lambda",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "policy_kwargs",
+    "target_kl",
+    "normalize_advantage",
+    "use_sde",
+    "sde_sample_freq",
+}
 CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual"}
 RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
-WARM_START_KEYS = {"episodes", "epochs", "batch_size", "learning_rate", "probe_weight", "dagger_rounds",
-                   "dagger_episodes", "bc_coef"}
+WARM_START_KEYS = {
+    "episodes",
+    "epochs",
+    "batch_size",
+    "learning_rate",
+    "probe_weight",
+    "dagger_rounds",
+    "dagger_episodes",
+    "bc_coef",
+}
 
 
 @dataclass
@@ -61,7 +93,9 @@ def load_hyperparams(path: str | Path = HYPERPARAMS, section: str = SECTION) -> 
     config = dict(data[section])
     unknown = set(config) - CONFIG_KEYS
     if unknown:
-        raise ValueError(f"hyperparams [{section}]: unknown key(s) {sorted(unknown)}; expected some of {sorted(CONFIG_KEYS)}")
+        raise ValueError(
+            f"hyperparams [{section}]: unknown key(s) {sorted(unknown)}; expected some of {sorted(CONFIG_KEYS)}"
+        )
     return config
 
 
@@ -81,18 +115,25 @@ def residual_config(value, section: str) -> dict | None:
     if value is None:
         return None
     if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") not in VARIANTS:
-        raise ValueError(f"hyperparams [{section}] residual: expected a mapping with base: one of "
-                         f"{', '.join(VARIANTS)}, and optionally log_std: [right, left, probe] and "
-                         f"critic_warmup: robot-steps, got {value!r}")
+        raise ValueError(
+            f"hyperparams [{section}] residual: expected a mapping with base: one of "
+            f"{', '.join(VARIANTS)}, and optionally log_std: [right, left, probe] and "
+            f"critic_warmup: robot-steps, got {value!r}"
+        )
     log_std = value.get("log_std")
-    if log_std is not None and (not isinstance(log_std, list) or len(log_std) != 3
-                                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)):
-        raise ValueError(f"hyperparams [{section}] residual.log_std: expected 3 numbers (per action component), "
-                         f"got {log_std!r}")
+    if log_std is not None and (
+        not isinstance(log_std, list)
+        or len(log_std) != 3
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)
+    ):
+        raise ValueError(
+            f"hyperparams [{section}] residual.log_std: expected 3 numbers (per action component), got {log_std!r}"
+        )
     warmup = value.get("critic_warmup", 0)
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
-        raise ValueError(f"hyperparams [{section}] residual.critic_warmup: expected an int >= 0 (robot-steps), "
-                         f"got {warmup!r}")
+        raise ValueError(
+            f"hyperparams [{section}] residual.critic_warmup: expected an int >= 0 (robot-steps), got {warmup!r}"
+        )
     return dict(value)
 
 

@@ -50,8 +50,10 @@ class PPOPolicy:
         self.high = observation_space.high.astype(np.float64)
         dim, size = observation_space.shape[0], int(np.prod(self.model.observation_space.shape))
         if len(self.model.observation_space.shape) != 1 or size < dim or size % dim:
-            raise ValueError(f"policy {str(model_file)!r}: trained on observations of shape "
-                             f"{self.model.observation_space.shape}, the task has {observation_space.shape}")
+            raise ValueError(
+                f"policy {str(model_file)!r}: trained on observations of shape "
+                f"{self.model.observation_space.shape}, the task has {observation_space.shape}"
+            )
         self.frame_stack = size // dim
         self.frames: FrameStack | None = None
 

@@ -82,9 +82,11 @@ def start_residual(policy, log_std) -> None:
         policy.action_net.bias.zero_()
         if log_std is not None:
             if policy.log_std.shape[-1] != len(log_std):
-                raise ValueError(f"residual.log_std: expected one log-std column per action component "
-                                 f"(gSDE needs policy_kwargs.full_std: true), got log-std shape "
-                                 f"{tuple(policy.log_std.shape)}")
+                raise ValueError(
+                    f"residual.log_std: expected one log-std column per action component "
+                    f"(gSDE needs policy_kwargs.full_std: true), got log-std shape "
+                    f"{tuple(policy.log_std.shape)}"
+                )
             policy.log_std.copy_(torch.as_tensor(log_std, dtype=policy.log_std.dtype).expand_as(policy.log_std))
 
 
@@ -112,12 +114,16 @@ def train(args: TrainArgs) -> Path:
     env_kwargs = env_kwargs_from(config)
     warm = dict(config.get("warm_start") or {})
     if set(warm) - WARM_START_KEYS:
-        raise ValueError(f"hyperparams [{args.section}] warm_start: unknown key(s) {sorted(set(warm) - WARM_START_KEYS)}; "
-                         f"expected some of {sorted(WARM_START_KEYS)}")
+        raise ValueError(
+            f"hyperparams [{args.section}] warm_start: unknown key(s) {sorted(set(warm) - WARM_START_KEYS)}; "
+            f"expected some of {sorted(WARM_START_KEYS)}"
+        )
     residual = residual_config(config.get("residual"), args.section)
     if residual and warm.get("episodes"):
-        raise ValueError(f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
-                         "(a residual policy starts as the scripted one; there is nothing to clone)")
+        raise ValueError(
+            f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
+            "(a residual policy starts as the scripted one; there is nothing to clone)"
+        )
     ppo_kwargs = {k: v for k, v in config.items() if k in PPO_KEYS}
     policy = ppo_kwargs.pop("policy", "MlpPolicy")
     pk = dict(ppo_kwargs.pop("policy_kwargs", {}) or {})
@@ -130,8 +136,13 @@ def train(args: TrainArgs) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    saved = {"args": dataclasses.asdict(args), "algo": "ppo", "section": args.section, "hyperparams": config,
-             "n_envs": n_envs}
+    saved = {
+        "args": dataclasses.asdict(args),
+        "algo": "ppo",
+        "section": args.section,
+        "hyperparams": config,
+        "n_envs": n_envs,
+    }
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
     venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack, residual=residual and residual["base"])
@@ -146,8 +157,11 @@ def train(args: TrainArgs) -> Path:
     first_seeds = FirstSeeds()
     callbacks = [first_seeds]
     if args.checkpoint_every:
-        callbacks.append(CheckpointCallback(max(1, args.checkpoint_every // venv.num_envs), str(out / "checkpoints"),
-                                            name_prefix="ppo"))
+        callbacks.append(
+            CheckpointCallback(
+                max(1, args.checkpoint_every // venv.num_envs), str(out / "checkpoints"), name_prefix="ppo"
+            )
+        )
     if args.progress_bar:
         callbacks.append(TqdmProgress(args.timesteps))
     if residual and residual.get("critic_warmup"):
@@ -155,14 +169,24 @@ def train(args: TrainArgs) -> Path:
     start = time.perf_counter()
     warm_figures = None
     if warm.get("episodes"):
-        warm_figures, demos = warm_start(model, env_kwargs, args.seed, warm["episodes"], warm.get("epochs", 10),
-                                         warm.get("batch_size", 1024), warm.get("learning_rate", 1e-3),
-                                         warm.get("probe_weight", 10.0), warm.get("dagger_rounds", 0),
-                                         warm.get("dagger_episodes", 50), frame_stack)
+        warm_figures, demos = warm_start(
+            model,
+            env_kwargs,
+            args.seed,
+            warm["episodes"],
+            warm.get("epochs", 10),
+            warm.get("batch_size", 1024),
+            warm.get("learning_rate", 1e-3),
+            warm.get("probe_weight", 10.0),
+            warm.get("dagger_rounds", 0),
+            warm.get("dagger_episodes", 50),
+            frame_stack,
+        )
         model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
         if warm.get("bc_coef"):
-            model.policy.optimizer = BCAnchoredAdam.for_policy(model.policy, demos, warm["bc_coef"],
-                                                               warm.get("batch_size", 1024), args.seed)
+            model.policy.optimizer = BCAnchoredAdam.for_policy(
+                model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
+            )
     model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - start
     model.save(out / "model.zip")
@@ -172,10 +196,19 @@ def train(args: TrainArgs) -> Path:
         found = sorted((out / "tensorboard").glob("*/progress.csv"))
         if found:
             csv.write_text(found[-1].read_text())
-    (out / "train.json").write_text(json.dumps({"run_name": args.run_name, "wall_time_s": round(wall, 1),
-                                                "timesteps": int(model.num_timesteps), "seed": args.seed,
-                                                "first_episode_seeds": first_seeds.seeds,
-                                                "warm_start": warm_figures}, indent=2))
+    (out / "train.json").write_text(
+        json.dumps(
+            {
+                "run_name": args.run_name,
+                "wall_time_s": round(wall, 1),
+                "timesteps": int(model.num_timesteps),
+                "seed": args.seed,
+                "first_episode_seeds": first_seeds.seeds,
+                "warm_start": warm_figures,
+            },
+            indent=2,
+        )
+    )
     plot_learning_curve(csv, out / "learning_curve.png")
     return out
 
@@ -203,8 +236,10 @@ def plot_learning_curve(csv: Path, png: Path) -> bool:
     ax.plot(steps, ret)
     ax.set_xlabel("robot-steps")
     ax.set_ylabel("training return per robot")
-    ax.set_title("PPO on the active-diagnosis task: training reward\n(the training env's reward; mean of the last 100 episodes)",
-                 fontsize=10)
+    ax.set_title(
+        "PPO on the active-diagnosis task: training reward\n(the training env's reward; mean of the last 100 episodes)",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png)
@@ -219,7 +254,9 @@ def main(argv: list[str] | None = None) -> int:
             continue
         kind = type(f.default) if f.default is not None else int
         if kind is bool:
-            parser.add_argument(f"--{f.name.replace('_', '-')}", action=argparse.BooleanOptionalAction, default=f.default)
+            parser.add_argument(
+                f"--{f.name.replace('_', '-')}", action=argparse.BooleanOptionalAction, default=f.default
+            )
         else:
             parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default)
     ns = parser.parse_args(argv)

@@ -61,8 +61,9 @@ class VecScaleObs(VecEnvWrapper):
         return scale_obs(obs, self.low, self.high), rewards, dones, infos
 
 
-def make_vec_env(n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1,
-                 residual: str | None = None):
+def make_vec_env(
+    n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1, residual: str | None = None
+):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
     ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped

@@ -62,15 +62,25 @@ def candidates():
     try:
         from coopfdi_env.wrappers import ContinuousFDI
 
-        out.append(("coopfdi parallel + ContinuousFDI, pymunk",
-                    lambda: ContinuousFDI(coopfdi_env.parallel_env(plant="pymunk")), _time_parallel))
+        out.append(
+            (
+                "coopfdi parallel + ContinuousFDI, pymunk",
+                lambda: ContinuousFDI(coopfdi_env.parallel_env(plant="pymunk")),
+                _time_parallel,
+            )
+        )
     except ImportError:
         pass
     try:
         from mpe2 import simple_spread_v3
 
-        out.append(("MPE2 simple_spread_v3, N=3", lambda: simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True),
-                    _time_parallel))
+        out.append(
+            (
+                "MPE2 simple_spread_v3, N=3",
+                lambda: simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True),
+                _time_parallel,
+            )
+        )
     except ImportError:
         pass
     return out

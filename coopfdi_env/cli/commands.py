@@ -68,8 +68,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"{'robot':8s} {'fault':20s} {'onset s':>8s} {'path m':>7s} {'net m':>6s} {'coll. steps':>11s}")
     for a, r in summary["robots"].items():
         onset = "-" if r["onset_s"] is None else f"{r['onset_s']:.1f}"
-        print(f"{a:8s} {str(r['fault'] or 'healthy'):20s} {onset:>8s} {r['path_m']:7.2f} "
-              f"{r['net_displacement_m']:6.2f} {r['steps_in_collision']:11d}")
+        print(
+            f"{a:8s} {str(r['fault'] or 'healthy'):20s} {onset:>8s} {r['path_m']:7.2f} "
+            f"{r['net_displacement_m']:6.2f} {r['steps_in_collision']:11d}"
+        )
     print(f"frame at t = {summary['frame_time_s']} s written to {summary['frame']}; summary in {out / 'summary.json'}")
     return 0
 
@@ -124,8 +126,14 @@ def _execution(args: argparse.Namespace):
 
     if args.ray_address is not None and args.backend != "ray":
         raise ValueError(f"--ray-address: expected together with --backend ray, got --backend {args.backend}")
-    return Execution(workers=args.workers, backend=args.backend, ray_address=args.ray_address, resume=args.resume,
-                     progress=not args.quiet, max_new_runs=args.stop_after)
+    return Execution(
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        resume=args.resume,
+        progress=not args.quiet,
+        max_new_runs=args.stop_after,
+    )
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -134,12 +142,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from coopfdi_env.runner.config import QUICK_PAIRWISE_DRAWS, QUICK_RUNS
 
     runs = args.runs if args.runs is not None else (QUICK_RUNS if args.quick else 1000)
-    draws = args.pairwise_draws if args.pairwise_draws is not None else (
-        QUICK_PAIRWISE_DRAWS if args.quick else 1_000_000)
-    config = ReproduceConfig(runs=runs, plants=_plants(args.plant), seed=args.seed, detector=args.detector,
-                             compare=tuple(_names(args.compare)), campaigns=tuple(_names(args.campaigns)),
-                             pairwise_draws=draws, figures=not args.no_figures,
-                             layer2_every_plant=args.layer2_every_plant)
+    draws = (
+        args.pairwise_draws if args.pairwise_draws is not None else (QUICK_PAIRWISE_DRAWS if args.quick else 1_000_000)
+    )
+    config = ReproduceConfig(
+        runs=runs,
+        plants=_plants(args.plant),
+        seed=args.seed,
+        detector=args.detector,
+        compare=tuple(_names(args.compare)),
+        campaigns=tuple(_names(args.campaigns)),
+        pairwise_draws=draws,
+        figures=not args.no_figures,
+        layer2_every_plant=args.layer2_every_plant,
+    )
     execution = _execution(args)
     echo = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     try:
@@ -148,16 +164,21 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"coopfdi reproduce: {err}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
-        print(f"coopfdi reproduce: interrupted; the finished runs are in {Path(args.out) / 'runs.jsonl'}, "
-              "continue with --resume", file=sys.stderr)
+        print(
+            f"coopfdi reproduce: interrupted; the finished runs are in {Path(args.out) / 'runs.jsonl'}, "
+            "continue with --resume",
+            file=sys.stderr,
+        )
         return 130
     out = Path(args.out)
     if not args.quiet:
         print((out / "report.md").read_text())
     ex = results["execution"]
-    print(f"coopfdi reproduce: {ex['new_runs']} runs ({ex['resumed_runs']} resumed) in {ex['wall_s']:.1f} s; "
-          f"wrote {out / 'results.json'}, {out / 'report.md'}, {out / 'runs.jsonl'}"
-          + (f" and {len(results.get('figures', {}))} figures" if results.get("figures") else ""))
+    print(
+        f"coopfdi reproduce: {ex['new_runs']} runs ({ex['resumed_runs']} resumed) in {ex['wall_s']:.1f} s; "
+        f"wrote {out / 'results.json'}, {out / 'report.md'}, {out / 'runs.jsonl'}"
+        + (f" and {len(results.get('figures', {}))} figures" if results.get("figures") else "")
+    )
     return 0
 
 
@@ -181,22 +202,41 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 3
     out = Path(args.out)
     if not args.quiet:
-        cols = ("noise_scale", "p_detect", "p_isolate", "runs", "false_alarms", "false_alarm_rate",
-                "detection_time_s", "missed_detections", "correct_percent")
+        cols = (
+            "noise_scale",
+            "p_detect",
+            "p_isolate",
+            "runs",
+            "false_alarms",
+            "false_alarm_rate",
+            "detection_time_s",
+            "missed_detections",
+            "correct_percent",
+        )
         print(" ".join(f"{c:>17s}" for c in cols))
         for row in result["points"]:
             print(" ".join(f"{'-' if row[c] is None else row[c]!s:>17s}" for c in cols))
-    print(f"coopfdi sweep: {len(result['points'])} points from {config.runs * len(config.noise_scales)} runs in "
-          f"{result['execution']['wall_s']:.1f} s; wrote {out / 'sweep.csv'}, {out / 'sweep.json'}"
-          + (f", {out / result['figure']}" if "figure" in result else ""))
+    print(
+        f"coopfdi sweep: {len(result['points'])} points from {config.runs * len(config.noise_scales)} runs in "
+        f"{result['execution']['wall_s']:.1f} s; wrote {out / 'sweep.csv'}, {out / 'sweep.json'}"
+        + (f", {out / result['figure']}" if "figure" in result else "")
+    )
     return 0
 
 
 def _add_execution(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
-                   help="worker processes (local) or concurrent tasks (ray); default: the CPU count")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="local process pool, or Ray tasks (pip install 'coopfdi-env[distributed]')")
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=os.cpu_count() or 1,
+        help="worker processes (local) or concurrent tasks (ray); default: the CPU count",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray tasks (pip install 'coopfdi-env[distributed]')",
+    )
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster; default: start a local Ray")
     p.add_argument("--seed", type=_seed, default=0, help="base seed; run k is seeded from (seed, campaign, k)")
     p.add_argument("--resume", action="store_true", help="continue runs.jsonl in --out, skipping the runs it holds")
@@ -227,34 +267,69 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     rep = sub.add_parser("reproduce", help=cmd_reproduce.__doc__, description=cmd_reproduce.__doc__)
-    rep.add_argument("--runs", type=_positive_int, default=None,
-                     help="runs per campaign and plant (default 1000; --quick: 24)")
-    rep.add_argument("--plant", choices=["pymunk", "kinematic", "both"], default="both",
-                     help="the physics plant, the kinematic reference plant, or both (default)")
+    rep.add_argument(
+        "--runs", type=_positive_int, default=None, help="runs per campaign and plant (default 1000; --quick: 24)"
+    )
+    rep.add_argument(
+        "--plant",
+        choices=["pymunk", "kinematic", "both"],
+        default="both",
+        help="the physics plant, the kinematic reference plant, or both (default)",
+    )
     rep.add_argument("--out", default="runs/reproduce", help="folder for results.json, report.md, runs.jsonl, figures")
-    rep.add_argument("--detector", default="bank",
-                     help="layer-1 detector of the main tables: bank, bank_posterior, cusum or module:Class "
-                          "(see coopfdi_env.fdi.detectors)")
-    rep.add_argument("--compare", default="bank,cusum",
-                     help="more layer-1 detectors run on the same rollouts, comma-separated ('none': none)")
-    rep.add_argument("--campaigns", default="layer1,layer2,bumper", help="comma-separated subset of layer1,layer2,bumper")
-    rep.add_argument("--pairwise-draws", type=_positive_int, default=None,
-                     help="synthetic healthy pairwise tests per sensor and sample count (default 10^6)")
-    rep.add_argument("--layer2-every-plant", action="store_true",
-                     help="run layer 2 on every plant (its records do not depend on the plant)")
+    rep.add_argument(
+        "--detector",
+        default="bank",
+        help="layer-1 detector of the main tables: bank, bank_posterior, cusum or module:Class "
+        "(see coopfdi_env.fdi.detectors)",
+    )
+    rep.add_argument(
+        "--compare",
+        default="bank,cusum",
+        help="more layer-1 detectors run on the same rollouts, comma-separated ('none': none)",
+    )
+    rep.add_argument(
+        "--campaigns", default="layer1,layer2,bumper", help="comma-separated subset of layer1,layer2,bumper"
+    )
+    rep.add_argument(
+        "--pairwise-draws",
+        type=_positive_int,
+        default=None,
+        help="synthetic healthy pairwise tests per sensor and sample count (default 10^6)",
+    )
+    rep.add_argument(
+        "--layer2-every-plant",
+        action="store_true",
+        help="run layer 2 on every plant (its records do not depend on the plant)",
+    )
     _add_execution(rep)
     rep.set_defaults(func=cmd_reproduce)
 
     sw = sub.add_parser("sweep", help=cmd_sweep.__doc__, description=cmd_sweep.__doc__)
-    sw.add_argument("--p-detect", dest="p_detect", type=_floats, default=None,
-                    help="P_DT values, comma-separated (default 0.001,0.01,0.05,0.2,0.5)")
-    sw.add_argument("--p-isolate", dest="p_isolate", type=_floats, default=None,
-                    help="P_IS values (default 0.9,0.99,0.999)")
-    sw.add_argument("--noise-scale", dest="noise_scales", type=_floats, default=None,
-                    help="scales of paper_layer1's encoder and rate noise (default 0.5,1,1.5,2)")
+    sw.add_argument(
+        "--p-detect",
+        dest="p_detect",
+        type=_floats,
+        default=None,
+        help="P_DT values, comma-separated (default 0.001,0.01,0.05,0.2,0.5)",
+    )
+    sw.add_argument(
+        "--p-isolate", dest="p_isolate", type=_floats, default=None, help="P_IS values (default 0.9,0.99,0.999)"
+    )
+    sw.add_argument(
+        "--noise-scale",
+        dest="noise_scales",
+        type=_floats,
+        default=None,
+        help="scales of paper_layer1's encoder and rate noise (default 0.5,1,1.5,2)",
+    )
     sw.add_argument("--runs", type=_positive_int, default=None, help="rollouts per noise scale (default 200)")
-    sw.add_argument("--plant", choices=["pymunk", "kinematic"], default="pymunk",
-                    help="default pymunk: model mismatch shows its false alarms there")
+    sw.add_argument(
+        "--plant",
+        choices=["pymunk", "kinematic"],
+        default="pymunk",
+        help="default pymunk: model mismatch shows its false alarms there",
+    )
     sw.add_argument("--out", default="runs/sweep", help="folder for sweep.csv, sweep.json, the plot")
     _add_execution(sw)
     sw.set_defaults(func=cmd_sweep)

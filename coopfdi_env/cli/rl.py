@@ -43,12 +43,22 @@ def cmd_train(args: argparse.Namespace) -> int:
         _check_int(args, "n_envs", 1)
     from agents.ppo.train import TrainArgs, train
 
-    targs = TrainArgs(timesteps=args.timesteps, seed=args.seed, out=args.out, hyperparams=args.hyperparams,
-                      section=args.section, checkpoint_every=args.checkpoint_every, progress_bar=args.progress_bar, n_envs=args.n_envs)
+    targs = TrainArgs(
+        timesteps=args.timesteps,
+        seed=args.seed,
+        out=args.out,
+        hyperparams=args.hyperparams,
+        section=args.section,
+        checkpoint_every=args.checkpoint_every,
+        progress_bar=args.progress_bar,
+        n_envs=args.n_envs,
+    )
     out = train(targs)
     info = json.loads((out / "train.json").read_text())
-    print(f"coopfdi train: ppo, {info['timesteps']} robot-steps in {info['wall_time_s']:.0f} s; "
-          f"model {out / 'model.zip'}, config {out / 'config.yml'}")
+    print(
+        f"coopfdi train: ppo, {info['timesteps']} robot-steps in {info['wall_time_s']:.0f} s; "
+        f"model {out / 'model.zip'}, config {out / 'config.yml'}"
+    )
     return 0
 
 
@@ -69,8 +79,10 @@ def make_policy(spec: str, env, seed: int = 0):
         return make_scripted(spec, len(env.possible_agents), seed=seed)
     path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
-        raise ValueError(f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
-                         f"holding model.zip, got {spec!r}")
+        raise ValueError(
+            f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
+            f"holding model.zip, got {spec!r}"
+        )
     from agents.ppo.policy import PPOPolicy
 
     return PPOPolicy(path, env.observation_space(env.possible_agents[0]))
@@ -122,15 +134,20 @@ def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
         from concurrent.futures import ProcessPoolExecutor
 
         size = max(1, -(-episodes // (4 * workers)))  # about four chunks per worker, for balance
-        chunks = [seeds[k:k + size] for k in range(0, episodes, size)]
+        chunks = [seeds[k : k + size] for k in range(0, episodes, size)]
         uses_torch = spec == "ppo-baseline" or spec not in POLICIES  # a PPO model
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_torch_safe_pool_context(), initializer=_worker_init,
-                                 initargs=(uses_torch,)) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=_torch_safe_pool_context(), initializer=_worker_init, initargs=(uses_torch,)
+        ) as pool:
             runs = [run for part in pool.map(_run_seeds, [spec] * len(chunks), chunks) for run in part]
     summary = summarise(runs)
-    summary = {"policy": spec, "seeds": [seed, seed + episodes - 1], **summary,
-               "wall_time_s": round(time.perf_counter() - start, 2),
-               "records": [[r.as_dict() for r in ep] for ep in runs]}
+    summary = {
+        "policy": spec,
+        "seeds": [seed, seed + episodes - 1],
+        **summary,
+        "wall_time_s": round(time.perf_counter() - start, 2),
+        "records": [[r.as_dict() for r in ep] for ep in runs],
+    }
     return summary
 
 
@@ -142,19 +159,26 @@ def _fmt(value, digits: int = 2, percent: bool = False) -> str:
 
 def format_table(summary: dict) -> str:
     """The summary as a plain-text table."""
-    lines = [f"coopfdi evaluate: policy {summary['policy']}, {summary['episodes']} episodes, "
-             f"seeds {summary['seeds'][0]}..{summary['seeds'][1]}",
-             f"{'fault class':14s} {'n':>4s} {'accuracy':>9s} {'time to correct s':>18s} {'time to diagnosis s':>20s}"]
+    lines = [
+        f"coopfdi evaluate: policy {summary['policy']}, {summary['episodes']} episodes, "
+        f"seeds {summary['seeds'][0]}..{summary['seeds'][1]}",
+        f"{'fault class':14s} {'n':>4s} {'accuracy':>9s} {'time to correct s':>18s} {'time to diagnosis s':>20s}",
+    ]
     for cls, a in summary["accuracy"].items():
         t, censored = summary["time_to_correct_s"].get(cls), summary["time_to_diagnosis_s"].get(cls)
-        lines.append(f"{cls:14s} {a['n']:4d} {_fmt(a['accuracy'], percent=True):>9s} {_fmt(t, 1):>18s} "
-                     f"{_fmt(censored, 1):>20s}")
-    lines.append(f"{'all faults':14s} {sum(a['n'] for c, a in summary['accuracy'].items() if c != 'healthy'):4d} "
-                 f"{_fmt(summary['accuracy_faulty'], percent=True):>9s} "
-                 f"{_fmt(summary['time_to_correct_s']['overall'], 1):>18s} "
-                 f"{_fmt(summary['time_to_diagnosis_s']['overall'], 1):>20s}")
-    lines.append("(time to correct: over the robots diagnosed right; time to diagnosis: over every faulty robot, "
-                 "an undiagnosed one counting until the episode's end)")
+        lines.append(
+            f"{cls:14s} {a['n']:4d} {_fmt(a['accuracy'], percent=True):>9s} {_fmt(t, 1):>18s} {_fmt(censored, 1):>20s}"
+        )
+    lines.append(
+        f"{'all faults':14s} {sum(a['n'] for c, a in summary['accuracy'].items() if c != 'healthy'):4d} "
+        f"{_fmt(summary['accuracy_faulty'], percent=True):>9s} "
+        f"{_fmt(summary['time_to_correct_s']['overall'], 1):>18s} "
+        f"{_fmt(summary['time_to_diagnosis_s']['overall'], 1):>20s}"
+    )
+    lines.append(
+        "(time to correct: over the robots diagnosed right; time to diagnosis: over every faulty robot, "
+        "an undiagnosed one counting until the episode's end)"
+    )
     ret = summary["episode_return"]
     lines += [
         f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}",
@@ -181,16 +205,26 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if episodes < 1:
         _fail(args, f"--episodes: expected an int >= 1, got {episodes}")
     if not 0 <= args.seed <= DRAWN_SEED_LOW - episodes:
-        _fail(args, f"--seed: expected an int in [0, {DRAWN_SEED_LOW - episodes}] (evaluation seeds lie below "
-                    f"{DRAWN_SEED_LOW}, the training range), got {args.seed}")
+        _fail(
+            args,
+            f"--seed: expected an int in [0, {DRAWN_SEED_LOW - episodes}] (evaluation seeds lie below "
+            f"{DRAWN_SEED_LOW}, the training range), got {args.seed}",
+        )
     if args.policy not in POLICIES:
         path = Path(args.policy)
         if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
-            _fail(args, f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
-                        f"holding model.zip, got {args.policy!r}")
+            _fail(
+                args,
+                f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
+                f"holding model.zip, got {args.policy!r}",
+            )
     _check_int(args, "workers", 1)
     summary = evaluate(args.policy, episodes, args.seed, workers=min(args.workers, episodes))
-    out = Path(args.json) if args.json else Path("runs") / "evaluate" / f"{Path(args.policy).stem}-s{args.seed}-n{episodes}.json"
+    out = (
+        Path(args.json)
+        if args.json
+        else Path("runs") / "evaluate" / f"{Path(args.policy).stem}-s{args.seed}-n{episodes}.json"
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1))
     print(format_table(summary))
@@ -252,10 +286,13 @@ def add_subcommands(subparsers) -> None:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--out", required=True, help="run folder: model.zip, config.yml, checkpoints/, logs")
     train.add_argument("--hyperparams", default=str(HYPERPARAMS), help="YAML file of hyperparameters")
-    train.add_argument("--section", default=SECTION,
-                       help=f"the YAML's section to use (default {SECTION}: the shipped baseline's)")
+    train.add_argument(
+        "--section", default=SECTION, help=f"the YAML's section to use (default {SECTION}: the shipped baseline's)"
+    )
     train.add_argument("--n-envs", type=int, default=None, help="parallel team envs (overrides the YAML)")
-    train.add_argument("--checkpoint-every", type=int, default=200_000, help="robot-steps between checkpoints (0: none)")
+    train.add_argument(
+        "--checkpoint-every", type=int, default=200_000, help="robot-steps between checkpoints (0: none)"
+    )
     train.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
     train.set_defaults(func=cmd_train, _parser=train)
 
@@ -264,9 +301,12 @@ def add_subcommands(subparsers) -> None:
     ev.add_argument("--episodes", type=int, default=None, help=f"episodes (default 200; {QUICK_EPISODES} with --quick)")
     ev.add_argument("--seed", type=int, default=0, help="first seed; episode k uses seed + k")
     ev.add_argument("--quick", action="store_true", help=f"{QUICK_EPISODES} episodes, for CI")
-    ev.add_argument("--workers", type=int, default=1,
-                    help="processes to run the episodes in (the records do not depend on it)")
-    ev.add_argument("--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)")
+    ev.add_argument(
+        "--workers", type=int, default=1, help="processes to run the episodes in (the records do not depend on it)"
+    )
+    ev.add_argument(
+        "--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)"
+    )
     ev.set_defaults(func=cmd_evaluate, _parser=ev)
 
     cmp = subparsers.add_parser("compare", help=cmd_compare.__doc__, description=cmd_compare.__doc__)
@@ -276,4 +316,3 @@ def add_subcommands(subparsers) -> None:
     cmp.add_argument("--seed", type=int, default=0, help="the bootstrap's seed")
     cmp.add_argument("--json", default=None, help="also write the comparison here")
     cmp.set_defaults(func=cmd_compare, _parser=cmp)
-

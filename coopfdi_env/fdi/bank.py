@@ -181,9 +181,7 @@ class KalmanBank:
         elif x0.shape == (n, _DIM_X):
             x0 = np.broadcast_to(x0[:, None, :], (n, N_HYPOTHESES, _DIM_X))
         elif x0.shape != (n, N_HYPOTHESES, _DIM_X):
-            raise ValueError(
-                f"x0: expected shape (3,), ({n}, 3) or ({n}, {N_HYPOTHESES}, 3), got {x0.shape}"
-            )
+            raise ValueError(f"x0: expected shape (3,), ({n}, 3) or ({n}, {N_HYPOTHESES}, 3), got {x0.shape}")
         if not np.all(np.isfinite(x0)):
             raise ValueError("x0: expected finite values")
         return np.array(x0, dtype=float)
@@ -198,7 +196,9 @@ class KalmanBank:
                 raise ValueError(f"prior: expected shape (8,) or ({n}, 8), got {p.shape}")
             p = np.broadcast_to(p, (n, N_HYPOTHESES))
             if not (np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p.sum(axis=1) > 0)):
-                raise ValueError(f"prior: expected non-negative weights with a positive sum per robot, got {p.tolist()!r}")
+                raise ValueError(
+                    f"prior: expected non-negative weights with a positive sum per robot, got {p.tolist()!r}"
+                )
             p = floor_normalise(p, self._floor)
         self._p = p
         self._log_p = np.log(p)

@@ -90,7 +90,7 @@ class ContinuousDetector:
         robot: RobotParams,
         dt_s: float,
         noise: NoiseParams,
-        params: BankParams = BankParams(),
+        params: BankParams | None = None,
         n_robots: int = 3,
         backend: str = "numpy",
         probe: str = "off",
@@ -99,6 +99,7 @@ class ContinuousDetector:
             raise ValueError(f"probe: expected one of {', '.join(PROBE_MODES)}, got {probe!r}")
         if not isinstance(backend, str) or backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        params = BankParams() if params is None else params
         self.models: ModelSet = build_models(robot, dt_s, noise, params)
         self.bank = KalmanBank(self.models, n_robots, backend)
         self.params = params

@@ -133,8 +133,17 @@ from .pairwise import (
     wrap180,
 )
 
-__all__ = ["CoopParams", "CooperativeDiagnoser", "SENSORS", "STATUSES", "KINDS", "Reading", "PeerSighting",
-           "readings_from_arrays", "MeetingRecord"]
+__all__ = [
+    "CoopParams",
+    "CooperativeDiagnoser",
+    "SENSORS",
+    "STATUSES",
+    "KINDS",
+    "Reading",
+    "PeerSighting",
+    "readings_from_arrays",
+    "MeetingRecord",
+]
 
 
 # --------------------------------------------------------------------------------------------
@@ -219,7 +228,6 @@ class CoopParams:
             raise TypeError(f"{name}.use_flat_readings: expected a bool, got {self.use_flat_readings!r}")
 
 
-
 # --------------------------------------------------------------------------------------------
 # The robots' side: buffers, messages, tests
 # --------------------------------------------------------------------------------------------
@@ -294,12 +302,28 @@ class _RobotNode:
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
         mid, i, j = self.meeting_id, self.index, self.peer
         return (
-            TestReport(mid, i, j, "sonar", bool(pair_test(d_sonar, s.threshold_sonar_m)), d_sonar,
-                       s.threshold_sonar_m, flat_sonar, saturated),
-            TestReport(mid, i, j, "compass", bool(pair_test(d_compass, s.threshold_compass_deg)), d_compass,
-                       s.threshold_compass_deg, flat_compass),
+            TestReport(
+                mid,
+                i,
+                j,
+                "sonar",
+                bool(pair_test(d_sonar, s.threshold_sonar_m)),
+                d_sonar,
+                s.threshold_sonar_m,
+                flat_sonar,
+                saturated,
+            ),
+            TestReport(
+                mid,
+                i,
+                j,
+                "compass",
+                bool(pair_test(d_compass, s.threshold_compass_deg)),
+                d_compass,
+                s.threshold_compass_deg,
+                flat_compass,
+            ),
         )
-
 
 
 # --------------------------------------------------------------------------------------------
@@ -392,9 +416,7 @@ class CooperativeDiagnoser:
         k = self.d_p if p.consistency_sigmas is None else float(p.consistency_sigmas)
         w_fail, w_pass = -math.log(1.0 - p.p_n), -math.log(p.missed_detection_prob)
         self._nodes = [_RobotNode(i, self._spec) for i in range(self.n_robots)]
-        self._ledgers = {
-            s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS
-        }
+        self._ledgers = {s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS}
         self._active: dict[tuple[int, int], _Meeting] = {}
         self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet
         self._meetings: list[MeetingRecord] = []
@@ -410,9 +432,7 @@ class CooperativeDiagnoser:
         tol, reach = params.bearing_tolerance_deg, params.meeting_range_m
 
         # Each robot, from its own camera: the peers it faces squarely.
-        facing = [
-            {j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings
-        ]
+        facing = [{j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings]
         # Handshake: a pair meets when both face each other and the pair is near.
         holds: dict[tuple[int, int], float] = {}
         for i in range(self.n_robots):
@@ -503,8 +523,16 @@ class CooperativeDiagnoser:
             assert abs(wrap180(ra.difference + rb.difference)) < 1e-6
             assert ra.passed == rb.passed or abs(abs(ra.difference) - ra.threshold) < 1e-6
             self._ledgers[sensor].add(
-                PairTest(t, meeting.meeting_id, a.index, b.index, ra.passed, ra.difference, (ra.flat, rb.flat),
-                          (ra.saturated, rb.saturated))
+                PairTest(
+                    t,
+                    meeting.meeting_id,
+                    a.index,
+                    b.index,
+                    ra.passed,
+                    ra.difference,
+                    (ra.flat, rb.flat),
+                    (ra.saturated, rb.saturated),
+                )
             )
         a.end_meeting()
         b.end_meeting()

@@ -129,18 +129,23 @@ class Detector(Protocol):
 def check_decision(decision: object, n_robots: int, who: str) -> Decision:
     """``decision`` if it follows the interface, else a ``TypeError``/``ValueError`` naming ``who``."""
     if not isinstance(decision, tuple) or len(decision) < 2:
-        raise TypeError(f"{who}.update: expected a Decision (detected, isolated, probabilities, probe), "
-                        f"got {type(decision).__name__} {decision!r}")
+        raise TypeError(
+            f"{who}.update: expected a Decision (detected, isolated, probabilities, probe), "
+            f"got {type(decision).__name__} {decision!r}"
+        )
     if not isinstance(decision, Decision):
         decision = Decision(*decision)
     detected, isolated = decision.detected, decision.isolated
     if len(detected) != n_robots or len(isolated) != n_robots:
-        raise ValueError(f"{who}.update: expected detected and isolated of length {n_robots}, "
-                         f"got {len(detected)} and {len(isolated)}")
+        raise ValueError(
+            f"{who}.update: expected detected and isolated of length {n_robots}, "
+            f"got {len(detected)} and {len(isolated)}"
+        )
     for name in isolated:
         if name is not None and name not in _FAULT_NAMES:
-            raise ValueError(f"{who}.update: isolated: expected None or one of {', '.join(ACTUATOR_FAULTS)}, "
-                             f"got {name!r}")
+            raise ValueError(
+                f"{who}.update: isolated: expected None or one of {', '.join(ACTUATOR_FAULTS)}, got {name!r}"
+            )
     if decision.probe is not None:
         for state in decision.probe:
             if state not in _PROBE_STATES:
@@ -178,8 +183,17 @@ class BankDetector:
     hypotheses: tuple[str, ...] = HYPOTHESES
     latches = True
 
-    def __init__(self, *, robot: RobotParams, dt_s: float, noise: NoiseParams, n_robots: int = 1,
-                 params: BankParams | None = None, probe: str = "off", backend: str = "numpy") -> None:
+    def __init__(
+        self,
+        *,
+        robot: RobotParams,
+        dt_s: float,
+        noise: NoiseParams,
+        n_robots: int = 1,
+        params: BankParams | None = None,
+        probe: str = "off",
+        backend: str = "numpy",
+    ) -> None:
         _check_context(robot, dt_s, noise, n_robots)
         params = BankParams() if params is None else params
         if not isinstance(params, BankParams):
@@ -217,13 +231,29 @@ class BankPosteriorDetector(BankDetector):
 
     name = "bank_posterior"
 
-    def __init__(self, *, robot: RobotParams, dt_s: float, noise: NoiseParams, n_robots: int = 1,
-                 params: BankParams | None = None, probe: str = "off", backend: str = "numpy") -> None:
+    def __init__(
+        self,
+        *,
+        robot: RobotParams,
+        dt_s: float,
+        noise: NoiseParams,
+        n_robots: int = 1,
+        params: BankParams | None = None,
+        probe: str = "off",
+        backend: str = "numpy",
+    ) -> None:
         params = BankParams() if params is None else params
         if not isinstance(params, BankParams):
             raise TypeError(f"params: expected a BankParams or None, got {type(params).__name__} {params!r}")
-        super().__init__(robot=robot, dt_s=dt_s, noise=noise, n_robots=n_robots,
-                         params=dataclasses.replace(params, residual="posterior"), probe=probe, backend=backend)
+        super().__init__(
+            robot=robot,
+            dt_s=dt_s,
+            noise=noise,
+            n_robots=n_robots,
+            params=dataclasses.replace(params, residual="posterior"),
+            probe=probe,
+            backend=backend,
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -268,8 +298,10 @@ class CusumParams:
             if isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 1:
                 raise ValueError(f"CusumParams.{name}: expected an int >= 1, got {w!r}")
         if self.isolate_steps > self.window_steps:
-            raise ValueError(f"CusumParams.isolate_steps: expected at most window_steps = {self.window_steps}, "
-                             f"got {self.isolate_steps!r}")
+            raise ValueError(
+                f"CusumParams.isolate_steps: expected at most window_steps = {self.window_steps}, "
+                f"got {self.isolate_steps!r}"
+            )
         if not isinstance(self.isolate, bool):
             raise TypeError(f"CusumParams.isolate: expected a bool, got {self.isolate!r}")
 
@@ -296,8 +328,15 @@ class CusumDetector:
     hypotheses = None
     latches = True
 
-    def __init__(self, *, robot: RobotParams, dt_s: float, noise: NoiseParams, n_robots: int = 1,
-                 params: CusumParams | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        robot: RobotParams,
+        dt_s: float,
+        noise: NoiseParams,
+        n_robots: int = 1,
+        params: CusumParams | None = None,
+    ) -> None:
         _check_context(robot, dt_s, noise, n_robots)
         params = CusumParams() if params is None else params
         if not isinstance(params, CusumParams):
@@ -365,8 +404,9 @@ class CusumDetector:
         u = np.asarray(u, dtype=float)
         n = self.n_robots
         if y.shape != (n, 3) or u.shape != (n, 2):
-            raise ValueError(f"expected y (n, 3) = [phi_dot, w_right, w_left] and u (n, 2) with n = {n}, "
-                             f"got {y.shape} and {u.shape}")
+            raise ValueError(
+                f"expected y (n, 3) = [phi_dot, w_right, w_left] and u (n, 2) with n = {n}, got {y.shape} and {u.shape}"
+            )
         k = self._k if self._k < len(self._T) else len(self._T) - 1
         v = self._v
         v[:, :3] = self._x
@@ -389,8 +429,12 @@ class CusumDetector:
             else:
                 self._since[i] = self._since[i] + 1 if g > 0.0 else 0
                 self._detected[i] = g > prm.threshold
-            if (self._detected[i] and prm.isolate and self._isolated[i] is None
-                    and min(self._since[i], self._window) >= min(prm.isolate_steps, self._k)):
+            if (
+                self._detected[i]
+                and prm.isolate
+                and self._isolated[i] is None
+                and min(self._since[i], self._window) >= min(prm.isolate_steps, self._k)
+            ):
                 self._isolated[i] = self._classify(i, self._W_t[k])
         return Decision(tuple(self._detected), tuple(self._isolated))
 
@@ -408,21 +452,26 @@ class CusumDetector:
 # Loading
 # --------------------------------------------------------------------------------------------
 
-BUILTIN_DETECTORS: dict[str, type] = {"bank": BankDetector, "bank_posterior": BankPosteriorDetector,
-                                      "cusum": CusumDetector}
+BUILTIN_DETECTORS: dict[str, type] = {
+    "bank": BankDetector,
+    "bank_posterior": BankPosteriorDetector,
+    "cusum": CusumDetector,
+}
 
 
 def resolve_detector(spec: str) -> type:
     """``"bank"``, ``"cusum"`` or ``"package.module:Class"`` -> the class (a ``ValueError`` if not)."""
     if not isinstance(spec, str) or not spec:
-        raise ValueError(f"detector: expected {' or '.join(repr(k) for k in BUILTIN_DETECTORS)} or "
-                         f"'module:Class', got {spec!r}")
+        raise ValueError(
+            f"detector: expected {' or '.join(repr(k) for k in BUILTIN_DETECTORS)} or 'module:Class', got {spec!r}"
+        )
     if spec in BUILTIN_DETECTORS:
         return BUILTIN_DETECTORS[spec]
     module_name, sep, attr = spec.partition(":")
     if not sep or not module_name or not attr:
-        raise ValueError(f"detector: expected {' or '.join(repr(k) for k in BUILTIN_DETECTORS)} or "
-                         f"'module:Class', got {spec!r}")
+        raise ValueError(
+            f"detector: expected {' or '.join(repr(k) for k in BUILTIN_DETECTORS)} or 'module:Class', got {spec!r}"
+        )
     try:
         module = importlib.import_module(module_name)
     except ImportError as err:
@@ -434,8 +483,10 @@ def resolve_detector(spec: str) -> type:
         obj = getattr(obj, part)
     missing = [m for m in ("reset", "update") if not callable(getattr(obj, m, None))]
     if not isinstance(obj, type) or missing:
-        raise ValueError(f"detector {spec!r}: expected a class with reset() and update(y, u) methods, "
-                         f"got {obj!r}" + (f" (missing {', '.join(missing)})" if missing else ""))
+        raise ValueError(
+            f"detector {spec!r}: expected a class with reset() and update(y, u) methods, "
+            f"got {obj!r}" + (f" (missing {', '.join(missing)})" if missing else "")
+        )
     return obj
 
 
@@ -446,8 +497,9 @@ def detector_label(spec: str) -> str:
     return name if isinstance(name, str) and name else spec
 
 
-def make_detector(spec: str | type, *, robot: RobotParams, dt_s: float, noise: NoiseParams, n_robots: int = 1,
-                  **options: Any) -> Any:
+def make_detector(
+    spec: str | type, *, robot: RobotParams, dt_s: float, noise: NoiseParams, n_robots: int = 1, **options: Any
+) -> Any:
     """An instance of the detector ``spec`` (a name, ``module:Class`` or a class) for this robot.
 
     ``options`` go to the constructor as they are (``params=...`` for the built-in ones).

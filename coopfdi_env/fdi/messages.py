@@ -23,7 +23,6 @@ def _real(obj: str, name: str, value: Any) -> float:
     return real(value, f"{obj}.{name}")
 
 
-
 class PeerSighting(NamedTuple):
     """A peer in view: bearing from the viewer's heading (CCW positive, deg), distance (m) if known."""
 

@@ -160,7 +160,9 @@ class BankParams:
         for name, minimum in (("detect_steps", 1), ("probe_steps", 1)):
             object.__setattr__(self, name, _integer(self, name, minimum))
         if not isinstance(self.residual, str):
-            raise TypeError(f"BankParams.residual: expected a str, got {type(self.residual).__name__} {self.residual!r}")
+            raise TypeError(
+                f"BankParams.residual: expected a str, got {type(self.residual).__name__} {self.residual!r}"
+            )
         if self.residual not in RESIDUALS:
             raise ValueError(f"BankParams.residual: expected one of {', '.join(RESIDUALS)}, got {self.residual!r}")
         if not isinstance(self.initial_prior, str):

@@ -189,4 +189,3 @@ def is_flat(values: Sequence[float], sigma: float, alpha: float, angular: bool) 
     mean = math.fsum(values) / n
     stat = math.fsum((v - mean) ** 2 for v in values) / sigma**2
     return 1.0 - chi2_sf(stat, n - 1) < alpha
-

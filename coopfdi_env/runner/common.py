@@ -21,8 +21,9 @@ def check_out_dir(out: Path) -> Path:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise ValueError(f"--out: expected a folder that can be created, got {str(out)!r} ({err.strerror or err})") \
-            from None
+        raise ValueError(
+            f"--out: expected a folder that can be created, got {str(out)!r} ({err.strerror or err})"
+        ) from None
     if not out.is_dir():
         raise ValueError(f"--out: expected a folder, got {str(out)!r} (a file)")
     probe = out / f".coopfdi-write-test-{os.getpid()}"
@@ -64,6 +65,14 @@ def progress_bars(plan_counts: dict[str, int], done_counts: dict[str, int], enab
     tqdm.monitor_interval = 0  # no monitor thread: the process pool may fork after this
     bars = {}
     for pos, (campaign, total) in enumerate(c for c in plan_counts.items() if c[0] != "pairwise"):
-        bars[campaign] = tqdm(total=total, initial=done_counts.get(campaign, 0), desc=f"{campaign:7s}", unit="run",
-                              file=sys.stderr, position=pos, leave=True, dynamic_ncols=True)
+        bars[campaign] = tqdm(
+            total=total,
+            initial=done_counts.get(campaign, 0),
+            desc=f"{campaign:7s}",
+            unit="run",
+            file=sys.stderr,
+            position=pos,
+            leave=True,
+            dynamic_ncols=True,
+        )
     return bars

@@ -17,8 +17,17 @@ from coopfdi_env.fdi.cooperative import CoopParams
 from coopfdi_env.fdi.detectors import resolve_detector
 from coopfdi_env.fdi.models import BankParams
 
-__all__ = ["PLANTS", "CAMPAIGNS", "BACKENDS", "SAMPLE_COUNTS", "BUMPER_FAULTS", "ReproduceConfig", "Execution",
-           "QUICK_RUNS", "QUICK_PAIRWISE_DRAWS"]
+__all__ = [
+    "PLANTS",
+    "CAMPAIGNS",
+    "BACKENDS",
+    "SAMPLE_COUNTS",
+    "BUMPER_FAULTS",
+    "ReproduceConfig",
+    "Execution",
+    "QUICK_RUNS",
+    "QUICK_PAIRWISE_DRAWS",
+]
 
 PLANTS = ("pymunk", "kinematic")
 CAMPAIGNS = ("layer1", "layer2", "bumper")
@@ -87,8 +96,9 @@ class ReproduceConfig:
         object.__setattr__(self, "pairwise_draws", integer(self.pairwise_draws, "pairwise_draws", 1))
         object.__setattr__(self, "plants", _choices("plants", self.plants, PLANTS))
         object.__setattr__(self, "campaigns", _choices("campaigns", self.campaigns, CAMPAIGNS))
-        object.__setattr__(self, "layer2_sample_counts",
-                           _choices("layer2_sample_counts", self.layer2_sample_counts, SAMPLE_COUNTS))
+        object.__setattr__(
+            self, "layer2_sample_counts", _choices("layer2_sample_counts", self.layer2_sample_counts, SAMPLE_COUNTS)
+        )
         object.__setattr__(self, "layer2_rounds", integer(self.layer2_rounds, "layer2_rounds", 1))
         object.__setattr__(self, "bumper_max_steps", integer(self.bumper_max_steps, "bumper_max_steps", 1))
         resolve_detector(self.detector)  # a clear ValueError for an unknown detector
@@ -106,7 +116,9 @@ class ReproduceConfig:
         if not isinstance(self.layer2_params, CoopParams):
             raise TypeError(f"layer2_params: expected a CoopParams, got {self.layer2_params!r}")
         if not 0.0 <= self.bumper_collision_fraction <= 1.0:
-            raise ValueError(f"bumper_collision_fraction: expected a value in [0, 1], got {self.bumper_collision_fraction!r}")
+            raise ValueError(
+                f"bumper_collision_fraction: expected a value in [0, 1], got {self.bumper_collision_fraction!r}"
+            )
         bad = [f for f in self.bumper_faults if f not in ("right_wheel_slip", "left_wheel_slip") + BUMPER_FAULTS]
         if bad or not self.bumper_faults:
             raise ValueError(f"bumper_faults: expected slip or stuck faults, got {self.bumper_faults!r}")

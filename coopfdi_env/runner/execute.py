@@ -22,7 +22,7 @@ class RayUnavailable(ValueError):
 
 
 def chunked(tasks: Sequence, size: int) -> list[list]:
-    return [list(tasks[k:k + size]) for k in range(0, len(tasks), size)]
+    return [list(tasks[k : k + size]) for k in range(0, len(tasks), size)]
 
 
 def _pool_context():
@@ -37,8 +37,9 @@ def _pool_context():
     return multiprocessing.get_context()
 
 
-def execute(config: dict, chunks: Sequence[Sequence], *, workers: int, backend: str = "local",
-            ray_address: str | None = None) -> Iterator[list[dict]]:
+def execute(
+    config: dict, chunks: Sequence[Sequence], *, workers: int, backend: str = "local", ray_address: str | None = None
+) -> Iterator[list[dict]]:
     """Yield the records of each chunk of tasks as it completes."""
     if not chunks:
         return

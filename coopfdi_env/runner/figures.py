@@ -45,13 +45,25 @@ def record_traces(config: ReproduceConfig) -> dict:
             det = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, params=config.layer1_bank)
             trace: list = []
             seed = _seed(config, k)
-            run = layer1_rollout(seed, fault, {"bank": det}, plant=plant, noise=config.layer1_noise,
-                                 onset_range_s=(TRACE_ONSET_S, TRACE_ONSET_S), after_onset_s=TRACE_AFTER_S,
-                                 trace=trace)
+            run = layer1_rollout(
+                seed,
+                fault,
+                {"bank": det},
+                plant=plant,
+                noise=config.layer1_noise,
+                onset_range_s=(TRACE_ONSET_S, TRACE_ONSET_S),
+                after_onset_s=TRACE_AFTER_S,
+                trace=trace,
+            )
             o = run.outcomes["bank"]
             traces[f"{name}_{plant}"] = {
-                "fault": fault, "plant": plant, "seed": seed, "onset_s": run.onset_s,
-                "detection_s": o.detection_s, "isolation_s": o.isolation_s, "isolated": o.isolated,
+                "fault": fault,
+                "plant": plant,
+                "seed": seed,
+                "onset_s": run.onset_s,
+                "detection_s": o.detection_s,
+                "isolation_s": o.isolation_s,
+                "isolated": o.isolated,
                 "t_s": [t for t, _ in trace],
                 "probabilities": [[round(float(p), 6) for p in d["bank"].probabilities[0]] for _, d in trace],
             }
@@ -63,7 +75,10 @@ def record_traces(config: ReproduceConfig) -> dict:
             if rec.outcome == "collision":
                 break
         traces["bumper_pymunk"] = {
-            "fault": None, "plant": "pymunk", "seed": seed, "outcome": rec.outcome,
+            "fault": None,
+            "plant": "pymunk",
+            "seed": seed,
+            "outcome": rec.outcome,
             "virtual_bumper": rec.virtual_bumper,
             "t_s": [t for t, _ in trace],
             "probabilities": [[round(p, 6) for p in r["probabilities"]] for _, r in trace],
@@ -91,8 +106,9 @@ def _probabilities(plt, traces: list[dict], title: str, path: Path) -> None:
         if "probe" in tr:
             running = np.array([s == "running" for s in tr["probe"]])
             if running.any():
-                ax.fill_between(t, 0, 1, where=running, color="orange", alpha=0.15, step="pre",
-                                label="probe: wheel reversed")
+                ax.fill_between(
+                    t, 0, 1, where=running, color="orange", alpha=0.15, step="pre", label="probe: wheel reversed"
+                )
         sub = f"{tr['plant']} plant, seed {tr['seed']}"
         if tr.get("isolated") is not None:
             sub += f": isolated {tr['isolated']}"
@@ -122,10 +138,22 @@ def _heatmaps(plt, panels: list[tuple[str, list[list]]], rows, cols, title: str,
         for i in range(m.shape[0]):
             for j in range(m.shape[1]):
                 if not np.isnan(m[i, j]) and m[i, j] > 0:
-                    ax.text(j, i, f"{m[i, j]:.3g}", ha="center", va="center", fontsize=7,
-                            color="white" if m[i, j] > 60 else "black")
-        ax.set_xticks(range(len(cols)), cols, fontsize=7, rotation=45 if max(map(len, cols)) > 3 else 0, ha="right"
-                      if max(map(len, cols)) > 3 else "center")
+                    ax.text(
+                        j,
+                        i,
+                        f"{m[i, j]:.3g}",
+                        ha="center",
+                        va="center",
+                        fontsize=7,
+                        color="white" if m[i, j] > 60 else "black",
+                    )
+        ax.set_xticks(
+            range(len(cols)),
+            cols,
+            fontsize=7,
+            rotation=45 if max(map(len, cols)) > 3 else 0,
+            ha="right" if max(map(len, cols)) > 3 else "center",
+        )
         ax.set_yticks(range(len(rows)), rows, fontsize=7)
         ax.set_title(name, fontsize=9)
     fig.suptitle(title + " (rows: truth, columns: diagnosis, % of row)", fontsize=10)
@@ -170,31 +198,57 @@ def write_figures(results: dict, out: Path) -> dict[str, str]:
         group = [tr for key, tr in traces.items() if key.startswith(name + "_")]
         if group:
             fname = f"probabilities_{name}.png"
-            _probabilities(plt, group, f"Hypothesis probabilities through fault {name[-1]} ({fault}), probe off",
-                           out / fname)
+            _probabilities(
+                plt, group, f"Hypothesis probabilities through fault {name[-1]} ({fault}), probe off", out / fname
+            )
             files[f"probabilities_{name}"] = fname
     if "bumper_pymunk" in traces:
-        _probabilities(plt, [traces["bumper_pymunk"]], "Virtual bumper: a wall collision, probe=\"auto\"",
-                       out / "probabilities_bumper.png")
+        _probabilities(
+            plt,
+            [traces["bumper_pymunk"]],
+            'Virtual bumper: a wall collision, probe="auto"',
+            out / "probabilities_bumper.png",
+        )
         files["probabilities_bumper"] = "probabilities_bumper.png"
     plants = results["plants"]
     paper = results["paper"]
-    l1 = [(f"ours, {p} ({s['layer1']['detector']})", s["layer1"]["confusion_percent"]) for p, s in plants.items()
-          if "layer1" in s]
+    l1 = [
+        (f"ours, {p} ({s['layer1']['detector']})", s["layer1"]["confusion_percent"])
+        for p, s in plants.items()
+        if "layer1" in s
+    ]
     if l1:
-        _heatmaps(plt, l1 + [("paper, eq. 13", paper["layer1"]["confusion_percent"])], LAYER1_ROWS, LAYER1_COLUMNS,
-                  "Layer 1 confusion", out / "confusion_layer1.png")
+        _heatmaps(
+            plt,
+            l1 + [("paper, eq. 13", paper["layer1"]["confusion_percent"])],
+            LAYER1_ROWS,
+            LAYER1_COLUMNS,
+            "Layer 1 confusion",
+            out / "confusion_layer1.png",
+        )
         files["confusion_layer1"] = "confusion_layer1.png"
         _histograms(plt, results, out / "detection_times.png")
         files["detection_times"] = "detection_times.png"
-    l2 = [(f"ours, {p} (n: {s['layer2']['sample_count']})", s["layer2"]["confusion_percent"]) for p, s in plants.items()
-          if "layer2" in s and s["layer2"].get("measured_on", p) == p]
+    l2 = [
+        (f"ours, {p} (n: {s['layer2']['sample_count']})", s["layer2"]["confusion_percent"])
+        for p, s in plants.items()
+        if "layer2" in s and s["layer2"].get("measured_on", p) == p
+    ]
     if l2:
-        _heatmaps(plt, l2 + [("paper, section 4.2", paper["layer2"]["confusion_percent"])], LAYER2_CLASSES,
-                  LAYER2_CLASSES, "Layer 2 confusion", out / "confusion_layer2.png")
+        _heatmaps(
+            plt,
+            l2 + [("paper, section 4.2", paper["layer2"]["confusion_percent"])],
+            LAYER2_CLASSES,
+            LAYER2_CLASSES,
+            "Layer 2 confusion",
+            out / "confusion_layer2.png",
+        )
         files["confusion_layer2"] = "confusion_layer2.png"
-    bumper = [(f"ours, {p}", s["bumper"]["confusion_percent"]) for p, s in plants.items()
-              if "bumper" in s and "confusion_percent" in s["bumper"]]
+    bumper = [
+        (f"ours, {p}", s["bumper"]["confusion_percent"])
+        for p, s in plants.items()
+        if "bumper" in s and "confusion_percent" in s["bumper"]
+    ]
     if bumper:
         _heatmaps(plt, bumper, BUMPER_ROWS, BUMPER_COLUMNS, "Virtual bumper: first probe", out / "confusion_bumper.png")
         files["confusion_bumper"] = "confusion_bumper.png"

@@ -31,8 +31,17 @@ from coopfdi_env.sim.envs import SingleRobotEnv
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers.continuous import ContinuousFDI
 
-__all__ = ["Layer1Record", "DetectorOutcome", "Layer1Rollout", "layer1_rollout", "layer1_run", "BumperRecord",
-           "bumper_run", "layer1_env", "clear_cache"]
+__all__ = [
+    "Layer1Record",
+    "DetectorOutcome",
+    "Layer1Rollout",
+    "layer1_rollout",
+    "layer1_run",
+    "BumperRecord",
+    "bumper_run",
+    "layer1_env",
+    "clear_cache",
+]
 
 _ENVS: dict[tuple, Any] = {}
 
@@ -136,8 +145,10 @@ def layer1_rollout(
         raise ValueError("detectors: expected at least one detector")
     probing = [name for name, d in detectors.items() if getattr(d, "probes", False)]
     if probing and len(detectors) > 1:
-        raise ValueError(f"detectors: {', '.join(probing)} override the commands (a probe) and must run alone, "
-                         f"got {len(detectors)} detectors")
+        raise ValueError(
+            f"detectors: {', '.join(probing)} override the commands (a probe) and must run alone, "
+            f"got {len(detectors)} detectors"
+        )
     (only,) = detectors.values() if len(detectors) == 1 else (None,)
     override = getattr(only, "command_override", None) if only is not None else None
     rng = np.random.default_rng([seed, 1])
@@ -241,11 +252,18 @@ def layer1_run(
             raise TypeError(f"params: expected a BankParams, got {type(params).__name__}")
         params = dataclasses.replace(params, residual=residual)
         sim = layer1_env(plant, noise).sim
-        detector = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=1, params=params,
-                                probe=probe)
+        detector = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=1, params=params, probe=probe)
     name = getattr(detector, "name", "detector")
-    run = layer1_rollout(seed, fault, {name: detector}, plant=plant, noise=noise, onset_range_s=onset_range_s,
-                         after_onset_s=after_onset_s, healthy_s=healthy_s)
+    run = layer1_rollout(
+        seed,
+        fault,
+        {name: detector},
+        plant=plant,
+        noise=noise,
+        onset_range_s=onset_range_s,
+        after_onset_s=after_onset_s,
+        healthy_s=healthy_s,
+    )
     o = run.outcomes[name]
     return Layer1Record(seed, fault, run.onset_s, o.isolated, o.false_alarm, o.detection_s, o.isolation_s, o.probe)
 
@@ -265,8 +283,15 @@ class BumperRecord:
         return asdict(self)
 
 
-def bumper_run(seed: int, fault: str | None = None, *, max_steps: int = 80, params: BankParams | None = None,
-               residual: str = "innovation", trace: list | None = None) -> BumperRecord:
+def bumper_run(
+    seed: int,
+    fault: str | None = None,
+    *,
+    max_steps: int = 80,
+    params: BankParams | None = None,
+    residual: str = "innovation",
+    trace: list | None = None,
+) -> BumperRecord:
     """A virtual-bumper scenario of section 3.4 on the pymunk plant, ``probe="auto"``.
 
     Without ``fault``: the robot starts touching a wall, facing into it at up to 30 degrees, and
@@ -283,8 +308,12 @@ def bumper_run(seed: int, fault: str | None = None, *, max_steps: int = 80, para
     key = ("bumper", residual, params)
     env = _ENVS.get(key)
     if env is None:  # built once per process and reused: reset rebuilds the world and clears the layer
-        env = _ENVS[key] = ContinuousFDI(SingleRobotEnv(plant="pymunk", arena=ArenaParams(n_obstacles=0)),
-                                         probe="auto", residual=residual, params=params)
+        env = _ENVS[key] = ContinuousFDI(
+            SingleRobotEnv(plant="pymunk", arena=ArenaParams(n_obstacles=0)),
+            probe="auto",
+            residual=residual,
+            params=params,
+        )
     heading = rng.uniform(-30.0, 30.0)
     y = rng.uniform(1.0, 3.0)
     fast, slow = rng.uniform(0.6, 0.9), rng.uniform(0.2, 0.5)
@@ -314,8 +343,9 @@ def point_key(p_detect: float, p_isolate: float) -> str:
     return f"{p_detect:g}|{p_isolate:g}"
 
 
-def replay_decisions(p: np.ndarray, p_detect: float, p_isolate: float, detect_steps: int
-                     ) -> tuple[int | None, int | None, int | None]:
+def replay_decisions(
+    p: np.ndarray, p_detect: float, p_isolate: float, detect_steps: int
+) -> tuple[int | None, int | None, int | None]:
     """ContinuousDetector's probe-off rule on a probability trajectory ``p`` (T, 8).
 
     Detected at the first step k (0-based) where P(H0) < P_DT for ``detect_steps`` consecutive
@@ -364,9 +394,17 @@ def sweep_record(config: dict, plant: str, scale: float, mode: str | None, seed:
         sim = env.sim
         det = _BANKS[key] = BankDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise)
     trace: list = []
-    run = layer1_rollout(seed, mode, {"bank": det}, plant=plant, noise=noise,
-                         onset_range_s=tuple(config["onset_range_s"]), after_onset_s=config["after_onset_s"],
-                         healthy_s=config["healthy_s"], trace=trace)
+    run = layer1_rollout(
+        seed,
+        mode,
+        {"bank": det},
+        plant=plant,
+        noise=noise,
+        onset_range_s=tuple(config["onset_range_s"]),
+        after_onset_s=config["after_onset_s"],
+        healthy_s=config["healthy_s"],
+        trace=trace,
+    )
     p = np.array([d["bank"].probabilities[0] for _, d in trace])
     dt = env.sim.dt_s
     onset = run.onset_s

@@ -74,8 +74,7 @@ def _layer2_env(plant: str, noise, sample_count, params, arena, robot, physics_s
     key = (plant, noise, sample_count, params, arena, robot, physics_substeps)
     env = _ENVS.get(key)
     if env is None:
-        base = CoopFDIParallelEnv(plant=plant, noise=noise, arena=arena, robot=robot,
-                                  physics_substeps=physics_substeps)
+        base = CoopFDIParallelEnv(plant=plant, noise=noise, arena=arena, robot=robot, physics_substeps=physics_substeps)
         env = CooperativeFDI(base, sample_count=sample_count, params=params)
         if len(_ENVS) >= 16:
             _ENVS.clear()
@@ -183,8 +182,9 @@ def layer2_run(
     steps, infos, previous = 0, None, None
     for pair in _round_orders(rng, rounds, pairs):
         distance = float(rng.uniform(lo, hi))
-        poses = meeting_poses(rng, pair, distance, sim.arena, sim.robot, misalignment_deg, n_robots=sim.n,
-                              layout=sim.layout)
+        poses = meeting_poses(
+            rng, pair, distance, sim.arena, sim.robot, misalignment_deg, n_robots=sim.n, layout=sim.layout
+        )
         if pair == previous:  # the same pair again: it must separate first, so one step back to back
             away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a in _names(sim, pair)}
             sim.teleport({**poses, **away})
@@ -228,5 +228,17 @@ def _score(seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagno
             if not (is_faulty_sensor(i, test.sensor) or is_faulty_sensor(j, test.sensor)):
                 healthy += 1
                 failures += not test.passed
-    return Layer2Record(seed, fault, faulty, magnitude, reports, false_alarm, correct, error,
-                        len(diagnoser.meetings), steps, healthy, failures)
+    return Layer2Record(
+        seed,
+        fault,
+        faulty,
+        magnitude,
+        reports,
+        false_alarm,
+        correct,
+        error,
+        len(diagnoser.meetings),
+        steps,
+        healthy,
+        failures,
+    )

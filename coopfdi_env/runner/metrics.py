@@ -12,8 +12,17 @@ from collections.abc import Sequence
 
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 
-__all__ = ["LAYER1_ROWS", "LAYER1_COLUMNS", "LAYER2_CLASSES", "BUMPER_ROWS", "BUMPER_COLUMNS", "layer1_summary",
-           "layer2_summary", "bumper_summary", "percent_matrix"]
+__all__ = [
+    "LAYER1_ROWS",
+    "LAYER1_COLUMNS",
+    "LAYER2_CLASSES",
+    "BUMPER_ROWS",
+    "BUMPER_COLUMNS",
+    "layer1_summary",
+    "layer2_summary",
+    "bumper_summary",
+    "percent_matrix",
+]
 
 LAYER1_ROWS = ("M0", *(f"M{k}" for k in range(1, 8)))
 LAYER1_COLUMNS = ("H0", *(f"H{k}" for k in range(1, 8)))
@@ -35,8 +44,13 @@ def _stats(xs: Sequence[float]) -> dict:
     if not xs:
         return {"n": 0, "mean": None, "median": None, "p90": None, "max": None}
     s = sorted(xs)
-    return {"n": len(s), "mean": _mean(s), "median": _r(statistics.median(s)),
-            "p90": _r(s[min(len(s) - 1, int(math.ceil(0.9 * len(s))) - 1)]), "max": _r(s[-1])}
+    return {
+        "n": len(s),
+        "mean": _mean(s),
+        "median": _r(statistics.median(s)),
+        "p90": _r(s[min(len(s) - 1, int(math.ceil(0.9 * len(s))) - 1)]),
+        "max": _r(s[-1]),
+    }
 
 
 def percent_matrix(counts: list[list[int]]) -> list[list[float | None]]:
@@ -120,8 +134,12 @@ def layer1_summary(records: Sequence[dict], detector: str) -> dict:
 
 def _diagnosis(rec: dict) -> tuple[str | None, str | None]:
     """(class, why unclassified) of a run's final statuses: which sensor ended faulty, as what."""
-    faulty = [(r, s, rep[s]["kind"]) for r, rep in enumerate(rec["reports"]) for s in ("sonar", "compass")
-              if rep[s]["status"] == "faulty"]
+    faulty = [
+        (r, s, rep[s]["kind"])
+        for r, rep in enumerate(rec["reports"])
+        for s in ("sonar", "compass")
+        if rep[s]["status"] == "faulty"
+    ]
     if not faulty:
         return "none", None
     if len(faulty) > 1:

@@ -20,7 +20,7 @@ _CONFUSION_L1 = [
 
 PAPER = {
     "source": "Carrasco, Nunez, Cipriano: Fault detection and isolation in cooperative mobile robots using "
-              "multilayer architecture and dynamic observers",
+    "multilayer architecture and dynamic observers",
     "layer1": {
         "section": "3.3, eq. 13, Table I",
         "runs": 1000,
@@ -53,6 +53,6 @@ PAPER = {
     "bumper": {
         "section": "3.4, Fig. 6",
         "note": "no campaign in the paper: one experiment (Fig. 6), a wall collision of the right wheel "
-                "dismissed by the virtual bumper",
+        "dismissed by the virtual bumper",
     },
 }

@@ -24,13 +24,17 @@ __all__ = ["SCHEMA", "Interrupted", "plan", "check_out_dir", "reproduce", "aggre
 SCHEMA = "coopfdi.reproduce/1"
 _CHUNK = {"pairwise": 1, "layer1": 10, "layer2": 20, "bumper": 40}
 BUMPER_PLANT = "pymunk"
-BUMPER_SKIPPED = ("the kinematic plant has no contact dynamics (a move into a wall is cancelled, the wheels "
-                  "keep turning freely), so a collision cannot look like a slipping or stuck wheel there")
+BUMPER_SKIPPED = (
+    "the kinematic plant has no contact dynamics (a move into a wall is cancelled, the wheels "
+    "keep turning freely), so a collision cannot look like a slipping or stuck wheel there"
+)
 
 
-LAYER2_SHARED = ("not run again on this plant: the robots stand still in their meeting poses while they measure, "
-                 "so the plant never enters a layer-2 reading and the records are identical on both plants "
-                 "(run with --layer2-every-plant to run it anyway)")
+LAYER2_SHARED = (
+    "not run again on this plant: the robots stand still in their meeting poses while they measure, "
+    "so the plant never enters a layer-2 reading and the records are identical on both plants "
+    "(run with --layer2-every-plant to run it anyway)"
+)
 
 
 def plan(config: ReproduceConfig) -> list[Task]:
@@ -41,15 +45,20 @@ def plan(config: ReproduceConfig) -> list[Task]:
     if "layer1" in config.campaigns:
         tasks += [("layer1", p, "", k) for k in range(config.runs) for p in config.plants]
     if "layer2" in config.campaigns:
-        tasks += [("layer2", p, sc, k) for sc in config.layer2_sample_counts for k in range(config.runs)
-                  for p in config.layer2_plants]
+        tasks += [
+            ("layer2", p, sc, k)
+            for sc in config.layer2_sample_counts
+            for k in range(config.runs)
+            for p in config.layer2_plants
+        ]
     if "bumper" in config.campaigns and BUMPER_PLANT in config.plants:
         tasks += [("bumper", BUMPER_PLANT, "", k) for k in range(config.runs)]
     return tasks
 
 
-def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
-              echo: Callable[[str], None] | None = None) -> dict:
+def reproduce(
+    config: ReproduceConfig, execution: Execution, out: Path | str, echo: Callable[[str], None] | None = None
+) -> dict:
     """Run (or resume) every campaign of ``config``; write runs.jsonl, results.json, report.md, figures.
 
     Returns the results dict (the content of results.json).
@@ -81,8 +90,9 @@ def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
         echo(f"resuming: {resumed} of {len(tasks)} runs already in {out / 'runs.jsonl'}")
     bars = progress_bars(counts, done, execution.progress)
     try:
-        for records in execute(cfg, chunks, workers=execution.workers, backend=execution.backend,
-                               ray_address=execution.ray_address):
+        for records in execute(
+            cfg, chunks, workers=execution.workers, backend=execution.backend, ray_address=execution.ray_address
+        ):
             store.add(records)
             bar = bars.get(records[0]["campaign"]) if records else None
             if bar is not None:
@@ -93,8 +103,10 @@ def reproduce(config: ReproduceConfig, execution: Execution, out: Path | str,
         store.close()
     missing = [t for t in tasks if task_key(t) not in store.records]
     if missing:
-        raise Interrupted(f"stopped with {len(missing)} of {len(tasks)} runs left; "
-                          f"continue with --resume (records so far: {out / 'runs.jsonl'})")
+        raise Interrupted(
+            f"stopped with {len(missing)} of {len(tasks)} runs left; "
+            f"continue with --resume (records so far: {out / 'runs.jsonl'})"
+        )
     t_runs = time.perf_counter() - t0
     results = aggregate(config, [store.records[task_key(t)] for t in tasks])
     if config.figures:
@@ -136,13 +148,18 @@ def aggregate(config: ReproduceConfig, records: list[dict]) -> dict:
             measured = config.layer2_plants[0]
             section["layer2"] = {**plants[measured]["layer2"], "measured_on": measured, "note": LAYER2_SHARED}
             section["layer2_by_sample_count"] = {
-                sc: {**v, "measured_on": measured} for sc, v in plants[measured]["layer2_by_sample_count"].items()}
+                sc: {**v, "measured_on": measured} for sc, v in plants[measured]["layer2_by_sample_count"].items()
+            }
         elif "layer2" in config.campaigns:
             by_count = {}
             for sc in config.layer2_sample_counts:
                 diag, _ = pairwise_setup(config.as_dict(), sc)
-                predicted = {"sonar": diag.false_alarm_sonar, "compass": diag.false_alarm_compass,
-                             "n_sonar": diag.n_sonar, "n_compass": diag.n_compass}
+                predicted = {
+                    "sonar": diag.false_alarm_sonar,
+                    "compass": diag.false_alarm_compass,
+                    "n_sonar": diag.n_sonar,
+                    "n_compass": diag.n_compass,
+                }
                 summary = layer2_summary(by.get(("layer2", plant, sc), []), predicted)
                 summary["sample_count"] = sc
                 by_count[sc] = summary
@@ -163,5 +180,3 @@ def aggregate(config: ReproduceConfig, records: list[dict]) -> dict:
             rec = by[("pairwise", "-", sc)][0]
             results["pairwise"][sc] = rec["sensors"]
     return results
-
-

@@ -36,8 +36,20 @@ from .store import RunStore
 
 __all__ = ["SweepConfig", "sweep", "CSV_COLUMNS"]
 
-CSV_COLUMNS = ("plant", "noise_scale", "p_detect", "p_isolate", "runs", "false_alarms", "false_alarm_rate",
-               "detection_time_s", "isolation_time_s", "missed_detections", "missed_percent", "correct_percent")
+CSV_COLUMNS = (
+    "plant",
+    "noise_scale",
+    "p_detect",
+    "p_isolate",
+    "runs",
+    "false_alarms",
+    "false_alarm_rate",
+    "detection_time_s",
+    "isolation_time_s",
+    "missed_detections",
+    "missed_percent",
+    "correct_percent",
+)
 
 
 def _probabilities(name: str, values: object, low: float, high: float) -> tuple[float, ...]:
@@ -114,15 +126,22 @@ def _summaries(config: SweepConfig, records: dict[str, dict]) -> list[dict]:
                         if o["isolation_s"] is not None and o["isolated"] == r["fault"]:
                             iso.append(o["isolation_s"])
                 faulty = sum(r["fault"] is not None for r in recs)
-                rows.append({
-                    "plant": config.plant, "noise_scale": scale, "p_detect": pd, "p_isolate": pi, "runs": len(recs),
-                    "false_alarms": fa, "false_alarm_rate": round(fa / len(recs), 6),
-                    "detection_time_s": round(math.fsum(det) / len(det), 4) if det else None,
-                    "isolation_time_s": round(math.fsum(iso) / len(iso), 4) if iso else None,
-                    "missed_detections": missed,
-                    "missed_percent": round(100.0 * missed / faulty, 3) if faulty else None,
-                    "correct_percent": round(100.0 * correct / len(recs), 3),
-                })
+                rows.append(
+                    {
+                        "plant": config.plant,
+                        "noise_scale": scale,
+                        "p_detect": pd,
+                        "p_isolate": pi,
+                        "runs": len(recs),
+                        "false_alarms": fa,
+                        "false_alarm_rate": round(fa / len(recs), 6),
+                        "detection_time_s": round(math.fsum(det) / len(det), 4) if det else None,
+                        "isolation_time_s": round(math.fsum(iso) / len(iso), 4) if iso else None,
+                        "missed_detections": missed,
+                        "missed_percent": round(100.0 * missed / faulty, 3) if faulty else None,
+                        "correct_percent": round(100.0 * correct / len(recs), 3),
+                    }
+                )
     return rows
 
 
@@ -145,8 +164,13 @@ def _plot(config: SweepConfig, rows: list[dict], path: Path) -> None:
                 for r, x, y in zip(det, xs, ys):
                     top.annotate(f"{r['p_detect']:g}", (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
             iso = [r for r in pts if r["isolation_time_s"] is not None]
-            bottom.plot([r["isolation_time_s"] for r in iso], [100.0 - r["correct_percent"] for r in iso],
-                        marker=markers[m % len(markers)], lw=1, label=f"P_IS {pi:g}")
+            bottom.plot(
+                [r["isolation_time_s"] for r in iso],
+                [100.0 - r["correct_percent"] for r in iso],
+                marker=markers[m % len(markers)],
+                lw=1,
+                label=f"P_IS {pi:g}",
+            )
         top.set_title(f"noise x {scale:g}", fontsize=9)
         top.set_xlabel("mean detection time, s", fontsize=8)
         bottom.set_xlabel("mean isolation time, s", fontsize=8)
@@ -156,8 +180,10 @@ def _plot(config: SweepConfig, rows: list[dict], path: Path) -> None:
     axes[0, 0].set_ylabel("runs with a false alarm, %", fontsize=8)
     axes[1, 0].set_ylabel("wrong final diagnosis, % of runs", fontsize=8)
     axes[1, 0].legend(fontsize=7)
-    fig.suptitle(f"Layer 1 tuning trade-off, {config.plant} plant (labels: P_DT; {config.runs} runs per noise level)",
-                 fontsize=10)
+    fig.suptitle(
+        f"Layer 1 tuning trade-off, {config.plant} plant (labels: P_DT; {config.runs} runs per noise level)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -181,8 +207,13 @@ def sweep(config: SweepConfig, execution: Execution, out: Path | str, plot: bool
         todo = todo[: execution.max_new_runs]
     bars = progress_bars({"sweep": len(tasks)}, {"sweep": len(tasks) - len(todo)}, execution.progress)
     try:
-        for records in execute({**cfg, "kind": "sweep"}, chunked(todo, 10), workers=execution.workers,
-                               backend=execution.backend, ray_address=execution.ray_address):
+        for records in execute(
+            {**cfg, "kind": "sweep"},
+            chunked(todo, 10),
+            workers=execution.workers,
+            backend=execution.backend,
+            ray_address=execution.ray_address,
+        ):
             store.add(records)
             if "sweep" in bars:
                 bars["sweep"].update(len(records))
@@ -202,7 +233,10 @@ def sweep(config: SweepConfig, execution: Execution, out: Path | str, plot: bool
     if plot:
         _plot(config, rows, out / "sweep_tradeoff.png")
         result["figure"] = "sweep_tradeoff.png"
-    result["execution"] = {"workers": execution.workers, "backend": execution.backend,
-                           "wall_s": round(time.perf_counter() - t0, 3)}
+    result["execution"] = {
+        "workers": execution.workers,
+        "backend": execution.backend,
+        "wall_s": round(time.perf_counter() - t0, 3),
+    }
     (out / "sweep.json").write_text(json.dumps(result, indent=1) + "\n")
     return result

@@ -31,8 +31,18 @@ import numpy as np
 
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 
-__all__ = ["CODES", "LAYER1_MODES", "LAYER2_MODES", "Task", "task_key", "draw_scenario", "run_task", "run_chunk",
-           "pairwise_false_alarms", "pairwise_setup"]
+__all__ = [
+    "CODES",
+    "LAYER1_MODES",
+    "LAYER2_MODES",
+    "Task",
+    "task_key",
+    "draw_scenario",
+    "run_task",
+    "run_chunk",
+    "pairwise_false_alarms",
+    "pairwise_setup",
+]
 
 CODES = {"layer1": 1, "layer2": 2, "bumper": 3, "pairwise": 4, "sweep": 6}
 LAYER1_MODES: tuple[str | None, ...] = (None, *ACTUATOR_FAULTS)  # M0..M7
@@ -94,12 +104,24 @@ def _layer1(config: dict, plant: str, index: int) -> dict:
     from .layer1 import layer1_rollout
 
     mode, seed = draw_scenario(config, "layer1", index)
-    run = layer1_rollout(seed, mode, layer1_detectors(config, plant), plant=plant, noise=config["layer1_noise"],
-                         onset_range_s=tuple(config["layer1_onset_range_s"]),
-                         after_onset_s=config["layer1_after_onset_s"], healthy_s=config["layer1_healthy_s"])
-    return {"seed": seed, "fault": mode, "onset_s": run.onset_s, "steps": run.steps,
-            "planned_steps": run.planned_steps,
-            "detectors": {name: o.as_dict() for name, o in run.outcomes.items()}}
+    run = layer1_rollout(
+        seed,
+        mode,
+        layer1_detectors(config, plant),
+        plant=plant,
+        noise=config["layer1_noise"],
+        onset_range_s=tuple(config["layer1_onset_range_s"]),
+        after_onset_s=config["layer1_after_onset_s"],
+        healthy_s=config["layer1_healthy_s"],
+    )
+    return {
+        "seed": seed,
+        "fault": mode,
+        "onset_s": run.onset_s,
+        "steps": run.steps,
+        "planned_steps": run.planned_steps,
+        "detectors": {name: o.as_dict() for name, o in run.outcomes.items()},
+    }
 
 
 def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
@@ -109,8 +131,15 @@ def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
 
     mode, seed = draw_scenario(config, "layer2", index)
     params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
-    rec = layer2_run(seed, mode, plant=plant, noise=config["layer2_noise"], sample_count=sample_count,
-                     rounds=config["layer2_rounds"], params=params)
+    rec = layer2_run(
+        seed,
+        mode,
+        plant=plant,
+        noise=config["layer2_noise"],
+        sample_count=sample_count,
+        rounds=config["layer2_rounds"],
+        params=params,
+    )
     out = rec.as_dict()
     out["reports"] = [dict(r) for r in out["reports"]]
     return out
@@ -136,8 +165,9 @@ def pairwise_setup(config: dict, sample_count: str):
     return CooperativeDiagnoser(3, noise, params), noise
 
 
-def pairwise_false_alarms(config: dict, sample_count: str, draws: int, rng: np.random.Generator,
-                          block: int = 200_000) -> dict:
+def pairwise_false_alarms(
+    config: dict, sample_count: str, draws: int, rng: np.random.Generator, block: int = 200_000
+) -> dict:
     """``draws`` synthetic pairwise tests of two healthy robots, per sensor: measured vs predicted.
 
     Each test is built as the diagnoser builds it: each robot takes n readings (n from eqs.
@@ -176,9 +206,15 @@ def pairwise_false_alarms(config: dict, sample_count: str, draws: int, rng: np.r
             failures += int(np.count_nonzero(~pair_test(d, threshold)))
             done += m
         rate = failures / draws
-        out[sensor] = {"n": int(n), "threshold": float(threshold), "draws": int(draws), "failures": failures,
-                       "measured_rate": rate, "predicted_rate": float(predicted),
-                       "measured_rate_ci95": list(_poisson_ci(failures, draws))}
+        out[sensor] = {
+            "n": int(n),
+            "threshold": float(threshold),
+            "draws": int(draws),
+            "failures": failures,
+            "measured_rate": rate,
+            "predicted_rate": float(predicted),
+            "measured_rate_ci95": list(_poisson_ci(failures, draws)),
+        }
     return out
 
 

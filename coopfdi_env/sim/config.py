@@ -128,9 +128,7 @@ class ArenaParams:
             raise ValueError(f"ArenaParams.n_obstacles: expected 0..12, got {self.n_obstacles!r}")
         lo, hi = self.obstacle_radius_range_m
         if not (0 < lo <= hi <= 0.5):
-            raise ValueError(
-                f"ArenaParams.obstacle_radius_range_m: expected 0 < low <= high <= 0.5, got {(lo, hi)!r}"
-            )
+            raise ValueError(f"ArenaParams.obstacle_radius_range_m: expected 0 < low <= high <= 0.5, got {(lo, hi)!r}")
         if self.obstacles is not None:
             obstacles = tuple(tuple(float(v) for v in o) for o in self.obstacles)
             for o in obstacles:
@@ -214,4 +212,3 @@ def resolve_noise(noise: str | NoiseParams, robot: RobotParams) -> NoiseParams:
     if isinstance(noise, str):
         return noise_preset(noise, robot)
     raise TypeError(f"noise: expected a preset name ({', '.join(NOISE_PRESETS)}) or a NoiseParams, got {noise!r}")
-

@@ -54,8 +54,17 @@ class TeamSim:
         physics_substeps: int = 4,
         max_steps: int = 600,
     ):
-        self._config = dict(n_robots=n_robots, plant=plant, noise=noise, robot=robot, arena=arena, faults=faults,
-                            dt_s=dt_s, physics_substeps=physics_substeps, max_steps=max_steps)
+        self._config = dict(
+            n_robots=n_robots,
+            plant=plant,
+            noise=noise,
+            robot=robot,
+            arena=arena,
+            faults=faults,
+            dt_s=dt_s,
+            physics_substeps=physics_substeps,
+            max_steps=max_steps,
+        )
         robot = RobotParams() if robot is None else robot
         arena = ArenaParams() if arena is None else arena
         faults = FaultDistribution() if faults is None else faults
@@ -135,8 +144,9 @@ class TeamSim:
         if unknown:
             # a warning, not an error: wrappers and checkers (PettingZoo's parallel_api_test) pass
             # options of their own through reset
-            warnings.warn(f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}",
-                          stacklevel=3)
+            warnings.warn(
+                f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}", stacklevel=3
+            )
         # children by spawn key, so the same SeedSequence gives the same episode however often used
         layout_rng, pose_rng, fault_rng, noise_rng = (
             np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
@@ -242,8 +252,12 @@ class TeamSim:
         in_collision = bool(self.plant.in_collision[i])
         for spec in self.faults:
             if spec.robot == i:
-                return {"fault": spec.fault, "onset_s": spec.onset_s, "magnitude": spec.magnitude,
-                        "in_collision": in_collision}
+                return {
+                    "fault": spec.fault,
+                    "onset_s": spec.onset_s,
+                    "magnitude": spec.magnitude,
+                    "in_collision": in_collision,
+                }
         return {"fault": None, "onset_s": None, "magnitude": None, "in_collision": in_collision}
 
     def infos(self) -> list[dict]:

@@ -259,4 +259,3 @@ def make_plant(plant: str, robot: RobotParams, arena: ArenaParams, dt_s: float, 
     if plant == "kinematic":
         return KinematicPlant(robot, arena, dt_s, n_robots)
     raise ValueError(f"unknown plant {plant!r}; expected one of {', '.join(PLANTS)}")
-

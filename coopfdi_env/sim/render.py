@@ -454,7 +454,9 @@ def _peer_arrow(pygame: Any, canvas: Any, seer: RobotView, seen: RobotView, ppm:
     canvas.blit(overlay, (0, 0))
 
 
-def _dashed_ring(pygame: Any, canvas: Any, centre: tuple[float, float], r_px: float, colour: Colour, width: int) -> None:
+def _dashed_ring(
+    pygame: Any, canvas: Any, centre: tuple[float, float], r_px: float, colour: Colour, width: int
+) -> None:
     n_dashes = 16
     step = 2 * math.pi / n_dashes
     for k in range(n_dashes):

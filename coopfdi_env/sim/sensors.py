@@ -108,8 +108,9 @@ class Sensors:
         self._prev_compass = compass.copy()
         np.minimum(v, self._high, out=v)
         np.maximum(v, self._low, out=v)
-        return Measurements(v[sl["enc"]].reshape(n, 2), v[sl["rate"]], compass, v[sl["sonar"]], visible,
-                            v[sl["bearing"]].reshape(n, n))
+        return Measurements(
+            v[sl["enc"]].reshape(n, 2), v[sl["rate"]], compass, v[sl["sonar"]], visible, v[sl["bearing"]].reshape(n, n)
+        )
 
 
 _DEG = 180.0 / math.pi

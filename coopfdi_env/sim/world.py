@@ -51,8 +51,15 @@ def make_layout(arena: ArenaParams, rng: np.random.Generator) -> Layout:
     return Layout(tuple(placed))
 
 
-def pose_is_free(x: float, y: float, others: Sequence[tuple[float, float]], layout: Layout, arena: ArenaParams,
-                 robot: RobotParams, clearance: float = _CLEARANCE_M) -> bool:
+def pose_is_free(
+    x: float,
+    y: float,
+    others: Sequence[tuple[float, float]],
+    layout: Layout,
+    arena: ArenaParams,
+    robot: RobotParams,
+    clearance: float = _CLEARANCE_M,
+) -> bool:
     rad = robot.body_radius_m
     if not (rad + clearance <= x <= arena.width_m - rad - clearance):
         return False
@@ -63,8 +70,9 @@ def pose_is_free(x: float, y: float, others: Sequence[tuple[float, float]], layo
     return all(math.hypot(x - px, y - py) >= 2 * rad + clearance for px, py in others)
 
 
-def sample_poses(rng: np.random.Generator, n: int, layout: Layout, arena: ArenaParams,
-                 robot: RobotParams) -> np.ndarray:
+def sample_poses(
+    rng: np.random.Generator, n: int, layout: Layout, arena: ArenaParams, robot: RobotParams
+) -> np.ndarray:
     """n collision-free start poses (x_m, y_m, heading_rad), uniformly drawn."""
     poses: list[tuple[float, float, float]] = []
     for _ in range(n):
@@ -92,8 +100,9 @@ def parse_pose_entry(agent, pose, agents: Sequence[str], what: str) -> tuple[flo
     return x, y, heading_deg
 
 
-def parse_poses(value, agents: Sequence[str], layout: Layout, arena: ArenaParams, robot: RobotParams,
-                rng: np.random.Generator) -> np.ndarray:
+def parse_poses(
+    value, agents: Sequence[str], layout: Layout, arena: ArenaParams, robot: RobotParams, rng: np.random.Generator
+) -> np.ndarray:
     """Validate ``options["poses"]``: ``{agent: (x_m, y_m, heading_deg)}`` for some or all agents.
 
     Agents not given are placed at random, clear of the given ones.
@@ -364,8 +373,9 @@ def meeting_poses(
     )
 
 
-def _place_others(rng, poses: dict, others: list[int], layout: Layout, arena: ArenaParams, robot: RobotParams,
-                  max_attempts: int) -> bool:
+def _place_others(
+    rng, poses: dict, others: list[int], layout: Layout, arena: ArenaParams, robot: RobotParams, max_attempts: int
+) -> bool:
     """Add the robots not in the pair to ``poses``, out of the pair's view (see the module docstring)."""
     pair = list(poses.values())
     for k in others:
@@ -375,13 +385,18 @@ def _place_others(rng, poses: dict, others: list[int], layout: Layout, arena: Ar
             phi = math.pi * (2.0 * float(u[2]) - 1.0)
             if not pose_is_free(x, y, [p[:2] for p in poses.values()], layout, arena, robot):
                 continue
-            if any(math.hypot(x - p[0], y - p[1]) < _CLEAR_DISTANCE_M or _off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG
-                   for p in pair):
+            if any(
+                math.hypot(x - p[0], y - p[1]) < _CLEAR_DISTANCE_M or _off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG
+                for p in pair
+            ):
                 continue
             # with four robots or more, the bystanders must not meet each other either
             placed = [poses[m] for m in others if m in poses]
-            if any(_off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG or _off_heading_deg((x, y, phi), p[0], p[1])
-                   <= _CLEAR_ANGLE_DEG for p in placed):
+            if any(
+                _off_heading_deg(p, x, y) <= _CLEAR_ANGLE_DEG
+                or _off_heading_deg((x, y, phi), p[0], p[1]) <= _CLEAR_ANGLE_DEG
+                for p in placed
+            ):
                 continue
             poses[k] = (x, y, phi)
             break

@@ -35,29 +35,37 @@ __all__ = ["compare", "format_comparison"]
 
 def _episodes(result: object, name: str) -> list[list[RobotRecord]]:
     if not isinstance(result, Mapping):
-        raise TypeError(f"{name}: expected an evaluate result (a mapping, as `coopfdi evaluate` writes it), "
-                        f"got {type(result).__name__}")
+        raise TypeError(
+            f"{name}: expected an evaluate result (a mapping, as `coopfdi evaluate` writes it), "
+            f"got {type(result).__name__}"
+        )
     seeds = result.get("seeds")
     if not (isinstance(seeds, list) and len(seeds) == 2 and all(isinstance(x, int) for x in seeds)):
         raise ValueError(f"{name}: expected 'seeds', the first and last seed [S, S + N - 1], got {seeds!r}")
     records = result.get("records")
     if not isinstance(records, list) or not records or not all(isinstance(ep, list) for ep in records):
-        raise ValueError(f"{name}: expected 'records', a non-empty list of episodes (lists of robot records), "
-                         f"got {type(records).__name__}")
+        raise ValueError(
+            f"{name}: expected 'records', a non-empty list of episodes (lists of robot records), "
+            f"got {type(records).__name__}"
+        )
     return [[RobotRecord.from_dict(r) for r in ep] for ep in records]
 
 
 def _check_same_robots(a: Mapping, b: Mapping, ea: list, eb: list) -> None:
     if a.get("seeds") != b.get("seeds") or len(ea) != len(eb):
-        raise ValueError(f"compare: expected two evaluations on the same seeds, got seeds {a.get('seeds')} "
-                         f"({len(ea)} episodes) and {b.get('seeds')} ({len(eb)} episodes)")
+        raise ValueError(
+            f"compare: expected two evaluations on the same seeds, got seeds {a.get('seeds')} "
+            f"({len(ea)} episodes) and {b.get('seeds')} ({len(eb)} episodes)"
+        )
     for k, (pa, pb) in enumerate(zip(ea, eb)):
         if len(pa) != len(pb):
             raise ValueError(f"compare: episode {k} has {len(pa)} robots in A and {len(pb)} in B")
         for i, (ra, rb) in enumerate(zip(pa, pb)):
             if ra.fault != rb.fault or ra.onset_s != rb.onset_s:
-                raise ValueError(f"compare: episode {k}, robot {i}: expected the same fault in both, got "
-                                 f"{ra.fault!r} at {ra.onset_s} s in A and {rb.fault!r} at {rb.onset_s} s in B")
+                raise ValueError(
+                    f"compare: episode {k}, robot {i}: expected the same fault in both, got "
+                    f"{ra.fault!r} at {ra.onset_s} s in A and {rb.fault!r} at {rb.onset_s} s in B"
+                )
 
 
 class _Paired:
@@ -114,7 +122,10 @@ def compare(a: Mapping, b: Mapping, resamples: int = 4000, seed: int = 0) -> dic
                     ttd[key].add(k, da, db)
     draws = np.random.default_rng(int(seed)).integers(n_ep, size=(int(resamples), n_ep))
     return {
-        "a": a.get("policy"), "b": b.get("policy"), "seeds": a.get("seeds"), "episodes": n_ep,
+        "a": a.get("policy"),
+        "b": b.get("policy"),
+        "seeds": a.get("seeds"),
+        "episodes": n_ep,
         "resamples": int(resamples),
         "accuracy": {c: p.figure(draws) for c, p in acc.items()},
         "time_to_correct_s": {c: p.figure(draws) for c, p in ttc.items()},
@@ -135,10 +146,12 @@ def _row(label: str, fig: dict, percent: bool = False) -> str:
 
 def format_comparison(c: dict) -> str:
     """The comparison as a plain-text table."""
-    lines = [f"coopfdi compare: A = {c['a']}, B = {c['b']}, {c['episodes']} episodes, seeds "
-             f"{c['seeds'][0]}..{c['seeds'][1]}; A - B with 95 % paired bootstrap intervals "
-             f"({c['resamples']} resamples of the episodes)",
-             f"{'figure':34s} {'n':>5s} {'A':>7s} {'B':>7s} {'A - B':>7s}  interval"]
+    lines = [
+        f"coopfdi compare: A = {c['a']}, B = {c['b']}, {c['episodes']} episodes, seeds "
+        f"{c['seeds'][0]}..{c['seeds'][1]}; A - B with 95 % paired bootstrap intervals "
+        f"({c['resamples']} resamples of the episodes)",
+        f"{'figure':34s} {'n':>5s} {'A':>7s} {'B':>7s} {'A - B':>7s}  interval",
+    ]
     for cls, fig in c["accuracy"].items():
         lines.append(_row(f"accuracy, {cls} (%)", fig, percent=True))
     for cls, fig in c["time_to_correct_s"].items():
@@ -146,6 +159,8 @@ def format_comparison(c: dict) -> str:
     for cls, fig in c["time_to_diagnosis_s"].items():
         lines.append(_row(f"time to diagnosis, {cls} (s)", fig))
     lines.append(_row("episode return (team)", c["episode_return"]))
-    lines.append("(time to correct: over the robots both diagnose right; time to diagnosis: over every faulty "
-                 "robot, an undiagnosed one counting until the episode's end)")
+    lines.append(
+        "(time to correct: over the robots both diagnose right; time to diagnosis: over every faulty "
+        "robot, an undiagnosed one counting until the episode's end)"
+    )
     return "\n".join(lines)

@@ -125,7 +125,6 @@ Version history
   onset (it had stopped when the latched isolation happened to name the fault).
 """
 
-
 from __future__ import annotations
 
 import numbers
@@ -241,13 +240,18 @@ class _TaskCore:
             episode_seed = int(self.seed_rng.integers(DRAWN_SEED_LOW, 2**62))
         options = {} if options is None else dict(options)
         if options.get("faults") is None:
-            options["faults"] = self.faults.sample(episode_seed, self.sim.agents, self.sim.robot.sonar_range_m,
-                                                   sensors=self.diagnoser is not None, episode_s=self.sim.episode_s)
+            options["faults"] = self.faults.sample(
+                episode_seed,
+                self.sim.agents,
+                self.sim.robot.sonar_range_m,
+                sensors=self.diagnoser is not None,
+                episode_s=self.sim.episode_s,
+            )
         return episode_seed, options
 
     def start(self, episode_seed: int, infos: list[dict]) -> None:
         self.episode_seed = episode_seed
-        self.last_met = np.full((self.n, self.n), -10**9, dtype=np.int64)
+        self.last_met = np.full((self.n, self.n), -(10**9), dtype=np.int64)
         self.last_partner = np.zeros((self.n, self.n), dtype=np.float32)
         self.scorer.reset(infos)
         for info in infos:
@@ -286,14 +290,18 @@ class _TaskCore:
 class TaskReward(BaseParallelWrapper):
     """The task's reward on the PettingZoo stack (see the module docstring for the manual)."""
 
-    def __init__(self, env, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
-                 memory_steps: int = 300):
+    def __init__(
+        self, env, rewards: RewardParams | None = None, faults: TaskFaults | None = None, memory_steps: int = 300
+    ):
         super().__init__(env)
         self._core = core = _TaskCore(env, rewards, faults, memory_steps)
         self.metadata = env.metadata
         inner = env.observation_space(env.possible_agents[0])
-        box = spaces.Box(np.concatenate([inner.low, core.feat_low]).astype(np.float32),
-                         np.concatenate([inner.high, core.feat_high]).astype(np.float32), dtype=np.float32)
+        box = spaces.Box(
+            np.concatenate([inner.low, core.feat_low]).astype(np.float32),
+            np.concatenate([inner.high, core.feat_high]).astype(np.float32),
+            dtype=np.float32,
+        )
         self._obs_spaces = {a: box for a in env.possible_agents}
 
     def observation_space(self, agent):
@@ -334,16 +342,22 @@ class TaskReward(BaseParallelWrapper):
 class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     """The task's reward on a coopfdi gym stack; the reward is the sum over the robots."""
 
-    def __init__(self, env: gymnasium.Env, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
-                 memory_steps: int = 300):
+    def __init__(
+        self,
+        env: gymnasium.Env,
+        rewards: RewardParams | None = None,
+        faults: TaskFaults | None = None,
+        memory_steps: int = 300,
+    ):
         gymnasium.utils.RecordConstructorArgs.__init__(self, rewards=rewards, faults=faults, memory_steps=memory_steps)
         gymnasium.Wrapper.__init__(self, env)
         self._core = core = _TaskCore(env, rewards, faults, memory_steps)
         n = core.n
         low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(core.feat_low, (n, 1))], axis=1)
         high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(core.feat_high, (n, 1))], axis=1)
-        self.observation_space = spaces.Box(low.reshape(-1).astype(np.float32), high.reshape(-1).astype(np.float32),
-                                            dtype=np.float32)
+        self.observation_space = spaces.Box(
+            low.reshape(-1).astype(np.float32), high.reshape(-1).astype(np.float32), dtype=np.float32
+        )
 
     @property
     def records(self) -> list[RobotRecord]:
@@ -370,10 +384,16 @@ class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 # --------------------------------------------------------------------------------------------
 
 
-def make_task_parallel_env(*, max_cycles: int = MAX_CYCLES, rewards: RewardParams | None = None,
-                           faults: TaskFaults | None = None, memory_steps: int = 300,
-                           sample_count: str | int = "eq14", render_mode: str | None = None,
-                           **env_config) -> TaskReward:
+def make_task_parallel_env(
+    *,
+    max_cycles: int = MAX_CYCLES,
+    rewards: RewardParams | None = None,
+    faults: TaskFaults | None = None,
+    memory_steps: int = 300,
+    sample_count: str | int = "eq14",
+    render_mode: str | None = None,
+    **env_config,
+) -> TaskReward:
     """The task as a PettingZoo parallel env (see the module docstring for the manual).
 
     ``env_config``: the core env's keywords (``plant``, ``noise``, ``robot``, ``arena``,
@@ -385,9 +405,17 @@ def make_task_parallel_env(*, max_cycles: int = MAX_CYCLES, rewards: RewardParam
     return TaskReward(env, rewards=rewards, faults=faults, memory_steps=memory_steps)
 
 
-def make_task_gym_env(*, n_robots: int = 3, max_cycles: int = MAX_CYCLES, rewards: RewardParams | None = None, faults: TaskFaults | None = None,
-                      memory_steps: int = 300, sample_count: str | int = "eq14", render_mode: str | None = None,
-                      **env_config) -> GymTaskReward:
+def make_task_gym_env(
+    *,
+    n_robots: int = 3,
+    max_cycles: int = MAX_CYCLES,
+    rewards: RewardParams | None = None,
+    faults: TaskFaults | None = None,
+    memory_steps: int = 300,
+    sample_count: str | int = "eq14",
+    render_mode: str | None = None,
+    **env_config,
+) -> GymTaskReward:
     """The task as a gym env: the centralised team (``n_robots=3``) or one robot alone (1, layer 1 only).
 
     ``max_cycles`` sets the progress entry's scale and the longest valid onset; the episode ends
@@ -411,6 +439,9 @@ def register_task_envs() -> None:
 
     for env_id, n in ((TEAM_ID, 3), (SINGLE_ID, 1)):
         if env_id not in registry:
-            register(id=env_id, entry_point="coopfdi_env.task:make_task_gym_env", max_episode_steps=MAX_CYCLES,
-                     kwargs={"n_robots": n})
-
+            register(
+                id=env_id,
+                entry_point="coopfdi_env.task:make_task_gym_env",
+                max_episode_steps=MAX_CYCLES,
+                kwargs={"n_robots": n},
+            )

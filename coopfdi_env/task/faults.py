@@ -35,12 +35,23 @@ class TaskFaults:
         lo, hi = self.onset_range_s
         if episode_s is not None:
             lo, hi = min(lo, episode_s), min(hi, episode_s)
-        return FaultDistribution(p_healthy=self.p_healthy, p_actuator=self.p_actuator, p_sensor=self.p_sensor,
-                                 onset_range_s=(lo, hi), actuator_faults=tuple(self.actuator_faults),
-                                 sensor_faults=tuple(self.sensor_faults))
+        return FaultDistribution(
+            p_healthy=self.p_healthy,
+            p_actuator=self.p_actuator,
+            p_sensor=self.p_sensor,
+            onset_range_s=(lo, hi),
+            actuator_faults=tuple(self.actuator_faults),
+            sensor_faults=tuple(self.sensor_faults),
+        )
 
-    def sample(self, episode_seed: int, agents: Sequence[str], sonar_range_m: float,
-               sensors: bool = True, episode_s: float | None = None) -> list[dict]:
+    def sample(
+        self,
+        episode_seed: int,
+        agents: Sequence[str],
+        sonar_range_m: float,
+        sensors: bool = True,
+        episode_s: float | None = None,
+    ) -> list[dict]:
         """The episode's faults as ``options["faults"]`` entries, from ``episode_seed`` alone.
 
         ``sensors=False`` (a robot alone: no layer 2) draws actuator faults where a sensor fault

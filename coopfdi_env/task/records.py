@@ -37,8 +37,6 @@ def fault_class(fault: str | None) -> str:
     return fault.split("_")[0]  # sonar, compass
 
 
-
-
 def sensor_of(fault: str | None) -> str | None:
     """The sensor (``sonar``, ``compass``) of a sensor fault's name; None for any other fault or None."""
     return fault.split("_")[0] if fault in SENSOR_FAULTS else None
@@ -188,12 +186,16 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "accuracy_faulty": _mean([r.correct for r in faulty]),
         "time_to_correct_s": times,
         "time_to_diagnosis_s": censored,
-        "sensor_isolated": _mean([(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty"
-                                  for r in sensor]),
+        "sensor_isolated": _mean(
+            [(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty" for r in sensor]
+        ),
         "layer1_right": layer1,
         "false_sensor_isolations_per_episode": sum(
             rep["status"] == "faulty" and sensor != sensor_of(r.fault)
-            for r in robots for sensor, rep in (r.sensors or {}).items()) / n_ep,
+            for r in robots
+            for sensor, rep in (r.sensors or {}).items()
+        )
+        / n_ep,
         "collisions_misdiagnosed_per_episode": sum(r.misdiagnosed_collisions for r in robots) / n_ep,
         "false_alarms_per_episode": sum(r.false_alarm for r in robots) / n_ep,
         "episode_return": {"mean": _mean(returns), "std": float(np.std(returns)) if returns else None},
@@ -207,4 +209,3 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
 def _mean(values) -> float | None:
     values = [float(v) for v in values]
     return float(np.mean(values)) if values else None
-

@@ -67,7 +67,6 @@ class RewardParams:
         return asdict(self)
 
 
-
 class TaskScorer:
     """Rewards and the episode ledger from the infos of each step (see the module docstring).
 
@@ -91,13 +90,15 @@ class TaskScorer:
         self._last_contact_s = [-math.inf] * self.n
         self._partner: list[int | None] = [None] * self.n
         # potentials of each robot's layer-2 diagnosis
-        self._sensor_score = [dict.fromkeys(("correct_sensor", "correct_kind", "wrong_sensor"), 0.0)
-                              for _ in range(self.n)]
+        self._sensor_score = [
+            dict.fromkeys(("correct_sensor", "correct_kind", "wrong_sensor"), 0.0) for _ in range(self.n)
+        ]
         for i, info in enumerate(infos):
             self.records[i].sensors = _sensors(info)
 
-    def step(self, infos: Sequence[dict], time_before_s: float, time_after_s: float,
-             meetings: Sequence[tuple[int, int]] = ()) -> np.ndarray:
+    def step(
+        self, infos: Sequence[dict], time_before_s: float, time_after_s: float, meetings: Sequence[tuple[int, int]] = ()
+    ) -> np.ndarray:
         p = self.params
         n = self.n
         terms = [dict.fromkeys(TERMS, 0.0) for _ in range(n)]
@@ -195,8 +196,21 @@ class TaskScorer:
         return rewards
 
 
-TERMS = ("correct_isolation", "wrong_isolation", "dismissal", "wrong_dismissal", "correct_sensor", "correct_kind",
-          "wrong_sensor", "undiagnosed", "collision", "contact", "probe", "meeting", "repeat_meeting")
+TERMS = (
+    "correct_isolation",
+    "wrong_isolation",
+    "dismissal",
+    "wrong_dismissal",
+    "correct_sensor",
+    "correct_kind",
+    "wrong_sensor",
+    "undiagnosed",
+    "collision",
+    "contact",
+    "probe",
+    "meeting",
+    "repeat_meeting",
+)
 
 
 def _sensors(info: dict) -> dict:

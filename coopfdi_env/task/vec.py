@@ -54,8 +54,10 @@ class ParallelVecEnv(VecEnv):
                 raise ValueError(f"every env must have the agents {self.agents}, got {list(e.possible_agents)}")
             for a in self.agents:
                 if e.observation_space(a) != obs_space or e.action_space(a) != act_space:
-                    raise ValueError(f"agent {a!r}: expected the spaces of {self.agents[0]!r} (parameter sharing "
-                                     f"needs identical spaces), got {e.observation_space(a)}, {e.action_space(a)}")
+                    raise ValueError(
+                        f"agent {a!r}: expected the spaces of {self.agents[0]!r} (parameter sharing "
+                        f"needs identical spaces), got {e.observation_space(a)}, {e.action_space(a)}"
+                    )
         self._env_seeds: list[int | None] = [None] * len(self.envs)
         self._env_options: list[dict] = [{} for _ in self.envs]
         super().__init__(len(self.envs) * self.n_agents, obs_space, act_space)
@@ -112,8 +114,10 @@ class ParallelVecEnv(VecEnv):
             obs, rew, terms, truncs, step_infos = env.step(acts)
             ended = [bool(terms[agent] or truncs[agent]) for agent in self.agents]
             if any(ended) and not all(ended):
-                raise RuntimeError(f"env {k}: some agents ended and others did not ({dict(zip(self.agents, ended))}); "
-                                   "this adapter needs agents that end together")
+                raise RuntimeError(
+                    f"env {k}: some agents ended and others did not ({dict(zip(self.agents, ended))}); "
+                    "this adapter needs agents that end together"
+                )
             for a, agent in enumerate(self.agents):
                 idx = k * n + a
                 rewards[idx] = rew[agent]

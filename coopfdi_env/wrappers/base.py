@@ -101,8 +101,10 @@ class _Driver:
     def __init__(self, env, layer: Layer, observe: bool, inner_width: int):
         self.sim = _sim_of(env)
         if find_layer(env, type(layer)) is not None:
-            raise ValueError(f"{type(layer).__name__}: this env is already wrapped in the same FDI layer "
-                             f"(info['fdi'][{layer.key!r}] would be written twice); wrap each layer once")
+            raise ValueError(
+                f"{type(layer).__name__}: this env is already wrapped in the same FDI layer "
+                f"(info['fdi'][{layer.key!r}] would be written twice); wrap each layer once"
+            )
         self.layer, self.observe = layer, observe
         layer.bind(self.sim)
         self.n, self.inner_width = self.sim.n, inner_width
@@ -111,7 +113,7 @@ class _Driver:
 
     def split(self, actions: np.ndarray) -> np.ndarray:
         """(n, width) validated actions -> (n, inner_width) actions for the inner env."""
-        extra = actions[:, self.inner_width:] if self.layer.action_extra else None
+        extra = actions[:, self.inner_width :] if self.layer.action_extra else None
         inner = actions[:, : self.inner_width].copy()
         inner[:, :2] = self.layer.before_step(inner[:, :2], extra)
         return inner
@@ -139,8 +141,11 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         inner_act = env.action_space(env.possible_agents[0])
         if observe:
             d = self._driver
-            box = spaces.Box(np.concatenate([inner_obs.low, d.feat_low]).astype(np.float32),
-                             np.concatenate([inner_obs.high, d.feat_high]).astype(np.float32), dtype=np.float32)
+            box = spaces.Box(
+                np.concatenate([inner_obs.low, d.feat_low]).astype(np.float32),
+                np.concatenate([inner_obs.high, d.feat_high]).astype(np.float32),
+                dtype=np.float32,
+            )
         else:
             box = inner_obs
         self._obs_spaces = {a: box for a in env.possible_agents}
@@ -174,8 +179,7 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         unknown = [a for a in actions if a not in live]
         missing = [a for a in live if a not in actions]
         if unknown or missing:
-            raise ValueError(f"actions: expected one action for each of {live}; "
-                             f"unknown {unknown}, missing {missing}")
+            raise ValueError(f"actions: expected one action for each of {live}; unknown {unknown}, missing {missing}")
         if len(live) != d.n:
             raise ValueError("step() after the episode ended; call reset()")
         rows = stack_commands(actions, live, d.width)
@@ -199,8 +203,9 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         if observe:
             low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(d.feat_low, (n, 1))], axis=1)
             high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(d.feat_high, (n, 1))], axis=1)
-            self.observation_space = spaces.Box(low.reshape(-1).astype(np.float32),
-                                                high.reshape(-1).astype(np.float32), dtype=np.float32)
+            self.observation_space = spaces.Box(
+                low.reshape(-1).astype(np.float32), high.reshape(-1).astype(np.float32), dtype=np.float32
+            )
         if layer.action_extra:
             self.action_space = spaces.Box(-1.0, 1.0, (n * d.width,), np.float32)
 

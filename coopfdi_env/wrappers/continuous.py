@@ -62,8 +62,9 @@ class ContinuousLayer(Layer):
 
     key = "continuous"
 
-    def __init__(self, probe: str = "off", backend: str = "numpy", residual: str | None = None,
-                 params: BankParams | None = None):
+    def __init__(
+        self, probe: str = "off", backend: str = "numpy", residual: str | None = None, params: BankParams | None = None
+    ):
         if params is None:
             params = BankParams()
         if not isinstance(params, BankParams):
@@ -77,8 +78,7 @@ class ContinuousLayer(Layer):
         self._request: np.ndarray | None = None
 
     def bind(self, sim) -> None:
-        self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend,
-                                           self.probe)
+        self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend, self.probe)
         self._unit_rad_s = sim.robot.max_wheel_speed_rad_s
         self._eye = np.eye(len(PROBE_STATES), dtype=np.float32)
         self._state_index = {s: k for k, s in enumerate(PROBE_STATES)}
@@ -110,10 +110,18 @@ class ContinuousLayer(Layer):
 class GymContinuousFDI(GymFDIWrapper):
     """ContinuousFDI on a coopfdi gym env (a ``gymnasium.Wrapper``); see the module docstring."""
 
-    def __init__(self, env, probe: str = "off", observe: bool = False, backend: str = "numpy",
-                 residual: str = "innovation", params: BankParams | None = None):
-        gymnasium.utils.RecordConstructorArgs.__init__(self, probe=probe, observe=observe, backend=backend,
-                                                       residual=residual, params=params)
+    def __init__(
+        self,
+        env,
+        probe: str = "off",
+        observe: bool = False,
+        backend: str = "numpy",
+        residual: str = "innovation",
+        params: BankParams | None = None,
+    ):
+        gymnasium.utils.RecordConstructorArgs.__init__(
+            self, probe=probe, observe=observe, backend=backend, residual=residual, params=params
+        )
         _check_observe(observe)
         super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
 
@@ -121,8 +129,15 @@ class GymContinuousFDI(GymFDIWrapper):
 class ParallelContinuousFDI(ParallelFDIWrapper):
     """ContinuousFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
 
-    def __init__(self, env, probe: str = "off", observe: bool = False, backend: str = "numpy",
-                 residual: str = "innovation", params: BankParams | None = None):
+    def __init__(
+        self,
+        env,
+        probe: str = "off",
+        observe: bool = False,
+        backend: str = "numpy",
+        residual: str = "innovation",
+        params: BankParams | None = None,
+    ):
         _check_observe(observe)
         super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
 
@@ -132,8 +147,14 @@ def _check_observe(observe) -> None:
         raise TypeError(f"observe: expected a bool, got {observe!r}")
 
 
-def ContinuousFDI(env, probe: str = "off", observe: bool = False, backend: str = "numpy",
-                  residual: str = "innovation", params: BankParams | None = None):
+def ContinuousFDI(
+    env,
+    probe: str = "off",
+    observe: bool = False,
+    backend: str = "numpy",
+    residual: str = "innovation",
+    params: BankParams | None = None,
+):
     """Wrap ``env`` with the continuous FDI layer (see the module docstring for the manual).
 
     Returns a :class:`ParallelContinuousFDI` (a PettingZoo ``BaseParallelWrapper``) for a

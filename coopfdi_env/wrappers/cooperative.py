@@ -96,10 +96,12 @@ class CooperativeLayer(Layer):
 
     def features(self) -> np.ndarray:
         sim, m = self.sim, self.sim.last
-        status = np.stack([
-            np.concatenate([self._eye[self._status_index[self.diagnoser.report(i)[s]["status"]]] for s in SENSORS])
-            for i in range(sim.n)
-        ])
+        status = np.stack(
+            [
+                np.concatenate([self._eye[self._status_index[self.diagnoser.report(i)[s]["status"]]] for s in SENSORS])
+                for i in range(sim.n)
+            ]
+        )
         order = sim.peer_order
         visible = m.visible[self._rows, order]
         bearing = m.bearing_deg[self._rows, order]
@@ -117,9 +119,10 @@ def _check_observe(observe) -> None:
 class GymCooperativeFDI(GymFDIWrapper):
     """CooperativeFDI on ``coopfdi_env/CoopRobots-v0`` (a ``gymnasium.Wrapper``); see the module docstring."""
 
-    def __init__(self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
-        gymnasium.utils.RecordConstructorArgs.__init__(self, sample_count=sample_count, observe=observe,
-                                                       params=params)
+    def __init__(
+        self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None
+    ):
+        gymnasium.utils.RecordConstructorArgs.__init__(self, sample_count=sample_count, observe=observe, params=params)
         _check_observe(observe)
         super().__init__(env, CooperativeLayer(sample_count, params), observe)
 
@@ -127,7 +130,9 @@ class GymCooperativeFDI(GymFDIWrapper):
 class ParallelCooperativeFDI(ParallelFDIWrapper):
     """CooperativeFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
 
-    def __init__(self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
+    def __init__(
+        self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None
+    ):
         _check_observe(observe)
         super().__init__(env, CooperativeLayer(sample_count, params), observe)
 

@@ -65,7 +65,9 @@ def test_each_fault_is_isolated_in_95_percent_of_runs(fault, residual):
     wrong = Counter(result["isolated"][i] for i in range(n) if i not in right)
     detect_s = np.mean(result["detect"][right] - onsets[right] + 1) * DT_S
     isolate_s = np.mean(result["isolate"][right] - onsets[right] + 1) * DT_S
-    print(f"{fault} ({residual}): {len(right)}/{n} right, detection {detect_s:.2f} s, isolation {isolate_s:.2f} s, other {dict(wrong)}")
+    print(
+        f"{fault} ({residual}): {len(right)}/{n} right, detection {detect_s:.2f} s, isolation {isolate_s:.2f} s, other {dict(wrong)}"
+    )
     assert len(right) >= 95, f"{fault}: {len(right)}/{n} isolated right; the others: {dict(wrong)}"
     assert isolate_s < 3.0
 

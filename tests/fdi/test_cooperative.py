@@ -577,7 +577,11 @@ def test_report_is_fresh_plain_python():
         ({"sample_count": 2.5}, TypeError, r"sample_count: expected .* got 2.5"),
         ({"sample_count": True}, TypeError, r"sample_count: expected .* got True"),
         ({"max_samples": 0}, ValueError, r"max_samples: expected an int >= 1 or None, got 0"),
-        ({"bearing_tolerance_deg": 95.0}, ValueError, r"bearing_tolerance_deg: expected a value in \(0, 90\), got 95.0"),
+        (
+            {"bearing_tolerance_deg": 95.0},
+            ValueError,
+            r"bearing_tolerance_deg: expected a value in \(0, 90\), got 95.0",
+        ),
         ({"meeting_range_m": -1}, ValueError, r"meeting_range_m: expected a finite value > 0, got -1"),
         ({"consistency_sigmas": 0.0}, ValueError, r"consistency_sigmas: expected a value > 0 or None"),
         ({"missed_detection_prob": 0.0}, ValueError, r"missed_detection_prob: expected a probability"),

@@ -107,7 +107,12 @@ def test_noise_covariances(models):
 def test_models_reproduce_the_synthetic_plant_exactly(models, index):
     """Noise-free, every model's X' = A X + B U and Y = C X is exactly what the plant does."""
     name = HYPOTHESES[index]
-    plant = SynthPlant([name], [0], seed=0, noise=noise_preset("paper_layer1", ROBOT, encoder_rad_s=0.0, rate_rad_s=0.0, compass_deg=0.0))
+    plant = SynthPlant(
+        [name],
+        [0],
+        seed=0,
+        noise=noise_preset("paper_layer1", ROBOT, encoder_rad_s=0.0, rate_rad_s=0.0, compass_deg=0.0),
+    )
     rng = np.random.default_rng(index)
     x = np.zeros(3)
     for _ in range(50):
@@ -167,7 +172,13 @@ def test_bank_params_type_errors(kwargs, match):
 
 def test_bank_params_defaults_are_the_papers():
     prm = BankParams()
-    assert (prm.p_detect, prm.detect_steps, prm.p_isolate, prm.prob_floor, prm.slip_factor) == (0.01, 3, 0.99, 1e-4, 0.4)
+    assert (prm.p_detect, prm.detect_steps, prm.p_isolate, prm.prob_floor, prm.slip_factor) == (
+        0.01,
+        3,
+        0.99,
+        1e-4,
+        0.4,
+    )
     assert prm.residual == "innovation"
     assert isinstance(BankParams(p_detect=1 / 50).p_detect, float)
 
