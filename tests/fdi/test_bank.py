@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synth import DT_S, RandomCommands, SynthPlant
 
 from coopfdi_env.fdi.bank import (
     BACKENDS,
@@ -16,6 +15,8 @@ from coopfdi_env.fdi.bank import (
 )
 from coopfdi_env.fdi.models import BankParams, build_models
 from coopfdi_env.sim.config import RobotParams, noise_preset
+
+from helpers.synth import DT_S, RandomCommands, SynthPlant
 
 ROBOT = RobotParams()
 NOISE = noise_preset("paper_layer1", ROBOT)

@@ -6,11 +6,12 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from synth import DT_S, RandomCommands, SynthPlant, run_detector
 
 from coopfdi_env.fdi.continuous import PROBE_MODES, ContinuousDetector
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
+
+from helpers.synth import DT_S, RandomCommands, SynthPlant, run_detector
 
 ROBOT = RobotParams()
 NOISE = noise_preset("paper_layer1", ROBOT)

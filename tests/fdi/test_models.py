@@ -6,10 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from synth import DT_S, SynthPlant
 
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams, build_models, lambda_mu
 from coopfdi_env.sim.config import RobotParams, noise_preset
+
+from helpers.synth import DT_S, SynthPlant
 
 ROBOT = RobotParams()
 NOISE = noise_preset("paper_layer1", ROBOT)

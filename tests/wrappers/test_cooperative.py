@@ -14,7 +14,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
-from test_envs import _rollout, _same
 
 import coopfdi_env
 from coopfdi_env.control.meeting import MeetingPolicy
@@ -24,6 +23,8 @@ from coopfdi_env.sim.config import ArenaParams
 from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
+
+from helpers.envs import rollout, same
 
 SENSOR_KEYS = {"status", "kind", "magnitude"}
 TRUTH_KEYS = {"fault", "onset_s", "magnitude", "in_collision"}
@@ -105,9 +106,9 @@ def test_observe_features_follow_a_meeting():
 
 def test_wrapped_determinism_random_actions():
     make = lambda: CooperativeFDI(coopfdi_env.parallel_env(max_cycles=150), observe=True)  # noqa: E731
-    a, b = _rollout(make(), 4, 300), _rollout(make(), 4, 300)
-    assert _same(a, b)
-    assert not _same(a, _rollout(make(), 5, 300))
+    a, b = rollout(make(), 4, 300), rollout(make(), 4, 300)
+    assert same(a, b)
+    assert not same(a, rollout(make(), 5, 300))
 
 
 def _policy_rollout(seed: int, steps: int):
@@ -128,7 +129,7 @@ def test_wrapped_determinism_through_meetings():
     """The same seeds with meetings (and status changes) in them: identical to the bit."""
     (a, meetings), (b, _) = _policy_rollout(3, 400), _policy_rollout(3, 400)
     assert meetings >= 2
-    assert _same(a, b)
+    assert same(a, b)
     assert a[-1][-1]["robot_1"]["fdi"]["cooperative"] != {  # the statuses did move
         "sonar": {"status": "unknown", "kind": None, "magnitude": None},
         "compass": {"status": "unknown", "kind": None, "magnitude": None},

@@ -187,17 +187,17 @@ def test_user_detector_lands_in_the_tables(tmp_path):
         "--workers",
         "1",
         "--detector",
-        "test_detectors:NeverAlarms",
+        "helpers.detectors:NeverAlarms",
         "--out",
         str(tmp_path),
     ]
     assert cli.main(argv) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     l1 = res["plants"]["kinematic"]["layer1"]
-    assert l1["detector"] == "test_detectors:NeverAlarms"
+    assert l1["detector"] == "helpers.detectors:NeverAlarms"
     assert all(row[0] in (100.0, None) for row in l1["confusion_percent"])  # never isolates: column H0
-    assert set(res["plants"]["kinematic"]["layer1_comparison"]) == {"test_detectors:NeverAlarms", "bank", "cusum"}
-    assert "`test_detectors:NeverAlarms`" in (tmp_path / "report.md").read_text()
+    assert set(res["plants"]["kinematic"]["layer1_comparison"]) == {"helpers.detectors:NeverAlarms", "bank", "cusum"}
+    assert "`helpers.detectors:NeverAlarms`" in (tmp_path / "report.md").read_text()
 
 
 def test_layer2_does_not_depend_on_the_plant():

@@ -22,24 +22,9 @@ from coopfdi_env.sim.envs import SingleRobotEnv
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers import ContinuousFDI
 
+from helpers.detectors import NeverAlarms
+
 ROBOT, NOISE = RobotParams(), noise_preset("paper_layer1")
-
-
-class NeverAlarms:
-    """The smallest detector a user can write: it never detects anything."""
-
-    name = "never"
-    hypotheses = None
-    latches = False
-
-    def __init__(self, *, robot, dt_s, noise, n_robots=1):
-        self.n = n_robots
-
-    def reset(self):
-        pass
-
-    def update(self, y, u):
-        return Decision([False] * self.n, [None] * self.n)
 
 
 @pytest.mark.parametrize("cls", [BankDetector, BankPosteriorDetector, CusumDetector])
@@ -212,7 +197,7 @@ def test_resolve_detector_errors(spec, match):
 def test_resolve_detector():
     assert resolve_detector("cusum") is CusumDetector
     assert resolve_detector("coopfdi_env.fdi.detectors:BankDetector") is BankDetector
-    assert resolve_detector("test_detectors:NeverAlarms").name == "never"
+    assert resolve_detector("helpers.detectors:NeverAlarms").name == "never"
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env
 
+from helpers.envs import rollout, same
+
 GYM_IDS = ["coopfdi_env/SingleRobot-v0", "coopfdi_env/CoopRobots-v0"]
 PLANTS = ["pymunk", "kinematic"]
 
@@ -59,45 +61,22 @@ def test_spaces_identical_and_stable():
     assert spaces[0].dtype == np.float32 and np.isfinite(spaces[0].low).all() and np.isfinite(spaces[0].high).all()
 
 
-def _rollout(env, seed, steps, options=None):
-    obs, infos = env.reset(seed=seed, options=options)
-    rng = np.random.default_rng(seed + 1)
-    trace = [(obs, infos)]
-    for _ in range(steps):
-        if not env.agents:
-            obs, infos = env.reset()
-            trace.append(("reset", obs, infos))
-        actions = {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
-        trace.append(env.step(actions))
-    return trace
-
-
-def _same(a, b):
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and np.array_equal(a, b)
-    return type(a) is type(b) and a == b
-
-
 @pytest.mark.parametrize("plant", PLANTS)
 def test_multistep_determinism(plant):
     """Two envs, same seed, 500 steps (with a reset in between): identical to the bit."""
-    a = _rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
-    b = _rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
-    assert _same(a, b)
-    c = _rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 8, 500)
-    assert not _same(a, c)
+    a = rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
+    b = rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
+    assert same(a, b)
+    c = rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 8, 500)
+    assert not same(a, c)
 
 
 _CHILD = """
 import pickle, sys, numpy as np
-sys.path.insert(0, {tests!r})
+sys.path.insert(0, {tests!r})  # the tests folder: the helpers package
 import coopfdi_env
-from test_envs import _rollout
-trace = _rollout(coopfdi_env.parallel_env(plant={plant!r}, max_cycles=300), 7, 500)
+from helpers.envs import rollout
+trace = rollout(coopfdi_env.parallel_env(plant={plant!r}, max_cycles=300), 7, 500)
 sys.stdout.buffer.write(pickle.dumps(trace))
 """
 
@@ -106,13 +85,13 @@ sys.stdout.buffer.write(pickle.dumps(trace))
 def test_determinism_across_processes(plant):
     import os
 
-    here = os.path.dirname(os.path.abspath(__file__))
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     out = subprocess.run(
         [sys.executable, "-c", _CHILD.format(tests=here, plant=plant)], capture_output=True, check=True
     )
     other = pickle.loads(out.stdout)
-    mine = _rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
-    assert _same(mine, other)
+    mine = rollout(coopfdi_env.parallel_env(plant=plant, max_cycles=300), 7, 500)
+    assert same(mine, other)
 
 
 def test_fault_schedule_independent_of_other_draws():
@@ -128,7 +107,7 @@ def test_unseeded_resets_follow_the_first_seed():
     a, b = coopfdi_env.parallel_env(), coopfdi_env.parallel_env()
     a.reset(seed=11)
     b.reset(seed=11)
-    assert _same(a.reset(), b.reset())
+    assert same(a.reset(), b.reset())
 
 
 def test_pickling_mid_episode():
@@ -139,7 +118,7 @@ def test_pickling_mid_episode():
     clone = pickle.loads(pickle.dumps(env))
     for _ in range(20):
         act = {a: np.array([0.3, -0.4], np.float32) for a in env.agents}
-        assert _same(env.step(act), clone.step(act))
+        assert same(env.step(act), clone.step(act))
 
 
 def test_gym_pickling_and_seeding():
@@ -147,7 +126,7 @@ def test_gym_pickling_and_seeding():
     o1, i1 = env.reset(seed=2)
     clone = pickle.loads(pickle.dumps(env))
     act = np.full(6, 0.4, np.float32)
-    assert _same(env.step(act), clone.step(act))
+    assert same(env.step(act), clone.step(act))
     o2, i2 = env.reset(seed=2)
     assert np.array_equal(o1, o2) and i1 == i2
 

@@ -8,13 +8,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
-from test_envs import _rollout, _same
 
 import coopfdi_env
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.runner.layer1 import bumper_run, layer1_run
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers import ContinuousFDI
+
+from helpers.envs import rollout, same
 
 CONTINUOUS_KEYS = {"probabilities", "detected", "isolated", "probe", "virtual_bumper"}
 VARIANTS = [dict(probe="off"), dict(probe="auto", observe=True), dict(probe="policy", observe=True)]
@@ -42,8 +43,8 @@ def test_gym_checkers_wrapped(env_id, kw):
 @pytest.mark.parametrize("kw", VARIANTS)
 def test_wrapped_determinism(kw):
     make = lambda: ContinuousFDI(coopfdi_env.parallel_env(max_cycles=200), **kw)  # noqa: E731
-    a, b = _rollout(make(), 4, 300), _rollout(make(), 4, 300)
-    assert _same(a, b)
+    a, b = rollout(make(), 4, 300), rollout(make(), 4, 300)
+    assert same(a, b)
 
 
 def test_info_contract_every_step():

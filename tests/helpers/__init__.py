@@ -1,0 +1,1 @@
+"""Test helpers (not tests): shared by several test modules."""
