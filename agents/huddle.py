@@ -125,8 +125,8 @@ class HuddlePolicy(MeetingPolicy):
         # per round, {robot: its partner}; a robot absent from a round is idle in it
         self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]
 
-    def reset(self) -> None:
-        super().reset()
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
         n = self.n
         self.steps = [0] * n  # each robot's clock: steps since the episode's start
         self.slot = [-1] * n

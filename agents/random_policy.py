@@ -22,9 +22,10 @@ class RandomPolicy:
         self.action_space = action_space
         self.reset(seed)
 
-    def reset(self, seed: int) -> None:
-        """A new episode: the generator restarts from ``seed``."""
-        self.rng = np.random.default_rng([int(seed), 0x4A4D])
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode: an int ``seed`` restarts the generator (None: it continues)."""
+        if seed is not None:
+            self.rng = np.random.default_rng([int(seed), 0x4A4D])
 
     def __call__(self, observations: dict) -> dict:
         low, high = self.action_space.low, self.action_space.high

@@ -59,8 +59,9 @@ class ScriptedBase:
         """The scripted variant's name."""
         return self.scripted.name
 
-    def reset(self, seed: int) -> None:
-        self.scripted.reset(int(seed))
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode of the scripted base (see :class:`coopfdi_env.control.Policy`)."""
+        self.scripted.reset(seed)
         self.base = {}
 
     def observe(self, observations: dict) -> dict:

@@ -100,12 +100,13 @@ class ScriptedPolicy:
         self.investigate_below = None if investigate_below is None else float(investigate_below)
         self.investigate_speed = float(investigate_speed)
         self.layout = obs_layout(n_agents)
+        self.meeting = MEETINGS[self.meeting_kind](self.n, seed=int(seed), done=self._met)
         self.reset(seed)
 
-    def reset(self, seed: int) -> None:
-        """A new episode."""
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode; an int ``seed`` restarts the meeting behaviour's generators."""
         self._obs: list[np.ndarray | None] = [None] * self.n
-        self.meeting = MEETINGS[self.meeting_kind](self.n, seed=int(seed), done=self._met)
+        self.meeting.reset(None if seed is None else int(seed))
         self.low_steps = np.zeros(self.n, dtype=int)
 
     def _met(self, i: int, j: int) -> bool:

@@ -57,7 +57,7 @@ class PPOPolicy:
         self.frame_stack = size // dim
         self.frames: FrameStack | None = None
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int | None = None) -> None:
         """A new episode: the frame stack starts empty (the policy itself is deterministic); a
         residual model's scripted base restarts from the episode's seed, as in training."""
         self.frames = None

@@ -4,10 +4,12 @@ Library code, not policies to benchmark: the campaigns of ``coopfdi reproduce`` 
 and the scripted and learned policies of ``agents/`` are built from them.
 
 * :class:`~coopfdi_env.control.wander.WanderPolicy`: ahead, away from what the sonar sees, varying a little;
-* :class:`~coopfdi_env.control.meeting.MeetingPolicy`: find a peer, face it at a set gap, hold, move on.
+* :class:`~coopfdi_env.control.meeting.MeetingPolicy`: find a peer, face it at a set gap, hold, move on;
+* :class:`~coopfdi_env.control.policy.Policy`: the interface every policy has (``reset(seed)``, ``__call__``).
 """
 
 from .meeting import MeetingParams, MeetingPolicy
+from .policy import Policy
 from .wander import WanderPolicy
 
-__all__ = ["WanderPolicy", "MeetingPolicy", "MeetingParams"]
+__all__ = ["Policy", "WanderPolicy", "MeetingPolicy", "MeetingParams"]

@@ -151,11 +151,15 @@ class MeetingPolicy:
             raise TypeError(f"done: expected a callable done(i, j) -> bool or None, got {done!r}")
         self.n, self.p, self.done = int(n_agents), params, done
         self.wander = WanderPolicy(n_agents=self.n, speed=0.6, seed=seed)
-        self.rng = np.random.default_rng([seed, 1])
-        self.reset()
+        self.reset(seed)
 
-    def reset(self) -> None:
-        """Forget every robot's state (call at the env's reset)."""
+    def reset(self, seed: int | None = None) -> None:
+        """Forget every robot's state (call at the env's reset); an int ``seed`` restarts the generators."""
+        if seed is not None:
+            self.wander.reset(seed)
+            self.rng = np.random.default_rng([seed, 1])
+        else:
+            self.wander.reset()
         n = self.n
         self.mode = [SEARCH] * n
         self.target: list[int | None] = [None] * n

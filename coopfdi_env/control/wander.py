@@ -17,11 +17,16 @@ class WanderPolicy:
     """
 
     def __init__(self, n_agents: int = 3, speed: float = 0.6, avoid_m: float = 0.45, seed: int = 0):
-        self.speed, self.avoid_m = speed, avoid_m
-        self.rng = np.random.default_rng(seed)
-        self.turning = np.zeros(n_agents, dtype=int)
-        self.turn_sign = np.ones(n_agents)
-        self.bias = np.zeros(n_agents)
+        self.n, self.speed, self.avoid_m = int(n_agents), speed, avoid_m
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """A new episode: every robot drives ahead again; an int ``seed`` restarts the generator."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.turning = np.zeros(self.n, dtype=int)
+        self.turn_sign = np.ones(self.n)
+        self.bias = np.zeros(self.n)
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         if self.turning[i] == 0 and obs[4] < self.avoid_m:
