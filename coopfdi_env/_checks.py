@@ -30,13 +30,16 @@ def integer(value, what: str, minimum: int) -> int:
     return int(value)
 
 
-def positive_fields(params, zero_ok: tuple[str, ...] = ()) -> None:
+def positive_fields(params, zero_ok: tuple[str, ...] = (), skip: tuple[str, ...] = ()) -> None:
     """Every field of the dataclass ``params`` finite and > 0 (>= 0 for those in ``zero_ok``).
 
     A field annotated ``int`` must be an int; any other, a real number (bools are refused in both).
+    Fields named in ``skip`` are left to the caller's own checks.
     """
     cls = type(params).__name__
     for f in fields(params):
+        if f.name in skip:
+            continue
         value = getattr(params, f.name)
         kind, what = (numbers.Integral, "an int") if f.type == "int" else (numbers.Real, "a real number")
         if isinstance(value, bool) or not isinstance(value, kind):

@@ -1,68 +1,58 @@
-"""A scripted meeting behaviour: find a peer, face it at a set distance, hold still, move on.
+"""A scripted meeting behaviour: find a peer, face it close up, hold until the check completes, move on.
 
 The cooperative FDI layer (paper section 4) tests sonars and compasses only while two robots
-meet: each sees the other in its camera, squarely in front, close enough, for the diagnoser's
-``n_readings`` steps. ``MeetingPolicy`` makes the team do that, closed loop, from each robot's
-own observation only (any coopfdi env, wrapped or not, whose observation starts with the core
-layout):
+meet. ``MeetingPolicy`` makes the team do that, closed loop, from each robot's own observation
+only (any coopfdi team env, wrapped or not, whose observation starts with the core layout):
 
 | index | used as |
 |---|---|
-| 4 | sonar distance ahead, m |
-| 5 + 2k, 6 + 2k | peer k in view (0/1), its bearing, deg, CCW positive; robot i's peer k is robot (i + 1 + k) mod n |
+| 4 | sonar distance ahead, m (only to wander without bumping into things) |
+| 5 + 3k, 6 + 3k, 7 + 3k | peer k in view (0/1), its bearing (deg, CCW positive), the camera's range to its centre (m); robot i's peer k is robot (i + 1 + k) mod n |
+
+It is built for the close-range meeting of ``CooperativeFDI`` (``meeting="close"``, the
+default): a meeting starts only when each robot sees the other fill its sonar cone, which at the
+robots' size means a gap of about 0.25-0.5 m and a bearing within a few degrees. The approach is
+driven by the **camera's range**, never by the sonar: the sonar is one of the sensors under
+test, and a faulty one must not decide where the test is made.
 
 Per robot, a small state machine (its settings, in ``MeetingParams``, named in backquotes):
 
-* ``search``: no eligible peer in view. Alternately spin on the spot (a full turn, to scan with
-  the camera) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from what the sonar
-  sees). Eligible: a peer this robot has not met in the current cycle (below).
+* ``search``: no eligible peer in view. Alternately spin on the spot (``scan_steps``, to scan with
+  the camera) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from what the
+  sonar sees, ``wander_steps``). Eligible: a peer this robot has not met in the current cycle.
 * ``approach``: an eligible peer is in view; the nearest to the heading (smallest |bearing|;
-  ties to the lower index) becomes the target. While far, the robot keeps the peer at
-  ``offset_deg`` (9 deg) off its heading: just outside the diagnoser's 7.5 deg meeting
-  tolerance, so no meeting starts on the way in, yet inside the reach of the sonar cone's
-  outermost ray, so the sonar still ranges the peer; it drives by the sonar to ``distance_m``
-  (forward when farther, back when nearer). Arrived (within ``distance_tol_m``), it turns to
-  face the peer squarely. Meetings therefore happen near, where the sonar cone is narrower than
-  the peer and nothing else (a pillar, the third robot) can sit in it nearer than the peer: met
-  from afar, one sonar may range a pillar while the other ranges the peer, and the sonar test
-  fails although both sensors are healthy. A robot whose own sonar is faulty must still get
-  there: a sonar that repeats one value exactly for 3 steps (stuck) or an approach older than
-  ``square_after_steps`` also ends the approach, facing the peer where it stands (the healthy
-  peer then closes the gap by its own sonar). Lost from view for ``lost_steps`` steps: back to
-  ``search``; not there after ``approach_steps``: give this peer up for now, as if met.
-* ``hold``: facing the target within ``align_deg``: stand still, correcting the heading only
-  when the bearing drifts beyond ``align_deg``. The check needs the peer to face this robot
-  too, which this robot cannot see, so it holds for ``hold_steps`` (45: the diagnoser's
-  ``n_readings``, 5, plus a margin for a peer that is still turning to arrive and complete the
-  meeting), or, with a ``done`` callback, until ``done(i, target)`` says the meeting completed
-  if that is sooner. The peer out of view for ``lost_steps``: over. Either way the peer then
-  counts as met: three robots each holding for the next one round a cycle would otherwise wait
-  for each other for ever.
-* ``leave``: back off for ``back_steps`` steps, then spin away for ``spin_away_steps``; the
-  diagnoser counts one test per meeting until the pair separates, so leaving is also what makes
-  the next meeting possible. Then ``search`` again.
+  ties to the lower index) becomes the target. The robot turns toward it and drives while it is
+  roughly ahead, by the camera's gap estimate (range minus the two radii, ``body_radius_m``), to a
+  gap drawn for this approach from ``distance_range_m``: briskly while far, slowly near, back when
+  too near. Only the robot of the pair with the lower index sets the gap (the other closes in
+  while the gap is beyond the range, then only faces its peer), so the two never chase each
+  other's targets. The gap varies from meeting to meeting so that a sonar stuck at some value
+  agrees with its peer only by coincidence. Arrived (the gap where it should be and the bearing
+  within ``align_deg``): ``hold``. Lost from view for
+  ``lost_steps``: back to ``search``; not arrived after ``approach_steps``: give this peer up for
+  now, as if met.
+* ``hold``: keep facing the peer (turn when |bearing| > ``align_deg``) and keep the gap (creep
+  when it is off by more than ``distance_tol_m``), until ``done(i, target)`` says the meeting
+  completed, or ``hold_steps`` have passed (without a ``done`` callback the hold always lasts
+  ``hold_steps``). The peer out of view for ``lost_steps``: over. Either way the peer then counts
+  as met.
+* ``leave``: back off for ``back_steps``, then spin away for ``spin_away_steps``: the diagnoser
+  counts one test per meeting until the pair separates, so leaving is also what makes the next
+  meeting possible. Then ``search`` again.
 
-Rotation: after a hold with a peer, the robot counts it as *met* and ignores it while it looks
-for the others; once it has met every peer the cycle starts again (with the last one still
-ignored, so a pair does not meet twice in a row; with two robots, nobody). So each robot meets
-all its peers in turn, and the pairs rotate.
+Rotation: after a hold with a peer the robot counts it as *met* and ignores it while it looks for
+the others; once it has met every peer the cycle starts again (with the last one still ignored,
+so that a pair does not meet twice in a row; with two robots, nobody). So each robot meets all
+its peers in turn, and the pairs rotate.
 
-Known limit, measured when written (30 seeds per mode, 60 s, pymunk, ``paper_layer2`` noise,
-``done`` callback, default CoopParams): in the open arena 29 of 30 runs per fault end with the
-fault isolated and identified (and 29 of 30 healthy runs all ``ok``), 3 of 1,924 healthy
-pairwise tests fail; among the default arena's pillars, 25 of 1,560 fail (sonar offsets then
-isolate in 18 of 30 runs, healthy runs end all ``ok`` in 26 of 30). A pillar beside the line
-between the two robots can sit inside one robot's sonar cone, nearer than the peer, while both
-cameras see each other: that robot believes it has arrived, and the two sonars range different
-things. Neither robot can tell from its own readings (the camera gives no distance), so the
-diagnoser's handshake accepts the meeting. ``coopfdi_env.runner.layer2.layer2_run`` places the robots
-instead, clear of pillars, as the paper's campaign assumed.
-
-Deterministic given ``seed`` (the wander part draws from it). ``done`` example, with the
-CooperativeFDI wrapper's diagnoser::
+Deterministic given ``seed`` (the wander part and the spin directions draw from it). ``done``
+example, with the CooperativeFDI wrapper's diagnoser::
 
     diag = coopfdi_env.wrappers.find_diagnoser(env)
     policy = MeetingPolicy(done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+
+The closed-loop layer-2 campaign of ``coopfdi reproduce`` (:func:`coopfdi_env.runner.layer2.layer2_closed_run`)
+drives the team with it and measures what it costs and what it finds.
 """
 
 from __future__ import annotations
@@ -73,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopfdi_env._checks import positive_fields
+from coopfdi_env._checks import positive_fields, real
 
 from .wander import WanderPolicy
 
@@ -84,46 +74,54 @@ SEARCH, APPROACH, HOLD, LEAVE = "search", "approach", "hold", "leave"
 class MeetingParams:
     """The behaviour's settings (units in the names; steps are control steps of 0.1 s)."""
 
-    distance_m: float = 0.6
-    """Gap to hold the peer at, front to front, as the sonar reads it; < the diagnoser's 1.5 m range."""
-    distance_tol_m: float = 0.1
-    """Arrived when the sonar reads ``distance_m`` within this."""
-    align_deg: float = 1.5
-    """Facing the peer: |bearing| within this (the sonar's ray pattern favours small misalignments)."""
+    distance_range_m: tuple[float, float] = (0.15, 0.25)
+    """Gap to meet at, front to front, by the camera's range: drawn anew for every approach from
+    this range, near enough that the peer fills the sonar cone (the close-range meeting's
+    condition). The gap varies from meeting to meeting so that a sonar stuck at some value reads
+    right only by coincidence."""
+    distance_tol_m: float = 0.04
+    """Arrived when the camera's gap is within this of the drawn gap."""
+    align_deg: float = 1.0
+    """Facing the peer: |bearing| within this."""
     hold_steps: int = 45
-    """Steps to hold facing the peer: the diagnoser's n_readings (5) plus a margin for a late peer."""
+    """Steps to hold facing the peer at most: the diagnoser's n_readings (5) and room for a late peer."""
     speed: float = 0.6
     """Largest forward command, a fraction of the wheel-speed limit."""
     turn_gain_per_deg: float = 1.0 / 40.0
     """Turn command per degree of bearing error."""
     max_turn: float = 0.3
-    """Largest turn command (also the scanning spin)."""
-    offset_deg: float = 9.0
-    """Bearing the peer is kept at while approaching: beyond the 7.5 deg meeting tolerance."""
+    """Largest turn command while facing a peer."""
+    drive_within_deg: float = 15.0
+    """The robot drives toward the peer only while |bearing| is within this (else it turns first)."""
     scan_steps: int = 45
     """Steps of a scanning spin in ``search`` (about a full turn)."""
     wander_steps: int = 25
     """Steps of wandering between two scans."""
     lost_steps: int = 10
     """Steps the target may be out of view before it counts as lost."""
-    square_after_steps: int = 150
-    """An approach that has not arrived by then faces the peer where it stands."""
-    approach_steps: int = 200
+    approach_steps: int = 150
     """An approach that has not reached a hold by then gives the peer up (as if met)."""
-    back_steps: int = 6
-    """Steps backing off after a hold."""
-    spin_away_steps: int = 10
-    """Steps spinning away after backing off."""
-    sonar_range_m: float = 3.0
-    """The sonar's maximum (RobotParams.sonar_range_m): a reading there means "nothing ahead"."""
+    back_steps: int = 2
+    """Steps backing off after a hold (the pair then separates, so the diagnoser may count it again)."""
+    spin_away_steps: int = 2
+    """Steps turning away after backing off."""
+    scan_turn: float = 0.5
+    """Turn command of the scanning spin, and of the turn toward a peer's remembered direction."""
+    recall_steps: int = 100
+    """A peer seen within this many steps is looked for where it was seen (compass heading plus
+    camera bearing, remembered per peer) before the robot scans blindly."""
+    body_radius_m: float = 0.10
+    """The robots' radius (RobotParams.body_radius_m): the camera ranges a peer's centre."""
 
     def __post_init__(self) -> None:
-        positive_fields(self)
-        if self.distance_m >= 1.5:
-            raise ValueError(
-                f"MeetingParams.distance_m: expected a gap in (0, 1.5) m (the diagnoser's meeting range), "
-                f"got {self.distance_m!r}"
-            )
+        rng = self.distance_range_m
+        if not (isinstance(rng, tuple) and len(rng) == 2):
+            raise TypeError(f"MeetingParams.distance_range_m: expected a (low, high) tuple in m, got {rng!r}")
+        lo, hi = (real(v, "MeetingParams.distance_range_m") for v in rng)
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"MeetingParams.distance_range_m: expected 0 < low <= high, got {rng!r}")
+        object.__setattr__(self, "distance_range_m", (lo, hi))
+        positive_fields(self, skip=("distance_range_m",))
 
 
 class MeetingPolicy:
@@ -166,22 +164,23 @@ class MeetingPolicy:
         self.lost = [0] * n
         self.last_bearing = [0.0] * n
         self.met: list[set[int]] = [set() for _ in range(n)]
-        self.squaring = [False] * n
-        self.approach_age = [0] * n
-        self.still_count = [0] * n
-        self.last_sonar = [math.nan] * n
         self.search_phase = ["scan"] * n
+        self.gap_target = [self.p.distance_range_m[0]] * n  # the gap robot i drives to, drawn per approach
+        self.seen_deg: list[list[float | None]] = [[None] * n for _ in range(n)]  # peer j's world direction
+        self.seen_step = [[-(10**9)] * n for _ in range(n)]
+        self.steps = [0] * n
         self.spin_sign = [1.0 if self.rng.random() < 0.5 else -1.0 for _ in range(n)]
         self.timer = [self.p.scan_steps] * n  # steps left in the current search phase / approach / hold / leave
         self.holds_completed = [0] * n  # holds ended by the callback (or by the time-out without one)
 
     # ------------------------------------------------------------------ helpers
-    def _peers(self, i: int, obs: np.ndarray) -> dict[int, float]:
-        """{peer robot index: bearing_deg} for the peers in view."""
+    def _peers(self, i: int, obs: np.ndarray) -> dict[int, tuple[float, float]]:
+        """{peer robot index: (bearing_deg, gap_m)} for the peers in view; the gap from the camera's range."""
         out = {}
+        two_r = 2.0 * self.p.body_radius_m
         for k in range(self.n - 1):
-            if obs[5 + 2 * k] > 0.5:
-                out[(i + 1 + k) % self.n] = float(obs[6 + 2 * k])
+            if obs[5 + 3 * k] > 0.5:
+                out[(i + 1 + k) % self.n] = (float(obs[6 + 3 * k]), float(obs[7 + 3 * k]) - two_r)
         return out
 
     def _turn(self, bearing_deg: float) -> float:
@@ -205,40 +204,34 @@ class MeetingPolicy:
         self.mode[i], self.target[i] = SEARCH, None
         self.search_phase[i], self.timer[i] = "scan", self.p.scan_steps
 
-    def _start_approach(self, i: int) -> None:
-        self.squaring[i], self.approach_age[i], self.still_count[i] = False, 0, 0
-        self.last_sonar[i] = math.nan
+    def _close_in(self, i: int, bearing: float, gap: float) -> tuple[np.ndarray, bool]:
+        """One step of robot i toward its target at ``bearing`` and camera ``gap``: (wheels, arrived).
 
-    def _close_in(self, i: int, bearing: float, sonar: float) -> np.ndarray | None:
-        """One step of the far approach to the peer at ``bearing``; None once there (or stuck).
-
-        Keeps the peer just outside the meeting tolerance, at the cone's edge, where the sonar's
-        outermost ray still ranges it (no meeting starts on the way in), and drives by the sonar
-        to ``distance_m``. Done when arrived (within ``distance_tol_m``), when the robot's own sonar
-        repeats one value exactly for 3 steps with the peer in its cone (stuck: a healthy one has
-        noise; the maximum range, "nothing ahead", repeats exactly and says nothing), or after
-        ``square_after_steps``.
+        Turns toward the peer; the robot of the pair with the lower index sets the gap: while the
+        peer is within ``drive_within_deg`` of its heading it drives to its drawn gap (briskly while
+        far, slowly near, back when too near); the other robot closes in only while the gap is
+        beyond the range's top, so that the two do not chase each other's targets. Arrived when the
+        gap is where it should be and the bearing is within ``align_deg``.
         """
-        aim = math.copysign(self.p.offset_deg, bearing if bearing != 0.0 else 1.0)
-        off = bearing - aim
-        self.approach_age[i] += 1
-        error = sonar - self.p.distance_m  # the peer's distance error, when the sonar sees it
-        still = abs(off) < 3.0 and sonar == self.last_sonar[i] and sonar < self.p.sonar_range_m
-        self.last_sonar[i] = sonar
-        self.still_count[i] = self.still_count[i] + 1 if still else 0
-        arrived = abs(off) < 2.0 and abs(error) <= self.p.distance_tol_m
-        if arrived or self.still_count[i] >= 3 or self.approach_age[i] >= self.p.square_after_steps:
-            return None
+        p = self.p
+        lo, hi = p.distance_range_m
+        want = self.gap_target[i] if i < self.target[i] else min(max(gap, lo), hi)
+        error = gap - want
+        if abs(error) <= p.distance_tol_m and abs(bearing) <= p.align_deg:
+            return self._wheels(0.0, 0.0), True
         forward = 0.0
-        if abs(off) < 3.0:  # the peer in the cone's edge: drive by the sonar, briskly to the end
-            forward = math.copysign(min(self.p.speed, max(0.15, 2.0 * abs(error))), error)
-        return self._wheels(forward, self._turn(off))
+        if abs(bearing) < p.drive_within_deg and abs(error) > 0.5 * p.distance_tol_m:
+            forward = math.copysign(min(p.speed, max(0.08, 1.5 * abs(error))), error)
+        return self._wheels(forward, self._turn(bearing)), False
 
     # ------------------------------------------------------------------ the behaviour
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
         peers = self._peers(i, obs)
-        sonar = float(obs[4])
+        self.steps[i] += 1
+        compass = float(obs[3])
+        for j, (bearing, _) in peers.items():
+            self.seen_deg[i][j], self.seen_step[i][j] = compass + bearing, self.steps[i]
         mode = self.mode[i]
 
         if mode == LEAVE:
@@ -248,24 +241,35 @@ class MeetingPolicy:
             elif self.timer[i] >= self.p.spin_away_steps:
                 return self._wheels(-self.p.speed, 0.0)
             else:
-                return self._wheels(0.0, self.spin_sign[i] * self.p.max_turn)
+                return self._wheels(0.0, self.spin_sign[i] * self.p.scan_turn)
             mode = SEARCH
 
         if mode == SEARCH:
-            eligible = {j: b for j, b in peers.items() if j not in self.met[i]}
+            eligible = {j: s for j, s in peers.items() if j not in self.met[i]}
             if eligible:
-                self.target[i] = min(eligible, key=lambda j: (abs(eligible[j]), j))
+                self.target[i] = min(eligible, key=lambda j: (abs(eligible[j][0]), j))
                 self.mode[i], self.lost[i], self.timer[i] = APPROACH, 0, self.p.approach_steps
-                self._start_approach(i)
+                self.gap_target[i] = float(self.rng.uniform(*self.p.distance_range_m))
                 mode = APPROACH
             else:
+                recent = [
+                    j
+                    for j in range(self.n)
+                    if j != i and j not in self.met[i] and self.steps[i] - self.seen_step[i][j] <= self.p.recall_steps
+                ]
+                if recent:  # turn the short way toward where an eligible peer was last seen
+                    j = max(recent, key=lambda k: self.seen_step[i][k])
+                    error = (self.seen_deg[i][j] - compass + 180.0) % 360.0 - 180.0
+                    if abs(error) >= self.p.drive_within_deg:
+                        return self._wheels(0.0, math.copysign(self.p.scan_turn, error))
+                    self.seen_step[i][j] = -(10**9)  # looked there and it is not in view: search
                 self.timer[i] -= 1
                 if self.timer[i] <= 0:
                     scan = self.search_phase[i] == "scan"
                     self.search_phase[i] = "wander" if scan else "scan"
                     self.timer[i] = self.p.wander_steps if scan else self.p.scan_steps
                 if self.search_phase[i] == "scan":
-                    return self._wheels(0.0, self.spin_sign[i] * self.p.max_turn)
+                    return self._wheels(0.0, self.spin_sign[i] * self.p.scan_turn)
                 return self.wander.act(i, obs)
 
         target = self.target[i]
@@ -280,7 +284,7 @@ class MeetingPolicy:
             # turn back the way it went out of view
             return self._wheels(0.0, math.copysign(0.5 * self.p.max_turn, self.last_bearing[i]))
         self.lost[i] = 0
-        bearing = peers[target]
+        bearing, gap = peers[target]
         self.last_bearing[i] = bearing
 
         if mode == APPROACH:
@@ -288,25 +292,18 @@ class MeetingPolicy:
             if self.timer[i] <= 0:  # cannot get there (something in the way): try the others first
                 self._finish_hold(i)
                 return self._wheels(0.0, 0.0)
-            if self.squaring[i]:  # near: turn to face the peer squarely, then hold
-                if abs(bearing) <= self.p.align_deg:
-                    self.mode[i], self.timer[i] = HOLD, self.p.hold_steps
-                    return self._wheels(0.0, 0.0)
-                return self._wheels(0.0, self._turn(bearing))
-            wheels = self._close_in(i, bearing, sonar)
-            if wheels is None:  # arrived, or the approach cannot get nearer: face the peer where it stands
-                self.squaring[i] = True
-                return self._wheels(0.0, self._turn(bearing))
+            wheels, arrived = self._close_in(i, bearing, gap)
+            if arrived:
+                self.mode[i], self.timer[i] = HOLD, self.p.hold_steps
             return wheels
 
-        # HOLD
+        # HOLD: keep facing the peer at the gap until the check completes
         self.timer[i] -= 1
         if (self.done is not None and self.done(i, target)) or self.timer[i] <= 0:
             self._finish_hold(i)
             return self._wheels(0.0, 0.0)
-        if abs(bearing) > self.p.align_deg:
-            return self._wheels(0.0, self._turn(bearing))
-        return self._wheels(0.0, 0.0)
+        wheels, _ = self._close_in(i, bearing, gap)
+        return wheels
 
     def __call__(self, observations: dict) -> dict:
         """Actions for a PettingZoo parallel env's observation dict (agents robot_0, robot_1, ...)."""

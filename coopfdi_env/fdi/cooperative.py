@@ -133,7 +133,10 @@ from .pairwise import (
     wrap180,
 )
 
+MEETING_MODES = ("paper", "close")
+
 __all__ = [
+    "MEETING_MODES",
     "CoopParams",
     "CooperativeDiagnoser",
     "SENSORS",
@@ -178,7 +181,27 @@ class CoopParams:
     centimetre-scale bias against a 5 cm threshold). The compass test is corrected by the
     bearings, so it does not need the robots aligned better than this."""
     meeting_range_m: float = 1.5
-    """A meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
+    """``meeting="paper"``: a meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
+    meeting: str = "paper"
+    """How two robots meet: ``"paper"`` (section 4, the handshake above) or ``"close"`` (close range
+    by the camera, samples voided while a third robot is in a sonar cone; the module docstring)."""
+    cone_fill: float = 0.75
+    """``meeting="close"``: both robots must see the peer fill their sonar cone: at the peer's centre
+    distance D (the camera's range) the cone's outermost ray, |bearing| + the half-angle off the
+    peer's direction, passes within ``cone_fill`` x the peer's radius of its centre,
+    ``D sin(half-angle + |bearing|) <= cone_fill x body_radius_m``; then every ray meets the peer
+    first unless something stands between the two robots."""
+    sonar_half_angle_deg: float = 7.5
+    """``meeting="close"``: the sonar cone's half-angle (RobotParams.sonar_half_angle_deg), deg."""
+    body_radius_m: float = 0.10
+    """``meeting="close"``: the robots' radius (RobotParams.body_radius_m), for a peer's angular size."""
+    obstruction_margin_m: float = 0.05
+    """``meeting="close"``: a sonar test is void when both robots' sonar means lie more than this
+    below their cameras' gaps: with at most one faulty sonar in the team, at least one of the two
+    ranges something between the robots, and the test says nothing about either sensor, m."""
+    shadow_margin_m: float = 0.2
+    """``meeting="close"``: a third robot in a sonar cone voids the sample unless its gap is larger
+    than the peer's by more than this (the camera's range noise, with room to spare), m."""
     consistency_sigmas: float | None = None
     """k: two offset estimates agree when |d1 - d2| <= k sigma_t sqrt 2 (m > 2: the chi-square
     test at the same rate); None: D_P, so one offset is called "stuck" with probability 1 - P_n."""
@@ -197,7 +220,8 @@ class CoopParams:
         p_n = _real(name, "p_n", self.p_n)
         if not 0.0 < p_n < 1.0:
             raise ValueError(f"{name}.p_n: expected a probability in (0, 1), got {self.p_n!r}")
-        for f in ("threshold_sonar_m", "threshold_compass_deg", "meeting_range_m"):
+        for f in ("threshold_sonar_m", "threshold_compass_deg", "meeting_range_m", "cone_fill", "body_radius_m", "obstruction_margin_m",
+                  "shadow_margin_m"):
             if _real(name, f, getattr(self, f)) <= 0:
                 raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
         sc = self.sample_count
@@ -214,6 +238,11 @@ class CoopParams:
                 raise TypeError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
             if ms < 1:
                 raise ValueError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
+        if not isinstance(self.meeting, str) or self.meeting not in MEETING_MODES:
+            raise ValueError(f"{name}.meeting: expected one of {', '.join(MEETING_MODES)}, got {self.meeting!r}")
+        cone = _real(name, "sonar_half_angle_deg", self.sonar_half_angle_deg)
+        if not 0.0 < cone < 90.0:
+            raise ValueError(f"{name}.sonar_half_angle_deg: expected a value in (0, 90), got {cone!r}")
         tol = _real(name, "bearing_tolerance_deg", self.bearing_tolerance_deg)
         if not 0.0 < tol < 90.0:
             raise ValueError(f"{name}.bearing_tolerance_deg: expected a value in (0, 90), got {tol!r}")
@@ -242,6 +271,7 @@ class _TestSpec:
     sigma_sonar_m: float  # one robot's sonar noise, for the flat-readings check
     sigma_compass_deg: float  # one robot's compass noise, ditto
     flat_alpha: float | None  # None: no flat-readings check
+    obstruction_m: float | None  # meeting="close": a sonar this far below its camera's gap is obstructed; None: off
 
 
 class _RobotNode:
@@ -258,16 +288,20 @@ class _RobotNode:
         self.compass: list[float] = []
         self.sonar: list[float] = []
         self.bearing: list[float] = []
+        self.gap: list[float] = []
 
     def end_meeting(self) -> None:
         self.meeting_id: int | None = None
         self.peer: int | None = None
-        self.compass, self.sonar, self.bearing = [], [], []
+        self.compass, self.sonar, self.bearing, self.gap = [], [], [], []
 
     def record(self, reading: Reading) -> None:
         self.compass.append(reading.compass_deg)
         self.sonar.append(reading.sonar_m)
-        self.bearing.append(reading.peers[self.peer].bearing_deg)
+        sight = reading.peers[self.peer]
+        self.bearing.append(sight.bearing_deg)
+        if sight.distance_m is not None:
+            self.gap.append(sight.distance_m)
 
     def _averages(self) -> tuple[float, float, float]:
         s = self.spec
@@ -277,11 +311,18 @@ class _RobotNode:
             sonar_mean_m(self.bearing[: s.n_compass]),  # bearings stay within the camera's view: plain mean
         )
 
+    def _gap(self) -> float | None:
+        """The camera's mean gap to the peer over the sonar's readings (None without a camera range)."""
+        n = self.spec.n_sonar
+        return sonar_mean_m(self.gap[:n]) if len(self.gap) >= n else None
+
     def send(self) -> None:
         sonar, heading, bearing = self._averages()
         s = self.spec
         self.outbox.append(
-            MeetingMessage(self.index, self.peer, self.meeting_id, s.n_sonar, s.n_compass, sonar, heading, bearing)
+            MeetingMessage(
+                self.index, self.peer, self.meeting_id, s.n_sonar, s.n_compass, sonar, heading, bearing, self._gap()
+            )
         )
 
     def evaluate(self) -> tuple[TestReport, TestReport]:
@@ -300,6 +341,16 @@ class _RobotNode:
             flat_compass = is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
         # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
+        # Both sonars read well below what both cameras range: with at most one faulty sonar in the
+        # team, at least one of them ranges something between the two robots; the test says nothing.
+        gap = self._gap()
+        void = (
+            s.obstruction_m is not None
+            and gap is not None
+            and msg.gap_mean_m is not None
+            and sonar < gap - s.obstruction_m
+            and msg.sonar_mean_m < msg.gap_mean_m - s.obstruction_m
+        )
         mid, i, j = self.meeting_id, self.index, self.peer
         return (
             TestReport(
@@ -312,6 +363,7 @@ class _RobotNode:
                 s.threshold_sonar_m,
                 flat_sonar,
                 saturated,
+                void,
             ),
             TestReport(
                 mid,
@@ -405,6 +457,7 @@ class CooperativeDiagnoser:
             noise.sonar_m,
             noise.compass_deg,
             (1.0 - params.p_n) if params.use_flat_readings else None,
+            params.obstruction_margin_m if params.meeting == "close" else None,
         )
         self.reset()
 
@@ -434,13 +487,18 @@ class CooperativeDiagnoser:
         # Each robot, from its own camera: the peers it faces squarely.
         facing = [{j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings]
         # Handshake: a pair meets when both face each other and the pair is near.
+        close = params.meeting == "close"
         holds: dict[tuple[int, int], float] = {}
         for i in range(self.n_robots):
             for j, sight in facing[i].items():
                 if j <= i or i not in facing[j]:
                     continue
-                gap = min(readings[i].sonar_m, readings[j].sonar_m)
                 cams = [d for d in (sight.distance_m, facing[j][i].distance_m) if d is not None]
+                if close:  # both cameras see the peer fill the sonar cone
+                    if len(cams) == 2 and self._fills(sight) and self._fills(facing[j][i]):
+                        holds[(i, j)] = (cams[0] + cams[1]) / 2
+                    continue
+                gap = min(readings[i].sonar_m, readings[j].sonar_m)
                 if gap <= reach and all(d <= reach for d in cams):
                     holds[(i, j)] = sum(cams) / len(cams) if cams else gap
         self._blocked = {pair for pair in self._blocked if pair in holds}  # separated pairs may meet again
@@ -448,6 +506,8 @@ class CooperativeDiagnoser:
         completed: list[MeetingRecord] = []
         for pair, meeting in list(self._active.items()):
             if pair in holds:
+                if close and (self._shadowed(readings[pair[0]], pair[1]) or self._shadowed(readings[pair[1]], pair[0])):
+                    continue  # a third robot in a sonar cone: this step's samples are void, the meeting waits
                 self._record(meeting, readings)
                 if meeting.readings >= self.n_readings:
                     completed.append(self._complete(meeting, t))
@@ -467,6 +527,8 @@ class CooperativeDiagnoser:
             busy.update(pair)
             self._nodes[i].start_meeting(meeting.meeting_id, j)
             self._nodes[j].start_meeting(meeting.meeting_id, i)
+            if close and (self._shadowed(readings[i], j) or self._shadowed(readings[j], i)):
+                continue
             self._record(meeting, readings)
             if meeting.readings >= self.n_readings:
                 completed.append(self._complete(meeting, t))
@@ -505,6 +567,33 @@ class CooperativeDiagnoser:
 
     # ------------------------------------------------------------------------------ internals
 
+    def _fills(self, sight: PeerSighting) -> bool:
+        """``meeting="close"``: the peer seen so fills this robot's sonar cone (see ``CoopParams.cone_fill``)."""
+        p = self.params
+        if sight.distance_m is None:
+            return False
+        off = math.radians(p.sonar_half_angle_deg + abs(sight.bearing_deg))
+        return (sight.distance_m + 2.0 * p.body_radius_m) * math.sin(off) <= p.cone_fill * p.body_radius_m
+
+    def _shadowed(self, reading: Reading, peer: int) -> bool:
+        """``meeting="close"``: a third robot seen by this robot's camera overlaps its sonar cone and
+        is not clearly farther than ``peer``, so the sonar may range it instead of the peer.
+
+        Camera data only (bearings, ranges, the robots' known size), never the sonar reading
+        itself, so a faulty sonar cannot void its own tests.
+        """
+        p = self.params
+        own = reading.peers[peer].distance_m
+        for k, sight in reading.peers.items():
+            if k == peer or sight.distance_m is None:
+                continue
+            half_width = math.degrees(math.asin(min(1.0, p.body_radius_m / (sight.distance_m + 2.0 * p.body_radius_m))))
+            if abs(sight.bearing_deg) <= p.sonar_half_angle_deg + half_width and (
+                own is None or sight.distance_m < own + p.shadow_margin_m
+            ):
+                return True
+        return False
+
     def _record(self, meeting: _Meeting, readings: Sequence[Reading]) -> None:
         self._nodes[meeting.i].record(readings[meeting.i])
         self._nodes[meeting.j].record(readings[meeting.j])
@@ -522,6 +611,9 @@ class CooperativeDiagnoser:
             # The two robots computed the same test from mirrored data.
             assert abs(wrap180(ra.difference + rb.difference)) < 1e-6
             assert ra.passed == rb.passed or abs(abs(ra.difference) - ra.threshold) < 1e-6
+            assert ra.void == rb.void
+            if ra.void:
+                continue  # both sonars obstructed: no evidence about either
             self._ledgers[sensor].add(
                 PairTest(
                     t,

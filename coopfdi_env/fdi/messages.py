@@ -114,6 +114,7 @@ class MeetingMessage:
     sonar_mean_m: float  # mean of the sender's first n_sonar sonar readings
     heading_mean_deg: float  # mean of the sender's first n_compass compass readings
     bearing_mean_deg: float  # mean of the sender's bearing to the receiver over the same readings
+    gap_mean_m: float | None = None  # mean of the sender's camera gap to the receiver (None: no camera range)
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,7 @@ class TestReport:
     threshold: float
     flat: bool  # the robot's own readings of this sensor showed no noise (stuck evidence)
     saturated: bool = False  # some of its own readings sat at the sensor's limit (a sonar at 0 m)
+    void: bool = False  # made but not counted: both sonars ranged something nearer than the peer
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -143,6 +145,7 @@ class TestReport:
             "threshold": self.threshold,
             "flat": self.flat,
             "saturated": self.saturated,
+            "void": self.void,
         }
 
 

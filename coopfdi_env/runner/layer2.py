@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from coopfdi_env.control.meeting import APPROACH, HOLD, MeetingParams, MeetingPolicy
 from coopfdi_env.fdi.cooperative import SENSORS, CooperativeDiagnoser, CoopParams
 from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
 from coopfdi_env.sim.envs import CoopFDIParallelEnv
@@ -31,7 +32,7 @@ from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.wrappers.cooperative import CooperativeFDI, find_diagnoser
 
-__all__ = ["PAIRS", "Layer2Record", "layer2_run"]
+__all__ = ["PAIRS", "Layer2Record", "Layer2ClosedRecord", "layer2_run", "layer2_closed_run"]
 
 PAIRS = ((0, 1), (1, 2), (0, 2))  # one round: every pair of the three robots meets once
 
@@ -67,15 +68,26 @@ class Layer2Record:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class Layer2ClosedRecord(Layer2Record):
+    """What one closed-loop layer-2 run measured: a :class:`Layer2Record`, and per completed meeting
+    the time from the start of the approach to the completed test, s (``approach_to_test_s``)."""
+
+    approach_to_test_s: tuple[float, ...]
+    time_s: float
+
+
 _ENVS: dict[tuple, object] = {}  # one wrapped env per configuration and process, reused across runs
 
 
-def _layer2_env(plant: str, noise, sample_count, params, arena, robot, physics_substeps: int):
-    key = (plant, noise, sample_count, params, arena, robot, physics_substeps)
+def _layer2_env(plant: str, noise, sample_count, params, arena, robot, physics_substeps: int, max_cycles: int = 600):
+    key = (plant, noise, sample_count, params, arena, robot, physics_substeps, max_cycles)
     env = _ENVS.get(key)
     if env is None:
-        base = CoopFDIParallelEnv(plant=plant, noise=noise, arena=arena, robot=robot, physics_substeps=physics_substeps)
-        env = CooperativeFDI(base, sample_count=sample_count, params=params)
+        base = CoopFDIParallelEnv(
+            plant=plant, noise=noise, arena=arena, robot=robot, physics_substeps=physics_substeps, max_cycles=max_cycles
+        )
+        env = CooperativeFDI(base, sample_count=sample_count, params=params, meeting=params.meeting)
         if len(_ENVS) >= 16:
             _ENVS.clear()
         _ENVS[key] = env
@@ -150,33 +162,15 @@ def layer2_run(
     is a pure function of its arguments; the wrapped env is built once per configuration and
     process and reset for every run.
     """
-    if fault is not None and fault not in SENSOR_FAULTS:
-        raise ValueError(f"fault: expected None or one of {', '.join(SENSOR_FAULTS)}, got {fault!r}")
-    if isinstance(rounds, bool) or not isinstance(rounds, numbers.Integral) or rounds < 1:
-        raise ValueError(f"rounds: expected an int >= 1, got {rounds!r}")
     lo, hi = distance_range_m
     if not 0.0 < lo <= hi:
         raise ValueError(f"distance_range_m: expected 0 < low <= high, got {distance_range_m!r}")
-    params = CoopParams() if params is None else params
-    if not isinstance(params, CoopParams):
-        raise TypeError(f"params: expected a CoopParams or None, got {type(params).__name__}")
-    robot = RobotParams() if robot is None else robot
-    if robot_index is not None and (
-        isinstance(robot_index, bool) or not isinstance(robot_index, numbers.Integral) or not 0 <= robot_index < 3
-    ):
-        raise ValueError(f"robot_index: expected None or a robot index in [0, 3), got {robot_index!r}")
+    params, robot = _check_run(fault, rounds, params, robot, robot_index)
     env = _layer2_env(plant, noise, sample_count, params, arena, robot, physics_substeps)
     sim = env.unwrapped.sim
     diagnoser = find_diagnoser(env)
     rng = np.random.default_rng([seed, 2])
-    if fault is None:
-        faulty, magnitude, faults = None, None, []
-    else:
-        faulty = int(rng.integers(sim.n))  # drawn even when given, so the rest of the run is the same
-        if robot_index is not None:
-            faulty = robot_index
-        magnitude = _draw_magnitude(rng, fault, params, robot)
-        faults = [{"agent": sim.agents[faulty], "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
+    faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents)
     env.reset(seed=seed, options={"faults": faults})
     rest = {a: np.zeros(2, np.float32) for a in sim.agents}
     steps, infos, previous = 0, None, None
@@ -202,7 +196,106 @@ def layer2_run(
     return _score(seed, fault, faulty, magnitude, reports, diagnoser, steps)
 
 
-def _score(seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagnoser, steps: int) -> Layer2Record:
+def layer2_closed_run(
+    seed: int,
+    fault: str | None,
+    *,
+    plant: str = "pymunk",
+    noise: str | NoiseParams = "paper_layer2",
+    sample_count: str | int = "eq14",
+    rounds: int = 3,
+    max_s: float = 120.0,
+    params: CoopParams | None = None,
+    behaviour: MeetingParams | None = None,
+    arena: ArenaParams | None = None,
+    robot: RobotParams | None = None,
+    physics_substeps: int = 4,
+    robot_index: int | None = None,
+) -> Layer2ClosedRecord:
+    """Layer 2 in closed loop: three robots drive to meet among the pillars, no teleporting.
+
+    The fault is drawn as in :func:`layer2_run` (none or one sensor fault, from onset 0, on a
+    random robot). The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
+    ``behaviour``), told by the diagnoser when their meeting has completed, in the env's default
+    arena (pillars drawn from the seed; ``arena`` to change it), until every pair has completed
+    ``rounds`` meetings or ``max_s`` has passed. ``params.meeting`` chooses the handshake:
+    ``CoopParams(meeting="close")`` by default here (``params=None``), ``"paper"`` for the paper's.
+    Besides the :class:`Layer2Record` figures, the record gives per completed meeting the time from
+    the start of the approach (the first step at which either robot of the pair targeted the
+    other, since their last meeting) to the completed test.
+    """
+    max_cycles = int(round(float(max_s) / 0.1)) if max_s > 0 else 0
+    if max_cycles < 1:
+        raise ValueError(f"max_s: expected a duration >= 0.1 s, got {max_s!r}")
+    params = CoopParams(meeting="close") if params is None else params
+    params, robot = _check_run(fault, rounds, params, robot, robot_index)
+    behaviour = MeetingParams(body_radius_m=robot.body_radius_m) if behaviour is None else behaviour
+    env = _layer2_env(plant, noise, sample_count, params, arena, robot, physics_substeps, max_cycles)
+    sim = env.unwrapped.sim
+    diagnoser = find_diagnoser(env)
+    rng = np.random.default_rng([seed, 3])
+    faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents)
+    obs, infos = env.reset(seed=seed, options={"faults": faults})
+    policy = MeetingPolicy(
+        sim.n,
+        params=behaviour,
+        seed=seed,
+        done=lambda i, j: any(set(m.robots) == {i, j} for m in diagnoser.last_meetings),
+    )
+    met = dict.fromkeys(PAIRS if sim.n == 3 else [(i, j) for i in range(sim.n) for j in range(i + 1, sim.n)], 0)
+    since: dict[tuple[int, int], int] = {}  # (i, j): the step robot i started targeting j
+    durations: list[float] = []
+    while env.agents and min(met.values()) < rounds:
+        obs, _, _, _, infos = env.step(policy(obs))
+        step = sim.step_count
+        for i in range(sim.n):
+            j = policy.target[i] if policy.mode[i] in (APPROACH, HOLD) else None
+            for k in range(sim.n):
+                if k != j:
+                    since.pop((i, k), None)
+            if j is not None:
+                since.setdefault((i, j), step)
+        for m in diagnoser.last_meetings:
+            i, j = m.robots
+            met[(i, j)] = met.get((i, j), 0) + 1
+            starts = [since[key] for key in ((i, j), (j, i)) if key in since]
+            if starts:
+                durations.append(round((step - min(starts) + 1) * sim.dt_s, 6))
+    reports = tuple(infos[a]["fdi"]["cooperative"] for a in sim.agents)
+    base = _score(seed, fault, faulty, magnitude, reports, diagnoser, sim.step_count, unknown_is_alarm=False)
+    return Layer2ClosedRecord(**asdict(base), approach_to_test_s=tuple(durations), time_s=round(sim.time_s, 6))
+
+
+def _check_run(fault, rounds, params, robot, robot_index) -> tuple[CoopParams, RobotParams]:
+    if fault is not None and fault not in SENSOR_FAULTS:
+        raise ValueError(f"fault: expected None or one of {', '.join(SENSOR_FAULTS)}, got {fault!r}")
+    if isinstance(rounds, bool) or not isinstance(rounds, numbers.Integral) or rounds < 1:
+        raise ValueError(f"rounds: expected an int >= 1, got {rounds!r}")
+    params = CoopParams() if params is None else params
+    if not isinstance(params, CoopParams):
+        raise TypeError(f"params: expected a CoopParams or None, got {type(params).__name__}")
+    robot = RobotParams() if robot is None else robot
+    if robot_index is not None and (
+        isinstance(robot_index, bool) or not isinstance(robot_index, numbers.Integral) or not 0 <= robot_index < 3
+    ):
+        raise ValueError(f"robot_index: expected None or a robot index in [0, 3), got {robot_index!r}")
+    return params, robot
+
+
+def _draw_fault(rng, fault, params, robot, robot_index, agents) -> tuple[int | None, float | None, list]:
+    """The faulty robot and the fault's magnitude, drawn from ``rng``; the reset option."""
+    if fault is None:
+        return None, None, []
+    faulty = int(rng.integers(len(agents)))  # drawn even when given, so the rest of the run is the same
+    if robot_index is not None:
+        faulty = robot_index
+    magnitude = _draw_magnitude(rng, fault, params, robot)
+    return faulty, magnitude, [{"agent": agents[faulty], "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
+
+
+def _score(
+    seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagnoser, steps: int, unknown_is_alarm: bool = True
+) -> Layer2Record:
     sensor = None if fault is None else fault.split("_")[0]
     kind = None if fault is None else fault.split("_")[1]
 
@@ -210,9 +303,9 @@ def _score(seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagno
         return r == faulty and s == sensor
 
     others = [reports[r][s]["status"] for r in range(len(reports)) for s in SENSORS if not is_faulty_sensor(r, s)]
-    if fault is None:
-        false_alarm = any(st != "ok" for st in others)
-        correct = not false_alarm
+    if fault is None:  # an untested sensor ("unknown") is no alarm, but it is no right diagnosis either
+        false_alarm = any((st != "ok") if unknown_is_alarm else (st in ("suspect", "faulty")) for st in others)
+        correct = all(st == "ok" for st in others)
         error = None
     else:
         false_alarm = any(st in ("suspect", "faulty") for st in others)
@@ -225,6 +318,8 @@ def _score(seed, fault, faulty, magnitude, reports, diagnoser: CooperativeDiagno
     for meeting in diagnoser.meetings:
         i, j = meeting.robots
         for test in meeting.reports[:2]:  # the first robot's sonar and compass reports
+            if test.void:  # obstructed (meeting="close"): not counted as a test, here as in the ledger
+                continue
             if not (is_faulty_sensor(i, test.sensor) or is_faulty_sensor(j, test.sensor)):
                 healthy += 1
                 failures += not test.passed

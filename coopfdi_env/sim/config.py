@@ -158,6 +158,9 @@ class NoiseParams:
     compass_deg: float = 0.157
     sonar_m: float = 0.0131
     camera_bearing_deg: float = 0.02  # centroid of the peer's red ball, sub-pixel; it enters the compass test
+    camera_range_per_m: float = 0.03
+    """The camera's range to a peer, from the apparent size of its ball: relative error per metre
+    of range (sigma = this x d^2, as a size measured to a fixed pixel error gives); not in the paper."""
 
     def __post_init__(self) -> None:
         _check_positive(self, *(f.name for f in fields(self)), allow_zero=True)

@@ -4,8 +4,9 @@
 it. One control step (dt = 0.1 s by default, as in the paper): wheel commands -> actuator faults
 -> plant -> true state -> sensors (noise, then sensor faults) -> readings.
 
-Seeding: ``reset`` takes a ``numpy.random.SeedSequence``; four independent generators are
-spawned from it, for the arena layout, the start poses, the fault schedule and the sensor noise.
+Seeding: ``reset`` takes a ``numpy.random.SeedSequence``; five independent generators are
+spawned from it, for the arena layout, the start poses, the fault schedule, the sensor noise and
+the camera's range noise.
 So a wrapper that draws random numbers of its own cannot shift the fault schedule, and the same
 seed gives the same episode, bit for bit, in any process.
 """
@@ -94,11 +95,11 @@ class TeamSim:
         self.n_peers = self.n - 1
         # peers of robot i in its observation, in this order: i+1, i+2, ... (mod n)
         self.peer_order = np.array([[(i + k) % self.n for k in range(1, self.n)] for i in range(self.n)], dtype=int)
-        self.obs_dim = 5 + 2 * self.n_peers
+        self.obs_dim = 5 + 3 * self.n_peers
         low = [-self.sensors.encoder_limit] * 2 + [-self.sensors.rate_limit, 0.0, 0.0]
         high = [self.sensors.encoder_limit] * 2 + [self.sensors.rate_limit, 360.0, robot.sonar_range_m]
-        low += [0.0, -robot.camera_half_fov_deg] * self.n_peers
-        high += [1.0, robot.camera_half_fov_deg] * self.n_peers
+        low += [0.0, -robot.camera_half_fov_deg, 0.0] * self.n_peers
+        high += [1.0, robot.camera_half_fov_deg, self.sensors.range_limit] * self.n_peers
         self.obs_low = np.array(low, dtype=np.float32)
         self.obs_high = np.array(high, dtype=np.float32)
         self.episode_s = self.max_steps * self.dt_s
@@ -148,9 +149,9 @@ class TeamSim:
                 f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}", stacklevel=3
             )
         # children by spawn key, so the same SeedSequence gives the same episode however often used
-        layout_rng, pose_rng, fault_rng, noise_rng = (
+        layout_rng, pose_rng, fault_rng, noise_rng, range_rng = (
             np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
-            for k in range(4)
+            for k in range(5)
         )
         layout = make_layout(self.arena, layout_rng)
         if options.get("poses") is not None:
@@ -165,7 +166,7 @@ class TeamSim:
         self._episode, self._actions = (seed_seq, copy.deepcopy(dict(options))), []
         self.layout, self.faults, self.step_count = layout, faults, 0
         self.plant.reset(layout, poses)
-        self.sensors.reset(noise_rng, faults)
+        self.sensors.reset(noise_rng, faults, range_rng)
         self.commands_rad_s = np.zeros((self.n, 2))
         self._n_active = 0  # the plant's reset leaves every wheel healthy
         self._apply_actuator_faults()
@@ -243,8 +244,9 @@ class TeamSim:
         obs[:, 4] = m.sonar_m
         if self.n_peers:
             rows = np.arange(self.n)[:, None]
-            obs[:, 5::2] = m.visible[rows, self.peer_order]
-            obs[:, 6::2] = m.bearing_deg[rows, self.peer_order]
+            obs[:, 5::3] = m.visible[rows, self.peer_order]
+            obs[:, 6::3] = m.bearing_deg[rows, self.peer_order]
+            obs[:, 7::3] = m.range_m[rows, self.peer_order]
         return obs
 
     def truth(self, i: int) -> dict:

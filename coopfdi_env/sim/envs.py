@@ -26,7 +26,7 @@ shape, a non-numeric action, or NaN/inf raises ``ValueError``/``TypeError`` and 
 
 Observation space
 =================
-Per robot ``Box(low, high, (5 + 2 * (n_robots - 1),), float32)``, the robot's own readings:
+Per robot ``Box(low, high, (5 + 3 * (n_robots - 1),), float32)``, the robot's own readings:
 
 | index | meaning                                              | unit  | bounds                 |
 |-------|------------------------------------------------------|-------|------------------------|
@@ -35,8 +35,12 @@ Per robot ``Box(low, high, (5 + 2 * (n_robots - 1),), float32)``, the robot's ow
 | 2     | turn rate phi_dot, from successive compass readings  | rad/s | +-4 x max turn rate    |
 | 3     | compass heading                                      | deg   | [0, 360]               |
 | 4     | sonar: distance ahead (sonar_range_m if nothing)     | m     | [0, sonar_range_m]     |
-| 5+2k  | peer k in view of the camera (1) or not (0)          |       | [0, 1]                 |
-| 6+2k  | bearing of peer k, counter-clockwise from heading; 0 if not in view | deg | +-camera_half_fov_deg |
+| 5+3k  | peer k in view of the camera (1) or not (0)          |       | [0, 1]                 |
+| 6+3k  | bearing of peer k, counter-clockwise from heading; 0 if not in view | deg | +-camera_half_fov_deg |
+| 7+3k  | range to peer k's centre, from its ball's apparent size; 0 if not in view | m | [0, 2 x (camera_range_m + body_radius_m)] |
+
+The camera's range has a relative error growing with the range (``NoiseParams.camera_range_per_m``,
+sigma = 0.03 d^2 by default: 1.2 cm at 0.64 m), drawn from a noise stream of its own.
 
 Peers are ordered cyclically: robot i's peer k is robot (i + 1 + k) mod n. ``SingleRobot-v0``
 has one robot and so 5 entries; ``CoopRobots-v0`` concatenates the three robots' observations.
@@ -78,7 +82,8 @@ preset name ``"paper_layer1"`` (default), ``"paper_layer2"``, ``"experiment"``, 
 
 Version history
 ===============
-* v0: initial release.
+* v0: initial release. Amended before any release (2026-12-17): the camera also gives each peer's
+  range (entry 7 + 3k), for the close-range layer-2 meeting; the other entries moved up.
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ class Measurements:
     sonar_m: np.ndarray  # (n,): distance ahead; sonar_range_m when nothing is in range
     visible: np.ndarray  # (n, n) bool: visible[i, j] when robot i sees robot j's ball
     bearing_deg: np.ndarray  # (n, n): bearing of j from i's heading, CCW positive; 0 if not visible
+    range_m: np.ndarray  # (n, n): the camera's estimate of the distance to j's centre, m; 0 if not visible
 
 
 class Sensors:
@@ -66,9 +67,13 @@ class Sensors:
         self._low = np.concatenate([np.full(k, lo) for _, lo, _, k in parts])
         self._high = np.concatenate([np.full(k, hi) for _, _, hi, k in parts])
         self._rate_gain = math.pi / 180.0 / dt_s
+        self._range_per_m = noise.camera_range_per_m
+        self.range_limit = 2.0 * (robot.camera_range_m + robot.body_radius_m)  # the range estimate's clip
 
-    def reset(self, rng: np.random.Generator, faults: tuple[FaultSpec, ...]) -> None:
-        self.rng = rng
+    def reset(self, rng: np.random.Generator, faults: tuple[FaultSpec, ...], range_rng: np.random.Generator) -> None:
+        """A new episode: ``rng`` draws the readings' noise, ``range_rng`` the camera range's (a stream
+        of its own, so that the other readings do not depend on it)."""
+        self.rng, self.range_rng = rng, range_rng
         self.faults = faults
         self._prev_compass: np.ndarray | None = None
 
@@ -80,6 +85,11 @@ class Sensors:
         v[sl["compass"]] += pose[:, 2] * _DEG
         v[sl["sonar"]] += geometry.sonar(pose)
         visible, bearing = geometry.camera(pose)
+        # range from the ball's apparent size: relative error grows with the range (sigma = k d^2)
+        d = np.hypot(pose[:, None, 0] - pose[None, :, 0], pose[:, None, 1] - pose[None, :, 1])
+        rng_m = d * (1.0 + self._range_per_m * d * self.range_rng.standard_normal((n, n)))
+        np.clip(rng_m, 0.0, self.range_limit, out=rng_m)
+        rng_m *= visible
         b = v[sl["bearing"]]
         b += bearing.ravel() * _DEG
         b *= visible.ravel()
@@ -109,7 +119,13 @@ class Sensors:
         np.minimum(v, self._high, out=v)
         np.maximum(v, self._low, out=v)
         return Measurements(
-            v[sl["enc"]].reshape(n, 2), v[sl["rate"]], compass, v[sl["sonar"]], visible, v[sl["bearing"]].reshape(n, n)
+            v[sl["enc"]].reshape(n, 2),
+            v[sl["rate"]],
+            compass,
+            v[sl["sonar"]],
+            visible,
+            v[sl["bearing"]].reshape(n, n),
+            rng_m,
         )
 
 

@@ -40,21 +40,21 @@ undo the test.
 
 Observation space
 =================
-Per robot ``Box(low, high, (41,), float32)`` (team settings), the robot's own view:
+Per robot ``Box(low, high, (43,), float32)`` (team settings), the robot's own view:
 
 | index | meaning | unit | bounds |
 |---|---|---|---|
-| 0-8 | the core env's readings: encoders, turn rate, compass, sonar, peers in view and bearings | see ``coopfdi_env.sim.envs`` | |
-| 9-16 | layer 2: sonar status one-hot, compass status one-hot (unknown, ok, suspect, faulty) | - | [0, 1] |
-| 17-22 | layer 2: per peer, in view (0/1), bearing (deg), sonar distance to it (m; range if not ahead) | | see ``CooperativeFDI`` |
-| 23-30 | layer 1: P(H0) .. P(H7) | - | [0, 1] |
-| 31-34 | layer 1: probe state one-hot (idle, running, collision, confirmed) | - | [0, 1] |
-| 35 | episode progress, step / max_cycles | - | [0, 1] |
-| 36 | in a layer-2 meeting now (0/1) | - | [0, 1] |
-| 37, 38 | per peer (cyclic order): steps since the last completed meeting with it / ``memory_steps``, 1 if never or long ago | - | [0, 1] |
-| 39, 40 | per peer: 1 if it was this robot's last meeting partner, else 0 | - | [0, 1] |
+| 0-10 | the core env's readings: encoders, turn rate, compass, sonar, per peer in view, bearing, range | see ``coopfdi_env.sim.envs`` | |
+| 11-18 | layer 2: sonar status one-hot, compass status one-hot (unknown, ok, suspect, faulty) | - | [0, 1] |
+| 19-24 | layer 2: per peer, in view (0/1), bearing (deg), sonar distance to it (m; range if not ahead) | | see ``CooperativeFDI`` |
+| 25-32 | layer 1: P(H0) .. P(H7) | - | [0, 1] |
+| 33-36 | layer 1: probe state one-hot (idle, running, collision, confirmed) | - | [0, 1] |
+| 37 | episode progress, step / max_cycles | - | [0, 1] |
+| 38 | in a layer-2 meeting now (0/1) | - | [0, 1] |
+| 39, 40 | per peer (cyclic order): steps since the last completed meeting with it / ``memory_steps``, 1 if never or long ago | - | [0, 1] |
+| 41, 42 | per peer: 1 if it was this robot's last meeting partner, else 0 | - | [0, 1] |
 
-Entries 36-40 are what a robot knows of its own meetings (no ground truth): a memoryless policy
+Entries 38-42 are what a robot knows of its own meetings (no ground truth): a memoryless policy
 needs them to take turns with its peers (the scripted policy's memory is exactly "whom did I
 meet last"). ``SingleDiagnosis-v0`` (one robot, no layer 2): 5 core
 readings, the 12 layer-1 entries, progress: 18 entries.
@@ -178,7 +178,7 @@ def obs_layout(n_robots: int = 3) -> dict[str, slice]:
     if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 1:
         raise ValueError(f"n_robots: expected an int >= 1, got {n_robots!r}")
     peers = n_robots - 1
-    sizes = [("core", 5 + 2 * peers)]
+    sizes = [("core", 5 + 3 * peers)]
     if n_robots > 1:
         sizes += [("coop_status", 8), ("coop_peers", 3 * peers)]
     sizes += [("probabilities", 8), ("probe", 4), ("progress", 1)]

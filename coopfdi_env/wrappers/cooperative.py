@@ -59,19 +59,27 @@ class CooperativeLayer(Layer):
 
     key = "cooperative"
 
-    def __init__(self, sample_count: str | int | None = None, params: CoopParams | None = None):
+    def __init__(
+        self, sample_count: str | int | None = None, params: CoopParams | None = None, meeting: str = "close"
+    ):
         params = CoopParams() if params is None else params
         if not isinstance(params, CoopParams):
             raise TypeError(f"params: expected a CoopParams, got {type(params).__name__}")
         if sample_count is not None:
             params = dataclasses.replace(params, sample_count=sample_count)  # validated there
-        self.params = params
+        self.params = dataclasses.replace(params, meeting=meeting)
 
     def bind(self, sim) -> None:
         if sim.n < 2:
             raise ValueError(f"CooperativeFDI needs a team of at least 2 robots, got an env with {sim.n}")
         self.sim = sim
+        robot = sim.robot  # the close-range meeting needs the robots' size and sonar cone
+        self.params = dataclasses.replace(
+            self.params, body_radius_m=robot.body_radius_m, sonar_half_angle_deg=robot.sonar_half_angle_deg
+        )
         self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
+        self._close = self.params.meeting == "close"
+        self._two_radii = 2.0 * robot.body_radius_m
         self._eye = np.eye(len(STATUSES), dtype=np.float32)
         self._status_index = {s: k for k, s in enumerate(STATUSES)}
         self._rows = np.arange(sim.n)[:, None]
@@ -89,7 +97,9 @@ class CooperativeLayer(Layer):
 
     def after_step(self, sim) -> None:
         m = sim.last
-        self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg))
+        # the close-range meeting ranges the peer with the camera: front to front, as the sonar reads it
+        gap = np.maximum(m.range_m - self._two_radii, 0.0) if self._close else None
+        self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap))
 
     def report(self, i: int) -> dict:
         return self.diagnoser.report(i)
@@ -120,31 +130,49 @@ class GymCooperativeFDI(GymFDIWrapper):
     """CooperativeFDI on ``coopfdi_env/CoopRobots-v0`` (a ``gymnasium.Wrapper``); see the module docstring."""
 
     def __init__(
-        self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None
+        self,
+        env,
+        sample_count: str | int | None = None,
+        observe: bool = False,
+        params: CoopParams | None = None,
+        meeting: str = "close",
     ):
-        gymnasium.utils.RecordConstructorArgs.__init__(self, sample_count=sample_count, observe=observe, params=params)
+        gymnasium.utils.RecordConstructorArgs.__init__(
+            self, sample_count=sample_count, observe=observe, params=params, meeting=meeting
+        )
         _check_observe(observe)
-        super().__init__(env, CooperativeLayer(sample_count, params), observe)
+        super().__init__(env, CooperativeLayer(sample_count, params, meeting), observe)
 
 
 class ParallelCooperativeFDI(ParallelFDIWrapper):
     """CooperativeFDI on the PettingZoo parallel env (a ``BaseParallelWrapper``); see the module docstring."""
 
     def __init__(
-        self, env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None
+        self,
+        env,
+        sample_count: str | int | None = None,
+        observe: bool = False,
+        params: CoopParams | None = None,
+        meeting: str = "close",
     ):
         _check_observe(observe)
-        super().__init__(env, CooperativeLayer(sample_count, params), observe)
+        super().__init__(env, CooperativeLayer(sample_count, params, meeting), observe)
 
 
-def CooperativeFDI(env, sample_count: str | int | None = None, observe: bool = False, params: CoopParams | None = None):
+def CooperativeFDI(
+    env,
+    sample_count: str | int | None = None,
+    observe: bool = False,
+    params: CoopParams | None = None,
+    meeting: str = "close",
+):
     """Wrap ``env`` with the cooperative FDI layer (see the module docstring for the manual).
 
     Returns a :class:`ParallelCooperativeFDI` for a parallel env, a :class:`GymCooperativeFDI`
     for a gym env; composable with ``ContinuousFDI`` in either order.
     """
     cls = ParallelCooperativeFDI if hasattr(env, "possible_agents") else GymCooperativeFDI
-    return cls(env, sample_count=sample_count, observe=observe, params=params)
+    return cls(env, sample_count=sample_count, observe=observe, params=params, meeting=meeting)
 
 
 def find_diagnoser(env) -> CooperativeDiagnoser:
