@@ -126,11 +126,9 @@ class HuddlePolicy(MeetingPolicy):
         self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]
 
     def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
+        super().reset(seed)  # also each robot's clock (steps since the episode's start) and its peers' directions
         n = self.n
-        self.steps = [0] * n  # each robot's clock: steps since the episode's start
         self.slot = [-1] * n
-        self.seen_deg: list[list[float | None]] = [[None] * n for _ in range(n)]  # world direction of each peer
         self.unseen = [0] * n
         self.finished = [False] * n
 
@@ -140,19 +138,22 @@ class HuddlePolicy(MeetingPolicy):
 
     def _rock(self, i: int) -> np.ndarray:
         v = self.h.rock_speed if ((self.steps[i] - 1) // self.h.rock_steps) % 2 else -self.h.rock_speed
+        j = self.target[i]
+        if j is not None and j < i:  # facing its partner: rock in step with it, so the gap stays the same
+            v = -v
         return self._wheels(v, 0.0)
 
     def _set_target(self, i: int, j: int) -> None:
         if j != self.target[i]:
             self.target[i], self.unseen[i] = j, 0
-            self._start_approach(i)
+            self.gap_target[i] = float(self.rng.uniform(*self.p.distance_range_m))
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
         self.steps[i] += 1
         slot = (self.steps[i] - 1) // self.h.slot_steps
         peers = self._peers(i, obs)
-        for j, bearing in peers.items():
+        for j, (bearing, _) in peers.items():
             self.seen_deg[i][j] = float(obs[3]) + bearing  # compass heading + camera bearing
         if slot != self.slot[i]:
             self.slot[i], self.finished[i], self.target[i] = slot, False, None
@@ -175,9 +176,9 @@ class HuddlePolicy(MeetingPolicy):
             j = self.partner(i, slot + 1)
         return j
 
-    def _go(self, i: int, j: int, peers: dict[int, float], obs: np.ndarray) -> np.ndarray:
+    def _go(self, i: int, j: int, peers: dict[int, tuple[float, float]], obs: np.ndarray) -> np.ndarray:
         """Robot i's step toward peer j: look for it, approach it, face it, then rock in place."""
-        compass, sonar = float(obs[3]), float(obs[4])
+        compass = float(obs[3])
         if j not in peers:
             self.unseen[i] += 1
             last = self.seen_deg[i][j]
@@ -190,13 +191,6 @@ class HuddlePolicy(MeetingPolicy):
                 return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
             return self.wander.act(i, obs)
         self.unseen[i] = 0
-        bearing = peers[j]
-        if not self.squaring[i]:
-            wheels = self._close_in(i, bearing, sonar)
-            if wheels is not None:
-                return wheels
-            self.squaring[i] = True
-            return self._wheels(0.0, self._turn(bearing))
-        if abs(bearing) > self.p.align_deg:
-            return self._wheels(0.0, self._turn(bearing))
-        return self._rock(i)
+        bearing, gap = peers[j]
+        wheels, arrived = self._close_in(i, bearing, gap)
+        return self._rock(i) if arrived else wheels

@@ -67,7 +67,7 @@ def test_gym_checkers_wrapped(kw):
 
 def test_gym_make_stack_and_spaces():
     env = CooperativeFDI(gym.make("coopfdi_env/CoopRobots-v0"), observe=True)
-    assert env.observation_space.shape == (3 * (9 + N_FEATURES),) and env.action_space.shape == (6,)
+    assert env.observation_space.shape == (3 * (11 + N_FEATURES),) and env.action_space.shape == (6,)
     assert np.isfinite(env.observation_space.low).all() and np.isfinite(env.observation_space.high).all()
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
@@ -83,25 +83,25 @@ def test_observe_features_follow_a_meeting():
     base = coopfdi_env.parallel_env(noise="paper_layer2")
     env = CooperativeFDI(base, observe=True)
     space = env.observation_space("robot_0")
-    assert space.shape == (9 + N_FEATURES,) and space is env.observation_space("robot_0")
+    assert space.shape == (11 + N_FEATURES,) and space is env.observation_space("robot_0")
     obs, _ = env.reset(seed=5, options={"faults": []})
     unknown = np.array([1, 0, 0, 0] * 2, np.float32)
-    assert all(np.array_equal(o[9:17], unknown) for o in obs.values())
+    assert all(np.array_equal(o[11:19], unknown) for o in obs.values())
     sim = env.unwrapped.sim
     env.unwrapped.sim.teleport(
-        meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout)
+        meeting_poses(np.random.default_rng(0), (0, 1), 0.25, sim.arena, sim.robot, layout=sim.layout)
     )
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _ in range(find_diagnoser(env).n_readings):
         obs, *_ = env.step(rest)
         assert all(space.contains(o) for o in obs.values())
     ok = np.array([0, 1, 0, 0] * 2, np.float32)
-    assert np.array_equal(obs["robot_0"][9:17], ok) and np.array_equal(obs["robot_1"][9:17], ok)
-    assert np.array_equal(obs["robot_2"][9:17], unknown)
-    # robot_0's peer 0 is robot_1: in view, nearly dead ahead, and ranged by the sonar at ~0.5 m
-    in_view, bearing, distance = obs["robot_0"][17:20]
-    assert in_view == 1.0 and abs(bearing) <= 1.1 and distance == pytest.approx(0.5, abs=0.1)
-    assert obs["robot_0"][22] == sim.robot.sonar_range_m  # robot_2 is not ahead: the sonar's range
+    assert np.array_equal(obs["robot_0"][11:19], ok) and np.array_equal(obs["robot_1"][11:19], ok)
+    assert np.array_equal(obs["robot_2"][11:19], unknown)
+    # robot_0's peer 0 is robot_1: in view, nearly dead ahead, and ranged by the sonar at ~0.25 m
+    in_view, bearing, distance = obs["robot_0"][19:22]
+    assert in_view == 1.0 and abs(bearing) <= 1.1 and distance == pytest.approx(0.25, abs=0.1)
+    assert obs["robot_0"][24] == sim.robot.sonar_range_m  # robot_2 is not ahead: the sonar's range
 
 
 def test_wrapped_determinism_random_actions():
@@ -150,7 +150,7 @@ def test_info_contract_every_step():
     sim, rng = env.unwrapped.sim, np.random.default_rng(1)
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
-        env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout))
+        env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.25, sim.arena, sim.robot, layout=sim.layout))
         for _ in range(6):
             for _a, info in infos.items():
                 assert set(info) == {"truth", "fdi"} and set(info["fdi"]) == {"cooperative"}
@@ -204,7 +204,7 @@ def test_composes_on_gym_in_both_orders():
         lambda: CooperativeFDI(ContinuousFDI(gym.make("coopfdi_env/CoopRobots-v0"), observe=True), observe=True),
     ):
         env = make()
-        assert env.observation_space.shape == (3 * (9 + 12 + N_FEATURES),)
+        assert env.observation_space.shape == (3 * (11 + 12 + N_FEATURES),)
         obs, info = env.reset(seed=0)
         obs, *_, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
@@ -392,7 +392,7 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
         sim, diag, rng = env.unwrapped.sim, find_diagnoser(env), np.random.default_rng(seed)
         rest = {a: np.zeros(2, np.float32) for a in env.agents}
         for _ in range(6):
-            poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.3, 1.2)), sim.arena, sim.robot, layout=sim.layout)
+            poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.15, 0.3)), sim.arena, sim.robot, layout=sim.layout)
             away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a != "robot_2"}
             env.unwrapped.sim.teleport({**poses, **away})  # back to back for a step: the pair separates
             for pose in (None, poses):
