@@ -38,7 +38,7 @@ from .sim import (
     parallel_env,
 )
 from .task import make_task_gym_env, make_task_parallel_env, register_task_envs
-from .wrappers import ContinuousFDI, CooperativeFDI
+from .wrappers import ContinuousFDI, CooperativeFDI, FlatInfo
 
 try:
     __version__ = version("coopfdi-env")
@@ -53,6 +53,7 @@ __all__ = [
     "CoopRobotsEnv",
     "ContinuousFDI",
     "CooperativeFDI",
+    "FlatInfo",
     "make_task_parallel_env",
     "make_task_gym_env",
     "RobotParams",

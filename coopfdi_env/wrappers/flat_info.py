@@ -1,0 +1,284 @@
+"""``FlatInfo``: every agent's info as fixed-shape numeric arrays (for TorchRL, BenchMARL, array loggers).
+
+Description
+===========
+The coopfdi infos are nested dicts holding strings and ``None`` (``info[agent]["fdi"]["continuous"]
+["isolated"]`` is a fault name or ``None``, for instance). Libraries that turn infos into tensors
+cannot take them: TorchRL's ``PettingZooWrapper`` builds its info specs with ``torch.as_tensor``
+and fails at construction. ``FlatInfo(env)``, the outermost wrapper, replaces each agent's info
+by a flat dict of numpy arrays: the same keys, shapes and dtypes at every reset and step, decided
+at construction from the FDI layers in the stack. Names become integer codes (tables below),
+``None`` values become code 0 or NaN. Every call returns fresh arrays.
+
+Observations, actions, rewards, terminations and truncations pass through unchanged.
+
+Info
+====
+``info[agent]`` (PettingZoo) holds these keys; rows 5-9 only when ``ContinuousFDI`` is in the
+stack, rows 10-15 only when ``CooperativeFDI`` is:
+
+| # | key | shape | dtype | meaning | unit | bounds |
+|---|---|---|---|---|---|---|
+| 1 | ``truth_fault`` | () | int64 | the robot's scheduled fault, ``FAULT_CODES`` (0: none) | - | 0..11 |
+| 2 | ``truth_onset_s`` | () | float64 | its onset time (NaN: no fault) | s | >= 0 |
+| 3 | ``truth_magnitude`` | () | float64 | its magnitude (NaN: no fault, or a fault without one) | see ``coopfdi_env.sim.faults`` | |
+| 4 | ``truth_in_collision`` | () | bool | the robot touches a wall, a pillar or a robot | - | |
+| 5 | ``continuous_probabilities`` | (8,) | float64 | layer 1: P(H0) .. P(H7) | - | [0, 1] |
+| 6 | ``continuous_detected`` | () | bool | layer 1: a fault is detected | - | |
+| 7 | ``continuous_isolated`` | () | int64 | layer 1: the isolated fault, ``FAULT_CODES`` (0: none) | - | 0..7 |
+| 8 | ``continuous_probe`` | () | int64 | layer 1: the probe state, ``PROBE_CODES`` | - | 0..3 |
+| 9 | ``continuous_virtual_bumper`` | () | bool | layer 1: the last probe found a collision | - | |
+| 10 | ``cooperative_sonar_status`` | () | int64 | layer 2: the sonar's status, ``STATUS_CODES`` | - | 0..3 |
+| 11 | ``cooperative_sonar_kind`` | () | int64 | layer 2: its fault kind, ``KIND_CODES`` (0: none) | - | 0..2 |
+| 12 | ``cooperative_sonar_magnitude`` | () | float64 | layer 2: its identified offset (NaN: none) | m | |
+| 13 | ``cooperative_compass_status`` | () | int64 | as row 10, for the compass | - | 0..3 |
+| 14 | ``cooperative_compass_kind`` | () | int64 | as row 11 | - | 0..2 |
+| 15 | ``cooperative_compass_magnitude`` | () | float64 | as row 12 | deg | |
+
+The meaning of each entry is that of the nested info it comes from: ``info[agent]["truth"]``
+(``coopfdi_env.sim.envs``), ``info[agent]["fdi"]["continuous"]`` (``ContinuousFDI``) and
+``info[agent]["fdi"]["cooperative"]`` (``CooperativeFDI``). The gym version (on
+``CoopRobots-v0``, ``SingleRobot-v0`` and their stacks) gives the same keys at the top of the
+info dict, each with a leading robot axis: ``info["truth_fault"]`` has shape (n_robots,),
+``info["continuous_probabilities"]`` (n_robots, 8), robots in the order ``robot_0``, ``robot_1``, ...
+
+Anything else in the infos is dropped, the task's ``info[agent]["task"]`` included: its terms sum
+to the reward, which the consumers carry already, and its ``episode_seed`` (up to 2**62) would
+not survive the float32 that TorchRL stores infos in. Read the task's per-term ledger from
+``env.records`` on the un-flattened stack.
+
+Code tables
+===========
+Module constants, exported by ``coopfdi_env.wrappers``; each maps a name to its code, and, in
+code order, ``list(FAULT_CODES)[code]`` gives the name back.
+
+``FAULT_CODES`` (``truth_fault``, ``continuous_isolated``; from ``coopfdi_env.sim.faults.FAULTS``):
+
+| code | fault |
+|---|---|
+| 0 | None |
+| 1 | right_wheel_slip |
+| 2 | left_wheel_slip |
+| 3 | right_wheel_stuck |
+| 4 | left_wheel_stuck |
+| 5 | both_wheels_stuck |
+| 6 | right_encoder_zero |
+| 7 | left_encoder_zero |
+| 8 | sonar_offset |
+| 9 | sonar_stuck |
+| 10 | compass_offset |
+| 11 | compass_stuck |
+
+Codes 1-7 are also the layer-1 hypotheses H1-H7, so ``continuous_isolated == truth_fault``
+exactly when layer 1 isolated the robot's own (actuator) fault.
+
+``PROBE_CODES`` (``continuous_probe``; from ``coopfdi_env.fdi.PROBE_STATES``):
+
+| code | probe state |
+|---|---|
+| 0 | idle |
+| 1 | running |
+| 2 | collision |
+| 3 | confirmed |
+
+``STATUS_CODES`` (``cooperative_*_status``; from ``coopfdi_env.fdi.STATUSES``):
+
+| code | status |
+|---|---|
+| 0 | unknown |
+| 1 | ok |
+| 2 | suspect |
+| 3 | faulty |
+
+``KIND_CODES`` (``cooperative_*_kind``; from ``coopfdi_env.fdi.KINDS``):
+
+| code | kind |
+|---|---|
+| 0 | None |
+| 1 | offset |
+| 2 | stuck |
+
+Use with TorchRL
+================
+::
+
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    env = PettingZooWrapper(env=FlatInfo(CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env()))))
+    td = env.rollout(50)
+    td["next", "robot", "info", "truth_fault"]  # (50, 3)
+
+The robots form one group, ``"robot"`` (TorchRL's default grouping by name; they share their
+spaces). TorchRL stores every info entry as float32 (its info specs have the default dtype): the
+codes and flags stay exact, the probabilities are rounded to float32.
+
+Arguments
+=========
+| argument | meaning |
+|---|---|
+| ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos) |
+
+Version history
+===============
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from coopfdi_env.fdi.continuous import PROBE_STATES
+from coopfdi_env.fdi.ledger import KINDS, SENSORS, STATUSES
+from coopfdi_env.fdi.models import N_HYPOTHESES
+from coopfdi_env.sim.faults import FAULTS
+
+from .base import _sim_of, find_layer
+from .continuous import ContinuousLayer
+from .cooperative import CooperativeLayer
+
+__all__ = [
+    "FAULT_CODES",
+    "PROBE_CODES",
+    "STATUS_CODES",
+    "KIND_CODES",
+    "InfoFlattener",
+    "FlatInfo",
+    "ParallelFlatInfo",
+    "GymFlatInfo",
+]
+
+FAULT_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *FAULTS))}
+PROBE_CODES: dict[str, int] = {name: code for code, name in enumerate(PROBE_STATES)}
+STATUS_CODES: dict[str, int] = {name: code for code, name in enumerate(STATUSES)}
+KIND_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *KINDS))}
+
+_INT, _FLOAT, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(bool)
+
+
+def _number(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+class InfoFlattener:
+    """One agent's nested info -> the flat arrays of the module docstring (the plain class both wrappers use).
+
+    ``fields`` maps each key to its (shape, dtype), in output order.
+    """
+
+    def __init__(self, continuous: bool, cooperative: bool):
+        self.continuous, self.cooperative = bool(continuous), bool(cooperative)
+        fields = {
+            "truth_fault": ((), _INT),
+            "truth_onset_s": ((), _FLOAT),
+            "truth_magnitude": ((), _FLOAT),
+            "truth_in_collision": ((), _BOOL),
+        }
+        if self.continuous:
+            fields.update(
+                continuous_probabilities=((N_HYPOTHESES,), _FLOAT),
+                continuous_detected=((), _BOOL),
+                continuous_isolated=((), _INT),
+                continuous_probe=((), _INT),
+                continuous_virtual_bumper=((), _BOOL),
+            )
+        if self.cooperative:
+            for sensor in SENSORS:
+                fields[f"cooperative_{sensor}_status"] = ((), _INT)
+                fields[f"cooperative_{sensor}_kind"] = ((), _INT)
+                fields[f"cooperative_{sensor}_magnitude"] = ((), _FLOAT)
+        self.fields: dict[str, tuple[tuple[int, ...], np.dtype]] = fields
+
+    def __call__(self, info: dict) -> dict[str, np.ndarray]:
+        truth = info["truth"]
+        out = {
+            "truth_fault": np.array(FAULT_CODES[truth["fault"]], _INT),
+            "truth_onset_s": np.array(_number(truth["onset_s"]), _FLOAT),
+            "truth_magnitude": np.array(_number(truth["magnitude"]), _FLOAT),
+            "truth_in_collision": np.array(truth["in_collision"], _BOOL),
+        }
+        if self.continuous:
+            rep = info["fdi"]["continuous"]
+            out["continuous_probabilities"] = np.array(rep["probabilities"], _FLOAT)
+            out["continuous_detected"] = np.array(rep["detected"], _BOOL)
+            out["continuous_isolated"] = np.array(FAULT_CODES[rep["isolated"]], _INT)
+            out["continuous_probe"] = np.array(PROBE_CODES[rep["probe"]], _INT)
+            out["continuous_virtual_bumper"] = np.array(rep["virtual_bumper"], _BOOL)
+        if self.cooperative:
+            rep = info["fdi"]["cooperative"]
+            for sensor in SENSORS:
+                r = rep[sensor]
+                out[f"cooperative_{sensor}_status"] = np.array(STATUS_CODES[r["status"]], _INT)
+                out[f"cooperative_{sensor}_kind"] = np.array(KIND_CODES[r["kind"]], _INT)
+                out[f"cooperative_{sensor}_magnitude"] = np.array(_number(r["magnitude"]), _FLOAT)
+        return out
+
+
+def _flattener_for(env) -> InfoFlattener:
+    _sim_of(env)  # a coopfdi env (TypeError otherwise)
+    e = env
+    while e is not None:  # refuse a second FlatInfo: the infos inside are flat already
+        if isinstance(e, (ParallelFlatInfo, GymFlatInfo)):
+            raise ValueError("FlatInfo: this env is already wrapped in FlatInfo; wrap it once, outermost")
+        inner = e.__dict__.get("env") if hasattr(e, "__dict__") else None
+        e = None if inner is e else inner
+    return InfoFlattener(
+        continuous=find_layer(env, ContinuousLayer) is not None,
+        cooperative=find_layer(env, CooperativeLayer) is not None,
+    )
+
+
+class ParallelFlatInfo(BaseParallelWrapper):
+    """FlatInfo on a PettingZoo parallel coopfdi env (a ``BaseParallelWrapper``); see the module docstring."""
+
+    def __init__(self, env):
+        flatten = _flattener_for(env)
+        super().__init__(env)
+        self.flatten = flatten
+        self.metadata = env.metadata
+
+    def _flat(self, infos: dict) -> dict:
+        return {agent: self.flatten(info) for agent, info in infos.items()}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        return obs, self._flat(infos)
+
+    def step(self, actions: dict):
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        return obs, rewards, terms, truncs, self._flat(infos)
+
+
+class GymFlatInfo(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
+    """FlatInfo on a coopfdi gym env (a ``gymnasium.Wrapper``): keys with a leading robot axis; see the module docstring."""
+
+    def __init__(self, env: gymnasium.Env):
+        gymnasium.utils.RecordConstructorArgs.__init__(self)
+        flatten = _flattener_for(env)
+        gymnasium.Wrapper.__init__(self, env)
+        self.flatten = flatten
+        self._agents = _sim_of(env).agents
+
+    def _flat(self, info: dict) -> dict:
+        rows = [self.flatten(info[a]) for a in self._agents]
+        return {key: np.stack([row[key] for row in rows]) for key in self.flatten.fields}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._flat(info)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._flat(info)
+
+
+def FlatInfo(env):
+    """Wrap ``env`` so that its infos are flat numeric arrays (see the module docstring for the manual).
+
+    Returns a :class:`ParallelFlatInfo` for a PettingZoo parallel env and a :class:`GymFlatInfo`
+    for a gym env, as ``ContinuousFDI`` and ``CooperativeFDI`` do.
+    """
+    cls = ParallelFlatInfo if hasattr(env, "possible_agents") else GymFlatInfo
+    return cls(env)

@@ -1,0 +1,366 @@
+"""FlatInfo: the infos as fixed-shape numeric arrays; the code tables; PettingZoo, Gymnasium and TorchRL."""
+
+import math
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import coopfdi_env
+from coopfdi_env.fdi import KINDS, PROBE_STATES, STATUSES
+from coopfdi_env.fdi.models import HYPOTHESES
+from coopfdi_env.sim.faults import FAULTS, FaultDistribution
+from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.wrappers import (
+    FAULT_CODES,
+    KIND_CODES,
+    PROBE_CODES,
+    STATUS_CODES,
+    ContinuousFDI,
+    CooperativeFDI,
+    FlatInfo,
+    GymFlatInfo,
+    ParallelFlatInfo,
+)
+from coopfdi_env.wrappers import flat_info as flat_info_module
+
+TRUTH = {"truth_fault", "truth_onset_s", "truth_magnitude", "truth_in_collision"}
+CONTINUOUS = {
+    "continuous_probabilities",
+    "continuous_detected",
+    "continuous_isolated",
+    "continuous_probe",
+    "continuous_virtual_bumper",
+}
+COOPERATIVE = {f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("status", "kind", "magnitude")}
+
+STACKS = {
+    "core": (lambda: coopfdi_env.parallel_env(max_cycles=60), TRUTH),
+    "continuous": (lambda: ContinuousFDI(coopfdi_env.parallel_env(max_cycles=60), probe="auto"), TRUTH | CONTINUOUS),
+    "cooperative": (lambda: CooperativeFDI(coopfdi_env.parallel_env(max_cycles=60)), TRUTH | COOPERATIVE),
+    "coop_of_cont": (
+        lambda: CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env(max_cycles=60), probe="policy")),
+        TRUTH | CONTINUOUS | COOPERATIVE,
+    ),
+    "cont_of_coop": (
+        lambda: ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(max_cycles=60)), probe="auto"),
+        TRUTH | CONTINUOUS | COOPERATIVE,
+    ),
+    "task": (lambda: coopfdi_env.make_task_parallel_env(max_cycles=60), TRUTH | CONTINUOUS | COOPERATIVE),
+}
+GYM_STACKS = {
+    "single": (lambda: gym.make("coopfdi_env/SingleRobot-v0", max_episode_steps=60), TRUTH, 1),
+    "single_continuous": (
+        lambda: ContinuousFDI(gym.make("coopfdi_env/SingleRobot-v0", max_episode_steps=60), probe="auto"),
+        TRUTH | CONTINUOUS,
+        1,
+    ),
+    "team_both": (
+        lambda: ContinuousFDI(CooperativeFDI(gym.make("coopfdi_env/CoopRobots-v0", max_episode_steps=60))),
+        TRUTH | CONTINUOUS | COOPERATIVE,
+        3,
+    ),
+    "team_task": (
+        lambda: gym.make("coopfdi_env/TeamDiagnosis-v0", max_cycles=60, max_episode_steps=60),
+        TRUTH | CONTINUOUS | COOPERATIVE,
+        3,
+    ),
+    "single_task": (
+        lambda: gym.make("coopfdi_env/SingleDiagnosis-v0", max_cycles=60, max_episode_steps=60),
+        TRUTH | CONTINUOUS,
+        1,
+    ),
+}
+SHAPES = {"continuous_probabilities": (8,)}
+DTYPES = {"truth_onset_s": np.float64, "truth_magnitude": np.float64, "continuous_probabilities": np.float64}
+DTYPES |= {k: np.float64 for k in COOPERATIVE if k.endswith("magnitude")}
+DTYPES |= {k: np.bool_ for k in ("truth_in_collision", "continuous_detected", "continuous_virtual_bumper")}
+SCENARIO_FAULTS = [
+    {"agent": "robot_0", "fault": "left_wheel_stuck", "onset_s": 0.3},
+    {"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.0, "magnitude": 0.3},
+]
+
+
+def _dtype(key):
+    return np.dtype(DTYPES.get(key, np.int64))
+
+
+def _random_actions(env, rng):
+    return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+
+
+def _decode(table, code):
+    return list(table)[int(code)]
+
+
+def _optional(value):
+    return None if math.isnan(float(value)) else float(value)
+
+
+# ------------------------------------------------------------------------------------------
+# The code tables
+# ------------------------------------------------------------------------------------------
+
+
+def _doc_table(heading: str) -> dict[int, str]:
+    """The rows "| code | name |" of the docstring table that follows ``heading``."""
+    doc = flat_info_module.__doc__
+    block = doc[doc.index(heading) :].split("\n\n")[1]
+    rows = re.findall(r"^\| (\d+) \| (\w+) \|$", block, flags=re.M)
+    return {int(code): name for code, name in rows}
+
+
+def test_code_tables_come_from_the_name_tuples():
+    assert FAULT_CODES == {name: code for code, name in enumerate((None, *FAULTS))}
+    assert PROBE_CODES == {name: code for code, name in enumerate(PROBE_STATES)}
+    assert STATUS_CODES == {name: code for code, name in enumerate(STATUSES)}
+    assert KIND_CODES == {name: code for code, name in enumerate((None, *KINDS))}
+    # layer 1's hypotheses H1..H7 carry the codes 1..7 of the faults they stand for
+    assert [FAULT_CODES[h] for h in HYPOTHESES[1:]] == list(range(1, 8))
+    assert list(FAULT_CODES)[FAULT_CODES["compass_stuck"]] == "compass_stuck"  # decoding by position
+
+
+@pytest.mark.parametrize(
+    "name, table",
+    [("FAULT_CODES", FAULT_CODES), ("PROBE_CODES", PROBE_CODES), ("STATUS_CODES", STATUS_CODES)]
+    + [("KIND_CODES", KIND_CODES)],
+)
+def test_the_manual_tables_are_the_constants(name, table):
+    assert _doc_table(f"``{name}`` (``") == {code: str(name) for name, code in table.items()}
+
+
+def test_exports():
+    assert coopfdi_env.FlatInfo is FlatInfo
+    assert "FlatInfo" in coopfdi_env.__all__
+    for name in ("FlatInfo", "FAULT_CODES", "PROBE_CODES", "STATUS_CODES", "KIND_CODES"):
+        assert name in coopfdi_env.wrappers.__all__
+
+
+# ------------------------------------------------------------------------------------------
+# The info contract
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(STACKS))
+def test_same_keys_shapes_dtypes_every_step_fresh_arrays(name):
+    make, keys = STACKS[name]
+    env = FlatInfo(make())
+    assert isinstance(env, ParallelFlatInfo)
+    assert set(env.flatten.fields) == keys
+    _, infos = env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    seen, kept = set(), []  # kept alive, so that no id is reused
+    for step in range(62):  # through the truncation at 60 and into a new episode
+        assert set(infos) == set(env.possible_agents)
+        for info in infos.values():
+            assert set(info) == keys
+            for key, value in info.items():
+                assert type(value) is np.ndarray, key
+                assert value.shape == SHAPES.get(key, ()) and value.dtype == _dtype(key), key
+                assert id(value) not in seen  # a fresh array every call, for every agent
+                seen.add(id(value))
+                kept.append(value)
+        if not env.agents:
+            _, infos = env.reset()
+            assert step == 60  # after the 60th step
+            continue
+        *_, infos = env.step(_random_actions(env, rng))
+
+
+@pytest.mark.parametrize("probe", ["off", "auto"])
+def test_flat_values_are_the_nested_infos(probe):
+    """Side by side with the un-flattened stack: every entry decodes to the nested value it comes from."""
+
+    def make():
+        core = coopfdi_env.parallel_env(noise="paper_layer2", max_cycles=200)
+        return ContinuousFDI(CooperativeFDI(core), probe=probe)
+
+    nested, flat = make(), FlatInfo(make())
+    seen = {key: set() for key in TRUTH | CONTINUOUS | COOPERATIVE}
+    outs = [e.reset(seed=1, options={"faults": SCENARIO_FAULTS}) for e in (nested, flat)]
+    rng = np.random.default_rng(1)
+    for step in range(36):
+        if step % 6 == 0:  # the three pairs meet in turn, twice
+            pair = [(0, 1), (1, 2), (0, 2)][(step // 6) % 3]
+            sim = nested.unwrapped.sim
+            poses = meeting_poses(rng, pair, 0.6, sim.arena, sim.robot, layout=sim.layout)
+            for e in (nested, flat):
+                e.unwrapped.sim.teleport(poses)
+        for agent in nested.possible_agents:
+            raw, row = outs[0][-1][agent], outs[1][-1][agent]
+            truth, cont, coop = raw["truth"], raw["fdi"]["continuous"], raw["fdi"]["cooperative"]
+            assert _decode(FAULT_CODES, row["truth_fault"]) == truth["fault"]
+            assert _optional(row["truth_onset_s"]) == truth["onset_s"]
+            assert _optional(row["truth_magnitude"]) == truth["magnitude"]
+            assert bool(row["truth_in_collision"]) is truth["in_collision"]
+            assert row["continuous_probabilities"].tolist() == cont["probabilities"]
+            assert bool(row["continuous_detected"]) is cont["detected"]
+            assert _decode(FAULT_CODES, row["continuous_isolated"]) == cont["isolated"]
+            assert _decode(PROBE_CODES, row["continuous_probe"]) == cont["probe"]
+            assert bool(row["continuous_virtual_bumper"]) is cont["virtual_bumper"]
+            for sensor in ("sonar", "compass"):
+                rep = coop[sensor]
+                assert _decode(STATUS_CODES, row[f"cooperative_{sensor}_status"]) == rep["status"]
+                assert _decode(KIND_CODES, row[f"cooperative_{sensor}_kind"]) == rep["kind"]
+                assert _optional(row[f"cooperative_{sensor}_magnitude"]) == rep["magnitude"]
+            for key, value in row.items():
+                seen[key].add(None if value.ndim else float(value))
+        # robot_0 drives (its stuck wheel shows) while it is not in the pair meeting
+        actions = {a: np.zeros(2, np.float32) for a in nested.possible_agents}
+        if 0 not in pair:
+            actions["robot_0"] = np.array([0.6, 0.6], np.float32)
+        outs = [e.step(actions) for e in (nested, flat)]
+    # the scenario moved every kind of entry: a detection, then an isolation (probe "off") or a
+    # probe (probe "auto"), a faulty sensor with its offset
+    assert FAULT_CODES["left_wheel_stuck"] in seen["truth_fault"] and 0.0 in seen["truth_fault"]
+    assert 1.0 in seen["continuous_detected"]
+    if probe == "off":
+        assert FAULT_CODES["left_wheel_stuck"] in seen["continuous_isolated"]
+    else:
+        assert PROBE_CODES["running"] in seen["continuous_probe"]
+    assert STATUS_CODES["faulty"] in seen["cooperative_sonar_status"]
+    assert KIND_CODES["offset"] in seen["cooperative_sonar_kind"]
+    assert any(math.isfinite(m) for m in seen["cooperative_sonar_magnitude"])
+    assert any(math.isnan(m) for m in seen["cooperative_compass_magnitude"])
+
+
+# ------------------------------------------------------------------------------------------
+# Conformance: PettingZoo, Gymnasium
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["cont_of_coop", "task"])
+def test_parallel_api(name):
+    parallel_api_test(FlatInfo(STACKS[name][0]()), num_cycles=100)
+
+
+@pytest.mark.parametrize("name", ["core", "coop_of_cont", "task"])
+def test_aec_api(name):
+    api_test(parallel_to_aec(FlatInfo(STACKS[name][0]())), num_cycles=100)
+
+
+@pytest.mark.parametrize("name", list(GYM_STACKS))
+def test_gym_keys_have_a_robot_axis(name):
+    make, keys, n = GYM_STACKS[name]
+    env = FlatInfo(make())
+    assert isinstance(env, GymFlatInfo)
+    _, info = env.reset(seed=3)
+    nested = make()
+    _, raw = nested.reset(seed=3)
+    for step in range(60):
+        assert set(info) == keys
+        for key, value in info.items():
+            assert type(value) is np.ndarray and value.shape == (n, *SHAPES.get(key, ())), key
+            assert value.dtype == _dtype(key), key
+        for i in range(n):  # row i is robot i's entry, exactly the parallel flattener's
+            row = env.flatten(raw[f"robot_{i}"])
+            assert all(np.array_equal(info[k][i], row[k], equal_nan=True) for k in keys)
+        action = env.action_space.sample()
+        *_, truncated, info = env.step(action)
+        *_, raw_truncated, raw = nested.step(action)
+        assert truncated == raw_truncated == (step == 59)
+
+
+def test_gym_checkers():
+    # Gymnasium's check_env compares the infos of two identical steps with np.allclose, for which
+    # NaN != NaN (gymnasium.utils.env_checker.data_equivalence): a stack with a missing value (no
+    # fault, no layer-2 magnitude) cannot pass it, however deterministic. So the checker runs on a
+    # stack where every robot has a slip from the start (onset and magnitude known); the NaN cases
+    # are pinned by the exact comparisons above and in test_copy.py.
+    slips = FaultDistribution(
+        p_healthy=0.0, p_actuator=1.0, p_sensor=0.0, onset_range_s=(0.0, 0.0), actuator_faults=("right_wheel_slip",)
+    )
+    base = gym.make("coopfdi_env/CoopRobots-v0", faults=slips).unwrapped
+    env = FlatInfo(ContinuousFDI(base, probe="policy", observe=True))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "the environment is wrapped": it is the point
+        check_env(env, skip_render_check=True)
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3_checker.check_env(env, warn=True)
+
+
+def test_bad_input():
+    with pytest.raises(TypeError, match="coopfdi env"):
+        FlatInfo(gym.make("CartPole-v1"))
+    env = FlatInfo(coopfdi_env.parallel_env())
+    with pytest.raises(ValueError, match="already wrapped in FlatInfo"):
+        FlatInfo(env)
+    with pytest.raises(ValueError, match="already wrapped in FlatInfo"):
+        FlatInfo(FlatInfo(gym.make("coopfdi_env/SingleRobot-v0")))
+    env.reset(seed=0)  # still usable
+    env.step({a: np.zeros(2, np.float32) for a in env.agents})
+
+
+# ------------------------------------------------------------------------------------------
+# TorchRL
+# ------------------------------------------------------------------------------------------
+
+
+def _torchrl_env(stack):
+    pytest.importorskip("torchrl")
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # TorchRL warns that it is tested with PettingZoo 1.24.3
+        # The robots share their spaces and live and end together: one group ("robot", TorchRL's
+        # default grouping by name), no agent mask; Box actions, so categorical_actions is moot.
+        return PettingZooWrapper(env=FlatInfo(stack), use_mask=False, done_on_any=True, return_state=False)
+
+
+TORCHRL_STACKS = {
+    "layers": lambda: CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env(max_cycles=80))),
+    "task": lambda: coopfdi_env.make_task_parallel_env(max_cycles=80),
+}
+
+
+@pytest.mark.parametrize("name", list(TORCHRL_STACKS))
+def test_torchrl_specs_and_rollout(name):
+    from torchrl.envs.utils import check_env_specs
+
+    env = _torchrl_env(TORCHRL_STACKS[name]())
+    assert env.group_map == {"robot": ["robot_0", "robot_1", "robot_2"]}
+    check_env_specs(env, seed=0)
+    td = env.rollout(50)
+    assert td.batch_size == (50,)
+    assert set(td["next", "robot", "info"].keys()) == TRUTH | CONTINUOUS | COOPERATIVE
+    assert td["next", "robot", "info", "continuous_probabilities"].shape == (50, 3, 8)
+    assert td["next", "robot", "observation"].shape == (50, 3, env.observation_spec["robot", "observation"].shape[-1])
+
+
+@pytest.mark.parametrize("name", list(TORCHRL_STACKS))
+def test_torchrl_info_values_in_a_known_fault_scenario(name):
+    """The rollout's info entries are the flat infos of the same episode replayed without TorchRL (float32)."""
+    import torch
+
+    faults = [
+        {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0},
+        {"agent": "robot_2", "fault": "compass_offset", "onset_s": 0.5, "magnitude": 20.0},
+    ]
+    env = _torchrl_env(TORCHRL_STACKS[name]())
+    td0 = env.reset(seed=4, options={"faults": faults})
+    info0 = td0["robot", "info"]
+    assert info0["truth_fault"].tolist() == [0.0, FAULT_CODES["right_wheel_stuck"], FAULT_CODES["compass_offset"]]
+    assert math.isnan(info0["truth_onset_s"][0]) and info0["truth_onset_s"][1:].tolist() == [1.0, 0.5]
+    assert math.isnan(info0["truth_magnitude"][1]) and info0["truth_magnitude"][2] == 20.0
+    torch.manual_seed(0)
+    td = env.rollout(50, auto_reset=False, tensordict=td0)
+    assert td.batch_size == (50,)
+
+    replay = FlatInfo(TORCHRL_STACKS[name]())
+    _, infos = replay.reset(seed=4, options={"faults": faults})
+    agents = replay.possible_agents
+    for t in range(50):
+        actions = {a: td["robot", "action"][t, i].numpy() for i, a in enumerate(agents)}
+        *_, infos = replay.step(actions)
+        for key, column in td["next", "robot", "info"].items():
+            expected = np.stack([infos[a][key] for a in agents]).astype(np.float32)
+            assert np.array_equal(column[t].numpy(), expected, equal_nan=True), (t, key)
+    # the episode did what the faults say: robot_1's wheel is stuck from 1 s on, and layer 1 saw it
+    truth = td["next", "robot", "info", "truth_fault"]
+    assert (truth[:, 1] == FAULT_CODES["right_wheel_stuck"]).all() and (truth[:, 0] == 0).all()
+    assert td["next", "robot", "info", "continuous_detected"][:, 1].any()
