@@ -144,7 +144,10 @@ class KalmanBank:
 
     backend: str = ""
 
-    def __new__(cls, models: ModelSet, n_robots: int = 3, backend: str = "numpy"):
+    def __new__(cls, models: ModelSet | None = None, n_robots: int = 3, backend: str = "numpy"):
+        # Only a call of KalmanBank itself dispatches on ``backend``; a backend class needs no
+        # argument here. copy and pickle make an instance with ``cls.__new__(cls)``, no arguments,
+        # then restore its state (``__init__`` still requires ``models``).
         if cls is KalmanBank:
             if not isinstance(backend, str) or backend not in BACKENDS:
                 raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -282,14 +285,31 @@ class NumpyKalmanBank(KalmanBank):
     def __init__(self, models: ModelSet, n_robots: int = 3, backend: str | None = None) -> None:
         super().__init__(models, n_robots, backend)
         self._build_table()
+        self._v = np.zeros((N_HYPOTHESES * _DIM_X + _DIM_U + _DIM_Z, self.n_robots))  # columns [x_0..x_7, u, y]
+        self._bind_views()
+        self.reset()
+
+    _VIEWS = ("_vx", "_vu", "_vy", "_uy_rows", "_uy_abs")
+    _TABLES = ("_M", "_log_norm", "_S_t", "_P_t", "_K_t", "_block_sum")
+
+    def _bind_views(self) -> None:
         nx = N_HYPOTHESES * _DIM_X
-        self._v = np.zeros((nx + _DIM_U + _DIM_Z, self.n_robots))  # columns [x_0..x_7, u, y]
         self._vx = self._v[:nx]
         self._vu = self._v[nx : nx + _DIM_U]
         self._vy = self._v[nx + _DIM_U :]
         self._uy_rows = self._v[nx:]  # contiguous (5, n): [u; y]
         self._uy_abs = np.empty_like(self._uy_rows)
-        self.reset()
+
+    # copy and pickle: a copied view would be an array of its own, and the updates written into it
+    # would no longer reach ``_v``; so the views are left out and rebuilt on the copy's ``_v``.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+        for name in self._TABLES:  # copies of the read-only tables come back writeable
+            getattr(self, name).flags.writeable = False
 
     def _build_table(self) -> None:
         m = self.models
@@ -353,8 +373,8 @@ class NumpyKalmanBank(KalmanBank):
         self._K_t = K_t
         # (e * e) summed per model: D (n, 8) = (e^2)' @ _block_sum
         self._block_sum = np.kron(np.eye(N_HYPOTHESES), np.ones((_DIM_X, 1)))
-        for a in (self._M, self._log_norm, self._S_t, self._P_t, self._K_t, self._block_sum):
-            a.flags.writeable = False
+        for name in self._TABLES:
+            getattr(self, name).flags.writeable = False
 
     def reset(self, x0: object = None, prior: object = None) -> None:
         """States to ``x0`` (default zeros; shape (3,), (n, 3) or (n, 8, 3)), P to P0, probabilities to ``prior``.
