@@ -41,6 +41,9 @@ The meaning of each entry is that of the nested info it comes from: ``info[agent
 ``CoopRobots-v0``, ``SingleRobot-v0`` and their stacks) gives the same keys at the top of the
 info dict, each with a leading robot axis: ``info["truth_fault"]`` has shape (n_robots,),
 ``info["continuous_probabilities"]`` (n_robots, 8), robots in the order ``robot_0``, ``robot_1``, ...
+Gymnasium's ``check_env`` compares the infos of two identical steps with ``np.allclose``, for
+which NaN != NaN: on a stack with a missing value (a healthy robot, a layer-2 magnitude not yet
+identified) its step-determinism check fails although the env is deterministic to the bit.
 
 Anything else in the infos is dropped, the task's ``info[agent]["task"]`` included: its terms sum
 to the reward, which the consumers carry already, and its ``episode_seed`` (up to 2**62) would

@@ -112,20 +112,24 @@ def identical(a, b) -> bool:
     return a == b
 
 
-_SHARED_OK = (type, types.ModuleType, types.FunctionType, types.BuiltinFunctionType, types.MethodType, Enum)
-_SHARED_OK += (type(np.linalg.inv),)  # numpy's functions (filterpy keeps np.linalg.inv on each filter)
-_SHARED_OK += (str, bytes, int, float, complex, bool, type(None), tuple, frozenset, np.dtype, np.generic)
+_SKIP = (type, types.ModuleType, types.FunctionType, types.BuiltinFunctionType, types.MethodType, Enum)
+_SKIP += (type(np.linalg.inv),)  # numpy's functions (filterpy keeps np.linalg.inv on each filter)
+_SKIP += (str, bytes, int, float, complex, bool, type(None), np.dtype, np.generic)
+_IMMUTABLE_CONTAINERS = (tuple, frozenset)  # may be shared; what they hold is followed
 
 
 def _reachable(root) -> dict[int, object]:
-    """Every object reachable from ``root`` through references, except classes, code and immutables."""
+    """The mutable objects reachable from ``root`` through references (classes, code and immutables left out)."""
     seen: dict[int, object] = {}
+    followed: set[int] = set()
     stack = [root]
     while stack:
         obj = stack.pop()
-        if id(obj) in seen or (obj is not root and isinstance(obj, _SHARED_OK)):
+        if id(obj) in followed or (obj is not root and isinstance(obj, _SKIP)):
             continue
-        seen[id(obj)] = obj
+        followed.add(id(obj))
+        if not isinstance(obj, _IMMUTABLE_CONTAINERS):
+            seen[id(obj)] = obj
         stack.extend(gc.get_referents(obj))
     return seen
 
