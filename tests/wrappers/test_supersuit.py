@@ -5,8 +5,8 @@ with cloudpickle (``num_vec_envs`` copies, so the env must pickle, at any ``num_
 the clones in this process (``num_cpus`` 0 or 1: SuperSuit uses ``ConcatVecEnv`` for both) or in
 worker processes (``num_cpus`` >= 2: ``ProcConcatVec``).
 
-Two SuperSuit 3.11 limitations, worked around here (``coopfdi_env.task.vec.ParallelVecEnv``, the
-project's own adapter, has neither):
+Three SuperSuit 3.11 limitations (``coopfdi_env.task.vec.ParallelVecEnv``, the project's own
+adapter, has none of them); the first two are worked around here:
 
 * ``SB3VecEnvWrapper.seed`` (and ``reset(seed=...)``, which calls it) forwards to the Gymnasium
   vector env, which has no ``seed`` in Gymnasium 1.x: ``AttributeError``; so ``PPO(seed=...)``
