@@ -19,8 +19,16 @@ truncation info, hence an adapter of our own):
   ends together: all robots or none), each robot's info gets ``terminal_observation`` and the
   env is reset at once, so the returned observation is the new episode's first.
 * ``get_attr``, ``set_attr``, ``env_method`` reach the parallel env behind a sub-env;
-  ``env_is_wrapped`` is False (these are not gym envs); ``get_images`` renders each parallel env
-  once per robot.
+  ``get_images`` renders each parallel env once per robot.
+* ``env_is_wrapped(wrapper_class, indices)``: SB3's semantics (``DummyVecEnv`` asks
+  ``stable_baselines3.common.env_util.is_wrapped``, which walks the ``gymnasium.Wrapper`` chain
+  by ``.env``): for each sub-env, whether some wrapper around its parallel env is an instance of
+  ``wrapper_class``. The chain is PettingZoo's: ``BaseParallelWrapper.env`` (the coopfdi
+  wrappers, ``TaskReward``, SuperSuit's parallel wrappers), the AEC ``BaseWrapper.env``, and the
+  conversions ``aec_to_parallel_wrapper.aec_env`` / ``parallel_to_aec_wrapper.env``; the base env
+  itself is not a wrapper. The robots of one parallel env share its answer. ``wrapper_class``
+  must be a class: ``ContinuousFDI`` and ``CooperativeFDI`` are factories, the classes they build
+  on a parallel env are ``ParallelContinuousFDI`` and ``ParallelCooperativeFDI``.
 """
 
 from __future__ import annotations
@@ -28,7 +36,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import gymnasium
 import numpy as np
+from pettingzoo.utils.conversions import aec_to_parallel_wrapper, parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import BaseParallelWrapper, BaseWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 __all__ = ["ParallelVecEnv"]
@@ -154,8 +165,40 @@ class ParallelVecEnv(VecEnv):
         return [getattr(self.envs[k], method_name)(*method_args, **method_kwargs) for k in self._env_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        """Per sub-env in ``indices``: whether its parallel env is wrapped in ``wrapper_class`` (module docstring)."""
+        if not isinstance(wrapper_class, type):
+            name = getattr(wrapper_class, "__name__", None)
+            hint = (
+                f"; {name} is a factory, pass the class it returns (Parallel{name})"
+                if name in ("ContinuousFDI", "CooperativeFDI")
+                else ""
+            )
+            raise TypeError(f"wrapper_class: expected a class, got {wrapper_class!r}{hint}")
+        return [_is_wrapped(self.envs[k], wrapper_class) for k in self._env_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         frames = [env.render() if self.render_mode == "rgb_array" else None for env in self.envs]
         return [frames[k] for k in range(len(self.envs)) for _ in range(self.n_agents)]
+
+
+def _inner(env: Any) -> Any:
+    """The env that ``env`` wraps, or None when ``env`` is not a wrapper (a base env)."""
+    if isinstance(env, (BaseParallelWrapper, BaseWrapper, parallel_to_aec_wrapper, gymnasium.Wrapper)):
+        return env.env
+    if isinstance(env, aec_to_parallel_wrapper):
+        return env.aec_env
+    return None
+
+
+def _is_wrapped(env: Any, wrapper_class: type) -> bool:
+    """``stable_baselines3.common.env_util.is_wrapped`` through PettingZoo's wrappers too (module docstring)."""
+    seen: set[int] = set()
+    while id(env) not in seen:
+        inner = _inner(env)
+        if inner is None:  # the base env: not a wrapper
+            return False
+        if isinstance(env, wrapper_class):
+            return True
+        seen.add(id(env))
+        env = inner
+    return False

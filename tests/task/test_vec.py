@@ -2,9 +2,12 @@
 
 import numpy as np
 import pytest
+from pettingzoo.test import parallel_api_test
 
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.vec import ParallelVecEnv
+
+from helpers.target_env import TargetParallelEnv
 
 CYCLES = 12
 
@@ -77,17 +80,94 @@ def test_terminal_observation_truncation_and_auto_reset():
     assert not dones.any()
 
 
-def test_ppo_learns_on_it_for_a_few_hundred_steps():
+def _mean_error(model, targets: np.ndarray) -> float:
+    """Mean |a - t| of the model's deterministic actions (clipped to the action space by predict)."""
+    actions, _ = model.predict(targets, deterministic=True)
+    return float(np.mean(np.abs(actions - targets)))
+
+
+def test_ppo_learns_the_optimal_policy_through_the_adapter():
+    """PPO, one shared policy over 2 envs x 3 agents of TargetParallelEnv (optimal policy a = t).
+
+    The bound, mean |a - t| <= 0.1 over 201 targets evenly spaced in [-1, 1]: a policy that
+    ignores its observation cannot meet it. A deterministic one is a constant c, whose mean
+    |c - t| over the grid is at least its value at c = 0, 0.5025, for certain. A random one
+    (actions independent of t, |a - t| in [0, 2]) has E|a - t| >= 0.5 at each target (2/3 for
+    uniform actions), so by Hoeffding P(mean <= 0.1) <= exp(-2 * 201 * 0.4**2 / 2**2) = 1e-7.
+    Nor can an adapter that sends one robot's action, observation or reward to another's row:
+    each agent's reward depends on its own target only. The untrained model fails the bound
+    (checked first); training takes 8,192 steps, seeded, a few seconds on one CPU thread.
+    """
     import torch
     from stable_baselines3 import PPO
 
+    parallel_api_test(TargetParallelEnv(), num_cycles=20)
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    venv = _venv(n_envs=1, cycles=40)
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(total_timesteps=384)
-    assert model.num_timesteps >= 384
-    actions, _ = model.predict(venv.reset(), deterministic=True)
-    assert actions.shape == (3, 3)
+    try:
+        venv = ParallelVecEnv([TargetParallelEnv, TargetParallelEnv])
+        venv.seed(0)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=64,
+            batch_size=128,
+            learning_rate=3e-3,
+            policy_kwargs={"net_arch": [32, 32]},
+            seed=0,
+            device="cpu",
+        )
+        targets = np.linspace(-1.0, 1.0, 201, dtype=np.float32)[:, None]
+        assert _mean_error(model, targets) > 0.4  # untrained: nearly the constant 0
+        model.learn(total_timesteps=8192)
+        assert model.num_timesteps >= 8192
+        assert _mean_error(model, targets) <= 0.1
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
+    """SB3's semantics (DummyVecEnv: env_util.is_wrapped per sub-env) on the task's real wrappers."""
+    from pettingzoo.utils.conversions import aec_to_parallel_wrapper, parallel_to_aec_wrapper
+    from stable_baselines3.common.monitor import Monitor
+
+    import coopfdi_env
+    from coopfdi_env.sim.envs import CoopFDIParallelEnv
+    from coopfdi_env.task import TaskReward
+    from coopfdi_env.wrappers import ParallelContinuousFDI, ParallelCooperativeFDI
+    from coopfdi_env.wrappers.base import ParallelFDIWrapper
+
+    task = ParallelVecEnv([make_task_parallel_env, make_task_parallel_env])  # TaskReward(Continuous(Cooperative(core)))
+    for cls in (TaskReward, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
+        assert task.env_is_wrapped(cls) == [True] * 6, cls
+    for cls in (Monitor, aec_to_parallel_wrapper, CoopFDIParallelEnv):  # the base env is not a wrapper
+        assert task.env_is_wrapped(cls) == [False] * 6, cls
+    # one layer only, the other absent; the robots of an env share its answer; indices as SB3's
+    mixed = ParallelVecEnv(
+        [
+            lambda: ParallelContinuousFDI(coopfdi_env.parallel_env()),
+            lambda: ParallelCooperativeFDI(coopfdi_env.parallel_env()),
+            coopfdi_env.parallel_env,
+        ]
+    )
+    assert mixed.env_is_wrapped(ParallelContinuousFDI) == [True] * 3 + [False] * 6
+    assert mixed.env_is_wrapped(ParallelCooperativeFDI) == [False] * 3 + [True] * 3 + [False] * 3
+    assert mixed.env_is_wrapped(TaskReward) == [False] * 9
+    assert mixed.env_is_wrapped(ParallelCooperativeFDI, indices=4) == [True]
+    assert mixed.env_is_wrapped(ParallelCooperativeFDI, indices=[8, 3, 0]) == [False, True, False]
+    assert mixed.env_is_wrapped(ParallelContinuousFDI, indices=range(1, 4)) == [True, True, False]
+    # through PettingZoo's conversions (a SuperSuit-style parallel -> AEC -> parallel round trip)
+    round_trip = ParallelVecEnv(
+        [lambda: aec_to_parallel_wrapper(parallel_to_aec_wrapper(ParallelCooperativeFDI(coopfdi_env.parallel_env())))]
+    )
+    assert round_trip.env_is_wrapped(ParallelCooperativeFDI) == [True] * 3
+    assert round_trip.env_is_wrapped(aec_to_parallel_wrapper) == [True] * 3
+    assert round_trip.env_is_wrapped(ParallelContinuousFDI) == [False] * 3
+    # the factories are not classes: a clear error naming the class to pass
+    from coopfdi_env.wrappers import ContinuousFDI
+
+    with pytest.raises(TypeError, match=r"wrapper_class: expected a class, got .*ParallelContinuousFDI"):
+        task.env_is_wrapped(ContinuousFDI)
 
 
 def test_attributes():
@@ -95,7 +175,6 @@ def test_attributes():
     assert venv.get_attr("max_cycles") == [CYCLES] * 6  # reaches the core env through the wrappers
     assert venv.get_attr("possible_agents", indices=[4])[0] == ["robot_0", "robot_1", "robot_2"]
     assert venv.env_method("observation_space", "robot_0", indices=0)[0] == venv.observation_space
-    assert venv.env_is_wrapped(object) == [False] * 6
     assert venv.render_mode is None
 
 
