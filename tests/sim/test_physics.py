@@ -169,23 +169,3 @@ def test_robots_collide_with_each_other():
     p = env.sim.plant.pose
     assert hit
     assert math.hypot(*(p[0, :2] - p[1, :2])) >= 0.2 - 0.01
-
-
-def test_camera_sees_peer_and_pillar_blocks():
-    import coopfdi_env
-    from coopfdi_env.sim.config import ArenaParams
-
-    arena = ArenaParams(obstacles=((2.0, 1.0, 0.2),))
-    env = coopfdi_env.parallel_env(arena=arena, noise="paper_layer2")
-    obs, _ = env.reset(
-        seed=0,
-        options={
-            "faults": [],
-            "poses": {"robot_0": (1.0, 3.0, 0.0), "robot_1": (2.0, 3.0, 180.0), "robot_2": (3.0, 1.0, 180.0)},
-        },
-    )
-    # robot_0 faces robot_1 one metre away: peer 0 of robot_0 is robot_1, in view at bearing ~0
-    assert obs["robot_0"][5] == 1.0 and abs(obs["robot_0"][6]) < 0.5
-    assert obs["robot_0"][4] == pytest.approx(0.8, abs=0.08)  # sonar: front to front
-    # robot_2 faces robot_0's direction but the pillar at (2, 1) hides... robot_2 looks at (1,1): nothing
-    assert obs["robot_2"][5] == 0.0 and obs["robot_2"][7] == 0.0

@@ -6,7 +6,8 @@ import numpy as np
 import pymunk
 import pytest
 
-from coopfdi_env.sim.config import ArenaParams, RobotParams
+import coopfdi_env
+from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
 from coopfdi_env.sim.plants import KinematicPlant, PymunkPlant
 from coopfdi_env.sim.world import make_layout, sample_poses
 
@@ -59,3 +60,83 @@ def test_start_poses_do_not_overlap():
                 assert math.dist(poses[i, :2], poses[j, :2]) >= 2 * robot.body_radius_m
             for x, y, r in layout.obstacles:
                 assert math.dist(poses[i, :2], (x, y)) >= robot.body_radius_m + r
+
+
+# ---- the camera: field of view and line of sight ------------------------------------------
+# Geometry.camera: robot i sees robot j when j is within camera_range_m (plus a body radius),
+# within +-camera_half_fov_deg of i's heading, and the segment between their centres reaches
+# j's body before anything else: "a pillar, a wall or the third robot" blocks it. Observation
+# entries of robot i: 5 + 2k (peer k in view), 6 + 2k (its bearing, deg, counter-clockwise),
+# peer k = robot (i + 1 + k) mod 3.
+
+SILENT = NoiseParams(0.0, 0.0, 0.0, 0.0, 0.0)  # exact readings: bearings as the geometry gives them
+
+
+def _view(obs, viewer: int, seen: int) -> tuple[float, float]:
+    """(in view, bearing deg) of robot ``seen`` in robot ``viewer``'s observation."""
+    k = (seen - viewer - 1) % 3
+    o = obs[f"robot_{viewer}"]
+    return float(o[5 + 2 * k]), float(o[6 + 2 * k])
+
+
+def _bearing_deg(viewer: tuple[float, float, float], x: float, y: float) -> float:
+    vx, vy, heading_deg = viewer
+    b = math.degrees(math.atan2(y - vy, x - vx)) - heading_deg
+    return (b + 180.0) % 360.0 - 180.0
+
+
+def _camera(plant, pillars, poses):
+    env = coopfdi_env.parallel_env(plant=plant, noise=SILENT, arena=ArenaParams(obstacles=pillars))
+    obs, _ = env.reset(seed=0, options={"faults": [], "poses": poses})
+    return obs
+
+
+@pytest.mark.parametrize("plant", ["pymunk", "kinematic"])
+def test_a_pillar_on_the_line_of_sight_hides_the_peer(plant):
+    """Robots 0 and 1 face each other 2 m apart (well inside range and view); robot 2 is far off
+    to the side, behind both. A pillar exactly between 0 and 1 hides each from the other (and
+    is what their sonars read); moved 0.5 m off the line it hides nothing, and each sees the
+    other at the bearing of the geometry."""
+    r0, r1, r2 = (1.0, 2.0, 0.0), (3.0, 2.0, 170.0), (2.0, 3.7, 0.0)
+    poses = {"robot_0": r0, "robot_1": r1, "robot_2": r2}
+    obs = _camera(plant, ((2.0, 2.0, 0.2),), poses)
+    assert _view(obs, 0, 1) == (0.0, 0.0) and _view(obs, 1, 0) == (0.0, 0.0)
+    assert obs["robot_0"][4] == pytest.approx(2.0 - 0.2 - 1.0 - 0.1, abs=1e-4)  # sonar: the pillar's face
+    obs = _camera(plant, ((2.0, 2.5, 0.2),), poses)  # the line y = 2 clears it by 0.3 m
+    for viewer, seen, (x, y, _) in ((0, 1, r1), (1, 0, r0)):
+        in_view, bearing = _view(obs, viewer, seen)
+        expected = _bearing_deg(poses[f"robot_{viewer}"], x, y)
+        assert in_view == 1.0 and bearing == pytest.approx(expected, abs=1e-4), (viewer, seen)
+    assert _view(obs, 0, 1)[1] == pytest.approx(0.0, abs=1e-4)  # dead ahead of robot 0
+    assert _view(obs, 1, 0)[1] == pytest.approx(10.0, abs=1e-4)  # robot 1 heads 170: 0 is 10 deg to its left
+    assert _view(obs, 0, 2) == (0.0, 0.0) and _view(obs, 1, 2) == (0.0, 0.0)  # 2 is out of both views
+
+
+@pytest.mark.parametrize("plant", ["pymunk", "kinematic"])
+def test_the_third_robot_on_the_line_of_sight_hides_the_peer(plant):
+    """The camera model counts robots as occluders: robot 2 standing exactly between 0 and 1
+    hides them from each other (and is seen itself, dead ahead of both); moved aside, it does not."""
+    r0, r1 = (1.0, 2.0, 0.0), (3.0, 2.0, 180.0)
+    obs = _camera(plant, (), {"robot_0": r0, "robot_1": r1, "robot_2": (2.0, 2.0, 90.0)})
+    assert _view(obs, 0, 1) == (0.0, 0.0) and _view(obs, 1, 0) == (0.0, 0.0)
+    assert _view(obs, 0, 2) == (1.0, pytest.approx(0.0, abs=1e-4))
+    assert _view(obs, 1, 2) == (1.0, pytest.approx(0.0, abs=1e-4))
+    obs = _camera(plant, (), {"robot_0": r0, "robot_1": r1, "robot_2": (2.0, 2.4, 90.0)})  # 0.4 m off the line
+    assert _view(obs, 0, 1) == (1.0, pytest.approx(0.0, abs=1e-4))
+    assert _view(obs, 1, 0) == (1.0, pytest.approx(0.0, abs=1e-4))
+    expected = _bearing_deg(r0, 2.0, 2.4)  # robot 2, 0.4 m off the line at 1 m: 21.8 deg to 0's left
+    assert _view(obs, 0, 2) == (1.0, pytest.approx(expected, abs=1e-4)) and expected == pytest.approx(21.8, abs=0.1)
+
+
+def test_the_field_of_view_and_the_range_are_per_viewer():
+    """A clear line of sight is not enough: the viewer must face the peer (+-30 deg) and be within range."""
+    half_fov = RobotParams().camera_half_fov_deg
+    far = (3.0, 3.0, 0.0)  # robot 2 out of the way
+    for heading, seen in ((180.0 + half_fov - 1.0, True), (180.0 + half_fov + 1.0, False)):
+        obs = _camera("kinematic", (), {"robot_0": (1.0, 1.0, 0.0), "robot_1": (2.0, 1.0, heading), "robot_2": far})
+        assert _view(obs, 0, 1)[0] == 1.0  # robot 0 faces robot 1 whatever robot 1 does
+        assert _view(obs, 1, 0)[0] == float(seen), heading
+    reach = RobotParams().camera_range_m + RobotParams().body_radius_m  # centre to centre
+    for gap, seen in ((reach - 0.01, True), (reach + 0.01, False)):
+        obs = _camera("kinematic", (), {"robot_0": (0.3, 0.3, 0.0), "robot_1": (0.3 + gap, 0.3, 180.0), "robot_2": far})
+        assert _view(obs, 0, 1)[0] == float(seen) and _view(obs, 1, 0)[0] == float(seen), gap
