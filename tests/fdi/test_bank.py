@@ -84,7 +84,13 @@ def test_riccati_table_reaches_its_fixed_point():
     bank = KalmanBank(make_models(), 3)
     assert 2 <= bank.riccati_steps < 200
     m = bank.models
-    P = bank._P_t[-1]
+    rng = np.random.default_rng(0)
+    for _ in range(bank.riccati_steps):  # P does not depend on the data: any will do
+        bank.update(rng.normal(size=(3, 3)), rng.normal(size=(3, 2)))
+    P = bank.P[0]  # the table's last entry, which every later step reuses
+    for _ in range(3):
+        bank.update(rng.normal(size=(3, 3)), rng.normal(size=(3, 2)))
+        np.testing.assert_array_equal(bank.P[0], P)
     # one more step of eqs. 2-5 from the fixed point gives the same P
     Pm = m.A @ P @ m.A.transpose(0, 2, 1) + m.Q
     S = m.C @ Pm @ m.C.transpose(0, 2, 1) + m.R
@@ -258,10 +264,10 @@ def test_numpy_bank_survives_100k_hostile_steps(residual):
                 pytest.fail(f"step {k}: probabilities {p!r}")
             if k % 97 == 0:
                 _check_state(bank)
+            if k <= bank.riccati_steps:  # every covariance any step uses: the table, then its fixed point
+                _check_spd(bank.P)
+                _check_spd(bank.S)
     _check_state(bank)
-    # every covariance any step used is symmetric positive definite (the table and its fixed point)
-    _check_spd(bank._P_t)
-    _check_spd(bank._S_t)
     _check_spd(bank.P)
     # and the bank still works normally afterwards
     bank.reset(prior=np.eye(8)[0])

@@ -11,6 +11,7 @@ from coopfdi_env.fdi.continuous import PROBE_MODES, ContinuousDetector
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
 
+from helpers.stats import binomial
 from helpers.synth import DT_S, RandomCommands, SynthPlant, run_detector
 
 ROBOT = RobotParams()
@@ -48,12 +49,18 @@ def closed_loop(det, plant, commands, n_steps, requests=None, on_step=None):
 
 
 # ---- the paper's plain setting: isolation accuracy and false alarms ------------------------
+# The bank isolates fault j only when P(H_j) > P_IS = 0.99: a calibrated bank names a wrong fault
+# at most 1 - P_IS = 1 % of the time (and the synthetic plant is exactly the bank's model). A
+# campaign of n runs checks that rate, counting a run without the right isolation as a failure:
+# at most the upper ALPHA tail of Binomial(n, 0.01) (5 of 100). False alarms: the paper's none.
+ALPHA = 1e-3
+P_WRONG = 1.0 - BankParams().p_isolate
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("residual", ["innovation", "posterior"])
 @pytest.mark.parametrize("fault", FAULTS)
-def test_each_fault_is_isolated_in_95_percent_of_runs(fault, residual):
+def test_each_fault_is_isolated_at_the_rate_p_isolate_promises(fault, residual):
     """100 seeded runs (one robot each, onset 1-5 s, 15 s per run, random commands), probe off."""
     n = 100
     j = HYPOTHESES.index(fault)
@@ -69,7 +76,7 @@ def test_each_fault_is_isolated_in_95_percent_of_runs(fault, residual):
     print(
         f"{fault} ({residual}): {len(right)}/{n} right, detection {detect_s:.2f} s, isolation {isolate_s:.2f} s, other {dict(wrong)}"
     )
-    assert len(right) >= 95, f"{fault}: {len(right)}/{n} isolated right; the others: {dict(wrong)}"
+    assert n - len(right) <= binomial(n, P_WRONG).upper(ALPHA), f"{fault}: {len(right)}/{n} right; {dict(wrong)}"
     assert isolate_s < 3.0
 
 
@@ -180,8 +187,10 @@ def test_auto_probe_on_a_stuck_wheel_in_100_runs():
     closed_loop(det, plant, RandomCommands(n, seed=10), 150)
     outcomes = Counter(det.probe)
     print("auto probe, real right_wheel_stuck:", dict(outcomes), dict(Counter(det.isolated)))
-    assert outcomes["confirmed"] >= 98 and outcomes["collision"] == 0
-    assert Counter(det.isolated)["right_wheel_stuck"] >= 98
+    # a stuck wheel reversed is still stuck: never dismissed; confirmed and isolated at P_IS's rate
+    assert outcomes["collision"] == 0 and not det.virtual_bumper.any()
+    right = sum(p == "confirmed" and iso == "right_wheel_stuck" for p, iso in zip(det.probe, det.isolated))
+    assert n - right <= binomial(n, P_WRONG).upper(ALPHA), (dict(outcomes), dict(Counter(det.isolated)))
 
 
 def test_auto_probe_turns_a_wall_into_a_virtual_bumper():
@@ -213,6 +222,15 @@ def test_auto_probe_turns_a_wall_into_a_virtual_bumper():
     assert det.probe[0] == "running" and not det.virtual_bumper[0]
 
 
+# Walls: no rate from the code. Reversing the blocked wheel frees it, and the probe ends
+# "collision" once P(H0) climbs above p_recover; but a slow reversal (a few rad/s) shows a free
+# wheel and a slipping one (H1) only about one sigma of the rate channel apart per step, and
+# starting from the floor the 15-step window can end with H1 still above P_IS: the wall is then
+# confirmed as a slip. The rates measured on 1,000 other runs (seeds 1000-1009, 100 robots each,
+# commands PushRight(100, seed + 5000)): 989 first outcomes "collision", 9 "confirmed", 2 none.
+WALL_COLLISION, WALL_CONFIRMED = 989 / 1000, 9 / 1000
+
+
 def test_wall_collisions_in_100_runs():
     n = 100
     det = detector(n, probe="auto")
@@ -227,7 +245,8 @@ def test_wall_collisions_in_100_runs():
     closed_loop(det, plant, PushRight(n, seed=13), 100, on_step=note)
     outcomes = Counter(first)
     print("auto probe, right wheel against a wall: first outcomes", dict(outcomes))
-    assert outcomes["collision"] >= 95
+    assert outcomes["collision"] >= binomial(n, WALL_COLLISION).lower(ALPHA), dict(outcomes)
+    assert outcomes["confirmed"] <= binomial(n, WALL_CONFIRMED).upper(ALPHA), dict(outcomes)
 
 
 # ---- probe="policy" ------------------------------------------------------------------------
@@ -304,16 +323,27 @@ def test_the_controller_cannot_undo_the_probe(during):
 @pytest.mark.parametrize("minimum", [2.0, 0.0])
 def test_the_probe_speed_and_direction_for_slow_and_unused_wheels(minimum):
     """The last nonzero command sets the reversal (a stop just before the probe does not); a slow
-    wheel is held at least ``probe_min_speed_rad_s`` fast, a never-commanded one backwards."""
+    wheel is held at least ``probe_min_speed_rad_s`` fast, a never-commanded one backwards.
+
+    Both wheels stuck, driven at (5, -5) for 2 s: both_wheels_stuck (H5) leads H1..H5, so a
+    requested probe reverses both wheels; the last commands before it are (5, -0.5), then a stop."""
     det = detector(1, probe="policy", probe_min_speed_rad_s=minimum)
-    plant = SynthPlant(["nominal"], [10**9], seed=21)
-    for u in ([[5.0, -0.5]], [[0.0, 0.0]]):  # right forward, left slowly back; then both stop
+    plant = SynthPlant(["both_wheels_stuck"], [0], seed=21)
+    for u in [[[5.0, -5.0]]] * 20 + [[[5.0, -0.5]], [[0.0, 0.0]]]:
         det.step(plant.step(np.array(u)), np.array(u))
-    det._start_probe(0, 5, False)  # a probe of both wheels (H5), whatever the leading hypothesis
+    assert det.probabilities[0].argmax() == HYPOTHESES.index("both_wheels_stuck")
+    det.step(plant.step(np.zeros((1, 2))), np.zeros((1, 2)), probe_request=np.array([True]))
+    assert det.probe == ("running",)
     np.testing.assert_array_equal(det.command_override(np.array([[1.0, 9.0]])), [[-5.0, max(0.5, minimum)]])
+    # a robot that never moved: the probe (of whichever of H1..H5 leads) holds its wheel(s) backwards
     fresh = detector(1, probe="policy", probe_min_speed_rad_s=minimum)
-    fresh._start_probe(0, 5, False)
-    np.testing.assert_array_equal(fresh.command_override(np.array([[1.0, 9.0]])), [[-minimum, -minimum]])
+    plant = SynthPlant(["nominal"], [10**9], seed=22)
+    fresh.step(plant.step(np.zeros((1, 2))), np.zeros((1, 2)), probe_request=np.array([True]))
+    assert fresh.probe == ("running",)
+    u = fresh.command_override(np.array([[1.0, 9.0]]))
+    held = u[0] != [1.0, 9.0]
+    assert held.any(), u  # every probe reverses at least one wheel
+    np.testing.assert_array_equal(u[0][held], -minimum)
 
 
 def test_requests_are_ignored_outside_policy_mode():

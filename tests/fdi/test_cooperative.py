@@ -35,6 +35,8 @@ from coopfdi_env.fdi import (
 )
 from coopfdi_env.sim.config import NoiseParams, noise_preset
 
+from helpers.stats import binomial, convolve
+
 SENSOR_FAULTS = ("sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck")
 SONAR_MAX_M = 3.0
 PAPER = noise_preset("paper_layer2")
@@ -150,6 +152,15 @@ def random_fault(rng: np.random.Generator, fault: str, params: CoopParams, n_rob
 
 ROUND = ((0, 1), (1, 2), (0, 2))
 
+# Statistical bounds (tests/helpers/stats.py): each count within the ALPHA tail of its predicted
+# distribution. A healthy test fails with the diagnoser's predicted rate (false_alarm_sonar,
+# false_alarm_compass); an offset identified from m >= 2 tests is their mean, of std at most
+# sigma_t / sqrt(2), so within D_P sigma_t / sqrt(2) of the truth with probability P_n. Whether
+# a fault is isolated and identified, the code does not predict: the published campaign's rate
+# (docs/reproduce/results.json, the same diagnoser in the env: 2 of 788 faulty sequences wrong).
+ALPHA = 1e-3
+REFERENCE_WRONG = 2 / 788
+
 
 # ------------------------------------------------------------------------------------------
 # Eqs. 14-18
@@ -248,14 +259,14 @@ def test_false_alarm_rate_matches_the_normal_prediction(noise_name, mode):
         alarms["sonar"] += int(np.count_nonzero(~pair_test(d_sonar, diag.threshold_sonar_m)))
         alarms["compass"] += int(np.count_nonzero(~pair_test(d_compass, diag.threshold_compass_deg)))
     for sensor, predicted in (("sonar", diag.false_alarm_sonar), ("compass", diag.false_alarm_compass)):
-        measured = alarms[sensor] / total
-        sd = math.sqrt(predicted * (1 - predicted) / total)
-        assert abs(measured - predicted) <= 4 * sd + 1e-12, (sensor, mode, measured, predicted)
+        # the failures of `total` healthy tests are Binomial(total, predicted): within its
+        # two-sided ALPHA interval
+        count = binomial(total, predicted)
+        assert count.lower(ALPHA / 2) <= alarms[sensor] <= count.upper(ALPHA / 2), (sensor, mode, alarms, predicted)
         if mode == "eq14":
+            # eq. 14's n keeps the rate at most 1 - P_n: the count within Binomial(total, 1 - P_n)'s upper tail
             assert predicted <= 1 - diag.params.p_n
-            # Measured below 1 - P_n; the slack is sampling error, for cases whose prediction sits
-            # just under 1e-4 (a camera with 1 deg of noise gives 0.99e-4).
-            assert measured <= 1 - diag.params.p_n + 4 * sd, (sensor, measured)
+            assert alarms[sensor] <= binomial(total, 1 - diag.params.p_n).upper(ALPHA), (sensor, alarms)
         else:
             assert predicted > 5 * (1 - diag.params.p_n)  # the paper's n is short of its P_n
     if noise_name == "no_camera" and mode == "paper":  # the numbers quoted for the paper's values
@@ -306,12 +317,13 @@ def test_each_fault_is_isolated_and_identified(fault_name):
                 within_bound += abs(err) <= d_p(0.9999) * sigma_t / math.sqrt(2)
             elif want == "stuck":
                 assert rep["magnitude"] is None
-    assert isolated >= 0.99 * n_runs, (fault_name, isolated)
-    assert identified >= 0.99 * n_runs, (fault_name, identified)
+    most_wrong = binomial(n_runs, REFERENCE_WRONG).upper(ALPHA)
+    assert n_runs - isolated <= most_wrong, (fault_name, isolated)
+    assert n_runs - identified <= most_wrong, (fault_name, identified)
     if fault_name.endswith("offset"):
-        assert len(rel_errors) >= 0.99 * n_runs
-        assert float(np.mean(rel_errors)) <= 0.05, np.mean(rel_errors)
-        assert within_bound >= 0.99 * len(rel_errors)
+        assert len(rel_errors) == identified
+        assert float(np.mean(rel_errors)) <= 0.04, np.mean(rel_errors)  # the paper's "within 4 %"
+        assert len(rel_errors) - within_bound <= binomial(len(rel_errors), 1 - params.p_n).upper(ALPHA)
 
 
 def test_fault_after_onset_is_isolated_despite_earlier_agreement():
@@ -440,23 +452,28 @@ def test_stuck_is_told_by_inconsistent_differences_without_the_flat_readings_evi
 # ------------------------------------------------------------------------------------------
 
 
-def test_a_thousand_healthy_meetings_raise_no_false_alarm():
-    # Expected false alarms: 1000 (P_sonar + P_compass), about 0.18 with these counts.
+def test_a_thousand_healthy_meetings_fail_tests_at_the_predicted_rate():
+    """1,000 healthy meetings (one sonar and one compass test each): failures within the upper
+    ALPHA tail of Binomial(1000, P_sonar) + Binomial(1000, P_compass) (0.13 expected, at most 2),
+    and every sequence without a failed test ends with every robot ok."""
     diag = CooperativeDiagnoser(3, PAPER, CoopParams())
-    n_tests = 0
+    n_meetings = failures = 0
+    healthy = {"status": "ok", "kind": None, "magnitude": None}
     for seed in range(100):
         rng = np.random.default_rng([11, seed])
         diag.reset()
         pairs = [tuple(p) for _ in range(4) for p in rng.permutation(ROUND).tolist()][:10]
         run_meetings(diag, MeetingScript(rng, PAPER), pairs)
         assert len(diag.meetings) == 10
-        for m in diag.meetings:
-            assert all(r.passed for r in m.reports), m
-        n_tests += len(diag.meetings)
-        for r in range(3):
-            healthy = {"status": "ok", "kind": None, "magnitude": None}
-            assert diag.report(r) == {"sonar": healthy, "compass": healthy}
-    assert n_tests == 1000
+        failed = sum(not r.passed for m in diag.meetings for r in m.reports[:2])  # the pair's two tests
+        assert failed == sum(not r.passed for m in diag.meetings for r in m.reports[2:])  # seen from both sides
+        if failed == 0:
+            assert all(diag.report(r) == {"sonar": healthy, "compass": healthy} for r in range(3)), seed
+        failures += failed
+        n_meetings += len(diag.meetings)
+    assert n_meetings == 1000
+    predicted = convolve(binomial(1000, diag.false_alarm_sonar), binomial(1000, diag.false_alarm_compass))
+    assert failures <= predicted.upper(ALPHA), (failures, predicted.mean)
 
 
 # ------------------------------------------------------------------------------------------

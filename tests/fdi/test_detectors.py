@@ -1,6 +1,7 @@
 """The layer-1 detector plugins: the interface, the bank adapter, the CUSUM detector, loading."""
 
 import collections
+import math
 
 import numpy as np
 import pytest
@@ -18,11 +19,11 @@ from coopfdi_env.fdi.detectors import (
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.runner.layer1 import layer1_env, layer1_rollout, layer1_run
 from coopfdi_env.sim.config import RobotParams, noise_preset
-from coopfdi_env.sim.envs import SingleRobotEnv
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
-from coopfdi_env.wrappers import ContinuousFDI
 
 from helpers.detectors import NeverAlarms
+from helpers.layer1 import wrapper_run
+from helpers.stats import binomial
 
 ROBOT, NOISE = RobotParams(), noise_preset("paper_layer1")
 
@@ -47,41 +48,19 @@ def test_interface(cls):
         det.update(np.zeros((2, 3)), np.zeros((3, 2)))
 
 
-def _wrapper_run(seed, fault, plant):
-    """layer1_run as it was written on the ContinuousFDI wrapper (before the plugin interface)."""
-    from coopfdi_env.control.wander import WanderPolicy
-
-    rng = np.random.default_rng([seed, 1])
-    env = ContinuousFDI(SingleRobotEnv(plant=plant, noise="paper_layer1"), probe="off")
-    onset = None if fault is None else float(np.round(rng.uniform(1.0, 6.0), 1))
-    faults = [] if fault is None else [{"agent": "robot_0", "fault": fault, "onset_s": onset}]
-    steps = 300 if fault is None else int(round((onset + 6.0) / 0.1))
-    obs, _ = env.reset(seed=seed, options={"faults": faults})
-    policy = WanderPolicy(n_agents=1, seed=seed)
-    detected_at = isolated_at = None
-    for k in range(1, steps + 1):
-        obs, _, _, _, info = env.step(policy.act(0, obs[:5]))
-        rep = info["robot_0"]["fdi"]["continuous"]
-        if rep["detected"] and detected_at is None:
-            detected_at = round(k * 0.1, 6)
-        if rep["isolated"] is not None and isolated_at is None:
-            isolated_at = round(k * 0.1, 6)
-    return rep["isolated"], detected_at, isolated_at
-
-
 @pytest.mark.parametrize("plant", ["kinematic", "pymunk"])
 def test_bank_adapter_gives_the_wrappers_decisions(plant):
     """The campaign drives the env and the bank directly (and stops once the diagnosis latched);
     the records are those of the ContinuousFDI wrapper run to the end."""
     for k, fault in enumerate((None, *ACTUATOR_FAULTS)):
         rec = layer1_run(500 + k, fault, plant=plant)
-        isolated, det_at, iso_at = _wrapper_run(500 + k, fault, plant)
-        assert rec.isolated == isolated
+        run = wrapper_run(500 + k, fault, plant)
+        assert rec.isolated == run.isolated
         if fault is not None:
-            assert rec.detection_s == pytest.approx(det_at - rec.onset_s)
-            assert rec.isolation_s == pytest.approx(iso_at - rec.onset_s)
+            assert rec.detection_s == pytest.approx(run.detected_s - rec.onset_s)
+            assert rec.isolation_s == pytest.approx(run.isolated_s - rec.onset_s)
         else:
-            assert det_at is None and not rec.false_alarm
+            assert run.detected_s is None and not rec.false_alarm
 
 
 def test_several_detectors_see_the_same_rollout():
@@ -112,31 +91,58 @@ def test_user_detector_through_layer1_run():
     assert rec.isolated is None and not rec.false_alarm and rec.probe == "idle"
 
 
+# The CUSUM campaign's predictions. False alarms: from the detector's own model. A healthy
+# robot's D is chi-square(3), so each step adds D - 3 - drift, a walk with mean -drift; by
+# Lundberg's inequality one excursion from 0 reaches h with probability at most exp(-theta h),
+# theta > 0 the root of E exp(theta (D - 3 - drift)) = (1 - 2 theta)^(-3/2) exp(-theta (3 + drift)) = 1,
+# and an alarm needs one of the excursions that start at the healthy steps (at most one per step).
+# Accuracy: no prediction from the code (the isolation by signatures is crude), so the published
+# campaign's figures, docs/reproduce/results.json (`coopfdi reproduce`, 1,000 runs of the kinematic
+# plant, seeds drawn apart from these): 756 of the 865 faulty runs isolated right, the slips
+# detected in 191 of 232, every stuck wheel and zeroed encoder detected (611 of 611).
+CUSUM_REFERENCE_RIGHT = 756 / 865
+CUSUM_REFERENCE_SLIPS_DETECTED = 191 / 232
+ALPHA = 1e-3
+
+
+def _lundberg_theta(drift: float) -> float:
+    """The root theta in (0, 1/2) of -1.5 log(1 - 2 theta) = theta (3 + drift), by bisection."""
+    lo, hi = 1e-9, 0.5 - 1e-12
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if -1.5 * math.log1p(-2 * mid) < mid * (3 + drift) else (lo, mid)
+    return lo
+
+
 def test_cusum_on_the_kinematic_plant():
-    """Measured when written (10 seeded runs per fault, 40 healthy 30 s runs): no false alarm;
-    every stuck-wheel and encoder fault detected and isolated right; 7 and 8 of 10 slips
-    detected (a slip at low wheel speed moves the innovation too little for drift 2), and every
-    detected slip isolated right: 65 of 70."""
+    """10 seeded runs per fault and 40 healthy 30 s runs, against the predictions above."""
     sim = layer1_env("kinematic").sim
     det = CusumDetector(robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise)
     detected = collections.Counter()
     correct = collections.Counter()
-    false_alarms = 0
+    false_alarms, healthy_steps = 0, 0
     for fault in ACTUATOR_FAULTS:
         for k in range(10):
-            o = layer1_rollout(30_000 + k, fault, {"c": det}).outcomes["c"]
+            run = layer1_rollout(30_000 + k, fault, {"c": det})
+            o = run.outcomes["c"]
             detected[fault] += o.detection_s is not None
             correct[fault] += o.isolated == fault
             false_alarms += o.false_alarm
+            healthy_steps += round(run.onset_s / sim.dt_s)
     for k in range(40):
-        o = layer1_rollout(31_000 + k, None, {"c": det}).outcomes["c"]
-        false_alarms += o.false_alarm
-        assert o.isolated is None
-    assert false_alarms == 0
-    for fault in ACTUATOR_FAULTS[2:]:
-        assert detected[fault] == correct[fault] == 10, (fault, dict(detected), dict(correct))
-    assert detected["right_wheel_slip"] + detected["left_wheel_slip"] >= 14, dict(detected)
-    assert sum(correct.values()) >= 64, dict(correct)
+        run = layer1_rollout(31_000 + k, None, {"c": det})
+        false_alarms += run.outcomes["c"].false_alarm
+        healthy_steps += run.planned_steps
+        assert run.outcomes["c"].isolated is None
+    p = det.params
+    p_false_alarm = min(1.0, healthy_steps * math.exp(-_lundberg_theta(p.drift) * p.threshold))
+    assert p_false_alarm < 0.02  # 14,000 healthy steps at 1.2e-6 each
+    assert false_alarms == 0  # wrong with probability < p_false_alarm
+    for fault in ACTUATOR_FAULTS[2:]:  # the reference missed none of these
+        assert detected[fault] == 10, (fault, dict(detected))
+    slips = detected["right_wheel_slip"] + detected["left_wheel_slip"]
+    assert slips >= binomial(20, CUSUM_REFERENCE_SLIPS_DETECTED).lower(ALPHA), dict(detected)
+    assert sum(correct.values()) >= binomial(70, CUSUM_REFERENCE_RIGHT).lower(ALPHA), dict(correct)
 
 
 @pytest.mark.parametrize(

@@ -12,8 +12,10 @@ from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.runner.layer1 import layer1_env, layer1_rollout, replay_decisions
 from coopfdi_env.runner.layer2 import layer2_run
 from coopfdi_env.runner.metrics import layer1_summary
-from coopfdi_env.runner.tasks import pairwise_false_alarms
+from coopfdi_env.runner.tasks import pairwise_false_alarms, pairwise_setup
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+
+from helpers.stats import binomial
 
 SMALL = ["--runs", "6", "--pairwise-draws", "2000", "--no-figures", "--quiet"]
 
@@ -96,9 +98,15 @@ def test_results_schema(quick):
     assert "no contact dynamics" in res["plants"]["kinematic"]["bumper"]["skipped"]
     assert len(res["plants"]["pymunk"]["bumper"]["confusion_percent"]) == 2
     for sc in ("eq14", "paper"):
+        diag, _ = pairwise_setup(res["config"], sc)
         for sensor in ("sonar", "compass"):
             p = res["pairwise"][sc][sensor]
-            assert p["draws"] == 20_000 and 0 <= p["measured_rate"] < 0.05 and p["predicted_rate"] > 0
+            predicted = diag.false_alarm_sonar if sensor == "sonar" else diag.false_alarm_compass
+            assert p["draws"] == 20_000 and p["predicted_rate"] == predicted
+            _assert_within_prediction(p["failures"], p["draws"], predicted, (sc, sensor))
+            assert p["measured_rate"] == p["failures"] / p["draws"]
+            low, high = p["measured_rate_ci95"]
+            assert low <= p["measured_rate"] <= high
     tr = res["traces"]["fault3_pymunk"]
     assert len(tr["t_s"]) == len(tr["probabilities"]) and len(tr["probabilities"][0]) == 8
 
@@ -257,13 +265,32 @@ def test_sweep_bad_arguments(argv, match, tmp_path, capsys):
     assert match in capsys.readouterr().err
 
 
-def test_pairwise_synthetic_rate_matches_the_prediction():
+# The pairwise tests' failures of `draws` synthetic healthy pairs are Binomial(draws, p), p the
+# diagnoser's predicted rate (false_alarm_sonar / false_alarm_compass: eq. 16 with the test's n,
+# sigma_d of eq. 14); each count is asserted within that binomial's two-sided interval at
+# PAIRWISE_ALPHA (each of the four checks of a run fails a correct implementation with at most
+# that probability).
+PAIRWISE_ALPHA = 1e-3
+
+
+def _assert_within_prediction(failures: int, draws: int, predicted: float, what) -> None:
+    count = binomial(draws, predicted)
+    low, high = count.lower(PAIRWISE_ALPHA / 2), count.upper(PAIRWISE_ALPHA / 2)
+    assert low <= failures <= high, (what, failures, (low, high), count.mean)
+
+
+@pytest.mark.parametrize("sample_count", ["eq14", "paper"])
+def test_pairwise_synthetic_rate_matches_the_prediction(sample_count):
+    """200,000 synthetic healthy tests per sensor (1e-4 .. 2e-3 predicted: 10 .. 440 failures)."""
     from coopfdi_env.runner.config import ReproduceConfig
 
-    res = pairwise_false_alarms(ReproduceConfig().as_dict(), "paper", 200_000, np.random.default_rng(1))
-    for sensor, v in res.items():
-        expected = v["predicted_rate"] * v["draws"]
-        assert abs(v["failures"] - expected) < 4 * expected**0.5 + 1, (sensor, v)
+    config = ReproduceConfig().as_dict()
+    res = pairwise_false_alarms(config, sample_count, 200_000, np.random.default_rng(1))
+    diag, _ = pairwise_setup(config, sample_count)
+    for sensor, predicted in (("sonar", diag.false_alarm_sonar), ("compass", diag.false_alarm_compass)):
+        v = res[sensor]
+        assert v["draws"] == 200_000 and v["predicted_rate"] == predicted
+        _assert_within_prediction(v["failures"], v["draws"], predicted, (sample_count, sensor))
 
 
 def test_layer1_summary_counts():

@@ -10,12 +10,15 @@ from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env
+from coopfdi_env.fdi.continuous import PROBE_WHEELS
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.runner.layer1 import bumper_run, layer1_run
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 from coopfdi_env.wrappers import ContinuousFDI
 
 from helpers.envs import rollout, same
+from helpers.layer1 import wrapper_run
+from helpers.stats import binomial
 
 CONTINUOUS_KEYS = {"probabilities", "detected", "isolated", "probe", "virtual_bumper"}
 VARIANTS = [dict(probe="off"), dict(probe="auto", observe=True), dict(probe="policy", observe=True)]
@@ -164,6 +167,20 @@ def test_a_policy_cannot_undo_the_probe_in_the_env():
     assert len(set(held_sets)) == 1 and any(held_sets[0])  # the same wheel(s) held all along
 
 
+# ---- campaigns: counts against predicted rates (tests/helpers/stats.py) ----------------------
+# Isolation: the bank isolates fault j only when P(H_j) > P_IS = 0.99, so a calibrated bank names a
+# wrong fault at most 1 - P_IS = 1 % of the time; the campaigns check that rate, counting a run
+# that ends without the right isolation (wrong or none) as a failure: per fault, the failures of
+# 100 runs within the upper 1e-3 tail of Binomial(100, 0.01) (5), over the seven faults within
+# that of Binomial(700, 0.01) (16). Eight assertions at 1e-3: a bank that meets the claim fails
+# a campaign with probability below 1 %. (Measured on the published campaign,
+# docs/reproduce/results.json, 1,000 runs per plant: 0.6 % on pymunk, 0 on the kinematic plant.)
+# False alarms: the paper's none in 1,000 runs; the kinematic plant follows the bank's model.
+
+ALPHA = 1e-3
+P_WRONG = 1.0 - BankParams().p_isolate
+
+
 def _campaign(plant, runs, residual="innovation"):
     confusion = collections.defaultdict(collections.Counter)
     false_alarms = 0
@@ -175,70 +192,79 @@ def _campaign(plant, runs, residual="innovation"):
     return confusion, false_alarms
 
 
-def _healthy(plant, runs):
-    records = [layer1_run(20_000 + k, None, plant=plant) for k in range(runs)]
-    return sum(r.false_alarm for r in records), sum(r.isolated is not None for r in records)
+def _assert_isolation_rate(confusion, runs):
+    per_fault = binomial(runs, P_WRONG).upper(ALPHA)
+    for fault in ACTUATOR_FAULTS:
+        assert runs - confusion[fault][fault] <= per_fault, (fault, dict(confusion[fault]))
+    failures = sum(runs - confusion[f][f] for f in ACTUATOR_FAULTS)
+    assert failures <= binomial(len(ACTUATOR_FAULTS) * runs, P_WRONG).upper(ALPHA), {
+        f: dict(c) for f, c in confusion.items()
+    }
 
 
 @pytest.mark.slow
 def test_kinematic_campaign_isolates_each_fault():
-    """Kinematic plant, paper_layer1 noise, probe off: >= 95 % of 100 seeded runs per fault."""
+    """Kinematic plant, paper_layer1 noise, probe off: 100 seeded runs per fault, the rates above."""
     confusion, false_alarms = _campaign("kinematic", 100)
-    for fault in ACTUATOR_FAULTS:
-        assert confusion[fault][fault] >= 95, (fault, dict(confusion[fault]))
+    _assert_isolation_rate(confusion, 100)
     assert false_alarms == 0
 
 
 @pytest.mark.slow
 def test_kinematic_healthy_runs_raise_no_alarm():
-    false_alarms, isolations = _healthy("kinematic", 200)
-    assert false_alarms == 0 and isolations == 0
+    records = [layer1_run(20_000 + k, None, plant="kinematic") for k in range(200)]
+    assert not any(r.false_alarm for r in records) and not any(r.isolated for r in records)
 
 
 @pytest.mark.slow
-def test_pymunk_campaign_accuracy_as_measured():
-    """The same campaign on the physics plant, asserted at the level measured when it was written:
-    697 of 700 correct (right_wheel_stuck -> right_encoder_zero once, left_wheel_stuck ->
-    left_encoder_zero twice: the paper's own H3/H6, H4/H7 confusion) and no false alarm."""
+def test_pymunk_campaign_isolates_each_fault():
+    """The same campaign on the physics plant, the same rates (its confusions are the paper's own
+    kind: a stuck wheel taken for a zeroed encoder, H3/H6, H4/H7), and no false alarm."""
     confusion, false_alarms = _campaign("pymunk", 100)
-    correct = sum(confusion[f][f] for f in ACTUATOR_FAULTS)
-    assert correct >= 697, {f: dict(c) for f, c in confusion.items()}
-    for fault in (
-        "right_wheel_slip",
-        "left_wheel_slip",
-        "both_wheels_stuck",
-        "right_encoder_zero",
-        "left_encoder_zero",
-    ):
-        assert confusion[fault][fault] == 100, (fault, dict(confusion[fault]))
+    _assert_isolation_rate(confusion, 100)
     assert false_alarms == 0
 
 
 @pytest.mark.slow
 def test_pymunk_healthy_runs_and_the_virtual_bumper():
-    """200 healthy 30 s runs on the physics plant, measured: one false alarm (seed 20001, a
-    collision taken for a right-wheel slip) with the probe off; with probe="auto" the virtual
-    bumper dismisses it and no run ends with an isolation."""
-    false_alarms, isolations = _healthy("pymunk", 200)
-    assert false_alarms <= 1 and isolations <= 1
-    auto = [layer1_run(20_000 + k, None, plant="pymunk", probe="auto") for k in range(200)]
+    """200 healthy 30 s runs on the physics plant. With the probe off, a collision can look like a
+    slipping or stuck wheel (a wheel turns, the body does not follow) and be isolated: every false
+    alarm must be one of those, raised while the robot touches something (in the second before the
+    detection), so one the probe can test. How often the wander policy collides, nothing predicts,
+    so the test bounds the cause and not the count. With probe="auto" the virtual bumper dismisses
+    every such alarm: no run ends with an isolation."""
+    seeds = range(20_000, 20_200)
+    alarmed = [(seed, r) for seed in seeds if (r := layer1_run(seed, None, plant="pymunk")).false_alarm or r.isolated]
+    for seed, r in alarmed:
+        run = wrapper_run(seed, None, "pymunk")  # the same run through the wrapper, with the truth
+        assert run.isolated == r.isolated and run.detected_s is not None, seed
+        assert HYPOTHESES.index(run.isolated) in PROBE_WHEELS, (seed, run.isolated)
+        assert any(run.detected_s - 1.0 <= t <= run.detected_s for t in run.collision_s), (seed, run)
+    auto = [layer1_run(seed, None, plant="pymunk", probe="auto") for seed in seeds]
     assert not any(r.isolated for r in auto)
 
 
 @pytest.mark.slow
 def test_virtual_bumper_dismisses_wall_collisions():
-    """>= 90 % of 50 seeded wall scenarios end in 'collision' with virtual_bumper, none 'confirmed'."""
+    """50 seeded wall scenarios, probe="auto": none confirmed as a fault (reversing the wheel frees
+    the robot, so the fault-like behaviour cannot stay), and dismissed as collisions at the rate of
+    the published campaign (docs/reproduce/results.json: 424 of 501 wall collisions, the others
+    inconclusive or without a verdict in the 8 s), within its lower 1e-3 binomial tail."""
     records = [bumper_run(seed) for seed in range(50)]
     collisions = sum(r.outcome == "collision" and r.virtual_bumper for r in records)
-    assert collisions >= 45, collections.Counter(r.outcome for r in records)
+    assert collisions >= binomial(50, 424 / 501).lower(ALPHA), collections.Counter(r.outcome for r in records)
     assert not any(r.outcome == "confirmed" for r in records)
 
 
 @pytest.mark.parametrize("fault", ["right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck"])
 def test_virtual_bumper_confirms_a_real_stuck_wheel(fault):
-    for seed in range(5):
-        r = bumper_run(seed, fault)
-        assert r.outcome == "confirmed" and r.isolated == fault and not r.virtual_bumper
+    """A real stuck wheel is never dismissed as a collision (reversing it changes nothing), and the
+    probe confirms it, as the right fault, at the published campaign's rate (496 of 499 real stuck
+    wheels, the others inconclusive): 5 seeds, within the lower 1e-3 binomial tail."""
+    records = [bumper_run(seed, fault) for seed in range(5)]
+    assert not any(r.outcome == "collision" or r.virtual_bumper for r in records), records
+    confirmed = sum(r.outcome == "confirmed" and r.isolated == fault for r in records)
+    assert confirmed >= binomial(5, 496 / 499).lower(ALPHA), records
 
 
 def test_custom_thresholds_change_decisions():

@@ -17,7 +17,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env
 from coopfdi_env.control.meeting import MeetingPolicy
-from coopfdi_env.fdi.cooperative import STATUSES, CoopParams
+from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CoopParams
 from coopfdi_env.runner.layer2 import layer2_run
 from coopfdi_env.sim.config import ArenaParams
 from coopfdi_env.sim.faults import SENSOR_FAULTS
@@ -25,6 +25,7 @@ from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
 
 from helpers.envs import rollout, same
+from helpers.stats import binomial, convolve
 
 SENSOR_KEYS = {"status", "kind", "magnitude"}
 TRUTH_KEYS = {"fault", "onset_s", "magnitude", "in_collision"}
@@ -302,79 +303,120 @@ def test_layer2_run_bad_arguments():
 # ------------------------------------------------------------------------------------------
 
 
+# The campaigns' bounds (tests/helpers/stats.py), each at a stated error probability ALPHA:
+# * healthy tests: a healthy meeting makes one sonar and one compass test, which fail with the
+#   diagnoser's predicted rates ``false_alarm_sonar`` and ``false_alarm_compass`` (eq. 16 with the
+#   test's n, sigma_d of eq. 14; 7.7e-5 and 5.2e-5 with eq. 14's counts), so the failures of m
+#   meetings are Binomial(m, p_sonar) + Binomial(m, p_compass);
+# * a sequence of healthy robots can end with a status other than ok only through a failed test;
+# * sequences with a fault: no prediction from the code, so the published campaign's rates,
+#   docs/reproduce/results.json (`coopfdi reproduce`, eq. 14's counts, seeds drawn apart from
+#   these): 2 of its 788 faulty sequences not diagnosed right, 1 false alarm in 1,000 sequences;
+# * an offset identified from m >= 2 tests is their mean, of std at most sigma_t / sqrt(2): within
+#   D_P sigma_t / sqrt(2) of the truth with probability P_n (the diagnoser's own P_n, 0.9999).
+ALPHA = 1e-3
+REFERENCE_WRONG = 2 / 788
+REFERENCE_FALSE_ALARM = 1 / 1000
+
+
 def _campaign(fault, runs, **kw):
     return [layer2_run(30_000 + k, fault, **kw) for k in range(runs)]
+
+
+def _diagnoser(sample_count="eq14"):
+    return find_diagnoser(CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), sample_count=sample_count))
+
+
+def _predicted_failures(meetings, sample_count="eq14"):
+    """The count of failed healthy tests in ``meetings`` healthy meetings, as the diagnoser predicts it."""
+    d = _diagnoser(sample_count)
+    return convolve(binomial(meetings, d.false_alarm_sonar), binomial(meetings, d.false_alarm_compass))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", SENSOR_FAULTS)
 def test_each_fault_is_isolated_and_identified_in_the_env(fault):
-    """200 seeded sequences per fault, pymunk plant, paper_layer2 noise, eq. 14 counts, 3 rounds.
-
-    Measured when written: 200/200 correct for each fault, no false alarm; offsets' size within
-    1.7 % (sonar) and 1.5 % (compass) on average, 9 % at worst."""
+    """200 seeded sequences per fault, pymunk plant, paper_layer2 noise, eq. 14 counts, 3 rounds:
+    diagnosed right and false alarms at the published rates, offsets' sizes within eq. 17's bound."""
     records = _campaign(fault, 200)
     assert all(r.meetings == 9 and r.steps == 45 for r in records)
     correct = sum(r.correct for r in records)
-    assert correct >= 198, [(r.seed, r.reports) for r in records if not r.correct][:3]
-    assert not any(r.false_alarm for r in records)
+    assert 200 - correct <= binomial(200, REFERENCE_WRONG).upper(ALPHA), [
+        (r.seed, r.reports) for r in records if not r.correct
+    ][:3]
+    assert sum(r.false_alarm for r in records) <= binomial(200, REFERENCE_FALSE_ALARM).upper(ALPHA)
+    sensor = fault.split("_")[0]
     if fault.endswith("offset"):
-        errors = [r.magnitude_error_percent for r in records if r.magnitude_error_percent is not None]
-        assert len(errors) >= 198
-        assert float(np.mean(errors)) <= 5.0, np.mean(errors)
+        diag = _diagnoser()
+        sigma_t = diag.sigma_test_sonar_m if sensor == "sonar" else diag.sigma_test_compass_deg
+        bound = diag.d_p * sigma_t / math.sqrt(2)
+        errors = [r.magnitude_error_percent / 100 * abs(r.magnitude) for r in records if r.correct]
+        assert len(errors) == correct
+        outside = sum(e > bound for e in errors)
+        assert outside <= binomial(len(errors), 1 - diag.params.p_n).upper(ALPHA), (outside, max(errors), bound)
     else:
-        assert all(r.reports[r.robot][fault.split("_")[0]]["magnitude"] is None for r in records if r.correct)
+        assert all(r.reports[r.robot][sensor]["magnitude"] is None for r in records if r.correct)
 
 
 @pytest.mark.slow
 def test_kinematic_plant_campaign():
+    """The same on the kinematic plant, 25 sequences per fault: layer 2 reads sensors at rest,
+    so the plant changes nothing (test_runner's test_layer2_does_not_depend_on_the_plant)."""
     for fault in SENSOR_FAULTS:
         records = _campaign(fault, 25, plant="kinematic")
-        assert all(r.correct and not r.false_alarm for r in records), fault
+        assert 25 - sum(r.correct for r in records) <= binomial(25, REFERENCE_WRONG).upper(ALPHA), fault
+        assert sum(r.false_alarm for r in records) <= binomial(25, REFERENCE_FALSE_ALARM).upper(ALPHA), fault
 
 
 HEALTHY_SEEDS = range(20_000, 20_334)  # 334 healthy sequences of 9 meetings: 3,006 meetings
-EQ14_MAX_FAILURES = 2  # measured 1 (seed 20263, a compass test; expected 0.4)
 
 
-@pytest.mark.slow
-def test_a_thousand_healthy_meetings_raise_no_false_alarm():
-    """1,008 healthy meetings (112 sequences), eq. 14's counts: no false alarm, no failed test
-    (expected failing tests: 1008 x 1.3e-4 = 0.13)."""
-    records = [layer2_run(seed, None) for seed in HEALTHY_SEEDS[:112]]
-    assert sum(r.meetings for r in records) == 1008 and sum(r.healthy_tests for r in records) == 2016
-    assert not any(r.false_alarm for r in records)
-    assert sum(r.healthy_test_failures for r in records) == 0
-    assert all(rep[s]["status"] == "ok" for r in records for rep in r.reports for s in ("sonar", "compass"))
+@pytest.fixture(scope="module")
+def healthy_eq14():
+    return [layer2_run(seed, None) for seed in HEALTHY_SEEDS]
 
 
-@pytest.mark.slow
-def test_eq14_healthy_failures_over_3006_meetings():
-    """Eq. 14's counts (n = 5 sonar, 3 compass) over 3,006 healthy meetings: at most 2 failed tests
-    (predicted 1.3e-4 per meeting, 0.4 in all; measured when written: 1, which left one sequence
-    with a false alarm: a disagreement at a robot's last meetings cannot be outvoted)."""
-    records = [layer2_run(seed, None) for seed in HEALTHY_SEEDS]
-    assert sum(r.meetings for r in records) == 3006
-    assert sum(r.healthy_test_failures for r in records) <= EQ14_MAX_FAILURES
-    assert sum(r.false_alarm for r in records) <= EQ14_MAX_FAILURES
+@pytest.fixture(scope="module")
+def healthy_paper():
+    return [layer2_run(seed, None, sample_count="paper") for seed in HEALTHY_SEEDS]
 
 
-@pytest.mark.slow
-def test_the_papers_sample_counts_raise_more_false_alarms():
-    """sample_count="paper" (n = 3 sonar, 2 compass: one sensor's sigma in eq. 16) over the same
-    3,006 healthy meetings fails healthy tests at its predicted, higher rate: 3.1e-3 per meeting,
-    9.5 expected, against at most 2 for eq. 14 (test above). Measured when written: 8 failed
-    tests, 4 sequences ending with a false alarm."""
-    records = [layer2_run(seed, None, sample_count="paper") for seed in HEALTHY_SEEDS]
+def _check_healthy(records, sample_count):
+    """The failed healthy tests within the prediction's upper tail; no sequence without one ends
+    with a status other than ok; so at most one false-alarm sequence per failure."""
     meetings = sum(r.meetings for r in records)
+    assert meetings == 3006 and sum(r.healthy_tests for r in records) == 2 * meetings
     failures = sum(r.healthy_test_failures for r in records)
-    assert meetings == 3006
-    diag = find_diagnoser(CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), sample_count="paper"))
-    expected = meetings * (diag.false_alarm_sonar + diag.false_alarm_compass)
-    assert 8.0 < expected < 11.0
-    assert abs(failures - expected) <= 4.0 * math.sqrt(expected), (failures, expected)
-    assert failures > EQ14_MAX_FAILURES + 3, failures
-    assert sum(r.false_alarm for r in records) >= 2
+    assert failures <= _predicted_failures(meetings, sample_count).upper(ALPHA), failures
+    for r in records:
+        if r.healthy_test_failures == 0:
+            assert not r.false_alarm and all(rep[s]["status"] == "ok" for rep in r.reports for s in SENSORS), r.seed
+    assert sum(r.false_alarm for r in records) <= failures
+    return failures
+
+
+@pytest.mark.slow
+def test_eq14_healthy_failures_over_3006_meetings(healthy_eq14):
+    """Eq. 14's counts (n = 5 sonar, 3 compass) over 3,006 healthy meetings: 0.39 failed tests
+    predicted, at most 3 at ALPHA; a failure at a robot's last meetings cannot be outvoted and
+    ends its sequence with a false alarm, any other sequence ends with every status ok."""
+    _check_healthy(healthy_eq14, "eq14")
+
+
+@pytest.mark.slow
+def test_the_papers_sample_counts_fail_more_healthy_tests(healthy_eq14, healthy_paper):
+    """sample_count="paper" (n = 3 sonar, 2 compass: one sensor's sigma in eq. 16) over the same
+    3,006 healthy meetings fails healthy tests at its predicted, higher rate (9.5 failures
+    predicted, against 0.39 for eq. 14): within the prediction's two-sided interval, and more than
+    eq. 14's counts on the same seeds (under the two predictions, the paper's counts fail no more
+    often than eq. 14's with probability below ALPHA: computed below)."""
+    paper = _check_healthy(healthy_paper, "paper")
+    predicted = _predicted_failures(3006, "paper")
+    assert predicted.lower(ALPHA / 2) <= paper <= predicted.upper(ALPHA / 2), (paper, predicted.mean)
+    eq14 = _predicted_failures(3006, "eq14")
+    p_not_more = sum(eq14.pmf[k] * predicted.cdf(eq14.offset + k) for k in range(len(eq14.pmf)))
+    assert p_not_more < ALPHA
+    assert paper > sum(r.healthy_test_failures for r in healthy_eq14)
 
 
 @pytest.mark.parametrize("fault", SENSOR_FAULTS)
