@@ -195,8 +195,8 @@ def _closed_loop(seed, steps, n_robots=3, arena=OPEN, faults=(), callback=True, 
 def test_policy_brings_two_robots_into_a_completed_meeting(seed):
     """Two robots from random poses in the open pymunk arena: a completed meeting within 30 s
     (measured when written, seeds 0-9: 3-20 s)."""
-    first, _, diag = _closed_loop(seed, 300, n_robots=2)
-    assert first is not None and first <= 300
+    first, _, diag = _closed_loop(seed, 300, n_robots=2)  # the episode ends at 300 steps
+    assert first is not None
     (m,) = diag.meetings[:1]
     assert m.robots == (0, 1) and all(r.passed for r in m.reports)  # healthy sensors agree
 

@@ -178,10 +178,18 @@ def test_bad_detector_arguments(cls, kwargs, exc, match):
 
 
 def test_bank_params_reach_the_bank():
+    """Down to the Kalman bank the adapter drives: its decision thresholds and its residual."""
     det = make_detector("bank", robot=ROBOT, dt_s=0.1, noise=NOISE, params=BankParams(p_isolate=0.9))
-    assert det.params.p_isolate == 0.9 and det.params.residual == "innovation"
     post = make_detector("bank_posterior", robot=ROBOT, dt_s=0.1, noise=NOISE, params=BankParams(p_isolate=0.9))
-    assert post.params.p_isolate == 0.9 and post.params.residual == "posterior" and post.name == "bank_posterior"
+    assert post.name == "bank_posterior"
+    for d, residual in ((det, "innovation"), (post, "posterior")):
+        assert d.detector.params.p_isolate == 0.9 and d.detector.bank.params.residual == residual
+    # the residuals differ, so the same data gives different likelihoods
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        y, u = rng.normal(size=(1, 3)), rng.uniform(-6, 6, (1, 2))
+        det.update(y, u), post.update(y, u)
+    assert not np.allclose(det.detector.bank.log_likelihoods, post.detector.bank.log_likelihoods)
 
 
 @pytest.mark.parametrize(

@@ -94,13 +94,29 @@ def test_determinism_across_processes(plant):
     assert same(mine, other)
 
 
+def _schedule(infos):
+    return {a: (i["truth"]["fault"], i["truth"]["onset_s"], i["truth"]["magnitude"]) for a, i in infos.items()}
+
+
 def test_fault_schedule_independent_of_other_draws():
-    """Drawing from the env's generator (as a wrapper might) does not move the fault schedule."""
+    """The faults come from their own child of the episode seed: giving the poses (no pose draw),
+    fixing the pillars (no layout draw) or drawing from the env's generator (as a wrapper might)
+    leaves the seed's schedule as it is; another seed changes it."""
     env = coopfdi_env.parallel_env()
-    _, infos_a = env.reset(seed=3)
+    obs, infos = env.reset(seed=3)
+    schedule = _schedule(infos)
+    assert any(f is not None for f, _, _ in schedule.values())  # a seed that draws faults
+    poses = {"robot_0": (0.5, 0.5, 0.0), "robot_1": (3.5, 0.5, 90.0), "robot_2": (2.0, 3.5, 180.0)}
+    obs_posed, infos = env.reset(seed=3, options={"poses": poses})
+    assert _schedule(infos) == schedule and np.allclose(env.sim.plant.pose[0, :2], (0.5, 0.5))
+    assert not same(obs_posed, obs)
     env.np_random.random(100)
-    _, infos_b = env.reset(seed=3)
-    assert infos_a == infos_b
+    _, infos = env.reset(seed=3)
+    assert _schedule(infos) == schedule
+    fixed = coopfdi_env.parallel_env(arena=coopfdi_env.ArenaParams(obstacles=((2.0, 2.0, 0.3),)))
+    _, infos = fixed.reset(seed=3, options={"poses": poses})
+    assert _schedule(infos) == schedule and fixed.sim.layout != env.sim.layout
+    assert _schedule(env.reset(seed=4)[1]) != schedule
 
 
 def test_unseeded_resets_follow_the_first_seed():

@@ -25,6 +25,8 @@ from coopfdi_env.task import (
 )
 from coopfdi_env.wrappers import ContinuousFDI
 
+from helpers.stats import Count, binomial, convolve
+
 register_task_envs()
 
 
@@ -126,8 +128,18 @@ def test_fault_draws_keep_one_faulty_sensor_of_each_type():
         assert faults.sample(seed, agents, 3.0) == drawn
         alone = faults.sample(seed, ("robot_0",), 3.0, sensors=False)
         assert all(f["fault"] not in SENSOR_FAULTS for f in alone)
-    total = sum(kinds.values())
-    assert 0.25 < kinds["healthy"] / total < 0.35 and 0.22 < kinds["sensor"] / total < 0.32
+    # The counts against their predicted distributions, each within its two-sided 1e-3 interval.
+    # A robot is healthy with p_healthy, independently of the others: Binomial(1200, p_healthy).
+    # It draws a sensor fault with p_sensor; the second of a type moves to the free type and a
+    # third becomes an actuator fault, so an episode holds min(K, 2) sensor faults, K ~
+    # Binomial(3, p_sensor); the 400 episodes' total is the sum of 400 of those.
+    assert sum(kinds.values()) == 1200
+    healthy = binomial(1200, faults.p_healthy)
+    k = binomial(3, faults.p_sensor).pmf  # P(K = 0..3)
+    episode = Count(0, np.array([k[0], k[1], k[2] + k[3]]))
+    sensors = convolve(*[episode] * 400)
+    for name, count in (("healthy", healthy), ("sensor", sensors)):
+        assert count.lower(5e-4) <= kinds[name] <= count.upper(5e-4), (name, kinds, count.mean)
 
 
 def test_given_faults_override_the_draw():

@@ -76,8 +76,11 @@ def test_gym_make_stack_and_spaces():
         _check_report(info[a]["fdi"]["cooperative"])
     obs, *_, info = env.step(env.action_space.sample())
     assert env.observation_space.contains(obs)
-    # the constructor arguments are recorded for Gymnasium's wrapper stack
-    assert env.spec is not None
+    # the constructor arguments are recorded for Gymnasium's wrapper stack: gym.make(spec) rebuilds it
+    assert env.spec.additional_wrappers[-1].kwargs == {"sample_count": None, "observe": True, "params": None}
+    rebuilt = gym.make(env.spec)
+    assert type(rebuilt) is type(env) and rebuilt.observation_space == env.observation_space
+    assert np.array_equal(rebuilt.reset(seed=3)[0], env.reset(seed=3)[0])
 
 
 def test_observe_features_follow_a_meeting():
