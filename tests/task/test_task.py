@@ -144,8 +144,13 @@ def test_fault_draws_keep_one_faulty_sensor_of_each_type():
 
 def test_given_faults_override_the_draw():
     env = make_task_parallel_env(max_cycles=5)
+    _, drawn = env.reset(seed=1)
+    assert all(drawn[a]["truth"]["fault"] is not None for a in env.possible_agents)  # seed 1 draws three
     _, infos = env.reset(seed=1, options={"faults": []})
     assert all(infos[a]["truth"]["fault"] is None for a in env.possible_agents)
+    given = [{"agent": "robot_2", "fault": "left_encoder_zero", "onset_s": 0.5}]
+    _, infos = env.reset(seed=1, options={"faults": given})
+    assert [infos[a]["truth"]["fault"] for a in env.possible_agents] == [None, None, "left_encoder_zero"]
 
 
 def test_scripted_team_isolates_a_stuck_wheel_and_is_rewarded():
