@@ -92,38 +92,34 @@ def test_ppo_learns_the_optimal_policy_through_the_adapter():
     The bound, mean |a - t| <= 0.1 over 201 targets evenly spaced in [-1, 1]: a policy that
     ignores its observation cannot meet it. A deterministic one is a constant c, whose mean
     |c - t| over the grid is at least its value at c = 0, 0.5025, for certain. A random one
-    (actions independent of t, |a - t| in [0, 2]) has E|a - t| >= 0.5 at each target (2/3 for
-    uniform actions), so by Hoeffding P(mean <= 0.1) <= exp(-2 * 201 * 0.4**2 / 2**2) = 1e-7.
+    (actions drawn independently of t) has an expected mean |a - t| of at least that too (the
+    constant's, averaged over its actions; 2/3 for uniform actions), and the 201 terms are
+    independent and in [0, 2], so by Hoeffding P(mean <= 0.1) <= exp(-2 * 201 * 0.4**2 / 2**2) = 1e-7.
     Nor can an adapter that sends one robot's action, observation or reward to another's row:
     each agent's reward depends on its own target only. The untrained model fails the bound
-    (checked first); training takes 8,192 steps, seeded, a few seconds on one CPU thread.
+    (checked first); training takes 8,192 steps, seeded, a few seconds on one CPU thread
+    (tests/conftest.py).
     """
-    import torch
     from stable_baselines3 import PPO
 
     parallel_api_test(TargetParallelEnv(), num_cycles=20)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        venv = ParallelVecEnv([TargetParallelEnv, TargetParallelEnv])
-        venv.seed(0)
-        model = PPO(
-            "MlpPolicy",
-            venv,
-            n_steps=64,
-            batch_size=128,
-            learning_rate=3e-3,
-            policy_kwargs={"net_arch": [32, 32]},
-            seed=0,
-            device="cpu",
-        )
-        targets = np.linspace(-1.0, 1.0, 201, dtype=np.float32)[:, None]
-        assert _mean_error(model, targets) > 0.4  # untrained: nearly the constant 0
-        model.learn(total_timesteps=8192)
-        assert model.num_timesteps >= 8192
-        assert _mean_error(model, targets) <= 0.1
-    finally:
-        torch.set_num_threads(threads)
+    venv = ParallelVecEnv([TargetParallelEnv, TargetParallelEnv])
+    venv.seed(0)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=64,
+        batch_size=128,
+        learning_rate=3e-3,
+        policy_kwargs={"net_arch": [32, 32]},
+        seed=0,
+        device="cpu",
+    )
+    targets = np.linspace(-1.0, 1.0, 201, dtype=np.float32)[:, None]
+    assert _mean_error(model, targets) > 0.4  # untrained: nearly the constant 0
+    model.learn(total_timesteps=8192)
+    assert model.num_timesteps >= 8192
+    assert _mean_error(model, targets) <= 0.1
 
 
 def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
