@@ -93,9 +93,9 @@ class MeetingParams:
     """Largest turn command while facing a peer."""
     drive_within_deg: float = 15.0
     """The robot drives toward the peer only while |bearing| is within this (else it turns first)."""
-    scan_steps: int = 45
-    """Steps of a scanning spin in ``search`` (about a full turn)."""
-    wander_steps: int = 25
+    scan_steps: int = 35
+    """Steps of a scanning spin in ``search`` (a full turn at ``scan_turn``)."""
+    wander_steps: int = 40
     """Steps of wandering between two scans."""
     lost_steps: int = 10
     """Steps the target may be out of view before it counts as lost."""

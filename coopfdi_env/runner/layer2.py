@@ -98,12 +98,19 @@ def _names(sim, pair: Sequence[int]) -> tuple[str, ...]:
     return tuple(sim.agents[k] for k in pair)
 
 
-def _draw_magnitude(rng: np.random.Generator, fault: str, params: CoopParams, robot: RobotParams) -> float:
-    """Offsets 2-10 thresholds with a random sign; stuck readings uniform over a useful range."""
+OPEN_LOOP_OFFSETS = (2.0, 10.0)  # offsets, in thresholds, of the open-loop (paper) campaign
+CLOSED_LOOP_OFFSETS = (1.0, 4.0)  # ... and of the closed-loop one: an offset below minus the gap cannot be sized
+
+
+def _draw_magnitude(
+    rng: np.random.Generator, fault: str, params: CoopParams, robot: RobotParams, offsets=OPEN_LOOP_OFFSETS
+) -> float:
+    """Offsets ``offsets`` thresholds with a random sign; stuck readings uniform over a useful range."""
+    lo, hi = offsets
     if fault == "sonar_offset":
-        return float(rng.uniform(2.0, 10.0) * params.threshold_sonar_m * rng.choice([-1.0, 1.0]))
+        return float(rng.uniform(lo, hi) * params.threshold_sonar_m * rng.choice([-1.0, 1.0]))
     if fault == "compass_offset":
-        return float(rng.uniform(2.0, 10.0) * params.threshold_compass_deg * rng.choice([-1.0, 1.0]))
+        return float(rng.uniform(lo, hi) * params.threshold_compass_deg * rng.choice([-1.0, 1.0]))
     if fault == "sonar_stuck":
         return float(rng.uniform(0.2, robot.sonar_range_m))
     return float(rng.uniform(0.0, 360.0))
@@ -203,8 +210,8 @@ def layer2_closed_run(
     plant: str = "pymunk",
     noise: str | NoiseParams = "paper_layer2",
     sample_count: str | int = "eq14",
-    rounds: int = 3,
-    max_s: float = 120.0,
+    rounds: int = 2,
+    max_s: float = 90.0,
     params: CoopParams | None = None,
     behaviour: MeetingParams | None = None,
     arena: ArenaParams | None = None,
@@ -215,7 +222,9 @@ def layer2_closed_run(
     """Layer 2 in closed loop: three robots drive to meet among the pillars, no teleporting.
 
     The fault is drawn as in :func:`layer2_run` (none or one sensor fault, from onset 0, on a
-    random robot). The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
+    random robot), but offsets are 1-4 thresholds (``CLOSED_LOOP_OFFSETS``) instead of 2-10: the
+    robots meet 0.15-0.25 m apart, and a sonar offset below minus the gap reads 0 m, which
+    isolates the sonar but cannot size the offset. The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
     ``behaviour``), told by the diagnoser when their meeting has completed, in the env's default
     arena (pillars drawn from the seed; ``arena`` to change it), until every pair has completed
     ``rounds`` meetings or ``max_s`` has passed. ``params.meeting`` chooses the handshake:
@@ -234,7 +243,7 @@ def layer2_closed_run(
     sim = env.unwrapped.sim
     diagnoser = find_diagnoser(env)
     rng = np.random.default_rng([seed, 3])
-    faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents)
+    faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents, CLOSED_LOOP_OFFSETS)
     obs, infos = env.reset(seed=seed, options={"faults": faults})
     policy = MeetingPolicy(
         sim.n,
@@ -282,14 +291,16 @@ def _check_run(fault, rounds, params, robot, robot_index) -> tuple[CoopParams, R
     return params, robot
 
 
-def _draw_fault(rng, fault, params, robot, robot_index, agents) -> tuple[int | None, float | None, list]:
+def _draw_fault(
+    rng, fault, params, robot, robot_index, agents, offsets=OPEN_LOOP_OFFSETS
+) -> tuple[int | None, float | None, list]:
     """The faulty robot and the fault's magnitude, drawn from ``rng``; the reset option."""
     if fault is None:
         return None, None, []
     faulty = int(rng.integers(len(agents)))  # drawn even when given, so the rest of the run is the same
     if robot_index is not None:
         faulty = robot_index
-    magnitude = _draw_magnitude(rng, fault, params, robot)
+    magnitude = _draw_magnitude(rng, fault, params, robot, offsets)
     return faulty, magnitude, [{"agent": agents[faulty], "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
 
 

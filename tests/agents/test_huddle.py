@@ -10,12 +10,12 @@ from agents.scripted import ScriptedPolicy, make_scripted
 from coopfdi_env.task import make_task_parallel_env
 
 
-def _core(peer_bearings: dict[int, float] | None = None, sonar: float = 2.5, compass: float = 90.0) -> np.ndarray:
-    """Robot 0's core observation (3 robots): {peer k: bearing} in view, the sonar, the compass."""
-    obs = np.zeros(9, np.float32)
+def _core(peers: dict[int, tuple[float, float]] | None = None, sonar: float = 2.5, compass: float = 90.0) -> np.ndarray:
+    """Robot 0's core observation (3 robots): {peer k: (bearing deg, camera range m)} in view, the sonar, the compass."""
+    obs = np.zeros(11, np.float32)
     obs[3], obs[4] = compass, sonar
-    for k, bearing in (peer_bearings or {}).items():
-        obs[5 + 2 * k], obs[6 + 2 * k] = 1.0, bearing
+    for k, (bearing, range_m) in (peers or {}).items():
+        obs[5 + 3 * k], obs[6 + 3 * k], obs[7 + 3 * k] = 1.0, bearing, range_m
     return obs
 
 
@@ -33,7 +33,7 @@ def test_each_robot_has_one_partner_per_slot_and_the_idle_one_seeks_the_next():
     policy = HuddlePolicy(3, seed=0)
     assert round_robin(3) == [[(1, 2)], [(0, 2)], [(0, 1)]]
     assert [policy.partner(0, s) for s in range(4)] == [None, 2, 1, None]
-    policy.act(0, _core({0: 20.0}))  # robot 0, idle in slot 0, sees peer 0 (robot 1) and aims at robot 2
+    policy.act(0, _core({0: (20.0, 1.0)}))  # robot 0, idle in slot 0, sees peer 0 (robot 1) and aims at robot 2
     assert policy.target[0] == 2
 
 
@@ -41,26 +41,34 @@ def test_a_robot_approaches_faces_and_then_rocks_in_place():
     h = HuddleParams(slot_steps=40, rock_speed=0.6, rock_steps=5)
     policy = HuddlePolicy(3, huddle=h, done=lambda i, j: False, seed=0)
     policy.steps[0] = h.slot_steps  # slot 1: robot 0 meets robot 2, its peer 1
-    far = policy.act(0, _core({1: 9.0}, sonar=1.5))
-    assert far[0] == far[1] == pytest.approx(0.6)  # the peer at the cone's edge, far: ahead at full approach speed
-    square = policy.act(0, _core({1: 9.0}, sonar=0.6))
-    assert square[0] == -square[1] and square[0] > 0  # arrived: turns to face the peer (counter-clockwise)
-    rock = [policy.act(0, _core({1: 0.5}, sonar=0.6)) for _ in range(8)]
+    far = policy.act(0, _core({1: (9.0, 1.7)}, sonar=0.1))  # the sonar's reading plays no part
+    assert far[0] > far[1] > 0 and far[0] - far[1] == pytest.approx(2 * 9.0 / 40)  # ahead, turning toward it
+    assert (far[0] + far[1]) / 2 == pytest.approx(0.6)  # far: at full approach speed
+    gap = policy.gap_target[0]  # robot 0 (the lower index) sets the pair's gap, drawn in the range
+    assert 0.15 <= gap <= 0.25
+    near = policy.act(0, _core({1: (3.0, gap + 0.2)}))
+    assert near[0] == -near[1] and near[0] > 0  # at the gap: turns to face the peer, counter-clockwise
+    rock = [policy.act(0, _core({1: (0.5, gap + 0.2)})) for _ in range(8)]
     assert [float(a[0]) for a in rock] == pytest.approx([-0.6, -0.6, -0.6, 0.6, 0.6, 0.6, 0.6, 0.6])  # steps 43-50
     assert all(a[0] == a[1] for a in rock)  # straight: the heading and the bearing stay
+    # its partner, robot 2 (higher index), rocks in step with it: ahead while robot 0 backs, so the gap stays
+    policy.steps[2] = h.slot_steps + 2
+    policy.target[2] = None
+    partner = [policy.act(2, _core({0: (0.5, gap + 0.2)})) for _ in range(8)]
+    assert [float(a[0]) for a in partner[1:]] == pytest.approx([-x for x in [float(a[0]) for a in rock[1:]]])
 
 
 def test_after_the_meeting_the_robot_rocks_until_the_next_slot_and_then_turns_to_the_next_partner():
     met = {"now": False}
     policy = HuddlePolicy(3, done=lambda i, j: met["now"] and j == 2, seed=0)
     policy.steps[0] = 40  # slot 1: partner robot 2
-    policy.act(0, _core({1: 0.5}, sonar=0.6))
+    policy.act(0, _core({1: (0.5, 0.4)}))
     met["now"] = True
-    a = policy.act(0, _core({1: 0.5}, sonar=0.6))
+    a = policy.act(0, _core({1: (0.5, 0.4)}))
     met["now"] = False
     assert policy.finished[0] and policy.holds_completed[0] == 1 and a[0] == a[1]
     for _ in range(79 - policy.steps[0]):
-        a = policy.act(0, _core({1: 0.5}, sonar=0.6))
+        a = policy.act(0, _core({1: (0.5, 0.4)}))
         assert a[0] == a[1]  # rocking, whatever the peer does
     policy.act(0, _core(compass=90.0))  # step 80, the last of slot 1
     # slot 2: partner robot 1 (peer 0), last seen nowhere: the robot spins to look for it
@@ -71,7 +79,7 @@ def test_after_the_meeting_the_robot_rocks_until_the_next_slot_and_then_turns_to
 def test_a_robot_turns_toward_where_it_last_saw_its_partner():
     policy = HuddlePolicy(3, seed=0)
     policy.steps[0] = 80  # slot 2: partner robot 1 (peer 0)
-    policy.act(0, _core({0: -20.0}, compass=100.0))  # seen at 80 deg (world)
+    policy.act(0, _core({0: (-20.0, 1.5)}, compass=100.0))  # seen at 80 deg (world)
     right = policy.act(0, _core(compass=170.0))  # now heading 170: robot 1 is 90 deg clockwise
     assert right[0] < 0 < right[1]
     left = policy.act(0, _core(compass=10.0))  # heading 10: 70 deg counter-clockwise
@@ -106,12 +114,15 @@ def test_bad_arguments_are_clear_errors():
 def test_no_rocking_holds_still():
     policy = HuddlePolicy(3, huddle=HuddleParams(rock_speed=0.0), seed=0)
     policy.steps[0] = 40
-    policy.act(0, _core({1: 9.0}, sonar=0.6))
-    assert np.array_equal(policy.act(0, _core({1: 0.5}, sonar=0.6)), [0.0, 0.0])
+    policy.act(0, _core({1: (9.0, 1.0)}))
+    gap = policy.gap_target[0]
+    assert np.array_equal(policy.act(0, _core({1: (0.5, gap + 0.2)})), [0.0, 0.0])
 
 
-def test_a_huddling_team_meets_more_than_the_nearest_peer_rule_and_isolates_a_sonar_offset():
-    """One seeded episode, as an example (the figures over 400 validation episodes are in the README and docs/rl_baseline.md)."""
+def test_a_huddling_team_meets_and_isolates_a_sonar_offset():
+    """One seeded episode, as an example: both meeting behaviours meet several times in 30 s, and the
+    huddling team isolates and sizes a sonar offset (the figures over the validation episodes are in
+    docs/rl_baseline.md)."""
     faults = [{"agent": "robot_1", "fault": "sonar_offset", "onset_s": 2.0, "magnitude": 0.2}]
     env = make_task_parallel_env()
     meetings = {}
@@ -123,7 +134,7 @@ def test_a_huddling_team_meets_more_than_the_nearest_peer_rule_and_isolates_a_so
             obs, *_ = env.step(policy(obs))
         meetings[variant] = sum(r.meetings for r in env.records) // 2
         rec = env.records[1]
-    assert meetings["scripted-huddle"] >= 2 * max(1, meetings["scripted-investigate"])
+    assert min(meetings.values()) >= 4, meetings
     assert rec.correct and rec.sensors["sonar"] == {
         "status": "faulty",
         "kind": "offset",

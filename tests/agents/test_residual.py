@@ -23,7 +23,7 @@ def test_the_wrapper_passes_the_pettingzoo_api_test():
     parallel_api_test(env, num_cycles=40)
     api_test(parallel_to_aec(ScriptedResidual(make_task_parallel_env(max_cycles=30))), num_cycles=40)
     assert env.action_space("robot_0") == RESIDUAL_ACTION_SPACE
-    assert env.observation_space("robot_0").shape == (44,)
+    assert env.observation_space("robot_0").shape == (46,)
 
 
 @pytest.mark.parametrize("base", list(VARIANTS))

@@ -11,7 +11,7 @@ LAY = obs_layout(3)
 
 def _obs(p0: float, leader: int, sonar: float = 2.5, probe_state: int = 0) -> np.ndarray:
     """A task observation with no peer in view: P(H0) = p0, the rest on hypothesis ``leader``."""
-    obs = np.zeros(41, np.float32)
+    obs = np.zeros(LAY["all"].stop, np.float32)
     obs[4] = sonar
     p = np.full(8, 1e-4)
     p[0], p[leader] = p0, 1.0 - p0 - 6e-4

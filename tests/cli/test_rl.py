@@ -62,7 +62,7 @@ def test_smoke_training_through_the_cli(tmp_path, capsys):
     from stable_baselines3 import PPO
 
     model = PPO.load(out / "model.zip", device="cpu")  # plain PPO, whatever optimiser trained it
-    assert model.observation_space.shape == (config["hyperparams"]["frame_stack"] * 41,)
+    assert model.observation_space.shape == (config["hyperparams"]["frame_stack"] * 43,)
     # the trained model evaluates through the PATH route
     assert coopfdi_main(["evaluate", "--policy", str(out), "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["episodes"] == 1
@@ -209,7 +209,7 @@ def test_the_cloning_term_pulls_ppo_steps_toward_the_demonstrations():
         "MlpPolicy", make_vec_env(1, 0, {"max_cycles": 10}), seed=0, device="cpu", policy_kwargs={"net_arch": [16]}
     )
     rng = np.random.default_rng(0)
-    xs = [rng.uniform(-1, 1, (64, 41)).astype(np.float32)]
+    xs = [rng.uniform(-1, 1, (64, 43)).astype(np.float32)]
     ys = [np.clip(xs[0][:, :3] * 0.8, -1, 1).astype(np.float32)]  # a target the net can fit
     ys[0][:8, :2] = np.nan  # unlabelled wheels (a DAgger sample) weigh nothing
     x, y, w = demo_tensors(xs, ys, probe_weight=10.0)
@@ -241,7 +241,7 @@ def test_a_model_of_another_observation_size_is_refused(tmp_path):
 
     task.register_task_envs()
     PPO("MlpPolicy", gymnasium.make(task.SINGLE_ID), device="cpu", n_steps=64).save(tmp_path / "single.zip")
-    with pytest.raises(ValueError, match=r"trained on observations of shape \(18,\), the task has \(41,\)"):
+    with pytest.raises(ValueError, match=r"trained on observations of shape \(18,\), the task has \(43,\)"):
         PPOPolicy(tmp_path / "single.zip")
 
 
@@ -259,7 +259,7 @@ def test_warm_start_with_a_dagger_round_on_stacked_observations():
     figures, (x, y, w) = warm_start(
         model, kw, seed=0, episodes=1, epochs=2, batch_size=16, dagger_rounds=1, dagger_episodes=1, frame_stack=2
     )
-    assert figures["samples"] == 2 * 20 * 3 == len(x) and x.shape[1] == 2 * 41
+    assert figures["samples"] == 2 * 20 * 3 == len(x) and x.shape[1] == 2 * 43
     assert math.isfinite(figures["actor_mse"]) and math.isfinite(figures["value_mse"])
     # the DAgger half carries probe labels only: its wheel components weigh nothing
     assert (w[60:, :2] == 0).all() and (w[:60, :2] == 1).all() and (w[60:, 2] > 0).all()

@@ -120,7 +120,7 @@ def test_teleport_moves_robots_in_the_running_episode(plant):
     for _ in range(5):  # the robots drive about; the episode and the fault go on
         env.step({a: np.array([0.8, 0.2], np.float32) for a in env.agents})
     for step, pair in enumerate([(0, 1), (1, 2), (0, 2)]):
-        poses = meeting_poses(rng, pair, 0.7, OPEN, ROBOT)
+        poses = meeting_poses(rng, pair, 0.25, OPEN, ROBOT)
         env.unwrapped.sim.teleport(poses)
         for _ in range(diag.n_readings):
             *_, infos = env.step(_rest(env))
@@ -222,7 +222,8 @@ def test_policy_rotates_the_pairs():
 
 @pytest.mark.parametrize("fault,magnitude", [("sonar_stuck", 2.5), ("sonar_stuck", 0.3), ("sonar_offset", 0.4)])
 def test_policy_still_meets_with_a_faulty_sonar(fault, magnitude):
-    """The policy steers by its own sonar; with that sonar faulty it must still get to a meeting."""
+    """The policy steers by the camera's range, not by the sonar under test: with that sonar faulty
+    (stuck far, stuck near, offset) it gets to a meeting as with a healthy one."""
     faults = [{"agent": "robot_0", "fault": fault, "onset_s": 0.0, "magnitude": magnitude}]
     met = 0
     for seed in range(3):
@@ -249,13 +250,15 @@ def test_policy_is_deterministic_and_reads_its_own_observation_only():
 def test_policy_bad_arguments():
     with pytest.raises(ValueError, match="n_agents: expected an int >= 2"):
         MeetingPolicy(n_agents=1)
-    with pytest.raises(ValueError, match=r"MeetingParams.distance_m: expected a gap in \(0, 1.5\) m"):
-        MeetingParams(distance_m=2.0)
+    with pytest.raises(ValueError, match=r"MeetingParams.distance_range_m: expected 0 < low <= high, got \(0.3, 0.2\)"):
+        MeetingParams(distance_range_m=(0.3, 0.2))
+    with pytest.raises(TypeError, match=r"MeetingParams.distance_range_m: expected a \(low, high\) tuple in m, got 0.2"):
+        MeetingParams(distance_range_m=0.2)
     with pytest.raises(TypeError, match=r"MeetingParams.hold_steps: expected an int, got float 2.5"):
         MeetingParams(hold_steps=2.5)
     with pytest.raises(ValueError, match=r"MeetingParams.speed: expected a finite value > 0, got -0.2"):
         MeetingParams(speed=-0.2)
     with pytest.raises(TypeError, match="params: expected a MeetingParams or None, got dict"):
-        MeetingPolicy(params={"distance_m": 0.5})
+        MeetingPolicy(params={"distance_range_m": (0.2, 0.3)})
     with pytest.raises(TypeError, match="done: expected a callable"):
         MeetingPolicy(done=True)

@@ -66,17 +66,24 @@ def test_start_poses_do_not_overlap():
 # Geometry.camera: robot i sees robot j when j is within camera_range_m (plus a body radius),
 # within +-camera_half_fov_deg of i's heading, and the segment between their centres reaches
 # j's body before anything else: "a pillar, a wall or the third robot" blocks it. Observation
-# entries of robot i: 5 + 2k (peer k in view), 6 + 2k (its bearing, deg, counter-clockwise),
-# peer k = robot (i + 1 + k) mod 3.
+# entries of robot i: 5 + 3k (peer k in view), 6 + 3k (its bearing, deg, counter-clockwise),
+# 7 + 3k (the camera's range to its centre, m), peer k = robot (i + 1 + k) mod 3.
 
-SILENT = NoiseParams(0.0, 0.0, 0.0, 0.0, 0.0)  # exact readings: bearings as the geometry gives them
+SILENT = NoiseParams(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # exact readings: bearings and ranges as the geometry gives them
 
 
 def _view(obs, viewer: int, seen: int) -> tuple[float, float]:
-    """(in view, bearing deg) of robot ``seen`` in robot ``viewer``'s observation."""
+    """(in view, bearing deg) of robot ``seen`` in robot ``viewer``'s observation; asserts its range."""
     k = (seen - viewer - 1) % 3
     o = obs[f"robot_{viewer}"]
-    return float(o[5 + 2 * k]), float(o[6 + 2 * k])
+    if o[5 + 3 * k] == 0.0:
+        assert o[7 + 3 * k] == 0.0  # no range for a peer out of view
+    return float(o[5 + 3 * k]), float(o[6 + 3 * k])
+
+
+def _range_m(obs, viewer: int, seen: int) -> float:
+    """The camera's range to robot ``seen`` in robot ``viewer``'s observation, m."""
+    return float(obs[f"robot_{viewer}"][7 + 3 * ((seen - viewer - 1) % 3)])
 
 
 def _bearing_deg(viewer: tuple[float, float, float], x: float, y: float) -> float:
@@ -108,6 +115,7 @@ def test_a_pillar_on_the_line_of_sight_hides_the_peer(plant):
         expected = _bearing_deg(poses[f"robot_{viewer}"], x, y)
         assert in_view == 1.0 and bearing == pytest.approx(expected, abs=1e-4), (viewer, seen)
     assert _view(obs, 0, 1)[1] == pytest.approx(0.0, abs=1e-4)  # dead ahead of robot 0
+    assert _range_m(obs, 0, 1) == pytest.approx(2.0, abs=1e-4) and _range_m(obs, 1, 0) == pytest.approx(2.0, abs=1e-4)
     assert _view(obs, 1, 0)[1] == pytest.approx(10.0, abs=1e-4)  # robot 1 heads 170: 0 is 10 deg to its left
     assert _view(obs, 0, 2) == (0.0, 0.0) and _view(obs, 1, 2) == (0.0, 0.0)  # 2 is out of both views
 
@@ -140,3 +148,22 @@ def test_the_field_of_view_and_the_range_are_per_viewer():
     for gap, seen in ((reach - 0.01, True), (reach + 0.01, False)):
         obs = _camera("kinematic", (), {"robot_0": (0.3, 0.3, 0.0), "robot_1": (0.3 + gap, 0.3, 180.0), "robot_2": far})
         assert _view(obs, 0, 1)[0] == float(seen) and _view(obs, 1, 0)[0] == float(seen), gap
+
+
+def test_the_camera_range_is_unbiased_with_the_modelled_spread():
+    """Two robots facing each other, still, centres d apart: over 2,000 readings the camera's range
+    has mean d and standard deviation k d^2 (``NoiseParams.camera_range_per_m``), each within a
+    bound that a right model fails with probability below 1e-6 (a 5-sigma normal bound on the
+    mean; the sample variance's chi-square spread, +-15 %, is over 6 of its sigmas)."""
+    k = NoiseParams().camera_range_per_m
+    for d in (0.5, 1.5):
+        env = coopfdi_env.parallel_env(plant="kinematic", max_cycles=2000)
+        poses = {"robot_0": (1.0, 2.0, 0.0), "robot_1": (1.0 + d, 2.0, 180.0), "robot_2": (3.5, 0.5, 0.0)}
+        env.reset(seed=3, options={"faults": [], "poses": poses})
+        ranges = []
+        for _ in range(2000):
+            obs, *_ = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+            ranges.append(_range_m(obs, 0, 1))
+        sigma = k * d * d
+        assert abs(np.mean(ranges) - d) <= 5 * sigma / math.sqrt(len(ranges)), (d, np.mean(ranges))
+        assert np.std(ranges) == pytest.approx(sigma, rel=0.15), (d, np.std(ranges))

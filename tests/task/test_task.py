@@ -35,7 +35,7 @@ def test_parallel_api_and_aec_bounds():
     api_test(parallel_to_aec(make_task_parallel_env(max_cycles=40)), num_cycles=20)
 
 
-@pytest.mark.parametrize("env_id,obs_dim,act_dim", [(TEAM_ID, 3 * 41, 9), (SINGLE_ID, 18, 3)])
+@pytest.mark.parametrize("env_id,obs_dim,act_dim", [(TEAM_ID, 3 * 43, 9), (SINGLE_ID, 18, 3)])
 def test_gym_ids_pass_the_checkers(env_id, obs_dim, act_dim):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -60,7 +60,7 @@ def test_spaces_and_layout():
     env = make_task_parallel_env()
     lay = obs_layout(3)
     space = env.observation_space("robot_0")
-    assert space.shape == (lay["all"].stop,) == (41,)
+    assert space.shape == (lay["all"].stop,) == (43,)
     assert env.observation_space("robot_2") is space
     assert env.action_space("robot_1").shape == (3,)
     obs, infos = env.reset(seed=0)

@@ -27,7 +27,7 @@ def test_shapes_and_spaces():
     assert venv.observation_space == env.observation_space("robot_0")
     assert venv.action_space == env.action_space("robot_0")
     obs = venv.reset()
-    assert obs.shape == (6, 41) and obs.dtype == np.float32
+    assert obs.shape == (6, 43) and obs.dtype == np.float32
     assert all(venv.observation_space.contains(o) for o in obs)
     assert len(venv.reset_infos) == 6 and "truth" in venv.reset_infos[4]
 
@@ -71,9 +71,9 @@ def test_terminal_observation_truncation_and_auto_reset():
     for k, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True
         term = info["terminal_observation"]
-        assert term.shape == (41,) and venv.observation_space.contains(term)
-        assert term[35] == pytest.approx(1.0)  # progress: the episode's last step
-        assert obs[k][35] == 0.0  # the returned observation is the next episode's first
+        assert term.shape == (43,) and venv.observation_space.contains(term)
+        assert term[37] == pytest.approx(1.0)  # progress: the episode's last step
+        assert obs[k][37] == 0.0  # the returned observation is the next episode's first
         assert not np.array_equal(term, last[k])
     # the new episodes run on
     obs, rewards, dones, infos = venv.step(_actions(venv, rng))

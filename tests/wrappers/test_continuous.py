@@ -73,9 +73,9 @@ def test_observe_spaces_bounded_and_appended():
     assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
     assert env.action_space("robot_0").shape == (3,)
     obs, _ = env.reset(seed=0)
-    assert np.allclose(obs["robot_0"][9:17].sum(), 1.0, atol=1e-5) and obs["robot_0"][17] == 1.0  # idle
+    assert np.allclose(obs["robot_0"][11:19].sum(), 1.0, atol=1e-5) and obs["robot_0"][19] == 1.0  # idle
     gym_env = ContinuousFDI(gym.make("coopfdi_env/CoopRobots-v0"), probe="policy", observe=True)
-    assert gym_env.observation_space.shape == (3 * 21,) and gym_env.action_space.shape == (9,)
+    assert gym_env.observation_space.shape == (3 * 23,) and gym_env.action_space.shape == (9,)
 
 
 def test_wrapped_twice_is_refused():

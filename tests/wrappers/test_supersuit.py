@@ -31,7 +31,7 @@ STACKS = {
     "layers": lambda: ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(max_cycles=MAX_CYCLES))),
     "task": lambda: coopfdi_env.make_task_parallel_env(max_cycles=MAX_CYCLES),
 }
-OBS_DIM = {"layers": 9, "task": 41}
+OBS_DIM = {"layers": 11, "task": 43}
 ACT_DIM = {"layers": 2, "task": 3}
 
 
