@@ -139,14 +139,16 @@ def _execution(args: argparse.Namespace):
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """The paper's simulation campaigns on each plant; results.json, report.md and figures in --out."""
     from coopfdi_env.runner import Interrupted, ReproduceConfig, reproduce
-    from coopfdi_env.runner.config import QUICK_PAIRWISE_DRAWS, QUICK_RUNS
+    from coopfdi_env.runner.config import CLOSED_RUNS, QUICK_CLOSED_RUNS, QUICK_PAIRWISE_DRAWS, QUICK_RUNS
 
     runs = args.runs if args.runs is not None else (QUICK_RUNS if args.quick else 1000)
+    closed = args.closed_runs if args.closed_runs is not None else (QUICK_CLOSED_RUNS if args.quick else CLOSED_RUNS)
     draws = (
         args.pairwise_draws if args.pairwise_draws is not None else (QUICK_PAIRWISE_DRAWS if args.quick else 1_000_000)
     )
     config = ReproduceConfig(
         runs=runs,
+        closed_runs=closed,
         plants=_plants(args.plant),
         seed=args.seed,
         detector=args.detector,
@@ -271,6 +273,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--runs", type=_positive_int, default=None, help="runs per campaign and plant (default 1000; --quick: 24)"
     )
     rep.add_argument(
+        "--closed-runs",
+        type=_positive_int,
+        default=None,
+        help="runs of the closed-loop layer-2 campaign (default 400; --quick: 6; the full campaign: 1000)",
+    )
+    rep.add_argument(
         "--plant",
         choices=["pymunk", "kinematic", "both"],
         default="both",
@@ -289,7 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="more layer-1 detectors run on the same rollouts, comma-separated ('none': none)",
     )
     rep.add_argument(
-        "--campaigns", default="layer1,layer2,bumper", help="comma-separated subset of layer1,layer2,bumper"
+        "--campaigns",
+        default="layer1,layer2,bumper,layer2_closed",
+        help="comma-separated subset of layer1,layer2,bumper,layer2_closed",
     )
     rep.add_argument(
         "--pairwise-draws",

@@ -220,8 +220,15 @@ class CoopParams:
         p_n = _real(name, "p_n", self.p_n)
         if not 0.0 < p_n < 1.0:
             raise ValueError(f"{name}.p_n: expected a probability in (0, 1), got {self.p_n!r}")
-        for f in ("threshold_sonar_m", "threshold_compass_deg", "meeting_range_m", "cone_fill", "body_radius_m", "obstruction_margin_m",
-                  "shadow_margin_m"):
+        for f in (
+            "threshold_sonar_m",
+            "threshold_compass_deg",
+            "meeting_range_m",
+            "cone_fill",
+            "body_radius_m",
+            "obstruction_margin_m",
+            "shadow_margin_m",
+        ):
             if _real(name, f, getattr(self, f)) <= 0:
                 raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
         sc = self.sample_count

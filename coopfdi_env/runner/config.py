@@ -27,15 +27,19 @@ __all__ = [
     "Execution",
     "QUICK_RUNS",
     "QUICK_PAIRWISE_DRAWS",
+    "QUICK_CLOSED_RUNS",
+    "CLOSED_RUNS",
 ]
 
 PLANTS = ("pymunk", "kinematic")
-CAMPAIGNS = ("layer1", "layer2", "bumper")
+CAMPAIGNS = ("layer1", "layer2", "bumper", "layer2_closed")
 BACKENDS = ("local", "ray")
 SAMPLE_COUNTS = ("eq14", "paper")
 BUMPER_FAULTS = ("right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck")
 QUICK_RUNS = 24
 QUICK_PAIRWISE_DRAWS = 20_000
+QUICK_CLOSED_RUNS = 6
+CLOSED_RUNS = 400  # the closed-loop campaign's default (1,000 take about 2.5 min on 2 cores: --closed-runs 1000)
 
 
 def _choices(name: str, values: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
@@ -58,7 +62,7 @@ class ReproduceConfig:
     seed: int = 0
     """Base seed: run k of a campaign is seeded from (seed, campaign, k) alone."""
     campaigns: tuple[str, ...] = CAMPAIGNS
-    """Campaigns to run (``layer1``, ``layer2``, ``bumper``)."""
+    """Campaigns to run (``layer1``, ``layer2``, ``bumper``, ``layer2_closed``)."""
     detector: str = "bank"
     """The layer-1 detector of the main tables: ``"bank"``, ``"cusum"`` or ``"module:Class"``."""
     compare: tuple[str, ...] = ("bank", "cusum")
@@ -85,6 +89,15 @@ class ReproduceConfig:
     robots stand still in their meeting poses while they measure, so the plant never enters a
     layer-2 reading: the records are identical on both plants (tests/test_runner.py pins it).
     True: run it on every plant anyway."""
+    # layer 2 in closed loop (this project's: robots that drive to meet among the pillars)
+    closed_runs: int = CLOSED_RUNS
+    """Runs of the closed-loop layer-2 campaign (pymunk, the default arena)."""
+    closed_rounds: int = 2
+    """A closed-loop run ends when every pair has met this many times ..."""
+    closed_max_s: float = 90.0
+    """... or after this long, s."""
+    closed_params: CoopParams = field(default_factory=lambda: CoopParams(meeting="close"))
+    """The diagnoser of the closed loop: the close-range meeting by default."""
     # virtual bumper (section 3.4)
     bumper_collision_fraction: float = 0.5
     bumper_faults: tuple[str, ...] = BUMPER_FAULTS
@@ -100,6 +113,16 @@ class ReproduceConfig:
             self, "layer2_sample_counts", _choices("layer2_sample_counts", self.layer2_sample_counts, SAMPLE_COUNTS)
         )
         object.__setattr__(self, "layer2_rounds", integer(self.layer2_rounds, "layer2_rounds", 1))
+        object.__setattr__(self, "closed_runs", integer(self.closed_runs, "closed_runs", 1))
+        object.__setattr__(self, "closed_rounds", integer(self.closed_rounds, "closed_rounds", 1))
+        if not isinstance(self.closed_params, CoopParams):
+            raise TypeError(f"closed_params: expected a CoopParams, got {self.closed_params!r}")
+        if (
+            isinstance(self.closed_max_s, bool)
+            or not isinstance(self.closed_max_s, (int, float))
+            or not (self.closed_max_s >= 1.0)
+        ):
+            raise ValueError(f"closed_max_s: expected a duration >= 1 s, got {self.closed_max_s!r}")
         object.__setattr__(self, "bumper_max_steps", integer(self.bumper_max_steps, "bumper_max_steps", 1))
         resolve_detector(self.detector)  # a clear ValueError for an unknown detector
         if isinstance(self.compare, str) or not isinstance(self.compare, (tuple, list)):

@@ -70,11 +70,21 @@ class Layer2Record:
 
 @dataclass(frozen=True)
 class Layer2ClosedRecord(Layer2Record):
-    """What one closed-loop layer-2 run measured: a :class:`Layer2Record`, and per completed meeting
-    the time from the start of the approach to the completed test, s (``approach_to_test_s``)."""
+    """What one closed-loop layer-2 run measured: a :class:`Layer2Record`, and
+
+    ``approach_to_test_s``: per completed meeting, the time from the start of the approach to the
+    completed test, s; ``time_s``: the run's length; ``finished``: every pair met ``rounds``
+    times before ``max_s``; ``healthy_sonar_tests`` / ``healthy_compass_tests``: the healthy pair
+    tests per sensor (their sum is ``healthy_tests``); ``void_sonar_tests``: sonar tests made void
+    because both sonars ranged something between the robots (not in the ledger, not counted above).
+    """
 
     approach_to_test_s: tuple[float, ...]
     time_s: float
+    finished: bool
+    healthy_sonar_tests: int
+    healthy_compass_tests: int
+    void_sonar_tests: int
 
 
 _ENVS: dict[tuple, object] = {}  # one wrapped env per configuration and process, reused across runs
@@ -99,7 +109,7 @@ def _names(sim, pair: Sequence[int]) -> tuple[str, ...]:
 
 
 OPEN_LOOP_OFFSETS = (2.0, 10.0)  # offsets, in thresholds, of the open-loop (paper) campaign
-CLOSED_LOOP_OFFSETS = (1.0, 4.0)  # ... and of the closed-loop one: an offset below minus the gap cannot be sized
+CLOSED_LOOP_OFFSETS = (2.0, 4.0)  # ... and of the closed-loop one (see layer2_closed_run)
 
 
 def _draw_magnitude(
@@ -222,9 +232,10 @@ def layer2_closed_run(
     """Layer 2 in closed loop: three robots drive to meet among the pillars, no teleporting.
 
     The fault is drawn as in :func:`layer2_run` (none or one sensor fault, from onset 0, on a
-    random robot), but offsets are 1-4 thresholds (``CLOSED_LOOP_OFFSETS``) instead of 2-10: the
-    robots meet 0.15-0.25 m apart, and a sonar offset below minus the gap reads 0 m, which
-    isolates the sonar but cannot size the offset. The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
+    random robot), but offsets are 2-4 thresholds (``CLOSED_LOOP_OFFSETS``) instead of 2-10: the
+    robots meet 0.15-0.25 m apart, and a sonar offset more negative than the gap reads 0 m in
+    every test, which isolates the sonar but cannot tell an offset from a sonar stuck at 0 (with
+    2-10 thresholds, 38 of 50 sonar offsets were identified on seeds 30000-30099). The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
     ``behaviour``), told by the diagnoser when their meeting has completed, in the env's default
     arena (pillars drawn from the seed; ``arena`` to change it), until every pair has completed
     ``rounds`` meetings or ``max_s`` has passed. ``params.meeting`` chooses the handshake:
@@ -272,7 +283,23 @@ def layer2_closed_run(
                 durations.append(round((step - min(starts) + 1) * sim.dt_s, 6))
     reports = tuple(infos[a]["fdi"]["cooperative"] for a in sim.agents)
     base = _score(seed, fault, faulty, magnitude, reports, diagnoser, sim.step_count, unknown_is_alarm=False)
-    return Layer2ClosedRecord(**asdict(base), approach_to_test_s=tuple(durations), time_s=round(sim.time_s, 6))
+    sensor = None if fault is None else fault.split("_")[0]
+    healthy = dict.fromkeys(SENSORS, 0)
+    void = 0
+    for m in diagnoser.meetings:
+        for test in m.reports[:2]:  # the first robot's sonar and compass reports
+            void += test.void
+            if not test.void and not (test.sensor == sensor and faulty in m.robots):
+                healthy[test.sensor] += 1
+    return Layer2ClosedRecord(
+        **asdict(base),
+        approach_to_test_s=tuple(durations),
+        time_s=round(sim.time_s, 6),
+        finished=min(met.values()) >= rounds,
+        healthy_sonar_tests=healthy["sonar"],
+        healthy_compass_tests=healthy["compass"],
+        void_sonar_tests=void,
+    )
 
 
 def _check_run(fault, rounds, params, robot, robot_index) -> tuple[CoopParams, RobotParams]:

@@ -20,6 +20,7 @@ __all__ = [
     "BUMPER_COLUMNS",
     "layer1_summary",
     "layer2_summary",
+    "layer2_closed_summary",
     "bumper_summary",
     "percent_matrix",
 ]
@@ -154,6 +155,8 @@ def _diagnosis(rec: dict) -> tuple[str | None, str | None]:
 
 def _test_counts(rec: dict) -> tuple[int, int]:
     """(healthy sonar tests, healthy compass tests) of a run, from its meetings and fault."""
+    if "healthy_sonar_tests" in rec:  # a closed-loop record counts them (some sonar tests are void)
+        return rec["healthy_sonar_tests"], rec["healthy_compass_tests"]
     m, h = rec["meetings"], rec["healthy_tests"]
     if rec["fault"] is None:
         return m, m
@@ -222,6 +225,26 @@ def layer2_summary(records: Sequence[dict], predicted: dict) -> dict:
         "n_sonar": predicted["n_sonar"],
         "n_compass": predicted["n_compass"],
     }
+
+
+def layer2_closed_summary(records: Sequence[dict], predicted: dict) -> dict:
+    """The closed-loop layer-2 tables: :func:`layer2_summary`'s, and what the meetings cost.
+
+    ``approach_to_test_s``: per completed meeting, from the start of the approach to the completed
+    test; ``run_time_s``: the runs' lengths; ``runs_unfinished``: runs that reached their time limit
+    before every pair had met the planned number of times; ``void_sonar_tests``.
+    """
+    out = layer2_summary(records, predicted)
+    out["approach_to_test_s"] = _stats([d for rec in records for d in rec["approach_to_test_s"]])
+    out["run_time_s"] = _stats([rec["time_s"] for rec in records])
+    out["runs_unfinished"] = sum(not rec["finished"] for rec in records)
+    out["void_sonar_tests"] = sum(rec["void_sonar_tests"] for rec in records)
+    out["healthy_runs_with_a_faulty_sensor"] = sum(
+        rec["fault"] is None
+        and any(rep[s]["status"] == "faulty" for rep in rec["reports"] for s in ("sonar", "compass"))
+        for rec in records
+    )
+    return out
 
 
 # --------------------------------------------------------------------------------------------

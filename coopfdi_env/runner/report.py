@@ -205,6 +205,45 @@ def _layer2(plant: str, s: dict, paper: dict) -> list[str]:
     return out + [""]
 
 
+def _layer2_closed(c: dict, cfg: dict) -> list[str]:
+    """The closed-loop campaign's table, the same rows as the open loop's, and what a meeting costs."""
+    err = c["magnitude_error_percent"]
+    a, t = c["approach_to_test_s"], c["run_time_s"]
+    rows = [
+        ["runs (unfinished: not every pair met in time)", f"{c['runs']} ({c['runs_unfinished']})"],
+        ["runs with a false alarm", c["false_alarms"]],
+        ["healthy runs with a healthy sensor marked faulty", c["healthy_runs_with_a_faulty_sensor"]],
+        ["final statuses correct", _f(c["correct_percent"], 1, " %")],
+        ["offsets identified / offset runs", f"{c['offsets_identified']} / {c['offsets']}"],
+        ["offset size error, mean / max", f"{_f(err['mean'], 2)} / {_f(err['max'], 2)} %"],
+        ["meetings (sonar tests void: both sonars obstructed)", f"{c['meetings']} ({c['void_sonar_tests']})"],
+        ["pair tests between healthy sensors", c["healthy_pair_tests"]],
+        [
+            "failed: measured / expected",
+            f"{c['healthy_pair_test_failures']} / {_f(c['pair_test_failures_expected'], 2)}",
+        ],
+        ["per-test false-alarm rate, measured", _rate(c["pair_false_alarm_rate"])],
+        ["per-test false-alarm rate, predicted", _rate(c["pair_false_alarm_rate_predicted"])],
+        [
+            "approach to completed test, s: median / p90 / max",
+            f"{_f(a['median'], 1)} / {_f(a['p90'], 1)} / {_f(a['max'], 1)}",
+        ],
+        ["run length, s: median / max", f"{_f(t['median'], 1)} / {_f(t['max'], 1)}"],
+    ]
+    out = _table(["", "ours, closed loop"], rows)
+    out += ["", "Confusion matrix, % of each true mode:", ""]
+    out += _confusion(
+        c["confusion_percent"],
+        list(LAYER2_CLASSES),
+        list(LAYER2_CLASSES),
+        counts=c["runs_per_mode"],
+        extra=("unclassified", c["unclassified_percent"]),
+    )
+    if c["unclassified_reasons"]:
+        out += ["", "Unclassified runs: " + ", ".join(f"{k} {v}" for k, v in c["unclassified_reasons"].items())]
+    return out + [""]
+
+
 def _bumper(plant: str, s: dict) -> list[str]:
     b = s["bumper"]
     if "skipped" in b:
@@ -318,6 +357,23 @@ def render(results: dict) -> str:
                 lines += _layer2(plant, s, paper["layer2"])
         if "pairwise" in results:
             lines += _pairwise(results)
+    closed = [
+        s["layer2_closed"] for s in plants.values() if "layer2_closed" in s and "skipped" not in s["layer2_closed"]
+    ]
+    if closed:
+        lines += [
+            "## Layer 2 in closed loop (not in the paper)",
+            "",
+            f"Each run: three robots that drive to meet (coopfdi_env.control.MeetingPolicy, told by the diagnoser "
+            f"when a check completes) in the pymunk plant's default arena with its pillars, no teleporting; noise "
+            f"`{cfg['layer2_noise']}`; none or one of the four sensor faults (uniformly) on a random robot from the "
+            'start, offsets 1-4 thresholds with a random sign; the close-range meeting (CoopParams(meeting="close")); '
+            f"until every pair has met {cfg['closed_rounds']} times or {cfg['closed_max_s']:g} s have passed "
+            "(coopfdi_env.runner.layer2.layer2_closed_run). The approach starts when either robot of the pair first "
+            "targets the other after their last meeting.",
+            "",
+        ]
+        lines += _layer2_closed(closed[0], cfg)
     if any("bumper" in s for s in plants.values()):
         lines += [
             "## Virtual bumper (paper section 3.4)",

@@ -11,10 +11,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from coopfdi_env.fdi.cooperative import CooperativeDiagnoser
+from coopfdi_env.sim.config import noise_preset
+
 from .common import Interrupted, check_out_dir, need_matplotlib, progress_bars
 from .config import Execution, ReproduceConfig
 from .execute import chunked, execute
-from .metrics import bumper_summary, layer1_summary, layer2_summary
+from .metrics import bumper_summary, layer1_summary, layer2_closed_summary, layer2_summary
 from .paper import PAPER
 from .store import RunStore
 from .tasks import Task, pairwise_setup, task_key
@@ -22,8 +25,10 @@ from .tasks import Task, pairwise_setup, task_key
 __all__ = ["SCHEMA", "Interrupted", "plan", "check_out_dir", "reproduce", "aggregate"]
 
 SCHEMA = "coopfdi.reproduce/1"
-_CHUNK = {"pairwise": 1, "layer1": 10, "layer2": 20, "bumper": 40}
+_CHUNK = {"pairwise": 1, "layer1": 10, "layer2": 20, "bumper": 40, "layer2_closed": 4}
 BUMPER_PLANT = "pymunk"
+CLOSED_PLANT = "pymunk"
+CLOSED_SKIPPED = "the closed-loop meetings run on the pymunk plant, among pillars and robots that collide"
 BUMPER_SKIPPED = (
     "the kinematic plant has no contact dynamics (a move into a wall is cancelled, the wheels "
     "keep turning freely), so a collision cannot look like a slipping or stuck wheel there"
@@ -53,6 +58,8 @@ def plan(config: ReproduceConfig) -> list[Task]:
         ]
     if "bumper" in config.campaigns and BUMPER_PLANT in config.plants:
         tasks += [("bumper", BUMPER_PLANT, "", k) for k in range(config.runs)]
+    if "layer2_closed" in config.campaigns and CLOSED_PLANT in config.plants:
+        tasks += [("layer2_closed", CLOSED_PLANT, "", k) for k in range(config.closed_runs)]
     return tasks
 
 
@@ -78,7 +85,7 @@ def reproduce(
     if execution.max_new_runs is not None:
         todo = todo[: execution.max_new_runs]
     chunks = []
-    for campaign in ("pairwise", "layer1", "layer2", "bumper"):
+    for campaign in ("pairwise", "layer2_closed", "layer1", "layer2", "bumper"):  # the long runs first
         chunks += chunked([t for t in todo if t[0] == campaign], _CHUNK[campaign])
     counts: dict[str, int] = {}
     done: dict[str, int] = {}
@@ -166,6 +173,18 @@ def aggregate(config: ReproduceConfig, records: list[dict]) -> dict:
             by_count = {sc: {**v, "measured_on": plant} for sc, v in by_count.items()}
             section["layer2"] = by_count[config.layer2_sample_counts[0]]
             section["layer2_by_sample_count"] = by_count
+        if "layer2_closed" in config.campaigns:
+            if plant == CLOSED_PLANT:
+                diag = CooperativeDiagnoser(3, noise_preset(config.layer2_noise), config.closed_params)
+                predicted = {
+                    "sonar": diag.false_alarm_sonar,
+                    "compass": diag.false_alarm_compass,
+                    "n_sonar": diag.n_sonar,
+                    "n_compass": diag.n_compass,
+                }
+                section["layer2_closed"] = layer2_closed_summary(by.get(("layer2_closed", plant, ""), []), predicted)
+            else:
+                section["layer2_closed"] = {"skipped": CLOSED_SKIPPED}
         if "bumper" in config.campaigns:
             if plant == BUMPER_PLANT:
                 section["bumper"] = bumper_summary(by.get(("bumper", plant, ""), []), config.bumper_max_steps)

@@ -15,6 +15,8 @@ Campaign codes and draws:
   the magnitude and the meetings from it). The two sample counts share the seeds.
 * ``bumper`` (code 3, pymunk only): a collision with probability ``bumper_collision_fraction``,
   else one of ``bumper_faults`` uniformly, then the seed (:func:`coopfdi_env.runner.layer1.bumper_run`).
+* ``layer2_closed`` (code 5, pymunk): the mode as for ``layer2``, then the seed
+  (:func:`coopfdi_env.runner.layer2.layer2_closed_run`: robots that drive to meet).
 * ``pairwise`` (code 4; variant = the sample count, one task): ``pairwise_draws`` synthetic
   healthy pairwise tests of each sensor (:func:`pairwise_false_alarms`).
 * ``sweep`` (code 6; variant = the noise scale): ``coopfdi sweep``'s rollouts
@@ -44,7 +46,7 @@ __all__ = [
     "pairwise_setup",
 ]
 
-CODES = {"layer1": 1, "layer2": 2, "bumper": 3, "pairwise": 4, "sweep": 6}
+CODES = {"layer1": 1, "layer2": 2, "bumper": 3, "pairwise": 4, "layer2_closed": 5, "sweep": 6}
 LAYER1_MODES: tuple[str | None, ...] = (None, *ACTUATOR_FAULTS)  # M0..M7
 LAYER2_MODES: tuple[str | None, ...] = (None, *SENSOR_FAULTS)
 
@@ -61,7 +63,7 @@ def draw_scenario(config: dict, campaign: str, index: int) -> tuple[str | None, 
     rng = np.random.default_rng([config["seed"], CODES[campaign], index])
     if campaign == "layer1":
         mode = LAYER1_MODES[int(rng.integers(len(LAYER1_MODES)))]
-    elif campaign == "layer2":
+    elif campaign in ("layer2", "layer2_closed"):
         mode = LAYER2_MODES[int(rng.integers(len(LAYER2_MODES)))]
     elif campaign == "bumper":
         faults = config["bumper_faults"]
@@ -142,6 +144,27 @@ def _layer2(config: dict, plant: str, sample_count: str, index: int) -> dict:
     )
     out = rec.as_dict()
     out["reports"] = [dict(r) for r in out["reports"]]
+    return out
+
+
+def _layer2_closed(config: dict, plant: str, index: int) -> dict:
+    from coopfdi_env.fdi.cooperative import CoopParams
+
+    from .layer2 import layer2_closed_run
+
+    mode, seed = draw_scenario(config, "layer2_closed", index)
+    rec = layer2_closed_run(
+        seed,
+        mode,
+        plant=plant,
+        noise=config["layer2_noise"],
+        rounds=config["closed_rounds"],
+        max_s=config["closed_max_s"],
+        params=CoopParams(**config["closed_params"]),
+    )
+    out = rec.as_dict()
+    out["reports"] = [dict(r) for r in out["reports"]]
+    out["approach_to_test_s"] = list(out["approach_to_test_s"])
     return out
 
 
@@ -251,6 +274,8 @@ def run_task(config: dict, task: Sequence) -> dict:
         body = _layer2(config, plant, variant, index)
     elif campaign == "bumper":
         body = _bumper(config, index)
+    elif campaign == "layer2_closed":
+        body = _layer2_closed(config, plant, index)
     elif campaign == "pairwise":
         body = _pairwise(config, variant)
     elif campaign == "sweep":

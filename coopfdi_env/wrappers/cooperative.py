@@ -59,9 +59,7 @@ class CooperativeLayer(Layer):
 
     key = "cooperative"
 
-    def __init__(
-        self, sample_count: str | int | None = None, params: CoopParams | None = None, meeting: str = "close"
-    ):
+    def __init__(self, sample_count: str | int | None = None, params: CoopParams | None = None, meeting: str = "close"):
         params = CoopParams() if params is None else params
         if not isinstance(params, CoopParams):
             raise TypeError(f"params: expected a CoopParams, got {type(params).__name__}")
