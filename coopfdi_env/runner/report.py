@@ -367,7 +367,7 @@ def render(results: dict) -> str:
             f"Each run: three robots that drive to meet (coopfdi_env.control.MeetingPolicy, told by the diagnoser "
             f"when a check completes) in the pymunk plant's default arena with its pillars, no teleporting; noise "
             f"`{cfg['layer2_noise']}`; none or one of the four sensor faults (uniformly) on a random robot from the "
-            'start, offsets 1-4 thresholds with a random sign; the close-range meeting (CoopParams(meeting="close")); '
+            'start, offsets 2-4 thresholds with a random sign; the close-range meeting (CoopParams(meeting="close")); '
             f"until every pair has met {cfg['closed_rounds']} times or {cfg['closed_max_s']:g} s have passed "
             "(coopfdi_env.runner.layer2.layer2_closed_run). The approach starts when either robot of the pair first "
             "targets the other after their last meeting.",
