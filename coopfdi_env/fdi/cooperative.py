@@ -348,6 +348,9 @@ class _RobotNode:
             flat_compass = is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
         # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
+        # All one value, to the bit: no noise at all, as only a stuck sensor (or one pinned at 0) reads.
+        constant_sonar = len(set(self.sonar[: s.n_sonar])) == 1
+        constant_compass = len(set(self.compass[: s.n_compass])) == 1
         # Both sonars read well below what both cameras range: with at most one faulty sonar in the
         # team, at least one of them ranges something between the two robots; the test says nothing.
         gap = self._gap()
@@ -371,6 +374,7 @@ class _RobotNode:
                 flat_sonar,
                 saturated,
                 void,
+                constant_sonar,
             ),
             TestReport(
                 mid,
@@ -381,6 +385,7 @@ class _RobotNode:
                 d_compass,
                 s.threshold_compass_deg,
                 flat_compass,
+                constant=constant_compass,
             ),
         )
 
@@ -476,7 +481,11 @@ class CooperativeDiagnoser:
         k = self.d_p if p.consistency_sigmas is None else float(p.consistency_sigmas)
         w_fail, w_pass = -math.log(1.0 - p.p_n), -math.log(p.missed_detection_prob)
         self._nodes = [_RobotNode(i, self._spec) for i in range(self.n_robots)]
-        self._ledgers = {s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS}
+        close = p.meeting == "close"  # constant readings isolate too (a stuck sensor at a meeting's gap)
+        self._ledgers = {
+            s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k, constant_isolates=close)
+            for s in SENSORS
+        }
         self._active: dict[tuple[int, int], _Meeting] = {}
         self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet
         self._meetings: list[MeetingRecord] = []
@@ -631,6 +640,7 @@ class CooperativeDiagnoser:
                     ra.difference,
                     (ra.flat, rb.flat),
                     (ra.saturated, rb.saturated),
+                    (ra.constant, rb.constant),
                 )
             )
         a.end_meeting()

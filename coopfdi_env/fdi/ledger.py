@@ -28,6 +28,7 @@ class PairTest:
     d_ij: float  # i minus j
     flat: tuple[bool, bool]  # (i's readings flat, j's readings flat)
     saturated: tuple[bool, bool]  # (i's readings clipped at the sensor's limit, j's)
+    constant: tuple[bool, bool] = (False, False)  # (i's readings all one value, j's): a stuck sensor's signature
 
 
 @dataclass
@@ -40,9 +41,23 @@ class SensorStatus:
 class SensorLedger:
     """The coordination layer's record of one sensor type: every test, and the statuses it implies."""
 
-    def __init__(self, sensor: str, n_robots: int, w_fail: float, w_pass: float, sigma_test: float, k: float):
+    def __init__(
+        self,
+        sensor: str,
+        n_robots: int,
+        w_fail: float,
+        w_pass: float,
+        sigma_test: float,
+        k: float,
+        constant_isolates: bool = False,
+    ):
+        """``constant_isolates``: a robot's readings that are all one value within a test (no noise
+        at all: a stuck sensor) are evidence against that robot's sensor alone, weighed as a failed
+        test that only "this robot is faulty" explains (the close-range meeting); False: only the
+        pass/fail outcomes isolate (the paper)."""
         self.sensor, self.n = sensor, n_robots
         self.w_fail, self.w_pass = w_fail, w_pass
+        self.constant_isolates = constant_isolates
         self.sigma_test = sigma_test
         self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
         self.tests: list[PairTest] = []
@@ -56,23 +71,29 @@ class SensorLedger:
         """Cost of "no fault", and per robot c the cheapest "c faulty from its k-th test" (cost, index)."""
         tests = self.tests
         n_fail = sum(not t.passed for t in tests)
-        cost_none = self.w_fail * n_fail
+        # constant readings: unexplained unless the robot that gave them is the faulty one
+        n_const = sum(t.constant[0] + t.constant[1] for t in tests) if self.constant_isolates else 0
+        cost_none = self.w_fail * (n_fail + n_const)
         per_robot: dict[int, list[int]] = {}
         for idx, t in enumerate(tests):
             per_robot.setdefault(t.i, []).append(idx)
             per_robot.setdefault(t.j, []).append(idx)
         costs = {}
         for c, idxs in per_robot.items():
-            # Onset at c's k-th test: c's later fails are explained, its later passes are misses,
-            # every other fail is a false alarm. Scan k backwards with suffix counts.
-            fails_after = passes_after = 0
+            # Onset at c's k-th test: c's later fails (and constant readings) are explained, its later
+            # passes are misses, every other fail is a false alarm. Scan k backwards with suffix counts.
+            fails_after = passes_after = const_after = 0
             best = (math.inf, -1)
             for k in range(len(idxs) - 1, -1, -1):
-                if tests[idxs[k]].passed:
+                t = tests[idxs[k]]
+                if t.passed:
                     passes_after += 1
                 else:
                     fails_after += 1
-                cost = self.w_fail * (n_fail - fails_after) + self.w_pass * passes_after
+                if self.constant_isolates:
+                    const_after += t.constant[0] if t.i == c else t.constant[1]
+                unexplained = n_fail - fails_after + n_const - const_after
+                cost = self.w_fail * unexplained + self.w_pass * passes_after
                 if cost <= best[0] + 1e-9:  # ties: the earliest onset
                     best = (cost, idxs[k])
             costs[c] = best

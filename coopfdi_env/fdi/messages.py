@@ -133,6 +133,7 @@ class TestReport:
     flat: bool  # the robot's own readings of this sensor showed no noise (stuck evidence)
     saturated: bool = False  # some of its own readings sat at the sensor's limit (a sonar at 0 m)
     void: bool = False  # made but not counted: both sonars ranged something nearer than the peer
+    constant: bool = False  # the robot's own readings of this sensor were all one value (a stuck sensor)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -146,6 +147,7 @@ class TestReport:
             "flat": self.flat,
             "saturated": self.saturated,
             "void": self.void,
+            "constant": self.constant,
         }
 
 

@@ -76,7 +76,9 @@ class Layer2ClosedRecord(Layer2Record):
     completed test, s; ``time_s``: the run's length; ``finished``: every pair met ``rounds``
     times before ``max_s``; ``healthy_sonar_tests`` / ``healthy_compass_tests``: the healthy pair
     tests per sensor (their sum is ``healthy_tests``); ``void_sonar_tests``: sonar tests made void
-    because both sonars ranged something between the robots (not in the ledger, not counted above).
+    because both sonars ranged something between the robots (not in the ledger, not counted above);
+    ``faulty_tests`` / ``faulty_test_failures``: the tests of the faulty sensor (not void), and how
+    many failed (its per-test detection).
     """
 
     approach_to_test_s: tuple[float, ...]
@@ -85,6 +87,8 @@ class Layer2ClosedRecord(Layer2Record):
     healthy_sonar_tests: int
     healthy_compass_tests: int
     void_sonar_tests: int
+    faulty_tests: int
+    faulty_test_failures: int
 
 
 _ENVS: dict[tuple, object] = {}  # one wrapped env per configuration and process, reused across runs
@@ -228,6 +232,7 @@ def layer2_closed_run(
     robot: RobotParams | None = None,
     physics_substeps: int = 4,
     robot_index: int | None = None,
+    magnitude: float | None = None,
 ) -> Layer2ClosedRecord:
     """Layer 2 in closed loop: three robots drive to meet among the pillars, no teleporting.
 
@@ -242,7 +247,8 @@ def layer2_closed_run(
     ``CoopParams(meeting="close")`` by default here (``params=None``), ``"paper"`` for the paper's.
     Besides the :class:`Layer2Record` figures, the record gives per completed meeting the time from
     the start of the approach (the first step at which either robot of the pair targeted the
-    other, since their last meeting) to the completed test.
+    other, since their last meeting) to the completed test. ``robot_index`` and ``magnitude`` fix
+    the faulty robot and the fault's magnitude instead of drawing them.
     """
     max_cycles = int(round(float(max_s) / 0.1)) if max_s > 0 else 0
     if max_cycles < 1:
@@ -254,7 +260,10 @@ def layer2_closed_run(
     sim = env.unwrapped.sim
     diagnoser = find_diagnoser(env)
     rng = np.random.default_rng([seed, 3])
+    given = magnitude
     faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents, CLOSED_LOOP_OFFSETS)
+    if given is not None and faults:  # the magnitude given instead of the one drawn (the draws stay the same)
+        magnitude = faults[0]["magnitude"] = float(given)
     obs, infos = env.reset(seed=seed, options={"faults": faults})
     policy = MeetingPolicy(
         sim.n,
@@ -285,11 +294,16 @@ def layer2_closed_run(
     base = _score(seed, fault, faulty, magnitude, reports, diagnoser, sim.step_count, unknown_is_alarm=False)
     sensor = None if fault is None else fault.split("_")[0]
     healthy = dict.fromkeys(SENSORS, 0)
-    void = 0
+    void = faulty_tests = faulty_failures = 0
     for m in diagnoser.meetings:
         for test in m.reports[:2]:  # the first robot's sonar and compass reports
             void += test.void
-            if not test.void and not (test.sensor == sensor and faulty in m.robots):
+            if test.void:
+                continue
+            if test.sensor == sensor and faulty in m.robots:
+                faulty_tests += 1
+                faulty_failures += not test.passed
+            else:
                 healthy[test.sensor] += 1
     return Layer2ClosedRecord(
         **asdict(base),
@@ -299,6 +313,8 @@ def layer2_closed_run(
         healthy_sonar_tests=healthy["sonar"],
         healthy_compass_tests=healthy["compass"],
         void_sonar_tests=void,
+        faulty_tests=faulty_tests,
+        faulty_test_failures=faulty_failures,
     )
 
 
