@@ -17,9 +17,11 @@ test, and a faulty one must not decide where the test is made.
 
 Per robot, a small state machine (its settings, in ``MeetingParams``, named in backquotes):
 
-* ``search``: no eligible peer in view. Alternately spin on the spot (``scan_steps``, to scan with
-  the camera) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from what the
-  sonar sees, ``wander_steps``). Eligible: a peer this robot has not met in the current cycle.
+* ``search``: no eligible peer in view. Turn toward where an eligible peer was last seen (compass
+  heading plus camera bearing, within ``recall_steps``); else alternately spin on the spot
+  (``scan_steps`` and a random part of half as many again: a scan with the camera that sets off
+  in a new direction) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from
+  what the sonar sees, ``wander_steps``). Eligible: a peer this robot has not met in this cycle.
 * ``approach``: an eligible peer is in view; the nearest to the heading (smallest |bearing|;
   ties to the lower index) becomes the target. The robot turns toward it and drives while it is
   roughly ahead, by the camera's gap estimate (range minus the two radii, ``body_radius_m``), to a
@@ -200,9 +202,14 @@ class MeetingPolicy:
         self.mode[i], self.target[i], self.timer[i] = LEAVE, None, self.p.back_steps + self.p.spin_away_steps
         self.spin_sign[i] = 1.0 if self.rng.random() < 0.5 else -1.0
 
+    def _scan_length(self) -> int:
+        """A scan's steps: a full turn and a random part of another, so that the wander after it sets
+        off in a new direction (a robot pinned against a pillar by a sonar that cannot see it gets free)."""
+        return self.p.scan_steps + int(self.rng.integers(0, self.p.scan_steps // 2 + 1))
+
     def _start_search(self, i: int) -> None:
         self.mode[i], self.target[i] = SEARCH, None
-        self.search_phase[i], self.timer[i] = "scan", self.p.scan_steps
+        self.search_phase[i], self.timer[i] = "scan", self._scan_length()
 
     def _close_in(self, i: int, bearing: float, gap: float) -> tuple[np.ndarray, bool]:
         """One step of robot i toward its target at ``bearing`` and camera ``gap``: (wheels, arrived).
@@ -267,7 +274,7 @@ class MeetingPolicy:
                 if self.timer[i] <= 0:
                     scan = self.search_phase[i] == "scan"
                     self.search_phase[i] = "wander" if scan else "scan"
-                    self.timer[i] = self.p.wander_steps if scan else self.p.scan_steps
+                    self.timer[i] = self.p.wander_steps if scan else self._scan_length()
                 if self.search_phase[i] == "scan":
                     return self._wheels(0.0, self.spin_sign[i] * self.p.scan_turn)
                 return self.wander.act(i, obs)
