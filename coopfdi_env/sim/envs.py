@@ -76,6 +76,19 @@ preset name ``"paper_layer1"`` (default), ``"paper_layer2"``, ``"experiment"``, 
 (``FaultDistribution``), ``dt_s`` (0.1), ``physics_substeps`` (4), ``render_mode`` (``None``,
 ``"human"``, ``"rgb_array"``). The parallel env also takes ``n_robots`` (3) and ``max_cycles``.
 
+Rendering
+=========
+``render_mode=None`` (default): nothing is drawn and pygame is never imported. ``"rgb_array"``:
+``render()`` returns the current frame, ``(H, W, 3)`` uint8, and nothing is drawn otherwise.
+``"human"``: a window shows a frame at the end of every ``reset`` and ``step``, held to
+``metadata["render_fps"]`` (10, real time); ``render()`` draws one more and returns ``None``.
+Wrapped in the FDI layers (``coopfdi_env.wrappers``) or the task (``coopfdi_env.task``), the
+frame of a step is drawn once the outermost of them returns, so it shows their state after that
+same step; and it gains a panel per robot with the truth beside what each layer believes (see
+``coopfdi_env.sim.render``). Rendering changes neither the simulation nor the FDI layers.
+An env pickles and deep-copies in any render mode, also after ``render()``; the copy opens its
+own window (or surface) at its first frame. ``close()`` shuts the window; safe to call twice.
+
 Version history
 ===============
 * v0: initial release.
@@ -83,6 +96,7 @@ Version history
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 
@@ -93,9 +107,17 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .core import TeamSim
-from .render import RENDER_MODES, Renderer, RobotView, SceneView
+from .render import RENDER_MODES, OverlayView, Renderer, RobotView, SceneView
 
-__all__ = ["CoopFDIParallelEnv", "SingleRobotEnv", "CoopRobotsEnv", "parallel_env", "as_commands"]
+__all__ = [
+    "CoopFDIParallelEnv",
+    "SingleRobotEnv",
+    "CoopRobotsEnv",
+    "parallel_env",
+    "as_commands",
+    "human_core",
+    "draws_human_frame",
+]
 
 _METADATA = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
@@ -146,19 +168,88 @@ def _check_render_mode(render_mode) -> None:
         raise ValueError(f"render_mode: expected None or one of {', '.join(RENDER_MODES)}, got {render_mode!r}")
 
 
+def human_core(env) -> _Rendering | None:
+    """The coopfdi env at the bottom of ``env``'s wrapper stack if its render mode is ``"human"``, else None.
+
+    A wrapper keeps it as ``self._human_core`` for :func:`draws_human_frame`.
+    """
+    core = env.unwrapped
+    return core if isinstance(core, _Rendering) and core.render_mode == "human" else None
+
+
+def draws_human_frame(method):
+    """Decorate ``reset`` and ``step`` of a coopfdi env, or of a wrapper on one, for ``"human"`` rendering.
+
+    The Gymnasium/PettingZoo convention: in ``"human"`` mode the env draws a frame at the end of
+    every ``reset`` and ``step``. A wrapper that updates its own state after the inner env's
+    step (the FDI layers) must be in that frame, so the frame is drawn by the outermost decorated
+    call of the stack, once it returns: each decorated call counts itself in and out on the core
+    env, and the count back at zero draws. So exactly one frame per reset or step, after every
+    decorated wrapper has done its part, in any stacking order; none if the call raised. The
+    instance needs ``_human_core`` (:func:`human_core`); with ``None`` (no ``"human"`` mode) the
+    call goes straight through.
+    """
+
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        core = self._human_core
+        if core is None:
+            return method(self, *args, **kwargs)
+        core._frame_depth += 1
+        try:
+            out = method(self, *args, **kwargs)
+        finally:
+            core._frame_depth -= 1
+        if core._frame_depth == 0:
+            core.render()
+        return out
+
+    return call
+
+
 class _Rendering:
-    """Scene snapshots of a TeamSim for the renderer; shared by all envs."""
+    """Scene snapshots of a TeamSim for the renderer, FDI overlays, human frames; shared by all envs."""
 
     sim: TeamSim
     render_mode: str | None
     _renderer: Renderer | None = None
+    _overlay_sources: tuple = ()
+    _frame_depth = 0  # decorated reset/step calls in progress (draws_human_frame)
+    _human_core: _Rendering | None = None
+
+    def _init_rendering(self, render_mode: str | None) -> None:
+        self.render_mode = render_mode
+        self._human_core = self if render_mode == "human" else None
+
+    def add_overlay_source(self, source) -> None:
+        """Draw what ``source.overlay()`` returns (an ``OverlayView``, or None) in every frame.
+
+        The FDI wrappers register their layers here (``coopfdi_env.wrappers.base``); this module
+        knows nothing of them but that method. Sources are asked in the order registered, at
+        render time only.
+        """
+        if not callable(getattr(source, "overlay", None)):
+            raise TypeError(f"source: expected an object with an overlay() method, got {type(source).__name__}")
+        self._overlay_sources = (*self._overlay_sources, source)
+
+    def _overlays(self) -> tuple[OverlayView, ...]:
+        out = []
+        for source in self._overlay_sources:
+            overlay = source.overlay()
+            if overlay is not None:
+                if not isinstance(overlay, OverlayView):
+                    raise TypeError(
+                        f"{type(source).__name__}.overlay(): expected an OverlayView or None, got {type(overlay).__name__}"
+                    )
+                out.append(overlay)
+        return tuple(out)
 
     def _scene(self) -> SceneView:
         sim, m = self.sim, self.sim.last
         robots = []
         for i, name in enumerate(sim.agents):
             x, y, phi = sim.plant.pose[i]
-            scheduled = any(s.robot == i for s in sim.faults)
+            spec = next((s for s in sim.faults if s.robot == i), None)
             active = sim.active_fault(i)
             robots.append(
                 RobotView(
@@ -172,14 +263,25 @@ class _Rendering:
                     camera_half_fov_rad=math.radians(sim.robot.camera_half_fov_deg),
                     camera_range_m=sim.robot.camera_range_m,
                     fault=active,
-                    pending_fault=scheduled and active is None,
+                    pending_fault=spec is not None and active is None,
                     visible_peers=tuple(int(j) for j in np.flatnonzero(m.visible[i])),
                     in_collision=bool(sim.plant.in_collision[i]),
+                    scheduled_fault=None if spec is None else spec.fault,
+                    onset_s=None if spec is None else spec.onset_s,
+                    magnitude=None if spec is None else spec.magnitude,
                 )
             )
-        return SceneView(sim.arena.width_m, sim.arena.height_m, sim.layout.obstacles, tuple(robots), sim.time_s)
+        return SceneView(
+            sim.arena.width_m, sim.arena.height_m, sim.layout.obstacles, tuple(robots), sim.time_s, self._overlays()
+        )
 
     def render(self):
+        """The current frame: an ``(H, W, 3)`` uint8 array (``"rgb_array"``), or ``None`` (``"human"``: drawn in the window).
+
+        Called by hand in either mode; in ``"human"`` mode ``reset`` and ``step`` also call it,
+        once each (see :func:`draws_human_frame`). Rendering reads the simulation and the FDI
+        layers and changes neither.
+        """
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode= at construction")
             return None
@@ -202,7 +304,7 @@ class CoopFDIParallelEnv(_Rendering, ParallelEnv):
     def __init__(self, *, n_robots: int = 3, max_cycles: int = 600, render_mode: str | None = None, **config):
         _check_render_mode(render_mode)
         self.sim = TeamSim(n_robots=n_robots, max_steps=max_cycles, **config)
-        self.render_mode = render_mode
+        self._init_rendering(render_mode)
         self.max_cycles = self.sim.max_steps
         self.possible_agents = list(self.sim.agents)
         self.agents: list[str] = []
@@ -217,6 +319,7 @@ class CoopFDIParallelEnv(_Rendering, ParallelEnv):
     def action_space(self, agent):
         return self.action_spaces[agent]
 
+    @draws_human_frame
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
@@ -238,6 +341,7 @@ class CoopFDIParallelEnv(_Rendering, ParallelEnv):
             raise ValueError(f"actions: missing agent(s) {missing}; expected one action for each of {self.agents}")
         return stack_commands(actions, self.possible_agents)
 
+    @draws_human_frame
     def step(self, actions):
         obs = self.sim.step(self._commands(actions))
         agents = self.agents
@@ -266,7 +370,7 @@ class _GymTeamEnv(_Rendering, gymnasium.Env):
     def __init__(self, *, render_mode: str | None = None, **config):
         _check_render_mode(render_mode)
         self.sim = TeamSim(n_robots=self.n_robots, **config)
-        self.render_mode = render_mode
+        self._init_rendering(render_mode)
         n = self.n_robots
         self.observation_space = spaces.Box(
             np.tile(self.sim.obs_low, n), np.tile(self.sim.obs_high, n), dtype=np.float32
@@ -276,11 +380,13 @@ class _GymTeamEnv(_Rendering, gymnasium.Env):
     def _info(self) -> dict:
         return dict(zip(self.sim.agents, self.sim.infos()))
 
+    @draws_human_frame
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.sim.reset(_episode_seed(self.np_random, seed), options)
         return obs.reshape(-1), self._info()
 
+    @draws_human_frame
     def step(self, action):
         commands = as_commands(action, self.action_space.shape).reshape(self.n_robots, 2)
         obs = self.sim.step(commands)

@@ -26,7 +26,32 @@ What is drawn
   to each peer it sees, the body (a filled circle whose colour shows the fault state), the
   heading line, the red ball on top, a dashed orange ring while a fault is scheduled but not
   yet active, a yellow ring while it is in collision, and its index and fault name;
-* the simulated time in the top-left corner.
+* the simulated time in the top-left corner;
+* with FDI overlays (below), a dashed teal line with a label between two robots for each
+  :class:`LinkView` (a layer-2 meeting in progress).
+
+The diagnosis panel
+===================
+When the scene carries :class:`OverlayView` s (the FDI wrappers hand them over, one per layer;
+see ``coopfdi_env.wrappers.base.Layer.overlay``), the frame gets a panel to the right of the
+arena, ``P = panel_px(W)`` pixels wide (about 0.8 W, even), so the frame is ``(H, W + P, 3)``.
+Without overlays the frame is the arena alone, as above. The panel has one block per robot:
+
+* a header: a disc in the robot's body colour, its name, and the truth: ``truth: healthy``,
+  ``truth: right_wheel_stuck since 5.0 s`` (with the magnitude where the fault has one), or,
+  before the onset, ``truth: healthy (right_wheel_stuck at 5.0 s)``;
+* per overlay, sorted by name (``"layer 1"`` before ``"layer 2"``): a square and the verdict
+  coloured by how it compares with the truth (:func:`judge`): green **right** (it names the
+  robot's active fault, or its sensor when the kind is not known yet), red **wrong** (it names a
+  fault the robot does not have now), grey **none** (it names nothing); then the layer's chips
+  (small labels coloured by tone: ``good`` green, ``warn`` amber, ``bad`` red, ``info`` blue,
+  ``neutral`` grey), then its bars, if any: values in [0, 1] drawn as columns over a grey
+  track, labelled underneath, the ``highlight`` one outlined;
+* at the foot of the panel, each overlay's legend entries (e.g. ``H3 right_wheel_stuck``) and
+  the key of the verdict colours.
+
+The renderer only draws what the overlays say: the layers decide the text, the tones and the
+values; the one comparison made here is :func:`judge`'s, of two fault names.
 
 Body colours (:func:`fault_colour`): healthy blue; actuator faults (names containing
 ``wheel`` or ``encoder``) in the orange/red family, one shade each for slip, one stuck wheel,
@@ -49,11 +74,20 @@ import numpy as np
 
 __all__ = [
     "RENDER_MODES",
+    "TONES",
     "RobotView",
+    "DiagnosisView",
+    "LinkView",
+    "OverlayView",
     "SceneView",
     "Renderer",
     "save_png",
     "fault_colour",
+    "fault_label",
+    "magnitude_text",
+    "judge",
+    "panel_px",
+    "BAR_COLOURS",
 ]
 
 RENDER_MODES = ("human", "rgb_array")
@@ -93,6 +127,37 @@ SONAR_EDGE = (205, 135, 0, 170)
 CAMERA_FILL = (60, 80, 120, 16)
 CAMERA_EDGE = (60, 80, 120, 120)
 PEER_LINE = (30, 150, 70, 200)
+LINK = (0, 150, 160)  # a layer-2 meeting in progress
+
+# The diagnosis panel
+PANEL_BG: Colour = (250, 249, 245)
+PANEL_RULE: Colour = (205, 202, 192)
+MUTED: Colour = (95, 95, 100)
+RIGHT: Colour = (25, 140, 60)
+WRONG: Colour = (205, 30, 40)
+NONE: Colour = (135, 135, 135)
+VERDICT_COLOURS: dict[str, Colour] = {"right": RIGHT, "wrong": WRONG, "none": NONE}
+BAR_TRACK: Colour = (228, 226, 220)
+# The eight hypotheses' colours, the same as the lines of the probability figures (runner.figures).
+BAR_COLOURS: tuple[Colour, ...] = (
+    (0, 0, 0),
+    (31, 119, 180),
+    (255, 127, 14),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (44, 160, 44),
+    (227, 119, 194),
+)
+TONES = ("neutral", "good", "warn", "bad", "info")
+"""The tones of a chip (:attr:`DiagnosisView.chips`)."""
+_TONE_COLOURS: dict[str, tuple[Colour, Colour]] = {  # (background, text)
+    "neutral": ((226, 226, 226), (60, 60, 65)),
+    "good": ((196, 234, 203), (15, 90, 35)),
+    "warn": ((255, 222, 150), (110, 65, 0)),
+    "bad": ((210, 40, 45), (255, 255, 255)),
+    "info": ((200, 222, 250), (20, 60, 130)),
+}
 
 
 def fault_colour(fault: str | None) -> Colour:
@@ -113,6 +178,47 @@ def fault_colour(fault: str | None) -> Colour:
     if name.startswith("compass"):
         return COMPASS_FAULT
     return OTHER_FAULT
+
+
+def magnitude_text(fault: str, magnitude: float | None) -> str:
+    """A fault's magnitude in words: ``"+5.0 deg"`` (offsets), ``"at 1.20 m"`` (stuck sensors), ``"traction 0.40"`` (slips).
+
+    ``""`` when there is none (stuck wheels, encoder faults, ``None``). Units follow
+    ``coopfdi_env.sim.faults``: metres for the sonar, degrees for the compass.
+    """
+    if magnitude is None or not math.isfinite(magnitude):
+        return ""
+    if fault.endswith("slip"):
+        return f"traction {magnitude:.2f}"
+    unit, digits = ("m", 2) if fault.startswith("sonar") else ("deg", 1) if fault.startswith("compass") else ("", 2)
+    text = f"{magnitude:+.{digits}f}" if fault.endswith("offset") else f"at {magnitude:.{digits}f}"
+    return f"{text} {unit}".rstrip()
+
+
+def fault_label(fault: str | None, magnitude: float | None = None) -> str:
+    """A fault's name with its magnitude: ``"compass_offset +5.0 deg"``; ``None``/``"nominal"``: ``"healthy"``."""
+    if fault is None or fault == "nominal":
+        return "healthy"
+    return f"{fault} {magnitude_text(fault, magnitude)}".rstrip()
+
+
+def judge(verdict: str | None, active_fault: str | None) -> str:
+    """How a layer's verdict compares with the truth: ``"right"``, ``"wrong"`` or ``"none"``.
+
+    ``"none"``: the layer names no fault. ``"right"``: it names the robot's active fault, or a
+    prefix of its name up to an underscore (``"compass"`` for ``"compass_offset"``: the sensor,
+    its kind not known yet). ``"wrong"``: anything else, a fault named before its onset included.
+    """
+    if verdict is None:
+        return "none"
+    if active_fault is not None and (verdict == active_fault or active_fault.startswith(verdict + "_")):
+        return "right"
+    return "wrong"
+
+
+def panel_px(width_px: int) -> int:
+    """Width of the diagnosis panel beside an arena ``width_px`` wide: about 0.8 of it, even."""
+    return 2 * round(0.4 * width_px)
 
 
 def _import_pygame() -> Any:
@@ -150,6 +256,9 @@ class RobotView:
     pending_fault: bool  # a fault is scheduled but not yet active
     visible_peers: tuple[int, ...]  # indices of robots it sees in its camera
     in_collision: bool
+    scheduled_fault: str | None = None  # the episode's fault for this robot, active or not yet (the truth panel)
+    onset_s: float | None = None  # its onset
+    magnitude: float | None = None  # its magnitude (see coopfdi_env.sim.faults)
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "heading_rad", "body_radius_m"):
@@ -160,14 +269,88 @@ class RobotView:
 
 
 @dataclass(frozen=True)
+class DiagnosisView:
+    """What one FDI layer believes about one robot, as plain data for the panel.
+
+    ``verdict``: the fault the layer names for this robot, as a fault name of
+    ``coopfdi_env.sim.faults`` (``"right_wheel_stuck"``, ``"compass_offset"``) or a sensor name
+    alone (``"compass"``) while the kind is unknown; ``None`` when it names none. ``chips``:
+    ``(text, tone)`` pairs, tone one of :data:`TONES`. ``bars``: values in [0, 1] (e.g. the
+    hypothesis probabilities), ``bar_labels`` one short label each, ``highlight`` the index of
+    the bar to outline (or ``None``).
+    """
+
+    verdict: str | None
+    chips: tuple[tuple[str, str], ...] = ()
+    bars: tuple[float, ...] = ()
+    bar_labels: tuple[str, ...] = ()
+    highlight: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.verdict is not None and not isinstance(self.verdict, str):
+            raise TypeError(f"DiagnosisView.verdict: expected a str or None, got {self.verdict!r}")
+        chips = tuple((str(text), tone) for text, tone in self.chips)
+        for _, tone in chips:
+            if tone not in TONES:
+                raise ValueError(f"DiagnosisView.chips: expected tones among {TONES}, got {tone!r}")
+        bars = tuple(float(v) for v in self.bars)
+        for v in bars:
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"DiagnosisView.bars: expected values in [0, 1], got {v!r}")
+        labels = tuple(str(v) for v in self.bar_labels)
+        if labels and len(labels) != len(bars):
+            raise ValueError(f"DiagnosisView.bar_labels: expected {len(bars)} labels (one per bar), got {len(labels)}")
+        if self.highlight is not None and not 0 <= self.highlight < len(bars):
+            raise ValueError(
+                f"DiagnosisView.highlight: expected a bar index in 0..{len(bars) - 1}, got {self.highlight!r}"
+            )
+        object.__setattr__(self, "chips", chips)
+        object.__setattr__(self, "bars", bars)
+        object.__setattr__(self, "bar_labels", labels)
+
+
+@dataclass(frozen=True)
+class LinkView:
+    """A line between robots ``i`` and ``j`` in the arena, with a label (e.g. a meeting in progress)."""
+
+    i: int
+    j: int
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class OverlayView:
+    """What one FDI layer adds to a frame: a :class:`DiagnosisView` per robot, links, legend entries."""
+
+    name: str  # the heading of its lines in the panel, e.g. "layer 1"
+    robots: tuple[DiagnosisView, ...]
+    links: tuple[LinkView, ...] = ()
+    legend: tuple[str, ...] = ()  # e.g. ("H0 nominal", "H1 right_wheel_slip", ...)
+
+    def __post_init__(self) -> None:
+        robots = tuple(self.robots)
+        for k, r in enumerate(robots):
+            if not isinstance(r, DiagnosisView):
+                raise TypeError(f"OverlayView.robots[{k}]: expected a DiagnosisView, got {type(r).__name__}")
+        links = tuple(self.links)
+        for k, link in enumerate(links):
+            if not isinstance(link, LinkView):
+                raise TypeError(f"OverlayView.links[{k}]: expected a LinkView, got {type(link).__name__}")
+        object.__setattr__(self, "robots", robots)
+        object.__setattr__(self, "links", links)
+        object.__setattr__(self, "legend", tuple(str(e) for e in self.legend))
+
+
+@dataclass(frozen=True)
 class SceneView:
-    """A snapshot of the arena for the renderer: its size, the pillars, the robots, the time."""
+    """A snapshot of the arena for the renderer: its size, the pillars, the robots, the time, the overlays."""
 
     width_m: float
     height_m: float
     obstacles: tuple[tuple[float, float, float], ...]  # (x_m, y_m, radius_m)
     robots: tuple[RobotView, ...]
     time_s: float
+    overlays: tuple[OverlayView, ...] = ()  # one per FDI layer; none: no panel
 
     def __post_init__(self) -> None:
         for name in ("width_m", "height_m"):
@@ -192,6 +375,22 @@ class SceneView:
                         f"(0..{len(robots) - 1}, not {i}), got {robot.visible_peers!r}"
                     )
         object.__setattr__(self, "robots", robots)
+        overlays = tuple(self.overlays)
+        for k, overlay in enumerate(overlays):
+            if not isinstance(overlay, OverlayView):
+                raise TypeError(f"SceneView.overlays[{k}]: expected an OverlayView, got {type(overlay).__name__}")
+            if len(overlay.robots) != len(robots):
+                raise ValueError(
+                    f"SceneView.overlays[{k}] ({overlay.name!r}): expected one DiagnosisView per robot "
+                    f"({len(robots)}), got {len(overlay.robots)}"
+                )
+            for link in overlay.links:
+                if not (0 <= link.i < len(robots) and 0 <= link.j < len(robots)) or link.i == link.j:
+                    raise ValueError(
+                        f"SceneView.overlays[{k}].links: expected two different robot indices in "
+                        f"0..{len(robots) - 1}, got ({link.i}, {link.j})"
+                    )
+        object.__setattr__(self, "overlays", overlays)
 
 
 class Renderer:
@@ -199,12 +398,17 @@ class Renderer:
 
     Args:
         render_mode: ``None``, ``"human"`` or ``"rgb_array"``, fixed for the renderer's life.
-        width_px: image width in pixels (int >= 64); the height follows the arena's aspect ratio.
+        width_px: the arena's width in pixels (int >= 64); the height follows the arena's aspect
+            ratio. A scene with overlays adds the diagnosis panel (:func:`panel_px`) to the right.
         fps: frames per second the ``"human"`` window is held to (int >= 1).
         title: the ``"human"`` window's caption.
 
     ``close()`` shuts the window (the pygame display module) if this renderer opened one; it is
     safe to call twice or before any ``render()``. A later ``render()`` opens a new window.
+
+    A renderer pickles and deep-copies at any time: its pygame state (module, window, clock,
+    fonts) is left out and made again, lazily, by the copy's first ``render()``. A copy never
+    owns the original's window.
     """
 
     def __init__(
@@ -228,15 +432,31 @@ class Renderer:
         self.width_px = int(width_px)
         self.fps = int(fps)
         self.title = title
-        self._pygame: Any = None
-        self._window: Any = None  # the "human" display surface
-        self._clock: Any = None
-        self._font: Any = None
-        self._font_size = max(11, self.width_px // 42)
-        self._font_failed = False
+        self._font_size = max(11, self.width_px // 42)  # labels in the arena
+        self._panel_font_size = max(12, self.width_px // 30)
+        self._small_font_size = max(11, self.width_px // 37)
+        self._drop_pygame_state()
         if render_mode is not None:
             # Fail at construction, not at the first frame, when pygame is missing.
             self._pygame = _import_pygame()
+
+    def _drop_pygame_state(self) -> None:
+        self._pygame: Any = None
+        self._window: Any = None  # the "human" display surface
+        self._clock: Any = None
+        self._fonts: dict[int, Any] = {}
+        self._font_failed = False
+        self._texts: dict[tuple, Any] = {}  # rendered text images: most labels repeat from frame to frame
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for key in ("_pygame", "_window", "_clock", "_fonts", "_font_failed", "_texts"):
+            state.pop(key)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._drop_pygame_state()
 
     # ------------------------------------------------------------------ public API
 
@@ -246,14 +466,22 @@ class Renderer:
             return None
         if not isinstance(scene, SceneView):
             raise TypeError(f"scene: expected a SceneView, got {type(scene).__name__}")
+        if self._pygame is None:
+            self._pygame = _import_pygame()
         pygame = self._pygame
-        canvas = pygame.Surface(self._size_px(scene))
-        self._draw(canvas, scene)
+        arena_size = self._size_px(scene)
+        panel = panel_px(self.width_px) if scene.overlays else 0
+        canvas = pygame.Surface((arena_size[0] + panel, arena_size[1]))
+        self._draw(canvas.subsurface(pygame.Rect((0, 0), arena_size)), scene)
+        if panel:
+            self._draw_panel(canvas.subsurface(pygame.Rect((arena_size[0], 0), (panel, arena_size[1]))), scene)
         if self.render_mode == "human":
             self._show(canvas)
             return None
-        # array3d copies (x, y, c); transpose to rows first and make it contiguous: a fresh array.
-        return np.ascontiguousarray(np.transpose(pygame.surfarray.array3d(canvas), (1, 0, 2)))
+        # The pixels row by row, RGB: one copy into a fresh, writable array.
+        width, height = canvas.get_size()
+        data = bytearray(pygame.image.tobytes(canvas, "RGB"))
+        return np.frombuffer(data, np.uint8).reshape(height, width, 3)
 
     def close(self) -> None:
         """Close the window, if this renderer opened one. Safe to call any number of times."""
@@ -261,11 +489,13 @@ class Renderer:
             self._pygame.display.quit()
         self._window = None
         self._clock = None
-        self._font = None
+        self._fonts = {}
+        self._texts = {}
 
     # ------------------------------------------------------------------ geometry
 
     def _size_px(self, scene: SceneView) -> tuple[int, int]:
+        """The arena's part of the frame, (width, height) in pixels."""
         ppm = self.width_px / scene.width_m
         return self.width_px, max(1, round(scene.height_m * ppm))
 
@@ -292,31 +522,51 @@ class Renderer:
 
     # ------------------------------------------------------------------ text
 
-    def _get_font(self) -> Any:
-        """The label font, or ``None`` when pygame.font cannot be used (text is then skipped)."""
+    def _get_font(self, size: int | None = None) -> Any:
+        """The font of ``size`` (default: the arena labels'), or ``None`` when pygame.font cannot be used."""
         if self._font_failed:
             return None
+        size = self._font_size if size is None else size
         pygame = self._pygame
         try:
             if not pygame.font.get_init():
                 pygame.font.init()
-                self._font = None
-            if self._font is None:
-                self._font = pygame.font.Font(None, self._font_size)
+                self._fonts, self._texts = {}, {}
+            if size not in self._fonts:
+                self._fonts[size] = pygame.font.Font(None, size)
         except (ImportError, NotImplementedError, AttributeError, OSError, RuntimeError):
             # pygame.error is a RuntimeError; a missing font module raises NotImplementedError.
             self._font_failed = True
-            self._font = None
-        return self._font
+            self._fonts = {}
+            return None
+        return self._fonts[size]
+
+    def _text_image(self, text: str, colour: Colour = TEXT, size: int | None = None, bold: bool = False) -> Any:
+        """``text`` rendered in ``colour`` (cached), or ``None`` when there is no font."""
+        size = self._font_size if size is None else size
+        key = (text, colour, size, bold)
+        image = self._texts.get(key)
+        if image is not None:
+            return image
+        font = self._get_font(size)
+        if font is None:
+            return None
+        try:
+            font.set_bold(bold)
+            image = font.render(text, True, colour)
+        except (RuntimeError, OSError):
+            return None
+        finally:
+            font.set_bold(False)
+        if len(self._texts) >= 2048:
+            self._texts.clear()
+        self._texts[key] = image
+        return image
 
     def _text(self, canvas: Any, text: str, pos: tuple[float, float], margin: int, boxed: bool = False) -> None:
         """Draw ``text`` at ``pos``, kept ``margin`` pixels inside the canvas edges."""
-        font = self._get_font()
-        if font is None:
-            return
-        try:
-            image = font.render(text, True, TEXT)
-        except (RuntimeError, OSError):
+        image = self._text_image(text)
+        if image is None:
             return
         w, h = image.get_size()
         cw, ch = canvas.get_size()
@@ -327,6 +577,10 @@ class Renderer:
             box.fill((255, 255, 255, 170))
             canvas.blit(box, (x - 3, y - 1))
         canvas.blit(image, (x, y))
+
+    def _line_height(self, size: int) -> int:
+        font = self._get_font(size)
+        return font.get_linesize() if font is not None else size
 
     # ------------------------------------------------------------------ drawing
 
@@ -369,10 +623,21 @@ class Renderer:
         wall_px = max(3, round(0.025 * ppm))
         pygame.draw.rect(canvas, WALL, pygame.Rect(0, 0, width_px, height_px), wall_px)
 
+        # The overlays' links, under the robots.
+        links = [link for overlay in scene.overlays for link in overlay.links]
+        for link in links:
+            a, b = scene.robots[link.i], scene.robots[link.j]
+            _dashed_line(pygame, canvas, to_px(a.x_m, a.y_m), to_px(b.x_m, b.y_m), LINK, max(3, round(0.02 * ppm)))
+
         # Robots, then the text, kept clear of the walls.
         margin = wall_px + 4
         for robot in scene.robots:
             self._draw_robot(canvas, robot, ppm, to_px)
+        for link in links:
+            if link.label:
+                a, b = scene.robots[link.i], scene.robots[link.j]
+                mx, my = to_px((a.x_m + b.x_m) / 2, (a.y_m + b.y_m) / 2)
+                self._text(canvas, link.label, (mx + 6, my + 4), margin, boxed=True)
         for i, robot in enumerate(scene.robots):
             cx, cy = to_px(robot.x_m, robot.y_m)
             r_px = robot.body_radius_m * ppm
@@ -398,6 +663,147 @@ class Renderer:
             _dashed_ring(pygame, canvas, centre, r_px + max(3, r_px // 5), PENDING_RING, 2)
         if robot.in_collision:
             pygame.draw.circle(canvas, COLLISION_RING, centre, r_px + max(6, r_px // 2), max(3, r_px // 6))
+
+    # ------------------------------------------------------------------ the diagnosis panel
+
+    def _draw_panel(self, panel: Any, scene: SceneView) -> None:
+        pygame = self._pygame
+        width, height = panel.get_size()
+        panel.fill(PANEL_BG)
+        pygame.draw.line(panel, PANEL_RULE, (0, 0), (0, height), 2)
+        pad = max(6, width // 48)
+        small = self._small_font_size
+        overlays = sorted(scene.overlays, key=lambda o: o.name)
+
+        # The foot first (its height decides the blocks'): legend entries and the verdict key.
+        legend = [entry for o in overlays for entry in o.legend]
+        foot = self._flow(legend, width - 2 * pad, small)
+        line_small = self._line_height(small)
+        foot_h = (len(foot) + 1) * line_small + pad
+        y = height - foot_h
+        pygame.draw.line(panel, PANEL_RULE, (pad, y), (width - pad, y), 1)
+        y += pad // 2
+        for line in foot:
+            self._blit_text(panel, line, (pad, y), MUTED, small)
+            y += line_small
+        x = pad
+        for key, colour in VERDICT_COLOURS.items():
+            pygame.draw.rect(panel, colour, pygame.Rect(x, y + 2, line_small - 4, line_small - 4))
+            x += line_small
+            x += self._blit_text(panel, key, (x, y), MUTED, small) + 2 * pad
+        self._blit_text(panel, "diagnosis vs truth", (x, y), MUTED, small)
+
+        n = len(scene.robots)
+        block_h = (height - foot_h) / max(1, n)
+        for i, robot in enumerate(scene.robots):
+            top = round(i * block_h)
+            if i:
+                pygame.draw.line(panel, PANEL_RULE, (pad, top), (width - pad, top), 1)
+            self._draw_block(panel, robot, [o.robots[i] for o in overlays], [o.name for o in overlays], top, pad)
+
+    def _draw_block(
+        self, panel: Any, robot: RobotView, views: list[DiagnosisView], names: list[str], top: int, pad: int
+    ) -> None:
+        pygame = self._pygame
+        width = panel.get_width()
+        size, small = self._panel_font_size, self._small_font_size
+        line = self._line_height(size)
+        y = top + pad // 2
+        # Header: the body colour, the name, the truth.
+        r = line // 2 - 1
+        pygame.draw.circle(panel, fault_colour(robot.fault), (pad + r, y + line // 2), r)
+        pygame.draw.circle(panel, BODY_EDGE, (pad + r, y + line // 2), r, 1)
+        x = pad + 2 * r + pad // 2
+        x += self._blit_text(panel, robot.label, (x, y), TEXT, size, bold=True) + pad
+        self._blit_text(panel, "truth: " + self._truth_text(robot), (x, y), TEXT, size)
+        y += line + pad // 3
+        for name, view in zip(names, views):
+            verdict = judge(view.verdict, robot.fault)
+            colour = VERDICT_COLOURS[verdict]
+            pygame.draw.rect(panel, colour, pygame.Rect(pad, y + 2, line - 4, line - 4))
+            x = pad + line + 2
+            x += self._blit_text(panel, f"{name}:", (x, y), TEXT, size) + 4
+            said = view.verdict if view.verdict is not None else "no fault isolated"
+            x += self._blit_text(panel, said, (x, y), colour, size, bold=verdict != "none") + pad
+            y = self._draw_chips(panel, view.chips, x, y, pad + line + 2, width - pad, line)
+            y += line + pad // 3
+            if view.bars:
+                y = self._draw_bars(panel, view, pad + line + 2, y, width - pad, small) + pad // 3
+
+    def _truth_text(self, robot: RobotView) -> str:
+        if robot.fault is not None:
+            since = f" since {robot.onset_s:.1f} s" if robot.onset_s is not None else ""
+            return fault_label(robot.fault, robot.magnitude) + since
+        if robot.scheduled_fault is not None:
+            at = f" at {robot.onset_s:.1f} s" if robot.onset_s is not None else " later"
+            return f"healthy ({fault_label(robot.scheduled_fault, robot.magnitude)}{at})"
+        return "healthy"
+
+    def _draw_chips(
+        self, panel: Any, chips: tuple[tuple[str, str], ...], x: int, y: int, x_wrap: int, x_max: int, line: int
+    ) -> int:
+        """Chips from (x, y), wrapping to x_wrap on a new line; returns the y of the last line."""
+        small = self._small_font_size
+        for text, tone in chips:
+            background, ink = _TONE_COLOURS[tone]
+            image = self._text_image(text, ink, small)
+            if image is None:
+                continue
+            w = image.get_width() + 8
+            if x + w > x_max and x > x_wrap:
+                x, y = x_wrap, y + line + 2
+            chip = self._pygame.Rect(x, y + 1, w, line - 2)
+            self._pygame.draw.rect(panel, background, chip, border_radius=(line - 2) // 2)
+            panel.blit(image, (x + 4, y + 1 + (line - 2 - image.get_height()) // 2))
+            x += w + 4
+        return y
+
+    def _draw_bars(self, panel: Any, view: DiagnosisView, x0: int, y: int, x1: int, small: int) -> int:
+        """The bars of ``view`` between x0 and x1 from y down; returns the y below their labels."""
+        pygame = self._pygame
+        n = len(view.bars)
+        slot = (x1 - x0) / n
+        bar_w = max(3, round(0.62 * slot))
+        bar_h = max(16, round(3.0 * self._line_height(self._panel_font_size)))
+        label_h = self._line_height(small) if view.bar_labels else 0
+        for k, value in enumerate(view.bars):
+            left = round(x0 + k * slot + (slot - bar_w) / 2)
+            track = pygame.Rect(left, y, bar_w, bar_h)
+            pygame.draw.rect(panel, BAR_TRACK, track)
+            filled = round(value * bar_h)
+            if filled:
+                pygame.draw.rect(
+                    panel, BAR_COLOURS[k % len(BAR_COLOURS)], pygame.Rect(left, y + bar_h - filled, bar_w, filled)
+                )
+            if view.highlight == k:
+                pygame.draw.rect(panel, TEXT, track.inflate(4, 4), 2)
+            if view.bar_labels:
+                image = self._text_image(view.bar_labels[k], TEXT, small)
+                if image is not None:
+                    panel.blit(image, (round(x0 + k * slot + (slot - image.get_width()) / 2), y + bar_h + 2))
+        return y + bar_h + 2 + label_h
+
+    def _blit_text(
+        self, panel: Any, text: str, pos: tuple[int, int], colour: Colour, size: int, bold: bool = False
+    ) -> int:
+        """Draw ``text`` at ``pos``; returns its width in pixels (0 without a font)."""
+        image = self._text_image(text, colour, size, bold)
+        if image is None:
+            return 0
+        panel.blit(image, pos)
+        return image.get_width()
+
+    def _flow(self, entries: list[str], width: int, size: int) -> list[str]:
+        """``entries`` joined into lines no wider than ``width`` (an entry wider than that stands alone)."""
+        font = self._get_font(size)
+        lines: list[str] = []
+        for entry in entries:
+            candidate = f"{lines[-1]}   {entry}" if lines else entry
+            if lines and (font is None or font.size(candidate)[0] <= width):
+                lines[-1] = candidate
+            else:
+                lines.append(entry)
+        return lines
 
 
 def _wedge(robot: RobotView, length_m: float, half_angle_rad: float, to_px: Any) -> list[tuple[float, float]]:
@@ -466,6 +872,23 @@ def _dashed_ring(
             for t in (0.0, 0.33, 0.67, 1.0)
         ]
         pygame.draw.lines(canvas, colour, False, pts, width)
+
+
+def _dashed_line(
+    pygame: Any, canvas: Any, a: tuple[float, float], b: tuple[float, float], colour: Colour, width: int
+) -> None:
+    """A dashed line from a to b (dashes and gaps of 3 line widths)."""
+    length = math.hypot(b[0] - a[0], b[1] - a[1])
+    if length < 1:
+        return
+    dash = 3 * width
+    n = max(1, int(length // (2 * dash)))
+    for k in range(n + 1):
+        t0, t1 = min(1.0, 2 * k * dash / length), min(1.0, (2 * k + 1) * dash / length)
+        if t1 > t0:
+            p0 = (a[0] + (b[0] - a[0]) * t0, a[1] + (b[1] - a[1]) * t0)
+            p1 = (a[0] + (b[0] - a[0]) * t1, a[1] + (b[1] - a[1]) * t1)
+            pygame.draw.line(canvas, colour, p0, p1, width)
 
 
 def save_png(frame: np.ndarray, path: str | os.PathLike[str]) -> None:

@@ -137,7 +137,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from coopfdi_env.fdi.cooperative import CooperativeDiagnoser
 from coopfdi_env.sim.core import TeamSim
-from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv, parallel_env
+from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv, draws_human_frame, human_core, parallel_env
 from coopfdi_env.wrappers.base import find_layer
 from coopfdi_env.wrappers.continuous import ContinuousFDI, ContinuousLayer
 from coopfdi_env.wrappers.cooperative import CooperativeFDI, CooperativeLayer
@@ -295,6 +295,7 @@ class TaskReward(BaseParallelWrapper):
     ):
         super().__init__(env)
         self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        self._human_core = human_core(env)
         self.metadata = env.metadata
         inner = env.observation_space(env.possible_agents[0])
         box = spaces.Box(
@@ -325,12 +326,14 @@ class TaskReward(BaseParallelWrapper):
         rows = np.concatenate([np.stack(list(obs.values())), self._core.features()], axis=1).astype(np.float32)
         return dict(zip(obs, rows))
 
+    @draws_human_frame
     def reset(self, seed: int | None = None, options: dict | None = None):
         episode_seed, options = self._core.reset_args(seed, options)
         obs, infos = self.env.reset(seed=episode_seed, options=options)
         self._core.start(episode_seed, [infos[a] for a in self.env.possible_agents])
         return self._augment(obs), infos
 
+    @draws_human_frame
     def step(self, actions: dict):
         obs, _, terms, truncs, infos = self.env.step(actions)
         agents = list(infos)
@@ -352,6 +355,7 @@ class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         gymnasium.utils.RecordConstructorArgs.__init__(self, rewards=rewards, faults=faults, memory_steps=memory_steps)
         gymnasium.Wrapper.__init__(self, env)
         self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        self._human_core = human_core(env)
         n = core.n
         low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(core.feat_low, (n, 1))], axis=1)
         high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(core.feat_high, (n, 1))], axis=1)
@@ -367,12 +371,14 @@ class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         n = self._core.n
         return np.concatenate([obs.reshape(n, -1), self._core.features()], axis=1).reshape(-1).astype(np.float32)
 
+    @draws_human_frame
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         episode_seed, options = self._core.reset_args(seed, options)
         obs, info = self.env.reset(seed=episode_seed, options=options)
         self._core.start(episode_seed, [info[a] for a in self._core.sim.agents])
         return self._augment(obs), info
 
+    @draws_human_frame
     def step(self, action):
         obs, _, terminated, truncated, info = self.env.step(action)
         r = self._core.score([info[a] for a in self._core.sim.agents])

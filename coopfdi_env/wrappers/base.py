@@ -11,6 +11,11 @@ Wrappers compose in either order: each writes its own key under ``info[agent]["f
 that the key is free), appends its own features after the inner env's observation (so a robot's
 raw readings always lead), and strips its own action components before passing the wheel
 commands inward.
+
+Rendering: a layer may describe its belief per robot for the frames (``Layer.overlay``, plain
+data of ``coopfdi_env.sim.render``); the adapters register it with the core env, which draws it
+beside the truth at render time only. With the core env in ``"human"`` mode the frame of a
+reset or step is drawn once the outermost adapter returns (``coopfdi_env.sim.envs.draws_human_frame``).
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from coopfdi_env.sim.core import TeamSim
-from coopfdi_env.sim.envs import as_commands, stack_commands
+from coopfdi_env.sim.envs import as_commands, draws_human_frame, human_core, stack_commands
+from coopfdi_env.sim.render import OverlayView
 
 
 class Layer(ABC):
@@ -63,6 +69,14 @@ class Layer(ABC):
     def features(self) -> np.ndarray:
         """(n, k) float32, the appended observation features of every robot."""
         return np.zeros((0, 0), np.float32)
+
+    def overlay(self) -> OverlayView | None:
+        """What this layer believes, per robot, for the rendered frames (None: nothing to draw).
+
+        Called at render time only, after ``reset``; it must read the layer's state and change
+        nothing. The default draws nothing.
+        """
+        return None
 
 
 def _sim_of(env) -> TeamSim:
@@ -107,6 +121,7 @@ class _Driver:
             )
         self.layer, self.observe = layer, observe
         layer.bind(self.sim)
+        env.unwrapped.add_overlay_source(layer)
         self.n, self.inner_width = self.sim.n, inner_width
         self.width = inner_width + layer.action_extra
         self.feat_low, self.feat_high = layer.feature_bounds()
@@ -136,6 +151,7 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         super().__init__(env)
         self.layer = layer
         self._driver = _Driver(env, layer, observe, env.action_space(env.possible_agents[0]).shape[0])
+        self._human_core = human_core(env)
         self.metadata = env.metadata
         inner_obs = env.observation_space(env.possible_agents[0])
         inner_act = env.action_space(env.possible_agents[0])
@@ -166,11 +182,13 @@ class ParallelFDIWrapper(BaseParallelWrapper):
             obs = dict(zip(obs, rows))
         return obs, infos
 
+    @draws_human_frame
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._driver.layer.reset()
         obs, infos = self.env.reset(seed=seed, options=options)
         return self._finish(obs, infos)
 
+    @draws_human_frame
     def step(self, actions: dict):
         d = self._driver
         if not isinstance(actions, dict):
@@ -200,6 +218,7 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self.layer = layer
         n = _sim_of(env).n
         self._driver = d = _Driver(env, layer, observe, env.action_space.shape[0] // n)
+        self._human_core = human_core(env)
         if observe:
             low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(d.feat_low, (n, 1))], axis=1)
             high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(d.feat_high, (n, 1))], axis=1)
@@ -214,11 +233,13 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         d.annotate([info[a] for a in d.sim.agents])
         return d.augment(obs.reshape(d.n, -1)).reshape(-1)
 
+    @draws_human_frame
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._driver.layer.reset()
         obs, info = self.env.reset(seed=seed, options=options)
         return self._finish(obs, info), info
 
+    @draws_human_frame
     def step(self, action):
         d = self._driver
         rows = as_commands(action, self.action_space.shape).reshape(d.n, d.width)

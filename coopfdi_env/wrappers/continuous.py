@@ -50,11 +50,15 @@ import gymnasium
 import numpy as np
 
 from coopfdi_env.fdi.continuous import PROBE_MODES, PROBE_STATES, ContinuousDetector
-from coopfdi_env.fdi.models import BankParams
+from coopfdi_env.fdi.models import HYPOTHESES, BankParams
+from coopfdi_env.sim.render import DiagnosisView, OverlayView
 
 from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
 
 N_FEATURES = 8 + len(PROBE_STATES)
+_BAR_LABELS = tuple(f"H{k}" for k in range(len(HYPOTHESES)))
+_LEGEND = tuple(f"H{k} {name}" for k, name in enumerate(HYPOTHESES))
+_PROBE_TONES = {"idle": "neutral", "running": "warn", "collision": "info", "confirmed": "bad"}
 
 
 class ContinuousLayer(Layer):
@@ -105,6 +109,26 @@ class ContinuousLayer(Layer):
     def features(self) -> np.ndarray:
         probe = self._eye[[self._state_index[s] for s in self.detector.probe]]
         return np.concatenate([self.detector.probabilities.astype(np.float32), probe], axis=1)
+
+    def overlay(self) -> OverlayView:
+        """Per robot: the isolated fault, an alarm chip while detected, the probe state, P(H0)..P(H7)."""
+        views = []
+        for i in range(self.detector.n_robots):
+            r = self.detector.report(i)
+            chips = [(f"probe: {r['probe']}", _PROBE_TONES[r["probe"]])]
+            if r["detected"] and r["isolated"] is None:
+                chips.insert(0, ("alarm", "warn"))
+            isolated = r["isolated"]
+            views.append(
+                DiagnosisView(
+                    verdict=isolated,
+                    chips=tuple(chips),
+                    bars=tuple(min(1.0, max(0.0, p)) for p in r["probabilities"]),
+                    bar_labels=_BAR_LABELS,
+                    highlight=None if isolated is None else HYPOTHESES.index(isolated),
+                )
+            )
+        return OverlayView("layer 1", tuple(views), legend=_LEGEND)
 
 
 class GymContinuousFDI(GymFDIWrapper):

@@ -50,8 +50,11 @@ import gymnasium
 import numpy as np
 
 from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CooperativeDiagnoser, CoopParams, readings_from_arrays
+from coopfdi_env.sim.render import DiagnosisView, LinkView, OverlayView, magnitude_text
 
 from .base import GymFDIWrapper, Layer, ParallelFDIWrapper, find_layer
+
+_STATUS_TONES = {"unknown": "neutral", "ok": "good", "suspect": "warn", "faulty": "bad"}
 
 
 class CooperativeLayer(Layer):
@@ -93,6 +96,34 @@ class CooperativeLayer(Layer):
 
     def report(self, i: int) -> dict:
         return self.diagnoser.report(i)
+
+    def overlay(self) -> OverlayView:
+        """Per robot: each sensor's status (with kind and magnitude once known), its meeting in progress.
+
+        The verdict is the first ``faulty`` sensor, as ``"<sensor>_<kind>"`` or the sensor alone
+        while its kind is unknown. Each meeting in progress is a link between its two robots.
+        """
+        d = self.diagnoser
+        active = d.active_meetings
+        views = []
+        for i in range(d.n_robots):
+            report = d.report(i)
+            verdict, chips = None, []
+            for sensor in SENSORS:
+                s = report[sensor]
+                text = f"{sensor}: {s['status']}"
+                kind = s["kind"]
+                if kind is not None:
+                    text = f"{text}, {kind} {magnitude_text(f'{sensor}_{kind}', s['magnitude'])}".rstrip()
+                chips.append((text, _STATUS_TONES[s["status"]]))
+                if s["status"] == "faulty" and verdict is None:
+                    verdict = sensor if kind is None else f"{sensor}_{kind}"
+            for a, b, _ in active:
+                if i in (a, b):
+                    chips.append((f"meeting robot_{b if i == a else a}", "info"))
+            views.append(DiagnosisView(verdict=verdict, chips=tuple(chips)))
+        links = tuple(LinkView(a, b, f"meeting {k}/{d.n_readings}") for a, b, k in active)
+        return OverlayView("layer 2", tuple(views), links=links)
 
     def features(self) -> np.ndarray:
         sim, m = self.sim, self.sim.last

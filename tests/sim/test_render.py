@@ -1,27 +1,46 @@
-"""Tests for coopfdi_env.sim.render: modes, frame shape and freshness, colours, window, PNG output."""
+"""Tests for coopfdi_env.sim.render and the envs' rendering: modes, frames, colours, the diagnosis panel,
+human frames through every wrapper stack, copies, PNG output."""
 
 import os
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
+import copy
 import math
+import pickle
 import sys
 
+import gymnasium as gym
 import numpy as np
 import pygame  # noqa: E402  (the [test] extra installs it; a missing pygame fails, never skips)
 import pytest
 
+import coopfdi_env
 from coopfdi_env.sim import render as render_mod  # noqa: E402
+from coopfdi_env.sim.envs import _Rendering
 from coopfdi_env.sim.render import (  # noqa: E402
+    BAR_COLOURS,
     COLLISION_RING,
     HEALTHY,
     PENDING_RING,
+    DiagnosisView,
+    LinkView,
+    OverlayView,
     Renderer,
     RobotView,
     SceneView,
     fault_colour,
+    fault_label,
+    judge,
+    magnitude_text,
+    panel_px,
     save_png,
 )
+from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.task import TEAM_ID, make_task_parallel_env
+from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
+from coopfdi_env.wrappers.continuous import ContinuousLayer
+from coopfdi_env.wrappers.cooperative import CooperativeLayer, find_diagnoser
 
 WIDTH_PX = 600
 ARENA_M = 4.0
@@ -341,3 +360,404 @@ def test_save_png_rejects_bad_frames(tmp_path):
         save_png(np.zeros((4, 4), np.uint8), tmp_path / "b.png")
     with pytest.raises(TypeError, match="numpy array"):
         save_png([[0, 0, 0]], tmp_path / "c.png")
+
+
+# ---------------------------------------------------------------- overlays: the diagnosis panel
+
+
+def diagnosis(verdict=None, bars=(), labels=(), chips=(), highlight=None):
+    return DiagnosisView(verdict=verdict, chips=chips, bars=bars, bar_labels=labels, highlight=highlight)
+
+
+def one_robot_scene(fault="right_wheel_stuck", *overlays, scheduled=None, onset=2.0):
+    r = RobotView(
+        label="robot_0",
+        x_m=1.0,
+        y_m=1.0,
+        heading_rad=0.0,
+        body_radius_m=BODY_M,
+        sonar_m=1.0,
+        sonar_half_angle_rad=math.radians(7.5),
+        camera_half_fov_rad=math.radians(30),
+        camera_range_m=3.0,
+        fault=fault,
+        pending_fault=False,
+        visible_peers=(),
+        in_collision=False,
+        scheduled_fault=scheduled if scheduled is not None else fault,
+        onset_s=onset,
+    )
+    return SceneView(ARENA_M, ARENA_M, (), (r,), 3.0, overlays)
+
+
+def count(frame, colour):
+    return int(np.all(frame == np.array(colour, np.uint8), axis=2).sum())
+
+
+def test_overlays_add_the_panel_beside_the_arena(rgb):
+    plain = rgb.render(one_robot_scene())
+    with_panel = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 1", (diagnosis(),))))
+    assert plain.shape == (WIDTH_PX, WIDTH_PX, 3)
+    assert panel_px(WIDTH_PX) % 2 == 0 and panel_px(WIDTH_PX) == 480
+    assert with_panel.shape == (WIDTH_PX, WIDTH_PX + panel_px(WIDTH_PX), 3)
+    np.testing.assert_array_equal(with_panel[:, :WIDTH_PX], plain)  # the arena is drawn as without a panel
+    assert count(with_panel[:, WIDTH_PX:], render_mod.PANEL_BG) > 0
+
+
+@pytest.mark.parametrize(
+    "verdict,expected",
+    [("right_wheel_stuck", render_mod.RIGHT), ("left_wheel_stuck", render_mod.WRONG)],
+)
+def test_verdict_colour_compares_with_the_truth(rgb, verdict, expected):
+    """The verdict's square and text are green when right, red when wrong; grey (none) otherwise."""
+    frames = {
+        v: rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 1", (diagnosis(v),))))[:, WIDTH_PX:]
+        for v in (None, verdict)
+    }
+    other = render_mod.WRONG if expected == render_mod.RIGHT else render_mod.RIGHT
+    assert count(frames[verdict], expected) > count(frames[None], expected) + 50  # the square and the text
+    assert count(frames[verdict], other) == count(frames[None], other)  # the key's square only
+    assert count(frames[None], render_mod.NONE) > count(frames[verdict], render_mod.NONE)
+
+
+def test_judge_and_labels():
+    assert judge(None, "right_wheel_stuck") == "none"
+    assert judge("right_wheel_stuck", "right_wheel_stuck") == "right"
+    assert judge("compass", "compass_offset") == "right"  # the sensor, its kind not known yet
+    assert judge("compass_stuck", "compass_offset") == "wrong"
+    assert judge("comp", "compass_offset") == "wrong"  # a prefix only up to an underscore
+    assert judge("right_wheel_stuck", None) == "wrong"  # before the onset, or a healthy robot
+    assert fault_label(None) == fault_label("nominal") == "healthy"
+    assert fault_label("compass_offset", 5.0) == "compass_offset +5.0 deg"
+    assert fault_label("sonar_offset", -0.3) == "sonar_offset -0.30 m"
+    assert fault_label("sonar_stuck", 1.2) == "sonar_stuck at 1.20 m"
+    assert fault_label("right_wheel_slip", 0.4) == "right_wheel_slip traction 0.40"
+    assert fault_label("right_wheel_stuck", None) == "right_wheel_stuck"
+    assert magnitude_text("compass_stuck", 90.0) == "at 90.0 deg"
+
+
+def test_bars_are_as_tall_as_their_values(rgb):
+    """Bar k is drawn in BAR_COLOURS[k], its height proportional to its value; a zero draws nothing."""
+    bars = (0.0, 1.0, 0.0, 0.5)
+    frame = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 1", (diagnosis(bars=bars),))))
+    panel = frame[:, WIDTH_PX:]
+    full, half = count(panel, BAR_COLOURS[1]), count(panel, BAR_COLOURS[3])
+    assert full > 500
+    assert abs(full - 2 * half) <= full * 0.05
+    assert count(panel, BAR_COLOURS[2]) == 0
+
+
+def test_highlighted_bar_is_outlined(rgb):
+    def render(highlight):
+        ov = OverlayView("layer 1", (diagnosis(bars=(0.2, 0.9), labels=("H0", "H1"), highlight=highlight),))
+        return rgb.render(one_robot_scene("right_wheel_stuck", ov))[:, WIDTH_PX:]
+
+    assert count(render(1), render_mod.TEXT) > count(render(None), render_mod.TEXT)
+
+
+def test_chips_and_labels_draw_text(rgb):
+    bare = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 2", (diagnosis(),))))
+    chips = (("sonar: ok", "good"), ("compass: faulty, offset +5.0 deg", "bad"))
+    chipped = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 2", (diagnosis(chips=chips),))))
+    good_bg, bad_bg = render_mod._TONE_COLOURS["good"][0], render_mod._TONE_COLOURS["bad"][0]
+    assert count(chipped, good_bg) > 100 and count(chipped, bad_bg) > 100
+    assert count(bare, good_bg) == 0
+
+
+def test_links_are_drawn_between_the_robots(rgb):
+    a, b = robot(0, 1.0, 1.0), robot(1, 3.0, 1.0)
+    empty = (diagnosis(), diagnosis())
+
+    def render(links):
+        return rgb.render(SceneView(ARENA_M, ARENA_M, (), (a, b), 1.0, (OverlayView("layer 2", empty, links),)))
+
+    linked = render((LinkView(0, 1, "meeting 2/5"),))
+    between = linked[to_px(2.0, 1.0)[1] - 3 : to_px(2.0, 1.0)[1] + 4, to_px(1.3, 1.0)[0] : to_px(2.7, 1.0)[0]]
+    assert count(between, render_mod.LINK) > 50
+    assert count(render(())[:, :WIDTH_PX], render_mod.LINK) == 0
+
+
+def test_truth_text(rgb):
+    r = rgb
+    scene = one_robot_scene(None, scheduled="right_wheel_stuck", onset=5.0)
+    assert r._truth_text(scene.robots[0]) == "healthy (right_wheel_stuck at 5.0 s)"
+    assert r._truth_text(one_robot_scene("sonar_offset").robots[0]) == "sonar_offset since 2.0 s"
+    healthy = one_robot_scene(None, scheduled=None, onset=None)
+    assert r._truth_text(healthy.robots[0]) == "healthy"
+
+
+@pytest.mark.parametrize(
+    "kwargs,exc,match",
+    [
+        ({"chips": (("x", "loud"),)}, ValueError, "tones"),
+        ({"bars": (1.5,)}, ValueError, r"values in \[0, 1\]"),
+        ({"bars": (0.5,), "bar_labels": ("a", "b")}, ValueError, "one per bar"),
+        ({"bars": (0.5,), "highlight": 1}, ValueError, "highlight"),
+        ({"verdict": 3}, TypeError, "verdict"),
+    ],
+)
+def test_diagnosis_view_rejects_bad_data(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        DiagnosisView(**{"verdict": None, **kwargs})
+
+
+def test_scene_rejects_bad_overlays():
+    with pytest.raises(ValueError, match="one DiagnosisView per robot"):
+        one_robot_scene("right_wheel_stuck", OverlayView("layer 1", (diagnosis(), diagnosis())))
+    with pytest.raises(ValueError, match="links"):
+        one_robot_scene("right_wheel_stuck", OverlayView("layer 2", (diagnosis(),), (LinkView(0, 0),)))
+    with pytest.raises(TypeError, match="OverlayView"):
+        one_robot_scene("right_wheel_stuck", {"robots": ()})
+    with pytest.raises(TypeError, match="DiagnosisView"):
+        OverlayView("layer 1", ({"verdict": None},))
+
+
+def test_renderer_pickles_and_copies_after_render(rgb):
+    frame = rgb.render(three_robots())
+    for clone in (pickle.loads(pickle.dumps(rgb)), copy.deepcopy(rgb)):
+        assert clone._pygame is None and clone._fonts == {}  # no pygame state travels
+        np.testing.assert_array_equal(clone.render(three_robots()), frame)
+        clone.close()
+        clone.close()
+
+
+# ---------------------------------------------------------------- the envs: human frames through the wrapper stacks
+
+
+def _par(mode):
+    return coopfdi_env.parallel_env(render_mode=mode, max_cycles=50)
+
+
+def _gym(name, mode):
+    return gym.make(f"coopfdi_env/{name}-v0", render_mode=mode)
+
+
+STACKS = {
+    "parallel": _par,
+    "parallel, continuous": lambda m: ContinuousFDI(_par(m), probe="auto"),
+    "parallel, cooperative": lambda m: CooperativeFDI(_par(m)),
+    "parallel, cooperative inside continuous": lambda m: ContinuousFDI(CooperativeFDI(_par(m)), probe="auto"),
+    "parallel, continuous inside cooperative": lambda m: CooperativeFDI(ContinuousFDI(_par(m), probe="auto")),
+    "parallel task": lambda m: make_task_parallel_env(render_mode=m),
+    "gym single": lambda m: _gym("SingleRobot", m),
+    "gym single, continuous": lambda m: ContinuousFDI(_gym("SingleRobot", m)),
+    "gym team, cooperative inside continuous": lambda m: ContinuousFDI(CooperativeFDI(_gym("CoopRobots", m))),
+    "gym team, continuous inside cooperative": lambda m: CooperativeFDI(ContinuousFDI(_gym("CoopRobots", m))),
+    "gym task": lambda m: gym.make(TEAM_ID, render_mode=m),
+}
+LAYERS = {  # the overlays each stack should draw
+    "parallel": (),
+    "parallel, continuous": ("layer 1",),
+    "parallel, cooperative": ("layer 2",),
+    "parallel task": ("layer 1", "layer 2"),
+    "gym single": (),
+    "gym single, continuous": ("layer 1",),
+}
+
+
+def _layers(name):
+    return LAYERS.get(name, ("layer 1", "layer 2"))
+
+
+def _actions(env, rng):
+    if hasattr(env, "possible_agents"):
+        return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+    return rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+
+
+def _infos(out, env):
+    """Per robot info dicts of a reset's or step's return value."""
+    info = out[-1]
+    return [info[a] for a in env.unwrapped.sim.agents]
+
+
+@pytest.fixture
+def no_wait(monkeypatch):
+    """The human window's clock does not sleep (the frame count is what is tested, not the pace)."""
+
+    class Clock:
+        def tick(self, fps=0):
+            return 0
+
+    monkeypatch.setattr(pygame.time, "Clock", Clock)
+
+
+@pytest.fixture
+def flips(monkeypatch, no_wait):
+    """The number of frames shown in a window (pygame.display.flip calls)."""
+    shown = []
+    real = pygame.display.flip
+    monkeypatch.setattr(pygame.display, "flip", lambda: (shown.append(1), real())[1])
+    return shown
+
+
+@pytest.fixture
+def scenes(monkeypatch):
+    """Every scene a Renderer draws, in order."""
+    seen = []
+    real = Renderer.render
+
+    def spy(self, scene):
+        seen.append(scene)
+        return real(self, scene)
+
+    monkeypatch.setattr(Renderer, "render", spy)
+    return seen
+
+
+@pytest.mark.parametrize("name", STACKS)
+def test_human_mode_draws_one_frame_per_reset_and_step(name, flips, scenes):
+    """One frame per reset and per step, drawn after every wrapper has done its step: the overlays
+    show the FDI state the same step reported (a frame from inside the core env would be a step behind)."""
+    env = STACKS[name]("human")
+    rng = np.random.default_rng(0)
+    try:
+        out = env.reset(seed=2)
+        assert len(flips) == len(scenes) == 1
+        changed = False
+        for k in range(1, 5):
+            out = env.step(_actions(env, rng))
+            assert len(flips) == len(scenes) == k + 1
+            scene = scenes[-1]
+            assert scene.time_s == pytest.approx(env.unwrapped.sim.time_s)
+            names = [o.name for o in scene.overlays]
+            assert sorted(names) == list(_layers(name))
+            if "layer 1" in names:
+                bars = [list(v.bars) for v in scene.overlays[names.index("layer 1")].robots]
+                reported = [info["fdi"]["continuous"]["probabilities"] for info in _infos(out, env)]
+                assert bars == reported
+                changed |= bars != [list(v.bars) for v in scenes[-2].overlays[names.index("layer 1")].robots]
+            if "layer 2" in names:
+                chips = [v.chips[0][0] for v in scene.overlays[names.index("layer 2")].robots]
+                assert chips == [f"sonar: {info['fdi']['cooperative']['sonar']['status']}" for info in _infos(out, env)]
+        if "layer 1" in _layers(name):
+            assert changed  # the probabilities moved, so a frame a step behind would have failed above
+        window = pygame.display.get_surface()
+        width = WIDTH_PX + (panel_px(WIDTH_PX) if _layers(name) else 0)
+        assert window is not None and window.get_size() == (width, WIDTH_PX)
+        assert env.render() is None  # by hand: one more frame
+        assert len(flips) == 6
+    finally:
+        env.close()
+    assert not pygame.display.get_init()
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["parallel, cooperative inside continuous", "gym team, continuous inside cooperative"])
+def test_rgb_array_draws_only_on_render(name, scenes):
+    env = STACKS[name]("rgb_array")
+    rng = np.random.default_rng(0)
+    env.reset(seed=1)
+    for _ in range(3):
+        env.step(_actions(env, rng))
+    assert scenes == []
+    frame = env.render()
+    assert len(scenes) == 1 and frame.shape == (WIDTH_PX, WIDTH_PX + panel_px(WIDTH_PX), 3)
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("name", STACKS)
+def test_no_render_mode_does_no_rendering_work(name, monkeypatch):
+    def boom(self):
+        raise AssertionError("rendering work with render_mode=None")
+
+    for target in (_Rendering, ContinuousLayer, CooperativeLayer):
+        monkeypatch.setattr(target, "_scene" if target is _Rendering else "overlay", boom)
+    monkeypatch.setattr(Renderer, "__init__", boom)
+    env = STACKS[name](None)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(_actions(env, rng))
+    env.close()
+
+
+def _fdi_episode(mode, steps=40):
+    """Both layers on: robot_1's wheel sticks while it drives, robots 0 and 2 meet; the trace of every step."""
+    env = ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(render_mode=mode, max_cycles=steps)), probe="auto")
+    faults = [
+        {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 0.5},
+        {"agent": "robot_2", "fault": "compass_offset", "onset_s": 0.0, "magnitude": 5.0},
+    ]
+    trace, frames = [env.reset(seed=7, options={"faults": faults})], []
+    sim = env.unwrapped.sim
+    sim.teleport(meeting_poses(np.random.default_rng(1), (0, 2), 0.6, sim.arena, sim.robot, layout=sim.layout))
+    actions = {"robot_0": np.zeros(2, np.float32), "robot_1": np.full(2, 0.6, np.float32)}
+    actions["robot_2"] = actions["robot_0"]
+    while env.agents:
+        trace.append(env.step(actions))
+        if mode == "rgb_array":
+            frames.append(env.render())
+    env.close()
+    return trace, frames
+
+
+def test_rendering_changes_nothing(no_wait):
+    from helpers.envs import same
+
+    plain, _ = _fdi_episode(None)
+    rendered, frames = _fdi_episode("rgb_array")
+    assert same(rendered, plain)
+    assert len(frames) == 40 and not np.array_equal(frames[0], frames[-1])
+    assert same(_fdi_episode("human")[0], plain)
+    # the episode exercised both layers: layer 1 probed robot_1, layer 2 tested robots 0 and 2
+    final = plain[-1][-1]
+    assert final["robot_1"]["fdi"]["continuous"]["probe"] != "idle"
+    assert final["robot_0"]["fdi"]["cooperative"]["compass"]["status"] == "suspect"
+
+
+def test_meeting_in_progress_is_a_link(scenes):
+    env = ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(render_mode="rgb_array", noise="paper_layer2")))
+    env.reset(seed=5, options={"faults": []})
+    sim = env.unwrapped.sim
+    sim.teleport(meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
+    rest = {a: np.zeros(2, np.float32) for a in env.agents}
+    env.step(rest)
+    env.step(rest)
+    diag = find_diagnoser(env)
+    assert diag.active_meetings == ((0, 1, 2),)
+    env.render()
+    layer2 = next(o for o in scenes[-1].overlays if o.name == "layer 2")
+    assert layer2.links == (LinkView(0, 1, f"meeting 2/{diag.n_readings}"),)
+    assert ("meeting robot_1", "info") in layer2.robots[0].chips
+    for _ in range(diag.n_readings):
+        env.step(rest)
+    env.render()
+    layer2 = next(o for o in scenes[-1].overlays if o.name == "layer 2")
+    assert layer2.links == () and layer2.robots[0].chips[:2] == (("sonar: ok", "good"), ("compass: ok", "good"))
+    env.close()
+
+
+@pytest.mark.parametrize("mode", ["rgb_array", "human"])
+def test_env_pickles_and_deep_copies_after_render(mode, no_wait):
+    env = coopfdi_env.parallel_env(render_mode=mode)
+    env.reset(seed=1)
+    env.step({a: np.full(2, 0.5, np.float32) for a in env.agents})
+    first = env.render()
+    for clone in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        again = clone.render()
+        if mode == "rgb_array":
+            np.testing.assert_array_equal(again, first)
+        else:
+            assert again is None and first is None
+        clone.close()
+        clone.close()
+    env.close()
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_fdi_stack_copies_after_render_and_draws_its_own_layers(how, scenes):
+    env = CooperativeFDI(coopfdi_env.parallel_env(render_mode="rgb_array"))
+    env.reset(seed=3)
+    env.render()
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    actions = {a: np.array([0.6, -0.2], np.float32) for a in env.agents}
+    for _ in range(5):
+        env.step(actions)
+        clone.step(actions)
+    np.testing.assert_array_equal(clone.render(), env.render())
+    assert [o.name for o in scenes[-1].overlays] == ["layer 2"]
+    assert clone.unwrapped._overlay_sources == (clone.layer,)  # the copy's core draws the copy's layer
+    env.close()
+    clone.close()
