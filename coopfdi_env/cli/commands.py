@@ -11,69 +11,281 @@ import os
 import sys
 from pathlib import Path
 
+SENSOR_MAGNITUDES = {"sonar_offset": 0.3, "compass_offset": 5.0, "sonar_stuck": 1.0, "compass_stuck": 90.0}
+"""The demo's default magnitude per sensor fault (m for the sonar, degrees for the compass)."""
+
+
+def _video_writer(path: Path, fps: int):
+    """A function opening an imageio writer for ``path`` (``.mp4``: H.264 through imageio-ffmpeg; ``.gif``: Pillow).
+
+    Checks the suffix and that the codec is installed now, so that the demo fails before its episode.
+    """
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ValueError(f"--video: expected a path ending in .mp4 or .gif, got {str(path)!r}")
+    try:
+        import imageio.v2 as imageio
+    except ImportError as err:
+        raise ImportError("the demo video needs imageio: pip install 'coopfdi-env[render]'") from err
+    if suffix == ".gif":
+        try:
+            import PIL  # noqa: F401
+        except ImportError as err:
+            raise ImportError(f"{path.name}: a .gif needs Pillow: pip install pillow (or give an .mp4 path)") from err
+        return lambda: imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
+    try:
+        import imageio_ffmpeg
+
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError) as err:
+        raise ImportError(
+            f"{path.name}: an .mp4 needs the ffmpeg codec of imageio-ffmpeg: pip install imageio-ffmpeg "
+            "(or give a .gif path)"
+        ) from err
+    # macro_block_size=2: H.264 needs even sides, the frames have them; no rescaling.
+    return lambda: imageio.get_writer(path, fps=fps, codec="libx264", quality=8, macro_block_size=2)
+
+
+class _DemoLog:
+    """What the demo keeps of an episode: each robot's layer-1 trace and the diagnosis events."""
+
+    def __init__(self, agents: list[str]):
+        self.agents = agents
+        self.t_s: list[float] = []
+        self.probabilities = {a: [] for a in agents}
+        self.probe = {a: [] for a in agents}
+        self.state: dict[str, dict] = {}
+        self.timeline: list[tuple[float, str, str]] = []  # (t_s, agent, what changed)
+        self.plot_events = {a: [] for a in agents}  # (t_s, label) marked on the probability plot
+        self.first: dict[tuple[str, str], float] = {}  # (agent, what) -> first time
+
+    def note(self, t_s: float, infos: dict) -> bool:
+        """Record one step's infos; True if a diagnosis changed."""
+        self.t_s.append(t_s)
+        changed = False
+        for a in self.agents:
+            c, k = infos[a]["fdi"]["continuous"], infos[a]["fdi"]["cooperative"]
+            self.probabilities[a].append([round(float(p), 6) for p in c["probabilities"]])
+            self.probe[a].append(c["probe"])
+            now = {"detected": c["detected"], "probe": c["probe"], "isolated": c["isolated"]}
+            for sensor, status in k.items():
+                now[sensor] = (status["status"], status["kind"])
+            before = self.state.get(a)
+            self.state[a] = now
+            if before is None:
+                continue
+            for key, value in now.items():
+                if value == before[key]:
+                    continue
+                changed = True
+                if key in ("sonar", "compass"):
+                    text = f"layer 2: {key} {value[0]}" + (f", {value[1]}" if value[1] else "")
+                    if value[0] == "faulty":
+                        self.plot_events[a].append((t_s, f"L2 {key} faulty"))
+                        self.first.setdefault((a, f"{key}_faulty"), t_s)
+                elif key == "detected":
+                    text = "layer 1: alarm" if value else "layer 1: alarm cleared"
+                    if value:
+                        self.plot_events[a].append((t_s, "detected"))
+                        self.first.setdefault((a, "detected"), t_s)
+                elif key == "probe":
+                    text = f"layer 1: probe {value}"
+                    if value != "idle" and value != "confirmed":
+                        self.plot_events[a].append((t_s, f"probe {value}"))
+                else:
+                    text = f"layer 1: isolated {value}"
+                    self.plot_events[a].append((t_s, f"isolated {value}"))
+                    self.first.setdefault((a, "isolated"), t_s)
+                self.timeline.append((round(t_s, 3), a, text))
+        return changed
+
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """One seeded episode: a wandering team, an injected fault, a summary and a rendered frame."""
-    import numpy as np
+    """One seeded episode of the benchmark with both FDI layers on: a video, a plot, a frame, a summary.
+
+    robot_1 gets an actuator fault for layer 1 (ContinuousFDI, virtual-bumper probe "auto"),
+    robot_2 a sensor fault for layer 2 (CooperativeFDI); the team meets pair after pair
+    (MeetingPolicy). Written to --out: the episode as a video (--video, .mp4 or .gif), each
+    robot's eight hypothesis probabilities over time (probabilities.png), the frame of the first
+    moment both faults stand diagnosed (frame.png; a meeting in progress if one follows), and
+    summary.json.
+    """
 
     import coopfdi_env
-    from coopfdi_env.control.wander import WanderPolicy
-    from coopfdi_env.sim.render import save_png
+    from coopfdi_env.control.meeting import MeetingPolicy
+    from coopfdi_env.runner.common import pyplot
+    from coopfdi_env.runner.figures import plot_probabilities
+    from coopfdi_env.sim.render import fault_label, judge, save_png
+    from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
+    from coopfdi_env.wrappers.cooperative import find_diagnoser
 
+    out = Path(args.out)
+    video = Path(args.video) if args.video else out / "demo.mp4"
     faults = [{"agent": "robot_1", "fault": args.fault, "onset_s": args.onset_s}]
     if args.magnitude is not None:
         faults[0]["magnitude"] = args.magnitude
-    env = coopfdi_env.parallel_env(plant=args.plant, render_mode="rgb_array", max_cycles=args.steps)
-    obs, infos = env.reset(seed=args.seed, options={"faults": faults})
-    policy = WanderPolicy(n_agents=len(env.possible_agents), seed=args.seed)
-    start = env.sim.plant.pose.copy()
-    path = np.zeros(len(env.possible_agents))
-    collisions = np.zeros(len(env.possible_agents), dtype=int)
-    frame_step = min(args.steps, max(1, int(round((args.onset_s + 3.0) / env.sim.dt_s))))
-    frame = None
-    step = 0
-    while env.agents:
-        before = env.sim.plant.pose[:, :2].copy()
-        obs, _, _, _, infos = env.step(policy(obs))
-        step += 1
-        path += np.hypot(*(env.sim.plant.pose[:, :2] - before).T)
-        collisions += [infos[a]["truth"]["in_collision"] for a in env.possible_agents]
-        if step == frame_step:
-            frame = env.render()
-    out = Path(args.out)
+    if args.sensor_fault != "none":
+        magnitude = SENSOR_MAGNITUDES[args.sensor_fault] if args.sensor_magnitude is None else args.sensor_magnitude
+        faults.append(
+            {"agent": "robot_2", "fault": args.sensor_fault, "onset_s": args.sensor_onset_s, "magnitude": magnitude}
+        )
+    plt = pyplot()  # before the episode: a missing matplotlib or codec fails at once
+    core = coopfdi_env.parallel_env(plant=args.plant, render_mode="rgb_array", max_cycles=args.steps)
+    open_writer = _video_writer(video, core.metadata["render_fps"])
+    env = ContinuousFDI(CooperativeFDI(core), probe="auto")
+    diag = find_diagnoser(env)
+    policy = MeetingPolicy(
+        len(env.possible_agents),
+        done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings),
+        seed=args.seed,
+    )
+    obs, infos = env.reset(seed=args.seed, options={"faults": faults})  # checks the faults
+    sim, agents = env.unwrapped.sim, list(env.possible_agents)
+    truth = {a: infos[a]["truth"] for a in agents}
     out.mkdir(parents=True, exist_ok=True)
+    video.parent.mkdir(parents=True, exist_ok=True)
+    log = _DemoLog(agents)
+    log.note(0.0, infos)
+
+    def settled() -> bool:  # every active fault named right by some layer
+        for a in agents:
+            active = sim.active_fault(agents.index(a))
+            if active is not None and not any(
+                judge(v, active) == "right" for v in _verdicts(log.state[a]).values() if v is not None
+            ):
+                return False
+        return any(sim.active_fault(i) is not None for i in range(len(agents)))
+
+    writer = open_writer()
+    n_frames, frame, frame_t, frame_state = 0, None, 0.0, "first"
+    try:
+        image = env.render()
+        writer.append_data(image)
+        n_frames += 1
+        frame = image
+        while env.agents:
+            obs, _, _, _, infos = env.step(policy(obs))
+            changed = log.note(sim.time_s, infos)
+            image = env.render()
+            writer.append_data(image)
+            n_frames += 1
+            if frame_state != "done":
+                if frame_state != "settled" and changed:
+                    frame, frame_t = image, sim.time_s  # the latest change, until the faults stand diagnosed
+                    if settled():
+                        frame_state = "settled"
+                elif frame_state == "settled" and diag.active_meetings:
+                    frame, frame_t, frame_state = image, sim.time_s, "done"  # and a meeting under way
+    finally:
+        writer.close()
+        env.close()
+    if frame_state == "first":  # nothing happened: the last frame
+        frame, frame_t = image, sim.time_s
     save_png(frame, out / "frame.png")
+
+    traces = []
+    for a in agents:
+        tr = truth[a]
+        title = f"{a}: truth {fault_label(tr['fault'], tr['magnitude'])}"
+        if tr["onset_s"] is not None:
+            title += f" from {tr['onset_s']:.1f} s"
+        named = _verdicts(log.state[a])
+        title += f"; layer 1 isolated {named['layer1'] or 'nothing'}"
+        if named["layer2"] is not None:
+            title += f"; layer 2 found {named['layer2']}"
+        traces.append(
+            {
+                "t_s": log.t_s,
+                "probabilities": log.probabilities[a],
+                "probe": log.probe[a],
+                "onset_s": tr["onset_s"],
+                "events": log.plot_events[a],
+                "title": title,
+            }
+        )
+    plot_probabilities(
+        plt,
+        traces,
+        f"coopfdi demo: layer-1 hypothesis probabilities, seed {args.seed}, {args.plant} plant",
+        out / "probabilities.png",
+        window_s=None,
+    )
+
+    robots = {}
+    for a in agents:
+        state, tr = log.state[a], truth[a]
+        verdicts = _verdicts(state)
+        active = sim.active_fault(agents.index(a))
+        robots[a] = {
+            "truth": {"fault": tr["fault"], "onset_s": tr["onset_s"], "magnitude": tr["magnitude"]},
+            "layer1": {
+                "detected_s": log.first.get((a, "detected")),
+                "isolated": state["isolated"],
+                "isolated_s": log.first.get((a, "isolated")),
+                "probe": state["probe"],
+                "final_probabilities": log.probabilities[a][-1],
+            },
+            "layer2": {
+                sensor: {
+                    "status": state[sensor][0],
+                    "kind": state[sensor][1],
+                    "faulty_s": log.first.get((a, f"{sensor}_faulty")),
+                }
+                for sensor in ("sonar", "compass")
+            },
+            "verdicts": {layer: {"named": v, "judged": judge(v, active)} for layer, v in verdicts.items()},
+        }
     summary = {
         "seed": args.seed,
         "plant": args.plant,
-        "steps": step,
-        "time_s": round(env.sim.time_s, 3),
-        "frame": str(out / "frame.png"),
-        "frame_time_s": round(frame_step * env.sim.dt_s, 3),
-        "robots": {
-            a: {
-                "fault": infos[a]["truth"]["fault"],
-                "onset_s": infos[a]["truth"]["onset_s"],
-                "path_m": round(float(path[i]), 3),
-                "net_displacement_m": round(float(np.hypot(*(env.sim.plant.pose[i, :2] - start[i, :2]))), 3),
-                "steps_in_collision": int(collisions[i]),
-                "last_observation": [round(float(v), 3) for v in obs[a]] if a in obs else None,
-            }
-            for i, a in enumerate(env.possible_agents)
+        "steps": sim.step_count,
+        "time_s": round(sim.time_s, 3),
+        "faults": faults,
+        "files": {
+            "video": str(video),
+            "plot": str(out / "probabilities.png"),
+            "frame": str(out / "frame.png"),
+            "summary": str(out / "summary.json"),
         },
+        "video": {"frames": n_frames, "fps": env.metadata["render_fps"], "size_px": [frame.shape[1], frame.shape[0]]},
+        "frame_time_s": round(frame_t, 3),
+        "meetings": [{"robots": list(m.robots), "end_s": round((m.end_step + 1) * sim.dt_s, 3)} for m in diag.meetings],
+        "robots": robots,
+        "timeline": log.timeline,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    env.close()
-    print(f"coopfdi demo: seed {args.seed}, {args.plant} plant, {step} steps ({summary['time_s']} s)")
-    print(f"{'robot':8s} {'fault':20s} {'onset s':>8s} {'path m':>7s} {'net m':>6s} {'coll. steps':>11s}")
-    for a, r in summary["robots"].items():
-        onset = "-" if r["onset_s"] is None else f"{r['onset_s']:.1f}"
-        print(
-            f"{a:8s} {str(r['fault'] or 'healthy'):20s} {onset:>8s} {r['path_m']:7.2f} "
-            f"{r['net_displacement_m']:6.2f} {r['steps_in_collision']:11d}"
+
+    print(
+        f"coopfdi demo: seed {args.seed}, {args.plant} plant, {sim.step_count} steps ({summary['time_s']} s), "
+        f"{len(diag.meetings)} meetings"
+    )
+    print(f"{'robot':8s} {'truth':34s} {'layer 1':28s} {'layer 2'}")
+    for a, r in robots.items():
+        tr = r["truth"]
+        truth_text = fault_label(tr["fault"], tr["magnitude"]) + (
+            f" @{tr['onset_s']:.1f}s" if tr["onset_s"] is not None else ""
         )
-    print(f"frame at t = {summary['frame_time_s']} s written to {summary['frame']}; summary in {out / 'summary.json'}")
+        l1 = r["layer1"]
+        l1_text = f"{l1['isolated']} @{l1['isolated_s']:.1f}s" if l1["isolated"] else f"none (probe {l1['probe']})"
+        l2_text = ", ".join(
+            f"{s} {v['status']}" + (f" ({v['kind']})" if v["kind"] else "") for s, v in r["layer2"].items()
+        )
+        print(f"{a:8s} {truth_text:34s} {l1_text:28s} {l2_text}")
+    print(
+        f"wrote {video} ({n_frames} frames), {out / 'probabilities.png'}, {out / 'frame.png'} "
+        f"(t = {summary['frame_time_s']} s), {out / 'summary.json'}"
+    )
     return 0
+
+
+def _verdicts(state: dict) -> dict[str, str | None]:
+    """The fault each layer names for a robot, from the demo's record of its diagnosis."""
+    layer2 = None
+    for sensor in ("sonar", "compass"):
+        status, kind = state[sensor]
+        if status == "faulty" and layer2 is None:
+            layer2 = sensor if kind is None else f"{sensor}_{kind}"
+    return {"layer1": state["isolated"], "layer2": layer2}
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -247,18 +459,59 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from coopfdi_env.sim.faults import FAULTS
+    from coopfdi_env.sim.faults import FAULTS, SENSOR_FAULTS
 
     parser = argparse.ArgumentParser(prog="coopfdi", description="coopfdi: FDI benchmark for teams of mobile robots")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help=cmd_demo.__doc__)
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--plant", choices=["pymunk", "kinematic"], default="pymunk")
-    demo.add_argument("--fault", choices=FAULTS, default="right_wheel_stuck", help="fault injected on robot_1")
-    demo.add_argument("--onset-s", type=float, default=5.0)
-    demo.add_argument("--magnitude", type=float, default=None)
-    demo.add_argument("--steps", type=int, default=300, help="episode length in steps of 0.1 s")
-    demo.add_argument("--out", default="runs/demo", help="folder for frame.png and summary.json")
+    demo = sub.add_parser(
+        "demo",
+        help="one seeded episode with both FDI layers on: video, probability plot, frame, summary",
+        description=cmd_demo.__doc__,
+    )
+    demo.add_argument(
+        "--seed",
+        type=_seed,
+        default=7,
+        help="seed of the episode and of the meeting policy (default %(default)s: layer 1 isolates robot_1's "
+        "wheel at 8.1 s, layer 2 robot_2's compass at 11.0 s)",
+    )
+    demo.add_argument("--plant", choices=["pymunk", "kinematic"], default="pymunk", help="default %(default)s")
+    demo.add_argument(
+        "--fault",
+        choices=FAULTS,
+        default="right_wheel_stuck",
+        help="robot_1's fault, for layer 1 (default %(default)s)",
+    )
+    demo.add_argument("--onset-s", type=float, default=5.0, help="its onset, s (default %(default)s)")
+    demo.add_argument("--magnitude", type=float, default=None, help="its magnitude where it has one (slips: traction)")
+    demo.add_argument(
+        "--sensor-fault",
+        choices=(*SENSOR_FAULTS, "none"),
+        default="compass_offset",
+        help="robot_2's fault, for layer 2, or none (default %(default)s)",
+    )
+    demo.add_argument("--sensor-onset-s", type=float, default=2.0, help="its onset, s (default %(default)s)")
+    demo.add_argument(
+        "--sensor-magnitude",
+        type=float,
+        default=None,
+        help="its magnitude, m (sonar) or deg (compass); default "
+        + ", ".join(f"{v} for {k}" for k, v in SENSOR_MAGNITUDES.items()),
+    )
+    demo.add_argument(
+        "--steps", type=_positive_int, default=300, help="episode length in steps of 0.1 s (default %(default)s)"
+    )
+    demo.add_argument(
+        "--out",
+        default="runs/demo",
+        help="folder for the video, probabilities.png, frame.png and summary.json (default %(default)s)",
+    )
+    demo.add_argument(
+        "--video",
+        default=None,
+        help="the video's path, .mp4 (H.264 through imageio-ffmpeg) or .gif (Pillow; every frame in memory "
+        "until the end); default OUT/demo.mp4, 10 frames per second, real time",
+    )
     demo.set_defaults(func=cmd_demo)
     bench = sub.add_parser("bench", help=cmd_bench.__doc__)
     bench.add_argument("--steps", type=int, default=20000)
@@ -344,11 +597,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "steps", 1) < 1:
         parser.error(f"--steps: expected >= 1, got {args.steps}")
-    if getattr(args, "onset_s", 0.0) < 0:
-        parser.error(f"--onset-s: expected >= 0, got {args.onset_s}")
+    for flag in ("onset_s", "sensor_onset_s"):
+        if getattr(args, flag, 0.0) < 0:
+            parser.error(f"--{flag.replace('_', '-')}: expected >= 0, got {getattr(args, flag)}")
     try:
         return args.func(args)
-    except (ValueError, TypeError) as err:
+    except (ValueError, TypeError, ImportError) as err:  # bad input, or an optional package missing
         print(f"coopfdi {args.command}: {err}", file=sys.stderr)
         return 2
 

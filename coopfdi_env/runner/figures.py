@@ -6,6 +6,8 @@
 * ``confusion_layer1.png``, ``confusion_layer2.png``, ``confusion_bumper.png``: heatmaps, ours
   per plant beside the paper's;
 * ``detection_times.png``: histograms of the layer-1 detection times per fault and plant.
+
+:func:`plot_probabilities` draws the first kind for any traces; ``coopfdi demo`` uses it too.
 """
 
 from __future__ import annotations
@@ -16,12 +18,13 @@ import numpy as np
 
 from coopfdi_env.fdi.models import HYPOTHESES
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+from coopfdi_env.sim.render import BAR_COLOURS
 
 from .common import pyplot
 from .config import ReproduceConfig
 from .metrics import BUMPER_COLUMNS, BUMPER_ROWS, LAYER1_COLUMNS, LAYER1_ROWS, LAYER2_CLASSES
 
-__all__ = ["record_traces", "write_figures", "TRACE_FAULTS"]
+__all__ = ["record_traces", "write_figures", "plot_probabilities", "TRACE_FAULTS"]
 
 TRACE_FAULTS = {"fault3": "right_wheel_stuck", "fault7": "left_encoder_zero"}
 TRACE_ONSET_S = 5.0
@@ -87,10 +90,22 @@ def record_traces(config: ReproduceConfig) -> dict:
     return traces
 
 
-_COLOURS = ["#000000", "#1f77b4", "#ff7f0e", "#d62728", "#9467bd", "#8c564b", "#2ca02c", "#e377c2"]
+# One colour per hypothesis, the same as the bars of the rendered frames.
+_COLOURS = ["#{:02x}{:02x}{:02x}".format(*rgb) for rgb in BAR_COLOURS]
 
 
-def _probabilities(plt, traces: list[dict], title: str, path: Path) -> None:
+def plot_probabilities(
+    plt, traces: list[dict], title: str, path: Path, window_s: tuple[float, float] | None = (2.0, 3.0)
+) -> None:
+    """One panel per trace: P(H0)..P(H7) over time, with its marks; written to ``path`` (PNG).
+
+    A trace holds ``t_s`` and ``probabilities`` (one row of 8 per time), and optionally:
+    ``onset_s`` (a dashed line), ``detection_s`` and ``isolation_s`` (seconds after the onset:
+    dotted and dash-dotted lines), ``probe`` (the probe state per time; shaded while
+    ``"running"``), ``events`` (``[t_s, label]`` pairs: a thin line each, labelled), ``title``
+    (the panel's title; by default the plant, seed and outcome). ``window_s``: the seconds shown
+    before and after the onset, or ``None`` for the whole trace.
+    """
     fig, axes = plt.subplots(len(traces), 1, figsize=(8, 2.6 * len(traces) + 1.2), squeeze=False, sharex=False)
     for ax, tr in zip(axes[:, 0], traces):
         t = np.array(tr["t_s"])
@@ -103,25 +118,42 @@ def _probabilities(plt, traces: list[dict], title: str, path: Path) -> None:
             for key, style in (("detection_s", ":"), ("isolation_s", "-.")):
                 if tr.get(key) is not None:
                     ax.axvline(tr["onset_s"] + tr[key], color="k", ls=style, lw=0.8)
+        for k, (t_event, label) in enumerate(tr.get("events", ())):
+            ax.axvline(t_event, color="#555555", ls=":", lw=0.9)
+            ax.text(
+                t_event,
+                0.93 - 0.13 * (k % 4),
+                " " + label,
+                fontsize=7,
+                va="top",
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1},
+            )
         if "probe" in tr:
             running = np.array([s == "running" for s in tr["probe"]])
             if running.any():
                 ax.fill_between(
                     t, 0, 1, where=running, color="orange", alpha=0.15, step="pre", label="probe: wheel reversed"
                 )
-        sub = f"{tr['plant']} plant, seed {tr['seed']}"
-        if tr.get("isolated") is not None:
+        sub = f"{tr['plant']} plant, seed {tr['seed']}" if "title" not in tr else tr["title"]
+        if "title" not in tr and tr.get("isolated") is not None:
             sub += f": isolated {tr['isolated']}"
-        if tr.get("outcome") is not None:
+        if "title" not in tr and tr.get("outcome") is not None:
             sub += f": probe outcome {tr['outcome']}"
-        ax.set_title(sub, fontsize=9)
+        ax.set_title(sub, fontsize=9, pad=10)  # clear of the onset label
         ax.set_ylim(-0.02, 1.05)
-        if tr.get("onset_s") is not None:  # the seconds around the onset (the run starts at 0)
-            ax.set_xlim(max(0.0, tr["onset_s"] - 2.0), min(float(t[-1]), tr["onset_s"] + 3.0))
+        if tr.get("onset_s") is not None and window_s is not None:  # the seconds around the onset
+            ax.set_xlim(max(0.0, tr["onset_s"] - window_s[0]), min(float(t[-1]), tr["onset_s"] + window_s[1]))
+        elif len(t):
+            ax.set_xlim(0.0, float(t[-1]))
         ax.set_ylabel("P(H_i)")
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time, s")
     handles, labels = axes[0, 0].get_legend_handles_labels()
+    for ax in axes[1:, 0]:  # a probe shaded in a later panel only still gets its legend entry
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
     fig.suptitle(title, fontsize=11)
     fig.tight_layout(rect=(0, 0.11 if len(traces) == 1 else 0.07, 1, 1))
     fig.legend(handles, labels, fontsize=7, ncol=5, loc="lower center", frameon=False)
@@ -198,12 +230,12 @@ def write_figures(results: dict, out: Path) -> dict[str, str]:
         group = [tr for key, tr in traces.items() if key.startswith(name + "_")]
         if group:
             fname = f"probabilities_{name}.png"
-            _probabilities(
+            plot_probabilities(
                 plt, group, f"Hypothesis probabilities through fault {name[-1]} ({fault}), probe off", out / fname
             )
             files[f"probabilities_{name}"] = fname
     if "bumper_pymunk" in traces:
-        _probabilities(
+        plot_probabilities(
             plt,
             [traces["bumper_pymunk"]],
             'Virtual bumper: a wall collision, probe="auto"',
