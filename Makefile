@@ -10,6 +10,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	# CPU build of torch from the local wheel before the rl extra, so pip does not fetch a CUDA build.
 	$(PY) -m pip install --quiet torch==2.13.0
+	# The render extra is pygame-ce; a pygame left from before would share its files: remove it first.
+	$(PY) -m pip uninstall --quiet --yes pygame 2>/dev/null || true
 	$(PY) -m pip install --quiet -e ".[all]"
 	touch $(STAMP)
 
@@ -22,7 +24,10 @@ test: $(STAMP)
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -n 2 -q
 
+# MPE2 is the reference the bench compares against (from 1.2 its simple_spread is v4; 1.1 had v3);
+# its pygame-ce is our render extra's, so it installs beside the project as it is.
 bench: $(STAMP)
+	$(PY) -m pip install --quiet "mpe2>=1.1"
 	$(PY) benchmarks/throughput.py
 
 clean:

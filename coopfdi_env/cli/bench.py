@@ -7,14 +7,20 @@ Actions are drawn up front with numpy for every env alike, so what is
 timed is the env's ``step`` (and its resets at episode ends), not ``Box.sample``. Each env runs
 ``--repeats`` times; the median rate is reported. These machines are shared and noisy: read the
 ratios, which are measured in one process, rather than the absolute figures.
+
+The reference is MPE2's ``simple_spread`` with N=3 continuous agents, the newest version the
+installed mpe2 has (:data:`MPE2_SPREAD`: mpe2 1.2 ships ``simple_spread_v4``, 1.1
+``simple_spread_v3``); its row is labelled with the name used. ``make bench`` installs mpe2.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import statistics
 import time
+from types import ModuleType
 
 import numpy as np
 
@@ -48,6 +54,30 @@ def _time_gym(env, steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+MPE2_SPREAD = ("simple_spread_v4", "simple_spread_v3")
+"""The versions of MPE2's simple_spread the bench can compare against, newest first."""
+MPE2_MISSING = "(MPE2 is not installed: pip install mpe2, or make bench, to measure the reference in the same run)"
+
+
+def mpe2_spread() -> tuple[str, ModuleType] | None:
+    """``(name, module)`` of the newest ``mpe2.simple_spread_v*`` installed, or None without mpe2.
+
+    An mpe2 that is installed but fails to import (a dependency missing) raises its ImportError:
+    a broken reference is not a missing one.
+    """
+    for name in MPE2_SPREAD:
+        try:
+            return name, importlib.import_module(f"mpe2.{name}")
+        except ModuleNotFoundError as err:
+            if err.name not in ("mpe2", f"mpe2.{name}"):
+                raise
+    return None
+
+
+def _mpe2_label(name: str) -> str:
+    return f"MPE2 {name}, N=3"
+
+
 def candidates():
     """(name, factory, timer) for everything to measure; MPE2 only when it is installed."""
     import gymnasium as gym
@@ -71,18 +101,16 @@ def candidates():
         )
     except ImportError:
         pass
-    try:
-        from mpe2 import simple_spread_v3
-
+    spread = mpe2_spread()
+    if spread is not None:
+        name, module = spread
         out.append(
             (
-                "MPE2 simple_spread_v3, N=3",
-                lambda: simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True),
+                _mpe2_label(name),
+                lambda: module.parallel_env(N=3, max_cycles=25, continuous_actions=True),
                 _time_parallel,
             )
         )
-    except ImportError:
-        pass
     return out
 
 
@@ -96,14 +124,20 @@ def measure(steps: int = 20000, repeats: int = 3, seed: int = 0) -> dict[str, fl
     return {name: statistics.median(r) for name, r in rates.items()}
 
 
+def reference(results: dict[str, float]) -> str | None:
+    """The name of the MPE2 row in ``results``, or None."""
+    return next((name for name in results if name in {_mpe2_label(n) for n in MPE2_SPREAD}), None)
+
+
 def report(results: dict[str, float]) -> str:
-    ref = results.get("MPE2 simple_spread_v3, N=3")
+    ref_name = reference(results)
+    ref = results[ref_name] if ref_name is not None else None
     lines = [f"{'env':44s} {'steps/s':>10s} {'x MPE2':>8s}"]
     for name, rate in results.items():
         ratio = f"{rate / ref:8.2f}" if ref else "       -"
         lines.append(f"{name:44s} {rate:10.0f} {ratio}")
     if ref is None:
-        lines.append("(MPE2 is not installed: pip install mpe2 to measure the reference in the same run)")
+        lines.append(MPE2_MISSING)
     return "\n".join(lines)
 
 
@@ -120,7 +154,8 @@ def main(argv=None) -> int:
     print(report(results))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"steps": args.steps, "repeats": args.repeats, "steps_per_s": results}, fh, indent=2)
+            record = {"steps": args.steps, "repeats": args.repeats, "reference": reference(results)}
+            json.dump({**record, "steps_per_s": results}, fh, indent=2)
     return 0
 
 

@@ -111,3 +111,111 @@ def test_bench_quick(capsys):
     assert cli.main(["bench", "--steps", "200", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "coopfdi parallel, pymunk plant" in out and "steps/s" in out
+
+
+# ---------------------------------------------------------------- bench: the MPE2 reference, found by name
+
+_FAKE_SPREAD = """
+import numpy as np
+from gymnasium import spaces
+
+
+class _Spread:  # the ParallelEnv surface the bench uses, ending after max_cycles steps
+    def __init__(self, N=3, max_cycles=25, continuous_actions=True):
+        self.possible_agents = [f"agent_{i}" for i in range(N)]
+        self.agents, self.max_cycles, self.t = [], max_cycles, 0
+
+    def action_space(self, agent):
+        return spaces.Box(0.0, 1.0, (5,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        self.agents, self.t = list(self.possible_agents), 0
+        return {a: np.zeros(4) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        assert set(actions) == set(self.agents)
+        self.t += 1
+        done = self.t >= self.max_cycles
+        out = ({a: np.zeros(4) for a in self.agents}, {a: 0.0 for a in self.agents},
+               {a: False for a in self.agents}, {a: done for a in self.agents}, {a: {} for a in self.agents})
+        if done:
+            self.agents = []
+        return out
+
+    def close(self):
+        pass
+
+
+def parallel_env(**kwargs):
+    return _Spread(**kwargs)
+"""
+
+
+@pytest.fixture
+def fake_mpe2(tmp_path, monkeypatch):
+    """Install a fake ``mpe2`` package with the given simple_spread versions (a source line for a broken one)."""
+    import importlib
+
+    for name in [m for m in sys.modules if m == "mpe2" or m.startswith("mpe2.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def install(versions: dict[str, str]):
+        pkg = tmp_path / "mpe2"
+        pkg.mkdir()
+        (pkg / "__init__.py").write_text("")
+        for version, source in versions.items():
+            (pkg / f"{version}.py").write_text(source)
+        importlib.invalidate_caches()
+
+    yield install
+    for name in [m for m in sys.modules if m == "mpe2" or m.startswith("mpe2.")]:
+        del sys.modules[name]
+
+
+@pytest.mark.parametrize(
+    "versions,expected",
+    [
+        (("simple_spread_v4", "simple_spread_v3"), "simple_spread_v4"),  # the newest of those present
+        (("simple_spread_v4",), "simple_spread_v4"),  # mpe2 1.2
+        (("simple_spread_v3",), "simple_spread_v3"),  # mpe2 1.1
+    ],
+)
+def test_bench_finds_the_newest_simple_spread(fake_mpe2, versions, expected):
+    from coopfdi_env.cli import bench
+
+    fake_mpe2(dict.fromkeys(versions, _FAKE_SPREAD))
+    name, module = bench.mpe2_spread()
+    assert name == expected and module.__name__ == f"mpe2.{expected}"
+    assert bench.candidates()[-1][0] == f"MPE2 {expected}, N=3"
+
+
+def test_bench_without_mpe2(monkeypatch):
+    from coopfdi_env.cli import bench
+
+    monkeypatch.setitem(sys.modules, "mpe2", None)  # any import of mpe2 fails as if not installed
+    assert bench.mpe2_spread() is None
+    assert not any(name.startswith("MPE2") for name, _, _ in bench.candidates())
+    assert bench.MPE2_MISSING in bench.report({"coopfdi parallel, pymunk plant": 1000.0})
+
+
+def test_bench_a_broken_mpe2_is_not_a_missing_one(fake_mpe2):
+    from coopfdi_env.cli import bench
+
+    fake_mpe2({"simple_spread_v4": "import a_dependency_that_is_not_there\n"})
+    with pytest.raises(ModuleNotFoundError, match="a_dependency_that_is_not_there"):
+        bench.mpe2_spread()
+
+
+def test_bench_rows_beside_the_reference(fake_mpe2, tmp_path, capsys):
+    from coopfdi_env.cli import bench
+
+    fake_mpe2({"simple_spread_v4": _FAKE_SPREAD})
+    assert bench.main(["--steps", "60", "--repeats", "1", "--json", str(tmp_path / "b.json")]) == 0
+    rows = {line[:44].strip(): line[44:].split() for line in capsys.readouterr().out.splitlines()[1:]}
+    assert rows["MPE2 simple_spread_v4, N=3"][1] == "1.00"
+    ours = rows["coopfdi parallel, pymunk plant"]
+    ratio = float(ours[0]) / float(rows["MPE2 simple_spread_v4, N=3"][0])
+    assert float(ours[1]) == pytest.approx(ratio, rel=0.01, abs=0.0051)  # printed to 2 decimals
+    record = json.loads((tmp_path / "b.json").read_text())
+    assert record["reference"] == "MPE2 simple_spread_v4, N=3" and set(record["steps_per_s"]) == set(rows)
