@@ -110,14 +110,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     moment both faults stand diagnosed (frame.png; a meeting in progress if one follows), and
     summary.json.
     """
-
     import coopfdi_env
     from coopfdi_env.control.meeting import MeetingPolicy
     from coopfdi_env.runner.common import pyplot
     from coopfdi_env.runner.figures import plot_probabilities
     from coopfdi_env.sim.render import fault_label, judge, save_png
-    from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI
-    from coopfdi_env.wrappers.cooperative import find_diagnoser
+    from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
 
     out = Path(args.out)
     video = Path(args.video) if args.video else out / "demo.mp4"
@@ -156,30 +154,30 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 return False
         return any(sim.active_fault(i) is not None for i in range(len(agents)))
 
+    # The frame to keep: the latest diagnosis change until every active fault stands diagnosed
+    # right, then the first frame after that with a meeting under way (if any); the last frame
+    # if no diagnosis ever changed.
     writer = open_writer()
-    n_frames, frame, frame_t, frame_state = 0, None, 0.0, "first"
+    n_frames, frame, frame_t, frame_state = 0, None, 0.0, "unchanged"
     try:
         image = env.render()
         writer.append_data(image)
         n_frames += 1
-        frame = image
         while env.agents:
             obs, _, _, _, infos = env.step(policy(obs))
             changed = log.note(sim.time_s, infos)
             image = env.render()
             writer.append_data(image)
             n_frames += 1
-            if frame_state != "done":
-                if frame_state != "settled" and changed:
-                    frame, frame_t = image, sim.time_s  # the latest change, until the faults stand diagnosed
-                    if settled():
-                        frame_state = "settled"
-                elif frame_state == "settled" and diag.active_meetings:
-                    frame, frame_t, frame_state = image, sim.time_s, "done"  # and a meeting under way
+            if frame_state in ("unchanged", "changed") and changed:
+                frame, frame_t = image, sim.time_s
+                frame_state = "settled" if settled() else "changed"
+            elif frame_state == "settled" and diag.active_meetings:
+                frame, frame_t, frame_state = image, sim.time_s, "met"
     finally:
         writer.close()
         env.close()
-    if frame_state == "first":  # nothing happened: the last frame
+    if frame is None:
         frame, frame_t = image, sim.time_s
     save_png(frame, out / "frame.png")
 

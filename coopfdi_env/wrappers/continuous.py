@@ -37,6 +37,13 @@ Observation space
 Unchanged, or with ``observe=True`` each robot's observation is followed by 12 entries in [0, 1]:
 P(H0)..P(H7), then the probe state one-hot (idle, running, collision, confirmed).
 
+Rendering
+=========
+With the env's ``render_mode`` set, each robot's panel in the frame shows this layer as
+``layer 1``: the isolated fault (green when it is the robot's active fault, red when not, grey
+when none), an ``alarm`` chip while detected and not isolated, the probe state, and P(H0)..P(H7)
+as bars labelled H0..H7 (the legend names them), the isolated one outlined.
+
 Version history
 ===============
 * v0: initial release.

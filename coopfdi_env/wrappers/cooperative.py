@@ -37,6 +37,15 @@ Action space
 ============
 Unchanged: this layer only observes.
 
+Rendering
+=========
+With the env's ``render_mode`` set, each robot's panel in the frame shows this layer as
+``layer 2``: the sensor it finds faulty (as ``sonar_offset``, ``compass_stuck``, or the sensor
+alone while the kind is unknown; green, red or grey against the truth) and one chip per sensor,
+coloured by status (unknown grey, ok green, suspect amber, faulty red, with kind and magnitude
+once known); a meeting in progress is a dashed line between the two robots, labelled with the
+readings taken so far.
+
 Version history
 ===============
 * v0: initial release.
