@@ -151,13 +151,18 @@ def parallel_env(**kwargs):
 """
 
 
+def _forget_mpe2(monkeypatch):
+    """Drop any mpe2 imported already (a real one, where make bench installed it) for this test."""
+    for name in [m for m in sys.modules if m == "mpe2" or m.startswith("mpe2.")]:
+        monkeypatch.delitem(sys.modules, name)
+
+
 @pytest.fixture
 def fake_mpe2(tmp_path, monkeypatch):
     """Install a fake ``mpe2`` package with the given simple_spread versions (a source line for a broken one)."""
     import importlib
 
-    for name in [m for m in sys.modules if m == "mpe2" or m.startswith("mpe2.")]:
-        monkeypatch.delitem(sys.modules, name)
+    _forget_mpe2(monkeypatch)
     monkeypatch.syspath_prepend(str(tmp_path))
 
     def install(versions: dict[str, str]):
@@ -193,6 +198,7 @@ def test_bench_finds_the_newest_simple_spread(fake_mpe2, versions, expected):
 def test_bench_without_mpe2(monkeypatch):
     from coopfdi_env.cli import bench
 
+    _forget_mpe2(monkeypatch)
     monkeypatch.setitem(sys.modules, "mpe2", None)  # any import of mpe2 fails as if not installed
     assert bench.mpe2_spread() is None
     assert not any(name.startswith("MPE2") for name, _, _ in bench.candidates())
