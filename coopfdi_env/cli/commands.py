@@ -115,7 +115,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from coopfdi_env.runner.common import pyplot
     from coopfdi_env.runner.figures import plot_probabilities
     from coopfdi_env.sim.render import fault_label, judge, save_png
-    from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
+    from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser, find_layer
+    from coopfdi_env.wrappers.continuous import ContinuousLayer
+    from coopfdi_env.wrappers.cooperative import CooperativeLayer
 
     out = Path(args.out)
     video = Path(args.video) if args.video else out / "demo.mp4"
@@ -145,14 +147,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     log = _DemoLog(agents)
     log.note(0.0, infos)
 
+    layers = [find_layer(env, ContinuousLayer), find_layer(env, CooperativeLayer)]
+
+    def verdicts(i: int) -> dict[str, str | None]:  # what each layer names for robot i, as the frames show it
+        return {view.name: view.robots[i].verdict for view in (layer.overlay() for layer in layers)}
+
     def settled() -> bool:  # every active fault named right by some layer
-        for a in agents:
-            active = sim.active_fault(agents.index(a))
-            if active is not None and not any(
-                judge(v, active) == "right" for v in _verdicts(log.state[a]).values() if v is not None
-            ):
-                return False
-        return any(sim.active_fault(i) is not None for i in range(len(agents)))
+        active = [sim.active_fault(i) for i in range(len(agents))]
+        return any(f is not None for f in active) and all(
+            f is None or any(judge(v, f) == "right" for v in verdicts(i).values()) for i, f in enumerate(active)
+        )
 
     # The frame to keep: the latest diagnosis change until every active fault stands diagnosed
     # right, then the first frame after that with a meeting under way (if any); the last frame
@@ -187,10 +191,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         title = f"{a}: truth {fault_label(tr['fault'], tr['magnitude'])}"
         if tr["onset_s"] is not None:
             title += f" from {tr['onset_s']:.1f} s"
-        named = _verdicts(log.state[a])
-        title += f"; layer 1 isolated {named['layer1'] or 'nothing'}"
-        if named["layer2"] is not None:
-            title += f"; layer 2 found {named['layer2']}"
+        named = verdicts(agents.index(a))
+        title += f"; layer 1 isolated {named['layer 1'] or 'nothing'}"
+        if named["layer 2"] is not None:
+            title += f"; layer 2 found {named['layer 2']}"
         traces.append(
             {
                 "t_s": log.t_s,
@@ -212,7 +216,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     robots = {}
     for a in agents:
         state, tr = log.state[a], truth[a]
-        verdicts = _verdicts(state)
         active = sim.active_fault(agents.index(a))
         robots[a] = {
             "truth": {"fault": tr["fault"], "onset_s": tr["onset_s"], "magnitude": tr["magnitude"]},
@@ -231,7 +234,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 }
                 for sensor in ("sonar", "compass")
             },
-            "verdicts": {layer: {"named": v, "judged": judge(v, active)} for layer, v in verdicts.items()},
+            "verdicts": {
+                layer: {"named": v, "judged": judge(v, active)} for layer, v in verdicts(agents.index(a)).items()
+            },
         }
     summary = {
         "seed": args.seed,
@@ -274,16 +279,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"(t = {summary['frame_time_s']} s), {out / 'summary.json'}"
     )
     return 0
-
-
-def _verdicts(state: dict) -> dict[str, str | None]:
-    """The fault each layer names for a robot, from the demo's record of its diagnosis."""
-    layer2 = None
-    for sensor in ("sonar", "compass"):
-        status, kind = state[sensor]
-        if status == "faulty" and layer2 is None:
-            layer2 = sensor if kind is None else f"{sensor}_{kind}"
-    return {"layer1": state["isolated"], "layer2": layer2}
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -28,11 +28,11 @@ def test_demo_default_episode_shows_both_layers_at_work(tmp_path, capsys):
     compass = robots["robot_2"]["layer2"]["compass"]
     assert compass["status"] == "faulty" and compass["kind"] == "offset"
     assert compass["faulty_s"] == pytest.approx(11.0)
-    assert robots["robot_1"]["verdicts"]["layer1"] == {"named": "right_wheel_stuck", "judged": "right"}
-    assert robots["robot_2"]["verdicts"]["layer2"] == {"named": "compass_offset", "judged": "right"}
+    assert robots["robot_1"]["verdicts"]["layer 1"] == {"named": "right_wheel_stuck", "judged": "right"}
+    assert robots["robot_2"]["verdicts"]["layer 2"] == {"named": "compass_offset", "judged": "right"}
     assert robots["robot_0"]["verdicts"] == {
-        "layer1": {"named": None, "judged": "none"},
-        "layer2": {"named": None, "judged": "none"},
+        "layer 1": {"named": None, "judged": "none"},
+        "layer 2": {"named": None, "judged": "none"},
     }
     assert len(summary["meetings"]) >= 2 and all(len(m["robots"]) == 2 for m in summary["meetings"])
     assert any("layer 2: compass faulty" in what for _, agent, what in summary["timeline"] if agent == "robot_2")
