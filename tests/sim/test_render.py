@@ -748,7 +748,7 @@ def test_env_pickles_and_deep_copies_after_render(mode, no_wait):
 
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_fdi_stack_copies_after_render_and_draws_its_own_layers(how, scenes):
-    env = CooperativeFDI(coopfdi_env.parallel_env(render_mode="rgb_array"))
+    env = ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(render_mode="rgb_array")), probe="auto")
     env.reset(seed=3)
     env.render()
     clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
@@ -757,7 +757,7 @@ def test_fdi_stack_copies_after_render_and_draws_its_own_layers(how, scenes):
         env.step(actions)
         clone.step(actions)
     np.testing.assert_array_equal(clone.render(), env.render())
-    assert [o.name for o in scenes[-1].overlays] == ["layer 2"]
-    assert clone.unwrapped._overlay_sources == (clone.layer,)  # the copy's core draws the copy's layer
+    assert [o.name for o in scenes[-1].overlays] == ["layer 2", "layer 1"]
+    assert clone.unwrapped._overlay_sources == (clone.env.layer, clone.layer)  # the copy's core draws its layers
     env.close()
     clone.close()
