@@ -8,8 +8,8 @@ slot and the third robot idle), the same schedule for every robot, from the step
 robot counts its own steps from the episode's start; no message is needed). Per robot and step:
 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
-  (``MeetingPolicy._close_in``: the peer kept just outside the meeting tolerance, the gap closed
-  by the sonar to ``distance_m``), then face it squarely and hold until the meeting completes
+  (``MeetingPolicy._close_in``: turn toward the peer, close the gap by the camera's range to
+  ``distance_m``), then face it squarely and hold until the meeting completes
   (``done(i, j)``); then hold on to the end of the slot. A robot that has met its partner stays
   where it is, and the next slot's partner is near: once the team has gathered (a huddle), a
   meeting often completes about 1 s into its slot (traced episodes).
@@ -146,7 +146,6 @@ class HuddlePolicy(MeetingPolicy):
     def _set_target(self, i: int, j: int) -> None:
         if j != self.target[i]:
             self.target[i], self.unseen[i] = j, 0
-            self.gap_target[i] = float(self.rng.uniform(*self.p.distance_range_m))
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
@@ -192,5 +191,5 @@ class HuddlePolicy(MeetingPolicy):
             return self.wander.act(i, obs)
         self.unseen[i] = 0
         bearing, gap = peers[j]
-        wheels, arrived = self._close_in(i, bearing, gap)
+        wheels, arrived = self._close_in(bearing, gap)
         return self._rock(i) if arrived else wheels

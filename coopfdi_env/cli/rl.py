@@ -181,7 +181,10 @@ def format_table(summary: dict) -> str:
     )
     ret = summary["episode_return"]
     lines += [
-        f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}",
+        f"sensor faults isolated within the episode: {_fmt(summary['sensor_isolated'], percent=True)}; "
+        f"their robot met every peer after the onset: {_fmt(summary.get('sensor_met_all_peers'), percent=True)}, "
+        f"and of those isolated {_fmt(summary.get('sensor_isolated_met_all_peers'), percent=True)}, "
+        f"right {_fmt(summary.get('sensor_accuracy_met_all_peers'), percent=True)}",
         "layer 1 alone right (its isolation, whatever layer 2 adds): "
         + ", ".join(f"{cls} {_fmt(v, percent=True)}" for cls, v in summary["layer1_right"].items()),
         f"healthy sensors isolated as faulty (layer 2), per episode: "

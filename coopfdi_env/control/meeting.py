@@ -11,7 +11,7 @@ only (any coopfdi team env, wrapped or not, whose observation starts with the co
 
 It is built for the close-range meeting of ``CooperativeFDI`` (``meeting="close"``, the
 default): a meeting starts only when each robot sees the other fill its sonar cone, which at the
-robots' size means a gap of about 0.25-0.5 m and a bearing within a few degrees. The approach is
+robots' size (``cone_fill`` 0.6) means a gap under 0.26 m face to face, under 0.16 m at 2° off. The approach is
 driven by the **camera's range**, never by the sonar: the sonar is one of the sensors under
 test, and a faulty one must not decide where the test is made.
 
@@ -22,22 +22,22 @@ Per robot, a small state machine (its settings, in ``MeetingParams``, named in b
   (``scan_steps`` and a random part of half as many again: a scan with the camera that sets off
   in a new direction) and wander (``coopfdi_env.control.wander.WanderPolicy``: ahead, away from
   what the sonar sees, ``wander_steps``). Eligible: a peer this robot has not met in this cycle.
-* ``approach``: an eligible peer is in view; the nearest to the heading (smallest |bearing|;
-  ties to the lower index) becomes the target. The robot turns toward it and drives while it is
-  roughly ahead, by the camera's gap estimate (range minus the two radii, ``body_radius_m``), to a
-  gap drawn for this approach from ``distance_range_m``: briskly while far, slowly near, back when
-  too near. Only the robot of the pair with the lower index sets the gap (the other closes in
-  while the gap is beyond the range, then only faces its peer), so the two never chase each
-  other's targets. The gap varies from meeting to meeting so that a sonar stuck at some value
-  agrees with its peer only by coincidence. Arrived (the gap where it should be and the bearing
-  within ``align_deg``): ``hold``. Lost from view for
+* ``approach``: an eligible peer is in view; the one with the lowest index becomes the target
+  (every robot choosing by the same order, three robots never end up each waiting for the next
+  in a cycle, as "the peer nearest to my heading" lets them). The robot turns toward it and drives while it is
+  roughly ahead, by the camera's gap estimate (range minus the two radii, ``body_radius_m``), to
+  ``distance_m``: briskly while far, slowly near, back when too near. Both robots of the pair drive
+  to the same gap, so a robot that cannot drive (a stuck wheel) need only turn to face its peer.
+  Arrived (the gap within ``distance_tol_m`` and the bearing within ``align_deg``): ``hold``. Lost from view for
   ``lost_steps``: back to ``search``; not arrived after ``approach_steps``: give this peer up for
   now, as if met.
 * ``hold``: keep facing the peer (turn when |bearing| > ``align_deg``) and keep the gap (creep
   when it is off by more than ``distance_tol_m``), until ``done(i, target)`` says the meeting
-  completed, or ``hold_steps`` have passed (without a ``done`` callback the hold always lasts
-  ``hold_steps``). The peer out of view for ``lost_steps``: over. Either way the peer then counts
-  as met.
+  completed, or the robot's patience runs out: ``hold_steps`` and, with a ``done`` callback, a
+  random part of half as many again (unanswered, the peer faces someone else: three robots can
+  each face the next in a ring, and the random patience lets one of them give up first, turn to
+  the robot facing it, and meet). The peer out of view for ``lost_steps``: over. Either way the
+  peer then counts as met (for this cycle).
 * ``leave``: back off for ``back_steps``, then spin away for ``spin_away_steps``: the diagnoser
   counts one test per meeting until the pair separates, so leaving is also what makes the next
   meeting possible. Then ``search`` again.
@@ -45,7 +45,12 @@ Per robot, a small state machine (its settings, in ``MeetingParams``, named in b
 Rotation: after a hold with a peer the robot counts it as *met* and ignores it while it looks for
 the others; once it has met every peer the cycle starts again (with the last one still ignored,
 so that a pair does not meet twice in a row; with two robots, nobody). So each robot meets all
-its peers in turn, and the pairs rotate.
+its peers in turn, and the pairs rotate. Without a ``done`` callback a robot cannot tell a
+completed meeting from a peer that faced someone else, and counts both as met: three robots in a
+tight triangle can then cycle through two of the pairs (tests/control/test_meeting.py, seed 4).
+
+While approaching, a nearer peer in the way (by the camera) is passed on the side nearer the
+target, instead of being pushed and faced at close range.
 
 Deterministic given ``seed`` (the wander part and the spin directions draw from it). ``done``
 example, with the CooperativeFDI wrapper's diagnoser::
@@ -65,7 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopfdi_env._checks import positive_fields, real
+from coopfdi_env._checks import positive_fields
 
 from .wander import WanderPolicy
 
@@ -76,18 +81,20 @@ SEARCH, APPROACH, HOLD, LEAVE = "search", "approach", "hold", "leave"
 class MeetingParams:
     """The behaviour's settings (units in the names; steps are control steps of 0.1 s)."""
 
-    distance_range_m: tuple[float, float] = (0.15, 0.25)
-    """Gap to meet at, front to front, by the camera's range: drawn anew for every approach from
-    this range, near enough that the peer fills the sonar cone (the close-range meeting's
-    condition). The gap varies from meeting to meeting so that a sonar stuck at some value reads
-    right only by coincidence."""
-    distance_tol_m: float = 0.04
-    """Arrived when the camera's gap is within this of the drawn gap."""
+    distance_m: float = 0.18
+    """Gap to meet at, front to front, by the camera's range: near enough that the peer fills the
+    sonar cone (the close-range meeting's condition: at ``cone_fill`` 0.6 a gap up to 0.20 m with
+    the bearing within 1 deg), far enough that a negative sonar offset of 3 D_THs (0.15 m) still
+    reads above 0. Both robots of a pair drive to it, so either closes the gap when the other
+    cannot drive (a stuck wheel)."""
+    distance_tol_m: float = 0.02
+    """Arrived when the camera's gap is within this of ``distance_m``."""
     align_deg: float = 1.0
     """Facing the peer: |bearing| within this."""
-    hold_steps: int = 45
-    """Steps to hold facing the peer at most: the diagnoser's n_readings (5) and room for a late peer."""
-    speed: float = 0.6
+    hold_steps: int = 30
+    """Steps to hold facing an unanswering peer at least (with a ``done`` callback, plus a random part
+    of half as many again): the diagnoser's n_readings (5) and room for a late peer."""
+    speed: float = 0.9
     """Largest forward command, a fraction of the wheel-speed limit."""
     turn_gain_per_deg: float = 1.0 / 40.0
     """Turn command per degree of bearing error."""
@@ -114,16 +121,20 @@ class MeetingParams:
     camera bearing, remembered per peer) before the robot scans blindly."""
     body_radius_m: float = 0.10
     """The robots' radius (RobotParams.body_radius_m): the camera ranges a peer's centre."""
+    pass_margin_m: float = 0.05
+    """A nearer peer whose disc comes within this of the line to the target is in the way: the
+    approach steers past it (else the robot would push it, and face it at close range: a meeting
+    with the wrong peer)."""
+    detour_deg: float = 25.0
+    """The largest steer off the target's bearing when passing a peer (the camera sees +-30 deg)."""
 
     def __post_init__(self) -> None:
-        rng = self.distance_range_m
-        if not (isinstance(rng, tuple) and len(rng) == 2):
-            raise TypeError(f"MeetingParams.distance_range_m: expected a (low, high) tuple in m, got {rng!r}")
-        lo, hi = (real(v, "MeetingParams.distance_range_m") for v in rng)
-        if not 0.0 < lo <= hi:
-            raise ValueError(f"MeetingParams.distance_range_m: expected 0 < low <= high, got {rng!r}")
-        object.__setattr__(self, "distance_range_m", (lo, hi))
-        positive_fields(self, skip=("distance_range_m",))
+        positive_fields(self)
+        if self.distance_tol_m >= self.distance_m:
+            raise ValueError(
+                f"MeetingParams.distance_tol_m: expected less than distance_m ({self.distance_m!r}), "
+                f"got {self.distance_tol_m!r}"
+            )
 
 
 class MeetingPolicy:
@@ -167,7 +178,6 @@ class MeetingPolicy:
         self.last_bearing = [0.0] * n
         self.met: list[set[int]] = [set() for _ in range(n)]
         self.search_phase = ["scan"] * n
-        self.gap_target = [self.p.distance_range_m[0]] * n  # the gap robot i drives to, drawn per approach
         self.seen_deg: list[list[float | None]] = [[None] * n for _ in range(n)]  # peer j's world direction
         self.seen_step = [[-(10**9)] * n for _ in range(n)]
         self.steps = [0] * n
@@ -184,6 +194,22 @@ class MeetingPolicy:
             if obs[5 + 3 * k] > 0.5:
                 out[(i + 1 + k) % self.n] = (float(obs[6 + 3 * k]), float(obs[7 + 3 * k]) - two_r)
         return out
+
+    def _aim(self, peers: dict[int, tuple[float, float]], target: int) -> float:
+        """The bearing to steer by toward ``target``: its own, or, when a nearer peer stands in the
+        way (its disc within ``pass_margin_m`` of the line to the target), past that peer's side
+        nearer the target, at most ``detour_deg`` off the target so it stays in the camera's view."""
+        bearing, gap = peers[target]
+        clear = 2.0 * self.p.body_radius_m + self.p.pass_margin_m
+        for k, (b, g) in peers.items():
+            centre = g + 2.0 * self.p.body_radius_m
+            off = math.radians(b - bearing)
+            if k == target or g >= gap or math.cos(off) <= 0.0 or centre * abs(math.sin(off)) >= clear:
+                continue
+            side = 1.0 if bearing >= b else -1.0
+            past = b + side * math.degrees(math.asin(min(1.0, clear / centre)))
+            return bearing + float(np.clip(past - bearing, -self.p.detour_deg, self.p.detour_deg))
+        return bearing
 
     def _turn(self, bearing_deg: float) -> float:
         """Turn command (right wheel +, left wheel -) that turns CCW for a positive bearing."""
@@ -211,19 +237,15 @@ class MeetingPolicy:
         self.mode[i], self.target[i] = SEARCH, None
         self.search_phase[i], self.timer[i] = "scan", self._scan_length()
 
-    def _close_in(self, i: int, bearing: float, gap: float) -> tuple[np.ndarray, bool]:
-        """One step of robot i toward its target at ``bearing`` and camera ``gap``: (wheels, arrived).
+    def _close_in(self, bearing: float, gap: float) -> tuple[np.ndarray, bool]:
+        """One step toward the peer at ``bearing`` and camera ``gap``: (wheels, arrived).
 
-        Turns toward the peer; the robot of the pair with the lower index sets the gap: while the
-        peer is within ``drive_within_deg`` of its heading it drives to its drawn gap (briskly while
-        far, slowly near, back when too near); the other robot closes in only while the gap is
-        beyond the range's top, so that the two do not chase each other's targets. Arrived when the
-        gap is where it should be and the bearing is within ``align_deg``.
+        Turns toward the peer and, while it is within ``drive_within_deg`` of the heading, drives
+        to ``distance_m`` (briskly while far, slowly near, back when too near). Arrived when the
+        gap is within ``distance_tol_m`` and the bearing within ``align_deg``.
         """
         p = self.p
-        lo, hi = p.distance_range_m
-        want = self.gap_target[i] if i < self.target[i] else min(max(gap, lo), hi)
-        error = gap - want
+        error = gap - p.distance_m
         if abs(error) <= p.distance_tol_m and abs(bearing) <= p.align_deg:
             return self._wheels(0.0, 0.0), True
         forward = 0.0
@@ -254,9 +276,8 @@ class MeetingPolicy:
         if mode == SEARCH:
             eligible = {j: s for j, s in peers.items() if j not in self.met[i]}
             if eligible:
-                self.target[i] = min(eligible, key=lambda j: (abs(eligible[j][0]), j))
+                self.target[i] = min(eligible)  # the lowest index: no cycle of robots waiting for each other
                 self.mode[i], self.lost[i], self.timer[i] = APPROACH, 0, self.p.approach_steps
-                self.gap_target[i] = float(self.rng.uniform(*self.p.distance_range_m))
                 mode = APPROACH
             else:
                 recent = [
@@ -299,9 +320,13 @@ class MeetingPolicy:
             if self.timer[i] <= 0:  # cannot get there (something in the way): try the others first
                 self._finish_hold(i)
                 return self._wheels(0.0, 0.0)
-            wheels, arrived = self._close_in(i, bearing, gap)
-            if arrived:
-                self.mode[i], self.timer[i] = HOLD, self.p.hold_steps
+            aim = self._aim(peers, target)
+            wheels, arrived = self._close_in(aim, gap)
+            if arrived and aim == bearing:  # not while passing a peer in the way
+                patience = self.p.hold_steps
+                if self.done is not None:
+                    patience += int(self.rng.integers(0, self.p.hold_steps // 2 + 1))
+                self.mode[i], self.timer[i] = HOLD, patience
             return wheels
 
         # HOLD: keep facing the peer at the gap until the check completes
@@ -309,7 +334,7 @@ class MeetingPolicy:
         if (self.done is not None and self.done(i, target)) or self.timer[i] <= 0:
             self._finish_hold(i)
             return self._wheels(0.0, 0.0)
-        wheels, _ = self._close_in(i, bearing, gap)
+        wheels, _ = self._close_in(bearing, gap)
         return wheels
 
     def __call__(self, observations: dict) -> dict:

@@ -102,7 +102,9 @@ says nothing of the offset's size and is left out. Supporting evidence
 have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
 (false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
 its tests is ``stuck`` even when its differences happen to agree (a stuck sonar meeting peers
-at nearly the same distance twice). Until there are two differences, ``kind`` stays None.
+at nearly the same distance twice). Until there are two differences, ``kind`` stays None; in
+the close-range meeting, one test in which the faulty robot's readings were all one value (not
+pinned at 0 m) makes it ``stuck`` at once.
 """
 
 from __future__ import annotations
@@ -185,7 +187,7 @@ class CoopParams:
     meeting: str = "paper"
     """How two robots meet: ``"paper"`` (section 4, the handshake above) or ``"close"`` (close range
     by the camera, samples voided while a third robot is in a sonar cone; the module docstring)."""
-    cone_fill: float = 0.75
+    cone_fill: float = 0.6
     """``meeting="close"``: both robots must see the peer fill their sonar cone: at the peer's centre
     distance D (the camera's range) the cone's outermost ray, |bearing| + the half-angle off the
     peer's direction, passes within ``cone_fill`` x the peer's radius of its centre,

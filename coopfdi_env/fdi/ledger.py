@@ -117,11 +117,16 @@ class SensorLedger:
         self.status = new
 
     def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
-        """Offset or stuck, from c's tests since onset against ok peers (section 4.1)."""
+        """Offset or stuck, from c's tests since onset against ok peers (section 4.1); with
+        ``constant_isolates``, one test whose readings from c were all one value, and not pinned at
+        the sonar's 0 m, says stuck alone (a sensor with noise never repeats a reading exactly)."""
         diffs, flats = [], []
         for t in self.tests[onset_index:]:
             if c not in (t.i, t.j):
                 continue
+            side = 0 if t.i == c else 1
+            if self.constant_isolates and t.constant[side] and not t.saturated[side]:
+                return "stuck", None
             peer = t.j if t.i == c else t.i
             if status[peer].status != "ok" or t.saturated[0 if t.i == c else 1]:
                 continue

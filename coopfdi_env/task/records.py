@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -59,6 +59,7 @@ class RobotRecord:
     misdiagnosed_collisions: int = 0  # layer-1 isolations on a fault-free wheel soon after a contact
     meetings: int = 0
     repeat_meetings: int = 0  # meetings with the same partner as this robot's previous one
+    peers_met_after_onset: list[int] = field(default_factory=list)  # peers of meetings completed after the onset
     episode_return: float = 0.0
     end_s: float | None = None  # the time of the episode's last step so far
     false_alarm: bool = False  # layer 1 isolated during normal operation, before any fault of this robot began
@@ -140,6 +141,10 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
       to the episode's end (right-censored); the same robots for every policy, so comparable
       across policies; ``overall`` over every class.
     * ``sensor_isolated``: share of sensor faults whose sensor ends ``faulty`` (kind or not).
+    * ``sensor_met_all_peers``: share of sensor faults whose robot completed a meeting with every
+      peer after the onset (what the paper's rules need to isolate; the opportunity the meeting
+      behaviour gave); ``sensor_isolated_met_all_peers`` and ``sensor_accuracy_met_all_peers``:
+      the isolated share and the accuracy over those robots.
     * ``layer1_right[class]``, for the classes layer 1 diagnoses (slip, stuck, encoder): share of
       those robots whose layer-1 isolation at the end names their fault and was not a false alarm,
       whatever layer 2 adds. A robot right here but not in ``accuracy`` has a healthy sensor
@@ -178,6 +183,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
     sensor = [r for r in robots if r.fault in SENSOR_FAULTS]
+    met_all = [r for ep in episodes for r in ep if r.fault in SENSOR_FAULTS and len(r.peers_met_after_onset) == len(ep) - 1]
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
     return {
         "episodes": len(episodes),
@@ -189,6 +195,11 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "sensor_isolated": _mean(
             [(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty" for r in sensor]
         ),
+        "sensor_met_all_peers": _mean([r in met_all for r in sensor]),
+        "sensor_isolated_met_all_peers": _mean(
+            [(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty" for r in met_all]
+        ),
+        "sensor_accuracy_met_all_peers": _mean([r.correct for r in met_all]),
         "layer1_right": layer1,
         "false_sensor_isolations_per_episode": sum(
             rep["status"] == "faulty" and sensor != sensor_of(r.fault)

@@ -41,11 +41,10 @@ def test_a_robot_approaches_faces_and_then_rocks_in_place():
     h = HuddleParams(slot_steps=40, rock_speed=0.6, rock_steps=5)
     policy = HuddlePolicy(3, huddle=h, done=lambda i, j: False, seed=0)
     policy.steps[0] = h.slot_steps  # slot 1: robot 0 meets robot 2, its peer 1
-    far = policy.act(0, _core({1: (9.0, 1.7)}, sonar=0.1))  # the sonar's reading plays no part
-    assert far[0] > far[1] > 0 and far[0] - far[1] == pytest.approx(2 * 9.0 / 40)  # ahead, turning toward it
-    assert (far[0] + far[1]) / 2 == pytest.approx(0.6)  # far: at full approach speed
-    gap = policy.gap_target[0]  # robot 0 (the lower index) sets the pair's gap, drawn in the range
-    assert 0.15 <= gap <= 0.25
+    far = policy.act(0, _core({1: (3.0, 1.7)}, sonar=0.1))  # the sonar's reading plays no part
+    assert far[0] > far[1] > 0 and far[0] - far[1] == pytest.approx(2 * 3.0 / 40)  # ahead, turning toward it
+    assert (far[0] + far[1]) / 2 == pytest.approx(policy.p.speed)  # far: at full approach speed
+    gap = policy.p.distance_m  # both robots of the pair drive to the same gap, by the camera's range
     near = policy.act(0, _core({1: (3.0, gap + 0.2)}))
     assert near[0] == -near[1] and near[0] > 0  # at the gap: turns to face the peer, counter-clockwise
     rock = [policy.act(0, _core({1: (0.5, gap + 0.2)})) for _ in range(8)]
@@ -115,7 +114,7 @@ def test_no_rocking_holds_still():
     policy = HuddlePolicy(3, huddle=HuddleParams(rock_speed=0.0), seed=0)
     policy.steps[0] = 40
     policy.act(0, _core({1: (9.0, 1.0)}))
-    gap = policy.gap_target[0]
+    gap = policy.p.distance_m
     assert np.array_equal(policy.act(0, _core({1: (0.5, gap + 0.2)})), [0.0, 0.0])
 
 

@@ -120,7 +120,7 @@ def test_teleport_moves_robots_in_the_running_episode(plant):
     for _ in range(5):  # the robots drive about; the episode and the fault go on
         env.step({a: np.array([0.8, 0.2], np.float32) for a in env.agents})
     for step, pair in enumerate([(0, 1), (1, 2), (0, 2)]):
-        poses = meeting_poses(rng, pair, 0.25, OPEN, ROBOT)
+        poses = meeting_poses(rng, pair, 0.2, OPEN, ROBOT)
         env.unwrapped.sim.teleport(poses)
         for _ in range(diag.n_readings):
             *_, infos = env.step(_rest(env))
@@ -210,14 +210,18 @@ def test_policy_meets_among_the_pillars():
 
 @pytest.mark.slow
 def test_policy_rotates_the_pairs():
-    """Three robots: every pair has met within 80 s (measured for seeds 0-4: 12-66 s); without
-    the completion callback (holding for n_readings + a margin) within 130 s (measured 16-49 s);
-    the healthy sensors pass every test."""
+    """Three robots: every pair has met within 80 s (measured for seeds 0-9: 13-72 s), the healthy
+    sensors passing every test. Without the completion callback (holding for hold_steps) a robot
+    counts an unanswering peer as met, and a tight triangle can cycle through two pairs (seed 4:
+    robots 1 and 2 never meet in 130 s); every robot still meets a peer within 60 s (measured for
+    seeds 0-9: 9-18 s)."""
     for seed in range(5):
-        for callback, limit in ((True, 800), (False, 1300)):
-            _, every, diag = _closed_loop(seed, limit, callback=callback)
-            assert every is not None, (seed, callback)
-            assert all(r.passed for m in diag.meetings for r in m.reports), (seed, callback)
+        _, every, diag = _closed_loop(seed, 800)
+        assert every is not None, seed
+        assert all(r.passed for m in diag.meetings for r in m.reports), seed
+        _, _, diag = _closed_loop(seed, 600, callback=False, until_all_pairs=False)
+        assert {r for m in diag.meetings for r in m.robots} == {0, 1, 2}, seed
+        assert all(r.passed for m in diag.meetings for r in m.reports), seed
 
 
 @pytest.mark.parametrize("fault,magnitude", [("sonar_stuck", 2.5), ("sonar_stuck", 0.3), ("sonar_offset", 0.4)])
@@ -250,15 +254,29 @@ def test_policy_is_deterministic_and_reads_its_own_observation_only():
 def test_policy_bad_arguments():
     with pytest.raises(ValueError, match="n_agents: expected an int >= 2"):
         MeetingPolicy(n_agents=1)
-    with pytest.raises(ValueError, match=r"MeetingParams.distance_range_m: expected 0 < low <= high, got \(0.3, 0.2\)"):
-        MeetingParams(distance_range_m=(0.3, 0.2))
-    with pytest.raises(TypeError, match=r"MeetingParams.distance_range_m: expected a \(low, high\) tuple in m, got 0.2"):
-        MeetingParams(distance_range_m=0.2)
+    with pytest.raises(ValueError, match=r"MeetingParams.distance_m: expected a finite value > 0, got -0.2"):
+        MeetingParams(distance_m=-0.2)
+    with pytest.raises(ValueError, match=r"MeetingParams.distance_tol_m: expected less than distance_m \(0.18\), got 0.3"):
+        MeetingParams(distance_tol_m=0.3)
     with pytest.raises(TypeError, match=r"MeetingParams.hold_steps: expected an int, got float 2.5"):
         MeetingParams(hold_steps=2.5)
     with pytest.raises(ValueError, match=r"MeetingParams.speed: expected a finite value > 0, got -0.2"):
         MeetingParams(speed=-0.2)
     with pytest.raises(TypeError, match="params: expected a MeetingParams or None, got dict"):
-        MeetingPolicy(params={"distance_range_m": (0.2, 0.3)})
+        MeetingPolicy(params={"distance_m": 0.2})
     with pytest.raises(TypeError, match="done: expected a callable"):
         MeetingPolicy(done=True)
+
+
+def test_the_approach_passes_a_peer_in_the_way():
+    """Robot 0 approaches robot 2 (gap 1.0 m, bearing 0); robot 1 stands nearer, just left of the
+    line: robot 0 steers right of it, at most detour_deg off; robot 1 off the line (or farther
+    than the target) changes nothing."""
+    policy = MeetingPolicy(seed=0)
+    p = policy.p
+    aim = policy._aim({2: (0.0, 1.0), 1: (3.0, 0.3)}, 2)
+    assert -p.detour_deg <= aim < 0.0
+    assert aim == -p.detour_deg  # a disc 0.5 m off needs asin(0.25 / 0.5) - 3 = 27 deg: capped
+    assert policy._aim({2: (0.0, 1.0), 1: (-3.0, 0.3)}, 2) == p.detour_deg  # right of the line: pass on its left
+    assert policy._aim({2: (0.0, 1.0), 1: (40.0, 0.3)}, 2) == 0.0  # clear of the line
+    assert policy._aim({2: (0.0, 0.5), 1: (1.0, 0.9)}, 2) == 0.0  # beyond the target

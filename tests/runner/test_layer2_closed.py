@@ -132,10 +132,11 @@ def test_a_pillar_wedged_between_two_close_robots_voids_the_sonar_test():
 
 
 def test_a_third_robot_in_a_sonar_cone_voids_the_samples_and_moving_it_away_lets_the_test_pass():
-    """Robots 0 and 1 0.3 m apart face each other; robot 2 stands beside the line between them,
-    inside robot 0's sonar cone and nearer than robot 1, and robot 0's camera sees it there: no
-    sample is taken, so no test is made. Moved away, the meeting completes and both tests pass."""
-    poses = {"robot_0": (1.0, 2.0, 0.0), "robot_1": (1.5, 2.0, 180.0), "robot_2": (1.25, 2.12, 0.0)}
+    """Robots 0 and 1 0.2 m apart face each other; robot 2 stands beside the line between them,
+    its disc inside robot 0's sonar cone and nearer than robot 1, and robot 0's camera sees it
+    there: no sample is taken, so no test is made. Moved away, the meeting completes and both
+    tests pass."""
+    poses = {"robot_0": (1.0, 2.0, 0.0), "robot_1": (1.4, 2.0, 180.0), "robot_2": (1.2, 2.11, 0.0)}
     env = CooperativeFDI(coopfdi_env.parallel_env(noise=SILENT_RANGE, arena=ArenaParams(n_obstacles=0)))
     env.reset(seed=0, options={"faults": [], "poses": poses})
     sim, diag = env.unwrapped.sim, find_diagnoser(env)
@@ -158,7 +159,7 @@ def _close(**kw):
     return CooperativeDiagnoser(3, NoiseParams(camera_bearing_deg=0.0), CoopParams(meeting="close", **kw))
 
 
-def _readings(gap_0=0.25, gap_1=0.25, bearing=0.0, sonar=(0.25, 0.25), third=None):
+def _readings(gap_0=0.2, gap_1=0.2, bearing=0.0, sonar=(0.2, 0.2), third=None):
     """Robots 0 and 1 facing each other; ``third``: (bearing, gap) of robot 2 in robot 0's camera."""
     from coopfdi_env.fdi.messages import Reading
 
@@ -174,17 +175,17 @@ def _readings(gap_0=0.25, gap_1=0.25, bearing=0.0, sonar=(0.25, 0.25), third=Non
 
 def test_the_close_meeting_needs_the_peer_to_fill_both_cones():
     """D sin(half-angle + |bearing|) <= cone_fill x radius, D the centre distance from the camera:
-    at 0.75 x 0.10 m and 7.5 deg, an aligned peer fills the cone up to a gap of 0.375 m; at a
-    2 deg bearing up to 0.254 m."""
+    at 0.6 x 0.10 m and 7.5 deg, an aligned peer fills the cone up to a gap of 0.26 m; at a 2 deg
+    bearing up to 0.16 m."""
     d = _close()
-    for gap, bearing, meets in ((0.37, 0.0, True), (0.39, 0.0, False), (0.25, 2.0, True), (0.26, 2.0, False)):
+    for gap, bearing, meets in ((0.25, 0.0, True), (0.27, 0.0, False), (0.155, 2.0, True), (0.17, 2.0, False)):
         d.reset()
         d.step(_readings(gap, gap, bearing))
         assert bool(d.active_meetings) == meets, (gap, bearing)
     d.reset()
-    d.step(_readings(0.25, 0.9))  # one robot's camera ranges the other far: no meeting
+    d.step(_readings(0.15, 0.9))  # one robot's camera ranges the other far: no meeting
     assert not d.active_meetings
-    assert math.isclose(0.075 / math.sin(math.radians(7.5)) - 0.2, 0.3746, abs_tol=1e-3)
+    assert math.isclose(0.06 / math.sin(math.radians(7.5)) - 0.2, 0.2597, abs_tol=1e-3)
 
 
 def test_a_third_robot_in_the_cone_voids_the_step_unless_clearly_farther():
@@ -200,7 +201,7 @@ def test_a_third_robot_in_the_cone_voids_the_step_unless_clearly_farther():
 def test_a_sonar_test_is_void_only_when_both_sonars_read_short():
     """Both sonars far below both cameras: void. One sonar short (a negative offset, or stuck
     low): a failed test, as ever, so that no single faulty sonar can void its own test."""
-    for sonar, void, passed in (((0.1, 0.1), True, True), ((0.1, 0.25), False, False), ((0.25, 0.25), False, True)):
+    for sonar, void, passed in (((0.1, 0.1), True, True), ((0.1, 0.2), False, False), ((0.2, 0.2), False, True)):
         d = _close()
         for _ in range(d.n_readings):
             d.step(_readings(sonar=sonar))
@@ -208,3 +209,18 @@ def test_a_sonar_test_is_void_only_when_both_sonars_read_short():
         assert m.reports[0].void == void and m.reports[2].void == void, sonar
         assert m.reports[0].passed == passed, sonar
     assert false_alarm_rate(0.02, 0.02, 0.05, 5) < 1e-4  # the design: a healthy pair fails below 1e-4
+
+
+def test_one_meeting_with_constant_readings_names_a_stuck_sensor():
+    """The close-range meeting: robot 0's sonar reads one value n times over (stuck), robot 1's is
+    noisy: after that one meeting robot 0's sonar is faulty and stuck, robot 1's ok. Pinned at 0 m
+    (an offset below minus the gap reads so too), the kind is left open."""
+    rng = np.random.default_rng(3)
+    for stuck, kind in ((0.5, "stuck"), (0.0, None)):
+        d = _close()
+        for _ in range(d.n_readings):
+            d.step(_readings(sonar=(stuck, 0.2 + 0.02 * rng.standard_normal())))
+        (m,) = d.meetings
+        assert m.reports[0].constant and not m.reports[2].constant
+        assert d.report(0)["sonar"] == {"status": "faulty", "kind": kind, "magnitude": None}
+        assert d.report(1)["sonar"]["status"] == "ok"

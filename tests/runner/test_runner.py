@@ -69,7 +69,9 @@ def test_quick_end_to_end(quick, capsys):
     assert "`cusum`" in report  # the detector comparison row
     lines = (quick / "runs.jsonl").read_text().splitlines()
     assert json.loads(lines[0])["type"] == "header"
-    assert len(lines) - 1 == res["execution"]["new_runs"] == 24 * 2 + 24 * 2 + 24 + 2  # l1, l2 (2 counts), bumper
+    # l1 (2 plants), l2 (2 counts), bumper, pairwise (2 counts), the closed loop (6, --quick)
+    assert len(lines) - 1 == res["execution"]["new_runs"] == 24 * 2 + 24 * 2 + 24 + 2 + 6
+    assert "Layer 2 in closed loop" in report
 
 
 def test_results_schema(quick):
@@ -96,6 +98,11 @@ def test_results_schema(quick):
         assert "confusion_percent" in sec["bumper"] or "skipped" in sec["bumper"]
     assert res["plants"]["kinematic"]["layer2"]["measured_on"] == "pymunk"
     assert "no contact dynamics" in res["plants"]["kinematic"]["bumper"]["skipped"]
+    closed = res["plants"]["pymunk"]["layer2_closed"]
+    assert closed["runs"] == res["config"]["closed_runs"] == 6 and len(closed["confusion_percent"]) == 5
+    assert closed["approach_to_test_s"]["n"] >= closed["runs"] and closed["approach_to_test_s"]["median"] > 0.4
+    assert closed["healthy_pair_tests"] > 0 and "skipped" in res["plants"]["kinematic"]["layer2_closed"]
+    assert res["config"]["closed_params"]["meeting"] == "close" and res["config"]["layer2_params"]["meeting"] == "paper"
     assert len(res["plants"]["pymunk"]["bumper"]["confusion_percent"]) == 2
     for sc in ("eq14", "paper"):
         diag, _ = pairwise_setup(res["config"], sc)

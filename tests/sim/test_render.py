@@ -682,7 +682,7 @@ def _fdi_episode(mode, steps=40):
     ]
     trace, frames = [env.reset(seed=7, options={"faults": faults})], []
     sim = env.unwrapped.sim
-    sim.teleport(meeting_poses(np.random.default_rng(1), (0, 2), 0.6, sim.arena, sim.robot, layout=sim.layout))
+    sim.teleport(meeting_poses(np.random.default_rng(1), (0, 2), 0.18, sim.arena, sim.robot, layout=sim.layout))
     actions = {"robot_0": np.zeros(2, np.float32), "robot_1": np.full(2, 0.6, np.float32)}
     actions["robot_2"] = actions["robot_0"]
     while env.agents:
@@ -711,7 +711,7 @@ def test_meeting_in_progress_is_a_link(scenes):
     env = ContinuousFDI(CooperativeFDI(coopfdi_env.parallel_env(render_mode="rgb_array", noise="paper_layer2")))
     env.reset(seed=5, options={"faults": []})
     sim = env.unwrapped.sim
-    sim.teleport(meeting_poses(np.random.default_rng(0), (0, 1), 0.5, sim.arena, sim.robot, layout=sim.layout))
+    sim.teleport(meeting_poses(np.random.default_rng(0), (0, 1), 0.18, sim.arena, sim.robot, layout=sim.layout))
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     env.step(rest)
     env.step(rest)

@@ -77,7 +77,12 @@ def test_gym_make_stack_and_spaces():
     obs, *_, info = env.step(env.action_space.sample())
     assert env.observation_space.contains(obs)
     # the constructor arguments are recorded for Gymnasium's wrapper stack: gym.make(spec) rebuilds it
-    assert env.spec.additional_wrappers[-1].kwargs == {"sample_count": None, "observe": True, "params": None}
+    assert env.spec.additional_wrappers[-1].kwargs == {
+        "sample_count": None,
+        "observe": True,
+        "params": None,
+        "meeting": "close",
+    }
     rebuilt = gym.make(env.spec)
     assert type(rebuilt) is type(env) and rebuilt.observation_space == env.observation_space
     assert np.array_equal(rebuilt.reset(seed=3)[0], env.reset(seed=3)[0])
@@ -93,7 +98,7 @@ def test_observe_features_follow_a_meeting():
     assert all(np.array_equal(o[11:19], unknown) for o in obs.values())
     sim = env.unwrapped.sim
     env.unwrapped.sim.teleport(
-        meeting_poses(np.random.default_rng(0), (0, 1), 0.25, sim.arena, sim.robot, layout=sim.layout)
+        meeting_poses(np.random.default_rng(0), (0, 1), 0.2, sim.arena, sim.robot, layout=sim.layout)
     )
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _ in range(find_diagnoser(env).n_readings):
@@ -102,9 +107,9 @@ def test_observe_features_follow_a_meeting():
     ok = np.array([0, 1, 0, 0] * 2, np.float32)
     assert np.array_equal(obs["robot_0"][11:19], ok) and np.array_equal(obs["robot_1"][11:19], ok)
     assert np.array_equal(obs["robot_2"][11:19], unknown)
-    # robot_0's peer 0 is robot_1: in view, nearly dead ahead, and ranged by the sonar at ~0.25 m
+    # robot_0's peer 0 is robot_1: in view, nearly dead ahead, and ranged by the sonar at ~0.2 m
     in_view, bearing, distance = obs["robot_0"][19:22]
-    assert in_view == 1.0 and abs(bearing) <= 1.1 and distance == pytest.approx(0.25, abs=0.1)
+    assert in_view == 1.0 and abs(bearing) <= 1.1 and distance == pytest.approx(0.2, abs=0.1)
     assert obs["robot_0"][24] == sim.robot.sonar_range_m  # robot_2 is not ahead: the sonar's range
 
 
@@ -154,7 +159,7 @@ def test_info_contract_every_step():
     sim, rng = env.unwrapped.sim, np.random.default_rng(1)
     rest = {a: np.zeros(2, np.float32) for a in env.agents}
     for _k, pair in enumerate([(0, 1), (1, 2), (0, 2)] * 2):
-        env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.25, sim.arena, sim.robot, layout=sim.layout))
+        env.unwrapped.sim.teleport(meeting_poses(rng, pair, 0.2, sim.arena, sim.robot, layout=sim.layout))
         for _ in range(6):
             for _a, info in infos.items():
                 assert set(info) == {"truth", "fdi"} and set(info["fdi"]) == {"cooperative"}
@@ -422,13 +427,17 @@ def test_the_papers_sample_counts_fail_more_healthy_tests(healthy_eq14, healthy_
     assert paper > sum(r.healthy_test_failures for r in healthy_eq14)
 
 
+@pytest.mark.parametrize("meeting", ["paper", "close"])
 @pytest.mark.parametrize("fault", SENSOR_FAULTS)
-def test_two_robots_only_leave_both_suspect_never_faulty(fault):
+def test_two_robots_only_leave_both_suspect_never_faulty(fault, meeting):
     """Only robots 0 and 1 ever meet (six times): a fault on either leaves both suspect, never
-    faulty, at every step; robot 2, never tested, stays unknown."""
+    faulty, at every step; robot 2, never tested, stays unknown. The one exception, in the
+    close-range meeting only: a stuck sensor reads one constant, which is evidence against that
+    robot alone, so it is isolated (its peer ends ok) even with two robots."""
     sensor = fault.split("_")[0]
+    self_evident = meeting == "close" and fault.endswith("_stuck")
     for seed, faulty in ((0, 0), (1, 1)):
-        env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"))
+        env = CooperativeFDI(coopfdi_env.parallel_env(noise="paper_layer2"), meeting=meeting)
         magnitude = {"sonar_offset": 0.3, "sonar_stuck": 2.2, "compass_offset": -2.5, "compass_stuck": 40.0}[fault]
         _, infos = env.reset(
             seed=seed,
@@ -437,7 +446,7 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
         sim, diag, rng = env.unwrapped.sim, find_diagnoser(env), np.random.default_rng(seed)
         rest = {a: np.zeros(2, np.float32) for a in env.agents}
         for _ in range(6):
-            poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.15, 0.3)), sim.arena, sim.robot, layout=sim.layout)
+            poses = meeting_poses(rng, (0, 1), float(rng.uniform(0.12, 0.2)), sim.arena, sim.robot, layout=sim.layout)
             away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a != "robot_2"}
             env.unwrapped.sim.teleport({**poses, **away})  # back to back for a step: the pair separates
             for pose in (None, poses):
@@ -445,13 +454,18 @@ def test_two_robots_only_leave_both_suspect_never_faulty(fault):
                     env.unwrapped.sim.teleport(pose)
                 for _ in range(diag.n_readings if pose is not None else 1):
                     *_, infos = env.step(rest)
-                    assert all(
+                    assert self_evident or all(
                         infos[a]["fdi"]["cooperative"][s]["status"] != "faulty"
                         for a in env.agents
                         for s in ("sonar", "compass")
                     )
         assert len(diag.meetings) == 6 and all(m.robots == (0, 1) for m in diag.meetings)
         reports = [infos[a]["fdi"]["cooperative"][sensor] for a in env.agents]
+        if self_evident:
+            expected = ["ok", "ok", "unknown"]
+            expected[faulty] = "faulty"
+            assert [r["status"] for r in reports] == expected and reports[faulty]["kind"] == "stuck", reports
+            continue
         assert [r["status"] for r in reports] == ["suspect", "suspect", "unknown"], (fault, reports)
         assert all(r["kind"] is None and r["magnitude"] is None for r in reports)
 

@@ -195,8 +195,8 @@ class Scenario:
         rng = np.random.default_rng(7)
         if self.n > 1:
             teleports = {
-                2: meeting_poses(rng, (1, 2), 0.25, sim.arena, sim.robot, layout=sim.layout),
-                24: meeting_poses(rng, (1, 0), 0.25, sim.arena, sim.robot, layout=sim.layout),
+                2: meeting_poses(rng, (1, 2), 0.18, sim.arena, sim.robot, layout=sim.layout),
+                24: meeting_poses(rng, (1, 0), 0.18, sim.arena, sim.robot, layout=sim.layout),
             }
         else:
             x, y, phi = sim.plant.pose[0]

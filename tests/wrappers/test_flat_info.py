@@ -188,7 +188,7 @@ def test_flat_values_are_the_nested_infos(probe):
         if step % 6 == 0:  # the three pairs meet in turn, twice
             pair = [(0, 1), (1, 2), (0, 2)][(step // 6) % 3]
             sim = nested.unwrapped.sim
-            poses = meeting_poses(rng, pair, 0.25, sim.arena, sim.robot, layout=sim.layout)
+            poses = meeting_poses(rng, pair, 0.18, sim.arena, sim.robot, layout=sim.layout)
             for e in (nested, flat):
                 e.unwrapped.sim.teleport(poses)
         for agent in nested.possible_agents:
