@@ -32,18 +32,17 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   rocking at 0.6, 1.4 s and 2.9 s (9 of 10). A left wheel stuck was confirmed 1.7 s after its
   onset with either.
 
-Measured on the 400 validation episodes (README, "The RL task and baseline"), inside
-``agents.scripted`` (variant ``scripted-huddle``): about twice as many meetings per episode as
-with ``MeetingPolicy``, about seven in ten of them with the previous partner again
-(the idle robot's approach often completes the next slot's meeting ahead of time, and the slot
-then repeats it); the
-share of healthy sonar tests that fail is the same, about 7 % (58 of 794 against 29 of 368 on
-200 episodes: a pillar or the third robot in one sonar's cone).
+Measured on validation block 1 (200 episodes, seeds 300000-300199; docs/layer2_closed_loop.md),
+inside ``agents.scripted`` (variant ``scripted-huddle``), with the close-range meeting: 3.3
+meetings per episode (1.0 robot-meetings with the previous partner again: the idle robot's
+approach often completes the next slot's meeting ahead of time, and the slot then repeats it)
+against 3.1 for ``scripted``; 73 % of sensor faults isolated within the episode (68 %); no
+healthy sensor isolated.
 
 Known limits: a robot with a stuck wheel cannot turn to face its partner (layer 1 isolates that
 fault anyway), so its slots are lost; a team that never gathers (peers out of the cameras' 3 m,
-behind pillars) meets little: on validation block 1, 30 of 200 episodes had at most one meeting,
-and 21 of 169 faulty sensors were never tested.
+behind pillars) meets little: on that block, the faulty robot met every peer after the onset for
+43 % of the sensor faults.
 
 Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.
 """
