@@ -12,6 +12,7 @@ Layer 2, cooperative FDI (paper section 4):
 
 * :mod:`~coopfdi_env.fdi.pairwise`: the pairwise tests and their statistics (eqs. 14-18);
 * :mod:`~coopfdi_env.fdi.messages`: readings, messages and test reports;
+* :mod:`~coopfdi_env.fdi.node`: one robot's side of a meeting (its readings, message and tests);
 * :mod:`~coopfdi_env.fdi.ledger`: the coordination layer's statuses;
 * :mod:`~coopfdi_env.fdi.cooperative`: ``CooperativeDiagnoser``, meetings and tests for a team.
 

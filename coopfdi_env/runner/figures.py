@@ -18,7 +18,7 @@ import numpy as np
 
 from coopfdi_env.fdi.models import HYPOTHESES
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
-from coopfdi_env.sim.render import BAR_COLOURS
+from coopfdi_env.sim.scene import BAR_COLOURS
 
 from .common import pyplot
 from .config import ReproduceConfig

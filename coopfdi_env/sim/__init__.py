@@ -8,7 +8,8 @@
 * :mod:`~coopfdi_env.sim.faults`: the fault catalogue and the per-episode fault distribution;
 * :mod:`~coopfdi_env.sim.core`: ``TeamSim``, one team's episode, which the envs adapt;
 * :mod:`~coopfdi_env.sim.envs`: the PettingZoo parallel env and the two Gymnasium envs (their manual);
-* :mod:`~coopfdi_env.sim.render`: the pygame renderer and the plain data it draws (the scene, the FDI overlays).
+* :mod:`~coopfdi_env.sim.scene`: the plain data the renderer draws (the scene, the FDI overlays, the palette);
+* :mod:`~coopfdi_env.sim.render`: the pygame renderer (with :mod:`~coopfdi_env.sim.draw`, its drawing primitives).
 
 Nothing here knows of the FDI layers; they are wrappers over these envs (``coopfdi_env.wrappers``).
 """

@@ -53,10 +53,6 @@ Without overlays the frame is the arena alone, as above. The panel has one block
 The renderer only draws what the overlays say: the layers decide the text, the tones and the
 values; the one comparison made here is :func:`judge`'s, of two fault names.
 
-Body colours (:func:`fault_colour`): healthy blue; actuator faults (names containing
-``wheel`` or ``encoder``) in the orange/red family, one shade each for slip, one stuck wheel,
-both wheels stuck and encoder; sensor faults in the purple family (``sonar_*`` violet,
-``compass_*`` orchid); any other fault name dark grey.
 
 Text needs ``pygame.font``; when it is not available the labels are skipped, nothing else.
 """
@@ -66,11 +62,49 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .draw import dashed_line, dashed_ring, peer_arrow, translucent_polygon, wedge
+from .scene import (  # the palette and the views; re-exported
+    BALL,
+    BALL_EDGE,
+    BAR_COLOURS,
+    BAR_TRACK,
+    BODY_EDGE,
+    CAMERA_EDGE,
+    CAMERA_FILL,
+    COLLISION_RING,
+    FLOOR,
+    GRID,
+    HEADING,
+    LINK,
+    MUTED,
+    PANEL_BG,
+    PANEL_RULE,
+    PENDING_RING,
+    PILLAR,
+    PILLAR_EDGE,
+    SONAR_EDGE,
+    SONAR_FILL,
+    TEXT,
+    TONE_COLOURS,
+    TONES,
+    VERDICT_COLOURS,
+    WALL,
+    Colour,
+    DiagnosisView,
+    LinkView,
+    OverlayView,
+    RobotView,
+    SceneView,
+    fault_colour,
+    fault_label,
+    judge,
+    magnitude_text,
+)
 
 __all__ = [
     "RENDER_MODES",
@@ -95,126 +129,6 @@ RENDER_MODES = ("human", "rgb_array")
 
 _PYGAME_MISSING = "rendering needs pygame: pip install coopfdi-env[render]"
 
-Colour = tuple[int, int, int]
-
-# Scene
-FLOOR: Colour = (238, 235, 226)
-GRID: Colour = (222, 218, 206)
-WALL: Colour = (45, 47, 56)
-PILLAR: Colour = (140, 140, 140)
-PILLAR_EDGE: Colour = (90, 90, 90)
-TEXT: Colour = (25, 25, 30)
-
-# Robots
-HEALTHY: Colour = (45, 110, 215)
-SLIP: Colour = (250, 165, 40)  # light orange
-ENCODER: Colour = (225, 95, 30)  # burnt orange
-STUCK: Colour = (195, 30, 45)  # crimson
-BOTH_STUCK: Colour = (120, 15, 30)  # maroon
-SONAR_FAULT: Colour = (140, 80, 210)  # violet
-COMPASS_FAULT: Colour = (195, 85, 195)  # orchid
-OTHER_FAULT: Colour = (85, 85, 85)
-BODY_EDGE: Colour = (20, 20, 25)
-HEADING: Colour = (15, 15, 15)
-BALL: Colour = (235, 20, 20)
-BALL_EDGE: Colour = (255, 235, 235)  # light rim: the ball stays visible on red bodies
-PENDING_RING: Colour = (230, 120, 20)
-COLLISION_RING: Colour = (250, 210, 0)
-
-# Sensors (RGBA, drawn translucently)
-SONAR_FILL = (255, 180, 0, 85)
-SONAR_EDGE = (205, 135, 0, 170)
-CAMERA_FILL = (60, 80, 120, 16)
-CAMERA_EDGE = (60, 80, 120, 120)
-PEER_LINE = (30, 150, 70, 200)
-LINK = (0, 150, 160)  # a layer-2 meeting in progress
-
-# The diagnosis panel
-PANEL_BG: Colour = (250, 249, 245)
-PANEL_RULE: Colour = (205, 202, 192)
-MUTED: Colour = (95, 95, 100)
-RIGHT: Colour = (25, 140, 60)
-WRONG: Colour = (205, 30, 40)
-NONE: Colour = (135, 135, 135)
-VERDICT_COLOURS: dict[str, Colour] = {"right": RIGHT, "wrong": WRONG, "none": NONE}
-BAR_TRACK: Colour = (228, 226, 220)
-# The eight hypotheses' colours, the same as the lines of the probability figures (runner.figures).
-BAR_COLOURS: tuple[Colour, ...] = (
-    (0, 0, 0),
-    (31, 119, 180),
-    (255, 127, 14),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (44, 160, 44),
-    (227, 119, 194),
-)
-TONES = ("neutral", "good", "warn", "bad", "info")
-"""The tones of a chip (:attr:`DiagnosisView.chips`)."""
-_TONE_COLOURS: dict[str, tuple[Colour, Colour]] = {  # (background, text)
-    "neutral": ((226, 226, 226), (60, 60, 65)),
-    "good": ((196, 234, 203), (15, 90, 35)),
-    "warn": ((255, 222, 150), (110, 65, 0)),
-    "bad": ((210, 40, 45), (255, 255, 255)),
-    "info": ((200, 222, 250), (20, 60, 130)),
-}
-
-
-def fault_colour(fault: str | None) -> Colour:
-    """The body colour for an active fault name (``None`` or ``"nominal"``: healthy)."""
-    if fault is None or fault == "nominal":
-        return HEALTHY
-    name = fault.lower()
-    if "wheel" in name or "encoder" in name:
-        if "encoder" in name:
-            return ENCODER
-        if "slip" in name:
-            return SLIP
-        if "both" in name:
-            return BOTH_STUCK
-        return STUCK  # one stuck wheel, or any other wheel fault
-    if name.startswith("sonar"):
-        return SONAR_FAULT
-    if name.startswith("compass"):
-        return COMPASS_FAULT
-    return OTHER_FAULT
-
-
-def magnitude_text(fault: str, magnitude: float | None) -> str:
-    """A fault's magnitude in words: ``"+5.0 deg"`` (offsets), ``"at 1.20 m"`` (stuck sensors), ``"traction 0.40"`` (slips).
-
-    ``""`` when there is none (stuck wheels, encoder faults, ``None``). Units follow
-    ``coopfdi_env.sim.faults``: metres for the sonar, degrees for the compass.
-    """
-    if magnitude is None or not math.isfinite(magnitude):
-        return ""
-    if fault.endswith("slip"):
-        return f"traction {magnitude:.2f}"
-    unit, digits = ("m", 2) if fault.startswith("sonar") else ("deg", 1) if fault.startswith("compass") else ("", 2)
-    text = f"{magnitude:+.{digits}f}" if fault.endswith("offset") else f"at {magnitude:.{digits}f}"
-    return f"{text} {unit}".rstrip()
-
-
-def fault_label(fault: str | None, magnitude: float | None = None) -> str:
-    """A fault's name with its magnitude: ``"compass_offset +5.0 deg"``; ``None``/``"nominal"``: ``"healthy"``."""
-    if fault is None or fault == "nominal":
-        return "healthy"
-    return f"{fault} {magnitude_text(fault, magnitude)}".rstrip()
-
-
-def judge(verdict: str | None, active_fault: str | None) -> str:
-    """How a layer's verdict compares with the truth: ``"right"``, ``"wrong"`` or ``"none"``.
-
-    ``"none"``: the layer names no fault. ``"right"``: it names the robot's active fault, or a
-    prefix of its name up to an underscore (``"compass"`` for ``"compass_offset"``: the sensor,
-    its kind not known yet). ``"wrong"``: anything else, a fault named before its onset included.
-    """
-    if verdict is None:
-        return "none"
-    if active_fault is not None and (verdict == active_fault or active_fault.startswith(verdict + "_")):
-        return "right"
-    return "wrong"
-
 
 def panel_px(width_px: int) -> int:
     """Width of the diagnosis panel beside an arena ``width_px`` wide: about 0.8 of it, even."""
@@ -229,168 +143,6 @@ def _import_pygame() -> Any:
     except ImportError as e:
         raise ImportError(_PYGAME_MISSING) from e
     return pygame
-
-
-def _finite(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"{name}: expected a finite real number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class RobotView:
-    """What the renderer needs to know about one robot at one instant.
-
-    World frame: x to the right, y up, heading counter-clockwise from +x, in radians.
-    """
-
-    label: str  # "robot_0"
-    x_m: float
-    y_m: float
-    heading_rad: float
-    body_radius_m: float
-    sonar_m: float  # what the sonar reads now (distance ahead), drawn as a cone of that length
-    sonar_half_angle_rad: float
-    camera_half_fov_rad: float
-    camera_range_m: float
-    fault: str | None  # active fault name, e.g. "right_wheel_stuck", "sonar_offset"; None if healthy/not yet active
-    pending_fault: bool  # a fault is scheduled but not yet active
-    visible_peers: tuple[int, ...]  # indices of robots it sees in its camera
-    in_collision: bool
-    scheduled_fault: str | None = None  # the episode's fault for this robot, active or not yet (the truth panel)
-    onset_s: float | None = None  # its onset
-    magnitude: float | None = None  # its magnitude (see coopfdi_env.sim.faults)
-
-    def __post_init__(self) -> None:
-        for name in ("x_m", "y_m", "heading_rad", "body_radius_m"):
-            _finite(f"RobotView.{name}", getattr(self, name))
-        if self.body_radius_m <= 0:
-            raise ValueError(f"RobotView.body_radius_m: expected > 0, got {self.body_radius_m!r}")
-        object.__setattr__(self, "visible_peers", tuple(int(i) for i in self.visible_peers))
-
-
-@dataclass(frozen=True)
-class DiagnosisView:
-    """What one FDI layer believes about one robot, as plain data for the panel.
-
-    ``verdict``: the fault the layer names for this robot, as a fault name of
-    ``coopfdi_env.sim.faults`` (``"right_wheel_stuck"``, ``"compass_offset"``) or a sensor name
-    alone (``"compass"``) while the kind is unknown; ``None`` when it names none. ``chips``:
-    ``(text, tone)`` pairs, tone one of :data:`TONES`. ``bars``: values in [0, 1] (e.g. the
-    hypothesis probabilities), ``bar_labels`` one short label each, ``highlight`` the index of
-    the bar to outline (or ``None``).
-    """
-
-    verdict: str | None
-    chips: tuple[tuple[str, str], ...] = ()
-    bars: tuple[float, ...] = ()
-    bar_labels: tuple[str, ...] = ()
-    highlight: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.verdict is not None and not isinstance(self.verdict, str):
-            raise TypeError(f"DiagnosisView.verdict: expected a str or None, got {self.verdict!r}")
-        chips = tuple((str(text), tone) for text, tone in self.chips)
-        for _, tone in chips:
-            if tone not in TONES:
-                raise ValueError(f"DiagnosisView.chips: expected tones among {TONES}, got {tone!r}")
-        bars = tuple(float(v) for v in self.bars)
-        for v in bars:
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"DiagnosisView.bars: expected values in [0, 1], got {v!r}")
-        labels = tuple(str(v) for v in self.bar_labels)
-        if labels and len(labels) != len(bars):
-            raise ValueError(f"DiagnosisView.bar_labels: expected {len(bars)} labels (one per bar), got {len(labels)}")
-        if self.highlight is not None and not 0 <= self.highlight < len(bars):
-            raise ValueError(
-                f"DiagnosisView.highlight: expected a bar index in 0..{len(bars) - 1}, got {self.highlight!r}"
-            )
-        object.__setattr__(self, "chips", chips)
-        object.__setattr__(self, "bars", bars)
-        object.__setattr__(self, "bar_labels", labels)
-
-
-@dataclass(frozen=True)
-class LinkView:
-    """A line between robots ``i`` and ``j`` in the arena, with a label (e.g. a meeting in progress)."""
-
-    i: int
-    j: int
-    label: str = ""
-
-
-@dataclass(frozen=True)
-class OverlayView:
-    """What one FDI layer adds to a frame: a :class:`DiagnosisView` per robot, links, legend entries."""
-
-    name: str  # the heading of its lines in the panel, e.g. "layer 1"
-    robots: tuple[DiagnosisView, ...]
-    links: tuple[LinkView, ...] = ()
-    legend: tuple[str, ...] = ()  # e.g. ("H0 nominal", "H1 right_wheel_slip", ...)
-
-    def __post_init__(self) -> None:
-        robots = tuple(self.robots)
-        for k, r in enumerate(robots):
-            if not isinstance(r, DiagnosisView):
-                raise TypeError(f"OverlayView.robots[{k}]: expected a DiagnosisView, got {type(r).__name__}")
-        links = tuple(self.links)
-        for k, link in enumerate(links):
-            if not isinstance(link, LinkView):
-                raise TypeError(f"OverlayView.links[{k}]: expected a LinkView, got {type(link).__name__}")
-        object.__setattr__(self, "robots", robots)
-        object.__setattr__(self, "links", links)
-        object.__setattr__(self, "legend", tuple(str(e) for e in self.legend))
-
-
-@dataclass(frozen=True)
-class SceneView:
-    """A snapshot of the arena for the renderer: its size, the pillars, the robots, the time, the overlays."""
-
-    width_m: float
-    height_m: float
-    obstacles: tuple[tuple[float, float, float], ...]  # (x_m, y_m, radius_m)
-    robots: tuple[RobotView, ...]
-    time_s: float
-    overlays: tuple[OverlayView, ...] = ()  # one per FDI layer; none: no panel
-
-    def __post_init__(self) -> None:
-        for name in ("width_m", "height_m"):
-            value = getattr(self, name)
-            _finite(f"SceneView.{name}", value)
-            if value <= 0:
-                raise ValueError(f"SceneView.{name}: expected > 0, got {value!r}")
-        _finite("SceneView.time_s", self.time_s)
-        obstacles = tuple(tuple(float(v) for v in o) for o in self.obstacles)
-        for o in obstacles:
-            if len(o) != 3:
-                raise ValueError(f"SceneView.obstacles: expected (x_m, y_m, radius_m) triples, got {o!r}")
-        object.__setattr__(self, "obstacles", obstacles)
-        robots = tuple(self.robots)
-        for i, robot in enumerate(robots):
-            if not isinstance(robot, RobotView):
-                raise TypeError(f"SceneView.robots[{i}]: expected a RobotView, got {type(robot).__name__}")
-            for j in robot.visible_peers:
-                if not 0 <= j < len(robots) or j == i:
-                    raise ValueError(
-                        f"SceneView.robots[{i}].visible_peers: expected indices of other robots "
-                        f"(0..{len(robots) - 1}, not {i}), got {robot.visible_peers!r}"
-                    )
-        object.__setattr__(self, "robots", robots)
-        overlays = tuple(self.overlays)
-        for k, overlay in enumerate(overlays):
-            if not isinstance(overlay, OverlayView):
-                raise TypeError(f"SceneView.overlays[{k}]: expected an OverlayView, got {type(overlay).__name__}")
-            if len(overlay.robots) != len(robots):
-                raise ValueError(
-                    f"SceneView.overlays[{k}] ({overlay.name!r}): expected one DiagnosisView per robot "
-                    f"({len(robots)}), got {len(overlay.robots)}"
-                )
-            for link in overlay.links:
-                if not (0 <= link.i < len(robots) and 0 <= link.j < len(robots)) or link.i == link.j:
-                    raise ValueError(
-                        f"SceneView.overlays[{k}].links: expected two different robot indices in "
-                        f"0..{len(robots) - 1}, got ({link.i}, {link.j})"
-                    )
-        object.__setattr__(self, "overlays", overlays)
 
 
 class Renderer:
@@ -603,16 +355,16 @@ class Renderer:
         max_len_m = math.hypot(scene.width_m, scene.height_m)
         for robot in scene.robots:
             if robot.camera_range_m > 0 and robot.camera_half_fov_rad > 0:
-                pts = _wedge(robot, min(robot.camera_range_m, max_len_m), robot.camera_half_fov_rad, to_px)
-                _translucent_polygon(pygame, canvas, pts, CAMERA_FILL, CAMERA_EDGE)
+                pts = wedge(robot, min(robot.camera_range_m, max_len_m), robot.camera_half_fov_rad, to_px)
+                translucent_polygon(pygame, canvas, pts, CAMERA_FILL, CAMERA_EDGE)
         for robot in scene.robots:
             reading = robot.sonar_m
             if math.isfinite(reading) and reading > 0 and robot.sonar_half_angle_rad > 0:
-                pts = _wedge(robot, min(reading, max_len_m), robot.sonar_half_angle_rad, to_px)
-                _translucent_polygon(pygame, canvas, pts, SONAR_FILL, SONAR_EDGE)
+                pts = wedge(robot, min(reading, max_len_m), robot.sonar_half_angle_rad, to_px)
+                translucent_polygon(pygame, canvas, pts, SONAR_FILL, SONAR_EDGE)
         for robot in scene.robots:
             for j in robot.visible_peers:
-                _peer_arrow(pygame, canvas, robot, scene.robots[j], ppm, to_px)
+                peer_arrow(pygame, canvas, robot, scene.robots[j], ppm, to_px)
 
         # Pillars and walls.
         for x_m, y_m, r_m in scene.obstacles:
@@ -627,7 +379,7 @@ class Renderer:
         links = [link for overlay in scene.overlays for link in overlay.links]
         for link in links:
             a, b = scene.robots[link.i], scene.robots[link.j]
-            _dashed_line(pygame, canvas, to_px(a.x_m, a.y_m), to_px(b.x_m, b.y_m), LINK, max(3, round(0.02 * ppm)))
+            dashed_line(pygame, canvas, to_px(a.x_m, a.y_m), to_px(b.x_m, b.y_m), LINK, max(3, round(0.02 * ppm)))
 
         # Robots, then the text, kept clear of the walls.
         margin = wall_px + 4
@@ -660,7 +412,7 @@ class Renderer:
         pygame.draw.circle(canvas, BALL, centre, ball_px)
         pygame.draw.circle(canvas, BALL_EDGE, centre, ball_px, 1)
         if robot.pending_fault:
-            _dashed_ring(pygame, canvas, centre, r_px + max(3, r_px // 5), PENDING_RING, 2)
+            dashed_ring(pygame, canvas, centre, r_px + max(3, r_px // 5), PENDING_RING, 2)
         if robot.in_collision:
             pygame.draw.circle(canvas, COLLISION_RING, centre, r_px + max(6, r_px // 2), max(3, r_px // 6))
 
@@ -745,7 +497,7 @@ class Renderer:
         """Chips from (x, y), wrapping to x_wrap on a new line; returns the y of the last line."""
         small = self._small_font_size
         for text, tone in chips:
-            background, ink = _TONE_COLOURS[tone]
+            background, ink = TONE_COLOURS[tone]
             image = self._text_image(text, ink, small)
             if image is None:
                 continue
@@ -804,91 +556,6 @@ class Renderer:
             else:
                 lines.append(entry)
         return lines
-
-
-def _wedge(robot: RobotView, length_m: float, half_angle_rad: float, to_px: Any) -> list[tuple[float, float]]:
-    """Screen points of a circular sector from the robot's centre along its heading."""
-    half = min(half_angle_rad, math.pi)
-    n = max(3, math.ceil(math.degrees(2 * half) / 3))
-    pts = [to_px(robot.x_m, robot.y_m)]
-    for k in range(n + 1):
-        a = robot.heading_rad - half + 2 * half * k / n
-        pts.append(to_px(robot.x_m + length_m * math.cos(a), robot.y_m + length_m * math.sin(a)))
-    return pts
-
-
-def _translucent_polygon(
-    pygame: Any,
-    canvas: Any,
-    pts: list[tuple[float, float]],
-    fill_rgba: tuple[int, int, int, int],
-    edge_rgba: tuple[int, int, int, int] | None = None,
-) -> None:
-    """Blend a polygon onto ``canvas`` through an SRCALPHA overlay the size of its bounding box."""
-    cw, ch = canvas.get_size()
-    x0 = max(0, math.floor(min(p[0] for p in pts)) - 1)
-    y0 = max(0, math.floor(min(p[1] for p in pts)) - 1)
-    x1 = min(cw, math.ceil(max(p[0] for p in pts)) + 2)
-    y1 = min(ch, math.ceil(max(p[1] for p in pts)) + 2)
-    if x1 <= x0 or y1 <= y0:
-        return
-    overlay = pygame.Surface((x1 - x0, y1 - y0), pygame.SRCALPHA)
-    local = [(p[0] - x0, p[1] - y0) for p in pts]
-    pygame.draw.polygon(overlay, fill_rgba, local)
-    if edge_rgba is not None:
-        pygame.draw.lines(overlay, edge_rgba, True, local, 1)
-    canvas.blit(overlay, (x0, y0))
-
-
-def _peer_arrow(pygame: Any, canvas: Any, seer: RobotView, seen: RobotView, ppm: float, to_px: Any) -> None:
-    """A line from ``seer`` to ``seen`` with an arrow head at the edge of the seen robot's body."""
-    dx, dy = seen.x_m - seer.x_m, seen.y_m - seer.y_m
-    dist = math.hypot(dx, dy)
-    if dist <= seen.body_radius_m:
-        return
-    ux, uy = dx / dist, dy / dist
-    end_m = (seen.x_m - ux * seen.body_radius_m * 1.15, seen.y_m - uy * seen.body_radius_m * 1.15)
-    start, end = to_px(seer.x_m, seer.y_m), to_px(*end_m)
-    head_m = 0.6 * seen.body_radius_m
-    a = math.atan2(uy, ux)
-    left = to_px(end_m[0] - head_m * math.cos(a - 0.45), end_m[1] - head_m * math.sin(a - 0.45))
-    right = to_px(end_m[0] - head_m * math.cos(a + 0.45), end_m[1] - head_m * math.sin(a + 0.45))
-    cw, ch = canvas.get_size()
-    overlay = pygame.Surface((cw, ch), pygame.SRCALPHA)
-    pygame.draw.line(overlay, PEER_LINE, start, end, max(2, round(0.012 * ppm)))
-    pygame.draw.polygon(overlay, PEER_LINE, [end, left, right])
-    canvas.blit(overlay, (0, 0))
-
-
-def _dashed_ring(
-    pygame: Any, canvas: Any, centre: tuple[float, float], r_px: float, colour: Colour, width: int
-) -> None:
-    n_dashes = 16
-    step = 2 * math.pi / n_dashes
-    for k in range(n_dashes):
-        a0 = k * step
-        pts = [
-            (centre[0] + r_px * math.cos(a0 + t * 0.55 * step), centre[1] + r_px * math.sin(a0 + t * 0.55 * step))
-            for t in (0.0, 0.33, 0.67, 1.0)
-        ]
-        pygame.draw.lines(canvas, colour, False, pts, width)
-
-
-def _dashed_line(
-    pygame: Any, canvas: Any, a: tuple[float, float], b: tuple[float, float], colour: Colour, width: int
-) -> None:
-    """A dashed line from a to b (dashes and gaps of 3 line widths)."""
-    length = math.hypot(b[0] - a[0], b[1] - a[1])
-    if length < 1:
-        return
-    dash = 3 * width
-    n = max(1, int(length // (2 * dash)))
-    for k in range(n + 1):
-        t0, t1 = min(1.0, 2 * k * dash / length), min(1.0, (2 * k + 1) * dash / length)
-        if t1 > t0:
-            p0 = (a[0] + (b[0] - a[0]) * t0, a[1] + (b[1] - a[1]) * t0)
-            p1 = (a[0] + (b[0] - a[0]) * t1, a[1] + (b[1] - a[1]) * t1)
-            pygame.draw.line(canvas, colour, p0, p1, width)
 
 
 def save_png(frame: np.ndarray, path: str | os.PathLike[str]) -> None:

@@ -183,7 +183,9 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
     sensor = [r for r in robots if r.fault in SENSOR_FAULTS]
-    met_all = [r for ep in episodes for r in ep if r.fault in SENSOR_FAULTS and len(r.peers_met_after_onset) == len(ep) - 1]
+    met_all = [
+        r for ep in episodes for r in ep if r.fault in SENSOR_FAULTS and len(r.peers_met_after_onset) == len(ep) - 1
+    ]
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
     return {
         "episodes": len(episodes),

@@ -180,7 +180,11 @@ class TaskScorer:
             for a, b in (pair, pair[::-1]):
                 rec = self.records[a]
                 rec.meetings += 1
-                if rec.onset_s is not None and time_after_s + 1e-9 >= rec.onset_s and b not in rec.peers_met_after_onset:
+                if (
+                    rec.onset_s is not None
+                    and time_after_s + 1e-9 >= rec.onset_s
+                    and b not in rec.peers_met_after_onset
+                ):
                     rec.peers_met_after_onset.append(b)
                 if self._partner[a] != b:
                     terms[a]["meeting"] += p.meeting

@@ -29,7 +29,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from coopfdi_env.sim.core import TeamSim
 from coopfdi_env.sim.envs import as_commands, draws_human_frame, human_core, stack_commands
-from coopfdi_env.sim.render import OverlayView
+from coopfdi_env.sim.scene import OverlayView
 
 
 class Layer(ABC):

@@ -58,7 +58,7 @@ import numpy as np
 
 from coopfdi_env.fdi.continuous import PROBE_MODES, PROBE_STATES, ContinuousDetector
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
-from coopfdi_env.sim.render import DiagnosisView, OverlayView
+from coopfdi_env.sim.scene import DiagnosisView, OverlayView
 
 from .base import GymFDIWrapper, Layer, ParallelFDIWrapper
 

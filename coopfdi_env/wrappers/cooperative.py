@@ -59,7 +59,7 @@ import gymnasium
 import numpy as np
 
 from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CooperativeDiagnoser, CoopParams, readings_from_arrays
-from coopfdi_env.sim.render import DiagnosisView, LinkView, OverlayView, magnitude_text
+from coopfdi_env.sim.scene import DiagnosisView, LinkView, OverlayView, magnitude_text
 
 from .base import GymFDIWrapper, Layer, ParallelFDIWrapper, find_layer
 

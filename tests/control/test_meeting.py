@@ -256,7 +256,9 @@ def test_policy_bad_arguments():
         MeetingPolicy(n_agents=1)
     with pytest.raises(ValueError, match=r"MeetingParams.distance_m: expected a finite value > 0, got -0.2"):
         MeetingParams(distance_m=-0.2)
-    with pytest.raises(ValueError, match=r"MeetingParams.distance_tol_m: expected less than distance_m \(0.18\), got 0.3"):
+    with pytest.raises(
+        ValueError, match=r"MeetingParams.distance_tol_m: expected less than distance_m \(0.18\), got 0.3"
+    ):
         MeetingParams(distance_tol_m=0.3)
     with pytest.raises(TypeError, match=r"MeetingParams.hold_steps: expected an int, got float 2.5"):
         MeetingParams(hold_steps=2.5)

@@ -16,9 +16,10 @@ import pygame  # noqa: E402  (the [test] extra installs it; a missing pygame fai
 import pytest
 
 import coopfdi_env
-from coopfdi_env.sim import render as render_mod  # noqa: E402
+from coopfdi_env.sim import scene as palette  # noqa: E402
 from coopfdi_env.sim.envs import _Rendering
-from coopfdi_env.sim.render import (  # noqa: E402
+from coopfdi_env.sim.render import Renderer, panel_px, save_png  # noqa: E402
+from coopfdi_env.sim.scene import (  # noqa: E402
     BAR_COLOURS,
     COLLISION_RING,
     HEALTHY,
@@ -26,15 +27,12 @@ from coopfdi_env.sim.render import (  # noqa: E402
     DiagnosisView,
     LinkView,
     OverlayView,
-    Renderer,
     RobotView,
     SceneView,
     fault_colour,
     fault_label,
     judge,
     magnitude_text,
-    panel_px,
-    save_png,
 )
 from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.task import TEAM_ID, make_task_parallel_env
@@ -140,12 +138,12 @@ def test_rgb_array_does_not_open_a_display(rgb):
 def test_scene_is_drawn(rgb):
     """Floor, wall border and pillars land where the geometry says."""
     frame = rgb.render(scene(robot(0, 1.0, 1.0)))
-    assert tuple(frame[2, WIDTH_PX // 2]) == render_mod.WALL  # top wall
-    assert tuple(frame[WIDTH_PX - 2, WIDTH_PX // 2]) == render_mod.WALL  # bottom wall
+    assert tuple(frame[2, WIDTH_PX // 2]) == palette.WALL  # top wall
+    assert tuple(frame[WIDTH_PX - 2, WIDTH_PX // 2]) == palette.WALL  # bottom wall
     col, row = to_px(2.0, 3.0)
-    assert tuple(frame[row, col]) == render_mod.PILLAR
+    assert tuple(frame[row, col]) == palette.PILLAR
     col, row = to_px(0.5, 3.5)  # an empty corner of the floor, away from every sensor wedge
-    assert tuple(frame[row, col]) == render_mod.FLOOR
+    assert tuple(frame[row, col]) == palette.FLOOR
 
 
 def test_world_y_up_is_screen_up(rgb):
@@ -401,12 +399,12 @@ def test_overlays_add_the_panel_beside_the_arena(rgb):
     assert panel_px(WIDTH_PX) % 2 == 0 and panel_px(WIDTH_PX) == 480
     assert with_panel.shape == (WIDTH_PX, WIDTH_PX + panel_px(WIDTH_PX), 3)
     np.testing.assert_array_equal(with_panel[:, :WIDTH_PX], plain)  # the arena is drawn as without a panel
-    assert count(with_panel[:, WIDTH_PX:], render_mod.PANEL_BG) > 0
+    assert count(with_panel[:, WIDTH_PX:], palette.PANEL_BG) > 0
 
 
 @pytest.mark.parametrize(
     "verdict,expected",
-    [("right_wheel_stuck", render_mod.RIGHT), ("left_wheel_stuck", render_mod.WRONG)],
+    [("right_wheel_stuck", palette.RIGHT), ("left_wheel_stuck", palette.WRONG)],
 )
 def test_verdict_colour_compares_with_the_truth(rgb, verdict, expected):
     """The verdict's square and text are green when right, red when wrong; grey (none) otherwise."""
@@ -414,10 +412,10 @@ def test_verdict_colour_compares_with_the_truth(rgb, verdict, expected):
         v: rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 1", (diagnosis(v),))))[:, WIDTH_PX:]
         for v in (None, verdict)
     }
-    other = render_mod.WRONG if expected == render_mod.RIGHT else render_mod.RIGHT
+    other = palette.WRONG if expected == palette.RIGHT else palette.RIGHT
     assert count(frames[verdict], expected) > count(frames[None], expected) + 50  # the square and the text
     assert count(frames[verdict], other) == count(frames[None], other)  # the key's square only
-    assert count(frames[None], render_mod.NONE) > count(frames[verdict], render_mod.NONE)
+    assert count(frames[None], palette.NONE) > count(frames[verdict], palette.NONE)
 
 
 def test_judge_and_labels():
@@ -452,14 +450,14 @@ def test_highlighted_bar_is_outlined(rgb):
         ov = OverlayView("layer 1", (diagnosis(bars=(0.2, 0.9), labels=("H0", "H1"), highlight=highlight),))
         return rgb.render(one_robot_scene("right_wheel_stuck", ov))[:, WIDTH_PX:]
 
-    assert count(render(1), render_mod.TEXT) > count(render(None), render_mod.TEXT)
+    assert count(render(1), palette.TEXT) > count(render(None), palette.TEXT)
 
 
 def test_chips_and_labels_draw_text(rgb):
     bare = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 2", (diagnosis(),))))
     chips = (("sonar: ok", "good"), ("compass: faulty, offset +5.0 deg", "bad"))
     chipped = rgb.render(one_robot_scene("right_wheel_stuck", OverlayView("layer 2", (diagnosis(chips=chips),))))
-    good_bg, bad_bg = render_mod._TONE_COLOURS["good"][0], render_mod._TONE_COLOURS["bad"][0]
+    good_bg, bad_bg = palette.TONE_COLOURS["good"][0], palette.TONE_COLOURS["bad"][0]
     assert count(chipped, good_bg) > 100 and count(chipped, bad_bg) > 100
     assert count(bare, good_bg) == 0
 
@@ -473,8 +471,8 @@ def test_links_are_drawn_between_the_robots(rgb):
 
     linked = render((LinkView(0, 1, "meeting 2/5"),))
     between = linked[to_px(2.0, 1.0)[1] - 3 : to_px(2.0, 1.0)[1] + 4, to_px(1.3, 1.0)[0] : to_px(2.7, 1.0)[0]]
-    assert count(between, render_mod.LINK) > 50
-    assert count(render(())[:, :WIDTH_PX], render_mod.LINK) == 0
+    assert count(between, palette.LINK) > 50
+    assert count(render(())[:, :WIDTH_PX], palette.LINK) == 0
 
 
 def test_truth_text(rgb):
