@@ -86,9 +86,14 @@ class Sensors:
         v[sl["sonar"]] += geometry.sonar(pose)
         visible, bearing = geometry.camera(pose)
         # range from the ball's apparent size: relative error grows with the range (sigma = k d^2)
-        d = np.hypot(pose[:, None, 0] - pose[None, :, 0], pose[:, None, 1] - pose[None, :, 1])
-        rng_m = d * (1.0 + self._range_per_m * d * self.range_rng.standard_normal((n, n)))
-        np.clip(rng_m, 0.0, self.range_limit, out=rng_m)
+        x, y = pose[:, 0], pose[:, 1]
+        d = np.hypot(x[:, None] - x, y[:, None] - y)
+        rng_m = self._range_per_m * d  # d (1 + k d z), in place
+        rng_m *= self.range_rng.standard_normal((n, n))
+        rng_m += 1.0
+        rng_m *= d
+        np.maximum(rng_m, 0.0, out=rng_m)  # np.clip's overhead is most of this block's
+        np.minimum(rng_m, self.range_limit, out=rng_m)
         rng_m *= visible
         b = v[sl["bearing"]]
         b += bearing.ravel() * _DEG
