@@ -8,8 +8,8 @@ slot and the third robot idle), the same schedule for every robot, from the step
 robot counts its own steps from the episode's start; no message is needed). Per robot and step:
 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
-  (``MeetingPolicy._close_in``: the peer kept just outside the meeting tolerance, the gap closed
-  by the sonar to ``distance_m``), then face it squarely and hold until the meeting completes
+  (``MeetingPolicy._close_in``: turn toward the peer, close the gap by the camera's range to
+  ``distance_m``), then face it squarely and hold until the meeting completes
   (``done(i, j)``); then hold on to the end of the slot. A robot that has met its partner stays
   where it is, and the next slot's partner is near: once the team has gathered (a huddle), a
   meeting often completes about 1 s into its slot (traced episodes).
@@ -32,18 +32,17 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   rocking at 0.6, 1.4 s and 2.9 s (9 of 10). A left wheel stuck was confirmed 1.7 s after its
   onset with either.
 
-Measured on the 400 validation episodes (README, "The RL task and baseline"), inside
-``agents.scripted`` (variant ``scripted-huddle``): about twice as many meetings per episode as
-with ``MeetingPolicy``, about seven in ten of them with the previous partner again
-(the idle robot's approach often completes the next slot's meeting ahead of time, and the slot
-then repeats it); the
-share of healthy sonar tests that fail is the same, about 7 % (58 of 794 against 29 of 368 on
-200 episodes: a pillar or the third robot in one sonar's cone).
+Measured on validation block 1 (200 episodes, seeds 300000-300199; docs/layer2_closed_loop.md),
+inside ``agents.scripted`` (variant ``scripted-huddle``), with the close-range meeting: 3.3
+meetings per episode (1.0 robot-meetings with the previous partner again: the idle robot's
+approach often completes the next slot's meeting ahead of time, and the slot then repeats it)
+against 3.1 for ``scripted``; 73 % of sensor faults isolated within the episode (68 %); no
+healthy sensor isolated.
 
 Known limits: a robot with a stuck wheel cannot turn to face its partner (layer 1 isolates that
 fault anyway), so its slots are lost; a team that never gathers (peers out of the cameras' 3 m,
-behind pillars) meets little: on validation block 1, 30 of 200 episodes had at most one meeting,
-and 21 of 169 faulty sensors were never tested.
+behind pillars) meets little: on that block, the faulty robot met every peer after the onset for
+43 % of the sensor faults.
 
 Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.
 """
@@ -126,11 +125,9 @@ class HuddlePolicy(MeetingPolicy):
         self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]
 
     def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
+        super().reset(seed)  # also each robot's clock (steps since the episode's start) and its peers' directions
         n = self.n
-        self.steps = [0] * n  # each robot's clock: steps since the episode's start
         self.slot = [-1] * n
-        self.seen_deg: list[list[float | None]] = [[None] * n for _ in range(n)]  # world direction of each peer
         self.unseen = [0] * n
         self.finished = [False] * n
 
@@ -140,19 +137,21 @@ class HuddlePolicy(MeetingPolicy):
 
     def _rock(self, i: int) -> np.ndarray:
         v = self.h.rock_speed if ((self.steps[i] - 1) // self.h.rock_steps) % 2 else -self.h.rock_speed
+        j = self.target[i]
+        if j is not None and j < i:  # facing its partner: rock in step with it, so the gap stays the same
+            v = -v
         return self._wheels(v, 0.0)
 
     def _set_target(self, i: int, j: int) -> None:
         if j != self.target[i]:
             self.target[i], self.unseen[i] = j, 0
-            self._start_approach(i)
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
         self.steps[i] += 1
         slot = (self.steps[i] - 1) // self.h.slot_steps
         peers = self._peers(i, obs)
-        for j, bearing in peers.items():
+        for j, (bearing, _) in peers.items():
             self.seen_deg[i][j] = float(obs[3]) + bearing  # compass heading + camera bearing
         if slot != self.slot[i]:
             self.slot[i], self.finished[i], self.target[i] = slot, False, None
@@ -175,9 +174,9 @@ class HuddlePolicy(MeetingPolicy):
             j = self.partner(i, slot + 1)
         return j
 
-    def _go(self, i: int, j: int, peers: dict[int, float], obs: np.ndarray) -> np.ndarray:
+    def _go(self, i: int, j: int, peers: dict[int, tuple[float, float]], obs: np.ndarray) -> np.ndarray:
         """Robot i's step toward peer j: look for it, approach it, face it, then rock in place."""
-        compass, sonar = float(obs[3]), float(obs[4])
+        compass = float(obs[3])
         if j not in peers:
             self.unseen[i] += 1
             last = self.seen_deg[i][j]
@@ -190,13 +189,6 @@ class HuddlePolicy(MeetingPolicy):
                 return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
             return self.wander.act(i, obs)
         self.unseen[i] = 0
-        bearing = peers[j]
-        if not self.squaring[i]:
-            wheels = self._close_in(i, bearing, sonar)
-            if wheels is not None:
-                return wheels
-            self.squaring[i] = True
-            return self._wheels(0.0, self._turn(bearing))
-        if abs(bearing) > self.p.align_deg:
-            return self._wheels(0.0, self._turn(bearing))
-        return self._rock(i)
+        bearing, gap = peers[j]
+        wheels, arrived = self._close_in(bearing, gap)
+        return self._rock(i) if arrived else wheels

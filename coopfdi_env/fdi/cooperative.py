@@ -102,7 +102,9 @@ says nothing of the offset's size and is left out. Supporting evidence
 have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
 (false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
 its tests is ``stuck`` even when its differences happen to agree (a stuck sonar meeting peers
-at nearly the same distance twice). Until there are two differences, ``kind`` stays None.
+at nearly the same distance twice). Until there are two differences, ``kind`` stays None; in
+the close-range meeting, one test in which the faulty robot's readings were all one value (not
+pinned at 0 m) makes it ``stuck`` at once.
 """
 
 from __future__ import annotations
@@ -117,23 +119,21 @@ from coopfdi_env._checks import real
 from coopfdi_env.sim.config import NoiseParams
 
 from .ledger import KINDS, SENSORS, STATUSES, PairTest, SensorLedger
-from .messages import MeetingMessage, MeetingRecord, PeerSighting, Reading, TestReport, readings_from_arrays
+from .messages import MeetingRecord, PeerSighting, Reading, readings_from_arrays
+from .node import RobotNode, TestSpec
 from .pairwise import (
     SAMPLE_MODES,
-    angle_mean_deg,
-    compass_difference,
     d_p,
     false_alarm_rate,
-    is_flat,
-    pair_test,
     sample_count,
-    sonar_difference,
-    sonar_mean_m,
     threshold_for_samples,
     wrap180,
 )
 
+MEETING_MODES = ("paper", "close")
+
 __all__ = [
+    "MEETING_MODES",
     "CoopParams",
     "CooperativeDiagnoser",
     "SENSORS",
@@ -178,7 +178,27 @@ class CoopParams:
     centimetre-scale bias against a 5 cm threshold). The compass test is corrected by the
     bearings, so it does not need the robots aligned better than this."""
     meeting_range_m: float = 1.5
-    """A meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
+    """``meeting="paper"``: a meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
+    meeting: str = "paper"
+    """How two robots meet: ``"paper"`` (section 4, the handshake above) or ``"close"`` (close range
+    by the camera, samples voided while a third robot is in a sonar cone; the module docstring)."""
+    cone_fill: float = 0.6
+    """``meeting="close"``: both robots must see the peer fill their sonar cone: at the peer's centre
+    distance D (the camera's range) the cone's outermost ray, |bearing| + the half-angle off the
+    peer's direction, passes within ``cone_fill`` x the peer's radius of its centre,
+    ``D sin(half-angle + |bearing|) <= cone_fill x body_radius_m``; then every ray meets the peer
+    first unless something stands between the two robots."""
+    sonar_half_angle_deg: float = 7.5
+    """``meeting="close"``: the sonar cone's half-angle (RobotParams.sonar_half_angle_deg), deg."""
+    body_radius_m: float = 0.10
+    """``meeting="close"``: the robots' radius (RobotParams.body_radius_m), for a peer's angular size."""
+    obstruction_margin_m: float = 0.05
+    """``meeting="close"``: a sonar test is void when both robots' sonar means lie more than this
+    below their cameras' gaps: with at most one faulty sonar in the team, at least one of the two
+    ranges something between the robots, and the test says nothing about either sensor, m."""
+    shadow_margin_m: float = 0.2
+    """``meeting="close"``: a third robot in a sonar cone voids the sample unless its gap is larger
+    than the peer's by more than this (the camera's range noise, with room to spare), m."""
     consistency_sigmas: float | None = None
     """k: two offset estimates agree when |d1 - d2| <= k sigma_t sqrt 2 (m > 2: the chi-square
     test at the same rate); None: D_P, so one offset is called "stuck" with probability 1 - P_n."""
@@ -197,7 +217,15 @@ class CoopParams:
         p_n = _real(name, "p_n", self.p_n)
         if not 0.0 < p_n < 1.0:
             raise ValueError(f"{name}.p_n: expected a probability in (0, 1), got {self.p_n!r}")
-        for f in ("threshold_sonar_m", "threshold_compass_deg", "meeting_range_m"):
+        for f in (
+            "threshold_sonar_m",
+            "threshold_compass_deg",
+            "meeting_range_m",
+            "cone_fill",
+            "body_radius_m",
+            "obstruction_margin_m",
+            "shadow_margin_m",
+        ):
             if _real(name, f, getattr(self, f)) <= 0:
                 raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
         sc = self.sample_count
@@ -214,6 +242,11 @@ class CoopParams:
                 raise TypeError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
             if ms < 1:
                 raise ValueError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
+        if not isinstance(self.meeting, str) or self.meeting not in MEETING_MODES:
+            raise ValueError(f"{name}.meeting: expected one of {', '.join(MEETING_MODES)}, got {self.meeting!r}")
+        cone = _real(name, "sonar_half_angle_deg", self.sonar_half_angle_deg)
+        if not 0.0 < cone < 90.0:
+            raise ValueError(f"{name}.sonar_half_angle_deg: expected a value in (0, 90), got {cone!r}")
         tol = _real(name, "bearing_tolerance_deg", self.bearing_tolerance_deg)
         if not 0.0 < tol < 90.0:
             raise ValueError(f"{name}.bearing_tolerance_deg: expected a value in (0, 90), got {tol!r}")
@@ -226,104 +259,6 @@ class CoopParams:
             raise ValueError(f"{name}.missed_detection_prob: expected a probability in (0, 1), got {mdp!r}")
         if not isinstance(self.use_flat_readings, bool):
             raise TypeError(f"{name}.use_flat_readings: expected a bool, got {self.use_flat_readings!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# The robots' side: buffers, messages, tests
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _TestSpec:
-    n_sonar: int
-    n_compass: int
-    threshold_sonar_m: float
-    threshold_compass_deg: float
-    sigma_sonar_m: float  # one robot's sonar noise, for the flat-readings check
-    sigma_compass_deg: float  # one robot's compass noise, ditto
-    flat_alpha: float | None  # None: no flat-readings check
-
-
-class _RobotNode:
-    """One robot's share of layer 2: its meeting buffer, outbox and inbox. Sees only its own data."""
-
-    def __init__(self, index: int, spec: _TestSpec):
-        self.index, self.spec = index, spec
-        self.outbox: list[MeetingMessage] = []
-        self.inbox: list[MeetingMessage] = []
-        self.end_meeting()
-
-    def start_meeting(self, meeting_id: int, peer: int) -> None:
-        self.meeting_id, self.peer = meeting_id, peer
-        self.compass: list[float] = []
-        self.sonar: list[float] = []
-        self.bearing: list[float] = []
-
-    def end_meeting(self) -> None:
-        self.meeting_id: int | None = None
-        self.peer: int | None = None
-        self.compass, self.sonar, self.bearing = [], [], []
-
-    def record(self, reading: Reading) -> None:
-        self.compass.append(reading.compass_deg)
-        self.sonar.append(reading.sonar_m)
-        self.bearing.append(reading.peers[self.peer].bearing_deg)
-
-    def _averages(self) -> tuple[float, float, float]:
-        s = self.spec
-        return (
-            sonar_mean_m(self.sonar[: s.n_sonar]),
-            angle_mean_deg(self.compass[: s.n_compass]),
-            sonar_mean_m(self.bearing[: s.n_compass]),  # bearings stay within the camera's view: plain mean
-        )
-
-    def send(self) -> None:
-        sonar, heading, bearing = self._averages()
-        s = self.spec
-        self.outbox.append(
-            MeetingMessage(self.index, self.peer, self.meeting_id, s.n_sonar, s.n_compass, sonar, heading, bearing)
-        )
-
-    def evaluate(self) -> tuple[TestReport, TestReport]:
-        """Both tests from this robot's own averages and the peer's message in the inbox."""
-        s = self.spec
-        matching = [m for m in self.inbox if m.meeting_id == self.meeting_id and m.sender == self.peer]
-        assert len(matching) == 1, "exactly one message from the peer per meeting"
-        msg = matching[0]
-        self.inbox.remove(msg)
-        sonar, heading, bearing = self._averages()
-        d_sonar = float(sonar_difference(sonar, msg.sonar_mean_m))
-        d_compass = float(compass_difference(heading, bearing, msg.heading_mean_deg, msg.bearing_mean_deg))
-        flat_sonar = flat_compass = False
-        if s.flat_alpha is not None:
-            flat_sonar = is_flat(self.sonar, s.sigma_sonar_m, s.flat_alpha, angular=False)
-            flat_compass = is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
-        # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
-        saturated = min(self.sonar[: s.n_sonar]) <= 0.0
-        mid, i, j = self.meeting_id, self.index, self.peer
-        return (
-            TestReport(
-                mid,
-                i,
-                j,
-                "sonar",
-                bool(pair_test(d_sonar, s.threshold_sonar_m)),
-                d_sonar,
-                s.threshold_sonar_m,
-                flat_sonar,
-                saturated,
-            ),
-            TestReport(
-                mid,
-                i,
-                j,
-                "compass",
-                bool(pair_test(d_compass, s.threshold_compass_deg)),
-                d_compass,
-                s.threshold_compass_deg,
-                flat_compass,
-            ),
-        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -397,7 +332,7 @@ class CooperativeDiagnoser:
         self.sigma_test_sonar_m = math.sqrt(2.0 * s**2 / self.n_sonar)
         self.sigma_test_compass_deg = math.sqrt(2.0 * c**2 / self.n_compass)
         self._sigma_test = {"sonar": self.sigma_test_sonar_m, "compass": self.sigma_test_compass_deg}
-        self._spec = _TestSpec(
+        self._spec = TestSpec(
             self.n_sonar,
             self.n_compass,
             self.threshold_sonar_m,
@@ -405,6 +340,7 @@ class CooperativeDiagnoser:
             noise.sonar_m,
             noise.compass_deg,
             (1.0 - params.p_n) if params.use_flat_readings else None,
+            params.obstruction_margin_m if params.meeting == "close" else None,
         )
         self.reset()
 
@@ -415,8 +351,12 @@ class CooperativeDiagnoser:
         p = self.params
         k = self.d_p if p.consistency_sigmas is None else float(p.consistency_sigmas)
         w_fail, w_pass = -math.log(1.0 - p.p_n), -math.log(p.missed_detection_prob)
-        self._nodes = [_RobotNode(i, self._spec) for i in range(self.n_robots)]
-        self._ledgers = {s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k) for s in SENSORS}
+        self._nodes = [RobotNode(i, self._spec) for i in range(self.n_robots)]
+        close = p.meeting == "close"  # constant readings isolate too (a stuck sensor at a meeting's gap)
+        self._ledgers = {
+            s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k, constant_isolates=close)
+            for s in SENSORS
+        }
         self._active: dict[tuple[int, int], _Meeting] = {}
         self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet
         self._meetings: list[MeetingRecord] = []
@@ -434,13 +374,18 @@ class CooperativeDiagnoser:
         # Each robot, from its own camera: the peers it faces squarely.
         facing = [{j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings]
         # Handshake: a pair meets when both face each other and the pair is near.
+        close = params.meeting == "close"
         holds: dict[tuple[int, int], float] = {}
         for i in range(self.n_robots):
             for j, sight in facing[i].items():
                 if j <= i or i not in facing[j]:
                     continue
-                gap = min(readings[i].sonar_m, readings[j].sonar_m)
                 cams = [d for d in (sight.distance_m, facing[j][i].distance_m) if d is not None]
+                if close:  # both cameras see the peer fill the sonar cone
+                    if len(cams) == 2 and self._fills(sight) and self._fills(facing[j][i]):
+                        holds[(i, j)] = (cams[0] + cams[1]) / 2
+                    continue
+                gap = min(readings[i].sonar_m, readings[j].sonar_m)
                 if gap <= reach and all(d <= reach for d in cams):
                     holds[(i, j)] = sum(cams) / len(cams) if cams else gap
         self._blocked = {pair for pair in self._blocked if pair in holds}  # separated pairs may meet again
@@ -448,6 +393,8 @@ class CooperativeDiagnoser:
         completed: list[MeetingRecord] = []
         for pair, meeting in list(self._active.items()):
             if pair in holds:
+                if close and (self._shadowed(readings[pair[0]], pair[1]) or self._shadowed(readings[pair[1]], pair[0])):
+                    continue  # a third robot in a sonar cone: this step's samples are void, the meeting waits
                 self._record(meeting, readings)
                 if meeting.readings >= self.n_readings:
                     completed.append(self._complete(meeting, t))
@@ -467,6 +414,8 @@ class CooperativeDiagnoser:
             busy.update(pair)
             self._nodes[i].start_meeting(meeting.meeting_id, j)
             self._nodes[j].start_meeting(meeting.meeting_id, i)
+            if close and (self._shadowed(readings[i], j) or self._shadowed(readings[j], i)):
+                continue
             self._record(meeting, readings)
             if meeting.readings >= self.n_readings:
                 completed.append(self._complete(meeting, t))
@@ -505,6 +454,33 @@ class CooperativeDiagnoser:
 
     # ------------------------------------------------------------------------------ internals
 
+    def _fills(self, sight: PeerSighting) -> bool:
+        """``meeting="close"``: the peer seen so fills this robot's sonar cone (see ``CoopParams.cone_fill``)."""
+        p = self.params
+        if sight.distance_m is None:
+            return False
+        off = math.radians(p.sonar_half_angle_deg + abs(sight.bearing_deg))
+        return (sight.distance_m + 2.0 * p.body_radius_m) * math.sin(off) <= p.cone_fill * p.body_radius_m
+
+    def _shadowed(self, reading: Reading, peer: int) -> bool:
+        """``meeting="close"``: a third robot seen by this robot's camera overlaps its sonar cone and
+        is not clearly farther than ``peer``, so the sonar may range it instead of the peer.
+
+        Camera data only (bearings, ranges, the robots' known size), never the sonar reading
+        itself, so a faulty sonar cannot void its own tests.
+        """
+        p = self.params
+        own = reading.peers[peer].distance_m
+        for k, sight in reading.peers.items():
+            if k == peer or sight.distance_m is None:
+                continue
+            half_width = math.degrees(math.asin(min(1.0, p.body_radius_m / (sight.distance_m + 2.0 * p.body_radius_m))))
+            if abs(sight.bearing_deg) <= p.sonar_half_angle_deg + half_width and (
+                own is None or sight.distance_m < own + p.shadow_margin_m
+            ):
+                return True
+        return False
+
     def _record(self, meeting: _Meeting, readings: Sequence[Reading]) -> None:
         self._nodes[meeting.i].record(readings[meeting.i])
         self._nodes[meeting.j].record(readings[meeting.j])
@@ -522,6 +498,9 @@ class CooperativeDiagnoser:
             # The two robots computed the same test from mirrored data.
             assert abs(wrap180(ra.difference + rb.difference)) < 1e-6
             assert ra.passed == rb.passed or abs(abs(ra.difference) - ra.threshold) < 1e-6
+            assert ra.void == rb.void
+            if ra.void:
+                continue  # both sonars obstructed: no evidence about either
             self._ledgers[sensor].add(
                 PairTest(
                     t,
@@ -532,6 +511,7 @@ class CooperativeDiagnoser:
                     ra.difference,
                     (ra.flat, rb.flat),
                     (ra.saturated, rb.saturated),
+                    (ra.constant, rb.constant),
                 )
             )
         a.end_meeting()
