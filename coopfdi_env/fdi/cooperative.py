@@ -104,7 +104,12 @@ have no spread; a chi-square lower-tail test of the robot's own readings against
 its tests is ``stuck`` even when its differences happen to agree (a stuck sonar meeting peers
 at nearly the same distance twice). Until there are two differences, ``kind`` stays None; in
 the close-range meeting, one test in which the faulty robot's readings were all one value (not
-pinned at 0 m) makes it ``stuck`` at once.
+pinned at 0 m) makes it ``stuck`` at once; and the converse: a robot whose readings had noise in
+every test since the onset is not stuck, so if its differences are inconsistent (not an offset
+either) no fault explains its record, and that hypothesis is dropped for the next cheapest
+(typically "no fault": the failing test was a false alarm, as a pillar at one robot's nose makes).
+A real offset is dropped so only when its differences look inconsistent by chance, at the
+false-"stuck" rate 1 - P_n.
 """
 
 from __future__ import annotations

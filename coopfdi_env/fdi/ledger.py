@@ -101,20 +101,32 @@ class SensorLedger:
 
     def _update(self) -> None:
         cost_none, costs = self._hypothesis_costs()
-        lowest = min([cost_none] + [c for c, _ in costs.values()])
-        tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
-        none_tied = cost_none <= lowest + 1e-9
-        new = [SensorStatus() for _ in range(self.n)]
-        for c in costs:
-            new[c].status = "ok"
-        if len(tied) == 1 and not none_tied:
-            c = tied[0]
-            new[c].status = "faulty"
-            new[c].kind, new[c].magnitude = self._identify(c, costs[c][1], new)
-        else:  # several explanations equally good (or none and "no fault" tie): no isolation
-            for c in tied:
-                new[c].status = "suspect"
+        tested = list(costs)
+        while True:
+            lowest = min([cost_none] + [c for c, _ in costs.values()])
+            tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
+            none_tied = cost_none <= lowest + 1e-9
+            new = [SensorStatus() for _ in range(self.n)]
+            for c in tested:
+                new[c].status = "ok"
+            if len(tied) == 1 and not none_tied:
+                c = tied[0]
+                kind, magnitude = self._identify(c, costs[c][1], new)
+                if kind == "stuck" and self.constant_isolates and not self._constant_since(c, costs[c][1]):
+                    # Inconsistent differences (not an offset) from readings that had noise in every
+                    # test (not stuck): no fault explains c's record; drop the hypothesis.
+                    costs = {k: v for k, v in costs.items() if k != c}
+                    continue
+                new[c].status, new[c].kind, new[c].magnitude = "faulty", kind, magnitude
+            else:  # several explanations equally good (or none and "no fault" tie): no isolation
+                for c in tied:
+                    new[c].status = "suspect"
+            break
         self.status = new
+
+    def _constant_since(self, c: int, onset_index: int) -> bool:
+        """Whether any of c's tests since the onset had c's readings all one value."""
+        return any(t.constant[0 if t.i == c else 1] for t in self.tests[onset_index:] if c in (t.i, t.j))
 
     def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
         """Offset or stuck, from c's tests since onset against ok peers (section 4.1); with

@@ -33,6 +33,7 @@ from coopfdi_env.fdi import (
     threshold_for_samples,
     wrap180,
 )
+from coopfdi_env.fdi.ledger import PairTest, SensorLedger
 from coopfdi_env.sim.config import NoiseParams, noise_preset
 
 from helpers.stats import binomial, convolve
@@ -669,3 +670,37 @@ def test_readings_from_team_arrays():
     assert dict(readings[1].peers) == {0: PeerSighting(-1.0, None)} and dict(readings[2].peers) == {}
     with pytest.raises(ValueError, match=r"expected compass_deg and sonar_m of length n"):
         readings_from_arrays([0.0, 0.0], [1.0, 1.0], visible, bearing)
+
+
+def _ledger(close):
+    p = CoopParams()
+    return SensorLedger("sonar", 3, -math.log(1 - p.p_n), -math.log(p.missed_detection_prob), 0.0126, 3.89, close)
+
+
+@pytest.mark.parametrize("close", [True, False])
+def test_a_noisy_record_no_fault_explains_is_not_isolated_in_the_close_meeting(close):
+    """Campaign run 882 of the closed-loop campaign: robots 0 and 1 disagree once (a pillar at 0's
+    nose), then 0 agrees with 2 and with 1, and 1 with 2. Two passes after one failure are cheaper
+    than the false alarm, so the cheapest hypothesis is "0 faulty since that test"; but its
+    differences (0.094, then about 0) are no offset and its readings had noise (not stuck). The
+    close meeting drops that hypothesis (every sensor ok); the paper's rules isolate 0 as stuck."""
+    ledger = _ledger(close)
+    for step, (i, j, passed, d) in enumerate(
+        [(0, 2, True, 0.018), (0, 1, False, 0.094), (1, 2, True, -0.011), (0, 2, True, -0.003), (1, 2, True, -0.012)]
+    ):
+        ledger.add(PairTest(step, step, i, j, passed, d, (False, False), (False, False)))
+    statuses = [(s.status, s.kind) for s in ledger.status]
+    assert statuses == ([("ok", None)] * 3 if close else [("faulty", "stuck"), ("ok", None), ("ok", None)])
+
+
+def test_the_close_meeting_still_isolates_offsets_and_stuck_sensors():
+    ledger = _ledger(True)
+    for step, (i, j, passed, d) in enumerate([(0, 1, False, 0.12), (0, 2, False, 0.11), (1, 2, True, 0.0)]):
+        ledger.add(PairTest(step, step, i, j, passed, d, (False, False), (False, False)))
+    assert (ledger.status[0].status, ledger.status[0].kind) == ("faulty", "offset")
+    ledger = _ledger(True)
+    for step, (i, j, passed, d, const) in enumerate(
+        [(0, 1, False, 0.4, (True, False)), (0, 2, False, -0.3, (True, False)), (1, 2, True, 0.0, (False, False))]
+    ):
+        ledger.add(PairTest(step, step, i, j, passed, d, (False, False), (False, False), const))
+    assert (ledger.status[0].status, ledger.status[0].kind) == ("faulty", "stuck")
