@@ -106,9 +106,9 @@ at nearly the same distance twice). Until there are two differences, ``kind`` st
 the close-range meeting, one test in which the faulty robot's readings were all one value (not
 pinned at 0 m) makes it ``stuck`` at once; and the converse: a robot whose readings had noise in
 every test since the onset is not stuck, so if its differences are inconsistent (not an offset
-either) no fault explains its record, and that hypothesis is dropped for the next cheapest
-(typically "no fault": the failing test was a false alarm, as a pillar at one robot's nose makes).
-A real offset is dropped so only when its differences look inconsistent by chance, at the
+either) no fault model explains its record, and it stays ``suspect`` instead of ``faulty``
+(typically a false alarm, as a pillar at one robot's nose makes; no other robot is blamed). A
+real offset is left suspect so only when its differences look inconsistent by chance, at the
 false-"stuck" rate 1 - P_n.
 """
 

@@ -101,27 +101,24 @@ class SensorLedger:
 
     def _update(self) -> None:
         cost_none, costs = self._hypothesis_costs()
-        tested = list(costs)
-        while True:
-            lowest = min([cost_none] + [c for c, _ in costs.values()])
-            tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
-            none_tied = cost_none <= lowest + 1e-9
-            new = [SensorStatus() for _ in range(self.n)]
-            for c in tested:
-                new[c].status = "ok"
-            if len(tied) == 1 and not none_tied:
-                c = tied[0]
-                kind, magnitude = self._identify(c, costs[c][1], new)
-                if kind == "stuck" and self.constant_isolates and not self._constant_since(c, costs[c][1]):
-                    # Inconsistent differences (not an offset) from readings that had noise in every
-                    # test (not stuck): no fault explains c's record; drop the hypothesis.
-                    costs = {k: v for k, v in costs.items() if k != c}
-                    continue
+        lowest = min([cost_none] + [c for c, _ in costs.values()])
+        tied = [c for c, (cost, _) in costs.items() if cost <= lowest + 1e-9]
+        none_tied = cost_none <= lowest + 1e-9
+        new = [SensorStatus() for _ in range(self.n)]
+        for c in costs:
+            new[c].status = "ok"
+        if len(tied) == 1 and not none_tied:
+            c = tied[0]
+            kind, magnitude = self._identify(c, costs[c][1], new)
+            if kind == "stuck" and self.constant_isolates and not self._constant_since(c, costs[c][1]):
+                # Inconsistent differences (not an offset) from readings that had noise in every test
+                # (not stuck): no fault model explains c's record. Flag it, isolate nothing.
+                new[c].status = "suspect"
+            else:
                 new[c].status, new[c].kind, new[c].magnitude = "faulty", kind, magnitude
-            else:  # several explanations equally good (or none and "no fault" tie): no isolation
-                for c in tied:
-                    new[c].status = "suspect"
-            break
+        else:  # several explanations equally good (or none and "no fault" tie): no isolation
+            for c in tied:
+                new[c].status = "suspect"
         self.status = new
 
     def _constant_since(self, c: int, onset_index: int) -> bool:

@@ -678,19 +678,19 @@ def _ledger(close):
 
 
 @pytest.mark.parametrize("close", [True, False])
-def test_a_noisy_record_no_fault_explains_is_not_isolated_in_the_close_meeting(close):
+def test_a_noisy_record_no_fault_explains_is_suspect_not_faulty_in_the_close_meeting(close):
     """Campaign run 882 of the closed-loop campaign: robots 0 and 1 disagree once (a pillar at 0's
     nose), then 0 agrees with 2 and with 1, and 1 with 2. Two passes after one failure are cheaper
     than the false alarm, so the cheapest hypothesis is "0 faulty since that test"; but its
     differences (0.094, then about 0) are no offset and its readings had noise (not stuck). The
-    close meeting drops that hypothesis (every sensor ok); the paper's rules isolate 0 as stuck."""
+    close meeting leaves 0 suspect and blames nobody else; the paper's rules isolate 0 as stuck."""
     ledger = _ledger(close)
     for step, (i, j, passed, d) in enumerate(
         [(0, 2, True, 0.018), (0, 1, False, 0.094), (1, 2, True, -0.011), (0, 2, True, -0.003), (1, 2, True, -0.012)]
     ):
         ledger.add(PairTest(step, step, i, j, passed, d, (False, False), (False, False)))
     statuses = [(s.status, s.kind) for s in ledger.status]
-    assert statuses == ([("ok", None)] * 3 if close else [("faulty", "stuck"), ("ok", None), ("ok", None)])
+    assert statuses == [("suspect" if close else "faulty", None if close else "stuck"), ("ok", None), ("ok", None)]
 
 
 def test_the_close_meeting_still_isolates_offsets_and_stuck_sensors():
