@@ -1,14 +1,14 @@
 args:
   timesteps: 3600000
   seed: 0
-  out: /tmp/l2/train2/ppo
-  hyperparams: /work/wt/l2/agents/hyperparams/ppo.yml
+  out: /tmp/fit/train/ppo
+  hyperparams: /work/wt/fit/agents/hyperparams/ppo.yml
   section: coopfdi_task
   checkpoint_every: 200000
   progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261217-162218
+  run_name: coopfdi_task__ppo__s0__20261217-173550
 algo: ppo
 section: coopfdi_task
 hyperparams:
