@@ -109,12 +109,21 @@ class SensorLedger:
             new[c].status = "ok"
         if len(tied) == 1 and not none_tied:
             c = tied[0]
-            new[c].status = "faulty"
-            new[c].kind, new[c].magnitude = self._identify(c, costs[c][1], new)
+            kind, magnitude = self._identify(c, costs[c][1], new)
+            if kind == "stuck" and self.constant_isolates and not self._constant_since(c, costs[c][1]):
+                # Inconsistent differences (not an offset) from readings that had noise in every test
+                # (not stuck): no fault model explains c's record. Flag it, isolate nothing.
+                new[c].status = "suspect"
+            else:
+                new[c].status, new[c].kind, new[c].magnitude = "faulty", kind, magnitude
         else:  # several explanations equally good (or none and "no fault" tie): no isolation
             for c in tied:
                 new[c].status = "suspect"
         self.status = new
+
+    def _constant_since(self, c: int, onset_index: int) -> bool:
+        """Whether any of c's tests since the onset had c's readings all one value."""
+        return any(t.constant[0 if t.i == c else 1] for t in self.tests[onset_index:] if c in (t.i, t.j))
 
     def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
         """Offset or stuck, from c's tests since onset against ok peers (section 4.1); with
