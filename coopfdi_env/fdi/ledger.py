@@ -136,11 +136,11 @@ class SensorLedger:
             side = 0 if t.i == c else 1
             if self.constant_isolates and t.constant[side] and not t.saturated[side]:
                 return "stuck", None
-            peer = t.j if t.i == c else t.i
-            if status[peer].status != "ok" or t.saturated[0 if t.i == c else 1]:
+            peer = t.j if side == 0 else t.i
+            if status[peer].status != "ok" or t.saturated[side]:
                 continue
-            diffs.append(t.d_ij if t.i == c else -t.d_ij)  # c minus peer ~ c minus the truth
-            flats.append(t.flat[0] if t.i == c else t.flat[1])
+            diffs.append(t.d_ij if side == 0 else -t.d_ij)  # c minus peer ~ c minus the truth
+            flats.append(t.flat[side])
         m = len(diffs)
         if m < 2:
             return None, None

@@ -18,6 +18,7 @@ arguments, the env is built once per configuration and process and reset for eve
 
 from __future__ import annotations
 
+import itertools
 import numbers
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -271,7 +272,7 @@ def layer2_closed_run(
         seed=seed,
         done=lambda i, j: any(set(m.robots) == {i, j} for m in diagnoser.last_meetings),
     )
-    met = dict.fromkeys(PAIRS if sim.n == 3 else [(i, j) for i in range(sim.n) for j in range(i + 1, sim.n)], 0)
+    met = dict.fromkeys(itertools.combinations(range(sim.n), 2), 0)
     since: dict[tuple[int, int], int] = {}  # (i, j): the step robot i started targeting j
     durations: list[float] = []
     while env.agents and min(met.values()) < rounds:
@@ -286,35 +287,23 @@ def layer2_closed_run(
                 since.setdefault((i, j), step)
         for m in diagnoser.last_meetings:
             i, j = m.robots
-            met[(i, j)] = met.get((i, j), 0) + 1
+            met[(i, j)] += 1
             starts = [since[key] for key in ((i, j), (j, i)) if key in since]
             if starts:
                 durations.append(round((step - min(starts) + 1) * sim.dt_s, 6))
     reports = tuple(infos[a]["fdi"]["cooperative"] for a in sim.agents)
     base = _score(seed, fault, faulty, magnitude, reports, diagnoser, sim.step_count, unknown_is_alarm=False)
-    sensor = None if fault is None else fault.split("_")[0]
-    healthy = dict.fromkeys(SENSORS, 0)
-    void = faulty_tests = faulty_failures = 0
-    for m in diagnoser.meetings:
-        for test in m.reports[:2]:  # the first robot's sonar and compass reports
-            void += test.void
-            if test.void:
-                continue
-            if test.sensor == sensor and faulty in m.robots:
-                faulty_tests += 1
-                faulty_failures += not test.passed
-            else:
-                healthy[test.sensor] += 1
+    tally = _tally(diagnoser, fault, faulty)
     return Layer2ClosedRecord(
         **asdict(base),
         approach_to_test_s=tuple(durations),
         time_s=round(sim.time_s, 6),
         finished=min(met.values()) >= rounds,
-        healthy_sonar_tests=healthy["sonar"],
-        healthy_compass_tests=healthy["compass"],
-        void_sonar_tests=void,
-        faulty_tests=faulty_tests,
-        faulty_test_failures=faulty_failures,
+        healthy_sonar_tests=tally.healthy["sonar"],
+        healthy_compass_tests=tally.healthy["compass"],
+        void_sonar_tests=tally.void,
+        faulty_tests=tally.faulty,
+        faulty_test_failures=tally.faulty_failures,
     )
 
 
@@ -368,15 +357,7 @@ def _score(
         error = None
         if kind == "offset" and rep["status"] == "faulty" and rep["kind"] == "offset":
             error = 100.0 * abs(rep["magnitude"] - magnitude) / abs(magnitude)
-    healthy = failures = 0
-    for meeting in diagnoser.meetings:
-        i, j = meeting.robots
-        for test in meeting.reports[:2]:  # the first robot's sonar and compass reports
-            if test.void:  # obstructed (meeting="close"): not counted as a test, here as in the ledger
-                continue
-            if not (is_faulty_sensor(i, test.sensor) or is_faulty_sensor(j, test.sensor)):
-                healthy += 1
-                failures += not test.passed
+    tally = _tally(diagnoser, fault, faulty)
     return Layer2Record(
         seed,
         fault,
@@ -388,6 +369,32 @@ def _score(
         error,
         len(diagnoser.meetings),
         steps,
-        healthy,
-        failures,
+        sum(tally.healthy.values()),
+        tally.healthy_failures,
     )
+
+
+@dataclass
+class _Tally:
+    healthy: dict  # per sensor: the pair tests between healthy sensors
+    healthy_failures: int = 0
+    void: int = 0  # sonar tests made void (meeting="close"): not tests, here as in the ledger
+    faulty: int = 0  # the tests of the faulty sensor
+    faulty_failures: int = 0
+
+
+def _tally(diagnoser: CooperativeDiagnoser, fault: str | None, faulty: int | None) -> _Tally:
+    """The run's pair tests, one per meeting and sensor (the first robot's reports), by kind."""
+    sensor = None if fault is None else fault.split("_")[0]
+    tally = _Tally(dict.fromkeys(SENSORS, 0))
+    for meeting in diagnoser.meetings:
+        for test in meeting.reports[:2]:
+            if test.void:
+                tally.void += 1
+            elif test.sensor == sensor and faulty in meeting.robots:
+                tally.faulty += 1
+                tally.faulty_failures += not test.passed
+            else:
+                tally.healthy[test.sensor] += 1
+                tally.healthy_failures += not test.passed
+    return tally

@@ -183,9 +183,14 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     censored["overall"] = _mean(all_censored)
     faulty = [r for r in robots if r.fault is not None]
     sensor = [r for r in robots if r.fault in SENSOR_FAULTS]
-    met_all = [
-        r for ep in episodes for r in ep if r.fault in SENSOR_FAULTS and len(r.peers_met_after_onset) == len(ep) - 1
+    met_every_peer = [
+        len(r.peers_met_after_onset) == len(ep) - 1 for ep in episodes for r in ep if r.fault in SENSOR_FAULTS
     ]
+    met_all = [r for r, met in zip(sensor, met_every_peer) if met]
+
+    def isolated(r: RobotRecord) -> bool:  # its faulty sensor ends faulty, kind or not
+        return (r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty"
+
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
     return {
         "episodes": len(episodes),
@@ -194,13 +199,9 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "accuracy_faulty": _mean([r.correct for r in faulty]),
         "time_to_correct_s": times,
         "time_to_diagnosis_s": censored,
-        "sensor_isolated": _mean(
-            [(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty" for r in sensor]
-        ),
-        "sensor_met_all_peers": _mean([r in met_all for r in sensor]),
-        "sensor_isolated_met_all_peers": _mean(
-            [(r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty" for r in met_all]
-        ),
+        "sensor_isolated": _mean([isolated(r) for r in sensor]),
+        "sensor_met_all_peers": _mean(met_every_peer),
+        "sensor_isolated_met_all_peers": _mean([isolated(r) for r in met_all]),
         "sensor_accuracy_met_all_peers": _mean([r.correct for r in met_all]),
         "layer1_right": layer1,
         "false_sensor_isolations_per_episode": sum(

@@ -14,6 +14,7 @@ import pytest
 
 import coopfdi_env
 from coopfdi_env.fdi.cooperative import CooperativeDiagnoser, CoopParams
+from coopfdi_env.fdi.messages import Reading
 from coopfdi_env.fdi.pairwise import false_alarm_rate
 from coopfdi_env.runner.layer2 import layer2_closed_run
 from coopfdi_env.sim.config import ArenaParams, NoiseParams, noise_preset
@@ -161,8 +162,6 @@ def _close(**kw):
 
 def _readings(gap_0=0.2, gap_1=0.2, bearing=0.0, sonar=(0.2, 0.2), third=None):
     """Robots 0 and 1 facing each other; ``third``: (bearing, gap) of robot 2 in robot 0's camera."""
-    from coopfdi_env.fdi.messages import Reading
-
     peers0 = {1: (bearing, gap_0)}
     if third is not None:
         peers0[2] = third
@@ -185,7 +184,9 @@ def test_the_close_meeting_needs_the_peer_to_fill_both_cones():
     d.reset()
     d.step(_readings(0.15, 0.9))  # one robot's camera ranges the other far: no meeting
     assert not d.active_meetings
-    assert math.isclose(0.06 / math.sin(math.radians(7.5)) - 0.2, 0.2597, abs_tol=1e-3)
+    p = CoopParams()  # the 0.26 m of the docs, from the defaults: cone_fill r / sin(half-angle) - 2 r
+    limit = p.cone_fill * p.body_radius_m / math.sin(math.radians(p.sonar_half_angle_deg)) - 2 * p.body_radius_m
+    assert math.isclose(limit, 0.2597, abs_tol=1e-3)
 
 
 def test_a_third_robot_in_the_cone_voids_the_step_unless_clearly_farther():
