@@ -7,7 +7,7 @@ and has to learn only what the controller gets wrong. Here the controller is
 ``agents.scripted.ScriptedPolicy`` (probe at an alarm, meet the peers in turn), in one of its named
 variants (``agents.scripted.VARIANTS``: the plain ``scripted``; ``scripted-investigate``, which
 drives straight while a wheel slip is suspected; ``scripted-huddle``, which also meets by a
-schedule and rocks in place, ``agents.huddle``), and the learner is PPO (``residual: {base: NAME}``
+schedule and rocks in place, ``coopfdi_env.control.huddle``), and the learner is PPO (``residual: {base: NAME}``
 in ``agents/hyperparams/ppo.yml``; training saves the name in the model as ``residual_base``).
 
 Per robot:

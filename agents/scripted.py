@@ -33,7 +33,7 @@ beyond it (used as the base of the shipped residual PPO baseline, ``agents.resid
   taken for a dead encoder (which isolates without a probe): 10 stuck wheels in 200 validation
   episodes.
 
-A second option replaces the meetings (``meeting="huddle"``): ``agents.huddle.HuddlePolicy``, in
+A second option replaces the meetings (``meeting="huddle"``): ``coopfdi_env.control.huddle.HuddlePolicy``, in
 which the pairs take turns by the clock, the team stays together, and robots rock in place
 instead of standing still (about twice as many meetings per episode; README).
 
@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.huddle import HuddlePolicy
+from coopfdi_env.control.huddle import HuddlePolicy
 from coopfdi_env.control.meeting import MeetingPolicy
 from coopfdi_env.task import obs_layout
 

@@ -3,7 +3,7 @@
 # What was tried, and measured, is in the README.
 
 # The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the huddling scripted policy
-# (agents/residual.py, agents/scripted.py, agents/huddle.py), exploring with gSDE, trained by
+# (agents/residual.py, agents/scripted.py, coopfdi_env/control/huddle.py), exploring with gSDE, trained by
 #   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
 # (3600000 robot-steps, rounded up by SB3 to 147 rollouts of 24576 samples: 3612672.)
 coopfdi_task: &shipped

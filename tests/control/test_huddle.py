@@ -1,11 +1,11 @@
-"""The scheduled meeting behaviour (agents.huddle): the schedule, the approach, the rocking, a team."""
+"""The scheduled meeting behaviour (coopfdi_env.control.huddle): the schedule, the approach, the rocking, a team."""
 
 import itertools
 
 import numpy as np
 import pytest
 
-from agents.huddle import HuddleParams, HuddlePolicy, round_robin
+from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy, round_robin
 from agents.scripted import ScriptedPolicy, make_scripted
 from coopfdi_env.task import make_task_parallel_env
 

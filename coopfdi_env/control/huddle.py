@@ -146,21 +146,35 @@ class HuddlePolicy(MeetingPolicy):
         if j != self.target[i]:
             self.target[i], self.unseen[i] = j, 0
 
-    def act(self, i: int, obs: np.ndarray) -> np.ndarray:
-        """Robot i's wheel commands from its own observation ``obs``."""
+    def observe(self, i: int, obs: np.ndarray) -> dict[int, tuple[float, float]]:
+        """A step of robot i's clock and of its memory of where its peers are; the peers in view
+        ``{robot: (bearing_deg, gap_m)}``. Call it once per step, before :meth:`toward` or :meth:`rock`."""
         self.steps[i] += 1
-        slot = (self.steps[i] - 1) // self.h.slot_steps
         peers = self._peers(i, obs)
         for j, (bearing, _) in peers.items():
             self.seen_deg[i][j] = float(obs[3]) + bearing  # compass heading + camera bearing
+        return peers
+
+    def toward(self, i: int, j: int, peers: dict[int, tuple[float, float]], obs: np.ndarray) -> np.ndarray:
+        """Robot i's wheel commands to meet peer j: look for it, approach it, face it, then rock in place."""
+        self._set_target(i, j)
+        return self._go(i, j, peers, obs)
+
+    def rock(self, i: int) -> np.ndarray:
+        """Robot i's wheel commands to rock in place (in step with the partner it faces, if any)."""
+        return self._rock(i)
+
+    def act(self, i: int, obs: np.ndarray) -> np.ndarray:
+        """Robot i's wheel commands from its own observation ``obs``."""
+        peers = self.observe(i, obs)
+        slot = (self.steps[i] - 1) // self.h.slot_steps
         if slot != self.slot[i]:
             self.slot[i], self.finished[i], self.target[i] = slot, False, None
 
         j = self._choose(i, slot)
         if j is None:
             return self._rock(i)
-        self._set_target(i, j)
-        return self._go(i, j, peers, obs)
+        return self.toward(i, j, peers, obs)
 
     def _choose(self, i: int, slot: int) -> int | None:
         """The peer robot i goes to now (None: rock in place)."""
