@@ -38,6 +38,7 @@ from .sim import (
     parallel_env,
 )
 from .task import make_task_gym_env, make_task_parallel_env, register_task_envs
+from .task.options import make_options_gym_env, make_options_parallel_env, register_option_envs
 from .wrappers import ContinuousFDI, CooperativeFDI, FlatInfo
 
 try:
@@ -56,6 +57,8 @@ __all__ = [
     "FlatInfo",
     "make_task_parallel_env",
     "make_task_gym_env",
+    "make_options_parallel_env",
+    "make_options_gym_env",
     "RobotParams",
     "ArenaParams",
     "NoiseParams",
@@ -76,3 +79,4 @@ for _id, _entry in (
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
 register_task_envs()
+register_option_envs()

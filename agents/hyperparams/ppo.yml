@@ -107,3 +107,25 @@ coopfdi_task_clone:
     dagger_episodes: 100
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
+
+# PPO from scratch on the option layer (coopfdi_env.task.options, issue 19): every 0.5 s each robot
+# chooses one of 7 closed-loop behaviours; no residual, no cloning, no scripted policy at run time.
+#   coopfdi train --algo ppo --section coopfdi_options --timesteps 600000 --seed 0 --out runs/ppo-options
+coopfdi_options:
+  n_envs: 8                 # parallel team envs: 8 x 3 robots = 24 sub-envs (one policy shared by the robots)
+  policy: MlpPolicy
+  n_steps: 120              # decisions per sub-env and rollout (2 episodes): 24 x 120 = 2880 samples
+  batch_size: 720
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.98               # per decision (0.5 s): a horizon of about 25 s
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [128, 128]
+    activation_fn: tanh
+  options: {decision_steps: 5}
+  env_kwargs: {}

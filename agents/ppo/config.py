@@ -40,7 +40,8 @@ PPO_KEYS = {
     "use_sde",
     "sde_sample_freq",
 }
-CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual", "options"}
+OPTION_KEYS = {"decision_steps", "excite_speed", "clear_m", "probe_speed"}  # coopfdi_env.task.options.OptionParams
 RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
 WARM_START_KEYS = {
     "episodes",
@@ -133,6 +134,17 @@ def residual_config(value, section: str) -> dict | None:
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(
             f"hyperparams [{section}] residual.critic_warmup: expected an int >= 0 (robot-steps), got {warmup!r}"
+        )
+    return dict(value)
+
+
+def options_config(value, section: str) -> dict | None:
+    """The ``options`` mapping of a section: ``OptionParams`` keywords (train on the option layer), or None."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or set(value) - OPTION_KEYS:
+        raise ValueError(
+            f"hyperparams [{section}] options: expected a mapping with keys among {sorted(OPTION_KEYS)}, got {value!r}"
         )
     return dict(value)
 

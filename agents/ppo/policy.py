@@ -10,10 +10,20 @@ from stable_baselines3 import PPO
 
 from agents.residual import RESIDUAL_ACTION_SPACE, ScriptedBase, residual_observation_space
 from coopfdi_env.task import make_task_parallel_env
+from coopfdi_env.task.options import OptionParams, OptionPolicy, TeamOptions
 
 from .vec import FrameStack, scale_obs
 
-__all__ = ["PPOPolicy"]
+__all__ = ["PPOPolicy", "OptionPPOPolicy"]
+
+
+def _saved_attributes(model_file: Path) -> set:
+    """The attribute names SB3 saved in a model zip's ``data`` (without loading the networks)."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(model_file) as zf:
+        return set(json.loads(zf.read("data")))
 
 
 class PPOPolicy:
@@ -57,6 +67,16 @@ class PPOPolicy:
         self.frame_stack = size // dim
         self.frames: FrameStack | None = None
 
+    @classmethod
+    def load(cls, path: str | Path, observation_space=None):
+        """The policy of a saved model: a :class:`PPOPolicy`, or, for a model trained on the option
+        layer (its action space ``Discrete``), an :class:`OptionPPOPolicy`."""
+        path = Path(path)
+        model_file = path / "model.zip" if path.is_dir() else path
+        if model_file.is_file() and "option_params" in _saved_attributes(model_file):
+            return OptionPPOPolicy(model_file)
+        return cls(path, observation_space)
+
     def reset(self, seed: int | None = None) -> None:
         """A new episode: the frame stack starts empty (the policy itself is deterministic); a
         residual model's scripted base restarts from the episode's seed, as in training."""
@@ -76,3 +96,30 @@ class PPOPolicy:
         if self.base is not None:
             return self.base.compose(actions)
         return {a: np.clip(act, -1.0, 1.0).astype(np.float32) for a, act in actions.items()}
+
+
+class OptionPPOPolicy(OptionPolicy):
+    """A model trained on the option layer (``coopfdi_env.task.options``) as a policy of the task's
+    parallel env: every ``decision_steps`` the model chooses each robot's option (deterministic)
+    from the decision-level observations, scaled as in training; the option driver does the rest."""
+
+    def __init__(self, path: str | Path):
+        path = Path(path)
+        model_file = path / "model.zip" if path.is_dir() else path
+        torch.set_num_threads(1)
+        self.model = PPO.load(model_file, device="cpu")
+        self.path = model_file
+        params = OptionParams(**getattr(self.model, "option_params", {}))
+        super().__init__(self._choose, n_agents=3, params=params)
+        space = TeamOptions.decision_space(3)
+        if self.model.observation_space.shape != space.shape:
+            raise ValueError(
+                f"policy {str(model_file)!r}: trained on observations of shape {self.model.observation_space.shape}, "
+                f"the option layer has {space.shape}"
+            )
+        self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
+        self.name = "ppo-options"
+
+    def _choose(self, features: np.ndarray, policy) -> np.ndarray:
+        choices, _ = self.model.predict(scale_obs(features, self.low, self.high), deterministic=True)
+        return np.asarray(choices, dtype=np.int64)

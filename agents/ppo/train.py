@@ -62,6 +62,7 @@ from .config import (
     TrainArgs,
     env_kwargs_from,
     load_hyperparams,
+    options_config,
     residual_config,
     training_seed,
 )
@@ -119,6 +120,7 @@ def train(args: TrainArgs) -> Path:
             f"expected some of {sorted(WARM_START_KEYS)}"
         )
     residual = residual_config(config.get("residual"), args.section)
+    options = options_config(config.get("options"), args.section)
     if residual and warm.get("episodes"):
         raise ValueError(
             f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
@@ -145,7 +147,9 @@ def train(args: TrainArgs) -> Path:
     }
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
-    venv = make_vec_env(n_envs, args.seed, env_kwargs, frame_stack, residual=residual and residual["base"])
+    venv = make_vec_env(
+        n_envs, args.seed, env_kwargs, frame_stack, residual=residual and residual["base"], options=options
+    )
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
     model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
@@ -153,6 +157,8 @@ def train(args: TrainArgs) -> Path:
     if residual:
         start_residual(model.policy, residual.get("log_std"))
         model.residual_base = residual["base"]  # saved in model.zip: PPOPolicy runs the same base
+    if options is not None:
+        model.option_params = options  # saved in model.zip: PPOPolicy runs the same option layer
     model.set_logger(logger)
     first_seeds = FirstSeeds()
     callbacks = [first_seeds]

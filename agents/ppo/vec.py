@@ -8,6 +8,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecMo
 
 from agents.residual import ScriptedResidual
 from coopfdi_env.task import make_task_parallel_env
+from coopfdi_env.task.options import OptionParams, TeamOptions
 from coopfdi_env.task.vec import ParallelVecEnv
 
 from .config import training_seed
@@ -62,15 +63,27 @@ class VecScaleObs(VecEnvWrapper):
 
 
 def make_vec_env(
-    n_envs: int, seed: int | None, env_kwargs: dict | None = None, frame_stack: int = 1, residual: str | None = None
+    n_envs: int,
+    seed: int | None,
+    env_kwargs: dict | None = None,
+    frame_stack: int = 1,
+    residual: str | None = None,
+    options: dict | None = None,
 ):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
     ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped
-    in ``agents.residual.ScriptedResidual`` over that base."""
+    in ``agents.residual.ScriptedResidual`` over that base. ``options`` (``OptionParams``
+    keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``)."""
     kw = dict(env_kwargs or {})
+    if residual and options is not None:
+        raise ValueError(
+            "residual and options exclude each other: the option layer chooses behaviours, not wheel speeds"
+        )
 
     def make():
+        if options is not None:
+            return TeamOptions(params=OptionParams(**options), **kw)
         env = make_task_parallel_env(**kw)
         return ScriptedResidual(env, residual) if residual else env
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import agents
 
-POLICIES = ("random", "scripted", "scripted-investigate", "scripted-huddle", "ppo-baseline")
+POLICIES = ("random", "scripted", "scripted-investigate", "scripted-huddle", "options-random", "oracle", "ppo-baseline")
 ALGOS = ("ppo",)
 BASELINE_DIR = Path(agents.__file__).resolve().parent / "baselines" / "ppo-baseline"
 QUICK_EPISODES = 3
@@ -73,10 +73,13 @@ def make_policy(spec: str, env, seed: int = 0):
         from agents.random_policy import RandomPolicy
 
         return RandomPolicy(env.action_space(env.possible_agents[0]), seed=seed)
+    from agents.options import OPTION_POLICIES, make_option_policy
     from agents.scripted import VARIANTS, make_scripted
 
     if spec in VARIANTS:
         return make_scripted(spec, len(env.possible_agents), seed=seed)
+    if spec in OPTION_POLICIES:
+        return make_option_policy(spec, env, seed=seed)
     path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
         raise ValueError(
@@ -85,7 +88,7 @@ def make_policy(spec: str, env, seed: int = 0):
         )
     from agents.ppo.policy import PPOPolicy
 
-    return PPOPolicy(path, env.observation_space(env.possible_agents[0]))
+    return PPOPolicy.load(path, env.observation_space(env.possible_agents[0]))
 
 
 def _run_seeds(spec: str, seeds: list[int]) -> list:

@@ -5,8 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
-from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy, round_robin
 from agents.scripted import ScriptedPolicy, make_scripted
+from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy, round_robin
 from coopfdi_env.task import make_task_parallel_env
 
 

@@ -1,0 +1,126 @@
+"""Choosers for the option layer (``coopfdi_env.task.options``): options at random, and the oracle.
+
+Both are ``chooser(features, policy) -> choices`` for :class:`~coopfdi_env.task.options.OptionPolicy`,
+so ``coopfdi evaluate`` runs them on the task's parallel env through the same driver as the
+option env (``--policy options-random``, ``--policy oracle``).
+
+* :class:`RandomChooser`: each robot's option uniform among the seven at every decision; the
+  learned policy's "choices made at random" row.
+* :class:`OracleChooser`: privileged, it reads the faults from the env's ground truth (no FDI
+  layer ever does): the ceiling of active diagnosis with these options in a 30 s episode. Per
+  decision, per robot:
+
+  - an active slip or stuck wheel (H1..H5) not yet confirmed: ``probe`` once layer 1 alarms
+    (P(H0) < 0.01 with a fault the probe tests most probable) and while the probe runs, else
+    ``excite``;
+  - an active dead encoder (H6, H7) not yet isolated: ``excite``;
+  - otherwise its part in the team's sensor work: the robot with the earliest-begun active
+    sensor fault whose sensor is not yet ``faulty`` (the subject) meets its peers in turn, each
+    one it has not met since the onset (a peer with an undiagnosed wheel fault last), then again
+    the one met longest ago; that partner meets it; every other robot ``rock``\\ s in place. With
+    no such subject (before any onset, or all found), the pairs take turns by the clock as in
+    ``HuddlePolicy`` (slots of 4 s), so that the team is together when a sensor fault begins.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopfdi_env.control.huddle import HuddleParams, round_robin
+from coopfdi_env.task import obs_layout
+from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
+
+__all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
+
+P_DETECT = 0.01  # BankParams.p_detect: layer 1's detection threshold
+P_ISOLATE = 0.99
+WHEEL = {"right_wheel_slip", "left_wheel_slip", "right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck"}
+ENCODER = {"right_encoder_zero", "left_encoder_zero"}
+SENSOR = {"sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck"}
+FAULTY = 3  # index in a status one-hot (unknown, ok, suspect, faulty)
+
+
+class RandomChooser:
+    """Every robot's option uniform at random, at every decision. Deterministic given ``reset(seed)``."""
+
+    def __init__(self, n_options: int, seed: int = 0):
+        self.n_options = int(n_options)
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self.rng = np.random.default_rng([int(seed), 0x0971])
+
+    def __call__(self, features: np.ndarray, policy: OptionPolicy) -> np.ndarray:
+        return self.rng.integers(0, self.n_options, size=len(features))
+
+
+class OracleChooser:
+    """The privileged scheduler (see the module docstring); ``env`` is the task env it reads the truth of."""
+
+    def __init__(self, env):
+        self.sim = env.unwrapped.sim
+        self.layout = obs_layout(self.sim.n)
+        self.rounds = round_robin(self.sim.n)
+        self.slot_steps = HuddleParams().slot_steps
+
+    def __call__(self, features: np.ndarray, policy: OptionPolicy) -> np.ndarray:
+        sim, lay, drv = self.sim, self.layout, policy.driver
+        n = sim.n
+        choices = np.full(n, ROCK, dtype=np.int64)
+        pending = {}  # robots with work of their own, and the undiagnosed wheels
+        subjects = []
+        for i in range(n):
+            o = drv.obs[i]
+            fault = sim.active_fault(i)
+            p = o[lay["probabilities"]]
+            _, running, _, confirmed = o[lay["probe"]] > 0.5
+            if fault in WHEEL and not confirmed:
+                lead = int(np.argmax(p[1:])) + 1
+                alarm = p[0] < P_DETECT and lead <= 5
+                pending[i] = PROBE if (alarm or running) else EXCITE
+            elif fault in ENCODER and p[6:8].max() < P_ISOLATE:
+                pending[i] = EXCITE
+            elif fault in SENSOR:
+                status = o[lay["coop_status"]].reshape(2, 4)[0 if fault.startswith("sonar") else 1]
+                if status[FAULTY] < 0.5:
+                    onset = next(s.onset_s for s in sim.faults if s.robot == i)
+                    subjects.append((onset, i))
+        for i, c in pending.items():
+            choices[i] = c
+        if not subjects:  # nothing to test now: the pairs take turns by the clock, so the team stays together
+            for a, b in self.rounds[(drv.step // self.slot_steps) % len(self.rounds)]:
+                for i, j in ((a, b), (b, a)):
+                    if i not in pending:
+                        choices[i] = MEET + drv.peer_order[i].index(j)
+        else:
+            onset_s, a = min(subjects)
+            onset_step = int(np.ceil(onset_s / sim.dt_s - 1e-9))
+            peers = drv.peer_order[a]
+
+            def rank(j: int) -> tuple:
+                met_after = drv.met_step[a, j] >= onset_step
+                return (met_after, j in pending, drv.met_step[a, j])
+
+            j = min(peers, key=rank)
+            choices[a] = MEET + peers.index(j)
+            if j not in pending:
+                choices[j] = MEET + drv.peer_order[j].index(a)
+        return choices
+
+
+OPTION_POLICIES = ("options-random", "oracle")
+
+
+def make_option_policy(spec: str, env, seed: int = 0) -> OptionPolicy:
+    """``options-random`` or ``oracle`` as a policy of the task's parallel env ``env``."""
+    n = len(env.possible_agents)
+    if spec == "options-random":
+        chooser = RandomChooser(len(option_names(n)), seed=seed)
+    elif spec == "oracle":
+        chooser = OracleChooser(env)
+    else:
+        raise ValueError(f"option policy: expected one of {', '.join(OPTION_POLICIES)}, got {spec!r}")
+    policy = OptionPolicy(chooser, n, seed=seed)
+    policy.name = spec
+    return policy

@@ -1,0 +1,169 @@
+"""The option layer (coopfdi_env.task.options): API checkers, determinism, the policy/env equivalence,
+bad input, and what the options do."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import coopfdi_env  # noqa: F401  (registers the gym ids)
+from agents.options import OracleChooser, RandomChooser, make_option_policy
+from coopfdi_env.task import make_task_parallel_env, run_episode
+from coopfdi_env.task.options import (
+    MEET,
+    OPTIONS,
+    OPTIONS_ID,
+    PROBE,
+    OptionParams,
+    OptionPolicy,
+    TeamOptions,
+    option_obs_layout,
+)
+from coopfdi_env.task.vec import ParallelVecEnv
+
+
+def test_parallel_api_and_aec():
+    parallel_api_test(TeamOptions(max_cycles=60), num_cycles=12)
+    api_test(parallel_to_aec(TeamOptions(max_cycles=60)), num_cycles=8)
+
+
+def test_gym_id_passes_the_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(OPTIONS_ID)
+    n = option_obs_layout(3)["all"].stop
+    assert env.observation_space.shape == (3 * n,)
+    assert env.action_space.nvec.tolist() == [len(OPTIONS)] * 3
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make(OPTIONS_ID), warn=True)
+    obs, _ = env.reset(seed=5)
+    decisions, truncated = 0, False
+    while not truncated:
+        obs, r, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs) and np.isfinite(r) and not terminated
+        decisions += 1
+    assert decisions == 300 // OptionParams().decision_steps
+
+
+def _episode(env, seed, choices_seed, decisions=None):
+    rng = np.random.default_rng(choices_seed)
+    obs, _ = env.reset(seed=seed)
+    out = [np.stack(list(obs.values()))]
+    k = 0
+    while env.agents and (decisions is None or k < decisions):
+        obs, rew, *_ = env.step({a: int(rng.integers(len(OPTIONS))) for a in env.agents})
+        out.append(np.concatenate([np.stack(list(obs.values())).ravel(), list(rew.values())]))
+        k += 1
+    return out
+
+
+def test_same_seed_same_episode_over_many_decisions():
+    a = _episode(TeamOptions(), 11, 0, decisions=40)
+    b = _episode(TeamOptions(), 11, 0, decisions=40)
+    c = _episode(TeamOptions(), 12, 0, decisions=40)
+    assert len(a) == 41 and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+
+
+def test_observations_stay_in_bounds():
+    env = TeamOptions()
+    space = env.observation_space("robot_0")
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=2)
+    while env.agents:
+        assert all(space.contains(o) for o in obs.values())
+        obs, *_ = env.step({a: int(rng.integers(len(OPTIONS))) for a in env.agents})
+
+
+def test_a_policy_through_the_driver_is_the_option_env():
+    """run_episode with OptionPolicy on the task env gives the records of the option env driven by the same choices."""
+    task = make_task_parallel_env()
+    policy = OptionPolicy(RandomChooser(len(OPTIONS), seed=0))
+    via_policy = [r.as_dict() for r in run_episode(task, policy, 31)]
+
+    env = TeamOptions()
+    chooser = RandomChooser(len(OPTIONS))
+    chooser.reset(31)
+    obs, _ = env.reset(seed=31)
+    while env.agents:
+        c = chooser(np.stack(list(obs.values())), None)
+        obs, *_ = env.step({a: int(v) for a, v in zip(env.possible_agents, c)})
+    assert via_policy == [r.as_dict() for r in env.records]
+
+
+@pytest.mark.parametrize(
+    "actions,error",
+    [
+        ({"robot_0": 7, "robot_1": 0, "robot_2": 0}, ValueError),
+        ({"robot_0": -1, "robot_1": 0, "robot_2": 0}, ValueError),
+        ({"robot_0": 1.5, "robot_1": 0, "robot_2": 0}, TypeError),
+        ({"robot_0": True, "robot_1": 0, "robot_2": 0}, TypeError),
+        ({"robot_0": 0, "robot_1": 0}, ValueError),
+        ([0, 0, 0], TypeError),
+    ],
+)
+def test_bad_actions_are_refused_and_the_env_goes_on(actions, error):
+    env, ref = TeamOptions(), TeamOptions()
+    env.reset(seed=4)
+    ref.reset(seed=4)
+    good = {a: 1 for a in env.possible_agents}
+    env.step(good)
+    ref.step(good)
+    with pytest.raises(error, match="expected"):
+        env.step(actions)
+    a, b = env.step(good), ref.step(good)
+    assert all(np.array_equal(a[0][k], b[0][k]) for k in a[0]) and a[1] == b[1]
+
+
+def test_bad_gym_action_is_refused():
+    env = gym.make(OPTIONS_ID)
+    env.reset(seed=0)
+    for bad in ([0, 0], [0, 0, 9], [0.5, 0, 0]):
+        with pytest.raises(ValueError, match="expected"):
+            env.step(np.asarray(bad))
+    env.step(np.array([1, 1, 1]))
+
+
+def test_probe_option_starts_the_probe():
+    env = TeamOptions()
+    lay = option_obs_layout(3)
+    obs, _ = env.reset(seed=8, options={"faults": []})
+    obs, *_ = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
+    probe = obs["robot_0"][lay["probe"]]
+    assert probe[1] == 1.0 or probe[2] == 1.0  # running, or already ended as a collision (virtual bumper)
+    assert env.records[0].probes == 1 and env.records[1].probes == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_two_robots_told_to_meet_do_meet(seed):
+    """Robots 0 and 1 choose to meet each other all episode, robot 2 holds: their meeting completes."""
+    env = TeamOptions()
+    env.reset(seed=seed, options={"faults": []})
+    while env.agents:
+        env.step(
+            {"robot_0": MEET + 0, "robot_1": MEET + 1, "robot_2": 0}
+        )  # 0's peer 1 is robot 1; 1's peer 2 is robot 0
+    assert env.records[0].meetings >= 1 and env.records[2].meetings == 0
+
+
+def test_vec_env_over_options_shares_one_policy():
+    venv = ParallelVecEnv([TeamOptions, TeamOptions])
+    venv.seed(3)
+    obs = venv.reset()
+    assert obs.shape == (6, option_obs_layout(3)["all"].stop)
+    obs, rew, dones, infos = venv.step(np.zeros(6, dtype=np.int64))
+    assert obs.shape[0] == 6 and rew.shape == (6,) and not dones.any()
+    venv.close()
+
+
+def test_oracle_reads_the_truth_and_policies_build():
+    task = make_task_parallel_env()
+    for name in ("oracle", "options-random"):
+        policy = make_option_policy(name, task, seed=0)
+        records = run_episode(task, policy, 300000)
+        assert len(records) == 3
+    assert isinstance(make_option_policy("oracle", task).chooser, OracleChooser)
+    with pytest.raises(ValueError, match="expected one of"):
+        make_option_policy("nope", task)
