@@ -108,17 +108,20 @@ coopfdi_task_clone:
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 
-# PPO from scratch on the option layer (coopfdi_env.task.options, issue 19): every 0.5 s each robot
+# PPO from scratch on the option layer (coopfdi_env.task.options, issue 19): every 1 s each robot
 # chooses one of 7 closed-loop behaviours; no residual, no cloning, no scripted policy at run time.
-#   coopfdi train --algo ppo --section coopfdi_options --timesteps 600000 --seed 0 --out runs/ppo-options
+# Chosen on validation seeds (docs/options.md): 1 s decisions (0.5 s learned no meetings in 480k
+# decisions), the task's meeting shaping on for training (+1 per completed meeting with a new partner).
+#   coopfdi train --algo ppo --section coopfdi_options --timesteps 270000 --seed 0 --out runs/ppo-options
+# (270000 decisions, rounded up by SB3 to 188 rollouts of 1440: 270720; about 30 s of the task per 30 decisions.)
 coopfdi_options:
   n_envs: 8                 # parallel team envs: 8 x 3 robots = 24 sub-envs (one policy shared by the robots)
   policy: MlpPolicy
-  n_steps: 120              # decisions per sub-env and rollout (2 episodes): 24 x 120 = 2880 samples
-  batch_size: 720
+  n_steps: 60               # decisions per sub-env and rollout (2 episodes): 24 x 60 = 1440 samples
+  batch_size: 360
   n_epochs: 10
   learning_rate: 3.0e-4
-  gamma: 0.98               # per decision (0.5 s): a horizon of about 25 s
+  gamma: 0.96               # per decision (1 s): a horizon of about 25 s
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.01
@@ -127,5 +130,6 @@ coopfdi_options:
   policy_kwargs:
     net_arch: [128, 128]
     activation_fn: tanh
-  options: {decision_steps: 5}
-  env_kwargs: {}
+  options: {decision_steps: 10}
+  env_kwargs:
+    rewards: {meeting: 1.0}  # training only: evaluation scores the task's own reward terms

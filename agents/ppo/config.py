@@ -40,7 +40,7 @@ PPO_KEYS = {
     "use_sde",
     "sde_sample_freq",
 }
-CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual", "options"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual", "options", "central_critic"}
 OPTION_KEYS = {"decision_steps", "excite_speed", "clear_m", "probe_speed"}  # coopfdi_env.task.options.OptionParams
 RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
 WARM_START_KEYS = {

@@ -12,6 +12,7 @@ from agents.residual import RESIDUAL_ACTION_SPACE, ScriptedBase, residual_observ
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.options import OptionParams, OptionPolicy, TeamOptions
 
+from .central import team_view
 from .vec import FrameStack, scale_obs
 
 __all__ = ["PPOPolicy", "OptionPPOPolicy"]
@@ -112,14 +113,17 @@ class OptionPPOPolicy(OptionPolicy):
         params = OptionParams(**getattr(self.model, "option_params", {}))
         super().__init__(self._choose, n_agents=3, params=params)
         space = TeamOptions.decision_space(3)
-        if self.model.observation_space.shape != space.shape:
+        shape = self.model.observation_space.shape
+        self.team = shape == (3 * space.shape[0],)  # a centralised critic's model sees the team (agents.ppo.central)
+        if shape != space.shape and not self.team:
             raise ValueError(
-                f"policy {str(model_file)!r}: trained on observations of shape {self.model.observation_space.shape}, "
-                f"the option layer has {space.shape}"
+                f"policy {str(model_file)!r}: trained on observations of shape {shape}, "
+                f"the option layer has {space.shape} per robot"
             )
         self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
         self.name = "ppo-options"
 
     def _choose(self, features: np.ndarray, policy) -> np.ndarray:
-        choices, _ = self.model.predict(scale_obs(features, self.low, self.high), deterministic=True)
+        obs = scale_obs(features, self.low, self.high)
+        choices, _ = self.model.predict(team_view(obs) if self.team else obs, deterministic=True)
         return np.asarray(choices, dtype=np.int64)

@@ -55,6 +55,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 
 from .callbacks import CriticWarmup, FirstSeeds, TqdmProgress
+from .central import CentralCriticPolicy
 from .cloning import BCAnchoredAdam, warm_start
 from .config import (
     PPO_KEYS,
@@ -101,8 +102,8 @@ def _tensorboard_available() -> bool:
 
 def train(args: TrainArgs) -> Path:
     """Train PPO as ``args`` and the YAML say; returns the run folder."""
-    if isinstance(args.timesteps, bool) or not isinstance(args.timesteps, int) or args.timesteps < 1:
-        raise ValueError(f"timesteps: expected an int >= 1, got {args.timesteps!r}")
+    if isinstance(args.timesteps, bool) or not isinstance(args.timesteps, int) or args.timesteps < 0:
+        raise ValueError(f"timesteps: expected an int >= 0 (0: save the untrained network), got {args.timesteps!r}")
     if isinstance(args.seed, bool) or not isinstance(args.seed, int) or not 0 <= args.seed < 10**6:
         raise ValueError(f"seed: expected an int in [0, 1000000), got {args.seed!r}")
     config = load_hyperparams(args.hyperparams, args.section)
@@ -121,6 +122,9 @@ def train(args: TrainArgs) -> Path:
         )
     residual = residual_config(config.get("residual"), args.section)
     options = options_config(config.get("options"), args.section)
+    central = bool(config.get("central_critic", False))
+    if central and options is None:
+        raise ValueError(f"hyperparams [{args.section}] central_critic: only with the option layer (options: ...)")
     if residual and warm.get("episodes"):
         raise ValueError(
             f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
@@ -148,8 +152,18 @@ def train(args: TrainArgs) -> Path:
     (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
 
     venv = make_vec_env(
-        n_envs, args.seed, env_kwargs, frame_stack, residual=residual and residual["base"], options=options
+        n_envs,
+        args.seed,
+        env_kwargs,
+        frame_stack,
+        residual=residual and residual["base"],
+        options=options,
+        team_obs=central,
     )
+    if central:  # the actor reads the robot's own decision-level observation, the critic the team's
+        policy = CentralCriticPolicy
+        team = venv.venv  # the VecTeamObs inside VecMonitor
+        pk["local_dim"] = team.observation_space.shape[0] // team.n
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
     model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
@@ -193,7 +207,8 @@ def train(args: TrainArgs) -> Path:
             model.policy.optimizer = BCAnchoredAdam.for_policy(
                 model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
             )
-    model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
+    if args.timesteps:  # 0: the network as initialised from the seed, saved as is (the "untrained" comparison)
+        model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
     wall = time.perf_counter() - start
     model.save(out / "model.zip")
     venv.close()

@@ -11,6 +11,7 @@ from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.options import OptionParams, TeamOptions
 from coopfdi_env.task.vec import ParallelVecEnv
 
+from .central import VecTeamObs
 from .config import training_seed
 
 __all__ = ["scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
@@ -69,12 +70,15 @@ def make_vec_env(
     frame_stack: int = 1,
     residual: str | None = None,
     options: dict | None = None,
+    team_obs: bool = False,
 ):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
     ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped
     in ``agents.residual.ScriptedResidual`` over that base. ``options`` (``OptionParams``
-    keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``)."""
+    keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``).
+    ``team_obs``: each robot sees its team's observations too (``agents.ppo.central.VecTeamObs``,
+    for a centralised critic)."""
     kw = dict(env_kwargs or {})
     if residual and options is not None:
         raise ValueError(
@@ -90,5 +94,8 @@ def make_vec_env(
     venv = ParallelVecEnv([make for _ in range(int(n_envs))])
     if seed is not None:
         venv.seed(training_seed(seed))
-    venv = VecMonitor(VecScaleObs(venv))
+    venv = VecScaleObs(venv)
+    if team_obs:
+        venv = VecTeamObs(venv, len(venv.venv.agents))
+    venv = VecMonitor(venv)
     return VecFrameStack(venv, int(frame_stack)) if int(frame_stack) > 1 else venv

@@ -35,7 +35,7 @@ QUICK_EPISODES = 3
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an RL baseline on the active-diagnosis task (one policy shared by the robots)."""
-    _check_int(args, "timesteps", 1)
+    _check_int(args, "timesteps", 0)
     _check_int(args, "checkpoint_every", 0)
     if not 0 <= args.seed < 10**6:
         _fail(args, f"--seed: expected an int in [0, 1000000), got {args.seed}")
@@ -288,7 +288,12 @@ def add_subcommands(subparsers) -> None:
 
     train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
     train.add_argument("--algo", choices=ALGOS, default="ppo")
-    train.add_argument("--timesteps", type=int, required=True, help="robot-steps to train for (3 per team step)")
+    train.add_argument(
+        "--timesteps",
+        type=int,
+        required=True,
+        help="robot-steps to train for (3 per team step; 0 saves the untrained network)",
+    )
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--out", required=True, help="run folder: model.zip, config.yml, checkpoints/, logs")
     train.add_argument("--hyperparams", default=str(HYPERPARAMS), help="YAML file of hyperparameters")
