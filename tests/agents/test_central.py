@@ -29,7 +29,6 @@ def test_vec_team_obs_over_the_option_env():
     venv.close()
 
 
-
 def test_actor_ignores_the_peers_part_and_the_critic_reads_it():
     space = spaces.Box(-1.0, 1.0, (12,), np.float32)
     policy = CentralCriticPolicy(space, spaces.Discrete(4), lambda _: 3e-4, local_dim=4, net_arch=[16, 16])
