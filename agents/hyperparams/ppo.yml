@@ -133,3 +133,27 @@ coopfdi_options:
   options: {decision_steps: 10}
   env_kwargs:
     rewards: {meeting: 1.0}  # training only: evaluation scores the task's own reward terms
+
+# Ablation: the same with a centralised critic (MAPPO-style; agents/ppo/central.py): the critic reads the
+# whole team's decision-level observations, the actor its robot's only.
+#   coopfdi train --algo ppo --section coopfdi_options_central --timesteps 270000 --seed 0 --out runs/ppo-options-central
+coopfdi_options_central:
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 60
+  batch_size: 360
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.96
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [128, 128]
+    activation_fn: tanh
+  options: {decision_steps: 10}
+  central_critic: true
+  env_kwargs:
+    rewards: {meeting: 1.0}

@@ -31,6 +31,10 @@ Ways to start from the scripted policy, one per YAML section:
 * ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`warm_start`), then
   PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
   :func:`_bc_anchored_adam`); the policy acts from observations alone.
+* ``coopfdi_options`` (shipped as ``ppo-options``): PPO from scratch on the option layer
+  (``options:``; ``coopfdi_env.task.options.TeamOptions``): every 1 s each robot chooses one of
+  seven behaviours (docs/options.md). ``coopfdi_options_central``: the same with a centralised
+  critic (``central_critic: true``; :mod:`~agents.ppo.central`).
 
 A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
 the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
@@ -41,7 +45,8 @@ the scripted one before PPO, when the YAML asks for a warm start), ``config.yml`
 
 Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (the
 training VecEnv), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
-:mod:`~agents.ppo.train` (``train``), :mod:`~agents.ppo.policy` (``PPOPolicy``). The names below
+:mod:`~agents.ppo.train` (``train``), :mod:`~agents.ppo.policy` (``PPOPolicy``, ``OptionPPOPolicy``), :mod:`~agents.ppo.central`
+(the centralised critic). The names below
 are importable from ``agents.ppo``; the ones that need torch load on first use.
 """
 
@@ -58,6 +63,7 @@ __all__ = [
     "load_hyperparams",
     "train",
     "PPOPolicy",
+    "OptionPPOPolicy",
     "make_vec_env",
     "FrameStack",
     "scale_obs",
@@ -67,6 +73,7 @@ __all__ = [
 _LAZY = {
     "train": "train",
     "PPOPolicy": "policy",
+    "OptionPPOPolicy": "policy",
     "make_vec_env": "vec",
     "FrameStack": "vec",
     "scale_obs": "vec",

@@ -54,6 +54,8 @@ from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 
+from coopfdi_env.task.options import OptionParams
+
 from .callbacks import CriticWarmup, FirstSeeds, TqdmProgress
 from .central import CentralCriticPolicy
 from .cloning import BCAnchoredAdam, warm_start
@@ -230,12 +232,17 @@ def train(args: TrainArgs) -> Path:
             indent=2,
         )
     )
-    plot_learning_curve(csv, out / "learning_curve.png")
+    unit = (
+        f"robot-decisions ({OptionParams(**options).decision_steps} steps each)"
+        if options is not None
+        else "robot-steps"
+    )
+    plot_learning_curve(csv, out / "learning_curve.png", unit)
     return out
 
 
-def plot_learning_curve(csv: Path, png: Path) -> bool:
-    """Mean episode return per robot against robot-steps, from SB3's progress.csv; False without matplotlib."""
+def plot_learning_curve(csv: Path, png: Path, unit: str = "robot-steps") -> bool:
+    """Mean episode return per robot against ``unit`` (SB3's timesteps), from SB3's progress.csv; False without matplotlib."""
     import csv as csvlib
 
     try:
@@ -255,7 +262,7 @@ def plot_learning_curve(csv: Path, png: Path) -> bool:
     ret = [float(r["rollout/ep_rew_mean"]) for r in rows]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     ax.plot(steps, ret)
-    ax.set_xlabel("robot-steps")
+    ax.set_xlabel(unit)
     ax.set_ylabel("training return per robot")
     ax.set_title(
         "PPO on the active-diagnosis task: training reward\n(the training env's reward; mean of the last 100 episodes)",

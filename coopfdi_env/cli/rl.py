@@ -6,7 +6,7 @@ a bad argument exits with code 2 and a message naming what was expected.
 * ``coopfdi train --algo ppo --timesteps N --seed S --out DIR [--section NAME]``: ``agents.ppo.train``
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
   checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
-* ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|ppo-baseline|PATH --episodes N --seed S [--quick]
+* ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|options-random|oracle|ppo-baseline|ppo-options|PATH --episodes N --seed S [--quick]
   [--workers W] [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
   policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
 * ``coopfdi compare A.json B.json [--resamples R] [--seed S] [--json FILE]``: two evaluate JSONs on
@@ -22,9 +22,19 @@ from pathlib import Path
 
 import agents
 
-POLICIES = ("random", "scripted", "scripted-investigate", "scripted-huddle", "options-random", "oracle", "ppo-baseline")
+POLICIES = (
+    "random",
+    "scripted",
+    "scripted-investigate",
+    "scripted-huddle",
+    "options-random",
+    "oracle",
+    "ppo-baseline",
+    "ppo-options",
+)
 ALGOS = ("ppo",)
 BASELINE_DIR = Path(agents.__file__).resolve().parent / "baselines" / "ppo-baseline"
+SHIPPED = {"ppo-baseline": BASELINE_DIR, "ppo-options": BASELINE_DIR.parent / "ppo-options"}  # shipped models
 QUICK_EPISODES = 3
 
 
@@ -80,7 +90,7 @@ def make_policy(spec: str, env, seed: int = 0):
         return make_scripted(spec, len(env.possible_agents), seed=seed)
     if spec in OPTION_POLICIES:
         return make_option_policy(spec, env, seed=seed)
-    path = BASELINE_DIR if spec == "ppo-baseline" else Path(spec)
+    path = SHIPPED.get(spec, Path(spec))
     if not (path.is_file() and path.suffix == ".zip") and not (path / "model.zip").is_file():
         raise ValueError(
             f"--policy: expected one of {', '.join(POLICIES)}, or a path to a model .zip or a folder "
@@ -138,7 +148,7 @@ def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
 
         size = max(1, -(-episodes // (4 * workers)))  # about four chunks per worker, for balance
         chunks = [seeds[k : k + size] for k in range(0, episodes, size)]
-        uses_torch = spec == "ppo-baseline" or spec not in POLICIES  # a PPO model
+        uses_torch = spec in SHIPPED or spec not in POLICIES  # a PPO model
         with ProcessPoolExecutor(
             max_workers=workers, mp_context=_torch_safe_pool_context(), initializer=_worker_init, initargs=(uses_torch,)
         ) as pool:

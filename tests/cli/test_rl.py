@@ -106,7 +106,24 @@ def test_the_shipped_baseline_is_small_and_complete():
     assert PPOPolicy(folder).base.name == base  # evaluation runs the base it was trained over
 
 
-@pytest.mark.parametrize("policy", ["scripted", "scripted-investigate", "scripted-huddle", "random"])
+def test_the_shipped_option_model_is_small_and_complete():
+    import yaml
+
+    from agents.ppo import PPOPolicy, load_hyperparams
+    from agents.ppo.policy import OptionPPOPolicy
+
+    folder = rl_cli.SHIPPED["ppo-options"]
+    assert (folder / "model.zip").stat().st_size < 5 * 2**20
+    assert (folder / "config.yml").is_file() and (folder / "learning_curve.png").is_file()
+    config = yaml.safe_load((folder / "config.yml").read_text())
+    assert config["section"] == "coopfdi_options"
+    assert config["hyperparams"] == load_hyperparams(section=config["section"])  # the YAML still holds its settings
+    assert isinstance(PPOPolicy.load(folder), OptionPPOPolicy)
+
+
+@pytest.mark.parametrize(
+    "policy", ["scripted", "scripted-investigate", "scripted-huddle", "random", "options-random", "oracle"]
+)
 def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     runs = []
     for name in ("a", "b"):
@@ -121,7 +138,7 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     assert len(runs[0]["records"][0]) == 3 and runs[0]["seeds"] == [7, 7]
 
 
-@pytest.mark.parametrize("policy", ["random", "scripted-huddle", "ppo-baseline"])
+@pytest.mark.parametrize("policy", ["random", "scripted-huddle", "ppo-baseline", "oracle", "ppo-options"])
 def test_workers_give_the_same_records_as_one_process(policy):
     serial = rl_cli.evaluate(policy, 3, 100000)
     pooled = rl_cli.evaluate(policy, 3, 100000, workers=2)
@@ -134,7 +151,7 @@ def test_workers_give_the_same_records_as_one_process(policy):
         (["evaluate", "--policy", "random", "--workers", "0"], "--workers: expected an int >= 1"),
         (
             ["evaluate", "--policy", "nope"],
-            "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, options-random, oracle, ppo-baseline",
+            "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, options-random, oracle, ppo-baseline, ppo-options",
         ),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
