@@ -320,6 +320,11 @@ class TaskReward(BaseParallelWrapper):
     def episode_seed(self) -> int | None:
         return self._core.episode_seed
 
+    @property
+    def memory_steps(self) -> int:
+        """The scale of the "steps since the last meeting" entries (``memory_steps`` of the factory)."""
+        return self._core.memory_steps
+
     def _augment(self, obs: dict) -> dict:
         if not obs:
             return obs

@@ -239,7 +239,7 @@ class OptionDriver:
     def choose(self, choices) -> None:
         """Set each robot's option: ``choices`` a sequence of ``n`` ints in ``range(len(self.names))``."""
         c = np.asarray(choices)
-        if c.shape != (self.n,) or not (np.issubdtype(c.dtype, np.integer) or c.dtype == bool):
+        if c.shape != (self.n,) or not np.issubdtype(c.dtype, np.integer):
             if c.shape == (self.n,) and np.issubdtype(c.dtype, np.floating) and np.all(c == np.round(c)):
                 c = c.astype(np.int64)  # whole floats, as some vector wrappers hand Discrete actions back
             else:
@@ -315,7 +315,7 @@ class TeamOptions(ParallelEnv):
         self.driver = OptionDriver(
             len(self.possible_agents),
             params,
-            memory_steps=task_env._core.memory_steps,
+            memory_steps=task_env.memory_steps,
             max_cycles=sim.max_steps,
             camera_range_m=sim.robot.camera_range_m,
         )
