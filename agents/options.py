@@ -26,17 +26,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.scripted import P_DETECT
 from coopfdi_env.control.huddle import HuddleParams, round_robin
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 from coopfdi_env.task import obs_layout
 from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
 
 __all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
 
-P_DETECT = 0.01  # BankParams.p_detect: layer 1's detection threshold
-P_ISOLATE = 0.99
-WHEEL = {"right_wheel_slip", "left_wheel_slip", "right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck"}
-ENCODER = {"right_encoder_zero", "left_encoder_zero"}
-SENSOR = {"sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck"}
+P_ISOLATE = 0.99  # BankParams.p_isolate
+ENCODER = {f for f in ACTUATOR_FAULTS if "encoder" in f}
+WHEEL = set(ACTUATOR_FAULTS) - ENCODER  # the slips and stuck wheels: H1..H5, the faults the probe tests
+SENSOR = set(SENSOR_FAULTS)
 FAULTY = 3  # index in a status one-hot (unknown, ok, suspect, faulty)
 
 

@@ -184,6 +184,11 @@ def obs_layout(n_robots: int = 3) -> dict[str, slice]:
     sizes += [("probabilities", 8), ("probe", 4), ("progress", 1)]
     if n_robots > 1:
         sizes += [("in_meeting", 1), ("since_met", peers), ("last_partner", peers)]
+    return slices_of(sizes)
+
+
+def slices_of(sizes: list[tuple[str, int]]) -> dict[str, slice]:
+    """Consecutive slices for named parts of the given sizes, and ``"all"`` over them."""
     out, start = {}, 0
     for name, size in sizes:
         out[name] = slice(start, start + size)

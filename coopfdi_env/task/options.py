@@ -63,7 +63,7 @@ from pettingzoo import ParallelEnv
 from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
 
-from .env import MAX_CYCLES, make_task_parallel_env, obs_layout
+from .env import MAX_CYCLES, make_task_parallel_env, obs_layout, slices_of
 
 __all__ = [
     "OPTIONS",
@@ -131,12 +131,7 @@ def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
         ("option", 5 + peers),
         ("option_age", 1),
     ]
-    out, start = {}, 0
-    for name, size in sizes:
-        out[name] = slice(start, start + size)
-        start += size
-    out["all"] = slice(0, start)
-    return out
+    return slices_of(sizes)
 
 
 class OptionDriver:
