@@ -37,6 +37,18 @@ A second option replaces the meetings (``meeting="huddle"``): ``coopfdi_env.cont
 which the pairs take turns by the clock, the team stays together, and robots rock in place
 instead of standing still (about twice as many meetings per episode; README).
 
+A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives one stuck wheel
+(P(H3) or P(H4) above 1 - P_DT) puts the turn of its command on the other wheel alone
+(:func:`one_wheel`), so it can still turn to face a partner, which closes the gap. Spread over both
+wheels as before, the stuck one takes its half and the robot turns at half the rate or less
+(traced: 1.3 deg in 1.5 s at 9 deg of bearing).
+
+``scripted-huddle`` uses the huddle with stuck steering, a brisker final approach
+(``MeetingParams.approach_gain`` 4.0) and no rocking while it faces its partner
+(``HuddleParams.rock_facing``): chosen on validation blocks 1-2 (400 episodes, seeds
+300000-300399, docs/layer2_closed_loop.md): sensor faults isolated 74.6 % against 67.2 % without
+the three, meetings per episode 4.5 against 3.2.
+
 Deterministic given its seed (``reset(seed)`` at each episode).
 """
 
@@ -44,8 +56,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from coopfdi_env.control.huddle import HuddlePolicy
-from coopfdi_env.control.meeting import MeetingPolicy
+from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy
+from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
 from coopfdi_env.task import obs_layout
 
 P_DETECT = 0.01  # BankParams.p_detect
@@ -57,7 +69,13 @@ INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant, cho
 VARIANTS: dict[str, dict] = {
     "scripted": {},
     "scripted-investigate": {"investigate_below": INVESTIGATE_BELOW},
-    "scripted-huddle": {"investigate_below": INVESTIGATE_BELOW, "meeting": "huddle"},
+    "scripted-huddle": {
+        "investigate_below": INVESTIGATE_BELOW,
+        "meeting": "huddle",
+        "stuck_steering": True,
+        "meeting_params": MeetingParams(approach_gain=4.0),
+        "huddle_params": HuddleParams(rock_facing=False),
+    },
 }
 MEETINGS = {"nearest": MeetingPolicy, "huddle": HuddlePolicy}  # ScriptedPolicy(meeting=...)
 
@@ -76,6 +94,9 @@ class ScriptedPolicy:
         investigate_below: float | None = None,
         investigate_speed: float = 1.0,
         meeting: str = "nearest",
+        stuck_steering: bool = False,
+        meeting_params: MeetingParams | None = None,
+        huddle_params: HuddleParams | None = None,
     ):
         if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 2:
             raise ValueError(f"n_agents: expected an int >= 2 (the team task), got {n_agents!r}")
@@ -95,12 +116,17 @@ class ScriptedPolicy:
             raise ValueError(f"investigate_speed: expected a wheel command in (0, 1], got {investigate_speed!r}")
         if not isinstance(meeting, str) or meeting not in MEETINGS:
             raise ValueError(f"meeting: expected one of {', '.join(MEETINGS)}, got {meeting!r}")
-        self.meeting_kind = meeting
+        if not isinstance(stuck_steering, bool):
+            raise TypeError(f"stuck_steering: expected a bool, got {type(stuck_steering).__name__}")
+        if huddle_params is not None and meeting != "huddle":
+            raise ValueError(f"huddle_params: only with meeting='huddle', got meeting={meeting!r}")
+        self.meeting_kind, self.stuck_steering = meeting, stuck_steering
         self.n, self.alarm_steps, self.probe_speed = n_agents, int(alarm_steps), float(probe_speed)
         self.investigate_below = None if investigate_below is None else float(investigate_below)
         self.investigate_speed = float(investigate_speed)
         self.layout = obs_layout(n_agents)
-        self.meeting = MEETINGS[self.meeting_kind](self.n, seed=int(seed), done=self._met)
+        extra = {} if huddle_params is None else {"huddle": huddle_params}
+        self.meeting = MEETINGS[meeting](self.n, params=meeting_params, seed=int(seed), done=self._met, **extra)
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -132,10 +158,25 @@ class ScriptedPolicy:
         ):  # a slip leads
             v = self.investigate_speed if obs[lay["core"]][4] > INVESTIGATE_CLEAR_M else -self.investigate_speed
             wheels = np.array([v, v], np.float32)
+        if self.stuck_steering and not running and not probe:
+            wheels = one_wheel(wheels, p)
         return np.array([wheels[0], wheels[1], 1.0 if probe else -1.0], dtype=np.float32)
 
     def __call__(self, observations: dict) -> dict:
         return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
+
+
+def one_wheel(wheels: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
+    """Wheel commands ``[right, left]`` for a robot that may have a stuck wheel: when layer 1 gives
+    P(H3) (right stuck) or P(H4) (left stuck) above 1 - P_DT, the command's turn goes on the other
+    wheel alone (right stuck: left = left - right, which turns the robot as the pair would), its
+    forward part is dropped (one wheel cannot drive straight); otherwise ``wheels`` unchanged."""
+    right, left = float(wheels[0]), float(wheels[1])
+    if probabilities[3] > 1.0 - P_DETECT:
+        return np.array([0.0, np.clip(left - right, -1.0, 1.0)], np.float32)
+    if probabilities[4] > 1.0 - P_DETECT:
+        return np.array([np.clip(right - left, -1.0, 1.0), 0.0], np.float32)
+    return wheels
 
 
 def make_scripted(variant: str = "scripted", n_agents: int = 3, seed: int = 0) -> ScriptedPolicy:

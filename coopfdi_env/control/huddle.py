@@ -75,9 +75,15 @@ class HuddleParams:
     """Steps to turn toward the partner's remembered direction before searching."""
     search_steps: int = 30
     """Steps of each search phase (spin, then wander)."""
+    rock_facing: bool = True
+    """Rock while facing the partner, before the check completes; False: hold still there. A
+    partner still closing in chases the gap of a robot that rocks (``scripted-huddle`` holds still,
+    agents/scripted.py)."""
 
     def __post_init__(self) -> None:
-        positive_fields(self, zero_ok=("rock_speed",))
+        positive_fields(self, zero_ok=("rock_speed",), skip=("rock_facing",))
+        if not isinstance(self.rock_facing, bool):
+            raise TypeError(f"HuddleParams.rock_facing: expected a bool, got {type(self.rock_facing).__name__}")
         for name in ("rock_speed", "seek_turn"):
             if getattr(self, name) > 1:
                 raise ValueError(f"HuddleParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
@@ -205,4 +211,6 @@ class HuddlePolicy(MeetingPolicy):
         self.unseen[i] = 0
         bearing, gap = peers[j]
         wheels, arrived = self._close_in(bearing, gap)
-        return self._rock(i) if arrived else wheels
+        if not arrived:
+            return wheels
+        return self._rock(i) if self.h.rock_facing else self._wheels(0.0, 0.0)

@@ -96,6 +96,9 @@ class MeetingParams:
     of half as many again): the diagnoser's n_readings (5) and room for a late peer."""
     speed: float = 0.9
     """Largest forward command, a fraction of the wheel-speed limit."""
+    approach_gain: float = 1.5
+    """Forward command per metre of gap error while closing in (at least 0.08, at most ``speed``).
+    At 1.5 the last 0.1 m takes about 2 s; ``scripted-huddle`` uses 4.0 (agents/scripted.py)."""
     turn_gain_per_deg: float = 1.0 / 40.0
     """Turn command per degree of bearing error."""
     max_turn: float = 0.3
@@ -241,7 +244,8 @@ class MeetingPolicy:
         """One step toward the peer at ``bearing`` and camera ``gap``: (wheels, arrived).
 
         Turns toward the peer and, while it is within ``drive_within_deg`` of the heading, drives
-        to ``distance_m`` (briskly while far, slowly near, back when too near). Arrived when the
+        to ``distance_m`` (``approach_gain`` per metre of error: briskly while far, slowly near,
+        back when too near). Arrived when the
         gap is within ``distance_tol_m`` and the bearing within ``align_deg``.
         """
         p = self.p
@@ -250,7 +254,7 @@ class MeetingPolicy:
             return self._wheels(0.0, 0.0), True
         forward = 0.0
         if abs(bearing) < p.drive_within_deg and abs(error) > 0.5 * p.distance_tol_m:
-            forward = math.copysign(min(p.speed, max(0.08, 1.5 * abs(error))), error)
+            forward = math.copysign(min(p.speed, max(0.08, p.approach_gain * abs(error))), error)
         return self._wheels(forward, self._turn(bearing)), False
 
     # ------------------------------------------------------------------ the behaviour

@@ -103,3 +103,49 @@ def test_an_investigating_team_confirms_a_slip():
 def test_bad_investigation_settings_are_clear_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ScriptedPolicy(3, **kwargs)
+
+
+def test_one_wheel_puts_the_turn_on_the_working_wheel():
+    from agents.scripted import one_wheel
+
+    p = np.full(8, 1e-4)
+    p[0] = 1.0 - 7e-4
+    wheels = np.array([0.5, 0.1], np.float32)  # ahead, turning counter-clockwise
+    assert one_wheel(wheels, p) is wheels  # no stuck wheel: unchanged
+    right_stuck, left_stuck = p[[3, 1, 2, 0, 4, 5, 6, 7]], p[[4, 1, 2, 3, 0, 5, 6, 7]]  # P(H3), P(H4) lead
+    # right stuck: the left wheel turns the robot as the pair would (yaw ~ right - left), backward
+    assert one_wheel(wheels, right_stuck) == pytest.approx([0.0, -0.4])
+    assert one_wheel(wheels, left_stuck) == pytest.approx([0.4, 0.0])
+    assert one_wheel(np.array([1.0, -1.0], np.float32), left_stuck) == pytest.approx([1.0, 0.0])  # clipped
+
+
+def test_a_robot_with_a_stuck_wheel_still_turns_to_meet():
+    """Closed loop, scripted-huddle with and without stuck steering: robot_0's right wheel sticks at
+    1 s; spread over both wheels its turns are too slow to face a partner (1 meeting in 5 seeded
+    episodes when written), on the working wheel alone it meets in most of them (4 of 5)."""
+    env = make_task_parallel_env()
+    fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
+    met = {}
+    for steer in (False, True):
+        kw = {**VARIANTS["scripted-huddle"], "stuck_steering": steer}
+        met[steer] = 0
+        for seed in range(5):
+            policy = ScriptedPolicy(3, seed=seed, **kw)
+            policy.reset(seed)
+            obs, _ = env.reset(seed=seed, options={"faults": fault})
+            while env.agents:
+                obs, *_ = env.step(policy(obs))
+            assert env.records[0].correct  # layer 1 isolates the stuck wheel either way
+            met[steer] += env.records[0].meetings > 0
+    assert met[True] >= 3 and met[True] > met[False], met
+
+
+def test_bad_meeting_settings_are_clear_errors():
+    from coopfdi_env.control.huddle import HuddleParams
+
+    with pytest.raises(TypeError, match="stuck_steering: expected a bool, got int"):
+        ScriptedPolicy(3, stuck_steering=1)
+    with pytest.raises(ValueError, match="huddle_params: only with meeting='huddle', got meeting='nearest'"):
+        ScriptedPolicy(3, huddle_params=HuddleParams())
+    with pytest.raises(TypeError, match="params: expected a MeetingParams or None, got dict"):
+        ScriptedPolicy(3, meeting_params={"approach_gain": 4.0})

@@ -94,6 +94,7 @@ def test_a_robot_turns_toward_where_it_last_saw_its_partner():
         ({"rock_speed": 1.5}, ValueError, r"HuddleParams.rock_speed: expected a wheel command <= 1, got 1.5"),
         ({"seek_turn": float("nan")}, ValueError, "HuddleParams.seek_turn: expected a finite value > 0"),
         ({"recall_steps": True}, TypeError, "HuddleParams.recall_steps: expected an int, got bool"),
+        ({"rock_facing": 1}, TypeError, "HuddleParams.rock_facing: expected a bool, got int"),
     ],
 )
 def test_bad_settings_are_clear_errors(kwargs, error, match):
@@ -116,6 +117,29 @@ def test_no_rocking_holds_still():
     policy.act(0, _core({1: (9.0, 1.0)}))
     gap = policy.p.distance_m
     assert np.array_equal(policy.act(0, _core({1: (0.5, gap + 0.2)})), [0.0, 0.0])
+
+
+def test_without_rock_facing_it_holds_still_at_its_partner_and_rocks_after_the_meeting():
+    done = {"now": False}
+    policy = HuddlePolicy(3, huddle=HuddleParams(rock_facing=False), done=lambda i, j: done["now"], seed=0)
+    policy.steps[0] = 40  # slot 1: robot 0 meets robot 2, its peer 1
+    gap = policy.p.distance_m
+    facing = [policy.act(0, _core({1: (0.5, gap + 0.2)})) for _ in range(6)]
+    assert all(np.array_equal(a, [0.0, 0.0]) for a in facing)  # arrived: still, so the partner can close in
+    done["now"] = True
+    after = [policy.act(0, _core({1: (0.5, gap + 0.2)})) for _ in range(6)]
+    assert any(a[0] != 0.0 for a in after) and all(a[0] == a[1] for a in after)  # met: rocks straight
+
+
+def test_a_brisker_approach_gain_closes_the_last_centimetres_faster():
+    from coopfdi_env.control.meeting import MeetingParams
+
+    gap = MeetingParams().distance_m + 0.05
+    slow, brisk = (HuddlePolicy(3, params=MeetingParams(approach_gain=g), seed=0) for g in (1.5, 4.0))
+    for policy in (slow, brisk):
+        policy.steps[0] = 40
+    a, b = slow.act(0, _core({1: (0.0, gap + 0.2)})), brisk.act(0, _core({1: (0.0, gap + 0.2)}))
+    assert a == pytest.approx([0.08, 0.08]) and b == pytest.approx([0.2, 0.2])  # max(0.08, gain x 0.05 m)
 
 
 def test_a_huddling_team_meets_and_isolates_a_sonar_offset():
