@@ -35,16 +35,15 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 Measured on validation block 1 (200 episodes, seeds 300000-300199; docs/layer2_closed_loop.md),
 inside ``agents.scripted``, with the close-range meeting and these defaults (``scripted-huddle``
 before 2026-12-17; it now holds still at its partner, ``rock_facing=False``, and approaches
-faster; see agents/scripted.py): 3.3
-meetings per episode (1.0 robot-meetings with the previous partner again: the idle robot's
+faster; see agents/scripted.py): 3.3 meetings per episode (1.0 robot-meetings with the previous partner again: the idle robot's
 approach often completes the next slot's meeting ahead of time, and the slot then repeats it)
 against 3.1 for ``scripted``; 73 % of sensor faults isolated within the episode (68 %); no
 healthy sensor isolated.
 
 Known limits: a robot with a stuck wheel turns too slowly to face its partner with its command
 spread over both wheels (layer 1 isolates that fault anyway), so its slots are lost, unless its
-turn goes on the working wheel (``agents.scripted.one_wheel``); a team that never gathers (peers out of the cameras' 3 m,
-behind pillars) meets little: on that block, the faulty robot met every peer after the onset for
+turn goes on the working wheel (``agents.scripted.one_wheel``); a team that never gathers (peers
+out of the cameras' 3 m, behind pillars) meets little: on that block, the faulty robot met every peer after the onset for
 43 % of the sensor faults.
 
 Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.

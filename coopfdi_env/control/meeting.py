@@ -98,7 +98,8 @@ class MeetingParams:
     """Largest forward command, a fraction of the wheel-speed limit."""
     approach_gain: float = 1.5
     """Forward command per metre of gap error while closing in (at least 0.08, at most ``speed``).
-    At 1.5 the last 0.1 m takes about 2 s; ``scripted-huddle`` uses 4.0 (agents/scripted.py)."""
+    At 1.5 a robot closing alone takes about 3 s over the last 0.1 m (wheels at 0.3 m/s full
+    speed); ``scripted-huddle`` uses 4.0 (agents/scripted.py)."""
     turn_gain_per_deg: float = 1.0 / 40.0
     """Turn command per degree of bearing error."""
     max_turn: float = 0.3
@@ -245,8 +246,8 @@ class MeetingPolicy:
 
         Turns toward the peer and, while it is within ``drive_within_deg`` of the heading, drives
         to ``distance_m`` (``approach_gain`` per metre of error: briskly while far, slowly near,
-        back when too near). Arrived when the
-        gap is within ``distance_tol_m`` and the bearing within ``align_deg``.
+        back when too near). Arrived when the gap is within ``distance_tol_m`` and the bearing
+        within ``align_deg``.
         """
         p = self.p
         error = gap - p.distance_m
