@@ -39,15 +39,14 @@ instead of standing still (about twice as many meetings per episode; README).
 
 A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives one stuck wheel
 (P(H3) or P(H4) above 1 - P_DT) puts the turn of its command on the other wheel alone
-(:func:`one_wheel`), so it can still turn to face a partner, which closes the gap. Spread over both
-wheels as before, the stuck one takes its half and the robot turns at half the rate or less
-(traced: 1.3 deg in 1.5 s at 9 deg of bearing).
+(``coopfdi_env.control.steering.one_wheel``), so it can still turn to face a partner, which
+closes the gap. ``meeting_params`` and ``huddle_params`` set the meeting behaviour's settings
+(None: its defaults).
 
-``scripted-huddle`` uses the huddle with stuck steering, a brisker final approach
-(``MeetingParams.approach_gain`` 4.0) and no rocking while it faces its partner
-(``HuddleParams.rock_facing``): chosen on validation blocks 1-2 (400 episodes, seeds
-300000-300399, docs/layer2_closed_loop.md): sensor faults isolated 74.6 % against 67.2 % without
-the three, meetings per episode 4.5 against 3.2.
+``scripted-huddle`` is the huddle with stuck steering (with the huddle's defaults since
+2026-12-17: a brisker final approach, and no rocking while it faces its partner). The three were
+chosen on validation blocks 1-2 (400 episodes, seeds 300000-300399, docs/layer2_closed_loop.md):
+sensor faults isolated 74.6 % against 67.2 % without them, meetings per episode 4.5 against 3.2.
 
 Deterministic given its seed (``reset(seed)`` at each episode).
 """
@@ -58,6 +57,7 @@ import numpy as np
 
 from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy
 from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.control.steering import one_wheel
 from coopfdi_env.task import obs_layout
 
 P_DETECT = 0.01  # BankParams.p_detect
@@ -73,8 +73,6 @@ VARIANTS: dict[str, dict] = {
         "investigate_below": INVESTIGATE_BELOW,
         "meeting": "huddle",
         "stuck_steering": True,
-        "meeting_params": MeetingParams(approach_gain=4.0),
-        "huddle_params": HuddleParams(rock_facing=False),
     },
 }
 MEETINGS = {"nearest": MeetingPolicy, "huddle": HuddlePolicy}  # ScriptedPolicy(meeting=...)
@@ -164,19 +162,6 @@ class ScriptedPolicy:
 
     def __call__(self, observations: dict) -> dict:
         return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
-
-
-def one_wheel(wheels: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
-    """Wheel commands ``[right, left]`` for a robot that may have a stuck wheel: when layer 1 gives
-    P(H3) (right stuck) or P(H4) (left stuck) above 1 - P_DT, the command's turn goes on the other
-    wheel alone (right stuck: left = left - right, which turns the robot as the pair would), its
-    forward part is dropped (one wheel cannot drive straight); otherwise ``wheels`` unchanged."""
-    right, left = float(wheels[0]), float(wheels[1])
-    if probabilities[3] > 1.0 - P_DETECT:
-        return np.array([0.0, np.clip(left - right, -1.0, 1.0)], np.float32)
-    if probabilities[4] > 1.0 - P_DETECT:
-        return np.array([np.clip(right - left, -1.0, 1.0), 0.0], np.float32)
-    return wheels
 
 
 def make_scripted(variant: str = "scripted", n_agents: int = 3, seed: int = 0) -> ScriptedPolicy:

@@ -6,12 +6,23 @@ and the scripted and learned policies of ``agents/`` are built from them.
 * :class:`~coopfdi_env.control.wander.WanderPolicy`: ahead, away from what the sonar sees, varying a little;
 * :class:`~coopfdi_env.control.meeting.MeetingPolicy`: find a peer, face it at a set gap, hold, move on;
 * :class:`~coopfdi_env.control.huddle.HuddlePolicy`: the pairs take turns by the clock, the team stays together, rocking in place;
+* :func:`~coopfdi_env.control.steering.one_wheel`: a robot with a stuck wheel (by its layer 1) turns with the other;
 * :class:`~coopfdi_env.control.policy.Policy`: the interface every policy has (``reset(seed)``, ``__call__``).
 """
 
 from .huddle import HuddleParams, HuddlePolicy, round_robin
 from .meeting import MeetingParams, MeetingPolicy
 from .policy import Policy
+from .steering import one_wheel
 from .wander import WanderPolicy
 
-__all__ = ["Policy", "WanderPolicy", "MeetingPolicy", "MeetingParams", "HuddlePolicy", "HuddleParams", "round_robin"]
+__all__ = [
+    "Policy",
+    "WanderPolicy",
+    "MeetingPolicy",
+    "MeetingParams",
+    "HuddlePolicy",
+    "HuddleParams",
+    "round_robin",
+    "one_wheel",
+]

@@ -9,8 +9,8 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
   (``MeetingPolicy._close_in``: turn toward the peer, close the gap by the camera's range to
-  ``distance_m``), then face it squarely and hold until the meeting completes
-  (``done(i, j)``); then hold on to the end of the slot. A robot that has met its partner stays
+  ``distance_m``, at ``HUDDLE_APPROACH``'s brisker gain), then face it squarely and hold still
+  until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot. A robot that has met its partner stays
   where it is, and the next slot's partner is near: once the team has gathered (a huddle), a
   meeting often completes about 1 s into its slot (traced episodes).
 * **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
@@ -19,7 +19,8 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 * **partner not in view**: turn toward the direction it was last seen in (compass heading plus
   camera bearing, remembered per peer), for at most ``recall_steps``; then, and when it was never
   seen, alternately spin on the spot (``search_steps``) and wander (``coopfdi_env.control.wander.WanderPolicy``).
-* **rock** wherever the robot would otherwise stand still (holding, waiting for the slot's end):
+* **rock** wherever the robot would otherwise stand still (its meeting done, waiting for the
+  slot's end; facing its partner before the check too, with ``rock_facing``):
   both wheels at ``rock_speed``, back for ``rock_steps`` then ahead as long, and so on (counted
   on the episode's clock, so two robots facing each other move apart and together in step).
   Layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not; a
@@ -77,10 +78,10 @@ class HuddleParams:
     """Steps to turn toward the partner's remembered direction before searching."""
     search_steps: int = 30
     """Steps of each search phase (spin, then wander)."""
-    rock_facing: bool = True
-    """Rock while facing the partner, before the check completes; False: hold still there. A
-    partner still closing in chases the gap of a robot that rocks (``scripted-huddle`` holds still,
-    agents/scripted.py)."""
+    rock_facing: bool = False
+    """Rock while facing the partner, before the check completes (True, the behaviour before
+    2026-12-17); False: hold still there. A partner still closing in chases the gap of a robot that
+    rocks (docs/layer2_closed_loop.md)."""
 
     def __post_init__(self) -> None:
         positive_fields(self, zero_ok=("rock_speed",), skip=("rock_facing",))
@@ -89,6 +90,11 @@ class HuddleParams:
         for name in ("rock_speed", "seek_turn"):
             if getattr(self, name) > 1:
                 raise ValueError(f"HuddleParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
+
+
+HUDDLE_APPROACH = MeetingParams(approach_gain=4.0)
+"""The huddle's approach settings when none are given: ``MeetingParams`` with the last centimetres
+closed faster (4.0 per metre of gap error, against 1.5; chosen on validation, docs/layer2_closed_loop.md)."""
 
 
 def round_robin(n: int) -> list[list[tuple[int, int]]]:
@@ -111,8 +117,8 @@ class HuddlePolicy(MeetingPolicy):
 
     Same interface as ``MeetingPolicy``: ``act(i, obs)`` gives robot i's normalised wheel commands
     from its own observation (the core layout), ``done(i, j)`` says whether robot i's meeting with
-    robot j has just completed. ``params`` are the approach's settings (``MeetingParams``),
-    ``huddle`` the schedule's (``HuddleParams``).
+    robot j has just completed. ``params`` are the approach's settings (``MeetingParams``; None:
+    ``HUDDLE_APPROACH``), ``huddle`` the schedule's (``HuddleParams``).
     """
 
     def __init__(
@@ -128,6 +134,7 @@ class HuddlePolicy(MeetingPolicy):
         if not isinstance(huddle, HuddleParams):
             raise TypeError(f"huddle: expected a HuddleParams or None, got {type(huddle).__name__}")
         self.h = huddle
+        params = HUDDLE_APPROACH if params is None else params
         super().__init__(n_agents, params=params, done=done, seed=seed)
         # per round, {robot: its partner}; a robot absent from a round is idle in it
         self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]

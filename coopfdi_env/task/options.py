@@ -13,7 +13,11 @@ and probe requests step by step, closed loop, from the robot's own task observat
 | ``excite`` | both wheels at ``excite_speed`` straight ahead (back when the sonar reads under ``clear_m``): layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not |
 | ``rock`` | rock in place, back and ahead (``HuddlePolicy.rock``): excites the wheels without leaving a partner |
 | ``probe`` | ask for the wheel-reversal probe (when none runs and none confirmed), drive ahead at ``probe_speed`` while it runs |
-| ``meet_1``, ``meet_2`` | meet peer k (cyclic order: robot (i + k) mod n): look for it, approach it by the camera's range, face it, rock in place until layer 2's check completes (``HuddlePolicy.toward``) |
+| ``meet_1``, ``meet_2`` | meet peer k (cyclic order: robot (i + k) mod n): look for it, approach it by the camera's range, face it, hold still until layer 2's check completes (``HuddlePolicy.toward``, with the huddle's defaults: scripted-huddle's meeting) |
+
+In every option but ``probe`` (and while no probe runs) a robot whose layer 1 gives one stuck
+wheel turns with the other alone (``coopfdi_env.control.steering.one_wheel``), as scripted-huddle
+does. (Since 2026-12-17; the models trained before it met with the older meeting, CHANGELOG.)
 
 Choosing the option a robot already runs continues it (its state, e.g. the approach, is kept);
 another starts afresh. A completed meeting ends nothing by itself: a robot that keeps choosing
@@ -62,6 +66,7 @@ from pettingzoo import ParallelEnv
 
 from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
+from coopfdi_env.control.steering import one_wheel
 
 from .env import MAX_CYCLES, make_task_parallel_env, obs_layout, slices_of
 
@@ -275,6 +280,8 @@ class OptionDriver:
             else:
                 j = self.peer_order[i][opt - MEET]
                 wheels = self.motion.toward(i, j, self.peers[i], core)
+            if opt != PROBE and not o[tl["probe"]][1] > 0.5:  # no probe running: a stuck wheel steers with the other
+                wheels = one_wheel(wheels, o[tl["probabilities"]])
             self.age[i] += 1
             out[f"robot_{i}"] = np.array([wheels[0], wheels[1], probe], dtype=np.float32)
         return out

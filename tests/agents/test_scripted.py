@@ -106,7 +106,7 @@ def test_bad_investigation_settings_are_clear_errors(kwargs, match):
 
 
 def test_one_wheel_puts_the_turn_on_the_working_wheel():
-    from agents.scripted import one_wheel
+    from coopfdi_env.control.steering import one_wheel
 
     p = np.full(8, 1e-4)
     p[0] = 1.0 - 7e-4

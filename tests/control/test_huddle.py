@@ -38,7 +38,7 @@ def test_each_robot_has_one_partner_per_slot_and_the_idle_one_seeks_the_next():
 
 
 def test_a_robot_approaches_faces_and_then_rocks_in_place():
-    h = HuddleParams(slot_steps=40, rock_speed=0.6, rock_steps=5)
+    h = HuddleParams(slot_steps=40, rock_speed=0.6, rock_steps=5, rock_facing=True)  # rocks facing its partner
     policy = HuddlePolicy(3, huddle=h, done=lambda i, j: False, seed=0)
     policy.steps[0] = h.slot_steps  # slot 1: robot 0 meets robot 2, its peer 1
     far = policy.act(0, _core({1: (3.0, 1.7)}, sonar=0.1))  # the sonar's reading plays no part

@@ -148,6 +148,29 @@ def test_two_robots_told_to_meet_do_meet(seed):
     assert env.records[0].meetings >= 1 and env.records[2].meetings == 0
 
 
+def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
+    """Robot 0's right wheel sticks at 1 s; robots 0 and 1 choose to meet each other all episode. Once
+    layer 1 gives P(H3) > 0.99 the driver's wheel commands for robot 0 leave the right wheel at 0
+    (its turn on the left one), and the pair still meets after the onset (seeds 0-5 when written: 5 of 6)."""
+    env = TeamOptions()
+    fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
+    env.reset(seed=3, options={"faults": fault})
+    driver, lay, rights = env.driver, env.driver.task_layout, []
+    actions = driver.actions
+
+    def recorded():  # the driver's commands, as the task env receives them
+        out = actions()
+        if driver.obs[0][lay["probabilities"]][3] > 0.99:
+            rights.append(float(out["robot_0"][0]))
+        return out
+
+    driver.actions = recorded
+    while env.agents:
+        env.step({"robot_0": MEET + 0, "robot_1": MEET + 1, "robot_2": 0})
+    assert rights and all(r == 0.0 for r in rights)
+    assert 1 in env.records[0].peers_met_after_onset  # it met robot 1 after its wheel stuck
+
+
 def test_vec_env_over_options_shares_one_policy():
     venv = ParallelVecEnv([TeamOptions, TeamOptions])
     venv.seed(3)
