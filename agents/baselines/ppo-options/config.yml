@@ -1,14 +1,14 @@
 args:
   timesteps: 270000
   seed: 0
-  out: /tmp/s23/runs/ship-s0
+  out: /tmp/s24/runs/s0
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_options
   checkpoint_every: 200000
-  progress_bar: false
+  progress_bar: true
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261217-194536
+  run_name: coopfdi_task__ppo__s0__20261217-220908
 algo: ppo
 section: coopfdi_options
 hyperparams:
