@@ -35,7 +35,7 @@ beyond it (used as the base of the shipped residual PPO baseline, ``agents.resid
 
 A second option replaces the meetings (``meeting="huddle"``): ``coopfdi_env.control.huddle.HuddlePolicy``, in
 which the pairs take turns by the clock, the team stays together, and robots rock in place
-instead of standing still (about twice as many meetings per episode; README).
+between meetings instead of standing still (about twice as many meetings per episode; README).
 
 A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives one stuck wheel
 (P(H3) or P(H4) above 1 - P_DT) puts the turn of its command on the other wheel alone
