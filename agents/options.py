@@ -28,13 +28,14 @@ import numpy as np
 
 from agents.scripted import P_DETECT
 from coopfdi_env.control.huddle import HuddleParams, round_robin
+from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 from coopfdi_env.task import obs_layout
 from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
 
 __all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
 
-P_ISOLATE = 0.99  # BankParams.p_isolate
+P_ISOLATE = BankParams().p_isolate  # layer 1's isolation threshold P_IS (0.99)
 ENCODER = {f for f in ACTUATOR_FAULTS if "encoder" in f}
 WHEEL = set(ACTUATOR_FAULTS) - ENCODER  # the slips and stuck wheels: H1..H5, the faults the probe tests
 SENSOR = set(SENSOR_FAULTS)

@@ -38,7 +38,7 @@ which the pairs take turns by the clock, the team stays together, and robots roc
 between meetings instead of standing still (about twice as many meetings per episode; README).
 
 A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives one stuck wheel
-(P(H3) or P(H4) above 1 - P_DT) puts the turn of its command on the other wheel alone
+(P(H3) or P(H4) above P_IS, 0.99) puts the turn of its command on the other wheel alone
 (``coopfdi_env.control.steering.one_wheel``), so it can still turn to face a partner, which
 closes the gap. ``meeting_params`` and ``huddle_params`` set the meeting behaviour's settings
 (None: its defaults).
@@ -58,9 +58,10 @@ import numpy as np
 from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy
 from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
 from coopfdi_env.control.steering import one_wheel
+from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.task import obs_layout
 
-P_DETECT = 0.01  # BankParams.p_detect
+P_DETECT = BankParams().p_detect  # layer 1's detection threshold P_DT (0.01)
 INVESTIGATE_CLEAR_M = 0.6  # investigating, drive back instead of ahead when the sonar reads less
 INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant, chosen on validation seeds (README)
 

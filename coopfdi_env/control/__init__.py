@@ -5,7 +5,7 @@ and the scripted and learned policies of ``agents/`` are built from them.
 
 * :class:`~coopfdi_env.control.wander.WanderPolicy`: ahead, away from what the sonar sees, varying a little;
 * :class:`~coopfdi_env.control.meeting.MeetingPolicy`: find a peer, face it at a set gap, hold, move on;
-* :class:`~coopfdi_env.control.huddle.HuddlePolicy`: the pairs take turns by the clock, the team stays together, rocking in place;
+* :class:`~coopfdi_env.control.huddle.HuddlePolicy`: the pairs take turns by the clock, the team stays together, rocking between meetings;
 * :func:`~coopfdi_env.control.steering.one_wheel`: a robot with a stuck wheel (by its layer 1) turns with the other;
 * :class:`~coopfdi_env.control.policy.Policy`: the interface every policy has (``reset(seed)``, ``__call__``).
 """

@@ -10,9 +10,10 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
   (``MeetingPolicy._close_in``: turn toward the peer, close the gap by the camera's range to
   ``distance_m``, at ``HUDDLE_APPROACH``'s brisker gain), then face it squarely and hold still
-  until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot. A robot that has met its partner stays
-  where it is, and the next slot's partner is near: once the team has gathered (a huddle), a
-  meeting often completes about 1 s into its slot (traced episodes).
+  until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot. A
+  robot that has met its partner stays where it is, and the next slot's partner is near: once the
+  team has gathered (a huddle), a meeting often completes about 1 s into its slot (traced
+  episodes).
 * **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
   faces that partner, which is busy facing another robot; when the partner turns to it (its own
   meeting over, or in the next slot) their meeting starts at once.
@@ -34,18 +35,18 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   onset with either.
 
 Measured on validation block 1 (200 episodes, seeds 300000-300199; docs/layer2_closed_loop.md),
-inside ``agents.scripted``, with the close-range meeting and these defaults (``scripted-huddle``
-before 2026-12-17; it now holds still at its partner, ``rock_facing=False``, and approaches
-faster; see agents/scripted.py): 3.3 meetings per episode (1.0 robot-meetings with the previous partner again: the idle robot's
-approach often completes the next slot's meeting ahead of time, and the slot then repeats it)
-against 3.1 for ``scripted``; 73 % of sensor faults isolated within the episode (68 %); no
-healthy sensor isolated.
+inside ``agents.scripted``, with the close-range meeting. With the settings before 2026-12-17
+(rocking at the partner, ``approach_gain`` 1.5): 3.3 meetings per episode (1.0 robot-meetings
+with the previous partner again: the idle robot's approach often completes the next slot's
+meeting ahead of time, and the slot then repeats it) against 3.1 for ``scripted``; 73 % of
+sensor faults isolated within the episode (68 %); no healthy sensor isolated. With these defaults
+and stuck steering (``scripted-huddle`` now): 4.6 meetings per episode, 79 % isolated.
 
 Known limits: a robot with a stuck wheel turns too slowly to face its partner with its command
 spread over both wheels (layer 1 isolates that fault anyway), so its slots are lost, unless its
-turn goes on the working wheel (``agents.scripted.one_wheel``); a team that never gathers (peers
-out of the cameras' 3 m, behind pillars) meets little: on that block, the faulty robot met every peer after the onset for
-43 % of the sensor faults.
+turn goes on the working wheel (``coopfdi_env.control.steering.one_wheel``); a team that never
+gathers (peers out of the cameras' 3 m, behind pillars) meets little: on that block, the faulty
+robot met every peer after the onset for 43 % of the sensor faults.
 
 Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.
 """

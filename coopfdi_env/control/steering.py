@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-P_STUCK = 0.99
-"""P(H3) or P(H4) above this (1 - P_DT, the detection threshold) counts as that wheel stuck."""
+from coopfdi_env.fdi.models import BankParams
+
+P_STUCK = BankParams().p_isolate
+"""P(H3) or P(H4) above this (layer 1's isolation threshold P_IS, 0.99) counts as that wheel stuck."""
 
 
 def one_wheel(wheels: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
