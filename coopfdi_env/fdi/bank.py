@@ -37,6 +37,7 @@ import numbers
 import numpy as np
 
 from .models import N_HYPOTHESES, ModelSet
+from .posterior import floor_normalise, gaussian_log_likelihood, posterior_probabilities
 
 __all__ = [
     "BACKENDS",
@@ -46,6 +47,7 @@ __all__ = [
     "gaussian_log_likelihood",
     "posterior_probabilities",
     "floor_normalise",
+    "row_indices",
 ]
 
 BACKENDS: tuple[str, ...] = ("numpy", "filterpy")
@@ -53,73 +55,49 @@ _DIM_X = 3  # [phi_dot, w1, w2]
 _DIM_Z = 3  # the same, measured (eq. 11)
 _DIM_U = 2  # commanded [u1, u2]
 _LOG_2PI = math.log(2.0 * math.pi)
-# T[i, k] = 1 for i >= k: (sorted weights) @ T gives the suffix sums sum_{i >= k} w_(i).
-_SUFFIX = np.tril(np.ones((N_HYPOTHESES, N_HYPOTHESES)))
-_RANKS = np.arange(N_HYPOTHESES, dtype=float)
 _RICCATI_MAX_STEPS = 100_000
 
 
-# --------------------------------------------------------------------------------------------
-# Probability code shared by both backends (one implementation).
+def row_indices(rows: object, n: int) -> np.ndarray:
+    """Robot indices for a partial reset, from a bool mask (n,) or ints in [0, n)."""
+    idx = np.asarray(rows)
+    if idx.dtype == bool:
+        if idx.shape != (n,):
+            raise ValueError(f"rows: expected a bool mask of shape ({n},), got shape {idx.shape}")
+        return np.flatnonzero(idx)
+    if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and not (0 <= idx.min() and idx.max() < n)):
+        raise ValueError(f"rows: expected robot indices in [0, {n}) or a bool mask, got {rows!r}")
+    return idx
 
 
-def gaussian_log_likelihood(D: np.ndarray, log_norm: np.ndarray) -> np.ndarray:
-    """log f of eqs. 7 and 9: -(D + log((2 pi)^m |S|)) / 2, with ``log_norm`` = log((2 pi)^m |S|)."""
-    return -0.5 * (D + log_norm)
+def _distances(e: np.ndarray) -> np.ndarray:
+    """Mahalanobis distances D (n, 8) from the whitened residuals ``e`` (24, n): |e_i|^2 per model (eq. 8).
 
-
-def _keep(floor: float, n: int) -> np.ndarray:
-    """(n, 8) rows of 1 - k floor, k = 0..7: the mass left to the others when the k smallest sit on the floor."""
-    key = (floor, n)
-    keep = _KEEP_CACHE.get(key)
-    if keep is None:
-        keep = _KEEP_CACHE[key] = np.tile(1.0 - _RANKS * floor, (n, 1))
-        keep.flags.writeable = False
-    return keep
-
-
-_KEEP_CACHE: dict[tuple[float, int], np.ndarray] = {}
-
-
-def _floor_scale(w_sorted: np.ndarray, floor: float) -> np.ndarray:
-    """The s of :func:`floor_normalise` per row, (n, 1), from the weights sorted ascending."""
-    suffix = np.dot(w_sorted, _SUFFIX)  # sum_{i >= k} w_(i), k = 0..7
-    ratio = _keep(floor, w_sorted.shape[0]) / suffix
-    return ratio.min(axis=1, keepdims=True)
-
-
-def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
-    """Normalise non-negative weights ``w`` (n, 8) to probabilities q with q >= floor exactly.
-
-    q_i = max(floor, s w_i) with the one s that makes each row sum to 1: the hypotheses pushed
-    under the floor sit exactly on it, the others keep their ratios. Solved in closed form, not by
-    repeated clip-and-renormalise (which can push a floored value under the floor again): with
-    the weights sorted ascending, flooring the k smallest needs s_k = (1 - k floor) / sum_{i >= k}
-    w_(i), and the right s is min_k s_k (flooring too few or too many gives a larger s_k). Each row
-    needs a positive maximum.
+    Written as sums of squares, not a product with a block matrix, so that a robot's D does not
+    depend on the other columns of the call (the batch-of-one guarantee, ``coopfdi_env.sim.arrays``).
     """
-    w = np.asarray(w, dtype=float)
-    return np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
+    e2 = e * e
+    return (e2[0::_DIM_X] + e2[1::_DIM_X] + e2[2::_DIM_X]).T
 
 
-def posterior_probabilities(
-    log_prior: np.ndarray, log_likelihood: np.ndarray, floor: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 6 in log space, then the probability floor: returns (P_{k+1}(H_i), its log), each (n, 8).
+_CHUNK = 256  # columns per product: above about this, OpenBLAS splits a product over threads
 
-    ``log_prior`` is log P_k(H_i), ``log_likelihood`` is log f(Y_{k+1} | M_i, Y_0..Y_k). The row
-    maximum is subtracted before exp (log-sum-exp), so exp(-D/2) cannot underflow to 0/0 for the
-    large Mahalanobis distances a fault gives; the normalisation by the denominator of eq. 6 and
-    the floor are then :func:`floor_normalise`.
+
+def _product(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M @ v`` in blocks of at most ``_CHUNK`` columns.
+
+    A product's columns do not depend on the other columns (``tests/fdi/test_bank_rows.py`` pins
+    this), so the blocks change no number; they keep each product on one thread, which on a
+    shared 2-core machine is 10-100x faster than OpenBLAS's threaded path for these shapes
+    (48 x 29 by a batch of robots).
     """
-    log_post = log_prior + log_likelihood  # log of the numerator of eq. 6
-    log_post -= log_post.max(axis=1, keepdims=True)  # the largest weight is exp(0) = 1
-    w = np.exp(log_post, out=log_post)
-    p = np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
-    return p, np.log(p)
-
-
-# --------------------------------------------------------------------------------------------
+    n = v.shape[1]
+    if n <= _CHUNK:
+        return np.dot(M, v)
+    out = np.empty((M.shape[0], n))
+    for s in range(0, n, _CHUNK):
+        out[:, s : s + _CHUNK] = np.dot(M, v[:, s : s + _CHUNK])
+    return out
 
 
 def _check_n_robots(n_robots: object) -> int:
@@ -208,6 +186,24 @@ class KalmanBank:
         self._loglik = np.zeros((self.n_robots, N_HYPOTHESES))
         self.steps = 0
 
+    def _rows(self, rows: object) -> np.ndarray:
+        return row_indices(rows, self.n_robots)
+
+    def _reset_rows_probabilities(self, rows: np.ndarray, prior: object) -> None:
+        fresh = np.full((rows.size, N_HYPOTHESES), 1.0 / N_HYPOTHESES)
+        if prior is not None:
+            p = np.asarray(prior, dtype=float)
+            if p.shape != (N_HYPOTHESES,):
+                raise ValueError(f"prior: expected shape (8,) for a partial reset, got {p.shape}")
+            if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
+                raise ValueError(f"prior: expected non-negative weights with a positive sum, got {p.tolist()!r}")
+            fresh = floor_normalise(np.broadcast_to(p, fresh.shape), self._floor)
+        self._p = self._p.copy()  # the array last returned by update stays the caller's
+        self._p[rows] = fresh
+        self._log_p = np.log(self._p)
+        self._loglik = self._loglik.copy()
+        self._loglik[rows] = 0.0
+
     def _check_shapes(self, y: np.ndarray, u: np.ndarray) -> None:
         n = self.n_robots
         if y.shape != (n, _DIM_Z):
@@ -290,7 +286,7 @@ class NumpyKalmanBank(KalmanBank):
         self.reset()
 
     _VIEWS = ("_vx", "_vu", "_vy", "_uy_rows", "_uy_abs")
-    _TABLES = ("_M", "_log_norm", "_S_t", "_P_t", "_K_t", "_block_sum")
+    _TABLES = ("_M", "_log_norm", "_S_t", "_P_t", "_K_t")
 
     def _bind_views(self) -> None:
         nx = N_HYPOTHESES * _DIM_X
@@ -371,8 +367,6 @@ class NumpyKalmanBank(KalmanBank):
         self._S_t = S_t
         self._P_t = P_t
         self._K_t = K_t
-        # (e * e) summed per model: D (n, 8) = (e^2)' @ _block_sum
-        self._block_sum = np.kron(np.eye(N_HYPOTHESES), np.ones((_DIM_X, 1)))
         for name in self._TABLES:
             getattr(self, name).flags.writeable = False
 
@@ -385,6 +379,20 @@ class NumpyKalmanBank(KalmanBank):
         x0 = self._initial_state(x0)
         self._vx[...] = x0.reshape(self.n_robots, -1).T
         self._reset_probabilities(prior)
+        self._row_steps = np.zeros(self.n_robots, dtype=np.int64)  # updates since each robot's reset
+        self._ragged = False  # some robots were reset on their own: table indices differ per robot
+
+    def reset_rows(self, rows: object, prior: object = None) -> None:
+        """Reset only the robots ``rows`` (indices or a bool mask): states to 0, P to P0, probabilities
+        to ``prior`` (shape (8,) or None for uniform). The others go on untouched; each robot's filters
+        then follow their own step count (a batch of teams whose episodes end at different times)."""
+        rows = self._rows(rows)
+        self._vx[:, rows] = 0.0
+        self._reset_rows_probabilities(rows, prior)
+        self._row_steps[rows] = 0
+        self._ragged = bool(rows.size) and bool((self._row_steps != self._row_steps[0]).any())
+        if not self._ragged:
+            self.steps = int(self._row_steps[0])
 
     def update(self, y: object, u: object) -> np.ndarray:
         """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied.
@@ -401,16 +409,48 @@ class NumpyKalmanBank(KalmanBank):
         self._vy[...] = y.T
         if not np.abs(self._uy_rows, out=self._uy_abs).max() <= self._clip:  # NaN, inf, huge
             self._uy_rows[...] = self._sanitise(self._uy_rows.T).T
+        self._row_steps += 1
+        if self._ragged:
+            return self._finish(self._ragged_loglik())
         k = self.steps if self.steps < self.riccati_steps else self.riccati_steps - 1
-        out = np.dot(self._M[k], self._v)  # (48, n): [x_k of the 8 models; e of the 8 models]
+        out = _product(self._M[k], self._v)  # (48, n): [x_k of the 8 models; e of the 8 models]
         nx = N_HYPOTHESES * _DIM_X
         self._vx[...] = out[:nx]
         e = out[nx:]
-        D = np.dot((e * e).T, self._block_sum)  # Mahalanobis distances, (n, 8)  (eq. 8)
-        return self._finish(gaussian_log_likelihood(D, self._log_norm[k]))
+        return self._finish(gaussian_log_likelihood(_distances(e), self._log_norm[k]))
 
-    def _table_index(self) -> int:
+    def _ragged_loglik(self) -> np.ndarray:
+        """The update when robots are at different table steps: one product per group of equal steps
+        (a product's columns do not depend on the other columns, so each robot gets the numbers it
+        would get alone)."""
+        last = self.riccati_steps - 1
+        ks = np.minimum(self._row_steps - 1, last)
+        nx = N_HYPOTHESES * _DIM_X
+        loglik = np.empty((self.n_robots, N_HYPOTHESES))
+        for k in np.unique(ks).tolist():
+            cols = np.flatnonzero(ks == k)
+            out = _product(self._M[k], self._v[:, cols])
+            self._vx[:, cols] = out[:nx]
+            loglik[cols] = gaussian_log_likelihood(_distances(out[nx:]), self._log_norm[k])
+        if ks.min() == last:  # every robot at the fixed point: one product again
+            self._ragged = False
+            self.steps = max(self.steps, last)
+        return loglik
+
+    def _table_index(self) -> int | np.ndarray:
+        if self._ragged:  # per robot, (n,)
+            return np.minimum(self._row_steps, self.riccati_steps) - 1
         return min(self.steps, self.riccati_steps) - 1
+
+    def _per_robot(self, table: np.ndarray, before: np.ndarray) -> np.ndarray:
+        """Robot-wise entries of a Riccati table (``before`` for robots not yet updated), read-only."""
+        k = self._table_index()
+        if isinstance(k, int):
+            out = before if k < 0 else table[k]
+            return np.broadcast_to(out, (self.n_robots, *out.shape))
+        out = np.where((k < 0)[:, None, None, None], before, table[np.maximum(k, 0)])
+        out.flags.writeable = False
+        return out
 
     @property
     def x(self) -> np.ndarray:
@@ -420,23 +460,17 @@ class NumpyKalmanBank(KalmanBank):
     @property
     def P(self) -> np.ndarray:
         """Posterior covariances P_k, (n, 8, 3, 3), read-only (shared by all robots)."""
-        k = self._table_index()
-        P = self.models.P0 if k < 0 else self._P_t[k]
-        return np.broadcast_to(P, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_X))
+        return self._per_robot(self._P_t, np.broadcast_to(self.models.P0, self._P_t.shape[1:]))
 
     @property
     def S(self) -> np.ndarray:
         """Innovation covariances S_k of the last update (eq. 5), (n, 8, 3, 3), read-only."""
-        k = self._table_index()
-        S = np.zeros((N_HYPOTHESES, _DIM_X, _DIM_X)) if k < 0 else self._S_t[k]
-        return np.broadcast_to(S, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_X))
+        return self._per_robot(self._S_t, np.zeros(self._S_t.shape[1:]))
 
     @property
     def K(self) -> np.ndarray:
         """Kalman gains of the last update (eq. 4), (n, 8, 3, 3), read-only."""
-        k = self._table_index()
-        K = np.zeros((N_HYPOTHESES, _DIM_X, _DIM_Z)) if k < 0 else self._K_t[k]
-        return np.broadcast_to(K, (self.n_robots, N_HYPOTHESES, _DIM_X, _DIM_Z))
+        return self._per_robot(self._K_t, np.zeros(self._K_t.shape[1:]))
 
 
 class FilterpyKalmanBank(KalmanBank):
@@ -490,6 +524,19 @@ class FilterpyKalmanBank(KalmanBank):
         self._S[...] = 0.0
         self._K[...] = 0.0
         self._reset_probabilities(prior)
+
+    def reset_rows(self, rows: object, prior: object = None) -> None:
+        """Reset only the robots ``rows``; see :meth:`NumpyKalmanBank.reset_rows`."""
+        rows = self._rows(rows)
+        for r in rows.tolist():
+            for kf in self._filters[r]:
+                kf.x = np.zeros((_DIM_X, 1))
+                kf.P = np.array(self.models.P0)
+        self._x[rows] = 0.0
+        self._P[rows] = self.models.P0
+        self._S[rows] = 0.0
+        self._K[rows] = 0.0
+        self._reset_rows_probabilities(rows, prior)
 
     def update(self, y: object, u: object) -> np.ndarray:
         """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied. Returns P(H_i), (n, 8)."""

@@ -19,7 +19,7 @@ import numpy as np
 
 from coopfdi_env.sim.config import NoiseParams, RobotParams
 
-from .bank import BACKENDS, KalmanBank
+from .bank import BACKENDS, KalmanBank, row_indices
 from .models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
 
 __all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "ContinuousDetector"]
@@ -109,27 +109,40 @@ class ContinuousDetector:
 
     # ---- state ------------------------------------------------------------------------------
 
-    def reset(self) -> None:
-        """Filters to their initial state, probabilities to ``initial_prior``, every decision cleared."""
-        n = self.n_robots
+    def reset(self, robots: object = None) -> None:
+        """Filters to their initial state, probabilities to ``initial_prior``, every decision cleared.
+
+        ``robots`` (indices or a bool mask) resets only those robots, the others going on: in a
+        batch of teams (``n_robots`` = teams x robots) a team whose episode ended starts again.
+        """
+        prior = None
         if self.params.initial_prior == "nominal":
             prior = np.zeros(N_HYPOTHESES)
             prior[0] = 1.0  # floored by the bank: P(H0) = 1 - 7 floor
+        if robots is None:
             self.bank.reset(prior=prior)
+            n = self.n_robots
+            self._low_steps = [0] * n  # consecutive steps with P(H0) < P_DT
+            self._detected = [False] * n
+            self._isolated: list[int | None] = [None] * n  # hypothesis index 1..7
+            self._probe_state = ["idle"] * n
+            self._bumper = [False] * n
+            self._probe_hyp = [0] * n  # hypothesis under test while running
+            self._probe_left = [0] * n  # steps left in the window
+            self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
+            self._holds: dict[int, tuple[float | None, float | None]] = {}  # robot: held (right, left), rad/s
+            self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
+            self.steps = 0
         else:
-            self.bank.reset()
-        self._low_steps = [0] * n  # consecutive steps with P(H0) < P_DT
-        self._detected = [False] * n
-        self._isolated: list[int | None] = [None] * n  # hypothesis index 1..7
-        self._probe_state = ["idle"] * n
-        self._bumper = [False] * n
-        self._probe_hyp = [0] * n  # hypothesis under test while running
-        self._probe_left = [0] * n  # steps left in the window
-        self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
-        self._holds: dict[int, tuple[float | None, float | None]] = {}  # robot: held (right, left), rad/s
-        self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
+            self.bank.reset_rows(robots, prior=prior)
+            rows = row_indices(robots, self.n_robots).tolist()
+            for i in rows:
+                self._low_steps[i], self._detected[i], self._isolated[i] = 0, False, None
+                self._probe_state[i], self._bumper[i] = "idle", False
+                self._probe_hyp[i], self._probe_left[i], self._probe_evidence[i] = 0, 0, False
+                self._holds.pop(i, None)
+            self._last_u[rows] = 0.0
         self._p = self.bank.probabilities
-        self.steps = 0
 
     def command_override(self, u_cmd: object, unit_rad_s: float = 1.0) -> np.ndarray:
         """The commands (n, 2) = [u_right, u_left] per robot to send this step.
@@ -291,6 +304,11 @@ class ContinuousDetector:
     @property
     def isolated(self) -> tuple[str | None, ...]:
         return tuple(None if j is None else HYPOTHESES[j] for j in self._isolated)
+
+    @property
+    def isolated_index(self) -> np.ndarray:
+        """(n,) int: the isolated hypothesis 1..7 per robot, 0 while none is."""
+        return np.array([0 if j is None else j for j in self._isolated], dtype=np.int64)
 
     @property
     def probe(self) -> tuple[str, ...]:

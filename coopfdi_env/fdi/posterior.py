@@ -1,0 +1,75 @@
+"""The hypothesis probabilities of the Kalman bank (paper eqs. 6, 7, 9), shared by both backends.
+
+The log-likelihoods of the residuals, the posterior of eq. 6 in log space, and the probability
+floor, solved in closed form. Every function works row by row, so a robot's probabilities do not
+depend on the other rows of the call (a batch of teams gives each team the numbers it would get
+alone).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .models import N_HYPOTHESES
+
+__all__ = ["gaussian_log_likelihood", "floor_normalise", "posterior_probabilities"]
+
+_RANKS = np.arange(N_HYPOTHESES, dtype=float)
+
+
+def gaussian_log_likelihood(D: np.ndarray, log_norm: np.ndarray) -> np.ndarray:
+    """log f of eqs. 7 and 9: -(D + log((2 pi)^m |S|)) / 2, with ``log_norm`` = log((2 pi)^m |S|)."""
+    return -0.5 * (D + log_norm)
+
+
+def _keep(floor: float, n: int) -> np.ndarray:
+    """(n, 8) rows of 1 - k floor, k = 0..7: the mass left to the others when the k smallest sit on the floor."""
+    key = (floor, n)
+    keep = _KEEP_CACHE.get(key)
+    if keep is None:
+        keep = _KEEP_CACHE[key] = np.tile(1.0 - _RANKS * floor, (n, 1))
+        keep.flags.writeable = False
+    return keep
+
+
+_KEEP_CACHE: dict[tuple[float, int], np.ndarray] = {}
+
+
+def _floor_scale(w_sorted: np.ndarray, floor: float) -> np.ndarray:
+    """The s of :func:`floor_normalise` per row, (n, 1), from the weights sorted ascending."""
+    # sum_{i >= k} w_(i), k = 0..7, as a running sum per row: a matrix product here would give
+    # rows that depend on how many rows share the call (BLAS kernels differ by shape)
+    suffix = np.cumsum(w_sorted[:, ::-1], axis=1)[:, ::-1]
+    ratio = _keep(floor, w_sorted.shape[0]) / suffix
+    return ratio.min(axis=1, keepdims=True)
+
+
+def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
+    """Normalise non-negative weights ``w`` (n, 8) to probabilities q with q >= floor exactly.
+
+    q_i = max(floor, s w_i) with the one s that makes each row sum to 1: the hypotheses pushed
+    under the floor sit exactly on it, the others keep their ratios. Solved in closed form, not by
+    repeated clip-and-renormalise (which can push a floored value under the floor again): with
+    the weights sorted ascending, flooring the k smallest needs s_k = (1 - k floor) / sum_{i >= k}
+    w_(i), and the right s is min_k s_k (flooring too few or too many gives a larger s_k). Each row
+    needs a positive maximum.
+    """
+    w = np.asarray(w, dtype=float)
+    return np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
+
+
+def posterior_probabilities(
+    log_prior: np.ndarray, log_likelihood: np.ndarray, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6 in log space, then the probability floor: returns (P_{k+1}(H_i), its log), each (n, 8).
+
+    ``log_prior`` is log P_k(H_i), ``log_likelihood`` is log f(Y_{k+1} | M_i, Y_0..Y_k). The row
+    maximum is subtracted before exp (log-sum-exp), so exp(-D/2) cannot underflow to 0/0 for the
+    large Mahalanobis distances a fault gives; the normalisation by the denominator of eq. 6 and
+    the floor are then :func:`floor_normalise`.
+    """
+    log_post = log_prior + log_likelihood  # log of the numerator of eq. 6
+    log_post -= log_post.max(axis=1, keepdims=True)  # the largest weight is exp(0) = 1
+    w = np.exp(log_post, out=log_post)
+    p = np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
+    return p, np.log(p)
