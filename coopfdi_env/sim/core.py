@@ -21,6 +21,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .arrays import actuator_faults, observations
 from .config import ArenaParams, NoiseParams, RobotParams, resolve_noise
 from .faults import FaultDistribution, FaultSpec, parse_faults, sample_faults
 from .plants import PLANTS, make_plant
@@ -37,6 +38,37 @@ def agent_names(n: int) -> tuple[str, ...]:
 def _check_type(name: str, value, kind: type) -> None:
     if not isinstance(value, kind):
         raise TypeError(f"{name}: expected a {kind.__name__}, got {type(value).__name__} {value!r}")
+
+
+def draw_episode(
+    seed_seq: np.random.SeedSequence,
+    options: Mapping,
+    agents: tuple[str, ...],
+    arena: ArenaParams,
+    robot: RobotParams,
+    fault_distribution: FaultDistribution,
+    episode_s: float,
+) -> tuple[Layout, np.ndarray, tuple[FaultSpec, ...], np.random.Generator, np.random.Generator]:
+    """One episode's start from its seed: (layout, poses, faults, noise generator, range generator).
+
+    Five generators are spawned from ``seed_seq`` by spawn key (layout, poses, faults, sensor
+    noise, camera range noise), so the same SeedSequence gives the same episode however often it
+    is used. ``options`` may fix ``poses`` and ``faults`` (validated here: a bad one raises).
+    """
+    layout_rng, pose_rng, fault_rng, noise_rng, range_rng = (
+        np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
+        for k in range(5)
+    )
+    layout = make_layout(arena, layout_rng)
+    if options.get("poses") is not None:
+        poses = parse_poses(options["poses"], agents, layout, arena, robot, pose_rng)
+    else:
+        poses = sample_poses(pose_rng, len(agents), layout, arena, robot)
+    if "faults" in options and options["faults"] is not None:
+        faults = parse_faults(options["faults"], agents, robot.sonar_range_m, episode_s)
+    else:
+        faults = sample_faults(fault_rng, len(agents), fault_distribution, robot.sonar_range_m)
+    return layout, poses, faults, noise_rng, range_rng
 
 
 class TeamSim:
@@ -148,20 +180,9 @@ class TeamSim:
             warnings.warn(
                 f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}", stacklevel=3
             )
-        # children by spawn key, so the same SeedSequence gives the same episode however often used
-        layout_rng, pose_rng, fault_rng, noise_rng, range_rng = (
-            np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
-            for k in range(5)
+        layout, poses, faults, noise_rng, range_rng = draw_episode(
+            seed_seq, options, self.agents, self.arena, self.robot, self.fault_distribution, self.episode_s
         )
-        layout = make_layout(self.arena, layout_rng)
-        if options.get("poses") is not None:
-            poses = parse_poses(options["poses"], self.agents, layout, self.arena, self.robot, pose_rng)
-        else:
-            poses = sample_poses(pose_rng, self.n, layout, self.arena, self.robot)
-        if "faults" in options and options["faults"] is not None:
-            faults = parse_faults(options["faults"], self.agents, self.robot.sonar_range_m, self.episode_s)
-        else:
-            faults = sample_faults(fault_rng, self.n, self.fault_distribution, self.robot.sonar_range_m)
         # all valid: commit
         self._episode, self._actions = (seed_seq, copy.deepcopy(dict(options))), []
         self.layout, self.faults, self.step_count = layout, faults, 0
@@ -170,7 +191,7 @@ class TeamSim:
         self.commands_rad_s = np.zeros((self.n, 2))
         self._n_active = 0  # the plant's reset leaves every wheel healthy
         self._apply_actuator_faults()
-        self.last = self.sensors.read(0.0, self.plant.pose, self.plant.wheel_speed, self.plant.geometry)
+        self.last = self._read()
         return self.observations()
 
     def _apply_actuator_faults(self) -> None:
@@ -178,21 +199,8 @@ class TeamSim:
         if active == self._n_active:
             return  # nothing has started since the last step
         self._n_active = active
-        transmit = np.ones((self.n, 2))
-        locked = np.zeros((self.n, 2), dtype=bool)
-        for spec in self.faults:
-            if self.time_s < spec.onset_s:
-                continue
-            i, fault = spec.robot, spec.fault
-            if fault == "right_wheel_slip":
-                transmit[i, 0] = spec.magnitude
-            elif fault == "left_wheel_slip":
-                transmit[i, 1] = spec.magnitude
-            elif fault in ("right_wheel_stuck", "both_wheels_stuck"):
-                locked[i, 0] = True
-            if fault in ("left_wheel_stuck", "both_wheels_stuck"):
-                locked[i, 1] = True
-        self.plant.set_faults(transmit, locked)
+        transmit, locked = actuator_faults(self.sensors.table, np.array([self.time_s]))
+        self.plant.set_faults(transmit[0], locked[0])
 
     def teleport(self, poses: Mapping) -> None:
         """Move robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``) in the running episode, at rest.
@@ -230,24 +238,17 @@ class TeamSim:
         self.commands_rad_s = action * self.robot.max_wheel_speed_rad_s
         self.plant.step(self.commands_rad_s)
         self.step_count += 1
-        self.last = self.sensors.read(self.time_s, self.plant.pose, self.plant.wheel_speed, self.plant.geometry)
+        self.last = self._read()
         return self.observations()
+
+    def _read(self) -> Measurements:
+        p = self.plant
+        return self.sensors.read(self.time_s, p.pose, p.wheel_speed, p.geometry)
 
     # ------------------------------------------------------------------ outputs
     def observations(self) -> np.ndarray:
         """(n, obs_dim) float32: each robot's own readings (layout in the envs' manual)."""
-        m = self.last
-        obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
-        obs[:, 0:2] = m.encoders_rad_s
-        obs[:, 2] = m.rate_rad_s
-        obs[:, 3] = m.compass_deg
-        obs[:, 4] = m.sonar_m
-        if self.n_peers:
-            rows = np.arange(self.n)[:, None]
-            obs[:, 5::3] = m.visible[rows, self.peer_order]
-            obs[:, 6::3] = m.bearing_deg[rows, self.peer_order]
-            obs[:, 7::3] = m.range_m[rows, self.peer_order]
-        return obs
+        return observations(self.last, self.peer_order)
 
     def truth(self, i: int) -> dict:
         """Ground truth of robot i (for scoring and rewards; never an input to a detector)."""

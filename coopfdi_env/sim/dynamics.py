@@ -25,26 +25,27 @@ def motor_pole(dt_s: float, time_constant_s: float) -> float:
 
 
 def body_twist(w: np.ndarray, transmit: np.ndarray, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-    """Forward speed and turn rate (eq. 12) from wheel speeds ``w`` (n, 2) and factors (n, 2)."""
+    """Forward speed and turn rate (eq. 12) from wheel speeds ``w`` (..., 2) and factors (..., 2)."""
     rim = robot.wheel_radius_m * w * transmit
-    v = 0.5 * (rim[:, 0] + rim[:, 1])
-    phi_dot = (rim[:, 0] - rim[:, 1]) / robot.axle_length_m
+    v = 0.5 * (rim[..., 0] + rim[..., 1])
+    phi_dot = (rim[..., 0] - rim[..., 1]) / robot.axle_length_m
     return v, phi_dot
 
 
 def integrate_pose(pose: np.ndarray, v: np.ndarray, phi_dot: np.ndarray, dt_s: float) -> np.ndarray:
     """Exact integration of a constant twist over dt: an arc (a line when phi_dot is 0).
 
-    ``pose`` is (n, 3) of x_m, y_m, heading_rad; returns a new array.
+    ``pose`` is (..., 3) of x_m, y_m, heading_rad (one team (n, 3) or a batch (E, n, 3)); returns
+    a new array.
     """
-    x, y, phi = pose[:, 0], pose[:, 1], pose[:, 2]
+    x, y, phi = pose[..., 0], pose[..., 1], pose[..., 2]
     dphi = phi_dot * dt_s
     # chord factor sin(dphi/2)/(dphi/2), written to stay exact as dphi -> 0
     half = 0.5 * dphi
     chord = np.where(np.abs(half) > 1e-9, np.sin(half) / np.where(half == 0, 1.0, half), 1.0 - half**2 / 6)
     mid = phi + half
     step = v * dt_s * chord
-    return np.stack([x + step * np.cos(mid), y + step * np.sin(mid), phi + dphi], axis=1)
+    return np.stack([x + step * np.cos(mid), y + step * np.sin(mid), phi + dphi], axis=-1)
 
 
 def wrap_angle(angle):

@@ -33,9 +33,11 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk import lib as cp
 
+from . import raycast
+from .arrays import kinematic_step
 from .config import ArenaParams, RobotParams
-from .dynamics import body_twist, integrate_pose, motor_pole
-from .world import ROBOT_COLLISION_TYPE, Geometry, Layout, build_space, pose_is_free
+from .dynamics import motor_pole
+from .world import ROBOT_COLLISION_TYPE, Geometry, Layout, build_space
 
 GRAVITY_M_S2 = 9.81
 PLANTS = ("pymunk", "kinematic")
@@ -215,6 +217,7 @@ class KinematicPlant(_PlantBase):
 
     def reset(self, layout: Layout, poses: np.ndarray) -> None:
         self.layout = layout
+        self.pillars, self.pillar_mask = raycast.pillar_arrays([layout])  # kinematic_step's, E = 1
         space = build_space(self.arena, layout)
         self.space = space
         self.bodies, shapes = [], []
@@ -232,23 +235,13 @@ class KinematicPlant(_PlantBase):
         self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
 
     def step(self, u: np.ndarray) -> None:
-        w = self.a * self.wheel_speed + (1 - self.a) * u
-        w[self.locked] = 0.0
-        self.wheel_speed = w
-        v, phi_dot = body_twist(w, self.transmit, self.robot)
-        target = integrate_pose(self.pose, v, phi_dot, self.dt_s)
-        pose = self.pose.copy()
-        blocked = np.zeros(self.n, dtype=bool)
-        for i in range(self.n):
-            others = [tuple(pose[j, :2]) for j in range(self.n) if j != i]
-            pose[i, 2] = target[i, 2]
-            if pose_is_free(target[i, 0], target[i, 1], others, self.layout, self.arena, self.robot, 0.0):
-                pose[i, :2] = target[i, :2]
-            else:
-                blocked[i] = True
-        self.pose = pose
-        self.in_collision = blocked
-        for body, (x, y, phi) in zip(self.bodies, pose):
+        """One control interval with wheel-speed commands ``u`` (n, 2), rad/s: ``kinematic_step`` with E = 1."""
+        pose, w, blocked = kinematic_step(
+            self.pose[None], self.wheel_speed[None], u[None], self.transmit[None], self.locked[None], self.a,
+            self.robot, self.arena, self.dt_s, self.pillars, self.pillar_mask,
+        )  # fmt: skip
+        self.pose, self.wheel_speed, self.in_collision = pose[0], w[0], blocked[0]
+        for body, (x, y, phi) in zip(self.bodies, self.pose.tolist()):
             body.position, body.angle = (float(x), float(y)), float(phi)
             self.space.reindex_shapes_for_body(body)
 

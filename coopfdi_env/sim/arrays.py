@@ -1,0 +1,306 @@
+"""The simulation core's array programs, with a leading env axis E (the README, *Batched simulator*).
+
+Everything a control step computes from arrays lives here once, for E teams of R robots at a
+time: the fault schedule as arrays, the actuator faults it implies, the kinematic plant's step,
+and the sensor model (noise, faults, clipping). ``TeamSim`` (one team) calls these with E = 1 and
+``BatchSim`` (``coopfdi_env.sim.batched``) with E teams, so the scalar envs are the batch of one
+and there is no second copy of the dynamics or of the sensor model. Every operation is
+elementwise along E (or a reduction within one team), so team k's numbers do not depend on how
+many teams share the call.
+
+Shapes: ``pose`` (E, R, 3) = x_m, y_m, heading_rad; ``wheel`` (E, R, 2) = true right and left
+wheel speeds, rad/s; fault arrays (E, R).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import ArenaParams, NoiseParams, RobotParams
+from .dynamics import body_twist, integrate_pose
+from .faults import FAULTS, FaultSpec
+
+__all__ = ["FaultTable", "actuator_faults", "kinematic_step", "SensorModel", "Measurements"]
+
+_CODE = {name: k for k, name in enumerate(FAULTS)}
+_DEG = 180.0 / math.pi
+
+
+@dataclass
+class FaultTable:
+    """The faults of E teams as arrays: ``code`` (E, R) int (index into ``FAULTS``, -1 healthy),
+    ``onset_s`` (E, R) (inf when healthy) and ``magnitude`` (E, R) (nan where there is none)."""
+
+    code: np.ndarray
+    onset_s: np.ndarray
+    magnitude: np.ndarray
+    _masks: dict = field(default_factory=dict, repr=False)  # is_() per fault name, until the table changes
+
+    @classmethod
+    def empty(cls, n_envs: int, n_robots: int) -> FaultTable:
+        return cls(
+            np.full((n_envs, n_robots), -1, dtype=np.int16),
+            np.full((n_envs, n_robots), np.inf),
+            np.full((n_envs, n_robots), np.nan),
+        )
+
+    @classmethod
+    def from_specs(cls, teams: Sequence[Sequence[FaultSpec]], n_robots: int) -> FaultTable:
+        table = cls.empty(len(teams), n_robots)
+        for k, specs in enumerate(teams):
+            table.set_team(k, specs)
+        return table
+
+    def set_team(self, k: int, specs: Sequence[FaultSpec]) -> None:
+        """Team k's row from its fault specs (at most one per robot)."""
+        self.code[k], self.onset_s[k], self.magnitude[k] = -1, np.inf, np.nan
+        for spec in specs:
+            self.code[k, spec.robot] = _CODE[spec.fault]
+            self.onset_s[k, spec.robot] = spec.onset_s
+            self.magnitude[k, spec.robot] = np.nan if spec.magnitude is None else spec.magnitude
+        self._masks.clear()
+
+    @property
+    def present(self) -> frozenset[str]:
+        """The faults scheduled on some robot of some team."""
+        if "present" not in self._masks:
+            self._masks["present"] = frozenset(FAULTS[c] for c in np.unique(self.code).tolist() if c >= 0)
+        return self._masks["present"]
+
+    def active(self, time_s: np.ndarray) -> np.ndarray:
+        """(E, R) bool: the robot's fault has started by ``time_s`` (E,)."""
+        return self.onset_s <= np.asarray(time_s, dtype=float)[:, None]
+
+    def is_(self, *names: str) -> np.ndarray:
+        """(E, R) bool: the robot's scheduled fault is one of ``names``."""
+        out = self._masks.get(names)
+        if out is None:
+            out = self.code == _CODE[names[0]]
+            for name in names[1:]:
+                out |= self.code == _CODE[name]
+            out.flags.writeable = False
+            self._masks[names] = out
+        return out
+
+
+def actuator_faults(table: FaultTable, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The wheels' traction fractions (E, R, 2) and locked flags (E, R, 2) from the faults active now."""
+    active = table.active(time_s)
+    transmit = np.ones(table.code.shape + (2,))
+    transmit[..., 0] = np.where(active & table.is_("right_wheel_slip"), table.magnitude, 1.0)
+    transmit[..., 1] = np.where(active & table.is_("left_wheel_slip"), table.magnitude, 1.0)
+    locked = np.zeros(table.code.shape + (2,), dtype=bool)
+    locked[..., 0] = active & table.is_("right_wheel_stuck", "both_wheels_stuck")
+    locked[..., 1] = active & table.is_("left_wheel_stuck", "both_wheels_stuck")
+    return transmit, locked
+
+
+def kinematic_step(
+    pose: np.ndarray,
+    wheel: np.ndarray,
+    u: np.ndarray,
+    transmit: np.ndarray,
+    locked: np.ndarray,
+    pole: float,
+    robot: RobotParams,
+    arena: ArenaParams,
+    dt_s: float,
+    pillars: np.ndarray,
+    pillar_mask: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step of the ideal differential drive for E teams: (new pose, new wheel speeds, blocked).
+
+    The wheel speeds follow the first-order lag exactly (``pole`` = exp(-dt/tau)); locked wheels
+    read 0; the body moves on the arc of eq. 12. Robots move in index order: robot i's move is
+    cancelled (it still turns) when its new centre would overlap a wall, a pillar or a robot,
+    those before it at their new places and those after it at their old ones; that sets
+    ``blocked``.
+    """
+    w = pole * wheel + (1 - pole) * u
+    w[locked] = 0.0
+    v, phi_dot = body_twist(w, transmit, robot)
+    target = integrate_pose(pose, v, phi_dot, dt_s)
+    rad = robot.body_radius_m
+    tx, ty = target[..., 0], target[..., 1]
+    # walls and pillars, for every robot's new centre at once (pose_is_free with no clearance)
+    free = (rad <= tx) & (tx <= arena.width_m - rad) & (rad <= ty) & (ty <= arena.height_m - rad)
+    if pillars.shape[1]:
+        gap = np.hypot(tx[..., None] - pillars[:, None, :, 0], ty[..., None] - pillars[:, None, :, 1])
+        free &= ~((gap < rad + pillars[:, None, :, 2]) & pillar_mask[:, None, :]).any(axis=2)
+    new = pose.copy()
+    new[..., 2] = target[..., 2]
+    n = pose.shape[1]
+    for i in range(n):  # the robots in order: those before i have moved already
+        if n > 1:
+            d = np.hypot(tx[:, i, None] - new[:, :, 0], ty[:, i, None] - new[:, :, 1])
+            d[:, i] = np.inf  # not itself
+            free[:, i] &= (d >= 2 * rad).all(axis=1)
+        new[:, i, :2] = np.where(free[:, i, None], target[:, i, :2], new[:, i, :2])
+    return new, w, ~free
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """One step's readings of every robot (what the robots themselves can know).
+
+    Shapes are those of one team, (n, ...) as below, or with a leading env axis (E, n, ...).
+    """
+
+    encoders_rad_s: np.ndarray  # (n, 2): right, left
+    rate_rad_s: np.ndarray  # (n,): phi_dot from successive compass readings
+    compass_deg: np.ndarray  # (n,): heading in [0, 360)
+    sonar_m: np.ndarray  # (n,): distance ahead; sonar_range_m when nothing is in range
+    visible: np.ndarray  # (n, n) bool: visible[i, j] when robot i sees robot j's ball
+    bearing_deg: np.ndarray  # (n, n): bearing of j from i's heading, CCW positive; 0 if not visible
+    range_m: np.ndarray  # (n, n): the camera's estimate of the distance to j's centre, m; 0 if not visible
+
+    def team(self, k: int) -> Measurements:
+        """Team k's readings of a batch, without the env axis (views)."""
+        return Measurements(*(getattr(self, f)[k] for f in self.__dataclass_fields__))
+
+
+class SensorModel:
+    """All robots' sensors of E teams, read from one noise buffer per team and step.
+
+    Layout of a team's buffer (``size`` entries): encoders (2n, right and left of each robot),
+    rate (n), compass (n), sonar (n), bearings (n x n). One standard normal draw per team fills
+    it all, in a fixed order, so the noise stream does not depend on what is in view; the camera
+    range has a stream of its own, (n, n) per team and step. Order per reading: the true value,
+    plus white Gaussian noise, then the sensor's fault; readings are clipped to each sensor's
+    range (the limits in ``TeamSim``'s observation space).
+    """
+
+    def __init__(self, robot: RobotParams, noise: NoiseParams, dt_s: float, n_robots: int):
+        self.robot, self.noise, self.dt_s, self.n = robot, noise, dt_s, n_robots
+        self.encoder_limit = 2.0 * robot.max_wheel_speed_rad_s
+        self.rate_limit = 4.0 * robot.max_turn_rate_rad_s
+        n = n_robots
+        self.slices = {
+            "enc": slice(0, 2 * n),
+            "rate": slice(2 * n, 3 * n),
+            "compass": slice(3 * n, 4 * n),
+            "sonar": slice(4 * n, 5 * n),
+            "bearing": slice(5 * n, 5 * n + n * n),
+        }
+        parts = [  # (noise std, low, high) per block
+            (noise.encoder_rad_s, -self.encoder_limit, self.encoder_limit, 2 * n),
+            (noise.rate_rad_s, -self.rate_limit, self.rate_limit, n),
+            (noise.compass_deg, 0.0, 360.0, n),
+            (noise.sonar_m, 0.0, robot.sonar_range_m, n),
+            (noise.camera_bearing_deg, -robot.camera_half_fov_deg, robot.camera_half_fov_deg, n * n),
+        ]
+        self._scale = np.concatenate([np.full(k, sd) for sd, _, _, k in parts])
+        self._low = np.concatenate([np.full(k, lo) for _, lo, _, k in parts])
+        self._high = np.concatenate([np.full(k, hi) for _, _, hi, k in parts])
+        self.size = self._scale.size
+        self._rate_gain = math.pi / 180.0 / dt_s
+        self._range_per_m = noise.camera_range_per_m
+        self.range_limit = 2.0 * (robot.camera_range_m + robot.body_radius_m)  # the range estimate's clip
+
+    def read(
+        self,
+        time_s: np.ndarray,
+        pose: np.ndarray,
+        wheel: np.ndarray,
+        sonar_m: np.ndarray,
+        visible: np.ndarray,
+        bearing_rad: np.ndarray,
+        faults: FaultTable,
+        v: np.ndarray,
+        z: np.ndarray,
+        prev_compass: np.ndarray | None,
+        fresh: np.ndarray | None = None,
+    ) -> Measurements:
+        """The readings of E teams from their true state.
+
+        ``sonar_m``, ``visible`` and ``bearing_rad`` are the true geometry (``raycast``); ``v``
+        (E, size) and ``z`` (E, n, n) are standard normal draws, used as work space (``v`` holds
+        the readings afterwards); ``prev_compass`` (E, n) the last step's compass, or None when this
+        is every team's first reading; ``fresh`` (E,) bool marks the teams whose episode starts
+        with this reading. A first reading's rate channel is noise alone.
+        """
+        n_envs, n, sl = pose.shape[0], self.n, self.slices
+        v *= self._scale
+        v[:, sl["enc"]] += wheel.reshape(n_envs, 2 * n)
+        v[:, sl["compass"]] += pose[..., 2] * _DEG
+        v[:, sl["sonar"]] += sonar_m
+        # range from the ball's apparent size: relative error grows with the range (sigma = k d^2)
+        x, y = pose[..., 0], pose[..., 1]
+        d = np.hypot(x[:, :, None] - x[:, None, :], y[:, :, None] - y[:, None, :])
+        rng_m = self._range_per_m * d  # d (1 + k d z), in place
+        rng_m *= z
+        rng_m += 1.0
+        rng_m *= d
+        np.maximum(rng_m, 0.0, out=rng_m)  # np.clip's overhead is most of this block's
+        np.minimum(rng_m, self.range_limit, out=rng_m)
+        rng_m *= visible
+        b = v[:, sl["bearing"]]
+        b += bearing_rad.reshape(n_envs, n * n) * _DEG
+        b *= visible.reshape(n_envs, n * n)
+        active = faults.active(time_s)
+        if active.any():
+            self._apply_faults(v, wheel, faults, active)
+        compass = v[:, sl["compass"]]
+        compass %= 360.0
+        compass[compass >= 360.0] = 0.0  # -1e-17 % 360 rounds to 360
+        if prev_compass is not None:
+            turned = (compass - prev_compass + 180.0) % 360.0 - 180.0
+            rate = v[:, sl["rate"]]
+            if fresh is None or not fresh.any():
+                rate += turned * self._rate_gain
+            else:
+                rate[...] = np.where(fresh[:, None], rate, rate + turned * self._rate_gain)
+        np.minimum(v, self._high, out=v)
+        np.maximum(v, self._low, out=v)
+        return Measurements(
+            v[:, sl["enc"]].reshape(n_envs, n, 2),
+            v[:, sl["rate"]],
+            compass,
+            v[:, sl["sonar"]],
+            visible,
+            v[:, sl["bearing"]].reshape(n_envs, n, n),
+            rng_m,
+        )
+
+    def _apply_faults(self, v: np.ndarray, wheel: np.ndarray, faults: FaultTable, active: np.ndarray) -> None:
+        """Sensor faults, in place on the noisy readings: an encoder reading zero keeps its noise
+        (the true speed is taken out), an offset adds, a stuck sensor reads its constant."""
+        sl, present = self.slices, faults.present
+        enc = v[:, sl["enc"]].reshape(v.shape[0], self.n, 2)  # a view
+        for w, name in ((0, "right_encoder_zero"), (1, "left_encoder_zero")):
+            if name in present:
+                hit = active & faults.is_(name)
+                enc[..., w] = np.where(hit, enc[..., w] - wheel[..., w], enc[..., w])
+        for sensor in ("sonar", "compass"):
+            values = v[:, sl[sensor]]
+            if f"{sensor}_offset" in present:
+                offset = active & faults.is_(f"{sensor}_offset")
+                values[...] = np.where(offset, values + faults.magnitude, values)
+            if f"{sensor}_stuck" in present:
+                stuck = active & faults.is_(f"{sensor}_stuck")
+                values[...] = np.where(stuck, faults.magnitude, values)
+
+
+def observations(m: Measurements, peer_order: np.ndarray) -> np.ndarray:
+    """Each robot's own readings as float32 observations, (n, obs_dim) or (E, n, obs_dim).
+
+    Entries (the envs' manual): encoders (2), rate, compass, sonar, then per peer (robot i's
+    k-th peer is ``peer_order[i, k]``) in view, bearing and range.
+    """
+    lead = m.rate_rad_s.shape
+    n_peers = peer_order.shape[1]
+    obs = np.empty(lead + (5 + 3 * n_peers,), dtype=np.float32)
+    obs[..., 0:2] = m.encoders_rad_s
+    obs[..., 2] = m.rate_rad_s
+    obs[..., 3] = m.compass_deg
+    obs[..., 4] = m.sonar_m
+    if n_peers:
+        rows = np.arange(peer_order.shape[0])[:, None]
+        obs[..., 5::3] = m.visible[..., rows, peer_order]
+        obs[..., 6::3] = m.bearing_deg[..., rows, peer_order]
+        obs[..., 7::3] = m.range_m[..., rows, peer_order]
+    return obs
