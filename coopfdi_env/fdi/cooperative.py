@@ -120,6 +120,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from coopfdi_env._checks import real
 from coopfdi_env.sim.config import NoiseParams
 
@@ -428,6 +430,34 @@ class CooperativeDiagnoser:
         self._last = tuple(completed)
         self._meetings.extend(completed)
         return self._last
+
+    def may_meet(self, visible: np.ndarray, bearing_deg: np.ndarray) -> np.ndarray:
+        """Whether a step with these camera arrays can hold a meeting: (...,) bool over leading axes.
+
+        ``visible`` and ``bearing_deg`` are (..., n, n) as in the simulator's ``Measurements``. A
+        meeting needs a pair that sees each other within ``bearing_tolerance_deg``; where no pair
+        does and no meeting is in progress, :meth:`step` does nothing but advance the clock and
+        forget the completed pairs (they have separated), which :meth:`idle` does without the
+        readings.
+        """
+        facing = visible & (np.abs(bearing_deg) <= self.params.bearing_tolerance_deg)
+        mutual = facing & np.swapaxes(facing, -1, -2)
+        return mutual.any(axis=(-1, -2))
+
+    def idle(self) -> tuple[MeetingRecord, ...]:
+        """The step :meth:`step` would take when no pair faces each other and no meeting is in
+        progress (see :meth:`may_meet`); raises ``ValueError`` while a meeting is in progress."""
+        if self._active:
+            raise ValueError("idle(): a meeting is in progress; call step(readings)")
+        self._t += 1
+        self._blocked = set()
+        self._last = ()
+        return self._last
+
+    @property
+    def in_meeting(self) -> bool:
+        """A meeting is in progress."""
+        return bool(self._active)
 
     def report(self, i: int) -> dict[str, dict[str, Any]]:
         """Robot i's statuses: ``{"sonar": {"status", "kind", "magnitude"}, "compass": {...}}``, fresh."""

@@ -107,6 +107,10 @@ class CooperativeLayer(Layer):
 
     def after_step(self, sim) -> None:
         m = sim.last
+        d = self.diagnoser
+        if not d.in_meeting and not d.may_meet(m.visible, m.bearing_deg):
+            d.idle()  # no pair faces each other: nothing to read
+            return
         # the close-range meeting ranges the peer with the camera: front to front, as the sonar reads it
         gap = np.maximum(m.range_m - self._two_radii, 0.0) if self._close else None
         self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap))
