@@ -40,6 +40,7 @@ from .sim import (
 from .task import make_task_gym_env, make_task_parallel_env, register_task_envs
 from .task.options import make_options_gym_env, make_options_parallel_env, register_option_envs
 from .wrappers import ContinuousFDI, CooperativeFDI, FlatInfo
+from .wrappers.batched import batched_env
 
 try:
     __version__ = version("coopfdi-env")
@@ -49,6 +50,7 @@ except PackageNotFoundError:  # run from a source tree that was never installed
 __all__ = [
     "__version__",
     "parallel_env",
+    "batched_env",
     "CoopFDIParallelEnv",
     "SingleRobotEnv",
     "CoopRobotsEnv",

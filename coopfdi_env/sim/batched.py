@@ -1,0 +1,188 @@
+"""``BatchSim``: E teams stepped as arrays, the simulation core with an env axis (the README, *Batched simulator*).
+
+Each team is what ``TeamSim`` is for one: the same parameters, the same episode draw
+(:func:`~coopfdi_env.sim.core.draw_episode`), and the same array programs
+(:mod:`coopfdi_env.sim.arrays`, :mod:`coopfdi_env.sim.raycast`) for the actuator faults, the
+kinematic plant, the geometry and the sensors; ``TeamSim`` runs them with E = 1. The kinematic
+plant is one array update for all teams. The pymunk plant stays one physics space per team: it
+is stepped team by team and its poses feed the same batched sensors.
+
+Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
+``TeamSim.reset`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
+episode count of that team, 1, 2, ...), so every episode of a batch is a scalar episode of a
+known seed. The sensor noise:
+
+* ``seed_mode="exact"``: each team draws its noise from its own two generators, spawned from
+  its episode seed as in ``TeamSim``: team k is then the scalar env reset with seed s + k, bit
+  for bit (E small draws a step).
+* ``seed_mode="fast"``: one generator pair for the whole batch (one draw a step), seeded from
+  the reset seed (``SeedSequence(seed, spawn_key=(5,))`` and ``(6,)``, streams no episode uses):
+  episodes start as the scalar ones (pillars, poses, faults) and their noise is equal in
+  distribution, not in value.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from . import raycast
+from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations
+from .core import TeamSim, draw_episode
+from .dynamics import motor_pole
+from .faults import FaultSpec
+from .plants import PymunkPlant
+from .world import Layout
+
+SEED_MODES = ("fast", "exact")
+
+
+class BatchSim:
+    """``num_envs`` teams; ``config`` are ``TeamSim``'s keyword arguments (plant, noise, robot, arena, ...)."""
+
+    def __init__(self, num_envs: int, *, seed_mode: str = "fast", **config):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
+            raise TypeError(f"num_envs: expected an int >= 1, got {type(num_envs).__name__} {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs: expected an int >= 1, got {num_envs!r}")
+        if not isinstance(seed_mode, str) or seed_mode not in SEED_MODES:
+            raise ValueError(f"seed_mode: expected one of {', '.join(SEED_MODES)}, got {seed_mode!r}")
+        self.spec = spec = TeamSim(**config)  # validates the configuration; one team's shapes and limits
+        self.num_envs, self.seed_mode = int(num_envs), seed_mode
+        self.n, self.robot, self.arena, self.noise = spec.n, spec.robot, spec.arena, spec.noise
+        self.dt_s, self.max_steps, self.plant_name = spec.dt_s, spec.max_steps, spec.plant_name
+        self.agents, self.peer_order, self.obs_dim = spec.agents, spec.peer_order, spec.obs_dim
+        self.obs_low, self.obs_high = spec.obs_low, spec.obs_high
+        self.model = spec.sensors.model
+        E, n = self.num_envs, self.n
+        arena = self.arena
+        self.max_pillars = len(arena.obstacles) if arena.obstacles is not None else arena.n_obstacles
+        self.pose = np.zeros((E, n, 3))
+        self.wheel_speed = np.zeros((E, n, 2))
+        self.in_collision = np.zeros((E, n), dtype=bool)
+        self.commands_rad_s = np.zeros((E, n, 2))
+        self.step_count = np.zeros(E, dtype=np.int64)
+        self.faults = FaultTable.empty(E, n)
+        self.fault_specs: list[tuple[FaultSpec, ...]] = [()] * E
+        self.layouts: list[Layout | None] = [None] * E
+        self.pillars, self.pillar_mask = raycast.pillar_arrays([Layout(())] * E, self.max_pillars)
+        self.episode_seed = np.zeros(E, dtype=np.int64)
+        self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
+        self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
+        self._plants = [spec.plant] + [type(spec.plant)(*_plant_args(spec)) for _ in range(E - 1)]
+        self._noise_rngs: list[np.random.Generator] = []
+        self._range_rngs: list[np.random.Generator] = []
+        self._prev_compass = np.zeros((E, n))
+        self._fresh = np.ones(E, dtype=bool)  # the team's next reading is its episode's first
+        self._seed = None
+        self.last: Measurements | None = None
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """(E,) each team's episode time, s."""
+        return self.step_count * self.dt_s
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed: int) -> np.ndarray:
+        """Start every team: team k from seed ``seed + k``. Returns the observations (E, n, obs_dim)."""
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+        self._seed = int(seed)
+        self.episodes[:] = 0
+        if self.seed_mode == "fast":
+            self._noise_rngs = [np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(5,)))]
+            self._range_rngs = [np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(6,)))]
+        else:
+            self._noise_rngs = [None] * self.num_envs
+            self._range_rngs = [None] * self.num_envs
+        self._start(np.ones(self.num_envs, dtype=bool))
+        return observations(self.last, self.peer_order)
+
+    def reset_done(self, done: np.ndarray) -> None:
+        """Start the next episode of the teams in ``done`` (E,) bool (the others go on); refreshes ``last``."""
+        self._start(done)
+
+    def _start(self, teams: np.ndarray) -> None:
+        for k in np.flatnonzero(teams).tolist():
+            seed = self._seed + k + int(self.episodes[k]) * self.num_envs
+            self.episodes[k] += 1
+            self.episode_seed[k] = seed
+            layout, poses, faults, noise_rng, range_rng = draw_episode(
+                np.random.SeedSequence(seed), {}, self.agents, self.arena, self.robot,
+                self.spec.fault_distribution, self.spec.episode_s,
+            )  # fmt: skip
+            if self.seed_mode == "exact":
+                self._noise_rngs[k], self._range_rngs[k] = noise_rng, range_rng
+            self.layouts[k], self.fault_specs[k] = layout, faults
+            self.faults.set_team(k, faults)
+            self.pose[k], self.wheel_speed[k], self.in_collision[k] = poses, 0.0, False
+            self.commands_rad_s[k] = 0.0
+            self.step_count[k] = 0
+            if self.plant_name == "pymunk":
+                self._plants[k].reset(layout, poses)
+        self.pillars, self.pillar_mask = raycast.pillar_arrays(self.layouts, self.max_pillars)
+        self._fresh |= teams
+        self._read()
+
+    # ------------------------------------------------------------------ one step
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """One control step of every team with normalised, validated, clipped commands (E, n, 2)."""
+        transmit, locked = actuator_faults(self.faults, self.time_s)
+        self.commands_rad_s = action * self.robot.max_wheel_speed_rad_s
+        if self.plant_name == "kinematic":
+            self.pose, self.wheel_speed, self.in_collision = kinematic_step(
+                self.pose, self.wheel_speed, self.commands_rad_s, transmit, locked, self._pole,
+                self.robot, self.arena, self.dt_s, self.pillars, self.pillar_mask,
+            )  # fmt: skip
+        else:
+            for k, plant in enumerate(self._plants):
+                plant.set_faults(transmit[k], locked[k])
+                plant.step(self.commands_rad_s[k])
+                self.pose[k], self.wheel_speed[k], self.in_collision[k] = (
+                    plant.pose,
+                    plant.wheel_speed,
+                    plant.in_collision,
+                )
+        self.step_count += 1
+        self._read()
+        return observations(self.last, self.peer_order)
+
+    def _read(self) -> None:
+        E, n, size = self.num_envs, self.n, self.model.size
+        if self.seed_mode == "fast":
+            v = self._noise_rngs[0].standard_normal((E, size))
+            z = self._range_rngs[0].standard_normal((E, n, n))
+        else:
+            v = np.stack([rng.standard_normal(size) for rng in self._noise_rngs])
+            z = np.stack([rng.standard_normal((n, n)) for rng in self._range_rngs])
+        sonar = raycast.sonar(self.pose, self.pillars, self.pillar_mask, self.arena, self.robot)
+        visible, bearing = raycast.camera(self.pose, self.pillars, self.pillar_mask, self.robot)
+        self.last = self.model.read(
+            self.time_s, self.pose, self.wheel_speed, sonar, visible, bearing, self.faults, v, z,
+            self._prev_compass, self._fresh,
+        )  # fmt: skip
+        self._prev_compass = self.last.compass_deg.copy()
+        self._fresh[:] = False
+
+    # ------------------------------------------------------------------ outputs
+    def observations(self) -> np.ndarray:
+        return observations(self.last, self.peer_order)
+
+    def truth(self, k: int, i: int) -> dict:
+        """Ground truth of robot i of team k, in ``TeamSim.truth``'s layout."""
+        for spec in self.fault_specs[k]:
+            if spec.robot == i:
+                return {
+                    "fault": spec.fault,
+                    "onset_s": spec.onset_s,
+                    "magnitude": spec.magnitude,
+                    "in_collision": bool(self.in_collision[k, i]),
+                }
+        return {"fault": None, "onset_s": None, "magnitude": None, "in_collision": bool(self.in_collision[k, i])}
+
+
+def _plant_args(spec: TeamSim) -> tuple:
+    if isinstance(spec.plant, PymunkPlant):
+        return spec.robot, spec.arena, spec.dt_s, spec.n, spec.physics_substeps
+    return spec.robot, spec.arena, spec.dt_s, spec.n

@@ -1,0 +1,343 @@
+"""``batched_env``: E teams in one array step, with both FDI layers (the README, *Batched simulator*).
+
+``coopfdi_env.batched_env(num_envs, plant="kinematic", layers="both", seed_mode="fast", **env_kwargs)``
+takes the parallel env's keyword arguments (``noise``, ``robot``, ``arena``, ``faults``,
+``dt_s``, ``max_cycles``, ...) and returns a :class:`BatchedTeamEnv`:
+
+* ``reset(seed=int)`` -> ``(obs, infos)``; team k starts as the scalar env reset with seed
+  ``seed + k`` (see ``coopfdi_env.sim.batched`` for the seeds of later episodes and the two seed
+  modes);
+* ``step(actions)`` -> ``(obs, rewards, terminations, truncations, infos)``.
+
+Shapes (E teams, n robots): actions ``(E, n, act_dim)`` real, finite, clipped to [-1, 1]
+(``act_dim`` 2, or 3 with ``probe="policy"``: the third entry > 0 asks for the probe, as in
+``ContinuousFDI``); observations ``(E, n, obs_dim)`` float32, the scalar env's entries; rewards
+``(E, n)`` (0, as the core env's); terminations and truncations ``(E,)`` (no termination;
+truncation after ``max_cycles`` steps).
+
+**Auto-reset (same step).** A team that ends is reset inside that ``step``: the observation
+returned for it is its next episode's first, its last observation is ``infos["final_obs"]``
+(E, n, obs_dim; meaningful where ``infos["_final_obs"]`` (E,) is True) and its last infos are
+in ``infos["final_info"]`` (the same arrays, taken before the reset). The FDI layers of that
+team restart with it.
+
+**Infos** are arrays, one entry per team and robot:
+
+| key | shape | meaning |
+|---|---|---|
+| ``fault`` | (E, n) int | the scheduled fault, index into ``coopfdi_env.FAULTS``, -1 healthy |
+| ``onset_s``, ``magnitude`` | (E, n) | its onset (inf if none) and magnitude (nan if none) |
+| ``in_collision`` | (E, n) bool | |
+| ``probabilities`` | (E, n, 8) | layer 1: P(H0)..P(H7) |
+| ``detected`` | (E, n) bool | layer 1 |
+| ``isolated`` | (E, n) int | layer 1: isolated hypothesis 1..7, 0 none |
+| ``probe`` | (E, n) int | layer 1: index into ``PROBE_STATES`` |
+| ``virtual_bumper`` | (E, n) bool | layer 1 |
+| ``status`` | (E, n, 2) int | layer 2, (sonar, compass): index into ``STATUSES`` |
+| ``kind`` | (E, n, 2) int | layer 2: -1 unknown, 0 offset, 1 stuck |
+| ``sensor_magnitude`` | (E, n, 2) | layer 2: the estimated offset, nan if none |
+
+``team_info(infos, k)`` gives team k's infos in the scalar env's layout
+(``{agent: {"truth": {...}, "fdi": {"continuous": {...}, "cooperative": {...}}}}``).
+
+The layers are the scalar wrappers' own adapters (``ContinuousLayer``, ``CooperativeLayer``)
+over the same plain classes: layer 1 is one ``ContinuousDetector`` whose robots are all the
+batch's robots (its Kalman bank is one product for all of them), layer 2 one
+``CooperativeDiagnoser`` per team.
+
+Bad input (wrong shape or dtype, NaN or inf) raises ``ValueError``/``TypeError`` before anything
+changes, and the batch steps on.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
+
+from coopfdi_env.fdi.continuous import PROBE_STATES
+from coopfdi_env.fdi.cooperative import SENSORS, STATUSES
+from coopfdi_env.fdi.models import HYPOTHESES, BankParams
+from coopfdi_env.sim.arrays import Measurements
+from coopfdi_env.sim.batched import BatchSim
+from coopfdi_env.sim.envs import as_commands
+from coopfdi_env.sim.faults import FAULTS
+
+from .continuous import ContinuousLayer
+from .cooperative import CooperativeLayer
+
+__all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_info"]
+
+LAYERS = ("none", "continuous", "cooperative", "both")
+_KINDS = ("offset", "stuck")
+_STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
+_PROBE_INDEX = {s: k for k, s in enumerate(PROBE_STATES)}
+
+
+class _FlatView:
+    """All robots of the batch as one team of E x n robots: what ``ContinuousLayer`` reads of a sim."""
+
+    def __init__(self, sim: BatchSim):
+        self._sim = sim
+        self.n, self.robot, self.dt_s, self.noise = sim.num_envs * sim.n, sim.robot, sim.dt_s, sim.noise
+
+    @property
+    def last(self) -> Measurements:
+        m = self._sim.last
+        return Measurements(m.encoders_rad_s.reshape(-1, 2), m.rate_rad_s.reshape(-1), *([None] * 5))
+
+    @property
+    def commands_rad_s(self) -> np.ndarray:
+        return self._sim.commands_rad_s.reshape(-1, 2)
+
+
+class _TeamView:
+    """Team k of the batch: what ``CooperativeLayer`` reads of a sim."""
+
+    def __init__(self, sim: BatchSim, k: int):
+        self._sim, self._k = sim, k
+        self.n, self.robot, self.noise, self.peer_order = sim.n, sim.robot, sim.noise, sim.peer_order
+
+    @property
+    def last(self) -> Measurements:
+        return self._sim.last.team(self._k)
+
+
+class BatchedTeamEnv:
+    """E teams of the coopfdi core env, optionally with both FDI layers; see the module docstring."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        layers: str = "both",
+        seed_mode: str = "fast",
+        probe: str = "off",
+        bank_params: BankParams | None = None,
+        coop_params=None,
+        meeting: str = "close",
+        max_cycles: int = 600,
+        **env_kwargs,
+    ):
+        if not isinstance(layers, str) or layers not in LAYERS:
+            raise ValueError(f"layers: expected one of {', '.join(LAYERS)}, got {layers!r}")
+        env_kwargs.setdefault("plant", "kinematic")
+        self.sim = sim = BatchSim(num_envs, seed_mode=seed_mode, max_steps=max_cycles, **env_kwargs)
+        self.num_envs, self.n_robots, self.layers = sim.num_envs, sim.n, layers
+        self.agents, self.obs_dim, self.max_cycles = sim.agents, sim.obs_dim, sim.max_steps
+        self.obs_low, self.obs_high = sim.obs_low, sim.obs_high
+        self.continuous: ContinuousLayer | None = None
+        self.cooperative: list[CooperativeLayer] = []
+        if layers in ("continuous", "both"):
+            self.continuous = ContinuousLayer(probe, "numpy", None, bank_params)
+            self.continuous.bind(_FlatView(sim))
+        if layers in ("cooperative", "both"):
+            for k in range(self.num_envs):
+                layer = CooperativeLayer(None, coop_params, meeting)
+                layer.bind(_TeamView(sim, k))
+                self.cooperative.append(layer)
+        shape = (self.num_envs, self.n_robots, len(SENSORS))
+        self._l2_status = np.zeros(shape, dtype=np.int64)
+        self._l2_kind = np.full(shape, -1, dtype=np.int64)
+        self._l2_magnitude = np.full(shape, np.nan)
+        self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
+        self.act_dim = 2 + (self.continuous.action_extra if self.continuous is not None else 0)
+        self._unit = sim.robot.max_wheel_speed_rad_s
+        self._started = False
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start every team (team k from seed ``seed + k``); returns ``(obs, infos)``."""
+        if options is not None:
+            raise ValueError(
+                f"options: the batched env draws every episode from its seed; expected None, got {options!r}"
+            )
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % 2**62)  # fresh entropy, as a scalar reset(seed=None)
+        obs = self.sim.reset(seed)
+        if self.continuous is not None:
+            self.continuous.reset()
+        for layer in self.cooperative:
+            layer.reset()
+        self._l2_changed[:] = True
+        self._started = True
+        return obs, self._infos()
+
+    def step(self, actions):
+        """One step of every team; see the module docstring for shapes and the auto-reset."""
+        if not self._started:
+            raise ValueError("step() before reset(); call reset(seed=...) first")
+        E, n = self.num_envs, self.n_robots
+        rows = as_commands(actions, (E, n, self.act_dim), "actions")
+        commands = rows[..., :2]
+        if self.continuous is not None:
+            extra = rows[..., 2:].reshape(E * n, -1) if self.act_dim > 2 else None
+            commands = self.continuous.before_step(commands.reshape(E * n, 2), extra).reshape(E, n, 2)
+            np.clip(commands, -1.0, 1.0, out=commands)  # as the core env clips what reaches it
+        obs = self.sim.step(commands)
+        if self.continuous is not None:
+            self.continuous.after_step(_FlatView(self.sim))
+        if self.cooperative:
+            self._cooperative_step()
+        infos = self._infos()
+        truncations = self.sim.step_count >= self.max_cycles
+        terminations = np.zeros(E, dtype=bool)
+        rewards = np.zeros((E, n), dtype=np.float32)
+        if truncations.any():
+            infos["final_obs"], infos["_final_obs"] = obs, truncations.copy()
+            infos["final_info"] = {k: v for k, v in infos.items() if not k.startswith(("final", "_final"))}
+            self._restart(truncations)
+            obs = self.sim.observations()
+            infos.update(self._infos())
+        return obs, rewards, terminations, truncations, infos
+
+    def _cooperative_step(self) -> None:
+        """Layer 2 of every team: the teams where no pair faces each other and no meeting runs
+        take the diagnoser's idle step, found for the whole batch at once; the others the full one."""
+        m = self.sim.last
+        busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg)
+        for k, layer in enumerate(self.cooperative):
+            d = layer.diagnoser
+            if busy[k] or d.in_meeting:
+                layer.after_step(layer.sim)
+                if d.last_meetings:
+                    self._l2_changed[k] = True
+            else:
+                d.idle()
+
+    def _restart(self, teams: np.ndarray) -> None:
+        self.sim.reset_done(teams)
+        if self.continuous is not None:
+            self.continuous.detector.reset(np.repeat(teams, self.n_robots))
+        for k in np.flatnonzero(teams).tolist():
+            if self.cooperative:
+                self.cooperative[k].reset()
+                self._l2_changed[k] = True
+
+    # ------------------------------------------------------------------ infos
+    def _infos(self) -> dict:
+        sim = self.sim
+        f = sim.faults
+        infos = {
+            "fault": f.code.astype(np.int64),
+            "onset_s": f.onset_s.copy(),
+            "magnitude": f.magnitude.copy(),
+            "in_collision": sim.in_collision.copy(),
+        }
+        E, n = self.num_envs, self.n_robots
+        if self.continuous is not None:
+            det = self.continuous.detector
+            infos["probabilities"] = det.probabilities.reshape(E, n, len(HYPOTHESES))
+            infos["detected"] = det.detected.reshape(E, n)
+            infos["isolated"] = det.isolated_index.reshape(E, n)
+            infos["probe"] = np.array([_PROBE_INDEX[s] for s in det.probe]).reshape(E, n)
+            infos["virtual_bumper"] = det.virtual_bumper.reshape(E, n)
+        if self.cooperative:
+            status, kind, magnitude = self._l2_status, self._l2_kind, self._l2_magnitude
+            for k in np.flatnonzero(self._l2_changed).tolist():  # statuses change only when a test completes
+                layer = self.cooperative[k]
+                status[k], kind[k], magnitude[k] = 0, -1, np.nan
+                for i in range(n):
+                    report = layer.report(i)
+                    for s, sensor in enumerate(SENSORS):
+                        r = report[sensor]
+                        status[k, i, s] = _STATUS_INDEX[r["status"]]
+                        if r["kind"] is not None:
+                            kind[k, i, s] = _KINDS.index(r["kind"])
+                        if r["magnitude"] is not None:
+                            magnitude[k, i, s] = r["magnitude"]
+            self._l2_changed[:] = False
+            infos["status"], infos["kind"], infos["sensor_magnitude"] = status.copy(), kind.copy(), magnitude.copy()
+        return infos
+
+
+def team_info(infos: dict, k: int, agents=None) -> dict:
+    """Team k's infos in the scalar env's per-agent layout, from the batched arrays."""
+    if isinstance(k, bool) or not isinstance(k, numbers.Integral):
+        raise TypeError(f"k: expected a team index (int), got {type(k).__name__} {k!r}")
+    code = infos["fault"]
+    if not 0 <= k < code.shape[0]:
+        raise ValueError(f"k: expected a team index in [0, {code.shape[0]}), got {k!r}")
+    n = code.shape[1]
+    agents = tuple(f"robot_{i}" for i in range(n)) if agents is None else agents
+    out = {}
+    for i, agent in enumerate(agents):
+        c = int(code[k, i])
+        mag = float(infos["magnitude"][k, i])
+        info = {
+            "truth": {
+                "fault": None if c < 0 else FAULTS[c],
+                "onset_s": None if c < 0 else float(infos["onset_s"][k, i]),
+                "magnitude": None if c < 0 or np.isnan(mag) else mag,
+                "in_collision": bool(infos["in_collision"][k, i]),
+            }
+        }
+        if "probabilities" in infos:
+            j = int(infos["isolated"][k, i])
+            info.setdefault("fdi", {})["continuous"] = {
+                "probabilities": infos["probabilities"][k, i].tolist(),
+                "detected": bool(infos["detected"][k, i]),
+                "isolated": None if j == 0 else HYPOTHESES[j],
+                "probe": PROBE_STATES[int(infos["probe"][k, i])],
+                "virtual_bumper": bool(infos["virtual_bumper"][k, i]),
+            }
+        if "status" in infos:
+            report = {}
+            for s, sensor in enumerate(SENSORS):
+                kind = int(infos["kind"][k, i, s])
+                m = float(infos["sensor_magnitude"][k, i, s])
+                report[sensor] = {
+                    "status": STATUSES[int(infos["status"][k, i, s])],
+                    "kind": None if kind < 0 else _KINDS[kind],
+                    "magnitude": None if np.isnan(m) else m,
+                }
+            info.setdefault("fdi", {})["cooperative"] = report
+        out[agent] = info
+    return out
+
+
+def batched_env(
+    num_envs: int, *, plant: str = "kinematic", layers: str = "both", seed_mode: str = "fast", **env_kwargs
+):
+    """E teams in one array step; see the module docstring for the manual."""
+    return BatchedTeamEnv(num_envs, plant=plant, layers=layers, seed_mode=seed_mode, **env_kwargs)
+
+
+class BatchedVectorEnv(gymnasium.vector.VectorEnv):
+    """A ``gymnasium.vector.VectorEnv`` over a :class:`BatchedTeamEnv`: one centralised controller per team.
+
+    Each sub-env is one team, as ``CoopRobots-v0`` sees it: observations ``(num_envs, n x obs_dim)``
+    and actions ``(num_envs, n x act_dim)``, the robots' rows concatenated; the reward is the sum
+    over the team's robots. Autoreset is ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``):
+    ``infos["final_obs"]`` holds the flattened last observation of each team that ended
+    (``infos["_final_obs"]``), and ``infos["final_info"]`` its last infos. The infos are
+    :class:`BatchedTeamEnv`'s arrays.
+    """
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, env: BatchedTeamEnv):
+        if not isinstance(env, BatchedTeamEnv):
+            raise TypeError(f"env: expected a BatchedTeamEnv (coopfdi_env.batched_env), got {type(env).__name__}")
+        self.env = env
+        n = env.n_robots
+        self.num_envs = env.num_envs
+        self.single_observation_space = spaces.Box(np.tile(env.obs_low, n), np.tile(env.obs_high, n), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (n * env.act_dim,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        return obs.reshape(self.num_envs, -1), infos
+
+    def step(self, actions):
+        e = self.env
+        acts = as_commands(actions, self.action_space.shape, "actions").reshape(e.num_envs, e.n_robots, e.act_dim)
+        obs, rewards, terminations, truncations, infos = e.step(acts)
+        if "final_obs" in infos:
+            infos["final_obs"] = infos["final_obs"].reshape(self.num_envs, -1)
+        return obs.reshape(self.num_envs, -1), rewards.sum(axis=1), terminations, truncations, infos

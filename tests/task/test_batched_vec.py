@@ -1,0 +1,30 @@
+"""The SB3 VecEnv over the batched env: one sub-env per robot, SB3's auto-reset contract, PPO runs on it."""
+
+import numpy as np
+from stable_baselines3 import PPO
+
+from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
+from coopfdi_env.wrappers.batched import batched_env
+
+
+def test_sub_envs_are_robots_and_episodes_end_together():
+    venv = BatchedSB3VecEnv(batched_env(2, layers="continuous", max_cycles=4))
+    assert venv.num_envs == 6 and venv.observation_space.shape == (venv.env.obs_dim,)
+    assert venv.seed(7) == [7, 7, 7, 8, 8, 8]
+    obs = venv.reset()
+    again = BatchedSB3VecEnv(batched_env(2, layers="continuous", max_cycles=4))
+    again.seed(7)
+    assert np.array_equal(obs, again.reset())  # seeded: the same first observations
+    for t in range(4):
+        obs, rewards, dones, infos = venv.step(np.zeros((6, 2), np.float32))
+        assert dones.all() == (t == 3) and rewards.shape == (6,)
+    assert all(info["TimeLimit.truncated"] and "terminal_observation" in info for info in infos)
+    assert not np.array_equal(infos[0]["terminal_observation"], obs[0])  # obs is the next episode's first
+
+
+def test_ppo_learns_on_it():
+    venv = BatchedSB3VecEnv(batched_env(2, layers="continuous", probe="policy", max_cycles=20))
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=2 * 16 * 6)
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (6, 3)
