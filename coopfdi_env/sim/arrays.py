@@ -27,6 +27,9 @@ from .faults import FAULTS, FaultSpec
 __all__ = ["FaultTable", "actuator_faults", "kinematic_step", "SensorModel", "Measurements"]
 
 _CODE = {name: k for k, name in enumerate(FAULTS)}
+_SENSOR_FAULTS = frozenset(
+    {"right_encoder_zero", "left_encoder_zero", "sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck"}
+)  # the faults the sensor model applies
 _DEG = 180.0 / math.pi
 
 
@@ -131,16 +134,45 @@ def kinematic_step(
     if pillars.shape[1]:
         gap = np.hypot(tx[..., None] - pillars[:, None, :, 0], ty[..., None] - pillars[:, None, :, 1])
         free &= ~((gap < rad + pillars[:, None, :, 2]) & pillar_mask[:, None, :]).any(axis=2)
+    free_static = free
     new = pose.copy()
     new[..., 2] = target[..., 2]
     n = pose.shape[1]
-    for i in range(n):  # the robots in order: those before i have moved already
-        if n > 1:
-            d = np.hypot(tx[:, i, None] - new[:, :, 0], ty[:, i, None] - new[:, :, 1])
-            d[:, i] = np.inf  # not itself
-            free[:, i] &= (d >= 2 * rad).all(axis=1)
-        new[:, i, :2] = np.where(free[:, i, None], target[:, i, :2], new[:, i, :2])
+    if n > 1:
+        # Robot i checks the robots before it at their new places and those after it at their old
+        # ones. Where every robot is free on the assumption that those before it moved, they all
+        # did: one array test; a team with a blocked robot takes the loop in index order.
+        lower = _before(n)
+        after = np.hypot(tx[:, :, None] - pose[:, None, :, 0], ty[:, :, None] - pose[:, None, :, 1])
+        moved = np.hypot(tx[:, :, None] - tx[:, None, :], ty[:, :, None] - ty[:, None, :])
+        gap = np.where(lower, moved, after)
+        gap[:, np.arange(n), np.arange(n)] = np.inf  # not itself
+        clear = free & (gap >= 2 * rad).all(axis=2)
+        loop = np.flatnonzero(~clear.all(axis=1))
+        free = clear
+        if loop.size:
+            free[loop] = _in_order(target[loop], pose[loop], free_static[loop], rad)
+    else:
+        free = free_static
+    new[..., :2] = np.where(free[..., None], target[..., :2], pose[..., :2])
     return new, w, ~free
+
+
+def _before(n: int) -> np.ndarray:
+    """(n, n) bool: j < i (robot j moves before robot i)."""
+    return np.tri(n, k=-1, dtype=bool)
+
+
+def _in_order(target: np.ndarray, pose: np.ndarray, free: np.ndarray, rad: float) -> np.ndarray:
+    """The robots' moves one by one in index order (``kinematic_step``): which of them are free."""
+    new = pose[..., :2].copy()
+    free = free.copy()
+    for i in range(pose.shape[1]):
+        d = np.hypot(target[:, i, None, 0] - new[..., 0], target[:, i, None, 1] - new[..., 1])
+        d[:, i] = np.inf  # not itself
+        free[:, i] &= (d >= 2 * rad).all(axis=1)
+        new[:, i] = np.where(free[:, i, None], target[:, i, :2], new[:, i])
+    return free
 
 
 @dataclass(frozen=True)
@@ -241,9 +273,8 @@ class SensorModel:
         b = v[:, sl["bearing"]]
         b += bearing_rad.reshape(n_envs, n * n) * _DEG
         b *= visible.reshape(n_envs, n * n)
-        active = faults.active(time_s)
-        if active.any():
-            self._apply_faults(v, wheel, faults, active)
+        if faults.present & _SENSOR_FAULTS:
+            self._apply_faults(v, wheel, faults, faults.active(time_s))
         compass = v[:, sl["compass"]]
         compass %= 360.0
         compass[compass >= 360.0] = 0.0  # -1e-17 % 360 rounds to 360
