@@ -74,6 +74,10 @@ class FaultTable:
             self._masks["present"] = frozenset(FAULTS[c] for c in np.unique(self.code).tolist() if c >= 0)
         return self._masks["present"]
 
+    def rows(self, teams: np.ndarray) -> FaultTable:
+        """The table of the teams ``teams`` (indices), a copy."""
+        return FaultTable(self.code[teams], self.onset_s[teams], self.magnitude[teams])
+
     def active(self, time_s: np.ndarray) -> np.ndarray:
         """(E, R) bool: the robot's fault has started by ``time_s`` (E,)."""
         return self.onset_s <= np.asarray(time_s, dtype=float)[:, None]

@@ -24,12 +24,13 @@ known seed. The sensor noise:
 from __future__ import annotations
 
 import numbers
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from . import raycast
 from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations
-from .core import TeamSim, draw_episode
+from .core import RESET_OPTIONS, TeamSim, draw_episode
 from .dynamics import motor_pole
 from .faults import FaultSpec
 from .plants import PymunkPlant
@@ -84,10 +85,17 @@ class BatchSim:
         return self.step_count * self.dt_s
 
     # ------------------------------------------------------------------ episodes
-    def reset(self, seed: int) -> np.ndarray:
-        """Start every team: team k from seed ``seed + k``. Returns the observations (E, n, obs_dim)."""
+    def reset(self, seed: int, options=None) -> np.ndarray:
+        """Start every team: team k from seed ``seed + k``. Returns the observations (E, n, obs_dim).
+
+        ``options``: None, one dict for every team, or a sequence of E dicts (or None) — ``TeamSim``'s
+        reset options (``faults``, ``poses``) for each team's first episode; later episodes draw
+        theirs. Everything is validated before anything changes.
+        """
         if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
             raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+        per_team = self._team_options(options)
+        draws = [self._draw(int(seed) + k, per_team[k]) for k in range(self.num_envs)]  # raises before any change
         self._seed = int(seed)
         self.episodes[:] = 0
         if self.seed_mode == "fast":
@@ -96,22 +104,44 @@ class BatchSim:
         else:
             self._noise_rngs = [None] * self.num_envs
             self._range_rngs = [None] * self.num_envs
-        self._start(np.ones(self.num_envs, dtype=bool))
+        self._start(np.ones(self.num_envs, dtype=bool), draws)
         return observations(self.last, self.peer_order)
+
+    def _team_options(self, options) -> list:
+        if options is None or isinstance(options, Mapping):
+            return [options] * self.num_envs
+        if isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != self.num_envs:
+            raise TypeError(
+                f"options: expected None, a dict for every team or a sequence of {self.num_envs} dicts, got {options!r}"
+            )
+        for k, o in enumerate(options):
+            if o is not None and not isinstance(o, Mapping):
+                raise TypeError(f"options[{k}]: expected a dict or None, got {type(o).__name__}")
+        return list(options)
+
+    def _draw(self, seed: int, options) -> tuple:
+        options = {} if options is None else options
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"options: unknown key(s) {sorted(unknown)}; expected some of {list(RESET_OPTIONS)}")
+        return seed, draw_episode(
+            np.random.SeedSequence(seed), options, self.agents, self.arena, self.robot,
+            self.spec.fault_distribution, self.spec.episode_s,
+        )  # fmt: skip
 
     def reset_done(self, done: np.ndarray) -> None:
         """Start the next episode of the teams in ``done`` (E,) bool (the others go on); refreshes ``last``."""
         self._start(done)
 
-    def _start(self, teams: np.ndarray) -> None:
+    def _start(self, teams: np.ndarray, draws: list | None = None) -> None:
         for k in np.flatnonzero(teams).tolist():
-            seed = self._seed + k + int(self.episodes[k]) * self.num_envs
+            if draws is not None:
+                seed, draw = draws[k]
+            else:
+                seed, draw = self._draw(self._seed + k + int(self.episodes[k]) * self.num_envs, None)
+            layout, poses, faults, noise_rng, range_rng = draw
             self.episodes[k] += 1
             self.episode_seed[k] = seed
-            layout, poses, faults, noise_rng, range_rng = draw_episode(
-                np.random.SeedSequence(seed), {}, self.agents, self.arena, self.robot,
-                self.spec.fault_distribution, self.spec.episode_s,
-            )  # fmt: skip
             if self.seed_mode == "exact":
                 self._noise_rngs[k], self._range_rngs[k] = noise_rng, range_rng
             self.layouts[k], self.fault_specs[k] = layout, faults
@@ -123,7 +153,7 @@ class BatchSim:
                 self._plants[k].reset(layout, poses)
         self.pillars, self.pillar_mask = raycast.pillar_arrays(self.layouts, self.max_pillars)
         self._fresh |= teams
-        self._read()
+        self._read(None if teams.all() else np.flatnonzero(teams))
 
     # ------------------------------------------------------------------ one step
     def step(self, action: np.ndarray) -> np.ndarray:
@@ -148,22 +178,37 @@ class BatchSim:
         self._read()
         return observations(self.last, self.peer_order)
 
-    def _read(self) -> None:
-        E, n, size = self.num_envs, self.n, self.model.size
+    def _read(self, teams: np.ndarray | None = None) -> None:
+        """The readings of every team after a step, or of the ``teams`` (indices) that just started:
+        only theirs are read (and drawn), so the other teams' noise streams go on as in the scalar env."""
+        idx = slice(None) if teams is None else teams
+        count, n, size = (self.num_envs if teams is None else len(teams)), self.n, self.model.size
         if self.seed_mode == "fast":
-            v = self._noise_rngs[0].standard_normal((E, size))
-            z = self._range_rngs[0].standard_normal((E, n, n))
+            v = self._noise_rngs[0].standard_normal((count, size))
+            z = self._range_rngs[0].standard_normal((count, n, n))
         else:
-            v = np.stack([rng.standard_normal(size) for rng in self._noise_rngs])
-            z = np.stack([rng.standard_normal((n, n)) for rng in self._range_rngs])
-        sonar = raycast.sonar(self.pose, self.pillars, self.pillar_mask, self.arena, self.robot)
-        visible, bearing = raycast.camera(self.pose, self.pillars, self.pillar_mask, self.robot)
-        self.last = self.model.read(
-            self.time_s, self.pose, self.wheel_speed, sonar, visible, bearing, self.faults, v, z,
-            self._prev_compass, self._fresh,
-        )  # fmt: skip
-        self._prev_compass = self.last.compass_deg.copy()
-        self._fresh[:] = False
+            rngs = self._noise_rngs if teams is None else [self._noise_rngs[k] for k in teams]
+            ranges = self._range_rngs if teams is None else [self._range_rngs[k] for k in teams]
+            v = np.stack([rng.standard_normal(size) for rng in rngs])
+            z = np.stack([rng.standard_normal((n, n)) for rng in ranges])
+        pose, pillars, mask = self.pose[idx], self.pillars[idx], self.pillar_mask[idx]
+        sonar = raycast.sonar(pose, pillars, mask, self.arena, self.robot)
+        visible, bearing = raycast.camera(pose, pillars, mask, self.robot)
+        faults = self.faults if teams is None else self.faults.rows(teams)
+        fresh = self._fresh[idx]
+        prev = None if fresh.all() else self._prev_compass[idx]
+        m = self.model.read(
+            self.time_s[idx], pose, self.wheel_speed[idx], sonar, visible, bearing, faults, v, z, prev, fresh
+        )
+        if teams is None:
+            self.last = m
+        else:  # the started teams' rows in a copy of the batch's readings
+            fields = {f: getattr(self.last, f).copy() for f in Measurements.__dataclass_fields__}
+            for f, rows in fields.items():
+                rows[teams] = getattr(m, f)
+            self.last = Measurements(**fields)
+        self._prev_compass[idx] = m.compass_deg
+        self._fresh[idx] = False
 
     # ------------------------------------------------------------------ outputs
     def observations(self) -> np.ndarray:

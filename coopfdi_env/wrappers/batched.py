@@ -4,15 +4,17 @@
 takes the parallel env's keyword arguments (``noise``, ``robot``, ``arena``, ``faults``,
 ``dt_s``, ``max_cycles``, ...) and returns a :class:`BatchedTeamEnv`:
 
-* ``reset(seed=int)`` -> ``(obs, infos)``; team k starts as the scalar env reset with seed
-  ``seed + k`` (see ``coopfdi_env.sim.batched`` for the seeds of later episodes and the two seed
-  modes);
-* ``step(actions)`` -> ``(obs, rewards, terminations, truncations, infos)``.
+* ``reset(seed=int, options=None)`` -> ``(obs, infos)``; team k starts as the scalar env reset
+  with seed ``seed + k`` and its options (one dict for every team, or one per team; see
+  ``coopfdi_env.sim.batched`` for the seeds of later episodes and the two seed modes);
+* ``step(actions)`` -> ``(obs, rewards, terminations, truncations, infos)``;
+* ``restart(teams)`` starts the next episode of some teams now, the others going on.
 
 Shapes (E teams, n robots): actions ``(E, n, act_dim)`` real, finite, clipped to [-1, 1]
 (``act_dim`` 2, or 3 with ``probe="policy"``: the third entry > 0 asks for the probe, as in
 ``ContinuousFDI``); observations ``(E, n, obs_dim)`` float32, the scalar env's entries; rewards
-``(E, n)`` (0, as the core env's); terminations and truncations ``(E,)`` (no termination;
+``(E, n)`` (0, as the core env's); with ``observe=True`` each robot's observation is followed
+by layer 1's and then layer 2's features, as the scalar wrappers' ``observe=True``; terminations and truncations ``(E,)`` (no termination;
 truncation after ``max_cycles`` steps).
 
 **Auto-reset (same step).** A team that ends is reset inside that ``step``: the observation
@@ -67,7 +69,7 @@ from coopfdi_env.sim.envs import as_commands
 from coopfdi_env.sim.faults import FAULTS
 
 from .continuous import ContinuousLayer
-from .cooperative import CooperativeLayer
+from .cooperative import CooperativeLayer, cooperative_features
 
 __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_info"]
 
@@ -119,11 +121,14 @@ class BatchedTeamEnv:
         bank_params: BankParams | None = None,
         coop_params=None,
         meeting: str = "close",
+        observe: bool = False,
         max_cycles: int = 600,
         **env_kwargs,
     ):
         if not isinstance(layers, str) or layers not in LAYERS:
             raise ValueError(f"layers: expected one of {', '.join(LAYERS)}, got {layers!r}")
+        if not isinstance(observe, bool):
+            raise TypeError(f"observe: expected a bool, got {observe!r}")
         env_kwargs.setdefault("plant", "kinematic")
         self.sim = sim = BatchSim(num_envs, seed_mode=seed_mode, max_steps=max_cycles, **env_kwargs)
         self.num_envs, self.n_robots, self.layers = sim.num_envs, sim.n, layers
@@ -145,26 +150,35 @@ class BatchedTeamEnv:
         self._l2_magnitude = np.full(shape, np.nan)
         self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
         self.act_dim = 2 + (self.continuous.action_extra if self.continuous is not None else 0)
+        self.observe = observe
+        if observe:  # the layers' features after the core's entries, as the scalar wrappers append them
+            for layer in ([self.continuous] if self.continuous is not None else []) + self.cooperative[:1]:
+                low, high = layer.feature_bounds()
+                self.obs_low = np.concatenate([self.obs_low, low]).astype(np.float32)
+                self.obs_high = np.concatenate([self.obs_high, high]).astype(np.float32)
+            self.obs_dim = self.obs_low.size
         self._unit = sim.robot.max_wheel_speed_rad_s
         self._started = False
 
     # ------------------------------------------------------------------ API
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start every team (team k from seed ``seed + k``); returns ``(obs, infos)``."""
-        if options is not None:
-            raise ValueError(
-                f"options: the batched env draws every episode from its seed; expected None, got {options!r}"
-            )
+    def reset(self, seed: int | None = None, options=None):
+        """Start every team (team k from seed ``seed + k``); returns ``(obs, infos)``.
+
+        ``options``: the scalar env's reset options (``faults``, ``poses``) for each team's first
+        episode: one dict for all teams, or a sequence of E dicts (None: drawn); a bad one raises
+        before anything changes. Later episodes draw theirs from their seeds.
+        """
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % 2**62)  # fresh entropy, as a scalar reset(seed=None)
-        obs = self.sim.reset(seed)
+        obs = self.sim.reset(seed, options)
         if self.continuous is not None:
             self.continuous.reset()
         for layer in self.cooperative:
             layer.reset()
         self._l2_changed[:] = True
         self._started = True
-        return obs, self._infos()
+        infos = self._infos()
+        return self._augment(obs, infos), infos
 
     def step(self, actions):
         """One step of every team; see the module docstring for shapes and the auto-reset."""
@@ -183,6 +197,7 @@ class BatchedTeamEnv:
         if self.cooperative:
             self._cooperative_step()
         infos = self._infos()
+        obs = self._augment(obs, infos)
         truncations = self.sim.step_count >= self.max_cycles
         terminations = np.zeros(E, dtype=bool)
         rewards = np.zeros((E, n), dtype=np.float32)
@@ -190,8 +205,8 @@ class BatchedTeamEnv:
             infos["final_obs"], infos["_final_obs"] = obs, truncations.copy()
             infos["final_info"] = {k: v for k, v in infos.items() if not k.startswith(("final", "_final"))}
             self._restart(truncations)
-            obs = self.sim.observations()
             infos.update(self._infos())
+            obs = self._augment(self.sim.observations(), infos)
         return obs, rewards, terminations, truncations, infos
 
     def _cooperative_step(self) -> None:
@@ -208,6 +223,20 @@ class BatchedTeamEnv:
             else:
                 d.idle()
 
+    def restart(self, teams) -> tuple[np.ndarray, dict]:
+        """Start the next episode of ``teams`` (a bool mask (E,) or team indices) now, as if they had
+        ended; the other teams go on untouched. Returns ``(obs, infos)`` of the whole batch."""
+        mask = np.zeros(self.num_envs, dtype=bool)
+        try:
+            mask[np.asarray(teams)] = True
+        except (IndexError, ValueError, TypeError):
+            raise ValueError(f"teams: expected a bool mask ({self.num_envs},) or team indices, got {teams!r}") from None
+        if not self._started:
+            raise ValueError("restart() before reset(); call reset(seed=...) first")
+        self._restart(mask)
+        infos = self._infos()
+        return self._augment(self.sim.observations(), infos), infos
+
     def _restart(self, teams: np.ndarray) -> None:
         self.sim.reset_done(teams)
         if self.continuous is not None:
@@ -216,6 +245,19 @@ class BatchedTeamEnv:
             if self.cooperative:
                 self.cooperative[k].reset()
                 self._l2_changed[k] = True
+
+    def _augment(self, obs: np.ndarray, infos: dict) -> np.ndarray:
+        """``observe=True``: the layers' features appended, as ``ContinuousFDI(observe=True)`` and
+        ``CooperativeFDI(observe=True)`` append them (layer 1's, then layer 2's)."""
+        if not self.observe:
+            return obs
+        parts = [obs]
+        E, n = self.num_envs, self.n_robots
+        if self.continuous is not None:
+            parts.append(self.continuous.features().reshape(E, n, -1))
+        if self.cooperative:
+            parts.append(cooperative_features(infos["status"], self.sim.last, self.sim.peer_order, self.sim.robot))
+        return np.concatenate(parts, axis=2).astype(np.float32, copy=False)
 
     # ------------------------------------------------------------------ infos
     def _infos(self) -> dict:

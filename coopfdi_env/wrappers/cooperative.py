@@ -90,10 +90,7 @@ class CooperativeLayer(Layer):
         self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
         self._close = self.params.meeting == "close"
         self._two_radii = 2.0 * robot.body_radius_m
-        self._eye = np.eye(len(STATUSES), dtype=np.float32)
         self._status_index = {s: k for k, s in enumerate(STATUSES)}
-        self._rows = np.arange(sim.n)[:, None]
-        self._sonar_half = sim.robot.sonar_half_angle_deg
 
     def feature_bounds(self):
         robot = self.sim.robot
@@ -147,20 +144,25 @@ class CooperativeLayer(Layer):
         return OverlayView("layer 2", tuple(views), links=links)
 
     def features(self) -> np.ndarray:
-        sim, m = self.sim, self.sim.last
-        status = np.stack(
-            [
-                np.concatenate([self._eye[self._status_index[self.diagnoser.report(i)[s]["status"]]] for s in SENSORS])
-                for i in range(sim.n)
-            ]
+        status = np.array(
+            [[self._status_index[self.diagnoser.report(i)[s]["status"]] for s in SENSORS] for i in range(self.sim.n)]
         )
-        order = sim.peer_order
-        visible = m.visible[self._rows, order]
-        bearing = m.bearing_deg[self._rows, order]
-        ahead = visible & (np.abs(bearing) <= self._sonar_half)
-        distance = np.where(ahead, m.sonar_m[:, None], sim.robot.sonar_range_m)
-        peers = np.stack([visible, bearing, distance], axis=2).reshape(sim.n, -1)
-        return np.concatenate([status, peers], axis=1).astype(np.float32)
+        return cooperative_features(status, self.sim.last, self.sim.peer_order, self.sim.robot)
+
+
+def cooperative_features(status: np.ndarray, m, peer_order: np.ndarray, robot) -> np.ndarray:
+    """The layer's observation features, float32 (..., n, 2 x 4 + 3 x peers): each sensor's status
+    one-hot (``status`` (..., n, 2), indices into ``STATUSES``), then per peer in view, its bearing
+    and the sonar's distance when the peer is in the sonar cone (else the sonar's range). Leading
+    axes are teams (the batched env) or none (one team)."""
+    rows = np.arange(peer_order.shape[0])[:, None]
+    one_hot = np.eye(len(STATUSES), dtype=np.float32)[status].reshape(*status.shape[:-1], -1)
+    visible = m.visible[..., rows, peer_order]
+    bearing = m.bearing_deg[..., rows, peer_order]
+    ahead = visible & (np.abs(bearing) <= robot.sonar_half_angle_deg)
+    distance = np.where(ahead, m.sonar_m[..., None], robot.sonar_range_m)
+    peers = np.stack([visible, bearing, distance], axis=-1).reshape(*visible.shape[:-1], -1)
+    return np.concatenate([one_hot, peers], axis=-1).astype(np.float32)
 
 
 def _check_observe(observe) -> None:

@@ -186,3 +186,66 @@ def test_fast_mode_detection_times_agree_with_exact_mode():
     se = np.sqrt(f.var(ddof=1) / f.size + e.var(ddof=1) / e.size)
     assert not np.array_equal(f, e)  # the noise differs
     assert abs(f.mean() - e.mean()) <= 3.29 * se, (f.mean(), e.mean(), se)
+
+
+def test_restarting_one_team_leaves_the_others_as_the_scalar_env():
+    """Team 1 restarts at step 40 (its next seed is seed + 1 + E); team 0 goes on: both stay equal to
+    their scalar envs, with both layers, so a partial restart draws no noise for the teams that go on."""
+    E, seed = 2, 30
+    batch = batched_env(E, layers="both", seed_mode="exact", faults=FAULTY, probe="auto")
+    batch.reset(seed=seed)
+    scalar = [_scalar(seed + k, 600, "auto")[0] for k in range(E)]
+    act = np.tile(np.array([0.5, 0.3], np.float32), (E, 3, 1))
+    for t in range(1, 121):
+        obs_b, _, _, _, infos_b = batch.step(act)
+        outs = [env.step({a: act[k, i] for i, a in enumerate(AGENTS)}) for k, env in enumerate(scalar)]
+        if t == 40:
+            obs_b, infos_b = batch.restart([1])
+            outs[1] = scalar[1].reset(seed=seed + 1 + E)
+        for k in range(E):
+            _assert_team(obs_b, infos_b, k, outs[k][0], outs[k][-1], t)
+    with pytest.raises(ValueError, match="teams"):
+        batch.restart([5])
+
+
+def test_reset_options_per_team_are_the_scalar_envs():
+    faults = [{"agent": "robot_1", "fault": "compass_offset", "onset_s": 0.5, "magnitude": 3.0}]
+    poses = {"robot_0": (1.0, 1.0, 0.0)}
+    options = [{"faults": faults}, {"faults": [], "poses": poses}, None]
+    batch = batched_env(3, layers="both", seed_mode="exact")
+    obs_b, infos_b = batch.reset(seed=8, options=options)
+    for k, opts in enumerate(options):
+        env = coopfdi_env.CooperativeFDI(coopfdi_env.ContinuousFDI(coopfdi_env.parallel_env(plant="kinematic")))
+        obs_s, infos_s = env.reset(seed=8 + k, options=opts)
+        _assert_team(obs_b, infos_b, k, obs_s, infos_s, 0)
+    assert team_info(infos_b, 0)["robot_1"]["truth"]["fault"] == "compass_offset"
+    before = batch.sim.pose.copy()
+    for bad, error in (([{"faults": "x"}, None, None], TypeError), ({"bogus": 1}, ValueError), ([None], TypeError)):
+        with pytest.raises(error, match="options"):
+            batch.reset(seed=9, options=bad)
+    assert np.array_equal(batch.sim.pose, before)  # a bad reset changed nothing
+
+
+def test_observe_appends_the_layers_features_as_the_scalar_wrappers():
+    batch = batched_env(2, layers="both", seed_mode="exact", faults=FAULTY, observe=True, probe="auto")
+    obs_b, _ = batch.reset(seed=21)
+    scalar = []
+    for k in range(2):
+        env = coopfdi_env.parallel_env(plant="kinematic", faults=FAULTY)
+        env = coopfdi_env.CooperativeFDI(coopfdi_env.ContinuousFDI(env, probe="auto", observe=True), observe=True)
+        obs_s, _ = env.reset(seed=21 + k)
+        assert np.array_equal(obs_b[k], np.stack([obs_s[a] for a in AGENTS]))
+        scalar.append(env)
+    space = scalar[0].observation_space("robot_0")
+    assert batch.obs_dim == space.shape[0]
+    assert np.array_equal(batch.obs_low, space.low) and np.array_equal(batch.obs_high, space.high)
+    policies = [MeetingPolicy(3, seed=k) for k in range(2)]
+    core = [{a: o[a][:11] for a in AGENTS} for o in [dict(zip(AGENTS, obs_b[k])) for k in range(2)]]
+    for t in range(300):
+        acts = [policies[k](core[k]) for k in range(2)]
+        obs_b, *_ = batch.step(np.stack([np.stack([a[x] for x in AGENTS]) for a in acts]).astype(np.float32))
+        for k, env in enumerate(scalar):
+            obs_s, *_ = env.step(acts[k])
+            assert np.array_equal(obs_b[k], np.stack([obs_s[a] for a in AGENTS])), (k, t)
+            core[k] = {a: obs_s[a][:11] for a in AGENTS}
+            assert np.all(obs_b[k] >= batch.obs_low) and np.all(obs_b[k] <= batch.obs_high)
