@@ -172,9 +172,10 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--backend",
-        choices=["local", "ray"],
+        choices=["local", "ray", "batched"],
         default="local",
-        help="local process pool, or Ray tasks (pip install 'coopfdi-env[distributed]')",
+        help="local process pool, Ray tasks (pip install 'coopfdi-env[distributed]'), or batched: the layer-1 "
+        "runs of the kinematic plant on the batched env, the rest in the local pool",
     )
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster; default: start a local Ray")
     p.add_argument("--seed", type=_seed, default=0, help="base seed; run k is seeded from (seed, campaign, k)")

@@ -33,7 +33,7 @@ __all__ = [
 
 PLANTS = ("pymunk", "kinematic")
 CAMPAIGNS = ("layer1", "layer2", "bumper", "layer2_closed")
-BACKENDS = ("local", "ray")
+BACKENDS = ("local", "ray", "batched")
 SAMPLE_COUNTS = ("eq14", "paper")
 BUMPER_FAULTS = ("right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck")
 QUICK_RUNS = 24

@@ -1,4 +1,4 @@
-"""Backends: run chunks of tasks in this process, in a local process pool, or as Ray tasks.
+"""Backends: run chunks of tasks in this process, in a local process pool, as Ray tasks, or batched.
 
 :func:`execute` yields each chunk's records as soon as the chunk finishes, in completion order;
 callers key the records (results never depend on the order, the worker count or the backend).
@@ -45,6 +45,8 @@ def execute(
         return
     if backend == "ray":
         yield from _ray(config, chunks, workers, ray_address)
+    elif backend == "batched":
+        yield from _batched(config, chunks, workers)
     elif workers == 1:
         for chunk in chunks:
             yield run_chunk(config, chunk)
@@ -52,10 +54,39 @@ def execute(
         yield from _pool(config, chunks, workers)
 
 
-def _pool(config: dict, chunks: Sequence[Sequence], workers: int) -> Iterator[list[dict]]:
+BATCH_RUNS = 1000  # layer-1 runs per batched env (``--backend batched``)
+
+
+def _batched(config: dict, chunks: Sequence[Sequence], workers: int) -> Iterator[list[dict]]:
+    """The layer-1 runs of the kinematic plant on the batched env in this process
+    (:mod:`coopfdi_env.runner.batched`), the other tasks in the process pool meanwhile."""
+    from .batched import batchable, layer1_batch
+
+    mine = [t for chunk in chunks for t in chunk if batchable(config, t)]
+    rest = [kept for kept in ([t for t in chunk if not batchable(config, t)] for chunk in chunks) if kept]
+
+    def batches() -> Iterator[list[dict]]:
+        for tasks in chunked(mine, BATCH_RUNS):
+            yield layer1_batch(config, tasks)
+
+    if workers == 1 or not rest:
+        yield from batches()
+        for chunk in rest:
+            yield run_chunk(config, chunk)
+        return
+    yield from _pool(config, rest, workers, meanwhile=batches())
+
+
+def _pool(
+    config: dict, chunks: Sequence[Sequence], workers: int, meanwhile: Iterator[list[dict]] | None = None
+) -> Iterator[list[dict]]:
+    """The chunks in a process pool; ``meanwhile`` (records made in this process) is run and
+    yielded while the pool works."""
     with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context()) as pool:
         pending = {pool.submit(run_chunk, config, chunk) for chunk in chunks}
         try:
+            if meanwhile is not None:
+                yield from meanwhile
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:

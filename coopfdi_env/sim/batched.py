@@ -10,7 +10,7 @@ is stepped team by team and its poses feed the same batched sensors.
 Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
 ``TeamSim.reset`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
 episode count of that team, 1, 2, ...), so every episode of a batch is a scalar episode of a
-known seed. The sensor noise:
+known seed. ``reset([s_0, ..., s_{E-1}])`` gives each team its own seed (then ``s_k + m E``). The sensor noise:
 
 * ``seed_mode="exact"``: each team draws its noise from its own two generators, spawned from
   its episode seed as in ``TeamSim``: team k is then the scalar env reset with seed s + k, bit
@@ -85,18 +85,19 @@ class BatchSim:
         return self.step_count * self.dt_s
 
     # ------------------------------------------------------------------ episodes
-    def reset(self, seed: int, options=None) -> np.ndarray:
-        """Start every team: team k from seed ``seed + k``. Returns the observations (E, n, obs_dim).
+    def reset(self, seed, options=None) -> np.ndarray:
+        """Start every team: team k from seed ``seed + k`` (or ``seed[k]``, a sequence of E seeds).
+        Returns the observations (E, n, obs_dim).
 
         ``options``: None, one dict for every team, or a sequence of E dicts (or None) — ``TeamSim``'s
         reset options (``faults``, ``poses``) for each team's first episode; later episodes draw
         theirs. Everything is validated before anything changes.
         """
-        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-            raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+        seeds = self._seeds(seed)
         per_team = self._team_options(options)
-        draws = [self._draw(int(seed) + k, per_team[k]) for k in range(self.num_envs)]  # raises before any change
-        self._seed = int(seed)
+        draws = [self._draw(seeds[k], per_team[k]) for k in range(self.num_envs)]  # raises before any change
+        self._seeds_of = seeds
+        self._seed = int(seed) if isinstance(seed, numbers.Integral) else seeds  # the fast mode's entropy
         self.episodes[:] = 0
         if self.seed_mode == "fast":
             self._noise_rngs = [np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(5,)))]
@@ -106,6 +107,18 @@ class BatchSim:
             self._range_rngs = [None] * self.num_envs
         self._start(np.ones(self.num_envs, dtype=bool), draws)
         return observations(self.last, self.peer_order)
+
+    def _seeds(self, seed) -> list[int]:
+        def check(s, what):
+            if isinstance(s, bool) or not isinstance(s, numbers.Integral) or s < 0:
+                raise ValueError(f"{what}: expected an int >= 0, got {s!r}")
+            return int(s)
+
+        if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
+            return [check(seed, "seed") + k for k in range(self.num_envs)]
+        if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray) or len(seed) != self.num_envs:
+            raise ValueError(f"seed: expected an int >= 0 or a sequence of {self.num_envs} of them, got {seed!r}")
+        return [check(s, f"seed[{k}]") for k, s in enumerate(seed)]
 
     def _team_options(self, options) -> list:
         if options is None or isinstance(options, Mapping):
@@ -138,7 +151,7 @@ class BatchSim:
             if draws is not None:
                 seed, draw = draws[k]
             else:
-                seed, draw = self._draw(self._seed + k + int(self.episodes[k]) * self.num_envs, None)
+                seed, draw = self._draw(self._seeds_of[k] + int(self.episodes[k]) * self.num_envs, None)
             layout, poses, faults, noise_rng, range_rng = draw
             self.episodes[k] += 1
             self.episode_seed[k] = seed

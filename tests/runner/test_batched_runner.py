@@ -1,0 +1,30 @@
+"""``--backend batched``: the layer-1 runs of the kinematic plant on the batched env give the scalar runner's records."""
+
+import pytest
+
+from coopfdi_env.runner.batched import batchable, layer1_batch
+from coopfdi_env.runner.config import ReproduceConfig
+from coopfdi_env.runner.execute import execute
+from coopfdi_env.runner.tasks import run_task
+
+
+def test_layer1_batch_records_equal_the_scalar_runner():
+    """40 runs (every layer-1 mode appears), the bank and CUSUM on the same rollouts: equal records."""
+    config = ReproduceConfig().as_dict()
+    tasks = [("layer1", "kinematic", "", k) for k in range(40)]
+    scalar = [run_task(config, t) for t in tasks]
+    assert layer1_batch(config, tasks) == scalar
+    assert len({r["fault"] for r in scalar}) >= 6  # healthy runs and most faults
+    assert any(r["steps"] < r["planned_steps"] for r in scalar)  # some stop early (both detectors latched)
+
+
+def test_the_batched_backend_keeps_every_other_task_on_the_pool():
+    config = ReproduceConfig().as_dict()
+    tasks = [("layer1", "kinematic", "", 0), ("layer1", "pymunk", "", 0), ("layer1", "kinematic", "", 1)]
+    assert [batchable(config, t) for t in tasks] == [True, False, True]
+    records = [r for chunk in execute(config, [tasks], workers=1, backend="batched") for r in chunk]
+    assert sorted(records, key=lambda r: r["key"]) == sorted(
+        (run_task(config, t) for t in tasks), key=lambda r: r["key"]
+    )
+    with pytest.raises(ValueError, match="kinematic"):
+        layer1_batch(config, [("layer1", "pymunk", "", 0)])
