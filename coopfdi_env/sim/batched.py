@@ -227,18 +227,6 @@ class BatchSim:
     def observations(self) -> np.ndarray:
         return observations(self.last, self.peer_order)
 
-    def truth(self, k: int, i: int) -> dict:
-        """Ground truth of robot i of team k, in ``TeamSim.truth``'s layout."""
-        for spec in self.fault_specs[k]:
-            if spec.robot == i:
-                return {
-                    "fault": spec.fault,
-                    "onset_s": spec.onset_s,
-                    "magnitude": spec.magnitude,
-                    "in_collision": bool(self.in_collision[k, i]),
-                }
-        return {"fault": None, "onset_s": None, "magnitude": None, "in_collision": bool(self.in_collision[k, i])}
-
 
 def _plant_args(spec: TeamSim) -> tuple:
     if isinstance(spec.plant, PymunkPlant):

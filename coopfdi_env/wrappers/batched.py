@@ -30,6 +30,7 @@ team restart with it.
 | ``fault`` | (E, n) int | the scheduled fault, index into ``coopfdi_env.FAULTS``, -1 healthy |
 | ``onset_s``, ``magnitude`` | (E, n) | its onset (inf if none) and magnitude (nan if none) |
 | ``in_collision`` | (E, n) bool | |
+| ``episode_seed`` | (E,) int | the seed of the team's episode: the scalar env reset with it is the same episode |
 | ``probabilities`` | (E, n, 8) | layer 1: P(H0)..P(H7) |
 | ``detected`` | (E, n) bool | layer 1 |
 | ``isolated`` | (E, n) int | layer 1: isolated hypothesis 1..7, 0 none |
@@ -268,6 +269,7 @@ class BatchedTeamEnv:
             "onset_s": f.onset_s.copy(),
             "magnitude": f.magnitude.copy(),
             "in_collision": sim.in_collision.copy(),
+            "episode_seed": sim.episode_seed.copy(),
         }
         E, n = self.num_envs, self.n_robots
         if self.continuous is not None:

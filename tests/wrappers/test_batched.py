@@ -202,6 +202,7 @@ def test_restarting_one_team_leaves_the_others_as_the_scalar_env():
         if t == 40:
             obs_b, infos_b = batch.restart([1])
             outs[1] = scalar[1].reset(seed=seed + 1 + E)
+            assert infos_b["episode_seed"].tolist() == [seed, seed + 1 + E]
         for k in range(E):
             _assert_team(obs_b, infos_b, k, outs[k][0], outs[k][-1], t)
     with pytest.raises(ValueError, match="teams"):
