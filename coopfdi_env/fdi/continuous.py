@@ -12,7 +12,6 @@ call it like this every control step::
 
 from __future__ import annotations
 
-import math
 import numbers
 
 import numpy as np
@@ -35,6 +34,15 @@ PROBE_WHEELS: dict[int, tuple[bool, bool]] = {
     5: (True, True),  # both_wheels_stuck
 }
 _FIRST_SENSOR_FAULT = 6  # H6, H7 (encoders) are never probed
+_IDLE, _RUNNING, _COLLISION, _CONFIRMED = range(len(PROBE_STATES))
+# _WHEELS[j]: the wheels (right, left) a probe of hypothesis j reverses (none for H0, H6, H7)
+_WHEELS = np.zeros((N_HYPOTHESES, 2), dtype=bool)
+for _j, _w in PROBE_WHEELS.items():
+    _WHEELS[_j] = _w
+# _COVERS[probed, j]: a probe of ``probed`` also tests fault j (1..5): it reversed every wheel j involves
+_COVERS = np.array(
+    [[j in PROBE_WHEELS and bool(np.all(_WHEELS[k] | ~_WHEELS[j])) for j in range(N_HYPOTHESES)] for k in range(N_HYPOTHESES)]
+)
 
 
 class ContinuousDetector:
@@ -122,25 +130,25 @@ class ContinuousDetector:
         if robots is None:
             self.bank.reset(prior=prior)
             n = self.n_robots
-            self._low_steps = [0] * n  # consecutive steps with P(H0) < P_DT
-            self._detected = [False] * n
-            self._isolated: list[int | None] = [None] * n  # hypothesis index 1..7
-            self._probe_state = ["idle"] * n
-            self._bumper = [False] * n
-            self._probe_hyp = [0] * n  # hypothesis under test while running
-            self._probe_left = [0] * n  # steps left in the window
-            self._probe_evidence = [False] * n  # P(H0) < P_DT seen at the start or during the window
-            self._holds: dict[int, tuple[float | None, float | None]] = {}  # robot: held (right, left), rad/s
+            self._low_steps = np.zeros(n, dtype=np.int64)  # consecutive steps with P(H0) < P_DT
+            self._detected = np.zeros(n, dtype=bool)
+            self._isolated = np.zeros(n, dtype=np.int64)  # hypothesis index 1..7, 0 while none
+            self._state = np.zeros(n, dtype=np.int64)  # index into PROBE_STATES
+            self._bumper = np.zeros(n, dtype=bool)
+            self._probe_hyp = np.zeros(n, dtype=np.int64)  # hypothesis under test while running
+            self._probe_left = np.zeros(n, dtype=np.int64)  # steps left in the window
+            self._probe_evidence = np.zeros(n, dtype=bool)  # P(H0) < P_DT seen at the start or during the window
+            self._held = np.full((n, 2), np.nan)  # a running probe's held (right, left) commands, rad/s; NaN: free
             self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
             self.steps = 0
         else:
             self.bank.reset_rows(robots, prior=prior)
-            rows = row_indices(robots, self.n_robots).tolist()
-            for i in rows:
-                self._low_steps[i], self._detected[i], self._isolated[i] = 0, False, None
-                self._probe_state[i], self._bumper[i] = "idle", False
-                self._probe_hyp[i], self._probe_left[i], self._probe_evidence[i] = 0, 0, False
-                self._holds.pop(i, None)
+            rows = row_indices(robots, self.n_robots)
+            for state in (self._low_steps, self._isolated, self._state, self._probe_hyp, self._probe_left):
+                state[rows] = 0
+            for flag in (self._detected, self._bumper, self._probe_evidence):
+                flag[rows] = False
+            self._held[rows] = np.nan
             self._last_u[rows] = 0.0
         self._p = self.bank.probabilities
 
@@ -161,10 +169,9 @@ class ContinuousDetector:
             raise ValueError(f"u_cmd: expected shape ({self.n_robots}, 2) = [u_right, u_left], got {u.shape}")
         if isinstance(unit_rad_s, bool) or not isinstance(unit_rad_s, numbers.Real) or not unit_rad_s > 0.0:
             raise ValueError(f"unit_rad_s: expected a real number > 0, got {unit_rad_s!r}")
-        for i, held in self._holds.items():
-            for w, value in enumerate(held):
-                if value is not None:
-                    u[i, w] = value / unit_rad_s
+        if (self._state == _RUNNING).any():
+            held = self._held / unit_rad_s
+            u = np.where(np.isnan(held), u, held)
         return u
 
     def step(self, y: object, u_sent: object, probe_request: object = None) -> None:
@@ -177,9 +184,7 @@ class ContinuousDetector:
         self._p = p
         u = np.asarray(u_sent, dtype=float)
         np.copyto(self._last_u, u, where=u != 0.0)
-        rows = p.tolist()  # python floats: the decisions below are scalar work
-        for i in range(self.n_robots):
-            self._decide(i, rows[i], bool(requests[i]) if requests is not None else False)
+        self._decide(p, requests)
         self.steps += 1
 
     def _check_requests(self, probe_request: object) -> np.ndarray | None:
@@ -194,82 +199,77 @@ class ContinuousDetector:
 
     # ---- decisions (sections 3.2 and 3.4) ---------------------------------------------------
 
-    def _decide(self, i: int, p: list[float], request: bool) -> None:
+    def _decide(self, p: np.ndarray, requests: np.ndarray | None) -> None:
+        """Every robot's decisions for this step, as array operations over the robots (a robot's
+        outcome depends on its own row only, so a batch of teams decides as each team alone)."""
         prm = self.params
-        p0 = p[0]
+        p0 = p[:, 0]
         low = p0 < prm.p_detect
-        self._low_steps[i] = self._low_steps[i] + 1 if low else 0
-        if self._isolated[i] is not None:  # the diagnosis has latched
+        self._low_steps = np.where(low, self._low_steps + 1, 0)
+        live = self._isolated == 0  # a diagnosis latches
+        self._detected |= live & (self._low_steps >= prm.detect_steps)
+        running = live & (self._state == _RUNNING)
+        if running.any():
+            self._probe_step(p, low, running)
+        rest = live & ~running
+        if requests is not None and self.probe_mode == "policy":
+            asked = rest & requests
+            if asked.any():  # a probe on the most probable slip or stuck hypothesis, at any time
+                self._start_probe(asked, np.argmax(p[:, 1:_FIRST_SENSOR_FAULT], axis=1) + 1, low)
+            rest &= ~asked
+        waiting = rest & self._detected
+        if not waiting.any():
             return
-        if not self._detected[i] and self._low_steps[i] >= prm.detect_steps:
-            self._detected[i] = True
-
-        if self._probe_state[i] == "running":
-            self._probe_evidence[i] = self._probe_evidence[i] or low
-            if self._probe_evidence[i] and p0 > prm.p_recover:  # the fault went away: a collision
-                self._end_probe(i, "collision")
-                self._bumper[i] = True
-                self._detected[i] = False
-                self._low_steps[i] = 0
-                return
-            self._probe_left[i] -= 1
-            if self._probe_left[i] > 0:
-                return
-            j = self._best_fault(p)
-            if p[j] > prm.p_isolate and self._probe_covers(self._probe_hyp[i], j):  # the fault stayed
-                self._end_probe(i, "confirmed")
-                self._isolated[i] = j
-                self._detected[i] = True
-            else:  # inconclusive: no fault stands out, or one the reversal did not test
-                self._end_probe(i, "idle")
-            return
-
-        if request and self.probe_mode == "policy":
-            self._start_probe(i, max(range(1, _FIRST_SENSOR_FAULT), key=p.__getitem__), low)
-            return
-        if not self._detected[i]:
-            return
-        j = self._best_fault(p)
-        if p[j] <= prm.p_isolate:
-            return
-        if self.probe_mode == "off" or j >= _FIRST_SENSOR_FAULT:
-            self._isolated[i] = j
-        elif self.probe_mode == "auto":
-            self._start_probe(i, j, low)
+        j = np.argmax(p[:, 1:], axis=1) + 1  # the most probable fault, the first of equals
+        over = waiting & (p[np.arange(self.n_robots), j] > prm.p_isolate)
+        isolate = over if self.probe_mode == "off" else over & (j >= _FIRST_SENSOR_FAULT)
+        self._isolated[isolate] = j[isolate]
+        if self.probe_mode == "auto":
+            probe = over & (j < _FIRST_SENSOR_FAULT)
+            if probe.any():
+                self._start_probe(probe, j, low)
         # "policy": H1..H5 wait for a probe request
 
-    @staticmethod
-    def _best_fault(p: list[float]) -> int:
-        return max(range(1, N_HYPOTHESES), key=p.__getitem__)  # the first of equals, as argmax
+    def _probe_step(self, p: np.ndarray, low: np.ndarray, running: np.ndarray) -> None:
+        """The running probes: a collision when P(H0) recovers after fault evidence, else one step
+        less in the window; at its end the fault is confirmed if it stayed and the reversal tested it."""
+        prm = self.params
+        self._probe_evidence |= running & low
+        collision = running & self._probe_evidence & (p[:, 0] > prm.p_recover)
+        if collision.any():  # the fault went away when the wheel turned the other way
+            self._end_probe(collision, _COLLISION)
+            self._bumper |= collision
+            self._detected &= ~collision
+            self._low_steps[collision] = 0
+        going = running & ~collision
+        self._probe_left[going] -= 1
+        ending = going & (self._probe_left <= 0)
+        if not ending.any():
+            return
+        j = np.argmax(p[:, 1:], axis=1) + 1
+        stayed = ending & (p[np.arange(self.n_robots), j] > prm.p_isolate) & _COVERS[self._probe_hyp, j]
+        self._end_probe(stayed, _CONFIRMED)
+        self._isolated[stayed] = j[stayed]
+        self._detected |= stayed
+        self._end_probe(ending & ~stayed, _IDLE)  # inconclusive: no fault stands out, or one not tested
 
-    @staticmethod
-    def _probe_covers(probed: int, j: int) -> bool:
-        """A probe of ``probed`` also tests fault ``j`` (1..5) if it reversed every wheel j involves."""
-        if j not in PROBE_WHEELS:
-            return False
-        return all(r or not w for r, w in zip(PROBE_WHEELS[probed], PROBE_WHEELS[j]))
+    def _start_probe(self, robots: np.ndarray, j: np.ndarray, low: np.ndarray) -> None:
+        """Probes on hypotheses ``j`` for the ``robots`` (mask): each reversed wheel held at the
+        opposite of its last nonzero command, at least ``probe_min_speed_rad_s`` fast."""
+        self._state[robots] = _RUNNING
+        self._bumper[robots] = False
+        self._probe_hyp[robots] = j[robots]
+        self._probe_left[robots] = self.params.probe_steps
+        self._probe_evidence[robots] = low[robots]
+        last = np.where(np.isfinite(self._last_u), self._last_u, 0.0)
+        speed = np.maximum(np.abs(last), self.params.probe_min_speed_rad_s)
+        held = np.where(last < 0.0, speed, -speed)
+        self._held[robots] = np.where(_WHEELS[j[robots]], held[robots], np.nan)
 
-    def _start_probe(self, i: int, j: int, low: bool) -> None:
-        self._probe_state[i] = "running"
-        self._bumper[i] = False
-        self._probe_hyp[i] = j
-        self._probe_left[i] = self.params.probe_steps
-        self._probe_evidence[i] = bool(low)
-        minimum = self.params.probe_min_speed_rad_s
-        held = []
-        for last, reversed_ in zip(self._last_u[i].tolist(), PROBE_WHEELS[j]):
-            if not reversed_:
-                held.append(None)
-                continue
-            last = last if math.isfinite(last) else 0.0
-            speed = max(abs(last), minimum)
-            held.append(speed if last < 0.0 else -speed)
-        self._holds[i] = (held[0], held[1])
-
-    def _end_probe(self, i: int, outcome: str) -> None:
-        self._probe_state[i] = outcome
-        self._probe_left[i] = 0
-        self._holds.pop(i, None)
+    def _end_probe(self, robots: np.ndarray, outcome: int) -> None:
+        self._state[robots] = outcome
+        self._probe_left[robots] = 0
+        self._held[robots] = np.nan
 
     # ---- results ----------------------------------------------------------------------------
 
@@ -283,12 +283,12 @@ class ContinuousDetector:
             raise TypeError(f"i: expected a robot index (int), got {type(i).__name__} {i!r}")
         if not 0 <= i < self.n_robots:
             raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")
-        j = self._isolated[i]
+        j = int(self._isolated[i])
         return {
             "probabilities": self._p[i].tolist(),
             "detected": bool(self._detected[i]),
-            "isolated": None if j is None else HYPOTHESES[j],
-            "probe": str(self._probe_state[i]),
+            "isolated": None if j == 0 else HYPOTHESES[j],
+            "probe": PROBE_STATES[int(self._state[i])],
             "virtual_bumper": bool(self._bumper[i]),
         }
 
@@ -299,27 +299,32 @@ class ContinuousDetector:
 
     @property
     def detected(self) -> np.ndarray:
-        return np.array(self._detected, dtype=bool)
+        return self._detected.copy()
 
     @property
     def isolated(self) -> tuple[str | None, ...]:
-        return tuple(None if j is None else HYPOTHESES[j] for j in self._isolated)
+        return tuple(None if j == 0 else HYPOTHESES[j] for j in self._isolated.tolist())
 
     @property
     def isolated_index(self) -> np.ndarray:
         """(n,) int: the isolated hypothesis 1..7 per robot, 0 while none is."""
-        return np.array([0 if j is None else j for j in self._isolated], dtype=np.int64)
+        return self._isolated.copy()
 
     @property
     def probe(self) -> tuple[str, ...]:
         """Probe state per robot: ``"idle"``, ``"running"``, ``"collision"`` or ``"confirmed"``."""
-        return tuple(self._probe_state)
+        return tuple(PROBE_STATES[k] for k in self._state.tolist())
+
+    @property
+    def probe_index(self) -> np.ndarray:
+        """(n,) int: the probe state per robot, an index into ``PROBE_STATES``."""
+        return self._state.copy()
 
     @property
     def virtual_bumper(self) -> np.ndarray:
-        return np.array(self._bumper, dtype=bool)
+        return self._bumper.copy()
 
     @property
     def probing(self) -> np.ndarray:
         """(n,) bool: a probe is running (its wheel(s) held reversed)."""
-        return np.array([s == "running" for s in self._probe_state], dtype=bool)
+        return self._state == _RUNNING

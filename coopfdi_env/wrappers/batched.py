@@ -77,7 +77,6 @@ __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_
 LAYERS = ("none", "continuous", "cooperative", "both")
 _KINDS = ("offset", "stuck")
 _STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
-_PROBE_INDEX = {s: k for k, s in enumerate(PROBE_STATES)}
 
 
 class _FlatView:
@@ -277,7 +276,7 @@ class BatchedTeamEnv:
             infos["probabilities"] = det.probabilities.reshape(E, n, len(HYPOTHESES))
             infos["detected"] = det.detected.reshape(E, n)
             infos["isolated"] = det.isolated_index.reshape(E, n)
-            infos["probe"] = np.array([_PROBE_INDEX[s] for s in det.probe]).reshape(E, n)
+            infos["probe"] = det.probe_index.reshape(E, n)
             infos["virtual_bumper"] = det.virtual_bumper.reshape(E, n)
         if self.cooperative:
             status, kind, magnitude = self._l2_status, self._l2_kind, self._l2_magnitude
