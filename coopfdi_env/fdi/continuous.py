@@ -41,7 +41,10 @@ for _j, _w in PROBE_WHEELS.items():
     _WHEELS[_j] = _w
 # _COVERS[probed, j]: a probe of ``probed`` also tests fault j (1..5): it reversed every wheel j involves
 _COVERS = np.array(
-    [[j in PROBE_WHEELS and bool(np.all(_WHEELS[k] | ~_WHEELS[j])) for j in range(N_HYPOTHESES)] for k in range(N_HYPOTHESES)]
+    [
+        [j in PROBE_WHEELS and bool(np.all(_WHEELS[k] | ~_WHEELS[j])) for j in range(N_HYPOTHESES)]
+        for k in range(N_HYPOTHESES)
+    ]
 )
 
 
