@@ -191,7 +191,9 @@ class Execution:
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
     """Processes (local) or concurrent tasks (ray). 1: everything in this process."""
     backend: str = "local"
-    """``"local"``: a process pool; ``"ray"``: Ray tasks (``pip install coopfdi-env[distributed]``)."""
+    """``"local"``: a process pool; ``"ray"``: Ray tasks (``pip install coopfdi-env[distributed]``);
+    ``"batched"``: the layer-1 runs of the kinematic plant on the batched env, the rest in the pool
+    (:mod:`coopfdi_env.runner.batched`)."""
     ray_address: str | None = None
     """An existing Ray cluster (``ray.init(address=...)``); None starts a local Ray."""
     resume: bool = False
