@@ -444,12 +444,15 @@ class CooperativeDiagnoser:
         mutual = facing & np.swapaxes(facing, -1, -2)
         return mutual.any(axis=(-1, -2))
 
-    def idle(self) -> tuple[MeetingRecord, ...]:
-        """The step :meth:`step` would take when no pair faces each other and no meeting is in
-        progress (see :meth:`may_meet`); raises ``ValueError`` while a meeting is in progress."""
+    def idle(self, steps: int = 1) -> tuple[MeetingRecord, ...]:
+        """``steps`` of the step :meth:`step` would take when no pair faces each other and no
+        meeting is in progress (see :meth:`may_meet`); raises ``ValueError`` while a meeting is in
+        progress. Idle steps in a row are one call: each only advances the clock."""
         if self._active:
             raise ValueError("idle(): a meeting is in progress; call step(readings)")
-        self._t += 1
+        if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 1:
+            raise ValueError(f"steps: expected an int >= 1, got {steps!r}")
+        self._t += int(steps)
         self._blocked = set()
         self._last = ()
         return self._last

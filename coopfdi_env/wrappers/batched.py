@@ -149,6 +149,8 @@ class BatchedTeamEnv:
         self._l2_kind = np.full(shape, -1, dtype=np.int64)
         self._l2_magnitude = np.full(shape, np.nan)
         self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
+        self._l2_meeting = np.zeros(self.num_envs, dtype=bool)  # a meeting is in progress
+        self._l2_idle = np.zeros(self.num_envs, dtype=np.int64)  # idle steps not yet given to the diagnoser
         self.act_dim = 2 + (self.continuous.action_extra if self.continuous is not None else 0)
         self.observe = observe
         if observe:  # the layers' features after the core's entries, as the scalar wrappers append them
@@ -176,6 +178,8 @@ class BatchedTeamEnv:
         for layer in self.cooperative:
             layer.reset()
         self._l2_changed[:] = True
+        self._l2_meeting[:] = False
+        self._l2_idle[:] = 0
         self._started = True
         infos = self._infos()
         return self._augment(obs, infos), infos
@@ -213,15 +217,18 @@ class BatchedTeamEnv:
         """Layer 2 of every team: the teams where no pair faces each other and no meeting runs
         take the diagnoser's idle step, found for the whole batch at once; the others the full one."""
         m = self.sim.last
-        busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg)
-        for k, layer in enumerate(self.cooperative):
+        busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg) | self._l2_meeting
+        self._l2_idle[~busy] += 1  # idle steps are counted here and given to a diagnoser when it next works
+        for k in np.flatnonzero(busy).tolist():
+            layer = self.cooperative[k]
             d = layer.diagnoser
-            if busy[k] or d.in_meeting:
-                layer.after_step(layer.sim)
-                if d.last_meetings:
-                    self._l2_changed[k] = True
-            else:
-                d.idle()
+            if self._l2_idle[k]:
+                d.idle(int(self._l2_idle[k]))
+                self._l2_idle[k] = 0
+            layer.after_step(layer.sim)
+            self._l2_meeting[k] = d.in_meeting
+            if d.last_meetings:
+                self._l2_changed[k] = True
 
     def restart(self, teams) -> tuple[np.ndarray, dict]:
         """Start the next episode of ``teams`` (a bool mask (E,) or team indices) now, as if they had
@@ -245,6 +252,8 @@ class BatchedTeamEnv:
             if self.cooperative:
                 self.cooperative[k].reset()
                 self._l2_changed[k] = True
+                self._l2_meeting[k] = False
+                self._l2_idle[k] = 0
 
     def _augment(self, obs: np.ndarray, infos: dict) -> np.ndarray:
         """``observe=True``: the layers' features appended, as ``ContinuousFDI(observe=True)`` and
