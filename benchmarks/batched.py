@@ -21,10 +21,9 @@ What is measured, every figure in one process:
 Method: every env is built afresh for each measurement, reset with ``--seed``, stepped
 ``warm-up`` steps (a tenth of the steps, at least 20), then timed over ``steps`` steps. The
 random actions, uniform in the action space, are drawn up front for the warm-up and the timed
-steps together (torch for VMAS, NumPy for the others), so what is timed is ``step`` itself. An
-env is reset when all its teams have ended (VMAS and the batched env each reset when every one
-of their N teams is done; at random actions VMAS's navigation episodes practically never end,
-and a batched env's teams that end alone are its own to reset). Each measurement runs
+steps together (torch for VMAS, NumPy for the others), so what is timed is ``step`` itself. VMAS
+is reset when all its N envs are done (at random actions its navigation episodes practically
+never end); the batched env resets each team itself, in the step that ends it. Each measurement runs
 ``--repeats`` times, the envs interleaved so that drifts in the machine's load hit all alike;
 the median is reported.
 
@@ -104,17 +103,23 @@ def time_vmas(num_envs: int, steps: int, seed: int) -> float:
     actions = [[a[k] for a in per_agent] for k in range(warm + steps)]  # step k: one (N, 2) tensor per agent
     resets = 0
 
-    def run(first: int, count: int) -> None:
+    def step(k: int) -> None:
         nonlocal resets
-        for k in range(first, first + count):
-            _, _, dones, _ = env.step(actions[k])
-            if dones.all():
-                resets += 1
-                env.reset(seed=seed + resets)
+        _, _, dones, _ = env.step(actions[k])
+        if dones.all():  # VMAS does not reset its envs itself
+            resets += 1
+            env.reset(seed=seed + resets)
 
-    run(0, warm)
+    return _rate(step, num_envs, warm, steps)
+
+
+def _rate(step, num_envs: int, warm: int, steps: int) -> float:
+    """Team-steps/s of ``step(k)`` over steps ``warm .. warm + steps``, after ``warm`` untimed ones."""
+    for k in range(warm):
+        step(k)
     start = time.perf_counter()
-    run(warm, steps)
+    for k in range(warm, warm + steps):
+        step(k)
     return num_envs * steps / (time.perf_counter() - start)
 
 
@@ -127,30 +132,13 @@ def _batched_actions(env, num_envs: int, steps: int, seed: int) -> np.ndarray:
     return rng.uniform(-1.0, 1.0, (steps, num_envs, env.n_robots, env.act_dim)).astype(np.float32)
 
 
-def _all_done(terminations, truncations) -> bool:
-    return bool(np.all(np.logical_or(terminations, truncations)))
-
-
 def time_batched(num_envs: int, steps: int, seed: int) -> float:
     """Team-steps/s of coopfdi's batched env (kinematic plant, both layers) at ``num_envs``, after a warm-up."""
     env = make_batched(num_envs)
     env.reset(seed=seed)
     warm = warmup_steps(steps)
     actions = _batched_actions(env, num_envs, warm + steps, seed)
-    resets = 0
-
-    def run(first: int, count: int) -> None:
-        nonlocal resets
-        for k in range(first, first + count):
-            _, _, terminations, truncations, _ = env.step(actions[k])
-            if _all_done(terminations, truncations):
-                resets += 1
-                env.reset(seed=seed + resets)
-
-    run(0, warm)
-    start = time.perf_counter()
-    run(warm, steps)
-    return num_envs * steps / (time.perf_counter() - start)
+    return _rate(lambda k: env.step(actions[k]), num_envs, warm, steps)  # its teams reset themselves
 
 
 def batched_memory(num_envs: int, seed: int, steps: int = MEMORY_STEPS) -> float:

@@ -71,7 +71,13 @@ class BatchSim:
         self.episode_seed = np.zeros(E, dtype=np.int64)
         self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
         self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
-        self._plants = [spec.plant] + [type(spec.plant)(*_plant_args(spec)) for _ in range(E - 1)]
+        # the pymunk plant: one physics space per team (the kinematic plant is the array step)
+        self._plants = (
+            [spec.plant]
+            + [PymunkPlant(spec.robot, spec.arena, spec.dt_s, n, spec.physics_substeps) for _ in range(E - 1)]
+            if self.plant_name == "pymunk"
+            else []
+        )
         self._noise_rngs: list[np.random.Generator] = []
         self._range_rngs: list[np.random.Generator] = []
         self._prev_compass = np.zeros((E, n))
@@ -226,9 +232,3 @@ class BatchSim:
     # ------------------------------------------------------------------ outputs
     def observations(self) -> np.ndarray:
         return observations(self.last, self.peer_order)
-
-
-def _plant_args(spec: TeamSim) -> tuple:
-    if isinstance(spec.plant, PymunkPlant):
-        return spec.robot, spec.arena, spec.dt_s, spec.n, spec.physics_substeps
-    return spec.robot, spec.arena, spec.dt_s, spec.n

@@ -62,7 +62,7 @@ from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from coopfdi_env.fdi.continuous import PROBE_STATES
-from coopfdi_env.fdi.cooperative import SENSORS, STATUSES
+from coopfdi_env.fdi.cooperative import KINDS, SENSORS, STATUSES
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.arrays import Measurements
 from coopfdi_env.sim.batched import BatchSim
@@ -75,7 +75,6 @@ from .cooperative import CooperativeLayer, cooperative_features
 __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_info"]
 
 LAYERS = ("none", "continuous", "cooperative", "both")
-_KINDS = ("offset", "stuck")
 _STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
 
 
@@ -138,7 +137,8 @@ class BatchedTeamEnv:
         self.cooperative: list[CooperativeLayer] = []
         if layers in ("continuous", "both"):
             self.continuous = ContinuousLayer(probe, "numpy", None, bank_params)
-            self.continuous.bind(_FlatView(sim))
+            self._flat = _FlatView(sim)
+            self.continuous.bind(self._flat)
         if layers in ("cooperative", "both"):
             for k in range(self.num_envs):
                 layer = CooperativeLayer(None, coop_params, meeting)
@@ -197,7 +197,7 @@ class BatchedTeamEnv:
             np.clip(commands, -1.0, 1.0, out=commands)  # as the core env clips what reaches it
         obs = self.sim.step(commands)
         if self.continuous is not None:
-            self.continuous.after_step(_FlatView(self.sim))
+            self.continuous.after_step(self._flat)
         if self.cooperative:
             self._cooperative_step()
         infos = self._infos()
@@ -298,7 +298,7 @@ class BatchedTeamEnv:
                         r = report[sensor]
                         status[k, i, s] = _STATUS_INDEX[r["status"]]
                         if r["kind"] is not None:
-                            kind[k, i, s] = _KINDS.index(r["kind"])
+                            kind[k, i, s] = KINDS.index(r["kind"])
                         if r["magnitude"] is not None:
                             magnitude[k, i, s] = r["magnitude"]
             self._l2_changed[:] = False
@@ -343,7 +343,7 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
                 m = float(infos["sensor_magnitude"][k, i, s])
                 report[sensor] = {
                     "status": STATUSES[int(infos["status"][k, i, s])],
-                    "kind": None if kind < 0 else _KINDS[kind],
+                    "kind": None if kind < 0 else KINDS[kind],
                     "magnitude": None if np.isnan(m) else m,
                 }
             info.setdefault("fdi", {})["cooperative"] = report
