@@ -139,6 +139,7 @@ class PymunkPlant(_PlantBase):
         self.pose = np.array(poses, dtype=np.float64)
         self.wheel_speed = np.zeros((self.n, 2))
         self.in_collision = np.zeros(self.n, dtype=bool)
+        self._joints_set = False  # new joints: set their forces
         self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
 
     def _put(self, k: int, x: float, y: float, phi: float) -> None:
@@ -168,6 +169,9 @@ class PymunkPlant(_PlantBase):
         self._contacts.discard(frozenset(arbiter.shapes))
 
     def set_faults(self, transmit: np.ndarray, locked: np.ndarray) -> None:
+        if self._joints_set and np.array_equal(transmit, self.transmit) and np.array_equal(locked, self.locked):
+            return  # the joints have these forces already (the faults change only at their onsets)
+        self._joints_set = True
         super().set_faults(transmit, locked)
         self._any_locked = bool(self.locked.any())
         for joints, fractions in zip(self.joints, self.transmit):

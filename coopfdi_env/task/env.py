@@ -212,28 +212,44 @@ def _sim_of(env) -> TeamSim:
 class _TaskCore:
     """What both adapters share: the scorer, fault sampling, seeds, the extra observation entries."""
 
-    def __init__(self, env, rewards: RewardParams | None, faults: TaskFaults | None, memory_steps: int):
+    def __init__(
+        self,
+        sim,
+        diagnoser: CooperativeDiagnoser | None,
+        rewards: RewardParams | None,
+        faults: TaskFaults | None,
+        memory_steps: int,
+    ):
+        """``sim``: the team's ``TeamSim`` (or a view with its attributes: one team of a batch);
+        ``diagnoser``: its layer-2 diagnoser, None without layer 2."""
         rewards = RewardParams() if rewards is None else rewards
         faults = TaskFaults() if faults is None else faults
         if not isinstance(faults, TaskFaults):
             raise TypeError(f"faults: expected a TaskFaults, got {type(faults).__name__}")
         if isinstance(memory_steps, bool) or not isinstance(memory_steps, numbers.Integral) or memory_steps < 1:
             raise ValueError(f"memory_steps: expected an int >= 1, got {memory_steps!r}")
-        self.sim = _sim_of(env)
-        cont = find_layer(env, ContinuousLayer)
-        if cont is None or cont.probe != "policy":
-            raise TypeError("expected an env wrapped in ContinuousFDI(probe='policy'); see make_task_parallel_env")
-        coop = find_layer(env, CooperativeLayer)
-        self.diagnoser: CooperativeDiagnoser | None = None if coop is None else coop.diagnoser
+        self.sim, self.diagnoser = sim, diagnoser
         self.faults, self.memory_steps = faults, int(memory_steps)
         self.n = self.sim.n
-        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=coop is not None)
+        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=diagnoser is not None)
         self.seed_rng = np.random.default_rng()
         self.episode_seed: int | None = None
+        self.last_met = np.full((self.n, self.n), -(10**9), dtype=np.int64)  # filled in place (a batch's views)
+        self.last_partner = np.zeros((self.n, self.n), dtype=np.float32)
         # progress, [in meeting, since-met per peer, last-partner flag per peer]
         k = 1 + (1 + 2 * (self.n - 1) if self.diagnoser is not None else 0)
         self.feat_low = np.zeros(k, np.float32)
         self.feat_high = np.ones(k, np.float32)
+
+    @classmethod
+    def of_env(cls, env, rewards: RewardParams | None, faults: TaskFaults | None, memory_steps: int) -> _TaskCore:
+        """The core of a scalar stack: its sim and layer-2 diagnoser, found through the wrappers."""
+        sim = _sim_of(env)
+        cont = find_layer(env, ContinuousLayer)
+        if cont is None or cont.probe != "policy":
+            raise TypeError("expected an env wrapped in ContinuousFDI(probe='policy'); see make_task_parallel_env")
+        coop = find_layer(env, CooperativeLayer)
+        return cls(sim, None if coop is None else coop.diagnoser, rewards, faults, memory_steps)
 
     def reset_args(self, seed: int | None, options: Mapping | None) -> tuple[int, dict]:
         if seed is not None:
@@ -255,41 +271,66 @@ class _TaskCore:
         return episode_seed, options
 
     def start(self, episode_seed: int, infos: list[dict]) -> None:
-        self.episode_seed = episode_seed
-        self.last_met = np.full((self.n, self.n), -(10**9), dtype=np.int64)
-        self.last_partner = np.zeros((self.n, self.n), dtype=np.float32)
+        self.begin(episode_seed)
         self.scorer.reset(infos)
         for info in infos:
             info["task"] = {"terms": dict.fromkeys(TERMS, 0.0), "episode_seed": episode_seed}
+
+    def begin(self, episode_seed: int) -> None:
+        """A new episode's seed and meeting memory (``start`` without the scorer: a batch scores its teams at once)."""
+        self.episode_seed = episode_seed
+        self.last_met[...] = -(10**9)
+        self.last_partner[...] = 0.0
+
+    def note_meeting(self, i: int, j: int) -> None:
+        """Robots i and j completed a meeting at this step."""
+        self.last_met[i, j] = self.last_met[j, i] = self.sim.step_count
+        self.last_partner[i] = 0.0
+        self.last_partner[j] = 0.0
+        self.last_partner[i, j] = self.last_partner[j, i] = 1.0
 
     def score(self, infos: list[dict]) -> np.ndarray:
         sim = self.sim
         meetings = []
         if self.diagnoser is not None:
             for m in self.diagnoser.last_meetings:
-                i, j = m.robots
-                meetings.append((i, j))
-                self.last_met[i, j] = self.last_met[j, i] = sim.step_count
-                self.last_partner[i] = 0.0
-                self.last_partner[j] = 0.0
-                self.last_partner[i, j] = self.last_partner[j, i] = 1.0
+                meetings.append(m.robots)
+                self.note_meeting(*m.robots)
         rewards = self.scorer.step(infos, sim.time_s - sim.dt_s, sim.time_s, meetings)
         for info in infos:
             info["task"]["episode_seed"] = self.episode_seed
         return rewards
 
+    def busy(self) -> np.ndarray:
+        """(n,) bool: the robots in a layer-2 meeting now."""
+        busy = np.zeros(self.n, dtype=bool)
+        for i, j, _ in self.diagnoser.active_meetings:
+            busy[i] = busy[j] = True
+        return busy
+
     def features(self) -> np.ndarray:
         sim = self.sim
-        progress = np.full((self.n, 1), min(1.0, sim.step_count / sim.max_steps), np.float32)
         if self.diagnoser is None:
-            return progress
-        busy = {r for i, j, _ in self.diagnoser.active_meetings for r in (i, j)}
-        meeting = np.array([[1.0 if i in busy else 0.0] for i in range(self.n)], np.float32)
-        since = (sim.step_count - self.last_met) / self.memory_steps
-        rows = np.arange(self.n)[:, None]
-        since = np.clip(since[rows, sim.peer_order], 0.0, 1.0).astype(np.float32)
-        partner = self.last_partner[rows, sim.peer_order]
-        return np.concatenate([progress, meeting, since, partner], axis=1)
+            return np.full((self.n, 1), min(1.0, sim.step_count / sim.max_steps), np.float32)
+        return task_features(
+            np.asarray(sim.step_count), self.last_met, self.last_partner, self.busy(), sim.peer_order,
+            self.memory_steps, sim.max_steps,
+        )  # fmt: skip
+
+
+def task_features(step_count, last_met, last_partner, busy, peer_order, memory_steps: int, max_steps: int):
+    """The task's entries after the layers' (..., n, 1 + 1 + 2 (n - 1)) float32: progress, in a
+    meeting, per peer the steps since the last meeting with it / ``memory_steps`` and the
+    last-partner flag. Leading axes are teams (``step_count`` (...,), ``last_met`` (..., n, n),
+    ``busy`` (..., n)) or none (one team)."""
+    n = peer_order.shape[0]
+    step = np.asarray(step_count)[..., None, None]
+    progress = np.broadcast_to(np.minimum(1.0, step / max_steps), (*busy.shape, 1)).astype(np.float32)
+    rows = np.arange(n)[:, None]
+    since = (step - last_met) / memory_steps
+    since = np.clip(since[..., rows, peer_order], 0.0, 1.0).astype(np.float32)
+    partner = last_partner[..., rows, peer_order]
+    return np.concatenate([progress, busy[..., None].astype(np.float32), since, partner], axis=-1)
 
 
 class TaskReward(BaseParallelWrapper):
@@ -299,7 +340,7 @@ class TaskReward(BaseParallelWrapper):
         self, env, rewards: RewardParams | None = None, faults: TaskFaults | None = None, memory_steps: int = 300
     ):
         super().__init__(env)
-        self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        self._core = core = _TaskCore.of_env(env, rewards, faults, memory_steps)
         self._human_core = human_core(env)
         self.metadata = env.metadata
         inner = env.observation_space(env.possible_agents[0])
@@ -364,7 +405,7 @@ class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     ):
         gymnasium.utils.RecordConstructorArgs.__init__(self, rewards=rewards, faults=faults, memory_steps=memory_steps)
         gymnasium.Wrapper.__init__(self, env)
-        self._core = core = _TaskCore(env, rewards, faults, memory_steps)
+        self._core = core = _TaskCore.of_env(env, rewards, faults, memory_steps)
         self._human_core = human_core(env)
         n = core.n
         low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(core.feat_low, (n, 1))], axis=1)

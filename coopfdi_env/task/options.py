@@ -190,20 +190,23 @@ class OptionDriver:
         """Take the task observations of a control step (all robots)."""
         if len(observations) != self.n:
             raise ValueError(f"observations: expected one for each of the {self.n} robots, got {len(observations)}")
+        self.observe_rows(np.stack([observations[a] for a in sorted(observations)]))
+
+    def observe_rows(self, rows: np.ndarray) -> None:
+        """:meth:`observe` from the observations as rows ``(n, 43)``, robot i in row i."""
         lay = self.task_layout
-        self.obs = [np.asarray(observations[a], dtype=np.float64) for a in sorted(observations)]
+        rows = np.asarray(rows, dtype=np.float64)
+        self.obs = list(rows)
         self.step += 1
-        status = np.stack([o[lay["coop_status"]].reshape(2, 4) for o in self.obs])  # (n, sonar/compass, 4)
-        suspects = status[:, :, STATUS_SUSPECT] > 0.5
+        suspects = rows[:, lay["coop_status"]].reshape(self.n, 2, 4)[:, :, STATUS_SUSPECT] > 0.5  # (n, sonar/compass)
         if np.any(suspects & ~self.suspects):
             self.suspect_step = self.step
         self.suspects = suspects
-        for i, o in enumerate(self.obs):
-            since = o[lay["since_met"]]
-            for k, j in enumerate(self.peer_order[i]):
-                if since[k] == 0.0:  # a meeting of i and j completed at this step
-                    self.met_step[i, j] = self.met_step[j, i] = self.step
-        self.peers = [self.motion.observe(i, o[lay["core"]]) for i, o in enumerate(self.obs)]
+        for i, k in zip(*np.nonzero(rows[:, lay["since_met"]] == 0.0)):  # a meeting of i and its peer k completed now
+            j = self.peer_order[i][k]
+            self.met_step[i, j] = self.met_step[j, i] = self.step
+        core = rows[:, lay["core"]]
+        self.peers = [self.motion.observe(i, core[i]) for i in range(self.n)]
 
     def features(self) -> np.ndarray:
         """The decision-level observations ``(n, d)`` float32 of the last observed step."""
@@ -238,6 +241,12 @@ class OptionDriver:
 
     def choose(self, choices) -> None:
         """Set each robot's option: ``choices`` a sequence of ``n`` ints in ``range(len(self.names))``."""
+        c = self.check(choices)
+        self.age = np.where(c == self.option, self.age, 0)
+        self.option = c
+
+    def check(self, choices) -> np.ndarray:
+        """``choices`` as validated option indices (int64), or a ``ValueError`` naming what was expected."""
         c = np.asarray(choices)
         if c.shape != (self.n,) or not np.issubdtype(c.dtype, np.integer):
             if c.shape == (self.n,) and np.issubdtype(c.dtype, np.floating) and np.all(c == np.round(c)):
@@ -250,16 +259,18 @@ class OptionDriver:
             raise ValueError(
                 f"choices: expected ints in [0, {len(self.names)}) ({', '.join(self.names)}), got {c.tolist()}"
             )
-        c = c.astype(np.int64)
-        self.age = np.where(c == self.option, self.age, 0)
-        self.option = c
+        return c.astype(np.int64)
 
     def actions(self) -> dict[str, np.ndarray]:
         """The task's actions (wheels, probe request) for the last observed step, per robot."""
+        return {f"robot_{i}": row for i, row in enumerate(self.action_rows())}
+
+    def action_rows(self) -> np.ndarray:
+        """:meth:`actions` as rows ``(n, 3)`` float32, robot i in row i."""
         if self.obs is None:
             raise RuntimeError("actions() before observe(): reset the env first")
         tl, p = self.task_layout, self.p
-        out = {}
+        out = np.zeros((self.n, 3), dtype=np.float32)
         for i, o in enumerate(self.obs):
             core, opt = o[tl["core"]], int(self.option[i])
             probe = -1.0
@@ -283,7 +294,7 @@ class OptionDriver:
             if opt != PROBE and not o[tl["probe"]][1] > 0.5:  # no probe running: a stuck wheel steers with the other
                 wheels = one_wheel(wheels, o[tl["probabilities"]])
             self.age[i] += 1
-            out[f"robot_{i}"] = np.array([wheels[0], wheels[1], probe], dtype=np.float32)
+            out[i] = wheels[0], wheels[1], probe
         return out
 
 
