@@ -125,3 +125,53 @@ class ScriptedResidual(BaseParallelWrapper):
             raise TypeError(f"actions: expected a dict of residual actions per agent, got {type(actions).__name__}")
         obs, rewards, terms, truncs, infos = self.env.step(self._base.compose(actions))
         return self._base.observe(obs), rewards, terms, truncs, infos
+
+
+class BatchedResidual:
+    """:class:`ScriptedResidual` for a batch of teams: a ``BatchedTaskEnv`` with one :class:`ScriptedBase`
+    per team (the same composition), for ``coopfdi_env.task.batched_vec.BatchedSB3VecEnv``.
+
+    ``step(residuals)`` takes ``(E, n, 3)``; observations are ``(E, n, 43 + 3)``, the task's followed
+    by the scripted action, as :class:`ScriptedResidual` gives them; a team that ended is reset in
+    the same step (its last observation in ``infos["final_obs"]``)."""
+
+    def __init__(self, task, base: str = "scripted"):
+        self.task = task
+        self.num_envs, self.n_robots, self.agents = task.num_envs, task.n_robots, task.agents
+        self.bases = [ScriptedBase(task.n_robots, base) for _ in range(task.num_envs)]
+        self.single_observation_space = residual_observation_space(task.single_observation_space)
+        self.single_action_space = RESIDUAL_ACTION_SPACE
+
+    def records(self, k: int):
+        return self.task.records(k)
+
+    def _observe(self, teams, obs: np.ndarray) -> np.ndarray:
+        out = np.zeros((self.num_envs, self.n_robots, self.single_observation_space.shape[0]), np.float32)
+        for k in teams:
+            rows = self.bases[k].observe(dict(zip(self.agents, obs[k])))
+            out[k] = np.stack([rows[a] for a in self.agents])
+        return out
+
+    def reset(self, seed=None, options=None):
+        obs, infos = self.task.reset(seed=seed, options=options)
+        for b, s in zip(self.bases, self.task.episode_seed.tolist()):
+            b.reset(s)
+        return self._observe(range(self.num_envs), obs), infos
+
+    def step(self, residuals):
+        r = np.asarray(residuals)
+        E, n = self.num_envs, self.n_robots
+        if r.shape != (E, n, BASE_DIM):
+            raise ValueError(f"residuals: expected shape ({E}, {n}, {BASE_DIM}), got {r.shape}")
+        actions = np.stack(
+            [np.stack(list(b.compose(dict(zip(self.agents, r[k]))).values())) for k, b in enumerate(self.bases)]
+        )
+        obs, rewards, terms, truncs, infos = self.task.step(actions)
+        ended = np.flatnonzero(terms | truncs).tolist()
+        final = self._observe(ended, infos["final_obs"]) if ended else None  # the base sees the last step
+        for k in ended:
+            self.bases[k].reset(int(infos["episode_seed"][k]))
+        out = self._observe(range(E), obs)
+        if ended:
+            infos["final_obs"] = final
+        return out, rewards, terms, truncs, infos

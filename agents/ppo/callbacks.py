@@ -66,7 +66,9 @@ class FirstSeeds(BaseCallback):
 
     def _on_training_start(self) -> None:
         infos = self.training_env.unwrapped.reset_infos
-        self.seeds = sorted({int(i["task"]["episode_seed"]) for i in infos if "task" in i})
+        # the scalar task's infos carry the seed under "task", the batched envs' at the top
+        found = [i["task"].get("episode_seed") if "task" in i else i.get("episode_seed") for i in infos]
+        self.seeds = sorted({int(s) for s in found if s is not None})
 
     def _on_step(self) -> bool:
         return True

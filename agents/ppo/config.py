@@ -77,6 +77,11 @@ class TrainArgs:
     """Parallel team envs, overriding the YAML's n_envs."""
     threads: int = 1
     """torch threads (the machine is shared: 1)."""
+    backend: str = "batched"
+    """The training envs: ``"batched"`` (the teams as one batch, ``coopfdi_env.task.batched``) or
+    ``"scalar"`` (one env per team); the same episodes bit for bit, so the same model."""
+    workers: int = 1
+    """Processes the batch is split over (batched backend; the same model for any count)."""
     run_name: str = field(default="", init=False)
     """Set by train(): env, seed and start time."""
 

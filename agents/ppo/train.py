@@ -161,6 +161,8 @@ def train(args: TrainArgs) -> Path:
         residual=residual and residual["base"],
         options=options,
         team_obs=central,
+        backend=args.backend,
+        workers=args.workers,
     )
     if central:  # the actor reads the robot's own decision-level observation, the critic the team's
         policy = CentralCriticPolicy

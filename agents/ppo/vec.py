@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecMonitor
 
-from agents.residual import ScriptedResidual
+from agents.residual import BatchedResidual, ScriptedResidual
 from coopfdi_env.task import make_task_parallel_env
+from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
+from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
 from coopfdi_env.task.options import OptionParams, TeamOptions
 from coopfdi_env.task.vec import ParallelVecEnv
+from coopfdi_env.task.workers import WorkerBatch
 
 from .central import VecTeamObs
 from .config import training_seed
 
-__all__ = ["scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
+__all__ = ["BACKENDS", "scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
+
+BACKENDS = ("batched", "scalar")
 
 
 def scale_obs(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -63,6 +70,15 @@ class VecScaleObs(VecEnvWrapper):
         return scale_obs(obs, self.low, self.high), rewards, dones, infos
 
 
+def training_batch(num_envs: int, options: dict | None, residual: str | None, env_kwargs: dict):
+    """The batch of ``num_envs`` training teams: the option layer, the residual over a scripted
+    base, or the plain task (module-level, so that worker processes can build it)."""
+    if options is not None:
+        return BatchedTeamOptions(num_envs, OptionParams(**options), **env_kwargs)
+    task = BatchedTaskEnv(num_envs, **env_kwargs)
+    return BatchedResidual(task, residual) if residual else task
+
+
 def make_vec_env(
     n_envs: int,
     seed: int | None,
@@ -71,6 +87,8 @@ def make_vec_env(
     residual: str | None = None,
     options: dict | None = None,
     team_obs: bool = False,
+    backend: str = "batched",
+    workers: int = 1,
 ):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
@@ -78,12 +96,20 @@ def make_vec_env(
     in ``agents.residual.ScriptedResidual`` over that base. ``options`` (``OptionParams``
     keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``).
     ``team_obs``: each robot sees its team's observations too (``agents.ppo.central.VecTeamObs``,
-    for a centralised critic)."""
+    for a centralised critic).
+
+    ``backend``: ``"batched"`` (default) steps the ``n_envs`` teams as one batch
+    (``coopfdi_env.task.batched``, exact seed mode, under ``BatchedSB3VecEnv``); ``"scalar"`` one
+    scalar env per team (``ParallelVecEnv``). The two give the same episodes bit for bit, so the
+    same training run. ``workers`` > 1 (batched only) splits the batch over that many processes
+    (``coopfdi_env.task.workers.WorkerBatch``): again the same episodes."""
     kw = dict(env_kwargs or {})
     if residual and options is not None:
         raise ValueError(
             "residual and options exclude each other: the option layer chooses behaviours, not wheel speeds"
         )
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
 
     def make():
         if options is not None:
@@ -91,7 +117,15 @@ def make_vec_env(
         env = make_task_parallel_env(**kw)
         return ScriptedResidual(env, residual) if residual else env
 
-    venv = ParallelVecEnv([make for _ in range(int(n_envs))])
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= int(n_envs):
+        raise ValueError(f"workers: expected an int in [1, n_envs = {n_envs}], got {workers!r}")
+    if workers > 1 and backend == "scalar":
+        raise ValueError("workers: more than 1 needs backend='batched' (the scalar envs run in this process)")
+    if backend == "scalar":
+        venv = ParallelVecEnv([make for _ in range(int(n_envs))])
+    else:
+        build = functools.partial(training_batch, options=options, residual=residual, env_kwargs=kw)
+        venv = BatchedSB3VecEnv(build(int(n_envs)) if workers == 1 else WorkerBatch(build, int(n_envs), workers))
     if seed is not None:
         venv.seed(training_seed(seed))
     venv = VecScaleObs(venv)

@@ -51,6 +51,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         _fail(args, f"--seed: expected an int in [0, 1000000), got {args.seed}")
     if args.n_envs is not None:
         _check_int(args, "n_envs", 1)
+    _check_int(args, "workers", 1)
     from agents.ppo.train import TrainArgs, train
 
     targs = TrainArgs(
@@ -62,6 +63,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         progress_bar=args.progress_bar,
         n_envs=args.n_envs,
+        backend=args.backend,
+        workers=args.workers,
     )
     out = train(targs)
     info = json.loads((out / "train.json").read_text())
@@ -313,6 +316,18 @@ def add_subcommands(subparsers) -> None:
     train.add_argument("--n-envs", type=int, default=None, help="parallel team envs (overrides the YAML)")
     train.add_argument(
         "--checkpoint-every", type=int, default=200_000, help="robot-steps between checkpoints (0: none)"
+    )
+    train.add_argument(
+        "--backend",
+        choices=("batched", "scalar"),
+        default="batched",
+        help="training envs: the teams as one batch (default) or one scalar env per team; the same run bit for bit",
+    )
+    train.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes the batched envs are split over (at most --n-envs; the same run for any count)",
     )
     train.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
     train.set_defaults(func=cmd_train, _parser=train)

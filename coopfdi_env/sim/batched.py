@@ -148,9 +148,32 @@ class BatchSim:
             self.spec.fault_distribution, self.spec.episode_s,
         )  # fmt: skip
 
-    def reset_done(self, done: np.ndarray) -> None:
-        """Start the next episode of the teams in ``done`` (E,) bool (the others go on); refreshes ``last``."""
-        self._start(done)
+    def reset_done(self, done: np.ndarray, seeds=None, options=None) -> None:
+        """Start the next episode of the teams in ``done`` (E,) bool (the others go on); refreshes ``last``.
+
+        By default team k's next episode has the seed ``s_k + m E`` (see the module docstring);
+        ``seeds`` and ``options`` (one per team of ``done``, in team order) set them instead, as
+        ``reset`` does: a bad one raises before anything changes."""
+        if seeds is None and options is None:
+            self._start(done)
+            return
+        teams = np.flatnonzero(done).tolist()
+        seeds = [None] * len(teams) if seeds is None else list(seeds)
+        options = [None] * len(teams) if options is None else list(options)
+        if len(seeds) != len(teams) or len(options) != len(teams):
+            raise ValueError(
+                f"seeds, options: expected one per restarted team ({len(teams)}), got {len(seeds)} and {len(options)}"
+            )
+        draws: list = [None] * self.num_envs
+        for k, s, o in zip(teams, seeds, options):
+            if s is None:
+                s = self._seeds_of[k] + int(self.episodes[k]) * self.num_envs
+            elif isinstance(s, bool) or not isinstance(s, numbers.Integral) or s < 0:
+                raise ValueError(f"seeds: expected ints >= 0 (or None), got {s!r}")
+            if o is not None and not isinstance(o, Mapping):
+                raise TypeError(f"options: expected dicts or None, got {type(o).__name__}")
+            draws[k] = self._draw(int(s), o)
+        self._start(done, draws)
 
     def _start(self, teams: np.ndarray, draws: list | None = None) -> None:
         for k in np.flatnonzero(teams).tolist():

@@ -1,15 +1,20 @@
-"""A stable-baselines3 ``VecEnv`` over the batched env: one sub-env per robot, for parameter sharing.
+"""A stable-baselines3 ``VecEnv`` over a batched env: one sub-env per robot, for parameter sharing.
 
-``BatchedSB3VecEnv(coopfdi_env.batched_env(E, ...))`` has ``E x n`` sub-envs; sub-env
-``k * n + a`` is robot a of team k, as in :class:`~coopfdi_env.task.vec.ParallelVecEnv`, whose
-contract it follows: ``seed(s)`` makes the next ``reset()`` start team k from seed ``s + k``
-(``reset()`` without a seed draws fresh entropy); ``step_wait`` returns rewards per robot,
-``dones`` = terminated or truncated, ``TimeLimit.truncated`` in every info, and for a team that
-ended, each robot's ``terminal_observation`` (the batch resets the team in the same step, so the
-returned observation is the next episode's first). The per-robot info dicts carry only those
-keys (building the scalar env's nested dicts for every robot every step would cost more than
-the step); the batched infos of the last step are in ``last_infos`` (arrays, see
-``coopfdi_env.wrappers.batched``).
+``BatchedSB3VecEnv(env)`` takes a batch of E teams of n robots: the core's
+(``coopfdi_env.batched_env``), the task's (``coopfdi_env.task.batched.BatchedTaskEnv``), the
+option layer's (``BatchedTeamOptions``), or any object with their interface (``num_envs``,
+``n_robots``, ``single_observation_space`` and ``single_action_space`` per robot,
+``reset(seed)``, ``step(actions)`` with the same-step reset and ``infos["final_obs"]``). It has
+``E x n`` sub-envs; sub-env ``k * n + a`` is robot a of team k, as in
+:class:`~coopfdi_env.task.vec.ParallelVecEnv`, whose contract it follows: ``seed(s)`` makes the
+next ``reset()`` start team k from seed ``s + k`` (``reset()`` without a seed lets the batch draw
+its own); ``step_wait`` returns rewards per robot, ``dones`` = terminated or truncated,
+``TimeLimit.truncated`` in every info, and for a team that ended, each robot's
+``terminal_observation`` (the batch resets the team in the same step, so the returned
+observation is the next episode's first). ``reset_infos`` hold each robot's ``episode_seed``.
+The per-robot info dicts carry only those keys (building the scalar env's nested dicts for every
+robot every step would cost more than the step); the batched infos of the last step are in
+``last_infos`` (arrays, see ``coopfdi_env.wrappers.batched``).
 """
 
 from __future__ import annotations
@@ -21,21 +26,26 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from coopfdi_env.wrappers.batched import BatchedTeamEnv
-
 __all__ = ["BatchedSB3VecEnv"]
 
 
 class BatchedSB3VecEnv(VecEnv):
     """See the module docstring."""
 
-    def __init__(self, env: BatchedTeamEnv):
-        if not isinstance(env, BatchedTeamEnv):
-            raise TypeError(f"env: expected a BatchedTeamEnv (coopfdi_env.batched_env), got {type(env).__name__}")
+    def __init__(self, env):
+        missing = [a for a in ("num_envs", "n_robots", "single_observation_space", "single_action_space", "step")
+                   if not hasattr(env, a)]  # fmt: skip
+        if missing:
+            raise TypeError(
+                f"env: expected a batched env (coopfdi_env.batched_env, BatchedTaskEnv, BatchedTeamOptions), "
+                f"got {type(env).__name__} (no {', '.join(missing)})"
+            )
         self.env = env
         self.n_agents = env.n_robots
-        obs_space = spaces.Box(env.obs_low, env.obs_high, dtype=np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (env.act_dim,), dtype=np.float32)
+        self.agents = list(env.agents)
+        obs_space, act_space = env.single_observation_space, env.single_action_space
+        if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box | spaces.Discrete):
+            raise TypeError(f"env: expected Box observations and Box or Discrete actions, got {obs_space}, {act_space}")
         super().__init__(env.num_envs * env.n_robots, obs_space, act_space)
         self._seed: int | None = None
         self.actions: np.ndarray | None = None
@@ -51,7 +61,14 @@ class BatchedSB3VecEnv(VecEnv):
         obs, self.last_infos = self.env.reset(seed=self._seed)
         self._seed = None
         self._reset_seeds()
+        self._seed_infos(np.ones(self.env.num_envs, dtype=bool))
         return obs.reshape(self.num_envs, -1)
+
+    def _seed_infos(self, teams: np.ndarray) -> None:
+        seeds = self.last_infos["episode_seed"]
+        for k in np.flatnonzero(teams).tolist():
+            for a in range(self.n_agents):
+                self.reset_infos[k * self.n_agents + a] = {"episode_seed": int(seeds[k])}
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
@@ -64,7 +81,7 @@ class BatchedSB3VecEnv(VecEnv):
             raise RuntimeError("step_wait() without step_async(actions)")
         e, n = self.env, self.n_agents
         actions, self.actions = self.actions, None
-        obs, rewards, terms, truncs, self.last_infos = e.step(actions.reshape(e.num_envs, n, e.act_dim))
+        obs, rewards, terms, truncs, self.last_infos = e.step(actions.reshape(e.num_envs, n, *self.action_space.shape))
         ended = np.repeat(terms | truncs, n)
         limit = np.repeat(truncs & ~terms, n)
         infos: list[dict] = [{"TimeLimit.truncated": bool(t)} for t in limit]
@@ -72,10 +89,13 @@ class BatchedSB3VecEnv(VecEnv):
             final = self.last_infos["final_obs"].reshape(self.num_envs, -1)
             for idx in np.flatnonzero(ended).tolist():
                 infos[idx]["terminal_observation"] = final[idx].copy()
+            self._seed_infos(terms | truncs)
         return obs.reshape(self.num_envs, -1), rewards.reshape(-1).astype(np.float32), ended, infos
 
     def close(self) -> None:
-        pass
+        close = getattr(self.env, "close", None)  # a WorkerBatch ends its processes
+        if close is not None:
+            close()
 
     # ------------------------------------------------------------------ attributes
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:

@@ -122,8 +122,12 @@ class BatchedTeamEnv:
         meeting: str = "close",
         observe: bool = False,
         max_cycles: int = 600,
+        autoreset: bool = True,
         **env_kwargs,
     ):
+        if not isinstance(autoreset, bool):
+            raise TypeError(f"autoreset: expected a bool, got {autoreset!r}")
+        self.autoreset = autoreset
         if not isinstance(layers, str) or layers not in LAYERS:
             raise ValueError(f"layers: expected one of {', '.join(LAYERS)}, got {layers!r}")
         if not isinstance(observe, bool):
@@ -151,6 +155,7 @@ class BatchedTeamEnv:
         self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
         self._l2_meeting = np.zeros(self.num_envs, dtype=bool)  # a meeting is in progress
         self._l2_idle = np.zeros(self.num_envs, dtype=np.int64)  # idle steps not yet given to the diagnoser
+        self.last_meetings: list[tuple[int, int, int]] = []  # (team, i, j): layer-2 meetings completed at the last step
         self.act_dim = 2 + (self.continuous.action_extra if self.continuous is not None else 0)
         self.observe = observe
         if observe:  # the layers' features after the core's entries, as the scalar wrappers append them
@@ -161,6 +166,21 @@ class BatchedTeamEnv:
             self.obs_dim = self.obs_low.size
         self._unit = sim.robot.max_wheel_speed_rad_s
         self._started = False
+
+    @property
+    def single_observation_space(self) -> spaces.Box:
+        """One robot's observation space."""
+        return spaces.Box(self.obs_low, self.obs_high, dtype=np.float32)
+
+    @property
+    def single_action_space(self) -> spaces.Box:
+        """One robot's action space."""
+        return spaces.Box(-1.0, 1.0, (self.act_dim,), dtype=np.float32)
+
+    @property
+    def meeting_teams(self) -> np.ndarray:
+        """(E,) bool: the teams where a layer-2 meeting is in progress."""
+        return self._l2_meeting.copy()
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options=None):
@@ -180,6 +200,7 @@ class BatchedTeamEnv:
         self._l2_changed[:] = True
         self._l2_meeting[:] = False
         self._l2_idle[:] = 0
+        self.last_meetings = []
         self._started = True
         infos = self._infos()
         return self._augment(obs, infos), infos
@@ -190,6 +211,9 @@ class BatchedTeamEnv:
             raise ValueError("step() before reset(); call reset(seed=...) first")
         E, n = self.num_envs, self.n_robots
         rows = as_commands(actions, (E, n, self.act_dim), "actions")
+        if not self.autoreset and np.any(self.sim.step_count >= self.max_cycles):
+            ended = np.flatnonzero(self.sim.step_count >= self.max_cycles).tolist()
+            raise ValueError(f"step(): teams {ended} have ended; restart(teams) them first (autoreset=False)")
         commands = rows[..., :2]
         if self.continuous is not None:
             extra = rows[..., 2:].reshape(E * n, -1) if self.act_dim > 2 else None
@@ -205,7 +229,7 @@ class BatchedTeamEnv:
         truncations = self.sim.step_count >= self.max_cycles
         terminations = np.zeros(E, dtype=bool)
         rewards = np.zeros((E, n), dtype=np.float32)
-        if truncations.any():
+        if self.autoreset and truncations.any():
             infos["final_obs"], infos["_final_obs"] = obs, truncations.copy()
             infos["final_info"] = {k: v for k, v in infos.items() if not k.startswith(("final", "_final"))}
             self._restart(truncations)
@@ -217,6 +241,7 @@ class BatchedTeamEnv:
         """Layer 2 of every team: the teams where no pair faces each other and no meeting runs
         take the diagnoser's idle step, found for the whole batch at once; the others the full one."""
         m = self.sim.last
+        self.last_meetings = []
         busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg) | self._l2_meeting
         self._l2_idle[~busy] += 1  # idle steps are counted here and given to a diagnoser when it next works
         for k in np.flatnonzero(busy).tolist():
@@ -229,10 +254,15 @@ class BatchedTeamEnv:
             self._l2_meeting[k] = d.in_meeting
             if d.last_meetings:
                 self._l2_changed[k] = True
+                self.last_meetings += [(k, *r.robots) for r in d.last_meetings]
 
-    def restart(self, teams) -> tuple[np.ndarray, dict]:
+    def restart(self, teams, seeds=None, options=None) -> tuple[np.ndarray, dict]:
         """Start the next episode of ``teams`` (a bool mask (E,) or team indices) now, as if they had
-        ended; the other teams go on untouched. Returns ``(obs, infos)`` of the whole batch."""
+        ended; the other teams go on untouched. Returns ``(obs, infos)`` of the whole batch.
+
+        ``seeds``, ``options``: the restarted teams' episode seeds and reset options (one each, in
+        team order; None: as an auto-reset draws them). With ``autoreset=False`` the batch never
+        restarts a team itself: a team that ended waits for this call (stepping it raises)."""
         mask = np.zeros(self.num_envs, dtype=bool)
         try:
             mask[np.asarray(teams)] = True
@@ -240,12 +270,12 @@ class BatchedTeamEnv:
             raise ValueError(f"teams: expected a bool mask ({self.num_envs},) or team indices, got {teams!r}") from None
         if not self._started:
             raise ValueError("restart() before reset(); call reset(seed=...) first")
-        self._restart(mask)
+        self._restart(mask, seeds, options)
         infos = self._infos()
         return self._augment(self.sim.observations(), infos), infos
 
-    def _restart(self, teams: np.ndarray) -> None:
-        self.sim.reset_done(teams)
+    def _restart(self, teams: np.ndarray, seeds=None, options=None) -> None:
+        self.sim.reset_done(teams, seeds, options)
         if self.continuous is not None:
             self.continuous.detector.reset(np.repeat(teams, self.n_robots))
         for k in np.flatnonzero(teams).tolist():

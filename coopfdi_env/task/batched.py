@@ -1,0 +1,264 @@
+"""The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
+
+``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
+(the same keywords) stepped together; ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
+copies of ``TeamOptions``. Their parts are the scalar envs' own: the batched sim and FDI layers of
+``coopfdi_env.wrappers.batched``, and per team the task's ``_TaskCore`` (fault sampling, episode
+seeds, rewards from ``TaskScorer``, the meeting-memory entries) and the option layer's
+``OptionDriver``.
+
+Seeds. ``reset(seed=s)`` starts team k as the scalar env reset with seed ``s + k`` (a sequence
+gives each team its own; None: each team draws from its generator); each later episode of team
+k is the one its scalar env would start at ``reset(seed=None)``, drawn from the same generator.
+The sim runs in ``seed_mode="exact"`` (default): team k's episodes are then its scalar env's, bit
+for bit (observations, rewards, infos, records), and a training run on the batch is the run on
+``ParallelVecEnv`` over the scalar envs. ``seed_mode="fast"`` draws the sensor noise of the
+whole batch from one generator.
+
+Shapes (E teams, n robots): ``BatchedTaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
+request) and returns observations ``(E, n, 43)`` float32 (the scalar task's entries), rewards
+``(E, n)``, terminations and truncations ``(E,)``, and the batched env's array infos (see
+``coopfdi_env.wrappers.batched``). ``BatchedTeamOptions.step`` takes option indices ``(E, n)``
+and returns decision-level observations ``(E, n, d)``, each robot's reward summed over the
+decision's control steps, and the last control step's ends and infos.
+
+A team that ends is reset in the same step: its last observation is ``infos["final_obs"]``
+(where ``infos["_final_obs"]``), its last infos ``infos["final_info"]``, its episode's ledger
+``infos["final_records"][k]`` (a list of ``RobotRecord``). Every team starts and ends its
+episodes together (the task has no termination and all truncate after ``max_cycles``), so a
+decision of the option layer never straddles two episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from coopfdi_env.fdi.cooperative import CoopParams
+from coopfdi_env.wrappers.batched import BatchedTeamEnv
+
+from .env import MAX_CYCLES, _TaskCore, task_features
+from .faults import TaskFaults
+from .options import OptionDriver, OptionParams, TeamOptions
+from .records import RobotRecord
+from .reward import BatchScorer, RewardParams
+
+__all__ = ["BatchedTaskEnv", "BatchedTeamOptions"]
+
+
+class _TeamClock:
+    """Team k of a ``BatchSim``, as ``_TaskCore`` reads a ``TeamSim``: its sizes, step count and time."""
+
+    def __init__(self, sim, k: int):
+        self._sim, self._k = sim, k
+        spec = sim.spec
+        self.n, self.agents, self.robot, self.peer_order = sim.n, sim.agents, sim.robot, sim.peer_order
+        self.dt_s, self.max_steps, self.episode_s = spec.dt_s, spec.max_steps, spec.episode_s
+
+    @property
+    def step_count(self) -> int:
+        return int(self._sim.step_count[self._k])
+
+    @property
+    def time_s(self) -> float:
+        return self.step_count * self.dt_s  # as TeamSim.time_s
+
+
+class BatchedTaskEnv:
+    """E teams of the active-diagnosis task; see the module docstring."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        max_cycles: int = MAX_CYCLES,
+        rewards: RewardParams | None = None,
+        faults: TaskFaults | None = None,
+        memory_steps: int = 300,
+        sample_count: str | int = "eq14",
+        seed_mode: str = "exact",
+        **env_config,
+    ):
+        if "render_mode" in env_config:
+            raise TypeError("BatchedTaskEnv: no render_mode (render one team with the scalar env and its seed)")
+        env_config.setdefault("plant", "pymunk")  # the task's default plant
+        coop = dataclasses.replace(CoopParams(), sample_count=sample_count)
+        self.env = env = BatchedTeamEnv(
+            num_envs,
+            layers="both",
+            seed_mode=seed_mode,
+            probe="policy",
+            coop_params=coop,
+            observe=True,
+            max_cycles=max_cycles,
+            autoreset=False,
+            **env_config,
+        )
+        sim = env.sim
+        self.num_envs, self.n_robots, self.agents = env.num_envs, env.n_robots, list(env.agents)
+        self.cores = [
+            _TaskCore(_TeamClock(sim, k), env.cooperative[k].diagnoser, rewards, faults, memory_steps)
+            for k in range(self.num_envs)
+        ]
+        core = self.cores[0]
+        self.scorer = BatchScorer(self.num_envs, self.n_robots, core.scorer.params, cooperative=True)
+        self.memory_steps, self.max_cycles = core.memory_steps, env.max_cycles
+        n = self.n_robots
+        self._last_met = np.full((self.num_envs, n, n), -(10**9), dtype=np.int64)  # the cores' meeting memory,
+        self._last_partner = np.zeros((self.num_envs, n, n), dtype=np.float32)  # as views into the batch's
+        for k, c in enumerate(self.cores):
+            c.last_met, c.last_partner = self._last_met[k], self._last_partner[k]
+        # the scalar task's order: the core's entries, layer 2's, layer 1's, then the task's
+        d0 = sim.obs_dim
+        d1 = env.continuous.feature_bounds()[0].size
+        self._order = np.r_[0:d0, d0 + d1 : env.obs_dim, d0 : d0 + d1]
+        low = np.concatenate([env.obs_low[self._order], core.feat_low]).astype(np.float32)
+        high = np.concatenate([env.obs_high[self._order], core.feat_high]).astype(np.float32)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (env.act_dim,), dtype=np.float32)
+        self._dt = sim.dt_s
+
+    # ------------------------------------------------------------------ API
+    def records(self, k: int) -> list[RobotRecord]:
+        """Team k's ledger of the current episode."""
+        return self.scorer.records(k)
+
+    @property
+    def episode_seed(self) -> np.ndarray:
+        """(E,) the seed of each team's current episode (the scalar task reset with it replays it)."""
+        return np.array([c.episode_seed for c in self.cores], dtype=np.int64)
+
+    def reset(self, seed=None, options=None):
+        """Start every team: team k as the scalar task reset with ``seed + k`` (or ``seed[k]``; None:
+        drawn) and ``options`` (one dict for all teams or one per team). Returns ``(obs, infos)``."""
+        E = self.num_envs
+        if seed is None or (isinstance(seed, numbers.Integral) and not isinstance(seed, bool)):
+            seeds = [None if seed is None else seed + k for k in range(E)]
+        elif isinstance(seed, Sequence | np.ndarray) and not isinstance(seed, (str, bytes)) and len(seed) == E:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed: expected None, an int >= 0 or a sequence of {E} of them, got {seed!r}")
+        if options is None or isinstance(options, Mapping):
+            options = [options] * E
+        elif isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != E:
+            raise TypeError(
+                f"options: expected None, a dict for every team or a sequence of {E} dicts, got {options!r}"
+            )
+        args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, options)]
+        obs, infos = self.env.reset(seed=[a[0] for a in args], options=[a[1] for a in args])
+        self._start(range(E), [a[0] for a in args], infos)
+        return self._obs(obs), infos
+
+    def step(self, actions):
+        """One control step of every team; see the module docstring for shapes and the reset of ended teams."""
+        obs, _, terms, truncs, infos = self.env.step(actions)
+        for k, i, j in self.env.last_meetings:
+            self.cores[k].note_meeting(i, j)
+        after = self.env.sim.time_s
+        rewards, infos["reward_terms"] = self.scorer.step(infos, after - self._dt, after, self.env.last_meetings)
+        obs = self._obs(obs)
+        ended = terms | truncs
+        if ended.any():
+            teams = np.flatnonzero(ended).tolist()
+            infos["final_obs"], infos["_final_obs"] = obs, ended.copy()
+            infos["final_info"] = dict(infos)
+            infos["final_records"] = {k: self.scorer.records(k) for k in teams}
+            args = [self.cores[k].reset_args(None, None) for k in teams]
+            new_obs, new_infos = self.env.restart(ended, [a[0] for a in args], [a[1] for a in args])
+            self._start(teams, [a[0] for a in args], new_infos)
+            for key, value in new_infos.items():
+                infos[key] = value
+            obs = obs.copy()
+            obs[teams] = self._obs(new_obs)[teams]
+        return obs, rewards, terms, truncs, infos
+
+    # ------------------------------------------------------------------ parts
+    def _start(self, teams, episode_seeds: Sequence[int], infos: dict) -> None:
+        for k, s in zip(teams, episode_seeds):
+            self.cores[k].begin(s)
+        self.scorer.reset(list(teams), infos)
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        busy = np.zeros((self.num_envs, self.n_robots), dtype=bool)
+        for k in np.flatnonzero(self.env.meeting_teams).tolist():  # layer-2 meetings run in few teams
+            busy[k] = self.cores[k].busy()
+        sim = self.env.sim
+        task = task_features(
+            sim.step_count, self._last_met, self._last_partner, busy, sim.peer_order, self.memory_steps, sim.max_steps
+        )
+        return np.concatenate([obs[..., self._order], task], axis=2).astype(np.float32)
+
+
+class BatchedTeamOptions:
+    """E teams of the option layer (``TeamOptions``) over a :class:`BatchedTaskEnv`; see the module docstring."""
+
+    def __init__(self, num_envs: int, params: OptionParams | None = None, **task_kwargs):
+        self.task = task = BatchedTaskEnv(num_envs, **task_kwargs)
+        self.num_envs, self.n_robots, self.agents = task.num_envs, task.n_robots, task.agents
+        spec = task.env.sim.spec
+        self.drivers = [
+            OptionDriver(
+                self.n_robots,
+                params,
+                memory_steps=task.memory_steps,
+                max_cycles=spec.max_steps,
+                camera_range_m=spec.robot.camera_range_m,
+            )
+            for _ in range(self.num_envs)
+        ]
+        self.names = self.drivers[0].names
+        self.decision_steps = self.drivers[0].p.decision_steps
+        self.single_observation_space = TeamOptions.decision_space(self.n_robots)
+        self.single_action_space = spaces.Discrete(len(self.names))
+
+    def records(self, k: int) -> list[RobotRecord]:
+        return self.task.records(k)
+
+    def _observe(self, teams, obs: np.ndarray) -> None:
+        for k in teams:
+            self.drivers[k].observe_rows(obs[k])
+
+    def _features(self) -> np.ndarray:
+        return np.stack([d.features() for d in self.drivers])
+
+    def reset(self, seed=None, options=None):
+        obs, infos = self.task.reset(seed=seed, options=options)
+        for d, s in zip(self.drivers, self.task.episode_seed.tolist()):
+            d.reset(s)
+        self._observe(range(self.num_envs), obs)
+        return self._features(), infos
+
+    def step(self, choices):
+        """One decision of every team: ``choices`` (E, n) option indices."""
+        c = np.asarray(choices)
+        E, n = self.num_envs, self.n_robots
+        if c.shape != (E, n):
+            raise ValueError(f"choices: expected ({E}, {n}) option indices (one per robot), got shape {c.shape}")
+        for k in range(E):  # validates every row before any driver changes
+            self.drivers[k].check(c[k])
+        for k in range(E):
+            self.drivers[k].choose(c[k])
+        total = np.zeros((E, n))
+        everyone = range(E)
+        for _ in range(self.decision_steps):
+            actions = np.stack([d.action_rows() for d in self.drivers])
+            obs, rewards, terms, truncs, infos = self.task.step(actions)
+            total += rewards
+            ended = terms | truncs
+            if ended.any():
+                if not ended.all():  # every team starts at reset() and truncates after max_cycles
+                    raise RuntimeError(
+                        f"teams {np.flatnonzero(ended).tolist()} ended alone; the batch must end together"
+                    )
+                self._observe(everyone, infos["final_obs"])
+                infos["final_obs"] = self._features()
+                for d, s in zip(self.drivers, infos["episode_seed"].tolist()):
+                    d.reset(s)
+                self._observe(everyone, obs)
+                return self._features(), total, terms, truncs, infos
+            self._observe(everyone, obs)
+        return self._features(), total, terms, truncs, infos

@@ -1,0 +1,178 @@
+"""The task, its option layer and the residual on the batched simulator: team k is the scalar env of seed s + k."""
+
+import numpy as np
+import pytest
+
+from agents.ppo.vec import training_batch
+from agents.residual import BatchedResidual, ScriptedResidual
+from agents.scripted import make_scripted
+from coopfdi_env.task import make_task_parallel_env
+from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
+from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
+from coopfdi_env.task.options import OptionParams, TeamOptions
+from coopfdi_env.task.workers import WorkerBatch
+
+AGENTS = ("robot_0", "robot_1", "robot_2")
+
+
+def _rows(d: dict) -> np.ndarray:
+    return np.stack([d[a] for a in AGENTS])
+
+
+@pytest.mark.parametrize("plant", ["pymunk", "kinematic"])
+def test_the_batched_task_is_the_scalar_task_of_each_seed(plant):
+    """3 teams, 3 episodes of 100 steps each: the scripted-huddle policy drives (so robots meet and
+    probe), with random probe requests on top. Observations, rewards, the last observations and
+    the episodes' records equal the scalar task's at every step."""
+    E, cycles = 3, 100
+    batch = BatchedTaskEnv(E, plant=plant, max_cycles=cycles)
+    scalar = [make_task_parallel_env(plant=plant, max_cycles=cycles) for _ in range(E)]
+    policies = [make_scripted("scripted-huddle", 3) for _ in range(E)]
+    obs, _ = batch.reset(seed=40)
+    sobs = []
+    for k, (env, pol) in enumerate(zip(scalar, policies)):
+        o, _ = env.reset(seed=40 + k)
+        assert np.array_equal(obs[k], _rows(o))
+        assert batch.episode_seed[k] == env.episode_seed
+        pol.reset(env.episode_seed)
+        sobs.append(o)
+    rng = np.random.default_rng(0)
+    faults, probes, meetings, ends = set(), 0, 0, 0
+    for t in range(3 * cycles):
+        acts = [pol(o) for pol, o in zip(policies, sobs)]
+        for a in acts:
+            for v in a.values():
+                if rng.random() < 0.02:
+                    v[2] = 1.0
+        obs, rewards, terms, truncs, infos = batch.step(np.stack([_rows(a) for a in acts]))
+        for k, env in enumerate(scalar):
+            o, r, te, tr, _ = env.step(acts[k])
+            assert np.array_equal(rewards[k], [r[a] for a in AGENTS]), (t, k)
+            if tr["robot_0"]:
+                assert truncs[k]
+                assert np.array_equal(infos["final_obs"][k], _rows(o)), (t, k)
+                assert infos["final_records"][k] == env.records
+                faults |= {r.fault for r in env.records if r.fault is not None}
+                probes += sum(r.probes for r in env.records)
+                meetings += sum(r.meetings for r in env.records)
+                ends += 1
+                o, _ = env.reset()
+                policies[k].reset(env.episode_seed)
+            else:
+                assert not truncs[k]
+            assert np.array_equal(obs[k], _rows(o)), (t, k)
+            sobs[k] = o
+    assert ends == 3 * E
+    assert len(faults) >= 4 and probes >= 3 and meetings >= 3, (faults, probes, meetings)
+
+
+def test_the_batched_option_layer_is_the_scalar_one():
+    E = 3
+    params = OptionParams(decision_steps=10)
+    batch = BatchedTeamOptions(E, params, max_cycles=100)
+    scalar = [TeamOptions(params=params, max_cycles=100) for _ in range(E)]
+    obs, _ = batch.reset(seed=7)
+    for k, env in enumerate(scalar):
+        assert np.array_equal(obs[k], _rows(env.reset(seed=7 + k)[0]))
+    rng = np.random.default_rng(1)
+    ends = 0
+    for t in range(25):  # 10 decisions an episode: two resets
+        c = rng.integers(len(batch.names), size=(E, 3))
+        obs, rewards, terms, truncs, infos = batch.step(c)
+        for k, env in enumerate(scalar):
+            o, r, te, tr, _ = env.step({a: int(c[k, i]) for i, a in enumerate(AGENTS)})
+            assert np.array_equal(rewards[k], [r[a] for a in AGENTS]), (t, k)
+            if tr["robot_0"]:
+                assert np.array_equal(infos["final_obs"][k], _rows(o))
+                assert infos["final_records"][k] == env.records
+                ends += 1
+                o, _ = env.reset()
+            assert np.array_equal(obs[k], _rows(o)), (t, k)
+    assert ends == 2 * E
+
+
+def test_the_batched_residual_is_the_scalar_one():
+    E = 2
+    batch = BatchedResidual(BatchedTaskEnv(E, max_cycles=60), "scripted-huddle")
+    scalar = [ScriptedResidual(make_task_parallel_env(max_cycles=60), "scripted-huddle") for _ in range(E)]
+    obs, _ = batch.reset(seed=3)
+    for k, env in enumerate(scalar):
+        assert np.array_equal(obs[k], _rows(env.reset(seed=3 + k)[0]))
+    rng = np.random.default_rng(2)
+    for t in range(130):
+        res = rng.normal(0.0, 0.3, (E, 3, 3)).astype(np.float32)
+        obs, rewards, terms, truncs, infos = batch.step(res)
+        for k, env in enumerate(scalar):
+            o, r, te, tr, _ = env.step(dict(zip(AGENTS, res[k])))
+            assert np.array_equal(rewards[k], [r[a] for a in AGENTS])
+            if tr["robot_0"]:
+                assert np.array_equal(infos["final_obs"][k], _rows(o))
+                o, _ = env.reset()
+            assert np.array_equal(obs[k], _rows(o)), (t, k)
+
+
+def _option_batch(m):
+    return training_batch(m, {"decision_steps": 10}, None, {"max_cycles": 50})
+
+
+def test_worker_processes_give_the_one_batch_and_survive_bad_input():
+    one = _option_batch(3)
+    split = WorkerBatch(_option_batch, 3, workers=2)
+    try:
+        a, _ = one.reset(seed=11)
+        b, _ = split.reset(seed=11)
+        assert np.array_equal(a, b)
+        rng = np.random.default_rng(3)
+        for t in range(12):
+            c = rng.integers(7, size=(3, 3))
+            if t == 4:  # bad input in the second worker's share: named error, nothing changes
+                bad = c.copy()
+                bad[2, 1] = 7
+                with pytest.raises(ValueError, match="expected ints in"):
+                    split.step(bad)
+                with pytest.raises(ValueError, match="actions"):
+                    split.step(c[:2])
+            ra, rb = one.step(c), split.step(c)
+            for x, y in zip(ra[:4], rb[:4]):
+                assert np.array_equal(x, y), t
+            assert ("final_obs" in ra[4]) == ("final_obs" in rb[4])
+            if "final_obs" in ra[4]:
+                assert np.array_equal(ra[4]["final_obs"], rb[4]["final_obs"])
+                assert ra[4]["final_records"] == rb[4]["final_records"]
+        assert split.records(2) == one.records(2)
+    finally:
+        split.close()
+
+
+def test_bad_choices_raise_and_change_nothing():
+    a, b = BatchedTeamOptions(2, max_cycles=40), BatchedTeamOptions(2, max_cycles=40)
+    a.reset(seed=5)
+    b.reset(seed=5)
+    good = np.array([[1, 2, 5], [6, 0, 3]])
+    for bad, kind in (
+        (np.array([[1, 2, 5], [6, 0, 7]]), ValueError),
+        (np.array([[1, 2, 5]]), ValueError),
+        (good + 0.5, ValueError),
+    ):
+        with pytest.raises(kind, match="choices"):
+            a.step(bad)
+    for x, y in zip(a.step(good)[:4], b.step(good)[:4]):
+        assert np.array_equal(x, y)
+
+
+def test_the_sb3_adapter_over_the_option_batch():
+    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, max_cycles=20))
+    venv.seed(4)
+    obs = venv.reset()
+    assert obs.shape == (6, 58) and venv.reset_infos[3] == {"episode_seed": 5}
+    assert venv.observation_space.contains(obs[0])
+    ends = 0
+    for _ in range(8):  # 4 decisions an episode
+        venv.step_async(np.ones(6, dtype=np.int64))
+        obs, rewards, dones, infos = venv.step_wait()
+        assert rewards.shape == (6,) and np.all(np.isfinite(rewards))
+        if dones.any():
+            assert dones.all() and all(i["TimeLimit.truncated"] and "terminal_observation" in i for i in infos)
+            ends += 1
+    assert ends == 2
+    assert all(venv.observation_space.contains(o) for o in obs)
