@@ -54,20 +54,20 @@ def execute(
         yield from _pool(config, chunks, workers)
 
 
-BATCH_RUNS = 1000  # layer-1 runs per batched env (``--backend batched``)
+BATCH_RUNS = 1000  # runs per batched env (``--backend batched``)
 
 
 def _batched(config: dict, chunks: Sequence[Sequence], workers: int) -> Iterator[list[dict]]:
-    """The layer-1 runs of the kinematic plant on the batched env in this process
+    """The layer-1 and layer-2 runs of the kinematic plant on the batched env in this process
     (:mod:`coopfdi_env.runner.batched`), the other tasks in the process pool meanwhile."""
-    from .batched import batchable, layer1_batch
+    from .batched import batchable, run_batch
 
     mine = [t for chunk in chunks for t in chunk if batchable(config, t)]
     rest = [kept for kept in ([t for t in chunk if not batchable(config, t)] for chunk in chunks) if kept]
 
     def batches() -> Iterator[list[dict]]:
         for tasks in chunked(mine, BATCH_RUNS):
-            yield layer1_batch(config, tasks)
+            yield run_batch(config, tasks)
 
     if workers == 1 or not rest:
         yield from batches()

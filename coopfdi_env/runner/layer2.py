@@ -36,6 +36,8 @@ from coopfdi_env.wrappers.cooperative import CooperativeFDI, find_diagnoser
 __all__ = ["PAIRS", "Layer2Record", "Layer2ClosedRecord", "layer2_run", "layer2_closed_run"]
 
 PAIRS = ((0, 1), (1, 2), (0, 2))  # one round: every pair of the three robots meets once
+DISTANCE_RANGE_M = (0.3, 1.2)  # the gaps of the open-loop meetings, drawn uniformly
+MISALIGNMENT_DEG = 1.0  # the meeting poses' heading error
 
 
 @dataclass(frozen=True)
@@ -157,8 +159,8 @@ def layer2_run(
     rounds: int = 3,
     params: CoopParams | None = None,
     pairs: Sequence[tuple[int, int]] = PAIRS,
-    distance_range_m: tuple[float, float] = (0.3, 1.2),
-    misalignment_deg: float = 1.0,
+    distance_range_m: tuple[float, float] = DISTANCE_RANGE_M,
+    misalignment_deg: float = MISALIGNMENT_DEG,
     arena: ArenaParams | None = None,
     robot: RobotParams | None = None,
     physics_substeps: int = 4,

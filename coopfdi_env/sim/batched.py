@@ -30,7 +30,7 @@ import numpy as np
 
 from . import raycast
 from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations
-from .core import RESET_OPTIONS, TeamSim, draw_episode
+from .core import RESET_OPTIONS, TeamSim, draw_episode, teleport_target
 from .dynamics import motor_pole
 from .faults import FaultSpec
 from .plants import PymunkPlant
@@ -196,6 +196,25 @@ class BatchSim:
         self.pillars, self.pillar_mask = raycast.pillar_arrays(self.layouts, self.max_pillars)
         self._fresh |= teams
         self._read(None if teams.all() else np.flatnonzero(teams))
+
+    def teleport(self, k: int, poses: Mapping) -> None:
+        """``TeamSim.teleport`` for team k: robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``),
+        at rest, in the running episode; the others of the batch go on. Checked as there (nothing
+        moves on a ``ValueError``); takes effect at the next ``step``."""
+        if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 0 <= k < self.num_envs:
+            raise ValueError(f"k: expected a team index in [0, {self.num_envs}), got {k!r}")
+        if self.layouts[k] is None:
+            raise ValueError("teleport: call reset() first")
+        target = teleport_target(poses, self.pose[k], self.agents, self.layouts[k], self.arena, self.robot)
+        if self.plant_name == "pymunk":
+            plant = self._plants[k]
+            plant.place(target)
+            self.pose[k], self.wheel_speed[k], self.in_collision[k] = plant.pose, plant.wheel_speed, plant.in_collision
+            return
+        moved = ~np.all(target == self.pose[k], axis=1)  # as the plants' place: unmoved robots keep their motion
+        self.pose[k] = target
+        self.wheel_speed[k][moved] = 0.0
+        self.in_collision[k][moved] = False
 
     # ------------------------------------------------------------------ one step
     def step(self, action: np.ndarray) -> np.ndarray:

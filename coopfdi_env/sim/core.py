@@ -40,6 +40,25 @@ def _check_type(name: str, value, kind: type) -> None:
         raise TypeError(f"{name}: expected a {kind.__name__}, got {type(value).__name__} {value!r}")
 
 
+def teleport_target(poses: Mapping, current: np.ndarray, agents, layout: Layout, arena, robot) -> np.ndarray:
+    """The team's poses (n, 3: x_m, y_m, heading_rad) after ``poses`` (``{agent: (x_m, y_m,
+    heading_deg)}``) from ``current``, checked: a pose that overlaps a wall, a pillar or another
+    robot (moved or not) is a ``ValueError`` (``TeamSim.teleport``, and a batch's)."""
+    if not isinstance(poses, Mapping):
+        raise TypeError(f"poses: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {poses!r}")
+    agents = list(agents)
+    target = np.array(current, dtype=np.float64)
+    for agent, pose in poses.items():
+        x, y, heading_deg = parse_pose_entry(agent, pose, agents, "poses")
+        target[agents.index(agent)] = (x, y, math.radians(heading_deg))
+    n = len(agents)
+    for k, (x, y, _) in enumerate(target):
+        others = [tuple(target[m, :2]) for m in range(n) if m != k]
+        if not pose_is_free(float(x), float(y), others, layout, arena, robot, clearance=0.0):
+            raise ValueError(f"teleport: {agents[k]} at ({x:.3f}, {y:.3f}) would overlap a wall, a pillar or a robot")
+    return target
+
+
 def draw_episode(
     seed_seq: np.random.SeedSequence,
     options: Mapping,
@@ -213,19 +232,7 @@ class TeamSim:
         """
         if self.layout is None:
             raise ValueError("teleport: call reset() first")
-        if not isinstance(poses, Mapping):
-            raise TypeError(f"poses: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {poses!r}")
-        target = self.plant.pose.copy()
-        for agent, pose in poses.items():
-            x, y, heading_deg = parse_pose_entry(agent, pose, self.agents, "poses")
-            target[self.agents.index(agent)] = (x, y, math.radians(heading_deg))
-        for k, (x, y, _) in enumerate(target):
-            others = [tuple(target[m, :2]) for m in range(self.n) if m != k]
-            if not pose_is_free(float(x), float(y), others, self.layout, self.arena, self.robot, clearance=0.0):
-                raise ValueError(
-                    f"teleport: {self.agents[k]} at ({x:.3f}, {y:.3f}) would overlap a wall, a pillar or a robot"
-                )
-        self._teleport(target)
+        self._teleport(teleport_target(poses, self.plant.pose, self.agents, self.layout, self.arena, self.robot))
 
     def _teleport(self, target: np.ndarray) -> None:
         self._actions.append(("teleport", target.copy()))

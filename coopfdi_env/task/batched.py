@@ -101,11 +101,11 @@ class BatchedTaskEnv:
         sim = env.sim
         self.num_envs, self.n_robots, self.agents = env.num_envs, env.n_robots, list(env.agents)
         self.cores = [
-            _TaskCore(_TeamClock(sim, k), env.cooperative[k].diagnoser, rewards, faults, memory_steps)
+            _TaskCore(_TeamClock(sim, k), env.cooperative[k].diagnoser, rewards, faults, memory_steps, scorer=False)
             for k in range(self.num_envs)
         ]
         core = self.cores[0]
-        self.scorer = BatchScorer(self.num_envs, self.n_robots, core.scorer.params, cooperative=True)
+        self.scorer = BatchScorer(self.num_envs, self.n_robots, core.rewards, cooperative=True)
         self.memory_steps, self.max_cycles = core.memory_steps, env.max_cycles
         n = self.n_robots
         self._last_met = np.full((self.num_envs, n, n), -(10**9), dtype=np.int64)  # the cores' meeting memory,

@@ -219,9 +219,11 @@ class _TaskCore:
         rewards: RewardParams | None,
         faults: TaskFaults | None,
         memory_steps: int,
+        scorer: bool = True,
     ):
         """``sim``: the team's ``TeamSim`` (or a view with its attributes: one team of a batch);
-        ``diagnoser``: its layer-2 diagnoser, None without layer 2."""
+        ``diagnoser``: its layer-2 diagnoser, None without layer 2; ``scorer=False``: no scorer of
+        its own (a batch scores all its teams at once)."""
         rewards = RewardParams() if rewards is None else rewards
         faults = TaskFaults() if faults is None else faults
         if not isinstance(faults, TaskFaults):
@@ -231,7 +233,8 @@ class _TaskCore:
         self.sim, self.diagnoser = sim, diagnoser
         self.faults, self.memory_steps = faults, int(memory_steps)
         self.n = self.sim.n
-        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=diagnoser is not None)
+        self.rewards = rewards
+        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=diagnoser is not None) if scorer else None
         self.seed_rng = np.random.default_rng()
         self.episode_seed: int | None = None
         self.last_met = np.full((self.n, self.n), -(10**9), dtype=np.int64)  # filled in place (a batch's views)

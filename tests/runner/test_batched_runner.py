@@ -1,8 +1,9 @@
-"""``--backend batched``: the layer-1 runs of the kinematic plant on the batched env give the scalar runner's records."""
+"""``--backend batched``: the layer-1 and layer-2 runs of the kinematic plant on the batched env give the scalar runner's records."""
 
+import numpy as np
 import pytest
 
-from coopfdi_env.runner.batched import batchable, layer1_batch
+from coopfdi_env.runner.batched import batchable, layer1_batch, run_batch
 from coopfdi_env.runner.config import ReproduceConfig
 from coopfdi_env.runner.execute import execute
 from coopfdi_env.runner.tasks import run_task
@@ -28,3 +29,28 @@ def test_the_batched_backend_keeps_every_other_task_on_the_pool():
     )
     with pytest.raises(ValueError, match="kinematic"):
         layer1_batch(config, [("layer1", "pymunk", "", 0)])
+
+
+@pytest.mark.parametrize("sample_count,runs", [("eq14", 24), ("paper", 12)])
+def test_layer2_batch_records_equal_the_scalar_runner(sample_count, runs):
+    """The open-loop layer-2 runs (teleported meetings) as the teams of one batch: equal records."""
+    config = ReproduceConfig().as_dict()
+    tasks = [("layer2", "kinematic", sample_count, k) for k in range(runs)]
+    scalar = [run_task(config, t) for t in tasks]
+    assert run_batch(config, tasks) == scalar
+    assert len({r["fault"] for r in scalar}) == 5  # healthy runs and the four sensor faults
+
+
+def test_a_teleport_into_a_wall_raises_and_moves_nothing():
+    from coopfdi_env import batched_env
+
+    env = batched_env(2, layers="cooperative", seed_mode="exact")
+    env.reset(seed=3)
+    before = env.sim.pose.copy()
+    with pytest.raises(ValueError, match="would overlap"):
+        env.sim.teleport(1, {"robot_0": (0.0, 0.0, 0.0)})
+    with pytest.raises(ValueError, match="team index"):
+        env.sim.teleport(2, {})
+    assert np.array_equal(env.sim.pose, before)
+    env.sim.teleport(1, {"robot_2": (2.0, 2.0, 90.0)})  # a free spot in this seed's layout
+    assert env.sim.pose[1, 2, :2].tolist() == [2.0, 2.0] and np.array_equal(env.sim.pose[0], before[0])
