@@ -76,11 +76,13 @@ def main(argv: list[str] | None = None) -> int:
             if procs[name].wait() != 0:
                 raise SystemExit(f"{name}: coopfdi train failed")
             walls[name] = time.perf_counter() - started[name]
-    for name, proc in procs.items():
-        if name not in walls:
-            if proc.wait() != 0:
-                raise SystemExit(f"{name}: coopfdi train failed")
-            walls[name] = time.perf_counter() - started[name]
+    while len(walls) < len(procs):  # each run's own end, in whatever order they finish
+        for name, proc in procs.items():
+            if name not in walls and proc.poll() is not None:
+                if proc.returncode != 0:
+                    raise SystemExit(f"{name}: coopfdi train failed")
+                walls[name] = time.perf_counter() - started[name]
+        time.sleep(0.5)
     rows = {}
     for name in names:
         train = json.loads((out / name / "train.json").read_text())

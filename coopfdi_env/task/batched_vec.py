@@ -46,7 +46,6 @@ class BatchedSB3VecEnv(VecEnv):
         obs_space, act_space = env.single_observation_space, env.single_action_space
         if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box | spaces.Discrete):
             raise TypeError(f"env: expected Box observations and Box or Discrete actions, got {obs_space}, {act_space}")
-        self.render_mode = None  # a batch does not render (SB3 warns when the attribute is missing)
         super().__init__(env.num_envs * env.n_robots, obs_space, act_space)
         self._seed: int | None = None
         self.actions: np.ndarray | None = None
@@ -100,6 +99,8 @@ class BatchedSB3VecEnv(VecEnv):
 
     # ------------------------------------------------------------------ attributes
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        if attr_name == "render_mode":  # a batch does not render: render one team with the scalar env and its seed
+            return [getattr(self.env, attr_name, None) for _ in self._get_indices(indices)]
         return [getattr(self.env, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
