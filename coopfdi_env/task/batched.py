@@ -2,10 +2,11 @@
 
 ``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
 (the same keywords) stepped together; ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
-copies of ``TeamOptions``. Their parts are the scalar envs' own: the batched sim and FDI layers of
-``coopfdi_env.wrappers.batched``, and per team the task's ``_TaskCore`` (fault sampling, episode
-seeds, rewards from ``TaskScorer``, the meeting-memory entries) and the option layer's
-``OptionDriver``.
+copies of ``TeamOptions`` (``agents.residual.BatchedResidual`` is the residual's batch). Their
+parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
+per team the task's ``_TaskCore`` (fault sampling, episode seeds, the meeting-memory entries) and
+the option layer's ``OptionDriver``; and one ``BatchScorer`` for the rewards and records of every
+team (the scalar ``TaskScorer`` is its batch of one).
 
 Seeds. ``reset(seed=s)`` starts team k as the scalar env reset with seed ``s + k`` (a sequence
 gives each team its own; None: each team draws from its generator); each later episode of team
@@ -18,7 +19,8 @@ whole batch from one generator.
 Shapes (E teams, n robots): ``BatchedTaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
 request) and returns observations ``(E, n, 43)`` float32 (the scalar task's entries), rewards
 ``(E, n)``, terminations and truncations ``(E,)``, and the batched env's array infos (see
-``coopfdi_env.wrappers.batched``). ``BatchedTeamOptions.step`` takes option indices ``(E, n)``
+``coopfdi_env.wrappers.batched``) with ``infos["reward_terms"]`` ``(E, n, len(TERMS))``, each
+reward's terms (``coopfdi_env.task.reward.TERMS``). ``records(k)`` is team k's ledger. ``BatchedTeamOptions.step`` takes option indices ``(E, n)``
 and returns decision-level observations ``(E, n, d)``, each robot's reward summed over the
 decision's control steps, and the last control step's ends and infos.
 
@@ -48,6 +50,23 @@ from .records import RobotRecord
 from .reward import BatchScorer, RewardParams
 
 __all__ = ["BatchedTaskEnv", "BatchedTeamOptions"]
+
+
+def per_team(seed, options, num_envs: int) -> tuple[list, list]:
+    """``reset``'s ``seed`` and ``options`` as one entry per team: an int s gives team k s + k, None
+    None (drawn), a sequence its own; one options dict (or None) serves every team. Checked here."""
+    E = num_envs
+    if seed is None or (isinstance(seed, numbers.Integral) and not isinstance(seed, bool)):
+        seeds = [None if seed is None else int(seed) + k for k in range(E)]
+    elif isinstance(seed, Sequence | np.ndarray) and not isinstance(seed, (str, bytes)) and len(seed) == E:
+        seeds = list(seed)
+    else:
+        raise ValueError(f"seed: expected None, an int >= 0 or a sequence of {E} of them, got {seed!r}")
+    if options is None or isinstance(options, Mapping):
+        options = [options] * E
+    elif isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != E:
+        raise TypeError(f"options: expected None, a dict for every team or a sequence of {E} dicts, got {options!r}")
+    return seeds, list(options)
 
 
 class _TeamClock:
@@ -136,18 +155,7 @@ class BatchedTaskEnv:
         """Start every team: team k as the scalar task reset with ``seed + k`` (or ``seed[k]``; None:
         drawn) and ``options`` (one dict for all teams or one per team). Returns ``(obs, infos)``."""
         E = self.num_envs
-        if seed is None or (isinstance(seed, numbers.Integral) and not isinstance(seed, bool)):
-            seeds = [None if seed is None else seed + k for k in range(E)]
-        elif isinstance(seed, Sequence | np.ndarray) and not isinstance(seed, (str, bytes)) and len(seed) == E:
-            seeds = list(seed)
-        else:
-            raise ValueError(f"seed: expected None, an int >= 0 or a sequence of {E} of them, got {seed!r}")
-        if options is None or isinstance(options, Mapping):
-            options = [options] * E
-        elif isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != E:
-            raise TypeError(
-                f"options: expected None, a dict for every team or a sequence of {E} dicts, got {options!r}"
-            )
+        seeds, options = per_team(seed, options, E)
         args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, options)]
         obs, infos = self.env.reset(seed=[a[0] for a in args], options=[a[1] for a in args])
         self._start(range(E), [a[0] for a in args], infos)

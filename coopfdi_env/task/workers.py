@@ -21,10 +21,12 @@ from __future__ import annotations
 import multiprocessing as mp
 import numbers
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 
 import numpy as np
 from gymnasium import spaces
+
+from .batched import per_team
 
 __all__ = ["WorkerBatch"]
 
@@ -101,19 +103,7 @@ class WorkerBatch:
 
     # ------------------------------------------------------------------ the batch interface
     def reset(self, seed=None, options=None):
-        E = self.num_envs
-        if seed is None or (isinstance(seed, numbers.Integral) and not isinstance(seed, bool)):
-            seeds = [None if seed is None else int(seed) + k for k in range(E)]
-        elif isinstance(seed, Sequence | np.ndarray) and not isinstance(seed, (str, bytes)) and len(seed) == E:
-            seeds = list(seed)
-        else:
-            raise ValueError(f"seed: expected None, an int >= 0 or a sequence of {E} of them, got {seed!r}")
-        if options is None or isinstance(options, Mapping):
-            options = [options] * E
-        elif isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != E:
-            raise TypeError(
-                f"options: expected None, a dict for every team or a sequence of {E} dicts, got {options!r}"
-            )
+        seeds, options = per_team(seed, options, self.num_envs)
         for remote, share in zip(self._remotes, self.shares):
             s = [seeds[k] for k in share]
             remote.send(("reset", (None if s[0] is None else s, [options[k] for k in share])))
