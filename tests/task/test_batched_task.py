@@ -176,3 +176,23 @@ def test_the_sb3_adapter_over_the_option_batch():
             ends += 1
     assert ends == 2
     assert all(venv.observation_space.contains(o) for o in obs)
+
+
+def test_bad_task_and_residual_actions_raise_and_change_nothing():
+    a = BatchedResidual(BatchedTaskEnv(2, plant="kinematic", max_cycles=30), "scripted")
+    b = BatchedResidual(BatchedTaskEnv(2, plant="kinematic", max_cycles=30), "scripted")
+    a.reset(seed=8)
+    b.reset(seed=8)
+    good = np.zeros((2, 3, 3), np.float32)
+    nan = good.copy()
+    nan[1, 2, 0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        a.step(nan)
+    with pytest.raises(ValueError, match="residuals"):
+        a.step(good[:1])
+    with pytest.raises(ValueError, match="actions"):
+        a.task.step(np.zeros((2, 3, 2), np.float32))  # the task takes (wheels, probe request)
+    for x, y in zip(a.step(good)[:4], b.step(good)[:4]):
+        assert np.array_equal(x, y)
+    with pytest.raises(ValueError, match="seed"):
+        a.task.reset(seed="7")
