@@ -111,9 +111,10 @@ coopfdi_task_clone:
 # PPO from scratch on the option layer (coopfdi_env.task.options, issue 19): every 1 s each robot
 # chooses one of 7 closed-loop behaviours; no residual, no cloning, no scripted policy at run time.
 # Chosen on validation seeds (docs/options.md): 1 s decisions (0.5 s learned no meetings in 480k
-# decisions), the task's meeting shaping on for training (+1 per completed meeting with a new partner).
-#   coopfdi train --algo ppo --section coopfdi_options --timesteps 270000 --seed 0 --out runs/ppo-options
-# (270000 decisions, rounded up by SB3 to 188 rollouts of 1440: 270720; about 30 s of the task per 30 decisions.)
+# decisions), the task's meeting shaping on for training (+1 per completed meeting with a new partner),
+# 540000 decisions (seed 0 on validation: 81.3 % at 270k, 84.3 % at 540k, 83.3 % at 720k).
+#   coopfdi train --algo ppo --section coopfdi_options --timesteps 540000 --seed 0 --out runs/ppo-options
+# (540000 decisions = 375 rollouts of 1440; about 30 s of the task per 30 decisions; shipped until 2026-12-18: 270000.)
 coopfdi_options:
   n_envs: 8                 # parallel team envs: 8 x 3 robots = 24 sub-envs (one policy shared by the robots)
   policy: MlpPolicy

@@ -1,14 +1,16 @@
 args:
-  timesteps: 270000
+  timesteps: 540000
   seed: 0
-  out: /tmp/s24/runs/s0
+  out: /tmp/i19/s0_540k
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_options
-  checkpoint_every: 200000
-  progress_bar: true
+  checkpoint_every: 0
+  progress_bar: false
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261217-220908
+  backend: batched
+  workers: 1
+  run_name: coopfdi_task__ppo__s0__20261218-033925
 algo: ppo
 section: coopfdi_options
 hyperparams:
