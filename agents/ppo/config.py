@@ -22,6 +22,7 @@ __all__ = [
 
 HYPERPARAMS = Path(__file__).resolve().parent.parent / "hyperparams" / "ppo.yml"
 SECTION = "coopfdi_task"
+BACKENDS = ("batched", "scalar")  # the training envs: the teams as one batch, or one scalar env per team
 PPO_KEYS = {
     "policy",
     "n_steps",

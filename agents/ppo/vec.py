@@ -17,11 +17,9 @@ from coopfdi_env.task.vec import ParallelVecEnv
 from coopfdi_env.task.workers import WorkerBatch
 
 from .central import VecTeamObs
-from .config import training_seed
+from .config import BACKENDS, training_seed
 
-__all__ = ["BACKENDS", "scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
-
-BACKENDS = ("batched", "scalar")
+__all__ = ["scale_obs", "FrameStack", "VecScaleObs", "make_vec_env"]
 
 
 def scale_obs(obs: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

@@ -297,7 +297,7 @@ def _check_int(args: argparse.Namespace, name: str, minimum: int) -> None:
 
 def add_subcommands(subparsers) -> None:
     """Add ``train``, ``evaluate`` and ``compare`` to the ``coopfdi`` parser's subparsers."""
-    from agents.ppo.config import HYPERPARAMS, SECTION
+    from agents.ppo.config import BACKENDS, HYPERPARAMS, SECTION
 
     train = subparsers.add_parser("train", help=cmd_train.__doc__, description=cmd_train.__doc__)
     train.add_argument("--algo", choices=ALGOS, default="ppo")
@@ -319,8 +319,8 @@ def add_subcommands(subparsers) -> None:
     )
     train.add_argument(
         "--backend",
-        choices=("batched", "scalar"),
-        default="batched",
+        choices=BACKENDS,
+        default=BACKENDS[0],
         help="training envs: the teams as one batch (default) or one scalar env per team; the same run bit for bit",
     )
     train.add_argument(

@@ -138,7 +138,7 @@ class BatchedTaskEnv:
         low = np.concatenate([env.obs_low[self._order], core.feat_low]).astype(np.float32)
         high = np.concatenate([env.obs_high[self._order], core.feat_high]).astype(np.float32)
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (env.act_dim,), dtype=np.float32)
+        self.single_action_space = env.single_action_space
         self._dt = sim.dt_s
 
     # ------------------------------------------------------------------ API

@@ -85,7 +85,6 @@ class BatchScorer:
             raise TypeError(f"rewards: expected a RewardParams, got {type(rewards).__name__}")
         self.E, self.n, self.params, self.cooperative = int(num_envs), int(n_robots), rewards, cooperative
         E, n = self.E, self.n
-        self._values = np.array([getattr(rewards, _PARAM[t]) for t in TERMS])
         self.fault = np.full((E, n), -1, dtype=np.int64)
         self.onset_s = np.full((E, n), np.inf)
         self.end_s = np.full(E, np.nan)
@@ -139,9 +138,8 @@ class BatchScorer:
         p, E, n = self.params, self.E, self.n
         before = np.broadcast_to(np.asarray(time_before_s, dtype=np.float64), (E,))[:, None]
         after = np.broadcast_to(np.asarray(time_after_s, dtype=np.float64), (E,))[:, None]
-        every = np.arange(E)
         self.end_s[:] = after[:, 0]
-        self._read_sensors(every, infos)
+        self._read_sensors(slice(None), infos)
         terms = np.zeros((E, n, len(TERMS)))
         team = np.zeros((E, len(TERMS)))
         started = self.fault >= 0
@@ -184,27 +182,23 @@ class BatchScorer:
         true_sensor = np.where(active >= _FIRST_SENSOR, (active - _FIRST_SENSOR) // 2, -1)
         true_kind = np.where(active >= _FIRST_SENSOR, (active - _FIRST_SENSOR) % 2, -1)
         if self.status is not None:
-            faulty = self.status == _FAULTY
-            mine = faulty[..., 0] & (true_sensor == 0) | faulty[..., 1] & (true_sensor == 1)
+            faulty = self.status == _FAULTY  # (E, n, sensor)
+            true = faulty & (true_sensor[..., None] == _SENSOR_INDEX)  # the faulty sensor, marked faulty
+            mine = true.any(axis=2)
+            kind_right = (true & (self.kind == true_kind[..., None])).any(axis=2)
             if self.cooperative:
                 first = mine & np.isnan(self.sensor_isolated_s)
                 self.sensor_isolated_s = np.where(first, after, self.sensor_isolated_s)
                 scores = np.zeros((E, n, 3))
-                kind_right = np.zeros((E, n), dtype=bool)
-                for s in range(2):
-                    is_true = faulty[..., s] & (true_sensor == s)
-                    scores[..., 0] += np.where(is_true, p.correct_sensor, 0.0)
-                    kind_right |= is_true & (self.kind[..., s] == true_kind)
-                    scores[..., 2] += np.where(faulty[..., s] & (true_sensor != s), p.wrong_sensor, 0.0)
+                scores[..., 0] = np.where(mine, p.correct_sensor, 0.0)
                 scores[..., 1] = np.where(kind_right, p.correct_kind, 0.0)
+                scores[..., 2] = np.where(faulty & ~true, p.wrong_sensor, 0.0).sum(axis=2)
                 for i in range(n):  # the team's sums, robot after robot
                     for c, key in enumerate(_SENSOR_TERMS):
                         team[:, _T[key]] += scores[:, i, c] - self._score[:, i, c]
                 self._score = scores
             n_faulty = faulty.sum(axis=2)
-            named = n_faulty == 1
-            sensor_right = (self.isolated == 0) & named & (faulty[..., 0] & (true_sensor == 0) & (self.kind[..., 0] == true_kind)
-                                                         | faulty[..., 1] & (true_sensor == 1) & (self.kind[..., 1] == true_kind))  # fmt: skip
+            sensor_right = (self.isolated == 0) & (n_faulty == 1) & kind_right
             actuator_right = (self.isolated != 0) & (n_faulty == 0) & (self.isolated - 1 == active)
             sensor_solved = mine
         else:
@@ -291,9 +285,8 @@ class TaskScorer:
     """
 
     def __init__(self, agents: Sequence[str], rewards: RewardParams, cooperative: bool):
-        self.agents, self.n = list(agents), len(agents)
-        self.batch = BatchScorer(1, self.n, rewards, cooperative)
-        self.params, self.cooperative = rewards, cooperative
+        self.agents = list(agents)
+        self.batch = BatchScorer(1, len(self.agents), rewards, cooperative)
 
     @property
     def records(self) -> list[RobotRecord]:
@@ -358,10 +351,10 @@ TERMS = (
 )
 
 _T = {t: c for c, t in enumerate(TERMS)}
-_PARAM = {t: t for t in TERMS} | {"undiagnosed": "undiagnosed_per_step", "contact": "contact_per_step"}
 _SENSOR_TERMS = ("correct_sensor", "correct_kind", "wrong_sensor")
 _RUNNING, _COLLISION = PROBE_STATES.index("running"), PROBE_STATES.index("collision")
 _FAULTY = STATUSES.index("faulty")
+_SENSOR_INDEX = np.arange(len(SENSORS))
 _SLIP_STUCK_CODES = [FAULTS.index(f) for f in SLIP_STUCK]
 _ACTUATOR_CODES = [FAULTS.index(f) for f in ACTUATOR_FAULTS]
 _FIRST_SENSOR = FAULTS.index(SENSOR_FAULTS[0])
