@@ -407,7 +407,7 @@ class NumpyKalmanBank(KalmanBank):
             self._check_shapes(y, u)
         self._vu[...] = u.T
         self._vy[...] = y.T
-        if not np.abs(self._uy_rows, out=self._uy_abs).max() <= self._clip:  # NaN, inf, huge
+        if not np.maximum.reduce(np.abs(self._uy_rows, out=self._uy_abs), axis=None) <= self._clip:  # NaN, inf, huge
             self._uy_rows[...] = self._sanitise(self._uy_rows.T).T
         self._row_steps += 1
         if self._ragged:

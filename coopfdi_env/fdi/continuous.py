@@ -170,7 +170,9 @@ class ContinuousDetector:
         u = np.array(u_cmd, dtype=float)
         if u.shape != (self.n_robots, 2):
             raise ValueError(f"u_cmd: expected shape ({self.n_robots}, 2) = [u_right, u_left], got {u.shape}")
-        if isinstance(unit_rad_s, bool) or not isinstance(unit_rad_s, numbers.Real) or not unit_rad_s > 0.0:
+        if (
+            type(unit_rad_s) is not float and (isinstance(unit_rad_s, bool) or not isinstance(unit_rad_s, numbers.Real))
+        ) or not unit_rad_s > 0.0:
             raise ValueError(f"unit_rad_s: expected a real number > 0, got {unit_rad_s!r}")
         if (self._state == _RUNNING).any():
             held = self._held / unit_rad_s
@@ -282,7 +284,7 @@ class ContinuousDetector:
         {"probabilities": [8 floats, H0..H7], "detected": bool, "isolated": name or None,
          "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool}
         """
-        if isinstance(i, bool) or not isinstance(i, numbers.Integral):
+        if type(i) is not int and (isinstance(i, bool) or not isinstance(i, numbers.Integral)):
             raise TypeError(f"i: expected a robot index (int), got {type(i).__name__} {i!r}")
         if not 0 <= i < self.n_robots:
             raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")

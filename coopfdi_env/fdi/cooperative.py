@@ -566,7 +566,9 @@ class CooperativeDiagnoser:
             node.outbox.clear()
 
     def _check_index(self, i: int) -> None:
-        if isinstance(i, bool) or not isinstance(i, numbers.Integral) or not 0 <= i < self.n_robots:
+        if (
+            type(i) is not int and (isinstance(i, bool) or not isinstance(i, numbers.Integral))
+        ) or not 0 <= i < self.n_robots:
             raise ValueError(f"robot index: expected an int in [0, {self.n_robots}), got {i!r}")
 
     def _check(self, readings: Sequence[Reading]) -> Sequence[Reading]:

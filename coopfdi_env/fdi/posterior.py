@@ -39,9 +39,10 @@ def _floor_scale(w_sorted: np.ndarray, floor: float) -> np.ndarray:
     """The s of :func:`floor_normalise` per row, (n, 1), from the weights sorted ascending."""
     # sum_{i >= k} w_(i), k = 0..7, as a running sum per row: a matrix product here would give
     # rows that depend on how many rows share the call (BLAS kernels differ by shape)
-    suffix = np.cumsum(w_sorted[:, ::-1], axis=1)[:, ::-1]
-    ratio = _keep(floor, w_sorted.shape[0]) / suffix
-    return ratio.min(axis=1, keepdims=True)
+    # (np.add.accumulate is np.cumsum, and the ufunc reductions the array methods, without their wrappers)
+    suffix = np.add.accumulate(w_sorted[:, ::-1], axis=1)[:, ::-1]
+    ratio = np.divide(_keep(floor, w_sorted.shape[0]), suffix, out=suffix)
+    return np.minimum.reduce(ratio, axis=1, keepdims=True)
 
 
 def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
@@ -69,7 +70,7 @@ def posterior_probabilities(
     the floor are then :func:`floor_normalise`.
     """
     log_post = log_prior + log_likelihood  # log of the numerator of eq. 6
-    log_post -= log_post.max(axis=1, keepdims=True)  # the largest weight is exp(0) = 1
+    log_post -= np.maximum.reduce(log_post, axis=1, keepdims=True)  # the largest weight is exp(0) = 1
     w = np.exp(log_post, out=log_post)
     p = np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
     return p, np.log(p)

@@ -128,43 +128,53 @@ def kinematic_step(
     ``blocked``.
     """
     w = pole * wheel + (1 - pole) * u
-    w[locked] = 0.0
+    np.copyto(w, 0.0, where=locked)
     v, phi_dot = body_twist(w, transmit, robot)
-    target = integrate_pose(pose, v, phi_dot, dt_s)
+    new = integrate_pose(pose, v, phi_dot, dt_s)  # the target poses; the blocked moves are undone below
     rad = robot.body_radius_m
-    tx, ty = target[..., 0], target[..., 1]
+    xy = new[..., :2]
     # walls and pillars, for every robot's new centre at once (pose_is_free with no clearance)
-    free = (rad <= tx) & (tx <= arena.width_m - rad) & (rad <= ty) & (ty <= arena.height_m - rad)
+    free = _all((xy >= rad) & (xy <= _upper(arena, rad)), 2)
     if pillars.shape[1]:
-        gap = np.hypot(tx[..., None] - pillars[:, None, :, 0], ty[..., None] - pillars[:, None, :, 1])
-        free &= ~((gap < rad + pillars[:, None, :, 2]) & pillar_mask[:, None, :]).any(axis=2)
-    free_static = free
-    new = pose.copy()
-    new[..., 2] = target[..., 2]
+        d = xy[:, :, None] - pillars[:, None, :, :2]  # (E, R, P, 2)
+        gap = np.hypot(d[..., 0], d[..., 1])
+        free &= ~_any((gap < rad + pillars[:, None, :, 2]) & pillar_mask[:, None, :], 2)
     n = pose.shape[1]
     if n > 1:
         # Robot i checks the robots before it at their new places and those after it at their old
         # ones. Where every robot is free on the assumption that those before it moved, they all
         # did: one array test; a team with a blocked robot takes the loop in index order.
-        lower = _before(n)
-        after = np.hypot(tx[:, :, None] - pose[:, None, :, 0], ty[:, :, None] - pose[:, None, :, 1])
-        moved = np.hypot(tx[:, :, None] - tx[:, None, :], ty[:, :, None] - ty[:, None, :])
-        gap = np.where(lower, moved, after)
-        gap[:, np.arange(n), np.arange(n)] = np.inf  # not itself
-        clear = free & (gap >= 2 * rad).all(axis=2)
-        loop = np.flatnonzero(~clear.all(axis=1))
+        d = xy[:, :, None] - np.where(_before(n)[..., None], xy[:, None], pose[:, None, :, :2])  # (E, R, R, 2)
+        gap = np.hypot(d[..., 0], d[..., 1])
+        gap.reshape(gap.shape[0], n * n)[:, :: n + 1] = np.inf  # not itself
+        clear = free & _all(gap >= 2 * rad, 2)
+        if not clear.all():
+            loop = np.flatnonzero(~_all(clear, 1))
+            clear[loop] = _in_order(new[loop], pose[loop], free[loop], rad)
         free = clear
-        if loop.size:
-            free[loop] = _in_order(target[loop], pose[loop], free_static[loop], rad)
-    else:
-        free = free_static
-    new[..., :2] = np.where(free[..., None], target[..., :2], pose[..., :2])
+    np.copyto(new[..., :2], pose[..., :2], where=~free[..., None])
     return new, w, ~free
 
 
+_any, _all = np.logical_or.reduce, np.logical_and.reduce  # bool reductions without ndarray.any()'s wrapper
+_BEFORE: dict[int, np.ndarray] = {}
+_UPPER: dict[tuple[float, float, float], np.ndarray] = {}
+
+
+def _upper(arena: ArenaParams, rad: float) -> np.ndarray:
+    """(2,): the largest x and y of a free centre, width - rad and height - rad; kept per arena."""
+    key = (arena.width_m, arena.height_m, rad)
+    if key not in _UPPER:
+        _UPPER[key] = np.array([arena.width_m - rad, arena.height_m - rad])
+    return _UPPER[key]
+
+
 def _before(n: int) -> np.ndarray:
-    """(n, n) bool: j < i (robot j moves before robot i)."""
-    return np.tri(n, k=-1, dtype=bool)
+    """(n, n) bool: j < i (robot j moves before robot i); read-only, kept per n."""
+    if n not in _BEFORE:
+        _BEFORE[n] = np.tri(n, k=-1, dtype=bool)
+        _BEFORE[n].flags.writeable = False
+    return _BEFORE[n]
 
 
 def _in_order(target: np.ndarray, pose: np.ndarray, free: np.ndarray, rad: float) -> np.ndarray:

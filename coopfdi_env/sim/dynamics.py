@@ -45,7 +45,11 @@ def integrate_pose(pose: np.ndarray, v: np.ndarray, phi_dot: np.ndarray, dt_s: f
     chord = np.where(np.abs(half) > 1e-9, np.sin(half) / np.where(half == 0, 1.0, half), 1.0 - half**2 / 6)
     mid = phi + half
     step = v * dt_s * chord
-    return np.stack([x + step * np.cos(mid), y + step * np.sin(mid), phi + dphi], axis=-1)
+    out = np.empty(pose.shape)  # filled column by column: np.stack costs more than the arithmetic for a team
+    np.add(x, step * np.cos(mid), out=out[..., 0])
+    np.add(y, step * np.sin(mid), out=out[..., 1])
+    np.add(phi, dphi, out=out[..., 2])
+    return out
 
 
 def wrap_angle(angle):

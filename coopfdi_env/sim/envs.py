@@ -348,7 +348,12 @@ class CoopFDIParallelEnv(_Rendering, ParallelEnv):
 
     @draws_human_frame
     def step(self, actions):
-        obs = self.sim.step(self._commands(actions))
+        return self._step_rows(self._commands(actions))
+
+    def _step_rows(self, commands: np.ndarray):
+        """``step`` with the actions already validated and clipped: (n, 2) float64 rows in
+        ``possible_agents`` order, during an episode (the FDI adapters' way in, which checked them)."""
+        obs = self.sim.step(commands)
         agents = self.agents
         truncated = self.sim.step_count >= self.max_cycles
         rewards = {a: 0.0 for a in agents}

@@ -28,7 +28,7 @@ from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from coopfdi_env.sim.core import TeamSim
-from coopfdi_env.sim.envs import as_commands, draws_human_frame, human_core, stack_commands
+from coopfdi_env.sim.envs import CoopFDIParallelEnv, as_commands, draws_human_frame, human_core, stack_commands
 from coopfdi_env.sim.scene import OverlayView
 
 
@@ -127,11 +127,11 @@ class _Driver:
         self.feat_low, self.feat_high = layer.feature_bounds()
 
     def split(self, actions: np.ndarray) -> np.ndarray:
-        """(n, width) validated actions -> (n, inner_width) actions for the inner env."""
+        """(n, width) validated actions -> (n, inner_width) actions for the inner env, in [-1, 1]."""
         extra = actions[:, self.inner_width :] if self.layer.action_extra else None
         inner = actions[:, : self.inner_width].copy()
         inner[:, :2] = self.layer.before_step(inner[:, :2], extra)
-        return inner
+        return np.minimum(np.maximum(inner, -1.0, out=inner), 1.0, out=inner)  # as the inner env would clip them
 
     def augment(self, obs: np.ndarray) -> np.ndarray:
         """(n, d) inner observations -> (n, d + k) with this layer's features, float32."""
@@ -165,6 +165,9 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         else:
             box = inner_obs
         self._obs_spaces = {a: box for a in env.possible_agents}
+        # Validated rows go straight into a coopfdi env or adapter below (no second dict, no second
+        # check); any other wrapper in between gets the dict of actions its API expects.
+        self._inner_rows = env._step_rows if isinstance(env, (CoopFDIParallelEnv, ParallelFDIWrapper)) else None
         act = spaces.Box(-1.0, 1.0, (self._driver.width,), np.float32) if layer.action_extra else inner_act
         self._act_spaces = {a: act for a in env.possible_agents}
 
@@ -200,9 +203,16 @@ class ParallelFDIWrapper(BaseParallelWrapper):
             raise ValueError(f"actions: expected one action for each of {live}; unknown {unknown}, missing {missing}")
         if len(live) != d.n:
             raise ValueError("step() after the episode ended; call reset()")
-        rows = stack_commands(actions, live, d.width)
+        return self._step_rows(stack_commands(actions, live, d.width))
+
+    def _step_rows(self, rows: np.ndarray):
+        """``step`` with the actions validated: (n, width) rows in the agents' order."""
+        d = self._driver
         commands = d.split(rows)
-        obs, rewards, terms, truncs, infos = self.env.step({a: commands[k] for k, a in enumerate(live)})
+        if self._inner_rows is not None:
+            obs, rewards, terms, truncs, infos = self._inner_rows(commands)
+        else:
+            obs, rewards, terms, truncs, infos = self.env.step(dict(zip(self.env.agents, commands)))
         d.layer.after_step(d.sim)
         obs, infos = self._finish(obs, infos)
         return obs, rewards, terms, truncs, infos
