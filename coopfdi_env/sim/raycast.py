@@ -268,6 +268,34 @@ def _wall_alpha_exact(start: np.ndarray, end: np.ndarray, walls: _Walls) -> np.n
     return np.minimum.reduce(alpha, axis=0, initial=1.0)
 
 
+def _cone(robot: RobotParams) -> tuple[float, float]:
+    """cos and sin of the sonar cone's half angle, as ``math`` gives them."""
+    half = math.radians(robot.sonar_half_angle_deg)
+    return math.cos(half), math.sin(half)
+
+
+def _may_meet(
+    da: np.ndarray, dist: np.ndarray, r: np.ndarray, heading: np.ndarray, reach: float, cone: tuple[float, float]
+) -> np.ndarray:
+    """(S, N) bool: whether a ray of the cone could meet circle (S) from start (N): False only where
+    none can, with ``_MARGIN_M`` to spare for rounding.
+
+    ``da`` (2, S, N) is start - centre, ``dist`` its length, ``r`` (S, N) the radii (NaN: never
+    hit, so False), ``heading`` (2, N) the unit heading, ``cone`` its half angle's cos and sin. A
+    ray at angle a (|a| <= half) from the heading, of length ``reach``, meets the circle only if
+    (1) dist <= reach + r; (2) its line passes within r of the centre, and that distance is at least
+    cos(half) |lat| - sin(half) dist, lat the centre's offset across the heading; (3) the centre
+    is not behind it by more than r, and its offset along the ray is at most cos(half) along +
+    sin(half) dist, ``along`` its offset along the heading (for along < 0).
+    """
+    cos_h, sin_h = cone
+    along = -(da[0] * heading[0] + da[1] * heading[1])
+    lat = np.abs(da[0] * heading[1] - da[1] * heading[0])
+    slack = sin_h * dist
+    lim = r + _MARGIN_M
+    return (dist <= reach + lim) & (cos_h * lat - slack <= lim) & (cos_h * along + slack >= -lim)
+
+
 def sonar(
     pose: np.ndarray, pillars: np.ndarray, pillar_mask: np.ndarray, arena: ArenaParams, robot: RobotParams
 ) -> np.ndarray:
@@ -289,24 +317,37 @@ def sonar(
     end = (start + cs * cos) + cs[::-1] * sin  # (2, K, N): x + c ca - s sa, y + s ca + c sa
     delta = end - start
     start2 = start[:, 0]  # (2, N)
-    s = pillars.shape[1] + n
+    s, n_rays = pillars.shape[1] + n, end.shape[1]
     table = _circle_table(pose, pillars, pillar_mask, robot, _work("sonar circles", (3, s, n_env * n)))
     table[2][_own(pillars.shape[1], n, n_env)] = np.nan  # its own body
-    work = _work("sonar", (s + 4 + max(4 * s, 8),) + end.shape[1:])
-    u, scratch = work[: s + 4], work[s + 4 :]  # u: minus the alphas, the circles then the walls
     with np.errstate(invalid="ignore", divide="ignore"):
-        aa = _circle_roots(start, end, table, u[:s], scratch[: 4 * s].reshape((2, 2) + u[:s].shape))
-        inside = np.logical_or.reduce(np.sqrt(aa[:, 0]) - table[2] <= 0.0, axis=0)
-        d_offset = _wall_roots(start2, delta, walls, u[s:].reshape((2, 2) + delta.shape[1:]))
+        da = start - table[:2]  # (2, S, N): _circle_roots' da, so aa is its |start - centre|^2 too
+        aa = da[0] * da[0] + da[1] * da[1]
+        dist = np.sqrt(aa)
+        inside = np.logical_or.reduce(dist - table[2] <= 0.0, axis=0)
+        # Only the circles a ray of the cone could meet are cast (most lie outside the narrow cone).
+        cone = _cone(robot)
+        hits = _may_meet(da, dist, table[2], cs[:, 0] / reach, reach, cone)
+        ci, ni = np.nonzero(hits)
+        u = _work("sonar walls", (4,) + end.shape[1:])  # minus the walls' alphas
+        d_offset = _wall_roots(start2, delta, walls, u.reshape((2, 2) + delta.shape[1:]))
+        circles = np.full(start2.shape[1], -1.0)  # per start, minus the nearest circle's alpha (-1: none)
+        if ci.size:
+            roots = np.empty((1, n_rays, ci.size))
+            _circle_roots(
+                start[..., ni], end[..., ni], table[:, ci, ni][:, None], roots, np.empty((2, 2) + roots.shape)
+            )
+            np.copyto(roots, -1.0, where=roots > 0.0)  # roots behind the start (NaN, a miss, is ignored by fmax)
+            np.fmax.at(circles, ni, np.fmax.reduce(roots[0], axis=0))
     rough = np.logical_or.reduce(d_offset <= _MARGIN_M, axis=(0, 1)) | _near_corner(
-        start2, delta, walls, _MARGIN_M * reach, scratch[:8].reshape((2,) + u[s:].shape)
+        start2, delta, walls, _MARGIN_M * reach, _work("sonar corners", (2, 4) + delta.shape[1:])
     )
     if rough.any():  # a start near a face or beyond it, a ray line near a corner
         cols = np.flatnonzero(rough)
-        u[s + 1 :, :, cols] = -1.0
-        u[s][:, cols] = -_wall_alpha_exact(start[..., cols], end[..., cols], walls)
-    np.copyto(u, -1.0, where=u > 0.0)  # roots behind the start (NaN, a miss, is ignored by fmax)
-    best = np.where(inside, 0.0, -np.fmax.reduce(u, axis=(0, 1), initial=-1.0))
+        u[1:, :, cols] = -1.0
+        u[0][:, cols] = -_wall_alpha_exact(start[..., cols], end[..., cols], walls)
+    np.copyto(u, -1.0, where=u > 0.0)
+    best = np.where(inside, 0.0, -np.fmax(np.fmax.reduce(u, axis=(0, 1), initial=-1.0), circles))
     return np.maximum(best * reach - rad, 0.0).reshape(n_env, n)
 
 
