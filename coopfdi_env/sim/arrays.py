@@ -288,7 +288,9 @@ class SensorModel:
         b += bearing_rad.reshape(n_envs, n * n) * _DEG
         b *= visible.reshape(n_envs, n * n)
         if faults.present & _SENSOR_FAULTS:
-            self._apply_faults(v, wheel, faults, faults.active(time_s))
+            active = faults.active(time_s)
+            if active.any():  # none before the onsets
+                self._apply_faults(v, wheel, faults, active)
         compass = v[:, sl["compass"]]
         compass %= 360.0
         compass[compass >= 360.0] = 0.0  # -1e-17 % 360 rounds to 360

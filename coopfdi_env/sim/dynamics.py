@@ -42,7 +42,11 @@ def integrate_pose(pose: np.ndarray, v: np.ndarray, phi_dot: np.ndarray, dt_s: f
     dphi = phi_dot * dt_s
     # chord factor sin(dphi/2)/(dphi/2), written to stay exact as dphi -> 0
     half = 0.5 * dphi
-    chord = np.where(np.abs(half) > 1e-9, np.sin(half) / np.where(half == 0, 1.0, half), 1.0 - half**2 / 6)
+    big = np.abs(half) > 1e-9
+    if big.all():  # the usual case: no robot's heading holds still, no series needed
+        chord = np.sin(half) / half
+    else:
+        chord = np.where(big, np.sin(half) / np.where(half == 0, 1.0, half), 1.0 - half**2 / 6)
     mid = phi + half
     step = v * dt_s * chord
     out = np.empty(pose.shape)  # filled column by column: np.stack costs more than the arithmetic for a team

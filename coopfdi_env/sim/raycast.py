@@ -35,6 +35,11 @@ start within ``_MARGIN_M`` of a face or beyond it, or whose line passes that clo
 take chipmunk's full query (:func:`_wall_alpha_exact`). The camera needs no walls: a line of sight
 between two centres inside the arena cannot meet them.
 
+The sonar solves the quadratic only for the (circle, robot) pairs that a ray of the cone could
+meet (:func:`_may_meet`: within reach, a ray line that can pass within the circle's radius of
+its centre, the centre not behind the start; with ``_MARGIN_M`` to spare). The others cannot be
+hit, so dropping them changes no reading; with a 7.5 deg cone most pairs are dropped.
+
 The large intermediate arrays are computed in place, in work arrays kept from call to call: at
 E = 256 fresh arrays cost more in page faults than in arithmetic. So two threads must not query
 at once.

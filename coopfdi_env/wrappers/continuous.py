@@ -93,6 +93,7 @@ class ContinuousLayer(Layer):
         self._unit_rad_s = sim.robot.max_wheel_speed_rad_s
         self._eye = np.eye(len(PROBE_STATES), dtype=np.float32)
         self._state_index = {s: k for k, s in enumerate(PROBE_STATES)}
+        self._y = np.empty((sim.n, 3))
 
     def feature_bounds(self):
         return np.zeros(N_FEATURES, np.float32), np.ones(N_FEATURES, np.float32)
@@ -107,7 +108,9 @@ class ContinuousLayer(Layer):
 
     def after_step(self, sim) -> None:
         m = sim.last
-        y = np.column_stack([m.rate_rad_s, m.encoders_rad_s])
+        y = self._y  # the bank's measurement rows [rate, right encoder, left encoder]
+        y[:, 0] = m.rate_rad_s
+        y[:, 1:] = m.encoders_rad_s
         self.detector.step(y, sim.commands_rad_s, self._request)
 
     def report(self, i: int) -> dict:

@@ -5,9 +5,10 @@ in the space of ``build_space`` with one kinematic disc per robot, in pymunk gro
 its own rays pass through it. Every reading must be identical, bit for bit (the same dtype, shape and
 bytes), not close: on random scenes, and on the cases where a closed form could slip: robots at
 the walls and in the corners facing them, a ray grazing a corner, robots touching pillars and each
-other, a peer at the edge of the sonar cone, a third robot or a pillar on the line of sight, ray
-starts inside a shape or beyond a wall. The camera's cases keep the robots' centres inside the
-arena (``raycast.camera`` has no walls: they cannot block a line of sight between two of them).
+other, a peer at the edge of the sonar cone or at the far end of a ray, a third robot or a pillar
+on the line of sight, ray starts inside a shape or beyond a wall. The camera's cases keep the
+robots' centres inside the arena (``raycast.camera`` has no walls: they cannot block a line of
+sight between two of them).
 """
 
 import math
@@ -108,6 +109,10 @@ def _hard_case(kind: str, rng: np.random.Generator) -> tuple[ArenaParams, Layout
         distance = rng.uniform(2 * RAD + 0.01, 3.0)
         edge = rng.choice([-1, 1]) * (HALF + math.asin(RAD / distance)) + rng.choice(tiny)
         poses[j, :2] = poses[i, :2] + distance * _unit(poses[i, 2] + edge)
+    elif kind == "range edge":  # a peer at the far end of a ray, just within reach or just beyond it
+        reach = RAD + ROBOT.sonar_range_m
+        distance = reach + RAD + rng.choice(tiny + [-RAD, float(rng.uniform(-0.05, 0.05))])
+        poses[j, :2] = poses[i, :2] + distance * _unit(poses[i, 2] + rng.choice(RAY_OFFSETS) + rng.choice(tiny))
     elif kind == "third robot":  # robot k on or beside the line of sight from i to j
         direction = poses[j, :2] - poses[i, :2]
         length = rng.uniform(4 * RAD + 0.05, 3.3)
@@ -134,7 +139,17 @@ def _hard_case(kind: str, rng: np.random.Generator) -> tuple[ArenaParams, Layout
     return arena, layout, poses
 
 
-KINDS = ["wall", "corner", "pillar", "cone edge", "third robot", "pillar on the line", "touching robots", "anywhere"]
+KINDS = [
+    "wall",
+    "corner",
+    "pillar",
+    "cone edge",
+    "third robot",
+    "pillar on the line",
+    "touching robots",
+    "anywhere",
+    "range edge",
+]
 
 
 @pytest.mark.parametrize("kind", KINDS)
