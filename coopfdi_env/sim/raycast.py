@@ -286,12 +286,12 @@ def _may_meet(
     none can, with ``_MARGIN_M`` to spare for rounding.
 
     ``da`` (2, S, N) is start - centre, ``dist`` its length, ``r`` (S, N) the radii (NaN: never
-    hit, so False), ``heading`` (2, N) the unit heading, ``cone`` its half angle's cos and sin. A
-    ray at angle a (|a| <= half) from the heading, of length ``reach``, meets the circle only if
-    (1) dist <= reach + r; (2) its line passes within r of the centre, and that distance is at least
-    cos(half) |lat| - sin(half) dist, lat the centre's offset across the heading; (3) the centre
-    is not behind it by more than r, and its offset along the ray is at most cos(half) along +
-    sin(half) dist, ``along`` its offset along the heading (for along < 0).
+    hit, so False), ``heading`` (2, N) the unit heading, ``cone`` the cos and sin of its half
+    angle. With ``along`` and ``lat`` the centre's offsets along and across the heading, a ray at
+    angle |a| <= half of length ``reach`` meets the circle only if (1) dist <= reach + r; (2) its
+    line passes within r of the centre, a distance of at least cos(half) |lat| - sin(half) dist;
+    (3) the centre lies no more than r behind the start along the ray, an offset of at most
+    cos(half) along + sin(half) dist where along < 0 (and where along >= 0 the bound holds anyway).
     """
     cos_h, sin_h = cone
     along = -(da[0] * heading[0] + da[1] * heading[1])
@@ -317,7 +317,8 @@ def sonar(
     cos, sin = _rays(robot)
     flat = pose.reshape(-1, 3)
     heading = flat[:, 2].tolist()
-    cs = reach * np.array([list(map(math.cos, heading)), list(map(math.sin, heading))])[:, None]  # (2, 1, N)
+    unit = np.array([list(map(math.cos, heading)), list(map(math.sin, heading))])  # (2, N)
+    cs = reach * unit[:, None]  # (2, 1, N)
     start = flat[:, :2].T[:, None]  # (2, 1, N)
     end = (start + cs * cos) + cs[::-1] * sin  # (2, K, N): x + c ca - s sa, y + s ca + c sa
     delta = end - start
@@ -330,9 +331,8 @@ def sonar(
         aa = da[0] * da[0] + da[1] * da[1]
         dist = np.sqrt(aa)
         inside = np.logical_or.reduce(dist - table[2] <= 0.0, axis=0)
-        # Only the circles a ray of the cone could meet are cast (most lie outside the narrow cone).
-        cone = _cone(robot)
-        hits = _may_meet(da, dist, table[2], cs[:, 0] / reach, reach, cone)
+        # only the circles a ray of the cone could meet are cast (most lie outside the narrow cone)
+        hits = _may_meet(da, dist, table[2], unit, reach, _cone(robot))
         ci, ni = np.nonzero(hits)
         u = _work("sonar walls", (4,) + end.shape[1:])  # minus the walls' alphas
         d_offset = _wall_roots(start2, delta, walls, u.reshape((2, 2) + delta.shape[1:]))
@@ -351,7 +351,7 @@ def sonar(
         cols = np.flatnonzero(rough)
         u[1:, :, cols] = -1.0
         u[0][:, cols] = -_wall_alpha_exact(start[..., cols], end[..., cols], walls)
-    np.copyto(u, -1.0, where=u > 0.0)
+    np.copyto(u, -1.0, where=u > 0.0)  # walls the ray moves away from
     best = np.where(inside, 0.0, -np.fmax(np.fmax.reduce(u, axis=(0, 1), initial=-1.0), circles))
     return np.maximum(best * reach - rad, 0.0).reshape(n_env, n)
 

@@ -14,6 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 import coopfdi_env
 from coopfdi_env.control.meeting import MeetingPolicy
@@ -205,6 +206,27 @@ def test_composes_with_continuous_fdi(order, probe):
     )
     assert np.allclose(obs["robot_0"][coop][:8].reshape(2, 4).sum(axis=1), 1.0)
     parallel_api_test(env, num_cycles=100)
+
+
+class _Passthrough(BaseParallelWrapper):
+    """A foreign PettingZoo wrapper: the adapters above it must use its dict API."""
+
+    def step(self, actions):
+        self.calls += 1
+        return super().step(actions)
+
+
+@pytest.mark.parametrize("probe", ["auto", "policy"])
+def test_a_foreign_wrapper_between_the_layers_gets_dicts_and_changes_nothing(probe):
+    """The adapters pass validated rows straight into a coopfdi env or adapter below them, and the
+    dict of actions into anything else: the episode is the same either way, bit for bit."""
+    direct = CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env(), probe=probe, observe=True), observe=True)
+    inner = _Passthrough(coopfdi_env.parallel_env())
+    middle = _Passthrough(ContinuousFDI(inner, probe=probe, observe=True))
+    inner.calls = middle.calls = 0
+    through = CooperativeFDI(middle, observe=True)
+    assert same(rollout(direct, 4, 650), rollout(through, 4, 650))
+    assert inner.calls == middle.calls == 650
 
 
 def test_composes_on_gym_in_both_orders():
