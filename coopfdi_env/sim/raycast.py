@@ -169,7 +169,8 @@ def pillar_arrays(
 
 def _math(fn, *args: np.ndarray) -> np.ndarray:
     """The ``math`` function ``fn`` element by element, as the scalar code calls it."""
-    return np.array(list(map(fn, *(a.ravel().tolist() for a in args)))).reshape(args[0].shape)
+    values = map(fn, *(a.ravel().tolist() for a in args))
+    return np.fromiter(values, np.float64, count=args[0].size).reshape(args[0].shape)
 
 
 def _circle_table(
@@ -316,8 +317,7 @@ def sonar(
     walls = _walls(arena)
     cos, sin = _rays(robot)
     flat = pose.reshape(-1, 3)
-    heading = flat[:, 2].tolist()
-    unit = np.array([list(map(math.cos, heading)), list(map(math.sin, heading))])  # (2, N)
+    unit = np.stack([_math(math.cos, flat[:, 2]), _math(math.sin, flat[:, 2])])  # (2, N)
     cs = reach * unit[:, None]  # (2, 1, N)
     start = flat[:, :2].T[:, None]  # (2, 1, N)
     end = (start + cs * cos) + cs[::-1] * sin  # (2, K, N): x + c ca - s sa, y + s ca + c sa
