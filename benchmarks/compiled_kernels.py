@@ -1,25 +1,27 @@
-"""What a compiled kernel would give: ``kinematic_step`` as one numba loop, against the array code.
+"""What compiled kernels would give: two parts of the step as numba loops, against the array code.
 
     pip install numba     # not a dependency of coopfdi: this script measures whether it should be
-    python benchmarks/compiled_kinematic.py [--batches 300] [--json out.json]
+    python benchmarks/compiled_kernels.py [--batches 300] [--json out.json]
 
 Issue 20's last two bars (3x VMAS at E = 256, the scalar env with both layers at 1.5x MPE2) are
 out of reach of NumPy array code: at E = 1 a NumPy call costs 1-2 us whatever it computes, and the
-step makes about 300 of them (docs/batched.md). This script measures one part, the kinematic
-plant's step, written as a loop over teams and robots that numba compiles, with the array code's
-arithmetic in the array code's order:
+step makes about 300 of them (docs/batched.md). This script writes two parts of the step as loops
+that numba compiles, with the array code's arithmetic in the array code's order: the kinematic
+plant's step (``coopfdi_env.sim.arrays.kinematic_step``) and layer 1's posterior with its
+probability floor (``coopfdi_env.fdi.posterior.posterior_probabilities``), and measures:
 
-1. **Equal?** On ``--batches`` random batches of 64 teams (poses anywhere in the arena, wheels
+1. **Equal?** On ``--batches`` random inputs each, the kernels' outputs against the library's,
+   byte for byte. The kinematic step: batches of 64 teams, poses anywhere in the arena, wheels
    at random with some locked or slipping, pillars masked at random, so that many robots are
-   blocked), the kernel's pose, wheel speeds and blocked flags against
-   ``coopfdi_env.sim.arrays.kinematic_step``'s, byte for byte.
-2. **Faster?** ``timeit`` of both at E = 1, 256 and 1,024 (best of 3 x 200 calls).
-3. **In the env?** The scalar env with both layers (kinematic plant) and MPE2 ``simple_spread``,
-   timed as ``benchmarks/batched.py`` times them, with the library's ``kinematic_step`` and then
-   with the kernel in its place (patched in this process only).
+   blocked. The posterior: 768 robots, log-likelihoods from -1e4 to +10 (most hypotheses end
+   on the floor, as in a fault), log-priors from the floor's log to 0.
+2. **Faster?** ``timeit`` of each at one team (3 robots) and at E = 256 and 1,024 teams.
+3. **In the env?** The scalar env with both layers (kinematic plant) beside MPE2
+   ``simple_spread``, timed as ``benchmarks/batched.py`` times them: with the library's code,
+   with the kinematic kernel in its place, and with both kernels (patched in this process only).
 
-The kernel here is a measurement, not a second implementation for the library: adopting numba
-would mean replacing the array code with it (one implementation), a decision for the team.
+The kernels here are a measurement, not second implementations for the library: adopting numba
+would mean replacing the array code with them (one implementation), a decision for the team.
 """
 
 from __future__ import annotations
@@ -34,9 +36,11 @@ import numba
 import numpy as np
 
 import coopfdi_env
+import coopfdi_env.fdi.bank as bank
 import coopfdi_env.sim.batched as sim_batched
 import coopfdi_env.sim.plants as plants
 from coopfdi_env.cli.bench import _time_parallel, mpe2_spread
+from coopfdi_env.fdi.posterior import posterior_probabilities
 from coopfdi_env.sim.arrays import kinematic_step
 from coopfdi_env.sim.config import ArenaParams, RobotParams
 from coopfdi_env.sim.dynamics import motor_pole
@@ -107,6 +111,44 @@ def compiled_step(pose, wheel, u, transmit, locked, pole, robot, arena, dt_s, pi
     )  # fmt: skip
 
 
+@numba.njit(cache=True)
+def _posterior(log_prior, log_likelihood, floor):
+    n, m = log_prior.shape
+    p, log_p = np.empty((n, m)), np.empty((n, m))
+    w, ws = np.empty(m), np.empty(m)
+    for r in range(n):
+        top = -np.inf
+        for k in range(m):
+            w[k] = log_prior[r, k] + log_likelihood[r, k]
+            top = max(top, w[k])  # as np.maximum.reduce: no NaN here
+        for k in range(m):
+            w[k] = math.exp(w[k] - top)
+            ws[k] = w[k]
+        ws.sort()
+        scale, acc = np.inf, 0.0
+        for k in range(m - 1, -1, -1):  # the running sum from the largest weight down, as the array code's
+            acc += ws[k]
+            scale = min(scale, (1.0 - k * floor) / acc)
+        for k in range(m):
+            p[r, k] = max(w[k] * scale, floor)
+            log_p[r, k] = math.log(p[r, k])
+    return p, log_p
+
+
+def compiled_posterior(log_prior, log_likelihood, floor):
+    """``posterior_probabilities``'s signature over the kernel."""
+    return _posterior(np.asarray(log_prior, dtype=np.float64), np.asarray(log_likelihood, dtype=np.float64), floor)
+
+
+def random_posterior(rng: np.random.Generator, n: int) -> tuple:
+    floor = 1e-4
+    log_prior = rng.uniform(math.log(floor), 0.0, (n, 8))
+    log_likelihood = np.where(
+        rng.random((n, 8)) < 0.5, rng.uniform(-1e4, 10.0, (n, 8)), rng.uniform(-5.0, 10.0, (n, 8))
+    )
+    return log_prior, log_likelihood, floor
+
+
 def random_state(rng: np.random.Generator, n_env: int) -> tuple:
     uniform = rng.uniform
     pose = np.stack([uniform(0.05, 3.95, (n_env, 3)), uniform(0.05, 3.95, (n_env, 3)), uniform(-4, 4, (n_env, 3))], -1)
@@ -129,20 +171,38 @@ def equal(batches: int) -> dict:
         ours, theirs = kinematic_step(*args), compiled_step(*args)
         differ += sum(a.dtype != b.dtype or a.tobytes() != b.tobytes() for a, b in zip(ours, theirs))
         blocked += int(ours[2].sum())
-    return {"batches": batches, "outputs_differing": differ, "blocked_robots": blocked}
+    p_differ = floored = 0
+    for _ in range(batches):
+        args = random_posterior(rng, 768)
+        ours, theirs = posterior_probabilities(*args), compiled_posterior(*args)
+        p_differ += sum(a.dtype != b.dtype or a.tobytes() != b.tobytes() for a, b in zip(ours, theirs))
+        floored += int((ours[0] == args[2]).sum())
+    return {
+        "kinematic": {"batches": batches, "outputs_differing": differ, "blocked_robots": blocked},
+        "posterior": {"batches": batches, "outputs_differing": p_differ, "floored_entries": floored},
+    }
+
+
+def _best_us(f, args) -> float:
+    return min(timeit.repeat(lambda: f(*args), number=200, repeat=3)) / 200 * 1e6
 
 
 def speed() -> dict:
     rng = np.random.default_rng(1)
-    out = {}
+    out: dict = {"kinematic": {}, "posterior": {}}
     for n_env in (1, 256, 1024):
         args = random_state(rng, n_env)
-        t = [
-            min(timeit.repeat(lambda f=f, a=args: f(*a), number=200, repeat=3)) / 200 * 1e6
-            for f in (kinematic_step, compiled_step)
-        ]
-        out[n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
+        t = _best_us(kinematic_step, args), _best_us(compiled_step, args)
+        out["kinematic"][n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
+        args = random_posterior(rng, 3 * n_env)
+        t = _best_us(posterior_probabilities, args), _best_us(compiled_posterior, args)
+        out["posterior"][n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
     return out
+
+
+def _patch(kinematic, posterior) -> None:
+    plants.kinematic_step = sim_batched.kinematic_step = kinematic
+    bank.posterior_probabilities = posterior
 
 
 def in_env() -> dict:
@@ -151,14 +211,22 @@ def in_env() -> dict:
         return coopfdi_env.CooperativeFDI(coopfdi_env.ContinuousFDI(base, probe="auto"))
 
     spread = mpe2_spread()
-    rates: dict[str, list[float]] = {"library": [], "compiled": [], "mpe2": []}
-    for _ in range(3):  # interleaved, medians
-        for name, step in (("library", kinematic_step), ("compiled", compiled_step)):
-            plants.kinematic_step = sim_batched.kinematic_step = step
-            rates[name].append(_time_parallel(both_layers(), 6000, 0))
-        plants.kinematic_step = sim_batched.kinematic_step = kinematic_step
-        if spread is not None:
-            rates["mpe2"].append(_time_parallel(spread[1].parallel_env(N=3, continuous_actions=True), 6000, 0))
+    variants = {
+        "library": (kinematic_step, posterior_probabilities),
+        "kinematic kernel": (compiled_step, posterior_probabilities),
+        "both kernels": (compiled_step, compiled_posterior),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in [*variants, "mpe2"]}
+    try:
+        for _ in range(3):  # interleaved, medians
+            for name, parts in variants.items():
+                _patch(*parts)
+                rates[name].append(_time_parallel(both_layers(), 6000, 0))
+            _patch(kinematic_step, posterior_probabilities)
+            if spread is not None:
+                rates["mpe2"].append(_time_parallel(spread[1].parallel_env(N=3, continuous_actions=True), 6000, 0))
+    finally:
+        _patch(kinematic_step, posterior_probabilities)
     med = {k: statistics.median(v) for k, v in rates.items() if v}
     return {k: {"steps_per_s": v, "x_mpe2": v / med["mpe2"] if "mpe2" in med else None} for k, v in med.items()}
 
@@ -169,17 +237,22 @@ def main() -> None:
     parser.add_argument("--json")
     args = parser.parse_args()
     compiled_step(*random_state(np.random.default_rng(2), 1))  # compile (or load the cache) before timing
+    compiled_posterior(*random_posterior(np.random.default_rng(2), 3))
     result = {"equal": equal(args.batches), "speed": speed(), "env": in_env()}
-    e = result["equal"]
-    print(
-        f"equal: {e['outputs_differing']} outputs differ over {e['batches']} batches of 64 teams ({e['blocked_robots']} blocked robots)"
-    )
-    for n_env, s in result["speed"].items():
-        print(f"E = {n_env:5d}: array code {s['numpy_us']:8.1f} us, numba {s['numba_us']:7.1f} us, x{s['ratio']:.1f}")
-    labels = {"library": "scalar env, both layers, the array code", "compiled": "scalar env, both layers, the kernel"}
-    for name, s in result["env"].items():
-        ratio = "" if s["x_mpe2"] is None else f"  {s['x_mpe2']:.2f} x MPE2"
-        print(f"{labels.get(name, 'MPE2 simple_spread, N=3'):42s} {s['steps_per_s']:7.0f} steps/s{ratio}")
+    k, p = result["equal"]["kinematic"], result["equal"]["posterior"]
+    print(f"kinematic step: {k['outputs_differing']} outputs differ over {k['batches']} batches of 64 teams", end=" ")
+    print(f"({k['blocked_robots']} blocked robots)")
+    print(f"posterior: {p['outputs_differing']} outputs differ over {p['batches']} batches of 768 robots", end=" ")
+    print(f"({p['floored_entries']} entries on the floor)")
+    for part, rows in result["speed"].items():
+        for n_env, t in rows.items():
+            print(
+                f"{part:9s} E = {n_env:4d}: array code {t['numpy_us']:8.1f} us, numba {t['numba_us']:7.1f} us, x{t['ratio']:.1f}"
+            )
+    for name, t in result["env"].items():
+        label = "MPE2 simple_spread, N=3" if name == "mpe2" else f"scalar env, both layers, {name}"
+        ratio = "" if t["x_mpe2"] is None else f"  {t['x_mpe2']:.2f} x MPE2"
+        print(f"{label:44s} {t['steps_per_s']:7.0f} steps/s{ratio}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)
