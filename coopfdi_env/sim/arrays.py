@@ -206,7 +206,10 @@ class Measurements:
 
     def team(self, k: int) -> Measurements:
         """Team k's readings of a batch, without the env axis (views)."""
-        return Measurements(*(getattr(self, f)[k] for f in self.__dataclass_fields__))
+        return Measurements(
+            self.encoders_rad_s[k], self.rate_rad_s[k], self.compass_deg[k], self.sonar_m[k],
+            self.visible[k], self.bearing_deg[k], self.range_m[k],
+        )  # fmt: skip
 
 
 class SensorModel:

@@ -214,7 +214,8 @@ class TeamSim:
         return self.observations()
 
     def _apply_actuator_faults(self) -> None:
-        active = sum(1 for spec in self.faults if self.time_s >= spec.onset_s)
+        now = self.time_s
+        active = sum(1 for spec in self.faults if now >= spec.onset_s)
         if active == self._n_active:
             return  # nothing has started since the last step
         self._n_active = active

@@ -125,9 +125,13 @@ class _Driver:
         self.n, self.inner_width = self.sim.n, inner_width
         self.width = inner_width + layer.action_extra
         self.feat_low, self.feat_high = layer.feature_bounds()
+        # a layer that neither adds action components nor adjusts the commands passes them on as they are
+        self._passes = not layer.action_extra and type(layer).before_step is Layer.before_step
 
     def split(self, actions: np.ndarray) -> np.ndarray:
         """(n, width) validated actions -> (n, inner_width) actions for the inner env, in [-1, 1]."""
+        if self._passes:
+            return actions
         extra = actions[:, self.inner_width :] if self.layer.action_extra else None
         inner = actions[:, : self.inner_width].copy()
         inner[:, :2] = self.layer.before_step(inner[:, :2], extra)
