@@ -41,9 +41,10 @@ import coopfdi_env.sim.batched as sim_batched
 import coopfdi_env.sim.plants as plants
 from coopfdi_env.cli.bench import _time_parallel, mpe2_spread
 from coopfdi_env.fdi.posterior import posterior_probabilities
-from coopfdi_env.sim.arrays import kinematic_step
-from coopfdi_env.sim.config import ArenaParams, RobotParams
+from coopfdi_env.sim.arrays import FaultTable, Measurements, SensorModel, kinematic_step
+from coopfdi_env.sim.config import ArenaParams, RobotParams, noise_preset
 from coopfdi_env.sim.dynamics import motor_pole
+from coopfdi_env.sim.faults import FAULTS
 
 ROBOT, ARENA, DT_S = RobotParams(), ArenaParams(), 0.1
 POLE = motor_pole(DT_S, ROBOT.motor_time_constant_s)
@@ -140,6 +141,72 @@ def compiled_posterior(log_prior, log_likelihood, floor):
     return _posterior(np.asarray(log_prior, dtype=np.float64), np.asarray(log_likelihood, dtype=np.float64), floor)
 
 
+@numba.njit(cache=True)
+def _sensors(time_s, pose, wheel, sonar_m, visible, bearing_rad, code, onset, magnitude, v, z, prev, fresh, c, limits):
+    """``SensorModel.read``'s arithmetic in its order; ``c`` = (deg, range_per_m, range_limit, rate_gain),
+    ``limits`` (3, size) = the buffer's noise scale, low and high; ``prev`` with a NaN first entry
+    stands for None; ``v`` (E, size) becomes the readings, as there."""
+    n_env, n = pose.shape[0], pose.shape[1]
+    deg, range_per_m, range_limit, rate_gain = c[0], c[1], c[2], c[3]
+    rng_m = np.empty((n_env, n, n))
+    for e in range(n_env):
+        for k in range(v.shape[1]):
+            v[e, k] *= limits[0, k]
+        for i in range(n):
+            v[e, 2 * i] += wheel[e, i, 0]
+            v[e, 2 * i + 1] += wheel[e, i, 1]
+            v[e, 3 * n + i] += pose[e, i, 2] * deg
+            v[e, 4 * n + i] += sonar_m[e, i]
+        for i in range(n):
+            for j in range(n):
+                d = math.hypot(pose[e, i, 0] - pose[e, j, 0], pose[e, i, 1] - pose[e, j, 1])
+                r = range_per_m * d * z[e, i, j]
+                r = min(max((r + 1.0) * d, 0.0), range_limit)
+                seen = 1.0 if visible[e, i, j] else 0.0
+                rng_m[e, i, j] = r * seen
+                b = 5 * n + i * n + j
+                v[e, b] = (v[e, b] + bearing_rad[e, i, j] * deg) * seen
+        for i in range(n):
+            if onset[e, i] <= time_s[e]:  # the fault has started
+                f = code[e, i]
+                if f == 5 or f == 6:  # an encoder reading zero keeps its noise
+                    v[e, 2 * i + f - 5] = v[e, 2 * i + f - 5] - wheel[e, i, f - 5]
+                elif f == 7:
+                    v[e, 4 * n + i] = v[e, 4 * n + i] + magnitude[e, i]
+                elif f == 8:
+                    v[e, 4 * n + i] = magnitude[e, i]
+                elif f == 9:
+                    v[e, 3 * n + i] = v[e, 3 * n + i] + magnitude[e, i]
+                elif f == 10:
+                    v[e, 3 * n + i] = magnitude[e, i]
+        for i in range(n):
+            h = v[e, 3 * n + i] % 360.0
+            v[e, 3 * n + i] = 0.0 if h >= 360.0 else h
+            if not math.isnan(prev[0, 0]) and not fresh[e]:
+                turned = (v[e, 3 * n + i] - prev[e, i] + 180.0) % 360.0 - 180.0
+                v[e, 2 * n + i] = v[e, 2 * n + i] + turned * rate_gain
+        for k in range(v.shape[1]):
+            v[e, k] = max(min(v[e, k], limits[2, k]), limits[1, k])
+    return rng_m
+
+
+def compiled_read(model, time_s, pose, wheel, sonar_m, visible, bearing_rad, faults, v, z, prev_compass, fresh=None):
+    """``SensorModel.read``'s signature over the kernel."""
+    n_env, n, sl = pose.shape[0], model.n, model.slices
+    prev = np.full((1, 1), np.nan) if prev_compass is None else np.asarray(prev_compass, dtype=np.float64)
+    fresh = np.zeros(n_env, bool) if fresh is None else fresh
+    c = np.array([180.0 / math.pi, model._range_per_m, model.range_limit, model._rate_gain])
+    limits = np.stack([model._scale, model._low, model._high])
+    rng_m = _sensors(
+        np.asarray(time_s, dtype=np.float64), pose, wheel, sonar_m, visible, bearing_rad,
+        faults.code, faults.onset_s, faults.magnitude, v, z, prev, fresh, c, limits,
+    )  # fmt: skip
+    return Measurements(
+        v[:, sl["enc"]].reshape(n_env, n, 2), v[:, sl["rate"]], v[:, sl["compass"]], v[:, sl["sonar"]],
+        visible, v[:, sl["bearing"]].reshape(n_env, n, n), rng_m,
+    )  # fmt: skip
+
+
 def random_posterior(rng: np.random.Generator, n: int) -> tuple:
     floor = 1e-4
     log_prior = rng.uniform(math.log(floor), 0.0, (n, 8))
@@ -147,6 +214,26 @@ def random_posterior(rng: np.random.Generator, n: int) -> tuple:
         rng.random((n, 8)) < 0.5, rng.uniform(-1e4, 10.0, (n, 8)), rng.uniform(-5.0, 10.0, (n, 8))
     )
     return log_prior, log_likelihood, floor
+
+
+def random_sensor_inputs(rng: np.random.Generator, model: SensorModel, n_env: int) -> tuple:
+    """Readings' inputs for ``n_env`` teams, with a sensor or wheel fault on some robots, some started."""
+    n, uniform = model.n, rng.uniform
+    pose = np.stack([uniform(0, 4, (n_env, n)), uniform(0, 4, (n_env, n)), uniform(-7, 7, (n_env, n))], -1)
+    visible = rng.random((n_env, n, n)) < 0.5
+    code = np.where(rng.random((n_env, n)) < 0.5, rng.integers(0, len(FAULTS), (n_env, n)), -1).astype(np.int16)
+    faults = FaultTable(code, np.where(code >= 0, uniform(0, 30, (n_env, n)), np.inf), uniform(-5, 360, (n_env, n)))
+    prev = None if rng.random() < 0.1 else uniform(0, 360, (n_env, n))
+    fresh = None if rng.random() < 0.5 else rng.random(n_env) < 0.2
+    return (
+        uniform(0, 30, n_env), pose, uniform(-25, 25, (n_env, n, 2)), uniform(0, 3, (n_env, n)), visible,
+        np.where(visible, uniform(-0.6, 0.6, (n_env, n, n)), 0.0), faults,
+        rng.standard_normal((n_env, model.size)), rng.standard_normal((n_env, n, n)), prev, fresh,
+    )  # fmt: skip
+
+
+def _copied(args: tuple) -> tuple:
+    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
 
 
 def random_state(rng: np.random.Generator, n_env: int) -> tuple:
@@ -177,9 +264,21 @@ def equal(batches: int) -> dict:
         ours, theirs = posterior_probabilities(*args), compiled_posterior(*args)
         p_differ += sum(a.dtype != b.dtype or a.tobytes() != b.tobytes() for a, b in zip(ours, theirs))
         floored += int((ours[0] == args[2]).sum())
+    model = SensorModel(ROBOT, noise_preset("paper_layer1"), DT_S, 3)
+    s_differ = faulty = 0
+    for _ in range(batches):
+        args = random_sensor_inputs(rng, model, 64)
+        ours, theirs = model.read(*_copied(args)), compiled_read(model, *_copied(args))
+        s_differ += sum(
+            getattr(ours, f).tobytes() != getattr(theirs, f).tobytes()
+            or getattr(ours, f).dtype != getattr(theirs, f).dtype
+            for f in Measurements.__dataclass_fields__
+        )
+        faulty += int((args[6].code >= 0).sum())
     return {
         "kinematic": {"batches": batches, "outputs_differing": differ, "blocked_robots": blocked},
         "posterior": {"batches": batches, "outputs_differing": p_differ, "floored_entries": floored},
+        "sensors": {"batches": batches, "outputs_differing": s_differ, "faulty_robots": faulty},
     }
 
 
@@ -189,8 +288,12 @@ def _best_us(f, args) -> float:
 
 def speed() -> dict:
     rng = np.random.default_rng(1)
-    out: dict = {"kinematic": {}, "posterior": {}}
+    out: dict = {"kinematic": {}, "posterior": {}, "sensors": {}}
+    model = SensorModel(ROBOT, noise_preset("paper_layer1"), DT_S, 3)
     for n_env in (1, 256, 1024):
+        args = random_sensor_inputs(rng, model, n_env)  # (v is overwritten call after call: the timing holds)
+        t = _best_us(model.read, args), _best_us(lambda *a: compiled_read(model, *a), args)
+        out["sensors"][n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
         args = random_state(rng, n_env)
         t = _best_us(kinematic_step, args), _best_us(compiled_step, args)
         out["kinematic"][n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
@@ -200,9 +303,17 @@ def speed() -> dict:
     return out
 
 
-def _patch(kinematic, posterior) -> None:
+_LIBRARY_READ = SensorModel.read
+
+
+def _kernel_read(self, *args, **kwargs):
+    return compiled_read(self, *args, **kwargs)
+
+
+def _patch(kinematic, posterior, read=_LIBRARY_READ) -> None:
     plants.kinematic_step = sim_batched.kinematic_step = kinematic
     bank.posterior_probabilities = posterior
+    SensorModel.read = read
 
 
 def in_env() -> dict:
@@ -214,7 +325,8 @@ def in_env() -> dict:
     variants = {
         "library": (kinematic_step, posterior_probabilities),
         "kinematic kernel": (compiled_step, posterior_probabilities),
-        "both kernels": (compiled_step, compiled_posterior),
+        "kinematic + posterior": (compiled_step, compiled_posterior),
+        "all three kernels": (compiled_step, compiled_posterior, _kernel_read),
     }
     rates: dict[str, list[float]] = {name: [] for name in [*variants, "mpe2"]}
     try:
@@ -228,7 +340,29 @@ def in_env() -> dict:
     finally:
         _patch(kinematic_step, posterior_probabilities)
     med = {k: statistics.median(v) for k, v in rates.items() if v}
-    return {k: {"steps_per_s": v, "x_mpe2": v / med["mpe2"] if "mpe2" in med else None} for k, v in med.items()}
+    traces = []  # the env with all three kernels is the library's env, step for step
+    for parts in (variants["library"], variants["all three kernels"]):
+        _patch(*parts)
+        traces.append(_trace(both_layers(), 1500))
+    _patch(kinematic_step, posterior_probabilities)
+    med["same_trace"] = traces[0] == traces[1]
+    same = med.pop("same_trace")
+    out = {k: {"steps_per_s": v, "x_mpe2": v / med["mpe2"] if "mpe2" in med else None} for k, v in med.items()}
+    return {"rates": out, "same_trace_with_all_kernels": bool(same)}
+
+
+def _trace(env, steps: int) -> bytes:
+    """The bytes of every observation, probability and diagnosis of ``steps`` seeded random steps."""
+    rng = np.random.default_rng(5)
+    obs, infos = env.reset(seed=11)
+    parts = []
+    for _ in range(steps):
+        if not env.agents:
+            obs, infos = env.reset()
+        obs, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents})
+        for a in obs:
+            parts += [obs[a].tobytes(), repr(infos[a]).encode()]
+    return b"".join(parts)
 
 
 def main() -> None:
@@ -238,6 +372,8 @@ def main() -> None:
     args = parser.parse_args()
     compiled_step(*random_state(np.random.default_rng(2), 1))  # compile (or load the cache) before timing
     compiled_posterior(*random_posterior(np.random.default_rng(2), 3))
+    warm = SensorModel(ROBOT, noise_preset("paper_layer1"), DT_S, 3)
+    compiled_read(warm, *random_sensor_inputs(np.random.default_rng(2), warm, 1))
     result = {"equal": equal(args.batches), "speed": speed(), "env": in_env()}
     k, p = result["equal"]["kinematic"], result["equal"]["posterior"]
     print(f"kinematic step: {k['outputs_differing']} outputs differ over {k['batches']} batches of 64 teams", end=" ")
@@ -249,7 +385,13 @@ def main() -> None:
             print(
                 f"{part:9s} E = {n_env:4d}: array code {t['numpy_us']:8.1f} us, numba {t['numba_us']:7.1f} us, x{t['ratio']:.1f}"
             )
-    for name, t in result["env"].items():
+    z = result["equal"]["sensors"]
+    print(f"sensor model: {z['outputs_differing']} outputs differ over {z['batches']} batches of 64 teams", end=" ")
+    print(f"({z['faulty_robots']} robots with a fault)")
+    print(
+        "the env with all three kernels gives the library's 1,500 steps:", result["env"]["same_trace_with_all_kernels"]
+    )
+    for name, t in result["env"]["rates"].items():
         label = "MPE2 simple_spread, N=3" if name == "mpe2" else f"scalar env, both layers, {name}"
         ratio = "" if t["x_mpe2"] is None else f"  {t['x_mpe2']:.2f} x MPE2"
         print(f"{label:44s} {t['steps_per_s']:7.0f} steps/s{ratio}")
