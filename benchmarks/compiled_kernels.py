@@ -1,24 +1,29 @@
-"""What compiled kernels would give: two parts of the step as numba loops, against the array code.
+"""What compiled kernels would give: three parts of the step as numba loops, against the array code.
 
     pip install numba     # not a dependency of coopfdi: this script measures whether it should be
     python benchmarks/compiled_kernels.py [--batches 300] [--json out.json]
 
 Issue 20's last two bars (3x VMAS at E = 256, the scalar env with both layers at 1.5x MPE2) are
 out of reach of NumPy array code: at E = 1 a NumPy call costs 1-2 us whatever it computes, and the
-step makes about 300 of them (docs/batched.md). This script writes two parts of the step as loops
-that numba compiles, with the array code's arithmetic in the array code's order: the kinematic
-plant's step (``coopfdi_env.sim.arrays.kinematic_step``) and layer 1's posterior with its
-probability floor (``coopfdi_env.fdi.posterior.posterior_probabilities``), and measures:
+step makes about 300 of them (docs/batched.md). This script writes three parts of the step as
+loops that numba compiles, with the array code's arithmetic in the array code's order: the
+kinematic plant's step (``coopfdi_env.sim.arrays.kinematic_step``), layer 1's posterior with its
+probability floor (``coopfdi_env.fdi.posterior.posterior_probabilities``) and the sensor model
+(``coopfdi_env.sim.arrays.SensorModel.read``), and measures:
 
 1. **Equal?** On ``--batches`` random inputs each, the kernels' outputs against the library's,
    byte for byte. The kinematic step: batches of 64 teams, poses anywhere in the arena, wheels
    at random with some locked or slipping, pillars masked at random, so that many robots are
    blocked. The posterior: 768 robots, log-likelihoods from -1e4 to +10 (most hypotheses end
-   on the floor, as in a fault), log-priors from the floor's log to 0.
-2. **Faster?** ``timeit`` of each at one team (3 robots) and at E = 256 and 1,024 teams.
+   on the floor, as in a fault), log-priors from the floor's log to 0. The sensor model: 64
+   teams, half the robots with a fault of any kind (started or not), with and without a last
+   compass reading and fresh teams.
+2. **Faster?** ``timeit`` of each at one team (3 robots) and at E = 256 and 1,024 teams (the
+   sensor model on a fresh copy of its noise buffer each call, for both, as it reads it in place).
 3. **In the env?** The scalar env with both layers (kinematic plant) beside MPE2
-   ``simple_spread``, timed as ``benchmarks/batched.py`` times them: with the library's code,
-   with the kinematic kernel in its place, and with both kernels (patched in this process only).
+   ``simple_spread``, timed as ``benchmarks/batched.py`` times them: with the library's code, then
+   with the kernels in its place one after another (patched in this process only); and whether
+   the env with all three kernels gives the library's 1,500-step trace byte for byte.
 
 The kernels here are a measurement, not second implementations for the library: adopting numba
 would mean replacing the array code with them (one implementation), a decision for the team.
@@ -291,8 +296,9 @@ def speed() -> dict:
     out: dict = {"kinematic": {}, "posterior": {}, "sensors": {}}
     model = SensorModel(ROBOT, noise_preset("paper_layer1"), DT_S, 3)
     for n_env in (1, 256, 1024):
-        args = random_sensor_inputs(rng, model, n_env)  # (v is overwritten call after call: the timing holds)
-        t = _best_us(model.read, args), _best_us(lambda *a: compiled_read(model, *a), args)
+        args = random_sensor_inputs(rng, model, n_env)
+        fresh_v = lambda f: lambda *a: f(*a[:7], a[7].copy(), *a[8:])  # noqa: E731 (v is read and written in place)
+        t = _best_us(fresh_v(model.read), args), _best_us(fresh_v(lambda *a: compiled_read(model, *a)), args)
         out["sensors"][n_env] = {"numpy_us": t[0], "numba_us": t[1], "ratio": t[0] / t[1]}
         args = random_state(rng, n_env)
         t = _best_us(kinematic_step, args), _best_us(compiled_step, args)
