@@ -9,8 +9,11 @@ radius_m) padded to a common P with a mask ``(E, P)`` (:func:`pillar_arrays`).
 The results are bit-identical to ``Geometry``'s (``tests/sim/test_raycast.py`` pins them), so a
 team of a batch (``coopfdi_env.sim.batched``) reads what the scalar env's team reads: each query
 repeats chipmunk's floating-point formulas operation by operation, in doubles (pymunk's
-``cpFloat``), and the sines, cosines and arc tangents are Python's ``math`` functions,
-as there (NumPy's may differ from them in the last bit). A segment query of radius 0 first asks
+``cpFloat``). The headings' sines and cosines and the camera's arc tangents are NumPy's, in
+``Geometry`` too: one function on both sides, so they agree on any CPU, whichever kernels NumPy
+dispatches to (on AVX-512 its kernels can differ from the C library's in the last bit; here they
+equal Python's ``math``), as long as an element's result does not depend on its place in the
+array, which the kinematic plant's ``integrate_pose`` assumes as well. A segment query of radius 0 first asks
 whether the ray starts inside the shape, and then hits it at alpha 0; otherwise it hits
 
 * a circle (a pillar, a robot) at the smaller root of the ray's quadratic, when that lies in
@@ -90,7 +93,7 @@ class _Walls:
 _WALLS: dict[tuple[float, float], _Walls] = {}
 _WORK: dict[str, np.ndarray] = {}
 _RAYS: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-_SELF: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
+_SELF: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 _PAIRS: dict[tuple[int, int, int], tuple[np.ndarray, ...]] = {}
 
 
@@ -120,30 +123,31 @@ def _rays(robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
     return _RAYS[key]
 
 
-def _own(p: int, n: int, n_env: int) -> tuple[np.ndarray, np.ndarray]:
-    """(row, column) in a circle table (:func:`_circle_table`) of each start's own body, for the
-    E n starts (robot-major within an env)."""
+def _own(p: int, n: int, n_env: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(row, column) in a circle table (:func:`_circle_table`) of each start's own body, and the
+    start's env, for the E n starts (robot-major within an env)."""
     key = (p, n, n_env)
     if key not in _SELF:
         starts = np.arange(n_env * n)
-        _SELF[key] = p + starts % n, starts
+        _SELF[key] = p + starts % n, starts, starts // n
     return _SELF[key]
 
 
 def _pairs(p: int, n: int, n_env: int) -> tuple[np.ndarray, ...]:
     """The camera's pairs i < j in ``Geometry.camera``'s order, for its E M rays (pair-major within
-    an env): the rows of i and j in ``pose.reshape(-1, 3)``, the circle table's (row, column) of
-    i and of j, the mask (P + n, E M) of the circles that are neither, and the (viewer, seen)
-    entries (2 M,) of ``visible`` that the rays fill, i -> j then j -> i."""
+    an env): the rows of i and j in ``pose.reshape(-1, 3)``, the rows of i and of j in a circle
+    table (:func:`_circle_table`), each ray's env, the mask (P + n, E M) of the circles that are
+    neither, and the (viewer, seen) entries (2 M,) of ``visible`` that the rays fill, i -> j then
+    j -> i."""
     key = (p, n, n_env)
     if key not in _PAIRS:
         i, j = np.triu_indices(n, 1)
-        env, cols = np.repeat(np.arange(n_env) * n, len(i)), np.arange(n_env * len(i))
+        env, cols = np.repeat(np.arange(n_env), len(i)), np.arange(n_env * len(i))
         rows_i, rows_j = p + np.tile(i, n_env), p + np.tile(j, n_env)
         others = np.ones((p + n, len(cols)), dtype=bool)
         others[rows_i, cols] = others[rows_j, cols] = False
         entries = np.concatenate([i, j]), np.concatenate([j, i])
-        _PAIRS[key] = env + rows_i - p, env + rows_j - p, (rows_i, cols), (rows_j, cols), others, entries
+        _PAIRS[key] = env * n + rows_i - p, env * n + rows_j - p, rows_i, rows_j, env, others, entries
     return _PAIRS[key]
 
 
@@ -167,24 +171,17 @@ def pillar_arrays(
     return pillars, mask
 
 
-def _math(fn, *args: np.ndarray) -> np.ndarray:
-    """The ``math`` function ``fn`` element by element, as the scalar code calls it."""
-    values = map(fn, *(a.ravel().tolist() for a in args))
-    return np.fromiter(values, np.float64, count=args[0].size).reshape(args[0].shape)
-
-
 def _circle_table(
-    pose: np.ndarray, pillars: np.ndarray, pillar_mask: np.ndarray, robot: RobotParams, out: np.ndarray
+    pose: np.ndarray, pillars: np.ndarray, pillar_mask: np.ndarray, robot: RobotParams, env: np.ndarray, out: np.ndarray
 ) -> np.ndarray:
-    """Fills ``out`` (3, P + R, E k): x, y and radius of each env's pillars then robots, for each of
-    the env's k starts. A masked pillar's radius is NaN, which makes its roots and its inside test
+    """Fills ``out`` (3, P + R, C): x, y and radius of the pillars then the robots of env ``env[c]``
+    for each column c. A masked pillar's radius is NaN, which makes its roots and its inside test
     NaN, so false: it is never hit."""
     p = pillars.shape[1]
-    table = out.reshape(out.shape[:2] + (pose.shape[0], -1))  # (3, S, E, k)
-    table[:, :p] = pillars.T[..., None]
-    np.copyto(table[2, :p], np.nan, where=~pillar_mask.T[..., None])
-    table[:2, p:] = pose[..., :2].T[..., None]
-    table[2, p:] = robot.body_radius_m
+    out[:, :p] = pillars.take(env, axis=0).T  # take: much faster than indexing with env here
+    np.copyto(out[2, :p], np.nan, where=~pillar_mask.take(env, axis=0).T)
+    out[:2, p:] = pose[..., :2].take(env, axis=0).T
+    out[2, p:] = robot.body_radius_m
     return out
 
 
@@ -317,15 +314,18 @@ def sonar(
     walls = _walls(arena)
     cos, sin = _rays(robot)
     flat = pose.reshape(-1, 3)
-    unit = np.stack([_math(math.cos, flat[:, 2]), _math(math.sin, flat[:, 2])])  # (2, N)
+    unit = np.empty((2, flat.shape[0]))  # (2, N): the headings' cos and sin
+    np.cos(flat[:, 2], out=unit[0])
+    np.sin(flat[:, 2], out=unit[1])
     cs = reach * unit[:, None]  # (2, 1, N)
     start = flat[:, :2].T[:, None]  # (2, 1, N)
     end = (start + cs * cos) + cs[::-1] * sin  # (2, K, N): x + c ca - s sa, y + s ca + c sa
     delta = end - start
     start2 = start[:, 0]  # (2, N)
     s, n_rays = pillars.shape[1] + n, end.shape[1]
-    table = _circle_table(pose, pillars, pillar_mask, robot, _work("sonar circles", (3, s, n_env * n)))
-    table[2][_own(pillars.shape[1], n, n_env)] = np.nan  # its own body
+    own = _own(pillars.shape[1], n, n_env)
+    table = _circle_table(pose, pillars, pillar_mask, robot, own[2], _work("sonar circles", (3, s, n_env * n)))
+    table[2][own[:2]] = np.nan  # its own body
     with np.errstate(invalid="ignore", divide="ignore"):
         da = start - table[:2]  # (2, S, N): _circle_roots' da, so aa is its |start - centre|^2 too
         aa = da[0] * da[0] + da[1] * da[1]
@@ -372,28 +372,30 @@ def camera(
     bearing = np.zeros((n_env, n, n))
     if n < 2:
         return visible, bearing
-    first, second, own, peer, others, entries = _pairs(pillars.shape[1], n, n_env)
+    first, second, own, peer, ray_env, others, entries = _pairs(pillars.shape[1], n, n_env)
     reach = robot.camera_range_m + robot.body_radius_m
     flat = pose.reshape(-1, 3)
     a, b = flat[first], flat[second]  # (E M, 3): i's pose, j's
     dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    direction = _math(math.atan2, dy, dx)
+    direction = np.arctan2(dy, dx)
     # b_ij = (direction - phi_i + pi) % 2 pi - pi and b_ji = (direction - phi_j) % 2 pi - pi, stacked
     bearings = np.concatenate([direction - a[:, 2] + math.pi, direction - b[:, 2]]) % (2 * math.pi) - math.pi
     sees = (np.abs(bearings) <= math.radians(robot.camera_half_fov_deg)).reshape(2, -1)
     cast = (dx * dx + dy * dy <= reach * reach) & (sees[0] | sees[1])
-    if cast.any():
-        s = pillars.shape[1] + n
-        table = _circle_table(pose, pillars, pillar_mask, robot, _work("camera circles", (3, s, len(cast))))
-        table[2][own] = np.nan  # i's own body
-        work = _work("camera", (5 * s, 1, len(cast)))
-        u = work[:s]
+    rays = np.flatnonzero(cast)  # only these pairs' lines of sight are cast
+    if rays.size:
+        s, k = pillars.shape[1] + n, np.arange(rays.size)
+        table = _circle_table(pose, pillars, pillar_mask, robot, ray_env[rays], np.empty((3, s, rays.size)))
+        table[2, own[rays], k] = np.nan  # i's own body
+        u = np.empty((s, 1, rays.size))
         with np.errstate(invalid="ignore", divide="ignore"):
-            aa = _circle_roots(a[:, :2].T[:, None], b[:, :2].T[:, None], table, u, work[s:].reshape((2, 2) + u.shape))
-            u, inside = u[:, 0], np.sqrt(aa[:, 0]) - table[2] <= 0.0  # (S, E M)
-        u_j = np.where(inside[peer], 0.0, u[peer])  # minus j's alpha
+            aa = _circle_roots(a[rays, :2].T[:, None], b[rays, :2].T[:, None], table, u, np.empty((2, 2) + u.shape))
+            u, inside = u[:, 0], np.sqrt(aa[:, 0]) - table[2] <= 0.0  # (S, C)
+        j = peer[rays]
+        u_j = np.where(inside[j, k], 0.0, u[j, k])  # minus j's alpha
+        others = others[:, rays]
         nearest = np.maximum.reduce(u, axis=0, where=(u <= 0.0) & others, initial=-1.0)
-        cast &= (u_j <= 0.0) & (u_j > nearest) & ~np.logical_or.reduce(inside & others, axis=0)
+        cast[rays] = (u_j <= 0.0) & (u_j > nearest) & ~np.logical_or.reduce(inside & others, axis=0)
         seen = (sees & cast).reshape(2, n_env, -1).transpose(1, 0, 2).reshape(n_env, -1)  # (E, 2 M)
         visible[:, entries[0], entries[1]] = seen
         bearing[:, entries[0], entries[1]] = np.where(
