@@ -198,7 +198,7 @@ class KalmanBank:
             if not (np.all(np.isfinite(p)) and np.all(p >= 0) and p.sum() > 0):
                 raise ValueError(f"prior: expected non-negative weights with a positive sum, got {p.tolist()!r}")
             fresh = floor_normalise(np.broadcast_to(p, fresh.shape), self._floor)
-        self._p = self._p.copy()  # the array last returned by update stays the caller's
+        self._p = self._p.copy(order="K")  # the array last returned by update stays the caller's
         self._p[rows] = fresh
         self._log_p = np.log(self._p)
         self._loglik = self._loglik.copy()
@@ -426,7 +426,7 @@ class NumpyKalmanBank(KalmanBank):
         last = self.riccati_steps - 1
         ks = np.minimum(self._row_steps - 1, last)
         nx = N_HYPOTHESES * _DIM_X
-        loglik = np.empty((self.n_robots, N_HYPOTHESES))
+        loglik = np.empty((N_HYPOTHESES, self.n_robots)).T  # (n, 8), in the posterior's memory order
         for k in np.unique(ks).tolist():
             cols = np.flatnonzero(ks == k)
             out = _product(self._M[k], self._v[:, cols])

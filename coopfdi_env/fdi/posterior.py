@@ -1,9 +1,13 @@
 """The hypothesis probabilities of the Kalman bank (paper eqs. 6, 7, 9), shared by both backends.
 
 The log-likelihoods of the residuals, the posterior of eq. 6 in log space, and the probability
-floor, solved in closed form. Every function works row by row, so a robot's probabilities do not
-depend on the other rows of the call (a batch of teams gives each team the numbers it would get
-alone).
+floor, solved in closed form. Every function works robot by robot, so a robot's probabilities do
+not depend on the other robots of the call (a batch of teams gives each team the numbers it would
+get alone).
+
+The arrays are (n, 8) per robot; the work runs on their (8, n) transposes (:func:`_columns`), and
+the results are the transposes of (8, n) C-contiguous arrays (Fortran order), which the next call
+takes without a copy.
 """
 
 from __future__ import annotations
@@ -22,27 +26,45 @@ def gaussian_log_likelihood(D: np.ndarray, log_norm: np.ndarray) -> np.ndarray:
     return -0.5 * (D + log_norm)
 
 
-def _keep(floor: float, n: int) -> np.ndarray:
-    """(n, 8) rows of 1 - k floor, k = 0..7: the mass left to the others when the k smallest sit on the floor."""
-    key = (floor, n)
-    keep = _KEEP_CACHE.get(key)
+def _keep(floor: float) -> np.ndarray:
+    """(8, 1): 1 - k floor, k = 0..7, the mass left to the others when the k smallest sit on the floor."""
+    keep = _KEEP_CACHE.get(floor)
     if keep is None:
-        keep = _KEEP_CACHE[key] = np.tile(1.0 - _RANKS * floor, (n, 1))
+        keep = _KEEP_CACHE[floor] = (1.0 - _RANKS * floor)[:, None]
         keep.flags.writeable = False
     return keep
 
 
-_KEEP_CACHE: dict[tuple[float, int], np.ndarray] = {}
+_KEEP_CACHE: dict[float, np.ndarray] = {}
+
+
+def _columns(a: np.ndarray) -> np.ndarray:
+    """(n, 8) -> its transpose (8, n), C-contiguous: a view when ``a`` is the transpose of such an
+    array (what these functions return), else a copy.
+
+    The work runs on (8, n): a reduction over the 8 hypotheses is then an element-wise operation
+    over rows of n, where NumPy is fast, while over rows of 8 it pays a loop per robot (12x slower
+    for 768 robots). The numbers are the same either way; only the memory order differs.
+    """
+    return np.ascontiguousarray(a.T)
+
+
+def _sorted(w: np.ndarray) -> np.ndarray:
+    """(8, n) C-contiguous -> each column sorted ascending, (8, n) C-contiguous (sorting rows of 8
+    and transposing twice is 3x faster than sorting the columns in place)."""
+    rows = w.T.copy()
+    rows.sort(axis=1)
+    return np.ascontiguousarray(rows.T)
 
 
 def _floor_scale(w_sorted: np.ndarray, floor: float) -> np.ndarray:
-    """The s of :func:`floor_normalise` per row, (n, 1), from the weights sorted ascending."""
-    # sum_{i >= k} w_(i), k = 0..7, as a running sum per row: a matrix product here would give
-    # rows that depend on how many rows share the call (BLAS kernels differ by shape)
+    """The s of :func:`floor_normalise` per robot, (n,), from the weights (8, n) sorted ascending."""
+    # sum_{i >= k} w_(i), k = 0..7, as a running sum per robot: a matrix product here would give
+    # values that depend on how many robots share the call (BLAS kernels differ by shape)
     # (np.add.accumulate is np.cumsum, and the ufunc reductions the array methods, without their wrappers)
-    suffix = np.add.accumulate(w_sorted[:, ::-1], axis=1)[:, ::-1]
-    ratio = np.divide(_keep(floor, w_sorted.shape[0]), suffix, out=suffix)
-    return np.minimum.reduce(ratio, axis=1, keepdims=True)
+    suffix = np.add.accumulate(w_sorted[::-1], axis=0)[::-1]
+    ratio = np.divide(_keep(floor), suffix, out=suffix)
+    return np.minimum.reduce(ratio, axis=0)
 
 
 def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
@@ -55,8 +77,8 @@ def floor_normalise(w: np.ndarray, floor: float) -> np.ndarray:
     w_(i), and the right s is min_k s_k (flooring too few or too many gives a larger s_k). Each row
     needs a positive maximum.
     """
-    w = np.asarray(w, dtype=float)
-    return np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
+    w = _columns(np.asarray(w, dtype=float))
+    return np.maximum(w * _floor_scale(_sorted(w), floor), floor).T
 
 
 def posterior_probabilities(
@@ -69,8 +91,8 @@ def posterior_probabilities(
     large Mahalanobis distances a fault gives; the normalisation by the denominator of eq. 6 and
     the floor are then :func:`floor_normalise`.
     """
-    log_post = log_prior + log_likelihood  # log of the numerator of eq. 6
-    log_post -= np.maximum.reduce(log_post, axis=1, keepdims=True)  # the largest weight is exp(0) = 1
+    log_post = _columns(log_prior) + _columns(log_likelihood)  # log of the numerator of eq. 6, (8, n)
+    log_post -= np.maximum.reduce(log_post, axis=0)  # the largest weight is exp(0) = 1
     w = np.exp(log_post, out=log_post)
-    p = np.maximum(w * _floor_scale(np.sort(w, axis=1), floor), floor)
-    return p, np.log(p)
+    p = np.maximum(w * _floor_scale(_sorted(w), floor), floor)
+    return p.T, np.log(p).T
