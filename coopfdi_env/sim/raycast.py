@@ -339,9 +339,8 @@ def sonar(
         circles = np.full(start2.shape[1], -1.0)  # per start, minus the nearest circle's alpha (-1: none)
         if ci.size:
             roots = np.empty((1, n_rays, ci.size))
-            _circle_roots(
-                start[..., ni], end[..., ni], table[:, ci, ni][:, None], roots, np.empty((2, 2) + roots.shape)
-            )
+            cells = table.reshape(3, -1).take(ci * table.shape[2] + ni, axis=1)[:, None]  # table[:, ci, ni]
+            _circle_roots(start.take(ni, axis=2), end.take(ni, axis=2), cells, roots, np.empty((2, 2) + roots.shape))
             np.copyto(roots, -1.0, where=roots > 0.0)  # roots behind the start (NaN, a miss, is ignored by fmax)
             np.fmax.at(circles, ni, np.fmax.reduce(roots[0], axis=0))
     rough = np.logical_or.reduce(d_offset <= _MARGIN_M, axis=(0, 1)) | _near_corner(
@@ -375,7 +374,7 @@ def camera(
     first, second, own, peer, ray_env, others, entries = _pairs(pillars.shape[1], n, n_env)
     reach = robot.camera_range_m + robot.body_radius_m
     flat = pose.reshape(-1, 3)
-    a, b = flat[first], flat[second]  # (E M, 3): i's pose, j's
+    a, b = flat.take(first, axis=0), flat.take(second, axis=0)  # (E M, 3): i's pose, j's (take: faster than [])
     dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
     direction = np.arctan2(dy, dx)
     # b_ij = (direction - phi_i + pi) % 2 pi - pi and b_ji = (direction - phi_j) % 2 pi - pi, stacked
@@ -389,7 +388,8 @@ def camera(
         table[2, own[rays], k] = np.nan  # i's own body
         u = np.empty((s, 1, rays.size))
         with np.errstate(invalid="ignore", divide="ignore"):
-            aa = _circle_roots(a[rays, :2].T[:, None], b[rays, :2].T[:, None], table, u, np.empty((2, 2) + u.shape))
+            ends = (a.take(rays, axis=0)[:, :2].T[:, None], b.take(rays, axis=0)[:, :2].T[:, None])
+            aa = _circle_roots(*ends, table, u, np.empty((2, 2) + u.shape))
             u, inside = u[:, 0], np.sqrt(aa[:, 0]) - table[2] <= 0.0  # (S, C)
         j = peer[rays]
         u_j = np.where(inside[j, k], 0.0, u[j, k])  # minus j's alpha
