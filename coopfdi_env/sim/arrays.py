@@ -321,18 +321,16 @@ class SensorModel:
         (the true speed is taken out), an offset adds, a stuck sensor reads its constant."""
         sl, present = self.slices, faults.present
         enc = v[:, sl["enc"]].reshape(v.shape[0], self.n, 2)  # a view
+        # each a masked operation in place (where=): the readings it hits change, the others are untouched
         for w, name in ((0, "right_encoder_zero"), (1, "left_encoder_zero")):
             if name in present:
-                hit = active & faults.is_(name)
-                enc[..., w] = np.where(hit, enc[..., w] - wheel[..., w], enc[..., w])
+                np.subtract(enc[..., w], wheel[..., w], out=enc[..., w], where=active & faults.is_(name))
         for sensor in ("sonar", "compass"):
             values = v[:, sl[sensor]]
             if f"{sensor}_offset" in present:
-                offset = active & faults.is_(f"{sensor}_offset")
-                values[...] = np.where(offset, values + faults.magnitude, values)
+                np.add(values, faults.magnitude, out=values, where=active & faults.is_(f"{sensor}_offset"))
             if f"{sensor}_stuck" in present:
-                stuck = active & faults.is_(f"{sensor}_stuck")
-                values[...] = np.where(stuck, faults.magnitude, values)
+                np.copyto(values, faults.magnitude, where=active & faults.is_(f"{sensor}_stuck"))
 
 
 def observations(m: Measurements, peer_order: np.ndarray) -> np.ndarray:
