@@ -181,7 +181,6 @@ class Geometry:
         half = math.radians(robot.sonar_half_angle_deg)
         self._rays = [(math.cos(a), math.sin(a)) for a in np.linspace(-half, half, self.N_SONAR_RAYS).tolist()]
         self._pairs = [(i, j) for i in range(self.n) for j in range(i + 1, self.n)]
-        self._first, self._second = np.triu_indices(self.n, 1)  # the pairs' i and j, in their order
         self._half_fov = math.radians(robot.camera_half_fov_deg)
 
     def cast(self, i: int, start: tuple[float, float], end: tuple[float, float]):
@@ -201,10 +200,12 @@ class Geometry:
         query, space, info, null = cp.cpSpaceSegmentQueryFirst, self._space_ptr, self._info, ffi.NULL
         rays = self._rays
         heading = pose[:, 2]  # NumPy's cos and sin, as the closed forms (raycast.sonar) take them
-        ends = zip(pose.tolist(), (reach * np.cos(heading)).tolist(), (reach * np.sin(heading)).tolist())
-        for i, ((x, y, _), c, s) in enumerate(ends):
+        for i, ((x, y, _), cos, sin) in enumerate(
+            zip(pose.tolist(), np.cos(heading).tolist(), np.sin(heading).tolist())
+        ):
             best = 1.0
             flt = self._filters[i]
+            c, s = reach * cos, reach * sin
             for ca, sa in rays:  # the ray at phi + a, by the angle-sum rule
                 if query(space, (x, y), (x + c * ca - s * sa, y + s * ca + c * sa), 0.0, flt, info) != null:
                     if info.alpha < best:
@@ -223,15 +224,18 @@ class Geometry:
         bearing = np.zeros((n, n))
         p = pose.tolist()
         two_pi, half_fov, reach = 2 * math.pi, self._half_fov, self.robot.camera_range_m + self.robot.body_radius_m
-        # NumPy's arc tangent of every pair at once, as the closed forms (raycast.camera) take it
-        gaps = pose[self._second, :2] - pose[self._first, :2]
-        directions = np.arctan2(gaps[:, 1], gaps[:, 0])
-        for (i, j), direction in zip(self._pairs, directions.tolist()):
+        near = []  # the pairs within range, with their offsets
+        for i, j in self._pairs:
+            dx, dy = p[j][0] - p[i][0], p[j][1] - p[i][1]
+            if dx * dx + dy * dy <= reach * reach:
+                near.append((i, j, dx, dy))
+        if not near:
+            return visible, bearing
+        # NumPy's arc tangents, in one call, as the closed forms (raycast.camera) take them
+        directions = np.arctan2([d[3] for d in near], [d[2] for d in near]).tolist()
+        for (i, j, _, _), direction in zip(near, directions):
             xi, yi, pi_ = p[i]
             xj, yj, pj = p[j]
-            dx, dy = xj - xi, yj - yi
-            if dx * dx + dy * dy > reach * reach:
-                continue
             b_ij = (direction - pi_ + math.pi) % two_pi - math.pi
             b_ji = (direction - pj) % two_pi - math.pi
             sees_ij, sees_ji = abs(b_ij) <= half_fov, abs(b_ji) <= half_fov
