@@ -46,7 +46,7 @@ import coopfdi_env.sim.batched as sim_batched
 import coopfdi_env.sim.plants as plants
 from coopfdi_env.cli.bench import _time_parallel, mpe2_spread
 from coopfdi_env.fdi.posterior import posterior_probabilities
-from coopfdi_env.sim.arrays import FaultTable, Measurements, SensorModel, kinematic_step
+from coopfdi_env.sim.arrays import FaultTable, Measurements, SensorModel, kinematic_step, pillar_limits
 from coopfdi_env.sim.config import ArenaParams, RobotParams, noise_preset
 from coopfdi_env.sim.dynamics import motor_pole
 from coopfdi_env.sim.faults import FAULTS
@@ -56,8 +56,8 @@ POLE = motor_pole(DT_S, ROBOT.motor_time_constant_s)
 
 
 @numba.njit(cache=True)
-def _kernel(pose, wheel, u, transmit, locked, pole, wheel_r, axle, rad, width, height, dt, pillars, pillar_mask):
-    n_env, n, n_pillars = pose.shape[0], pose.shape[1], pillars.shape[1]
+def _kernel(pose, wheel, u, transmit, locked, pole, wheel_r, axle, rad, width, height, dt, pillars):
+    n_env, n, n_pillars = pose.shape[0], pose.shape[1], pillars.shape[3]
     new, w = np.empty_like(pose), np.empty_like(wheel)
     blocked = np.empty((n_env, n), np.bool_)
     lag, top_x, top_y = 1.0 - pole, width - rad, height - rad
@@ -76,11 +76,8 @@ def _kernel(pose, wheel, u, transmit, locked, pole, wheel_r, axle, rad, width, h
             new[e, i, 0], new[e, i, 1], new[e, i, 2] = x, y, pose[e, i, 2] + dphi
             ok = x >= rad and y >= rad and x <= top_x and y <= top_y
             for p in range(n_pillars):
-                if (
-                    pillar_mask[e, p]
-                    and math.hypot(x - pillars[e, p, 0], y - pillars[e, p, 1]) < rad + pillars[e, p, 2]
-                ):
-                    ok = False
+                if math.hypot(x - pillars[0, e, 0, p], y - pillars[1, e, 0, p]) < pillars[2, e, 0, p]:
+                    ok = False  # pillar_limits: the distance to keep, -inf for a padding entry
             free[i] = ok
         every = True  # the array test: those before i at their new places, those after at their old
         for i in range(n):
@@ -109,11 +106,11 @@ def _kernel(pose, wheel, u, transmit, locked, pole, wheel_r, axle, rad, width, h
     return new, w, blocked
 
 
-def compiled_step(pose, wheel, u, transmit, locked, pole, robot, arena, dt_s, pillars, pillar_mask):
+def compiled_step(pose, wheel, u, transmit, locked, pole, robot, arena, dt_s, pillars):
     """``kinematic_step``'s signature over the kernel."""
     return _kernel(
         pose, wheel, u, transmit, locked, pole, robot.wheel_radius_m, robot.axle_length_m, robot.body_radius_m,
-        arena.width_m, arena.height_m, dt_s, pillars, pillar_mask,
+        arena.width_m, arena.height_m, dt_s, pillars,
     )  # fmt: skip
 
 
@@ -252,7 +249,7 @@ def random_state(rng: np.random.Generator, n_env: int) -> tuple:
         [uniform(0.3, 3.7, (n_env, 3)), uniform(0.3, 3.7, (n_env, 3)), uniform(0.1, 0.3, (n_env, 3))], -1
     )
     mask = rng.random((n_env, 3)) < 0.9
-    return pose, wheel, u, transmit, locked, POLE, ROBOT, ARENA, DT_S, pillars, mask
+    return pose, wheel, u, transmit, locked, POLE, ROBOT, ARENA, DT_S, pillar_limits(pillars, mask, ROBOT)
 
 
 def equal(batches: int) -> dict:

@@ -24,7 +24,7 @@ from .config import ArenaParams, NoiseParams, RobotParams
 from .dynamics import body_twist, integrate_pose
 from .faults import FAULTS, FaultSpec
 
-__all__ = ["FaultTable", "actuator_faults", "kinematic_step", "SensorModel", "Measurements"]
+__all__ = ["FaultTable", "actuator_faults", "pillar_limits", "kinematic_step", "SensorModel", "Measurements"]
 
 _CODE = {name: k for k, name in enumerate(FAULTS)}
 _SENSOR_FAULTS = frozenset(
@@ -106,6 +106,17 @@ def actuator_faults(table: FaultTable, time_s: np.ndarray) -> tuple[np.ndarray, 
     return transmit, locked
 
 
+def pillar_limits(pillars: np.ndarray, pillar_mask: np.ndarray, robot: RobotParams) -> np.ndarray:
+    """The pillars as :func:`kinematic_step` reads them, (3, E, 1, P): x, y, and the distance a
+    robot's centre must keep from the pillar's (body radius + the pillar's radius; -inf for a
+    padding entry, which nothing is nearer than), from ``raycast.pillar_arrays``' (E, P, 3) and
+    mask (E, P). Computed once per layout; planes of their own keep the step's arrays contiguous."""
+    table = np.empty((3, pillars.shape[0], 1, pillars.shape[1]))
+    table[0, :, 0], table[1, :, 0] = pillars[..., 0], pillars[..., 1]
+    table[2, :, 0] = np.where(pillar_mask, robot.body_radius_m + pillars[..., 2], -np.inf)
+    return table
+
+
 def kinematic_step(
     pose: np.ndarray,
     wheel: np.ndarray,
@@ -117,7 +128,6 @@ def kinematic_step(
     arena: ArenaParams,
     dt_s: float,
     pillars: np.ndarray,
-    pillar_mask: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of the ideal differential drive for E teams: (new pose, new wheel speeds, blocked).
 
@@ -125,7 +135,7 @@ def kinematic_step(
     read 0; the body moves on the arc of eq. 12. Robots move in index order: robot i's move is
     cancelled (it still turns) when its new centre would overlap a wall, a pillar or a robot,
     those before it at their new places and those after it at their old ones; that sets
-    ``blocked``.
+    ``blocked``. ``pillars`` is the teams' :func:`pillar_limits`.
     """
     w = pole * wheel + (1 - pole) * u
     np.copyto(w, 0.0, where=locked)
@@ -135,17 +145,20 @@ def kinematic_step(
     xy = new[..., :2]
     # walls and pillars, for every robot's new centre at once (pose_is_free with no clearance)
     free = _all((xy >= rad) & (xy <= _upper(arena, rad)), 2)
-    if pillars.shape[1]:
-        d = xy[:, :, None] - pillars[:, None, :, :2]  # (E, R, P, 2)
-        gap = np.hypot(d[..., 0], d[..., 1])
-        free &= ~_any((gap < rad + pillars[:, None, :, 2]) & pillar_mask[:, None, :], 2)
+    if pillars.shape[-1]:
+        gap = np.hypot(new[..., 0, None] - pillars[0], new[..., 1, None] - pillars[1])  # (E, R, P)
+        free &= ~_any(gap < pillars[2], 2)
     n = pose.shape[1]
     if n > 1:
         # Robot i checks the robots before it at their new places and those after it at their old
         # ones. Where every robot is free on the assumption that those before it moved, they all
         # did: one array test; a team with a blocked robot takes the loop in index order.
-        d = xy[:, :, None] - np.where(_before(n)[..., None], xy[:, None], pose[:, None, :, :2])  # (E, R, R, 2)
-        gap = np.hypot(d[..., 0], d[..., 1])
+        target = xy.transpose(2, 0, 1)  # (2, E, R): x and y planes
+        d = np.empty((2,) + pose.shape[:2] + (n,))  # (2, E, R, R): robot j's centre as robot i checks it
+        d[...] = pose[..., :2].transpose(2, 0, 1)[:, :, None, :]
+        np.copyto(d, target[:, :, None, :], where=_before(n))
+        np.subtract(target[..., None], d, out=d)
+        gap = np.hypot(d[0], d[1])
         gap.reshape(gap.shape[0], n * n)[:, :: n + 1] = np.inf  # not itself
         clear = free & _all(gap >= 2 * rad, 2)
         if not clear.all():

@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from . import raycast
-from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations
+from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations, pillar_limits
 from .core import RESET_OPTIONS, TeamSim, draw_episode, teleport_target
 from .dynamics import motor_pole
 from .faults import FaultSpec
@@ -68,6 +68,7 @@ class BatchSim:
         self.fault_specs: list[tuple[FaultSpec, ...]] = [()] * E
         self.layouts: list[Layout | None] = [None] * E
         self.pillars, self.pillar_mask = raycast.pillar_arrays([Layout(())] * E, self.max_pillars)
+        self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
         self.episode_seed = np.zeros(E, dtype=np.int64)
         self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
         self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
@@ -194,6 +195,7 @@ class BatchSim:
             if self.plant_name == "pymunk":
                 self._plants[k].reset(layout, poses)
         self.pillars, self.pillar_mask = raycast.pillar_arrays(self.layouts, self.max_pillars)
+        self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
         self._fresh |= teams
         self._read(None if teams.all() else np.flatnonzero(teams))
 
@@ -224,7 +226,7 @@ class BatchSim:
         if self.plant_name == "kinematic":
             self.pose, self.wheel_speed, self.in_collision = kinematic_step(
                 self.pose, self.wheel_speed, self.commands_rad_s, transmit, locked, self._pole,
-                self.robot, self.arena, self.dt_s, self.pillars, self.pillar_mask,
+                self.robot, self.arena, self.dt_s, self._pillar_limits,
             )  # fmt: skip
         else:
             for k, plant in enumerate(self._plants):

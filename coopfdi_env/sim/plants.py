@@ -34,7 +34,7 @@ import pymunk
 from pymunk._chipmunk import lib as cp
 
 from . import raycast
-from .arrays import kinematic_step
+from .arrays import kinematic_step, pillar_limits
 from .config import ArenaParams, RobotParams
 from .dynamics import motor_pole
 from .world import ROBOT_COLLISION_TYPE, Geometry, Layout, build_space
@@ -221,7 +221,7 @@ class KinematicPlant(_PlantBase):
 
     def reset(self, layout: Layout, poses: np.ndarray) -> None:
         self.layout = layout
-        self.pillars, self.pillar_mask = raycast.pillar_arrays([layout])  # kinematic_step's, E = 1
+        self.pillar_limits = pillar_limits(*raycast.pillar_arrays([layout]), self.robot)  # kinematic_step's, E = 1
         space = build_space(self.arena, layout)
         self.space = space
         self.bodies, shapes = [], []
@@ -242,7 +242,7 @@ class KinematicPlant(_PlantBase):
         """One control interval with wheel-speed commands ``u`` (n, 2), rad/s: ``kinematic_step`` with E = 1."""
         pose, w, blocked = kinematic_step(
             self.pose[None], self.wheel_speed[None], u[None], self.transmit[None], self.locked[None], self.a,
-            self.robot, self.arena, self.dt_s, self.pillars, self.pillar_mask,
+            self.robot, self.arena, self.dt_s, self.pillar_limits,
         )  # fmt: skip
         self.pose, self.wheel_speed, self.in_collision = pose[0], w[0], blocked[0]
         for body, (x, y, phi) in zip(self.bodies, self.pose.tolist()):
