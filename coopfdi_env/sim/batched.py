@@ -146,7 +146,7 @@ class BatchSim:
             raise ValueError(f"options: unknown key(s) {sorted(unknown)}; expected some of {list(RESET_OPTIONS)}")
         return seed, draw_episode(
             np.random.SeedSequence(seed), options, self.agents, self.arena, self.robot,
-            self.spec.fault_distribution, self.spec.episode_s,
+            self.spec.fault_distribution, self.spec.episode_s, streams=self.seed_mode == "exact",
         )  # fmt: skip
 
     def reset_done(self, done: np.ndarray, seeds=None, options=None) -> None:

@@ -67,15 +67,20 @@ def draw_episode(
     robot: RobotParams,
     fault_distribution: FaultDistribution,
     episode_s: float,
-) -> tuple[Layout, np.ndarray, tuple[FaultSpec, ...], np.random.Generator, np.random.Generator]:
+    streams: bool = True,
+) -> tuple[Layout, np.ndarray, tuple[FaultSpec, ...], np.random.Generator | None, np.random.Generator | None]:
     """One episode's start from its seed: (layout, poses, faults, noise generator, range generator).
 
     Five generators are spawned from ``seed_seq`` by spawn key (layout, poses, faults, sensor
     noise, camera range noise), so the same SeedSequence gives the same episode however often it
     is used. ``options`` may fix ``poses`` and ``faults`` (validated here: a bad one raises).
+    ``streams=False`` leaves out the two noise generators (None), for a caller that draws its noise
+    elsewhere (a batch in fast seed mode); the others do not depend on them.
     """
     layout_rng, pose_rng, fault_rng, noise_rng, range_rng = (
         np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
+        if k < 3 or streams
+        else None
         for k in range(5)
     )
     layout = make_layout(arena, layout_rng)
