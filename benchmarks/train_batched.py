@@ -1,6 +1,6 @@
 """Wall time of `coopfdi train` on the batched envs against the scalar envs, and whether the models are the same.
 
-    python benchmarks/train_batched.py [--section coopfdi_options] [--timesteps 270000] [--seed 0]
+    python benchmarks/train_batched.py [--section coopfdi_options] [--timesteps N] [--seed 0]
         [--variants scalar,batched] [--together] [--reference agents/baselines/ppo-options] [--json out.json]
 
 Each variant is one `coopfdi train` run in its own process, with the same section, timesteps and
@@ -10,7 +10,8 @@ batch), ``batched`` (the default backend: the teams as one batch in the training
 training's own wall time (``train.json``, from the first rollout to the last update) and the
 process's, and the ratio to ``scalar``'s. Then whether every variant's ``model.zip`` has the same
 parameters as the first variant's, bit for bit, and as the ``--reference`` run's (default: the
-shipped model of the section, when seed and timesteps are the shipped ones).
+shipped model of the option section), when that run had the same timesteps and seed (its
+``train.json``; ``--timesteps`` defaults to the reference's, 540,000 for the shipped model).
 
 ``--together`` starts the variants at once (one per core on a 2-core machine: the first to finish
 leaves the other the whole machine, which favours the slower run, so the ratio is a lower bound);
@@ -48,7 +49,7 @@ def _same(a: dict, b: dict) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--section", default="coopfdi_options")
-    ap.add_argument("--timesteps", type=int, default=270_000)
+    ap.add_argument("--timesteps", type=int, default=None, help="default: the reference run's (else 270,000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--variants", default="scalar,batched", help=f"comma-separated, of {', '.join(VARIANTS)}")
     ap.add_argument("--together", action="store_true", help="run the variants at once, not one after the other")
@@ -58,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="folder for the runs (default: a temporary one)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    reference = json.loads((ROOT / args.reference / "train.json").read_text()) if args.reference else None
+    if args.timesteps is None:
+        args.timesteps = reference["timesteps"] if reference else 270_000
     names = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in names if v not in VARIANTS]
     if unknown or not names:
@@ -97,10 +101,14 @@ def main(argv: list[str] | None = None) -> int:
     same = {name: _same(params[names[0]], params[name]) for name in names}
     print("same parameters as " + names[0] + ": " + ", ".join(f"{n} {s}" for n, s in same.items()))
     ref = None
-    if args.reference:
+    if reference and (reference["timesteps"], reference["seed"]) == (args.timesteps, args.seed):
         ref_params = _params(ROOT / args.reference)
         ref = {name: _same(ref_params, params[name]) for name in names}
         print(f"same parameters as {args.reference}: " + ", ".join(f"{n} {s}" for n, s in ref.items()))
+    elif reference:
+        print(
+            f"(not compared with {args.reference}: it ran {reference['timesteps']} timesteps, seed {reference['seed']})"
+        )
     if args.json:
         Path(args.json).write_text(
             json.dumps({"args": vars(args), "runs": rows, "same_as_first": same, "same_as_reference": ref}, indent=2)
