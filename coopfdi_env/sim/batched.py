@@ -67,8 +67,7 @@ class BatchSim:
         self.faults = FaultTable.empty(E, n)
         self.fault_specs: list[tuple[FaultSpec, ...]] = [()] * E
         self.layouts: list[Layout | None] = [None] * E
-        self.pillars, self.pillar_mask = raycast.pillar_arrays([Layout(())] * E, self.max_pillars)
-        self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
+        self._set_pillars([Layout(())] * E)
         self.episode_seed = np.zeros(E, dtype=np.int64)
         self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
         self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
@@ -194,10 +193,14 @@ class BatchSim:
             self.step_count[k] = 0
             if self.plant_name == "pymunk":
                 self._plants[k].reset(layout, poses)
-        self.pillars, self.pillar_mask = raycast.pillar_arrays(self.layouts, self.max_pillars)
-        self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
+        self._set_pillars(self.layouts)
         self._fresh |= teams
         self._read(None if teams.all() else np.flatnonzero(teams))
+
+    def _set_pillars(self, layouts) -> None:
+        """The teams' pillars as the sensors read them (padded, with their mask) and as the kinematic step does."""
+        self.pillars, self.pillar_mask = raycast.pillar_arrays(layouts, self.max_pillars)
+        self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
 
     def teleport(self, k: int, poses: Mapping) -> None:
         """``TeamSim.teleport`` for team k: robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``),
