@@ -5,7 +5,8 @@ Each team is what ``TeamSim`` is for one: the same parameters, the same episode 
 (:mod:`coopfdi_env.sim.arrays`, :mod:`coopfdi_env.sim.raycast`) for the actuator faults, the
 kinematic plant, the geometry and the sensors; ``TeamSim`` runs them with E = 1. The kinematic
 plant is one array update for all teams. The pymunk plant stays one physics space per team: it
-is stepped team by team and its poses feed the same batched sensors.
+is stepped team by team and its poses feed the same batched sensor model (the geometry from each
+team's chipmunk queries for a few teams, from the closed forms for more; the same numbers).
 
 Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
 ``TeamSim.reset`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
@@ -37,6 +38,12 @@ from .plants import PymunkPlant
 from .world import Layout
 
 SEED_MODES = ("fast", "exact")
+CHIPMUNK_READS_MAX_TEAMS = 10
+"""With the pymunk plant, a batch of at most this many teams reads its sensors with each team's
+chipmunk queries (``Geometry``, as ``TeamSim`` does), a larger one with the closed forms of
+``raycast``: both give the same numbers. Measured in the option section's training (median of a
+step's sonar and camera, both on the same poses): 315 against 367 us at E = 8, 462 against 390 at
+E = 12."""
 
 
 class BatchSim:
@@ -78,6 +85,8 @@ class BatchSim:
             if self.plant_name == "pymunk"
             else []
         )
+        # what each plant's joints were last given (a plant's reset makes its wheels healthy)
+        self._plant_faults = (np.ones((E, n, 2)), np.zeros((E, n, 2), dtype=bool))
         self._noise_rngs: list[np.random.Generator] = []
         self._range_rngs: list[np.random.Generator] = []
         self._prev_compass = np.zeros((E, n))
@@ -193,6 +202,7 @@ class BatchSim:
             self.step_count[k] = 0
             if self.plant_name == "pymunk":
                 self._plants[k].reset(layout, poses)
+                self._plant_faults[0][k], self._plant_faults[1][k] = 1.0, False
         self._set_pillars(self.layouts)
         self._fresh |= teams
         self._read(None if teams.all() else np.flatnonzero(teams))
@@ -232,8 +242,13 @@ class BatchSim:
                 self.robot, self.arena, self.dt_s, self._pillar_limits,
             )  # fmt: skip
         else:
+            # a team's joints change only at a fault's onset: only those teams set theirs
+            was_transmit, was_locked = self._plant_faults
+            changed = (transmit != was_transmit).any(axis=(1, 2)) | (locked != was_locked).any(axis=(1, 2))
+            for k in np.flatnonzero(changed).tolist():
+                self._plants[k].set_faults(transmit[k], locked[k])
+            self._plant_faults = transmit, locked
             for k, plant in enumerate(self._plants):
-                plant.set_faults(transmit[k], locked[k])
                 plant.step(self.commands_rad_s[k])
                 self.pose[k], self.wheel_speed[k], self.in_collision[k] = (
                     plant.pose,
@@ -257,9 +272,17 @@ class BatchSim:
             ranges = self._range_rngs if teams is None else [self._range_rngs[k] for k in teams]
             v = np.stack([rng.standard_normal(size) for rng in rngs])
             z = np.stack([rng.standard_normal((n, n)) for rng in ranges])
-        pose, pillars, mask = self.pose[idx], self.pillars[idx], self.pillar_mask[idx]
-        sonar = raycast.sonar(pose, pillars, mask, self.arena, self.robot)
-        visible, bearing = raycast.camera(pose, pillars, mask, self.robot)
+        pose = self.pose[idx]
+        if self.plant_name == "pymunk" and count <= CHIPMUNK_READS_MAX_TEAMS:
+            # each team's own space answers chipmunk's queries (see CHIPMUNK_READS_MAX_TEAMS)
+            geometry = [self._plants[k].geometry for k in (range(count) if teams is None else teams)]
+            sonar = np.stack([g.sonar(p) for g, p in zip(geometry, pose)])
+            views = [g.camera(p) for g, p in zip(geometry, pose)]
+            visible, bearing = np.stack([v[0] for v in views]), np.stack([v[1] for v in views])
+        else:
+            pillars, mask = self.pillars[idx], self.pillar_mask[idx]
+            sonar = raycast.sonar(pose, pillars, mask, self.arena, self.robot)
+            visible, bearing = raycast.camera(pose, pillars, mask, self.robot)
         faults = self.faults if teams is None else self.faults.rows(teams)
         fresh = self._fresh[idx]
         prev = None if fresh.all() else self._prev_compass[idx]
