@@ -212,16 +212,18 @@ class MeetingPolicy:
                 continue
             side = 1.0 if bearing >= b else -1.0
             past = b + side * math.degrees(math.asin(min(1.0, clear / centre)))
-            return bearing + float(np.clip(past - bearing, -self.p.detour_deg, self.p.detour_deg))
+            return bearing + min(max(past - bearing, -self.p.detour_deg), self.p.detour_deg)
         return bearing
 
     def _turn(self, bearing_deg: float) -> float:
         """Turn command (right wheel +, left wheel -) that turns CCW for a positive bearing."""
-        return float(np.clip(self.p.turn_gain_per_deg * bearing_deg, -self.p.max_turn, self.p.max_turn))
+        return min(max(self.p.turn_gain_per_deg * bearing_deg, -self.p.max_turn), self.p.max_turn)
 
     @staticmethod
     def _wheels(forward: float, turn: float) -> np.ndarray:
-        return np.clip(np.array([forward + turn, forward - turn], dtype=np.float32), -1.0, 1.0)
+        # clipped before the float32 rounding, which gives the same numbers (rounding is monotonic
+        # and keeps -1 and 1); min and max of floats cost less than np.clip here
+        return np.array([min(max(forward + turn, -1.0), 1.0), min(max(forward - turn, -1.0), 1.0)], np.float32)
 
     def _finish_hold(self, i: int) -> None:
         target = self.target[i]

@@ -25,7 +25,7 @@ def one_wheel(wheels: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
     its forward part is dropped (one wheel cannot drive straight); otherwise ``wheels`` unchanged."""
     right, left = float(wheels[0]), float(wheels[1])
     if probabilities[3] > P_STUCK:
-        return np.array([0.0, np.clip(left - right, -1.0, 1.0)], np.float32)
+        return np.array([0.0, min(max(left - right, -1.0), 1.0)], np.float32)
     if probabilities[4] > P_STUCK:
-        return np.array([np.clip(right - left, -1.0, 1.0), 0.0], np.float32)
+        return np.array([min(max(right - left, -1.0), 1.0), 0.0], np.float32)
     return wheels

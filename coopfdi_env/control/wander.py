@@ -24,9 +24,10 @@ class WanderPolicy:
         """A new episode: every robot drives ahead again; an int ``seed`` restarts the generator."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        self.turning = np.zeros(self.n, dtype=int)
-        self.turn_sign = np.ones(self.n)
-        self.bias = np.zeros(self.n)
+        # per-robot state as Python lists: act() reads and writes single entries
+        self.turning = [0] * self.n
+        self.turn_sign = [1.0] * self.n
+        self.bias = [0.0] * self.n
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         if self.turning[i] == 0 and obs[4] < self.avoid_m:
@@ -38,7 +39,8 @@ class WanderPolicy:
             return np.array([s, -s], dtype=np.float32)
         if self.rng.random() < 0.1:
             self.bias[i] = self.rng.uniform(-0.3, 0.3)
-        return np.array([self.speed + self.bias[i], self.speed - self.bias[i]], dtype=np.float32).clip(-1, 1)
+        right, left = self.speed + self.bias[i], self.speed - self.bias[i]
+        return np.array([min(max(right, -1.0), 1.0), min(max(left, -1.0), 1.0)], dtype=np.float32)
 
     def __call__(self, observations: dict) -> dict:
         """Actions for a PettingZoo parallel env's observation dict (agents robot_0, robot_1, ...)."""

@@ -182,7 +182,7 @@ class OptionDriver:
         self.step = -1  # control steps observed so far, minus one
         self.met_step = np.full((n, n), -(10**9), dtype=np.int64)  # last completed meeting of each pair
         self.suspect_step = -(10**9)  # the latest step a status turned suspect
-        self.suspects = np.zeros((n, 2), dtype=bool)
+        self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
         self.obs: list[np.ndarray] | None = None
 
     # ---------------------------------------------------------------- per control step
@@ -198,15 +198,23 @@ class OptionDriver:
         rows = np.asarray(rows, dtype=np.float64)
         self.obs = list(rows)
         self.step += 1
-        suspects = rows[:, lay["coop_status"]].reshape(self.n, 2, 4)[:, :, STATUS_SUSPECT] > 0.5  # (n, sonar/compass)
-        if np.any(suspects & ~self.suspects):
+        # the per-robot logic reads Python numbers: single entries of an array cost more
+        values = rows.tolist()
+        status = lay["coop_status"].start
+        suspects = tuple(r[status + 4 * s + STATUS_SUSPECT] > 0.5 for r in values for s in (0, 1))
+        if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect
             self.suspect_step = self.step
         self.suspects = suspects
-        for i, k in zip(*np.nonzero(rows[:, lay["since_met"]] == 0.0)):  # a meeting of i and its peer k completed now
-            j = self.peer_order[i][k]
-            self.met_step[i, j] = self.met_step[j, i] = self.step
-        core = rows[:, lay["core"]]
-        self.peers = [self.motion.observe(i, core[i]) for i in range(self.n)]
+        since = lay["since_met"]
+        for i, r in enumerate(values):
+            for k, v in enumerate(r[since]):
+                if v == 0.0:  # a meeting of i and its peer k completed now
+                    j = self.peer_order[i][k]
+                    self.met_step[i, j] = self.met_step[j, i] = self.step
+        self._core = [r[lay["core"]] for r in values]
+        self._probe = [[v > 0.5 for v in r[lay["probe"]]] for r in values]
+        self._probabilities = [r[lay["probabilities"]] for r in values]
+        self.peers = [self.motion.observe(i, core) for i, core in enumerate(self._core)]
 
     def features(self) -> np.ndarray:
         """The decision-level observations ``(n, d)`` float32 of the last observed step."""
@@ -215,7 +223,7 @@ class OptionDriver:
         lay, tl, n = self.layout, self.task_layout, self.n
         out = np.zeros((n, lay["all"].stop), dtype=np.float32)
         status = [o[tl["coop_status"]] for o in self.obs]
-        any_suspect = bool(self.suspects.any())
+        any_suspect = any(self.suspects)
         for i, o in enumerate(self.obs):
             row = out[i]
             p = o[tl["probabilities"]]
@@ -269,10 +277,9 @@ class OptionDriver:
         """:meth:`actions` as rows ``(n, 3)`` float32, robot i in row i."""
         if self.obs is None:
             raise RuntimeError("actions() before observe(): reset the env first")
-        tl, p = self.task_layout, self.p
-        out = np.zeros((self.n, 3), dtype=np.float32)
-        for i, o in enumerate(self.obs):
-            core, opt = o[tl["core"]], int(self.option[i])
+        p = self.p
+        out = []
+        for i, (opt, core, flags) in enumerate(zip(self.option.tolist(), self._core, self._probe)):
             probe = -1.0
             if opt == HOLD:
                 wheels = np.zeros(2)
@@ -284,18 +291,18 @@ class OptionDriver:
             elif opt == ROCK:
                 wheels = self.motion.rock(i)
             elif opt == PROBE:
-                idle, running, _, confirmed = o[tl["probe"]] > 0.5
+                idle, running, _, confirmed = flags
                 if not running and not confirmed:
                     probe = 1.0
                 wheels = np.array([p.probe_speed, p.probe_speed])
             else:
                 j = self.peer_order[i][opt - MEET]
                 wheels = self.motion.toward(i, j, self.peers[i], core)
-            if opt != PROBE and not o[tl["probe"]][1] > 0.5:  # no probe running: a stuck wheel steers with the other
-                wheels = one_wheel(wheels, o[tl["probabilities"]])
-            self.age[i] += 1
-            out[i] = wheels[0], wheels[1], probe
-        return out
+            if opt != PROBE and not flags[1]:  # no probe running: a stuck wheel steers with the other
+                wheels = one_wheel(wheels, self._probabilities[i])
+            out.append((wheels[0], wheels[1], probe))
+        self.age += 1
+        return np.array(out, dtype=np.float32)
 
 
 # ------------------------------------------------------------------------------------------------
