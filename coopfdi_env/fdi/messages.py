@@ -69,6 +69,16 @@ class Reading:
         object.__setattr__(self, "sonar_m", sonar)
         object.__setattr__(self, "peers", MappingProxyType(peers))
 
+    @classmethod
+    def _checked(cls, compass_deg: float, sonar_m: float, peers: dict[int, PeerSighting]) -> Reading:
+        """A Reading of values the caller has checked as ``__post_init__`` would (floats, finite,
+        distances >= 0, int keys), without checking them again."""
+        reading = object.__new__(cls)
+        object.__setattr__(reading, "compass_deg", compass_deg)
+        object.__setattr__(reading, "sonar_m", sonar_m)
+        object.__setattr__(reading, "peers", MappingProxyType(peers))
+        return reading
+
 
 def readings_from_arrays(
     compass_deg: Sequence[float],
@@ -91,7 +101,10 @@ def readings_from_arrays(
             f"bearing_deg, got lengths {n}, {len(sonar_m)} and shapes {vis.shape}, {bearing.shape}"
         )
     dist = None if distance_m is None else np.asarray(distance_m, dtype=float)
-    out = []
+    fast = _checked_rows(compass_deg, sonar_m, vis, bearing, dist)
+    if fast is not None:
+        return fast
+    out = []  # something to refuse: Reading says what
     for i in range(n):
         peers = {
             j: (float(bearing[i, j]), None if dist is None else float(dist[i, j]))
@@ -100,6 +113,29 @@ def readings_from_arrays(
         }
         out.append(Reading(float(compass_deg[i]), float(sonar_m[i]), peers))
     return out
+
+
+def _checked_rows(compass_deg, sonar_m, vis: np.ndarray, bearing: np.ndarray, dist) -> list[Reading] | None:
+    """``readings_from_arrays``' Readings when its arrays pass Reading's checks, all checked at
+    once (the same values as one Reading at a time); None when something fails them."""
+    if not all(isinstance(a, np.ndarray) and a.dtype.kind == "f" for a in (compass_deg, sonar_m)):
+        return None
+    seen = dist is None or np.isfinite(dist[vis]).all() and (dist[vis] >= 0.0).all()
+    if not (seen and np.isfinite(compass_deg).all() and (sonar_m >= 0.0).all() and np.isfinite(sonar_m).all()):
+        return None
+    if not np.isfinite(bearing[vis]).all():
+        return None
+    n = len(compass_deg)
+    visible, bearings = vis.tolist(), bearing.tolist()
+    distances = [[None] * n] * n if dist is None else dist.tolist()
+    return [
+        Reading._checked(
+            c,
+            s,
+            {j: PeerSighting(bearings[i][j], distances[i][j]) for j in range(n) if j != i and visible[i][j]},
+        )
+        for i, (c, s) in enumerate(zip(compass_deg.tolist(), sonar_m.tolist()))
+    ]
 
 
 @dataclass(frozen=True)

@@ -250,7 +250,7 @@ class BatchedTeamEnv:
             if self._l2_idle[k]:
                 d.idle(int(self._l2_idle[k]))
                 self._l2_idle[k] = 0
-            layer.after_step(layer.sim)
+            layer.read(layer.sim.last)  # busy: what its after_step would find
             self._l2_meeting[k] = d.in_meeting
             if d.last_meetings:
                 self._l2_changed[k] = True

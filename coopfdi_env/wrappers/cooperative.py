@@ -108,6 +108,11 @@ class CooperativeLayer(Layer):
         if not d.in_meeting and not d.may_meet(m.visible, m.bearing_deg):
             d.idle()  # no pair faces each other: nothing to read
             return
+        self.read(m)
+
+    def read(self, m) -> None:
+        """The diagnoser's step on the team's measurements ``m``, for a step where a pair faces each
+        other or a meeting runs (``after_step`` finds that; the batched env for all teams at once)."""
         # the close-range meeting ranges the peer with the camera: front to front, as the sonar reads it
         gap = np.maximum(m.range_m - self._two_radii, 0.0) if self._close else None
         self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap))

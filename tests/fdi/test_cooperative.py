@@ -672,6 +672,35 @@ def test_readings_from_team_arrays():
         readings_from_arrays([0.0, 0.0], [1.0, 1.0], visible, bearing)
 
 
+def test_readings_from_arrays_check_all_at_once_as_one_reading_at_a_time():
+    """Arrays are checked at once and their Readings built unchecked; they must be the Readings
+    built one at a time, and anything a Reading refuses is still refused with its message."""
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        visible = rng.random((4, 4)) < 0.5
+        np.fill_diagonal(visible, False)
+        compass, sonar = rng.uniform(0, 360, 4), rng.uniform(0, 3, 4)
+        bearing, dist = rng.uniform(-30, 30, (4, 4)), rng.uniform(0, 3, (4, 4))
+        bearing[~visible] = np.nan  # entries of pairs not in view are never read
+        one_at_a_time = [
+            Reading(float(compass[i]), float(sonar[i]), {j: (float(bearing[i, j]), float(dist[i, j]))
+                                                        for j in range(4) if visible[i, j]})
+            for i in range(4)
+        ]  # fmt: skip
+        readings = readings_from_arrays(compass, sonar, visible, bearing, dist)
+        assert readings == one_at_a_time
+        assert all(type(v) is float for r in readings for p in r.peers.values() for v in p)
+    visible = np.array([[False, True], [False, False]])
+    with pytest.raises(ValueError, match=r"Reading.sonar_m: expected a distance >= 0, got -0.5"):
+        readings_from_arrays(np.zeros(2), np.array([1.0, -0.5]), visible, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"Reading.compass_deg: expected a finite value, got nan"):
+        readings_from_arrays(np.array([np.nan, 0.0]), np.ones(2), visible, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"Reading.peers\[1\].bearing_deg: expected a finite value, got inf"):
+        readings_from_arrays(np.zeros(2), np.ones(2), visible, np.array([[0.0, np.inf], [0.0, 0.0]]))
+    with pytest.raises(ValueError, match=r"Reading.peers\[1\].distance_m: expected >= 0 or None, got -1.0"):
+        readings_from_arrays(np.zeros(2), np.ones(2), visible, np.zeros((2, 2)), -np.ones((2, 2)))
+
+
 def _ledger(close):
     p = CoopParams()
     return SensorLedger("sonar", 3, -math.log(1 - p.p_n), -math.log(p.missed_detection_prob), 0.0126, 3.89, close)
