@@ -6,6 +6,7 @@ consumes :class:`Reading` and produces :class:`MeetingRecord`.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -116,26 +117,28 @@ def readings_from_arrays(
 
 
 def _checked_rows(compass_deg, sonar_m, vis: np.ndarray, bearing: np.ndarray, dist) -> list[Reading] | None:
-    """``readings_from_arrays``' Readings when its arrays pass Reading's checks, all checked at
-    once (the same values as one Reading at a time); None when something fails them."""
+    """``readings_from_arrays``' Readings when its arrays pass Reading's checks (floats, finite,
+    distances >= 0), checked on the floats of ``tolist`` (the same values as one Reading at a
+    time); None when something fails them."""
     if not all(isinstance(a, np.ndarray) and a.dtype.kind == "f" for a in (compass_deg, sonar_m)):
         return None
-    seen = dist is None or np.isfinite(dist[vis]).all() and (dist[vis] >= 0.0).all()
-    if not (seen and np.isfinite(compass_deg).all() and (sonar_m >= 0.0).all() and np.isfinite(sonar_m).all()):
+    compass, sonar = compass_deg.tolist(), sonar_m.tolist()
+    if not all(map(math.isfinite, compass)) or not all(s >= 0.0 and math.isfinite(s) for s in sonar):
         return None
-    if not np.isfinite(bearing[vis]).all():
-        return None
-    n = len(compass_deg)
+    n = len(compass)
     visible, bearings = vis.tolist(), bearing.tolist()
-    distances = [[None] * n] * n if dist is None else dist.tolist()
-    return [
-        Reading._checked(
-            c,
-            s,
-            {j: PeerSighting(bearings[i][j], distances[i][j]) for j in range(n) if j != i and visible[i][j]},
-        )
-        for i, (c, s) in enumerate(zip(compass_deg.tolist(), sonar_m.tolist()))
-    ]
+    distances = None if dist is None else dist.tolist()
+    out = []
+    for i in range(n):
+        peers = {}
+        for j, seen in enumerate(visible[i]):
+            if seen and j != i:
+                b, d = bearings[i][j], None if distances is None else distances[i][j]
+                if not math.isfinite(b) or (d is not None and not (d >= 0.0 and math.isfinite(d))):
+                    return None
+                peers[j] = PeerSighting(b, d)
+        out.append(Reading._checked(compass[i], sonar[i], peers))
+    return out
 
 
 @dataclass(frozen=True)

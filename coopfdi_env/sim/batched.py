@@ -248,13 +248,12 @@ class BatchSim:
             for k in np.flatnonzero(changed).tolist():
                 self._plants[k].set_faults(transmit[k], locked[k])
             self._plant_faults = transmit, locked
-            for k, plant in enumerate(self._plants):
-                plant.step(self.commands_rad_s[k])
-                self.pose[k], self.wheel_speed[k], self.in_collision[k] = (
-                    plant.pose,
-                    plant.wheel_speed,
-                    plant.in_collision,
-                )
+            plants = self._plants
+            for plant, u in zip(plants, self.commands_rad_s):
+                plant.step(u)
+            np.stack([p.pose for p in plants], out=self.pose)
+            np.stack([p.wheel_speed for p in plants], out=self.wheel_speed)
+            np.stack([p.in_collision for p in plants], out=self.in_collision)
         self.step_count += 1
         self._read()
         return observations(self.last, self.peer_order)
@@ -270,8 +269,10 @@ class BatchSim:
         else:
             rngs = self._noise_rngs if teams is None else [self._noise_rngs[k] for k in teams]
             ranges = self._range_rngs if teams is None else [self._range_rngs[k] for k in teams]
-            v = np.stack([rng.standard_normal(size) for rng in rngs])
-            z = np.stack([rng.standard_normal((n, n)) for rng in ranges])
+            v, z = np.empty((count, size)), np.empty((count, n, n))
+            for k, (rng, range_rng) in enumerate(zip(rngs, ranges)):  # each team's draws, as TeamSim's
+                rng.standard_normal(out=v[k])
+                range_rng.standard_normal(out=z[k])
         pose = self.pose[idx]
         if self.plant_name == "pymunk" and count <= CHIPMUNK_READS_MAX_TEAMS:
             # each team's own space answers chipmunk's queries (see CHIPMUNK_READS_MAX_TEAMS)

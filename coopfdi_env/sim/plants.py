@@ -174,6 +174,7 @@ class PymunkPlant(_PlantBase):
         self._joints_set = True
         super().set_faults(transmit, locked)
         self._any_locked = bool(self.locked.any())
+        self._rim_per_rad = self.robot.wheel_radius_m * self.transmit  # rim speed per wheel rad/s
         for joints, fractions in zip(self.joints, self.transmit):
             for joint, fraction in zip(joints, fractions):
                 joint.max_force = self._wheel_friction_n * float(fraction)
@@ -186,11 +187,16 @@ class PymunkPlant(_PlantBase):
         if self._any_locked:
             speeds[:, self.locked] = 0.0
         # a slipping wheel's contact moves at its traction fraction of the rim speed
-        rim = (speeds * (self.robot.wheel_radius_m * self.transmit)).tolist()
+        rim = (speeds * self._rim_per_rad).tolist()
         self._touched[:] = False
         # pymunk's own C functions, called directly: the property wrappers cost 3x more here
         get_rot, set_vel = cp.cpBodyGetRotation, cp.cpBodySetVelocity
-        handles, step, h = self._handles, self.space.step, self.h
+        handles, h, space = self._handles, self.h, self.space
+        if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:
+            step = space.step  # pymunk has checks or changes pending (a new space): its own step
+        else:  # nothing for pymunk's step to do but chipmunk's (the collision callbacks change no space)
+            space_ptr, space_step = space._space, cp.cpSpaceStep
+            step = lambda h: space_step(space_ptr, h)  # noqa: E731
         for rim_s in rim:
             for (body, right, left), (v1, v2) in zip(handles, rim_s):
                 rot = get_rot(body)
