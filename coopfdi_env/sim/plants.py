@@ -29,6 +29,8 @@ left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (the sensors' 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pymunk
 from pymunk._chipmunk import lib as cp
@@ -195,8 +197,7 @@ class PymunkPlant(_PlantBase):
         if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:
             step = space.step  # pymunk has checks or changes pending (a new space): its own step
         else:  # nothing for pymunk's step to do but chipmunk's (the collision callbacks change no space)
-            space_ptr, space_step = space._space, cp.cpSpaceStep
-            step = lambda h: space_step(space_ptr, h)  # noqa: E731
+            step = functools.partial(cp.cpSpaceStep, space._space)
         for rim_s in rim:
             for (body, right, left), (v1, v2) in zip(handles, rim_s):
                 rot = get_rot(body)
