@@ -33,9 +33,11 @@ between two robots as hidden.
 
 The walls take a reduced form of chipmunk's query (:func:`_wall_roots`): from a start inside the
 arena, the face a ray leaves by is the first plane it crosses, and every other wall (plane or
-caps) is met later, unless the ray's line passes a corner within a rounding error. The rays of a
-start within ``_MARGIN_M`` of a face or beyond it, or whose line passes that close to a corner,
-take chipmunk's full query (:func:`_wall_alpha_exact`). The camera needs no walls: a line of sight
+caps) is met later, unless the ray's line passes a corner within a rounding error; across each
+axis only the wall ahead of the ray can be met. The rays of a start within ``_MARGIN_M`` of a
+face or beyond it, or whose line passes that close to the corner ahead of it (the one it moves
+towards across both axes; it moves away from the others), take chipmunk's full query
+(:func:`_wall_alpha_exact`). The camera needs no walls: a line of sight
 between two centres inside the arena cannot meet them.
 
 The sonar solves the quadratic only for the (circle, robot) pairs that a ray of the cone could
@@ -67,7 +69,9 @@ class _Walls:
     radius. Each is axis-aligned: one component of its normal is an exact zero, so the terms it
     multiplies in chipmunk's dot products are signed zeros that leave the other term unchanged.
     So wall (k, m), the m-th wall across axis k, has the plane ``x[k] = level[k, m]`` and the
-    normal component ``normal[k, m]`` ((2, 2, 1) each). ``corners`` (2, 4, 1) are the arena's.
+    normal component ``normal[k, m]`` ((2, 2, 1) each), m = 0 the wall of positive normal (the
+    right one, the top one: the wall a ray meets across axis k when it moves towards +x[k]).
+    ``far`` (2, 1, 1) is the arena's far corner (width, height), ``near`` (2, 1, 1) its origin.
     """
 
     def __init__(self, width: float, height: float):
@@ -84,10 +88,13 @@ class _Walls:
             n.append((vy * inv, -(vx * inv)))
         self.a, self.b, self.n = (np.array(v).T[:, :, None, None] for v in (a, b, n))
         self.r = t / 2
-        across = [[m for m in range(4) if n[m][k] != 0.0] for k in (0, 1)]  # [[right, left], [bottom, top]]
+        # [[right, left], [top, bottom]]: per axis, the wall of positive normal first
+        across = [sorted((m for m in range(4) if n[m][k] != 0.0), key=lambda m: -n[m][k]) for k in (0, 1)]
         self.level = np.array([[a[m][k] for m in across[k]] for k in (0, 1)])[..., None]
         self.normal = np.array([[n[m][k] for m in across[k]] for k in (0, 1)])[..., None]
-        self.corners = np.array(corners, dtype=np.float64).T[:, :, None]
+        assert (self.normal[:, 0] > 0.0).all() and (self.normal[:, 1] < 0.0).all()
+        self.far = np.array([float(w), float(h)])[:, None, None]
+        self.near = np.zeros((2, 1, 1))
 
 
 _WALLS: dict[tuple[float, float], _Walls] = {}
@@ -214,29 +221,44 @@ def _circle_roots(
     return aa
 
 
-def _wall_roots(start: np.ndarray, delta: np.ndarray, walls: _Walls, out: np.ndarray) -> np.ndarray:
-    """The walls' minus alphas (2, 2, K, N) into ``out``, for the rays ``delta`` (2, K, N) from
-    starts (2, N) inside the arena; returns d_offset (2, 2, N).
+def _wall_roots(
+    start: np.ndarray, delta: np.ndarray, walls: _Walls, out: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Minus the alphas (2, K, N) into ``out`` of the wall each ray moves towards across each axis,
+    for the rays ``delta`` (2, K, N) from starts (2, N) inside the arena; returns d_offset (2, 2, N)
+    of all four walls, and ``ahead`` (2, K, N), where the ray moves towards +x[k].
 
     ``cpSegmentShapeSegmentQuery`` with d > 0 (so flipped_n = -n and d_offset = d - r): the plane's
     crossing t = ad / (ad - bd), ad = -d_offset, bd = delta . n - d_offset, where ad bd < 0, i.e.
     bd > 0. Here -t = d_offset / (ad - bd): in (-1, 0) where bd > 0, <= -1 where the ray stops short
-    of the plane, > 0 where it moves away from it.
+    of the plane, > 0 (or +inf) where it moves away from it: the wall behind a ray across an axis
+    (the one whose normal component has the other sign than ``delta[k]``, either where it is 0) is
+    never its hit, so only the wall ahead is solved.
     """
     d_offset = (walls.level - start[:, None]) * walls.normal - walls.r
-    bd = np.multiply(delta[:, None], walls.normal[..., None], out=out)
-    bd -= d_offset[:, :, None]
-    np.divide(d_offset[:, :, None], np.subtract(-d_offset[:, :, None], bd, out=bd), out=out)
-    return d_offset
+    ahead = delta > 0.0
+    d = np.where(ahead, d_offset[:, 0, None], d_offset[:, 1, None])
+    bd = np.multiply(delta, np.where(ahead, walls.normal[:, 0, None], walls.normal[:, 1, None]), out=out)
+    bd -= d
+    np.divide(d, np.subtract(-d, bd, out=bd), out=out)
+    return d_offset, ahead
 
 
-def _near_corner(start: np.ndarray, delta: np.ndarray, walls: _Walls, tol: float, work: np.ndarray) -> np.ndarray:
+def _near_corner(
+    start: np.ndarray, delta: np.ndarray, ahead: np.ndarray, walls: _Walls, tol: float, work: np.ndarray
+) -> np.ndarray:
     """(N,): whether a ray from ``start`` (2, N) along ``delta`` (2, K, N) has its line within
-    tol / |delta| of a corner: |cross(delta, corner - start)| <= tol (``work`` (2, 4, K, N))."""
-    rel = walls.corners - start[:, None]  # (2, 4, N)
-    cross = np.multiply(delta[0], rel[1, :, None], out=work[0])
-    cross -= np.multiply(delta[1], rel[0, :, None], out=work[1])
-    return np.logical_or.reduce(np.abs(cross, out=cross) <= tol, axis=(0, 1))
+    tol / |delta| of the corner ahead of it: |cross(delta, corner - start)| <= tol (``work`` (2, K, N)).
+
+    The corner ahead is the one the ray moves towards across both axes (``ahead``, from
+    :func:`_wall_roots`). From a start more than ``_MARGIN_M`` inside the arena, a ray moves away
+    from the other three across at least one axis, so neither its crossings of the walls ahead
+    nor its points come near them: their ends cannot make chipmunk's face test round the other way.
+    """
+    rel = np.where(ahead, walls.far - start[:, None], walls.near - start[:, None])  # (2, K, N)
+    cross = np.multiply(delta[0], rel[1], out=work[0])
+    cross -= np.multiply(delta[1], rel[0], out=work[1])
+    return np.logical_or.reduce(np.abs(cross, out=cross) <= tol, axis=0)
 
 
 def _wall_alpha_exact(start: np.ndarray, end: np.ndarray, walls: _Walls) -> np.ndarray:
@@ -334,8 +356,8 @@ def sonar(
         # only the circles a ray of the cone could meet are cast (most lie outside the narrow cone)
         hits = _may_meet(da, dist, table[2], unit, reach, _cone(robot))
         ci, ni = np.nonzero(hits)
-        u = _work("sonar walls", (4,) + end.shape[1:])  # minus the walls' alphas
-        d_offset = _wall_roots(start2, delta, walls, u.reshape((2, 2) + delta.shape[1:]))
+        u = _work("sonar walls", delta.shape)  # minus the alphas of the walls ahead
+        d_offset, ahead = _wall_roots(start2, delta, walls, u)
         circles = np.full(start2.shape[1], -1.0)  # per start, minus the nearest circle's alpha (-1: none)
         if ci.size:
             roots = np.empty((1, n_rays, ci.size))
@@ -344,11 +366,11 @@ def sonar(
             np.copyto(roots, -1.0, where=roots > 0.0)  # roots behind the start (NaN, a miss, is ignored by fmax)
             np.fmax.at(circles, ni, np.fmax.reduce(roots[0], axis=0))
     rough = np.logical_or.reduce(d_offset <= _MARGIN_M, axis=(0, 1)) | _near_corner(
-        start2, delta, walls, _MARGIN_M * reach, _work("sonar corners", (2, 4) + delta.shape[1:])
+        start2, delta, ahead, walls, _MARGIN_M * reach, _work("sonar corners", delta.shape)
     )
-    if rough.any():  # a start near a face or beyond it, a ray line near a corner
+    if rough.any():  # a start near a face or beyond it, a ray line near the corner ahead
         cols = np.flatnonzero(rough)
-        u[1:, :, cols] = -1.0
+        u[1][:, cols] = -1.0
         u[0][:, cols] = -_wall_alpha_exact(start[..., cols], end[..., cols], walls)
     np.copyto(u, -1.0, where=u > 0.0)  # walls the ray moves away from
     best = np.where(inside, 0.0, -np.fmax(np.fmax.reduce(u, axis=(0, 1), initial=-1.0), circles))

@@ -100,6 +100,12 @@ def _hard_case(kind: str, rng: np.random.Generator) -> tuple[ArenaParams, Layout
         poses[i, :2] = (d1 if cx == 0 else w - d1), (d2 if cy == 0 else h - d2)
         aim = math.atan2(cy - poses[i, 1], cx - poses[i, 0])
         poses[i, 2] = aim - rng.choice(RAY_OFFSETS) + rng.choice(tiny)
+    elif kind == "corner behind":  # rays whose lines pass a corner behind the robot: the reduced wall query
+        cx, cy = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)][rng.integers(4)]
+        d1, d2 = rng.choice([RAD, RAD + 1e-12, rng.uniform(RAD, 1.0)], 2)
+        poses[i, :2] = (d1 if cx == 0 else w - d1), (d2 if cy == 0 else h - d2)
+        away = math.atan2(poses[i, 1] - cy, poses[i, 0] - cx)
+        poses[i, 2] = away - rng.choice(RAY_OFFSETS) + rng.choice(tiny)
     elif kind == "pillar" and layout.obstacles:  # touching a pillar (or just off it), facing it
         ox, oy, r = layout.obstacles[rng.integers(len(layout.obstacles))]
         angle = rng.uniform(-math.pi, math.pi)
@@ -149,6 +155,7 @@ KINDS = [
     "touching robots",
     "anywhere",
     "range edge",
+    "corner behind",
 ]
 
 
