@@ -221,9 +221,7 @@ def _circle_roots(
     return aa
 
 
-def _wall_roots(
-    start: np.ndarray, delta: np.ndarray, walls: _Walls, out: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _wall_roots(start: np.ndarray, delta: np.ndarray, walls: _Walls, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Minus the alphas (2, K, N) into ``out`` of the wall each ray moves towards across each axis,
     for the rays ``delta`` (2, K, N) from starts (2, N) inside the arena; returns d_offset (2, 2, N)
     of all four walls, and ``ahead`` (2, K, N), where the ray moves towards +x[k].
