@@ -370,7 +370,7 @@ def sonar(
         cols = np.flatnonzero(rough)
         u[1][:, cols] = -1.0
         u[0][:, cols] = -_wall_alpha_exact(start[..., cols], end[..., cols], walls)
-    np.copyto(u, -1.0, where=u > 0.0)  # walls the ray moves away from
+    np.copyto(u, -1.0, where=u > 0.0)  # +inf: a ray parallel to the walls across an axis
     best = np.where(inside, 0.0, -np.fmax(np.fmax.reduce(u, axis=(0, 1), initial=-1.0), circles))
     return np.maximum(best * reach - rad, 0.0).reshape(n_env, n)
 

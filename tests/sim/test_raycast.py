@@ -94,18 +94,13 @@ def _hard_case(kind: str, rng: np.random.Generator) -> tuple[ArenaParams, Layout
         axis, value = [(1, RAD + gap), (0, w - RAD - gap), (1, h - RAD - gap), (0, RAD + gap)][side]
         poses[i, axis] = value
         poses[i, 2] = (-math.pi / 2, 0.0, math.pi / 2, math.pi)[side] + rng.uniform(-0.3, 0.3)
-    elif kind == "corner":  # in a corner, one of its rays at the corner point
-        cx, cy = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)][rng.integers(4)]
-        d1, d2 = rng.choice([RAD, rng.uniform(RAD, 1.0)], 2)
-        poses[i, :2] = (d1 if cx == 0 else w - d1), (d2 if cy == 0 else h - d2)
-        aim = math.atan2(cy - poses[i, 1], cx - poses[i, 0])
-        poses[i, 2] = aim - rng.choice(RAY_OFFSETS) + rng.choice(tiny)
-    elif kind == "corner behind":  # rays whose lines pass a corner behind the robot: the reduced wall query
+    elif kind in ("corner", "corner behind"):  # in a corner, one of its rays at the corner point, or
+        # its back to it (the rays' lines pass the corner behind the robot: the reduced wall query)
         cx, cy = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)][rng.integers(4)]
         d1, d2 = rng.choice([RAD, RAD + 1e-12, rng.uniform(RAD, 1.0)], 2)
         poses[i, :2] = (d1 if cx == 0 else w - d1), (d2 if cy == 0 else h - d2)
-        away = math.atan2(poses[i, 1] - cy, poses[i, 0] - cx)
-        poses[i, 2] = away - rng.choice(RAY_OFFSETS) + rng.choice(tiny)
+        aim = math.atan2(cy - poses[i, 1], cx - poses[i, 0]) + (math.pi if kind == "corner behind" else 0.0)
+        poses[i, 2] = aim - rng.choice(RAY_OFFSETS) + rng.choice(tiny)
     elif kind == "pillar" and layout.obstacles:  # touching a pillar (or just off it), facing it
         ox, oy, r = layout.obstacles[rng.integers(len(layout.obstacles))]
         angle = rng.uniform(-math.pi, math.pi)
