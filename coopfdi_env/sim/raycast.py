@@ -71,7 +71,7 @@ class _Walls:
     So wall (k, m), the m-th wall across axis k, has the plane ``x[k] = level[k, m]`` and the
     normal component ``normal[k, m]`` ((2, 2, 1) each), m = 0 the wall of positive normal (the
     right one, the top one: the wall a ray meets across axis k when it moves towards +x[k]).
-    ``far`` (2, 1, 1) is the arena's far corner (width, height), ``near`` (2, 1, 1) its origin.
+    ``far`` (2, 1, 1) is the arena's far corner (width, height); the near one is the origin.
     """
 
     def __init__(self, width: float, height: float):
@@ -94,7 +94,6 @@ class _Walls:
         self.normal = np.array([[n[m][k] for m in across[k]] for k in (0, 1)])[..., None]
         assert (self.normal[:, 0] > 0.0).all() and (self.normal[:, 1] < 0.0).all()
         self.far = np.array([float(w), float(h)])[:, None, None]
-        self.near = np.zeros((2, 1, 1))
 
 
 _WALLS: dict[tuple[float, float], _Walls] = {}
@@ -253,7 +252,7 @@ def _near_corner(
     from the other three across at least one axis, so neither its crossings of the walls ahead
     nor its points come near them: their ends cannot make chipmunk's face test round the other way.
     """
-    rel = np.where(ahead, walls.far - start[:, None], walls.near - start[:, None])  # (2, K, N)
+    rel = np.where(ahead, walls.far - start[:, None], -start[:, None])  # (2, K, N): corner - start
     cross = np.multiply(delta[0], rel[1], out=work[0])
     cross -= np.multiply(delta[1], rel[0], out=work[1])
     return np.logical_or.reduce(np.abs(cross, out=cross) <= tol, axis=0)
