@@ -96,8 +96,12 @@ sqrt(n)`` is one test's standard deviation and ``k = consistency_sigmas`` (defau
 honest estimates of one offset agree with probability P_n). For m > 2 the same rule as one
 chi-square test of the scatter, ``sum (d - mean)^2 / sigma_t^2 ~ chi-square(m - 1)``, at the same
 false-"stuck" rate, so more tests refine the magnitude without raising that rate. A sonar test in
-which the faulty robot's readings were clipped at 0 m (a negative offset larger than the gap)
-says nothing of the offset's size and is left out. Supporting evidence
+which the faulty robot's readings were clipped at 0 m (a negative offset larger than the gap) says
+nothing of the offset's size and is left out; it bounds it instead (the report's
+``magnitude_max``: "offset <= -gap"), and the sensor *needs
+sizing* (:meth:`CooperativeDiagnoser.needs_sizing`): in the close-range meeting, a pair with such
+a sonar may also meet at the paper's geometry, both cameras' gaps within ``sizing_min_gap_m`` ..
+``meeting_range_m`` (0.3-1.5 m), where a larger negative offset still reads above 0. Supporting evidence
 (``use_flat_readings``): a stuck sensor returns one constant, so its readings within a meeting
 have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
 (false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
@@ -122,22 +126,19 @@ from typing import Any
 
 import numpy as np
 
-from coopfdi_env._checks import real
 from coopfdi_env.sim.config import NoiseParams
 
+from .coop_params import MEETING_MODES, CoopParams
 from .ledger import KINDS, SENSORS, STATUSES, PairTest, SensorLedger
 from .messages import MeetingRecord, PeerSighting, Reading, readings_from_arrays
 from .node import RobotNode, TestSpec
 from .pairwise import (
-    SAMPLE_MODES,
     d_p,
     false_alarm_rate,
     sample_count,
     threshold_for_samples,
     wrap180,
 )
-
-MEETING_MODES = ("paper", "close")
 
 __all__ = [
     "MEETING_MODES",
@@ -154,123 +155,12 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------------------------
-# Parameters
-# --------------------------------------------------------------------------------------------
-
-
-def _real(obj: str, name: str, value: Any) -> float:
-    return real(value, f"{obj}.{name}")
-
-
-@dataclass(frozen=True)
-class CoopParams:
-    """Parameters of the cooperative layer (units in the names)."""
-
-    p_n: float = 0.9999
-    """P_n of eq. 17: probability that a healthy pair passes a test."""
-    threshold_sonar_m: float = 0.05
-    """D_THs: largest tolerated difference of the two sonar distances, m."""
-    threshold_compass_deg: float = 0.5
-    """D_THc: largest tolerated deviation of the two directions from 180 deg, deg."""
-    sample_count: str | int = "eq14"
-    """"eq14" (eq. 14 as written), "paper" (one sensor's sigma: the paper's n) or an int >= 1."""
-    max_samples: int | None = None
-    """n_max: cap on n; a capped test raises its threshold by eq. 18. None: no cap."""
-    bearing_tolerance_deg: float = 7.5
-    """How squarely two robots must face each other to meet, |bearing| <= this, deg.
-
-    7.5 deg is the sonar cone's half-angle (RobotParams.sonar_half_angle_deg): within it the
-    peer's centre lies inside the cone, so the echo comes from the peer's nearest face and both
-    sonars measure the same gap (a wider tolerance lets the cone graze the peer's flank, a
-    centimetre-scale bias against a 5 cm threshold). The compass test is corrected by the
-    bearings, so it does not need the robots aligned better than this."""
-    meeting_range_m: float = 1.5
-    """``meeting="paper"``: a meeting needs min(sonar_i, sonar_j) (and any camera distance given) <= this, m."""
-    meeting: str = "paper"
-    """How two robots meet: ``"paper"`` (section 4, the handshake above) or ``"close"`` (close range
-    by the camera, samples voided while a third robot is in a sonar cone; the module docstring)."""
-    cone_fill: float = 0.6
-    """``meeting="close"``: both robots must see the peer fill their sonar cone: at the peer's centre
-    distance D (the camera's range) the cone's outermost ray, |bearing| + the half-angle off the
-    peer's direction, passes within ``cone_fill`` x the peer's radius of its centre,
-    ``D sin(half-angle + |bearing|) <= cone_fill x body_radius_m``; then every ray meets the peer
-    first unless something stands between the two robots."""
-    sonar_half_angle_deg: float = 7.5
-    """``meeting="close"``: the sonar cone's half-angle (RobotParams.sonar_half_angle_deg), deg."""
-    body_radius_m: float = 0.10
-    """``meeting="close"``: the robots' radius (RobotParams.body_radius_m), for a peer's angular size."""
-    obstruction_margin_m: float = 0.05
-    """``meeting="close"``: a sonar test is void when both robots' sonar means lie more than this
-    below their cameras' gaps: with at most one faulty sonar in the team, at least one of the two
-    ranges something between the robots, and the test says nothing about either sensor, m."""
-    shadow_margin_m: float = 0.2
-    """``meeting="close"``: a third robot in a sonar cone voids the sample unless its gap is larger
-    than the peer's by more than this (the camera's range noise, with room to spare), m."""
-    consistency_sigmas: float | None = None
-    """k: two offset estimates agree when |d1 - d2| <= k sigma_t sqrt 2 (m > 2: the chi-square
-    test at the same rate); None: D_P, so one offset is called "stuck" with probability 1 - P_n."""
-    missed_detection_prob: float = 0.02
-    """Assumed chance that a faulty sensor passes a test by coincidence; weighs a pass (-ln of
-    this, 3.9) against an unexplained fail (-ln(1 - P_n), 9.2). A stuck sonar agrees by chance
-    when its constant lies within D_THs of the gap (about 10 % for gaps spread over a metre), a
-    stuck compass about 2 D_THc / 360 deg = 0.3 %, an offset of twice the threshold almost never.
-    With 0.02 a fault hypothesis survives two coincidental passes per unexplained fail, and a
-    lone disagreement is taken for a false alarm once both robots have agreed three times since."""
-    use_flat_readings: bool = True
-    """Take a sensor whose readings within a meeting show no noise as evidence of "stuck"."""
-
-    def __post_init__(self) -> None:
-        name = type(self).__name__
-        p_n = _real(name, "p_n", self.p_n)
-        if not 0.0 < p_n < 1.0:
-            raise ValueError(f"{name}.p_n: expected a probability in (0, 1), got {self.p_n!r}")
-        for f in (
-            "threshold_sonar_m",
-            "threshold_compass_deg",
-            "meeting_range_m",
-            "cone_fill",
-            "body_radius_m",
-            "obstruction_margin_m",
-            "shadow_margin_m",
-        ):
-            if _real(name, f, getattr(self, f)) <= 0:
-                raise ValueError(f"{name}.{f}: expected a finite value > 0, got {getattr(self, f)!r}")
-        sc = self.sample_count
-        if isinstance(sc, str):
-            if sc not in SAMPLE_MODES:
-                raise ValueError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
-        elif isinstance(sc, bool) or not isinstance(sc, numbers.Integral):
-            raise TypeError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
-        elif sc < 1:
-            raise ValueError(f"{name}.sample_count: expected 'eq14', 'paper' or an int >= 1, got {sc!r}")
-        ms = self.max_samples
-        if ms is not None:
-            if isinstance(ms, bool) or not isinstance(ms, numbers.Integral):
-                raise TypeError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
-            if ms < 1:
-                raise ValueError(f"{name}.max_samples: expected an int >= 1 or None, got {ms!r}")
-        if not isinstance(self.meeting, str) or self.meeting not in MEETING_MODES:
-            raise ValueError(f"{name}.meeting: expected one of {', '.join(MEETING_MODES)}, got {self.meeting!r}")
-        cone = _real(name, "sonar_half_angle_deg", self.sonar_half_angle_deg)
-        if not 0.0 < cone < 90.0:
-            raise ValueError(f"{name}.sonar_half_angle_deg: expected a value in (0, 90), got {cone!r}")
-        tol = _real(name, "bearing_tolerance_deg", self.bearing_tolerance_deg)
-        if not 0.0 < tol < 90.0:
-            raise ValueError(f"{name}.bearing_tolerance_deg: expected a value in (0, 90), got {tol!r}")
-        if self.consistency_sigmas is not None and _real(name, "consistency_sigmas", self.consistency_sigmas) <= 0:
-            raise ValueError(
-                f"{name}.consistency_sigmas: expected a value > 0 or None, got {self.consistency_sigmas!r}"
-            )
-        mdp = _real(name, "missed_detection_prob", self.missed_detection_prob)
-        if not 0.0 < mdp < 1.0:
-            raise ValueError(f"{name}.missed_detection_prob: expected a probability in (0, 1), got {mdp!r}")
-        if not isinstance(self.use_flat_readings, bool):
-            raise TypeError(f"{name}.use_flat_readings: expected a bool, got {self.use_flat_readings!r}")
-
-
-# --------------------------------------------------------------------------------------------
 # The diagnoser
 # --------------------------------------------------------------------------------------------
+
+
+def _opt(x: float | None) -> float | None:
+    return None if x is None else float(x)
 
 
 @dataclass
@@ -382,14 +272,18 @@ class CooperativeDiagnoser:
         facing = [{j: p for j, p in r.peers.items() if abs(p.bearing_deg) <= tol} for r in readings]
         # Handshake: a pair meets when both face each other and the pair is near.
         close = params.meeting == "close"
+        sizing = [s.sizing for s in self._ledgers["sonar"].status]
         holds: dict[tuple[int, int], float] = {}
         for i in range(self.n_robots):
             for j, sight in facing[i].items():
                 if j <= i or i not in facing[j]:
                     continue
                 cams = [d for d in (sight.distance_m, facing[j][i].distance_m) if d is not None]
-                if close:  # both cameras see the peer fill the sonar cone
-                    if len(cams) == 2 and self._fills(sight) and self._fills(facing[j][i]):
+                if close:  # both cameras see the peer fill the sonar cone; or a sonar to size, farther
+                    if len(cams) == 2 and (
+                        (self._fills(sight) and self._fills(facing[j][i]))
+                        or ((sizing[i] or sizing[j]) and all(params.sizing_min_gap_m <= d <= reach for d in cams))
+                    ):
                         holds[(i, j)] = (cams[0] + cams[1]) / 2
                     continue
                 gap = min(readings[i].sonar_m, readings[j].sonar_m)
@@ -463,7 +357,9 @@ class CooperativeDiagnoser:
         return bool(self._active)
 
     def report(self, i: int) -> dict[str, dict[str, Any]]:
-        """Robot i's statuses: ``{"sonar": {"status", "kind", "magnitude"}, "compass": {...}}``, fresh."""
+        """Robot i's statuses, fresh: ``{"sonar": {...}, "compass": {...}}``, each ``{"status", "kind",
+        "magnitude", "magnitude_max"}``; the last bounds the signed size from above while the kind is
+        unknown (None: no bound; see :class:`~coopfdi_env.fdi.ledger.SensorStatus`)."""
         self._check_index(i)
         out = {}
         for sensor in SENSORS:
@@ -471,9 +367,16 @@ class CooperativeDiagnoser:
             out[sensor] = {
                 "status": str(s.status),
                 "kind": None if s.kind is None else str(s.kind),
-                "magnitude": None if s.magnitude is None else float(s.magnitude),
+                "magnitude": _opt(s.magnitude),
+                "magnitude_max": _opt(s.magnitude_max),
             }
         return out
+
+    def needs_sizing(self, i: int) -> bool:
+        """Robot i's sonar is suspect or faulty, of unknown kind, and a test clipped its readings at a
+        limit of its range: a test at another gap can size it (``CoopParams.sizing_min_gap_m``)."""
+        self._check_index(i)
+        return self._ledgers["sonar"].status[i].sizing
 
     @property
     def last_meetings(self) -> tuple[MeetingRecord, ...]:

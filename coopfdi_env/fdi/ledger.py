@@ -33,9 +33,19 @@ class PairTest:
 
 @dataclass
 class SensorStatus:
+    """One robot's sensor as the ledger sees it.
+
+    ``magnitude_max`` bounds the fault's signed size from above while ``kind`` is unknown: in a test
+    whose readings from this robot were clipped at 0 m (a sonar), its difference only says that the
+    offset is at most what was measured. ``sizing`` is True while such a clipped test stands and the
+    kind is unknown: a test at a longer gap can size it.
+    """
+
     status: str = "unknown"
     kind: str | None = None
     magnitude: float | None = None
+    magnitude_max: float | None = None
+    sizing: bool = False
 
 
 class SensorLedger:
@@ -116,10 +126,36 @@ class SensorLedger:
                 new[c].status = "suspect"
             else:
                 new[c].status, new[c].kind, new[c].magnitude = "faulty", kind, magnitude
+                if kind is None:
+                    new[c].magnitude_max = self._upper_bound(c, costs[c][1], new)
         else:  # several explanations equally good (or none and "no fault" tie): no isolation
             for c in tied:
                 new[c].status = "suspect"
+        for c in tied:
+            s = new[c]
+            s.sizing = s.kind is None and s.status in ("suspect", "faulty") and self._clipped_since(c, costs[c][1])
         self.status = new
+
+    def _clipped_since(self, c: int, onset_index: int) -> bool:
+        """Whether any of c's tests since the onset had c's readings clipped at 0 m."""
+        return any(t.saturated[0 if t.i == c else 1] for t in self.tests[onset_index:] if c in (t.i, t.j))
+
+    def _upper_bound(self, c: int, onset_index: int, status: list[SensorStatus]) -> float | None:
+        """An upper bound on c's signed fault size from its clipped tests since the onset against
+        ``ok`` peers: a reading clipped at 0 m is higher than the offset alone would make it, so the
+        difference "c minus peer" bounds the offset from above (a difference >= 0 bounds nothing)."""
+        hi = None
+        for t in self.tests[onset_index:]:
+            if c not in (t.i, t.j):
+                continue
+            side = 0 if t.i == c else 1
+            peer = t.j if side == 0 else t.i
+            if not t.saturated[side] or status[peer].status != "ok":
+                continue
+            d = t.d_ij if side == 0 else -t.d_ij
+            if d < 0.0:
+                hi = d if hi is None else min(hi, d)
+        return hi
 
     def _constant_since(self, c: int, onset_index: int) -> bool:
         """Whether any of c's tests since the onset had c's readings all one value."""

@@ -170,7 +170,7 @@ class TestReport:
     difference: float  # own minus peer: m for the sonar, deg for the compass
     threshold: float
     flat: bool  # the robot's own readings of this sensor showed no noise (stuck evidence)
-    saturated: bool = False  # some of its own readings sat at the sensor's limit (a sonar at 0 m)
+    saturated: bool = False  # some of its own sonar readings were clipped at 0 m
     void: bool = False  # made but not counted: both sonars ranged something nearer than the peer
     constant: bool = False  # the robot's own readings of this sensor were all one value (a stuck sensor)
 

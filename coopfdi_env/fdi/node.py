@@ -93,7 +93,9 @@ class RobotNode:
         if s.flat_alpha is not None:
             flat_sonar = is_flat(self.sonar, s.sigma_sonar_m, s.flat_alpha, angular=False)
             flat_compass = is_flat(self.compass, s.sigma_compass_deg, s.flat_alpha, angular=True)
-        # A distance cannot read below 0: a reading clipped there says nothing of an offset's size.
+        # A distance cannot read below 0: a reading clipped there says nothing of an offset's size, only
+        # that the offset is at most the difference measured. (A sonar at its range's maximum while the
+        # peer is a gap away has no echo at all: the stuck sonar's signature, not an offset's.)
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
         # All one value, to the bit: no noise at all, as only a stuck sensor (or one pinned at 0) reads.
         constant_sonar = len(set(self.sonar[: s.n_sonar])) == 1

@@ -39,6 +39,7 @@ team restart with it.
 | ``status`` | (E, n, 2) int | layer 2, (sonar, compass): index into ``STATUSES`` |
 | ``kind`` | (E, n, 2) int | layer 2: -1 unknown, 0 offset, 1 stuck |
 | ``sensor_magnitude`` | (E, n, 2) | layer 2: the estimated offset, nan if none |
+| ``sensor_magnitude_max`` | (E, n, 2) | layer 2: an upper bound on the offset while its kind is unknown, nan if none |
 
 ``team_info(infos, k)`` gives team k's infos in the scalar env's layout
 (``{agent: {"truth": {...}, "fdi": {"continuous": {...}, "cooperative": {...}}}}``).
@@ -76,6 +77,7 @@ __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_
 
 LAYERS = ("none", "continuous", "cooperative", "both")
 _STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
+_MAGNITUDES = ("sensor_magnitude", "sensor_magnitude_max")
 
 
 class _FlatView:
@@ -152,6 +154,7 @@ class BatchedTeamEnv:
         self._l2_status = np.zeros(shape, dtype=np.int64)
         self._l2_kind = np.full(shape, -1, dtype=np.int64)
         self._l2_magnitude = np.full(shape, np.nan)
+        self._l2_bound = np.full(shape, np.nan)  # magnitude_max
         self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
         self._l2_meeting = np.zeros(self.num_envs, dtype=bool)  # a meeting is in progress
         self._l2_idle = np.zeros(self.num_envs, dtype=np.int64)  # idle steps not yet given to the diagnoser
@@ -318,10 +321,10 @@ class BatchedTeamEnv:
             infos["probe"] = det.probe_index.reshape(E, n)
             infos["virtual_bumper"] = det.virtual_bumper.reshape(E, n)
         if self.cooperative:
-            status, kind, magnitude = self._l2_status, self._l2_kind, self._l2_magnitude
+            status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound
             for k in np.flatnonzero(self._l2_changed).tolist():  # statuses change only when a test completes
                 layer = self.cooperative[k]
-                status[k], kind[k], magnitude[k] = 0, -1, np.nan
+                status[k], kind[k], magnitude[k], bound[k] = 0, -1, np.nan, np.nan
                 for i in range(n):
                     report = layer.report(i)
                     for s, sensor in enumerate(SENSORS):
@@ -329,10 +332,12 @@ class BatchedTeamEnv:
                         status[k, i, s] = _STATUS_INDEX[r["status"]]
                         if r["kind"] is not None:
                             kind[k, i, s] = KINDS.index(r["kind"])
-                        if r["magnitude"] is not None:
-                            magnitude[k, i, s] = r["magnitude"]
+                        for a, key in ((magnitude, "magnitude"), (bound, "magnitude_max")):
+                            if r[key] is not None:
+                                a[k, i, s] = r[key]
             self._l2_changed[:] = False
             infos["status"], infos["kind"], infos["sensor_magnitude"] = status.copy(), kind.copy(), magnitude.copy()
+            infos["sensor_magnitude_max"] = bound.copy()
         return infos
 
 
@@ -370,11 +375,12 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
             report = {}
             for s, sensor in enumerate(SENSORS):
                 kind = int(infos["kind"][k, i, s])
-                m = float(infos["sensor_magnitude"][k, i, s])
+                m, hi = (float(infos[key][k, i, s]) for key in _MAGNITUDES)
                 report[sensor] = {
                     "status": STATUSES[int(infos["status"][k, i, s])],
                     "kind": None if kind < 0 else KINDS[kind],
                     "magnitude": None if np.isnan(m) else m,
+                    "magnitude_max": None if np.isnan(hi) else hi,
                 }
             info.setdefault("fdi", {})["cooperative"] = report
         out[agent] = info

@@ -85,7 +85,9 @@ class CooperativeLayer(Layer):
         self.sim = sim
         robot = sim.robot  # the close-range meeting needs the robots' size and sonar cone
         self.params = dataclasses.replace(
-            self.params, body_radius_m=robot.body_radius_m, sonar_half_angle_deg=robot.sonar_half_angle_deg
+            self.params,
+            body_radius_m=robot.body_radius_m,
+            sonar_half_angle_deg=robot.sonar_half_angle_deg,
         )
         self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
         self._close = self.params.meeting == "close"

@@ -15,7 +15,7 @@ Observations, actions, rewards, terminations and truncations pass through unchan
 Info
 ====
 ``info[agent]`` (PettingZoo) holds these keys; rows 5-9 only when ``ContinuousFDI`` is in the
-stack, rows 10-15 only when ``CooperativeFDI`` is:
+stack, rows 10-17 only when ``CooperativeFDI`` is:
 
 | # | key | shape | dtype | meaning | unit | bounds |
 |---|---|---|---|---|---|---|
@@ -31,9 +31,11 @@ stack, rows 10-15 only when ``CooperativeFDI`` is:
 | 10 | ``cooperative_sonar_status`` | () | int64 | layer 2: the sonar's status, ``STATUS_CODES`` | - | 0..3 |
 | 11 | ``cooperative_sonar_kind`` | () | int64 | layer 2: its fault kind, ``KIND_CODES`` (0: none) | - | 0..2 |
 | 12 | ``cooperative_sonar_magnitude`` | () | float64 | layer 2: its identified offset (NaN: none) | m | |
-| 13 | ``cooperative_compass_status`` | () | int64 | as row 10, for the compass | - | 0..3 |
-| 14 | ``cooperative_compass_kind`` | () | int64 | as row 11 | - | 0..2 |
-| 15 | ``cooperative_compass_magnitude`` | () | float64 | as row 12 | deg | |
+| 13 | ``cooperative_sonar_magnitude_max`` | () | float64 | layer 2: an upper bound on its offset while the kind is unknown (NaN: none) | m | |
+| 14 | ``cooperative_compass_status`` | () | int64 | as row 10, for the compass | - | 0..3 |
+| 15 | ``cooperative_compass_kind`` | () | int64 | as row 11 | - | 0..2 |
+| 16 | ``cooperative_compass_magnitude`` | () | float64 | as row 12 | deg | |
+| 17 | ``cooperative_compass_magnitude_max`` | () | float64 | as row 13 | deg | |
 
 The meaning of each entry is that of the nested info it comes from: ``info[agent]["truth"]``
 (``coopfdi_env.sim.envs``), ``info[agent]["fdi"]["continuous"]`` (``ContinuousFDI``) and
@@ -192,6 +194,7 @@ class InfoFlattener:
                 fields[f"cooperative_{sensor}_status"] = ((), _INT)
                 fields[f"cooperative_{sensor}_kind"] = ((), _INT)
                 fields[f"cooperative_{sensor}_magnitude"] = ((), _FLOAT)
+                fields[f"cooperative_{sensor}_magnitude_max"] = ((), _FLOAT)
         self.fields: dict[str, tuple[tuple[int, ...], np.dtype]] = fields
 
     def __call__(self, info: dict) -> dict[str, np.ndarray]:
@@ -216,6 +219,7 @@ class InfoFlattener:
                 out[f"cooperative_{sensor}_status"] = np.array(STATUS_CODES[r["status"]], _INT)
                 out[f"cooperative_{sensor}_kind"] = np.array(KIND_CODES[r["kind"]], _INT)
                 out[f"cooperative_{sensor}_magnitude"] = np.array(_number(r["magnitude"]), _FLOAT)
+                out[f"cooperative_{sensor}_magnitude_max"] = np.array(_number(r["magnitude_max"]), _FLOAT)
         return out
 
 

@@ -361,7 +361,7 @@ def test_status_rules_step_by_step():
     run_meetings(diag, script, [(0, 1)])  # 0 disagrees with 1: both suspect, 2 untested
     assert _status(diag, "sonar") == ["suspect", "suspect", "unknown"]
     assert _status(diag, "compass") == ["ok", "ok", "unknown"]
-    assert diag.report(0)["sonar"] == {"status": "suspect", "kind": None, "magnitude": None}
+    assert diag.report(0)["sonar"] == {"status": "suspect", "kind": None, "magnitude": None, "magnitude_max": None}
     run_meetings(diag, script, [(1, 2)])  # 1 agrees with 2: 1 cleared, 0 isolated
     assert _status(diag, "sonar") == ["faulty", "ok", "ok"]
     assert diag.report(0)["sonar"]["kind"] is None  # one difference against an ok peer: not yet
@@ -459,7 +459,7 @@ def test_a_thousand_healthy_meetings_fail_tests_at_the_predicted_rate():
     and every sequence without a failed test ends with every robot ok."""
     diag = CooperativeDiagnoser(3, PAPER, CoopParams())
     n_meetings = failures = 0
-    healthy = {"status": "ok", "kind": None, "magnitude": None}
+    healthy = {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None}
     for seed in range(100):
         rng = np.random.default_rng([11, seed])
         diag.reset()

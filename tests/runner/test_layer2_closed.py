@@ -127,8 +127,8 @@ def test_a_pillar_wedged_between_two_close_robots_voids_the_sonar_test():
     assert sonar.void and not compass.void and compass.passed
     for a in ("robot_0", "robot_1"):
         assert infos[a]["fdi"]["cooperative"] == {
-            "sonar": {"status": "unknown", "kind": None, "magnitude": None},
-            "compass": {"status": "ok", "kind": None, "magnitude": None},
+            "sonar": {"status": "unknown", "kind": None, "magnitude": None, "magnitude_max": None},
+            "compass": {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None},
         }
 
 
@@ -223,5 +223,46 @@ def test_one_meeting_with_constant_readings_names_a_stuck_sensor():
             d.step(_readings(sonar=(stuck, 0.2 + 0.02 * rng.standard_normal())))
         (m,) = d.meetings
         assert m.reports[0].constant and not m.reports[2].constant
-        assert d.report(0)["sonar"] == {"status": "faulty", "kind": kind, "magnitude": None}
+        # pinned at 0 m, the difference bounds the offset from above, and the sonar needs sizing
+        bound = m.reports[0].difference if kind is None else None
+        assert d.report(0)["sonar"] == {"status": "faulty", "kind": kind, "magnitude": None, "magnitude_max": bound}
+        assert d.needs_sizing(0) == (kind is None) and not d.needs_sizing(1)
         assert d.report(1)["sonar"]["status"] == "ok"
+
+
+def test_a_sonar_clipped_at_0_is_sized_at_a_longer_gap():
+    """Robot 0's sonar is offset by -0.35 m: at the close gap (0.2 m) it reads 0, so the test isolates
+    it with its kind open and an upper bound (the difference), and it needs sizing. Pairs with it may
+    then meet 0.3-1.5 m apart (by the cameras) and the 5-degree bearing a close meeting refuses; two
+    such tests against ok peers size the offset. Without a sonar to size, no pair meets that far."""
+    rng = np.random.default_rng(4)
+    offset, far = -0.35, 0.7
+
+    def readings(pair, gap, bearing=0.0):
+        noisy = [max(0.0, gap + 0.02 * rng.standard_normal() + (offset if r == 0 else 0.0)) for r in pair]
+        out = [Reading(h, 3.0, {}) for h in (0.0, 180.0, 90.0)]
+        (a, b), (sa, sb) = pair, noisy
+        out[a] = Reading(out[a].compass_deg, sa, {b: (bearing, gap)})
+        out[b] = Reading(out[b].compass_deg, sb, {a: (-bearing, gap)})
+        return out
+
+    d = _close()
+    d.step(readings((1, 2), far))  # a healthy pair at 0.7 m: no meeting in the close mode
+    assert not d.active_meetings
+    d.reset()
+    for pair in ((0, 1), (1, 2)):  # 0 reads 0 against 1; 1 and 2 agree: 0 faulty, its kind open
+        for _ in range(d.n_readings):
+            d.step(readings(pair, 0.2))
+        d.step([Reading(h, 3.0, {}) for h in (0.0, 180.0, 90.0)])  # the pair separates
+    rep = d.report(0)["sonar"]
+    assert rep["status"] == "faulty" and rep["kind"] is None and rep["magnitude_max"] < -0.15
+    assert d.needs_sizing(0) and not d.needs_sizing(1) and not d.needs_sizing(2)
+    d.step(readings((1, 2), far))  # still no long meeting for a pair without a sonar to size
+    assert not d.active_meetings
+    for pair in ((0, 1), (0, 2)):  # robot 0 at the longer gap, 5 deg off: meetings, unclipped
+        for _ in range(d.n_readings):
+            d.step(readings(pair, far, bearing=5.0))
+        d.step([Reading(h, 3.0, {}) for h in (0.0, 180.0, 90.0)])
+    rep = d.report(0)["sonar"]
+    assert rep["status"] == "faulty" and rep["kind"] == "offset" and rep["magnitude_max"] is None
+    assert rep["magnitude"] == pytest.approx(offset, abs=0.04) and not d.needs_sizing(0)

@@ -8,7 +8,7 @@ from coopfdi_env.cli import main as coopfdi_main
 from coopfdi_env.task import RobotRecord, summarise
 from coopfdi_env.task.compare import compare, format_comparison
 
-OK = {"status": "ok", "kind": None, "magnitude": None}
+OK = {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None}
 
 
 def _sensors(sonar=OK, compass=OK):

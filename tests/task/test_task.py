@@ -188,8 +188,8 @@ def _info(fault=None, onset=None, iso=None, probe="idle", contact=False, sonar="
                 "virtual_bumper": probe == "collision",
             },
             "cooperative": {
-                "sonar": {"status": sonar, "kind": kind, "magnitude": None},
-                "compass": {"status": "ok", "kind": None, "magnitude": None},
+                "sonar": {"status": sonar, "kind": kind, "magnitude": None, "magnitude_max": None},
+                "compass": {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None},
             },
         },
     }
@@ -306,8 +306,8 @@ def test_summarise():
         "sonar_stuck",
         1.0,
         sensors={
-            "sonar": {"status": "faulty", "kind": None, "magnitude": None},
-            "compass": {"status": "ok", "kind": None, "magnitude": None},
+            "sonar": {"status": "faulty", "kind": None, "magnitude": None, "magnitude_max": None},
+            "compass": {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None},
         },
         sensor_isolated_s=5.0,
         episode_return=-1.0,
@@ -333,8 +333,8 @@ def test_summarise():
 def test_summarise_splits_the_layers():
     """A slip isolated right beside a healthy sonar marked faulty: layer 1 right, not the diagnosis."""
     faulty, ok = (
-        {"status": "faulty", "kind": "stuck", "magnitude": None},
-        {"status": "ok", "kind": None, "magnitude": None},
+        {"status": "faulty", "kind": "stuck", "magnitude": None, "magnitude_max": None},
+        {"status": "ok", "kind": None, "magnitude": None, "magnitude_max": None},
     )
     slip = RobotRecord(
         "left_wheel_slip",

@@ -28,7 +28,7 @@ from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, find_diagnoser
 from helpers.envs import rollout, same
 from helpers.stats import binomial, convolve
 
-SENSOR_KEYS = {"status", "kind", "magnitude"}
+SENSOR_KEYS = {"status", "kind", "magnitude", "magnitude_max"}
 TRUTH_KEYS = {"fault", "onset_s", "magnitude", "in_collision"}
 VARIANTS = [dict(), dict(observe=True), dict(sample_count="paper", observe=True), dict(sample_count=4)]
 N_FEATURES = 2 * len(STATUSES) + 3 * 2  # status one-hots, then per peer: in view, bearing, distance
@@ -41,7 +41,8 @@ def _check_report(rep: dict) -> None:
         assert set(r) == SENSOR_KEYS
         assert r["status"] in STATUSES and type(r["status"]) is str
         assert r["kind"] in (None, "offset", "stuck")
-        assert r["magnitude"] is None or type(r["magnitude"]) is float
+        for key in ("magnitude", "magnitude_max"):
+            assert r[key] is None or type(r[key]) is float
 
 
 # ------------------------------------------------------------------------------------------
@@ -141,8 +142,8 @@ def test_wrapped_determinism_through_meetings():
     assert meetings >= 2
     assert same(a, b)
     assert a[-1][-1]["robot_1"]["fdi"]["cooperative"] != {  # the statuses did move
-        "sonar": {"status": "unknown", "kind": None, "magnitude": None},
-        "compass": {"status": "unknown", "kind": None, "magnitude": None},
+        "sonar": {"status": "unknown", "kind": None, "magnitude": None, "magnitude_max": None},
+        "compass": {"status": "unknown", "kind": None, "magnitude": None, "magnitude_max": None},
     }
 
 

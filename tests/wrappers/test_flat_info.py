@@ -37,7 +37,9 @@ CONTINUOUS = {
     "continuous_probe",
     "continuous_virtual_bumper",
 }
-COOPERATIVE = {f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("status", "kind", "magnitude")}
+COOPERATIVE = {
+    f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("status", "kind", "magnitude", "magnitude_max")
+}
 
 STACKS = {
     "core": (lambda: coopfdi_env.parallel_env(max_cycles=60), TRUTH),
@@ -78,7 +80,7 @@ GYM_STACKS = {
 }
 SHAPES = {"continuous_probabilities": (8,)}
 DTYPES = {"truth_onset_s": np.float64, "truth_magnitude": np.float64, "continuous_probabilities": np.float64}
-DTYPES |= {k: np.float64 for k in COOPERATIVE if k.endswith("magnitude")}
+DTYPES |= {k: np.float64 for k in COOPERATIVE if k.endswith(("magnitude", "magnitude_max"))}
 DTYPES |= {k: np.bool_ for k in ("truth_in_collision", "continuous_detected", "continuous_virtual_bumper")}
 SCENARIO_FAULTS = [
     {"agent": "robot_0", "fault": "left_wheel_stuck", "onset_s": 0.3},
@@ -208,6 +210,7 @@ def test_flat_values_are_the_nested_infos(probe):
                 assert _decode(STATUS_CODES, row[f"cooperative_{sensor}_status"]) == rep["status"]
                 assert _decode(KIND_CODES, row[f"cooperative_{sensor}_kind"]) == rep["kind"]
                 assert _optional(row[f"cooperative_{sensor}_magnitude"]) == rep["magnitude"]
+                assert _optional(row[f"cooperative_{sensor}_magnitude_max"]) == rep["magnitude_max"]
             for key, value in row.items():
                 seen[key].add(None if value.ndim else float(value))
         # robot_0 drives (its stuck wheel shows) while it is not in the pair meeting
