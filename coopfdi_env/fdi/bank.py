@@ -36,6 +36,7 @@ import numbers
 
 import numpy as np
 
+from .kernels import cholesky3, inv3, inv_lower3, mm, product, sparsity, tr
 from .models import N_HYPOTHESES, ModelSet
 from .posterior import floor_normalise, gaussian_log_likelihood, posterior_probabilities
 
@@ -78,26 +79,6 @@ def _distances(e: np.ndarray) -> np.ndarray:
     """
     e2 = e * e
     return (e2[0::_DIM_X] + e2[1::_DIM_X] + e2[2::_DIM_X]).T
-
-
-_CHUNK = 256  # columns per product: above about this, OpenBLAS splits a product over threads
-
-
-def _product(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``M @ v`` in blocks of at most ``_CHUNK`` columns.
-
-    A product's columns do not depend on the other columns (``tests/fdi/test_bank_rows.py`` pins
-    this), so the blocks change no number; they keep each product on one thread, which on a
-    shared 2-core machine is 10-100x faster than OpenBLAS's threaded path for these shapes
-    (48 x 29 by a batch of robots).
-    """
-    n = v.shape[1]
-    if n <= _CHUNK:
-        return np.dot(M, v)
-    out = np.empty((M.shape[0], n))
-    for s in range(0, n, _CHUNK):
-        out[:, s : s + _CHUNK] = np.dot(M, v[:, s : s + _CHUNK])
-    return out
 
 
 def _check_n_robots(n_robots: object) -> int:
@@ -257,7 +238,7 @@ class KalmanBank:
 
 
 class NumpyKalmanBank(KalmanBank):
-    """The batched bank: two small dense products per update for all robots and models.
+    """The batched bank: one product per update for all robots and models.
 
     Per model and step k the data-independent part is tabulated at construction (eqs. 2-5):
 
@@ -272,8 +253,11 @@ class NumpyKalmanBank(KalmanBank):
         D   = |e|^2                                                               (eq. 8)
 
     All eight models of a robot are one block matrix M_k (48, 29) acting on the column
-    v = [x_0 .. x_7, u, y] (29,), and the robots are the columns of v, so one ``np.dot`` gives
-    every new state and whitened residual.
+    v = [x_0 .. x_7, u, y] (29,), and the robots are the columns of v, so one product
+    (:func:`coopfdi_env.fdi.kernels.product`) gives every new state and whitened residual. The
+    table and the product are written without BLAS or LAPACK, every sum in a fixed order, so the
+    numbers do not depend on the BLAS build, its kernel or thread count, nor a robot's on the
+    other columns of the call.
     """
 
     backend = "numpy"
@@ -286,7 +270,7 @@ class NumpyKalmanBank(KalmanBank):
         self.reset()
 
     _VIEWS = ("_vx", "_vu", "_vy", "_uy_rows", "_uy_abs")
-    _TABLES = ("_M", "_log_norm", "_S_t", "_P_t", "_K_t")
+    _TABLES = ("_M", "_M_columns", "_M_starts", "_log_norm", "_S_t", "_P_t", "_K_t")
 
     def _bind_views(self) -> None:
         nx = N_HYPOTHESES * _DIM_X
@@ -310,20 +294,21 @@ class NumpyKalmanBank(KalmanBank):
     def _build_table(self) -> None:
         m = self.models
         A, B, C, Q, R = m.A, m.B, m.C, m.Q, m.R
+        At, Ct = tr(A), tr(C)
         eye = np.eye(_DIM_X)
         eps = np.finfo(float).eps
         scale = max(float(np.abs(R).max()), float(np.abs(Q).max()))
         P = np.broadcast_to(m.P0, (N_HYPOTHESES, _DIM_X, _DIM_X)).copy()
         rows: list[tuple[np.ndarray, ...]] = []
         for _ in range(_RICCATI_MAX_STEPS):
-            Pm = A @ P @ A.transpose(0, 2, 1) + Q  # P^- = A P A' + Q             (eq. 2)
-            PCt = Pm @ C.transpose(0, 2, 1)
-            S = C @ PCt + R  # S = C P^- C' + R                                  (eq. 5)
-            S = 0.5 * (S + S.transpose(0, 2, 1))
-            K = PCt @ np.linalg.inv(S)  # K = P^- C' S^-1                        (eq. 4)
-            IKC = eye - K @ C
-            P_new = IKC @ Pm @ IKC.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)  # (eq. 3), Joseph
-            P_new = 0.5 * (P_new + P_new.transpose(0, 2, 1))
+            Pm = mm(mm(A, P), At) + Q  # P^- = A P A' + Q                        (eq. 2)
+            PCt = mm(Pm, Ct)
+            S = mm(C, PCt) + R  # S = C P^- C' + R                               (eq. 5)
+            S = 0.5 * (S + tr(S))
+            K = mm(PCt, inv3(S))  # K = P^- C' S^-1                              (eq. 4)
+            IKC = eye - mm(K, C)
+            P_new = mm(mm(IKC, Pm), tr(IKC)) + mm(mm(K, R), tr(K))  # (eq. 3), Joseph
+            P_new = 0.5 * (P_new + tr(P_new))
             rows.append((S, K, P_new))
             change = float(np.abs(P_new - P).max())
             P = P_new
@@ -334,20 +319,20 @@ class NumpyKalmanBank(KalmanBank):
 
         S_t, K_t, P_t = (np.stack(col) for col in zip(*rows))  # (N, 8, 3, 3) each
         n_steps = S_t.shape[0]
-        L = np.linalg.cholesky(S_t)
-        W = np.linalg.inv(L)  # whitening: D = r' S^-1 r = |L^-1 r|^2
+        L = cholesky3(S_t)
+        W = inv_lower3(L)  # whitening: D = r' S^-1 r = |L^-1 r|^2
         log_det_S = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
-        IKC = eye - K_t @ C
-        F = IKC @ A  # x_k = F x_{k-1} + G u + K y
-        G = IKC @ B
+        IKC = eye - mm(K_t, C)
+        F = mm(IKC, A)  # x_k = F x_{k-1} + G u + K y
+        G = mm(IKC, B)
         if self._posterior:  # r = y - C x_k                                    (eq. 10)
-            Rx, Ru, Ry = -(C @ F), -(C @ G), eye - C @ K_t
+            Rx, Ru, Ry = -mm(C, F), -mm(C, G), eye - mm(C, K_t)
         else:  # r = y - C x^- = y - C A x_{k-1} - C B u
             shape = (n_steps,) + F.shape[1:]
-            Rx = np.broadcast_to(-(C @ A), shape)
-            Ru = np.broadcast_to(-(C @ B), (n_steps,) + G.shape[1:])
+            Rx = np.broadcast_to(-mm(C, A), shape)
+            Ru = np.broadcast_to(-mm(C, B), (n_steps,) + G.shape[1:])
             Ry = np.broadcast_to(eye, shape)
-        Ex, Eu, Ey = W @ Rx, W @ Ru, W @ Ry
+        Ex, Eu, Ey = mm(W, Rx), mm(W, Ru), mm(W, Ry)
 
         nx = N_HYPOTHESES * _DIM_X
         M = np.zeros((n_steps, 2 * nx, nx + _DIM_U + _DIM_Z))
@@ -363,6 +348,7 @@ class NumpyKalmanBank(KalmanBank):
 
         self.riccati_steps = n_steps  # table length; step >= n_steps - 1 uses the fixed point
         self._M = M
+        self._M_columns, self._M_starts = sparsity(M)  # the terms of M that are not zero at any step
         self._log_norm = log_det_S + _DIM_Z * _LOG_2PI  # log((2 pi)^m |S|)         (eq. 9)
         self._S_t = S_t
         self._P_t = P_t
@@ -413,7 +399,8 @@ class NumpyKalmanBank(KalmanBank):
         if self._ragged:
             return self._finish(self._ragged_loglik())
         k = self.steps if self.steps < self.riccati_steps else self.riccati_steps - 1
-        out = _product(self._M[k], self._v)  # (48, n): [x_k of the 8 models; e of the 8 models]
+        # (48, n): [x_k of the 8 models; e of the 8 models]
+        out = product(self._M[k], self._v, self._M_columns, self._M_starts)
         nx = N_HYPOTHESES * _DIM_X
         self._vx[...] = out[:nx]
         e = out[nx:]
@@ -429,7 +416,7 @@ class NumpyKalmanBank(KalmanBank):
         loglik = np.empty((N_HYPOTHESES, self.n_robots)).T  # (n, 8), in the posterior's memory order
         for k in np.unique(ks).tolist():
             cols = np.flatnonzero(ks == k)
-            out = _product(self._M[k], self._v[:, cols])
+            out = product(self._M[k], np.ascontiguousarray(self._v[:, cols]), self._M_columns, self._M_starts)
             self._vx[:, cols] = out[:nx]
             loglik[cols] = gaussian_log_likelihood(_distances(out[nx:]), self._log_norm[k])
         if ks.min() == last:  # every robot at the fixed point: one product again

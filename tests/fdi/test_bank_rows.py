@@ -15,7 +15,7 @@ MODELS = build_models(RobotParams(), 0.1, noise_preset("paper_layer1"), BankPara
 NOMINAL = np.eye(8)[0]
 
 
-@pytest.mark.parametrize("n_teams", [2, 90, 300])  # 300 x 3 columns: the product runs in blocks
+@pytest.mark.parametrize("n_teams", [2, 90, 300])  # up to 900 columns in one product
 def test_rows_of_a_big_bank_equal_small_banks(n_teams):
     rng = np.random.default_rng(n_teams)
     big = KalmanBank(MODELS, 3 * n_teams)
