@@ -76,6 +76,7 @@ from coopfdi_env.sim.config import NoiseParams, RobotParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
 
 from .continuous import ContinuousDetector
+from .kernels import cholesky3, inv3, inv_lower3, mm, product, sparsity, tr
 from .models import HYPOTHESES, BankParams, build_models
 
 __all__ = [
@@ -347,11 +348,9 @@ class CusumDetector:
         m = build_models(robot, float(dt_s), noise, bank)
         self._table(m)
         # steady-state output per unit command, Y_ss = C (I - A)^-1 B u, per hypothesis (8, 3, 2)
-        eye = np.eye(3)
-        gain = np.stack([m.C[j] @ np.linalg.solve(eye - m.A[j], m.B[j]) for j in range(len(HYPOTHESES))])
+        gain = mm(m.C, mm(inv3(np.eye(3) - m.A), m.B))
         self._signature = gain[1:] - gain[0]  # (7, 3, 2), faults H1..H7
-        self._x = np.zeros((n, 3))
-        self._v = np.zeros((n, 8))
+        self._v = np.zeros((8, n))  # the columns [x; u; y] of the robots
         self._window = params.window_steps
         self._r = np.zeros((n, self._window, 3))
         self._u = np.zeros((n, self._window, 2))
@@ -359,35 +358,38 @@ class CusumDetector:
 
     def _table(self, m) -> None:
         A, C, Q, R = m.A[0], m.C[0], m.Q[0], m.R[0]
+        At, Ct = tr(A), tr(C)
         P = np.array(m.P0)
-        K_t, W_t = [], []
+        K_t, S_t = [], []
         for _ in range(10_000):
-            Pm = A @ P @ A.T + Q  # P^- = A P A' + Q
-            S = C @ Pm @ C.T + R  # S = C P^- C' + R
-            K = Pm @ C.T @ np.linalg.inv(S)  # K = P^- C' S^-1
-            IKC = np.eye(3) - K @ C
-            P_new = IKC @ Pm @ IKC.T + K @ R @ K.T  # Joseph form
-            P_new = 0.5 * (P_new + P_new.T)
+            Pm = mm(mm(A, P), At) + Q  # P^- = A P A' + Q
+            S = mm(mm(C, Pm), Ct) + R  # S = C P^- C' + R
+            K = mm(mm(Pm, Ct), inv3(S))  # K = P^- C' S^-1
+            IKC = np.eye(3) - mm(K, C)
+            P_new = mm(mm(IKC, Pm), tr(IKC)) + mm(mm(K, R), tr(K))  # Joseph form
+            P_new = 0.5 * (P_new + tr(P_new))
             K_t.append(K)
-            W_t.append(np.linalg.inv(np.linalg.cholesky(S)))  # whitening: D = |L^-1 r|^2
+            S_t.append(S)
             done = np.abs(P_new - P).max() <= 1e-12 * max(1.0, np.abs(P).max())
             P = P_new
             if done:
                 break
-        self._K_t, self._W_t = np.stack(K_t), np.stack(W_t)
-        # One step is linear in the row v = [x, u, y]: v @ T_k = [x_new, e] with
+        self._K_t = np.stack(K_t)
+        self._W_t = inv_lower3(cholesky3(np.stack(S_t)))  # whitening: D = |L^-1 r|^2, S = L L'
+        # One step is linear in the column v = [x; u; y]: T_k v = [x_new; e] with
         #   x^- = A x + B u,  r = y - C x^-,  x_new = x^- + K r,  e = L^-1 r.
         B = m.B[0]
-        T = np.zeros((len(K_t), 8, 6))
-        for k, (K, W) in enumerate(zip(K_t, W_t)):
-            IKC = np.eye(3) - K @ C
-            T[k, :3, :3], T[k, 3:5, :3], T[k, 5:, :3] = (IKC @ A).T, (IKC @ B).T, K.T
-            T[k, :3, 3:], T[k, 3:5, 3:], T[k, 5:, 3:] = -(W @ C @ A).T, -(W @ C @ B).T, W.T
+        K, W = self._K_t, self._W_t
+        IKC = np.eye(3) - mm(K, C)
+        T = np.zeros((len(K), 6, 8))
+        T[:, :3, :3], T[:, :3, 3:5], T[:, :3, 5:] = mm(IKC, A), mm(IKC, B), K
+        T[:, 3:, :3], T[:, 3:, 3:5], T[:, 3:, 5:] = -mm(mm(W, C), A), -mm(mm(W, C), B), W
         self._T = T
+        self._T_columns, self._T_starts = sparsity(T)
 
     def reset(self) -> None:
         n = self.n_robots
-        self._x = np.zeros((self.n_robots, 3))
+        self._v[:3] = 0.0  # the states
         self._k = 0
         self._g = [0.0] * n
         self._since = [0] * n  # steps since the CUSUM last sat at 0
@@ -409,12 +411,11 @@ class CusumDetector:
             )
         k = self._k if self._k < len(self._T) else len(self._T) - 1
         v = self._v
-        v[:, :3] = self._x
-        v[:, 3:5] = u
-        v[:, 5:] = y
-        out = np.dot(v, self._T[k])  # [x_new, e]: the Kalman update and the whitened innovation
-        self._x = out[:, :3]
-        e = out[:, 3:]  # D = |e|^2, chi-square(3) when healthy
+        v[3:5] = u.T
+        v[5:] = y.T
+        out = product(self._T[k], v, self._T_columns, self._T_starts)  # [x_new; e]: the update, the whitened innovation
+        v[:3] = out[:3]
+        e = out[3:].T  # (n, 3); D = |e|^2, chi-square(3) when healthy
         slot = self._k % self._window
         self._k += 1
         self._r[:, slot] = e  # the whitened innovations and the commands, for isolation
@@ -443,7 +444,8 @@ class CusumDetector:
         slots = [(self._k - 1 - s) % self._window for s in range(m)]
         e = self._r[i, slots]  # (m, 3) whitened innovations
         u = self._u[i, slots]  # (m, 2)
-        pred = np.einsum("ab,jbc,mc->jma", W, self._signature, u)  # whitened signatures (7, m, 3)
+        shift = mm(self._signature[:, None], u[None, :, :, None])[..., 0]  # s_j(u) per step (7, m, 3)
+        pred = mm(W, shift[..., None])[..., 0]  # whitened (7, m, 3)
         cost = ((e[None] - pred) ** 2).sum(axis=(1, 2))
         return ACTUATOR_FAULTS[int(np.argmin(cost))]
 
