@@ -15,6 +15,7 @@ moved it, or been moved by it.
 
 import copy
 import gc
+import os
 import pickle
 import struct
 import subprocess
@@ -327,8 +328,30 @@ with open(sys.argv[2], "wb") as f:
 """
 
 
-def test_unpickled_in_a_fresh_process(tmp_path):
-    """The full task stacks, pickled mid-episode here, go on exactly in another Python process."""
+def _other(value: str | None, choices: tuple[str, ...]) -> str:
+    """The first of ``choices`` that is not ``value``."""
+    return next(c for c in choices if c != value)
+
+
+def _child_env(other_blas: bool) -> dict[str, str]:
+    """The caller's environment, with this tree first on PYTHONPATH; ``other_blas``: with another
+    OpenBLAS core type and other thread counts than the caller's."""
+    env = dict(os.environ)
+    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env.setdefault("SDL_VIDEODRIVER", "dummy")
+    if other_blas:  # x86-64 kernels that any such CPU runs; elsewhere OpenBLAS ignores the name
+        env["OPENBLAS_CORETYPE"] = _other(os.environ.get("OPENBLAS_CORETYPE"), ("Prescott", "Sandybridge"))
+        for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+            env[name] = _other(os.environ.get(name), ("1", "2"))
+    return env
+
+
+@pytest.mark.parametrize("other_blas", [False, True], ids=["same_env", "other_blas_kernel_and_threads"])
+def test_unpickled_in_a_fresh_process(tmp_path, other_blas):
+    """The full task stacks, pickled mid-episode here, go on exactly in another Python process:
+    with the caller's environment, and with another BLAS kernel and thread counts (no number
+    depends on them)."""
     cases, expected = [], []
     for name in ("pz_task", "gym_team_task", "pz_flat_task"):
         env = STACKS[name]("pymunk")
@@ -341,12 +364,8 @@ def test_unpickled_in_a_fresh_process(tmp_path):
         expected.append([scenario.act(env, s) for s in plan[K_DONE:]] + [env.reset()])
     src, dst = tmp_path / "cases.pkl", tmp_path / "traces.pkl"
     src.write_bytes(pickle.dumps(cases))
-    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
     subprocess.run(
-        [sys.executable, "-c", SUBPROCESS, str(src), str(dst)],
-        check=True,
-        env={"PYTHONPATH": root, "PATH": "/usr/bin:/bin", "SDL_VIDEODRIVER": "dummy"},
-        timeout=300,
+        [sys.executable, "-c", SUBPROCESS, str(src), str(dst)], check=True, env=_child_env(other_blas), timeout=300
     )
     got = pickle.loads(dst.read_bytes())
     assert len(got) == len(expected)
