@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -118,8 +119,12 @@ def _run_seeds(spec: str, seeds: list[int]) -> list:
     return runs
 
 
-def _worker_init(uses_torch: bool) -> None:
-    """One thread of torch per worker process: the workers already fill the cores."""
+def _worker_init(owner_pid: int, uses_torch: bool) -> None:
+    """The worker ends with the process ``owner_pid`` that owns the pool; one thread of torch per
+    worker process (the workers already fill the cores)."""
+    from coopfdi_env._lifeline import die_with_parent
+
+    die_with_parent(owner_pid)
     if uses_torch:
         import torch
 
@@ -153,7 +158,10 @@ def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
         chunks = [seeds[k : k + size] for k in range(0, episodes, size)]
         uses_torch = spec in SHIPPED or spec not in POLICIES  # a PPO model
         with ProcessPoolExecutor(
-            max_workers=workers, mp_context=_torch_safe_pool_context(), initializer=_worker_init, initargs=(uses_torch,)
+            max_workers=workers,
+            mp_context=_torch_safe_pool_context(),
+            initializer=_worker_init,
+            initargs=(os.getpid(), uses_torch),
         ) as pool:
             runs = [run for part in pool.map(_run_seeds, [spec] * len(chunks), chunks) for run in part]
     summary = summarise(runs)

@@ -7,10 +7,13 @@ callers key the records (results never depend on the order, the worker count or 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+from coopfdi_env._lifeline import die_with_parent
 
 from .tasks import run_chunk
 
@@ -81,8 +84,9 @@ def _pool(
     config: dict, chunks: Sequence[Sequence], workers: int, meanwhile: Iterator[list[dict]] | None = None
 ) -> Iterator[list[dict]]:
     """The chunks in a process pool; ``meanwhile`` (records made in this process) is run and
-    yielded while the pool works."""
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context()) as pool:
+    yielded while the pool works. The workers end with this process (``coopfdi_env._lifeline``)."""
+    context = _pool_context()
+    with ProcessPoolExecutor(workers, context, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
         pending = {pool.submit(run_chunk, config, chunk) for chunk in chunks}
         try:
             if meanwhile is not None:

@@ -13,25 +13,30 @@ and a training run over them, do not depend on the number of workers.
 Actions are checked here against the robots' action space before any worker steps (shape,
 integer range or finite reals), so a bad one raises a ``ValueError`` or ``TypeError`` and every
 worker's batch is unchanged. An error inside a worker is raised again here with its type and message. The processes start with ``forkserver`` (as SB3's ``SubprocVecEnv``: safe after
-torch has started its threads); ``close()`` ends them.
+torch has started its threads); ``close()`` ends them, and they end by themselves when this
+process does (``coopfdi_env._lifeline``).
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import numbers
+import os
 import traceback
 from collections.abc import Callable
 
 import numpy as np
 from gymnasium import spaces
 
+from coopfdi_env._lifeline import die_with_parent
+
 from .batched import per_team
 
 __all__ = ["WorkerBatch"]
 
 
-def _worker(remote, parent, factory: Callable, count: int) -> None:
+def _worker(remote, parent, factory: Callable, count: int, owner_pid: int) -> None:
+    die_with_parent(owner_pid)
     parent.close()
     try:
         batch = factory(count)
@@ -89,7 +94,7 @@ class WorkerBatch:
         self._remotes, self._procs = [], []
         for share in self.shares:
             remote, child = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(child, remote, factory, len(share)), daemon=True)
+            proc = ctx.Process(target=_worker, args=(child, remote, factory, len(share), os.getpid()), daemon=True)
             proc.start()
             child.close()
             self._remotes.append(remote)
