@@ -1,6 +1,5 @@
 """What compiled kernels would give: three parts of the step as numba loops, against the array code.
 
-    pip install numba     # not a dependency of coopfdi: this script measures whether it should be
     python benchmarks/compiled_kernels.py [--batches 300] [--json out.json]
 
 Issue 20's last two bars (3x VMAS at E = 256, the scalar env with both layers at 1.5x MPE2) are
@@ -25,8 +24,9 @@ probability floor (``coopfdi_env.fdi.posterior.posterior_probabilities``) and th
    with the kernels in its place one after another (patched in this process only); and whether
    the env with all three kernels gives the library's 1,500-step trace byte for byte.
 
-The kernels here are a measurement, not second implementations for the library: adopting numba
-would mean replacing the array code with them (one implementation), a decision for the team.
+The kernels here are a measurement, not second implementations for the library: using them would
+mean replacing the array code with them (one implementation). numba itself is a dependency (the
+FDI layers' products, :mod:`coopfdi_env.fdi.kernels`).
 """
 
 from __future__ import annotations
