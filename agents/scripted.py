@@ -59,7 +59,7 @@ from coopfdi_env.control.huddle import HuddleParams, HuddlePolicy
 from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
 from coopfdi_env.control.steering import one_wheel
 from coopfdi_env.fdi.models import BankParams
-from coopfdi_env.task import obs_layout
+from coopfdi_env.task import capability, obs_layout
 
 P_DETECT = BankParams().p_detect  # layer 1's detection threshold P_DT (0.01)
 INVESTIGATE_CLEAR_M = 0.6  # investigating, drive back instead of ahead when the sonar reads less
@@ -162,6 +162,11 @@ class ScriptedPolicy:
         return np.array([wheels[0], wheels[1], 1.0 if probe else -1.0], dtype=np.float32)
 
     def __call__(self, observations: dict) -> dict:
+        rows = [o for _, o in sorted(observations.items(), key=lambda kv: int(kv[0].rsplit("_", 1)[1]))]
+        if len(rows) == self.n:  # the team's messages: every robot's readings, and what its FDI says of it
+            lay = self.layout
+            values = [r.tolist() for r in rows]
+            self.meeting.observe_team([v[lay["core"]] for v in values], [capability(v, lay) for v in values])
         return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
 
 

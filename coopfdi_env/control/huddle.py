@@ -17,9 +17,12 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 * **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
   faces that partner, which is busy facing another robot; when the partner turns to it (its own
   meeting over, or in the next slot) their meeting starts at once.
-* **partner not in view**: turn toward the direction it was last seen in (compass heading plus
-  camera bearing, remembered per peer), for at most ``recall_steps``; then, and when it was never
-  seen, alternately spin on the spot (``search_steps``) and wander (``coopfdi_env.control.wander.WanderPolicy``).
+* **partner not in view**: approach it where the team's picture puts it (``MeetingPolicy``'s
+  module docstring: every robot's camera and odometry, shared by radio), passing the robots in
+  the way; never placed, or placed too long ago: explore for it as ``MeetingPolicy`` does (scan
+  on the spot, then drive toward open space). A partner that cannot turn is met at its front.
+* **out of the way**: a robot that would rock within ``clear_m`` of the line between two robots
+  approaching each other drives off it.
 * **rock** wherever the robot would otherwise stand still (its meeting done, waiting for the
   slot's end; facing its partner before the check too, with ``rock_facing``):
   both wheels at ``rock_speed``, back for ``rock_steps`` then ahead as long, and so on (counted
@@ -53,6 +56,7 @@ Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -60,7 +64,6 @@ import numpy as np
 
 from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
-from coopfdi_env.fdi.pairwise import wrap180
 
 
 @dataclass(frozen=True)
@@ -73,24 +76,20 @@ class HuddleParams:
     """Wheel command while rocking in place; 0 holds still instead."""
     rock_steps: int = 5
     """Steps of each half of a rock (back, then ahead)."""
-    seek_turn: float = 0.5
-    """Turn command while looking for the partner."""
-    recall_steps: int = 40
-    """Steps to turn toward the partner's remembered direction before searching."""
-    search_steps: int = 30
-    """Steps of each search phase (spin, then wander)."""
     rock_facing: bool = False
     """Rock while facing the partner, before the check completes (True, the behaviour before
     2026-12-17); False: hold still there. A partner still closing in chases the gap of a robot that
     rocks (docs/layer2_closed_loop.md)."""
+    clear_m: float = 0.3
+    """A robot that would rock within this of the line between two robots approaching each other
+    (by the team's picture) drives off it instead, so that they see each other, m."""
 
     def __post_init__(self) -> None:
         positive_fields(self, zero_ok=("rock_speed",), skip=("rock_facing",))
         if not isinstance(self.rock_facing, bool):
             raise TypeError(f"HuddleParams.rock_facing: expected a bool, got {type(self.rock_facing).__name__}")
-        for name in ("rock_speed", "seek_turn"):
-            if getattr(self, name) > 1:
-                raise ValueError(f"HuddleParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
+        if self.rock_speed > 1:
+            raise ValueError(f"HuddleParams.rock_speed: expected a wheel command <= 1, got {self.rock_speed!r}")
 
 
 HUDDLE_APPROACH = MeetingParams(approach_gain=4.0)
@@ -141,10 +140,9 @@ class HuddlePolicy(MeetingPolicy):
         self.partners = [{i: j for a, b in pairs for i, j in ((a, b), (b, a))} for pairs in round_robin(self.n)]
 
     def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)  # also each robot's clock (steps since the episode's start) and its peers' directions
+        super().reset(seed)  # also each robot's clock (steps since the episode's start) and the team's picture
         n = self.n
         self.slot = [-1] * n
-        self.unseen = [0] * n
         self.finished = [False] * n
 
     def partner(self, i: int, slot: int) -> int | None:
@@ -160,16 +158,13 @@ class HuddlePolicy(MeetingPolicy):
 
     def _set_target(self, i: int, j: int) -> None:
         if j != self.target[i]:
-            self.target[i], self.unseen[i] = j, 0
+            self.target[i] = j
 
     def observe(self, i: int, obs: np.ndarray) -> dict[int, tuple[float, float]]:
-        """A step of robot i's clock and of its memory of where its peers are; the peers in view
-        ``{robot: (bearing_deg, gap_m)}``. Call it once per step, before :meth:`toward` or :meth:`rock`."""
+        """A step of robot i's clock; the peers in view ``{robot: (bearing_deg, gap_m)}``. Call it once
+        per step, before :meth:`toward` or :meth:`rock` (and :meth:`observe_team` before, for the team)."""
         self.steps[i] += 1
-        peers = self._peers(i, obs)
-        for j, (bearing, _) in peers.items():
-            self.seen_deg[i][j] = float(obs[3]) + bearing  # compass heading + camera bearing
-        return peers
+        return self._peers(i, obs)
 
     def toward(self, i: int, j: int, peers: dict[int, tuple[float, float]], obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands to meet peer j: look for it, approach it, face it, then rock in place."""
@@ -177,8 +172,39 @@ class HuddlePolicy(MeetingPolicy):
         return self._go(i, j, peers, obs)
 
     def rock(self, i: int) -> np.ndarray:
-        """Robot i's wheel commands to rock in place (in step with the partner it faces, if any)."""
-        return self._rock(i)
+        """Robot i's wheel commands to rock in place (in step with the partner it faces, if any), or,
+        standing in the line between two robots approaching each other, to drive off it."""
+        away = self._clear_way(i)
+        return self._rock(i) if away is None else away
+
+    def _clear_way(self, i: int) -> np.ndarray | None:
+        """Wheels that take robot i off the line between a pair approaching each other, when its picture
+        puts it within ``clear_m`` of that line, between the two; else None."""
+        pic = self.picture
+        mine = pic.heading(i)
+        if mine is None:
+            return None
+        for a in range(self.n):
+            b = self.target[a]
+            if a == i or b is None or b == i:
+                continue
+            va, vb = pic.vector(i, a), pic.vector(i, b)
+            if va is None or vb is None:
+                continue
+            sx, sy = vb[0] - va[0], vb[1] - va[1]  # the segment a -> b, from robot i at the origin
+            length2 = sx * sx + sy * sy
+            if length2 <= 0.0:
+                continue
+            t = -(va[0] * sx + va[1] * sy) / length2  # where i projects on it
+            if not 0.0 < t < 1.0:
+                continue
+            cx, cy = va[0] + t * sx, va[1] + t * sy  # the nearest point of the line
+            if math.hypot(cx, cy) >= self.h.clear_m:
+                continue
+            away = math.degrees(math.atan2(-cy, -cx)) if (cx, cy) != (0.0, 0.0) else math.degrees(math.atan2(sx, -sy))
+            to = (away - mine + 180.0) % 360.0 - 180.0
+            return self._drive(to, self.h.clear_m)
+        return None
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs``."""
@@ -187,40 +213,31 @@ class HuddlePolicy(MeetingPolicy):
         if slot != self.slot[i]:
             self.slot[i], self.finished[i], self.target[i] = slot, False, None
 
-        j = self._choose(i, slot)
+        j = self._choose(i, slot, obs)
         if j is None:
-            return self._rock(i)
+            return self.rock(i)
         return self.toward(i, j, peers, obs)
 
-    def _choose(self, i: int, slot: int) -> int | None:
+    def _choose(self, i: int, slot: int, obs: np.ndarray) -> int | None:
         """The peer robot i goes to now (None: rock in place)."""
         j = self.partner(i, slot)
         if j is not None and (self.finished[i] or (self.done is not None and self.done(i, j))):
             if not self.finished[i]:
                 self.finished[i] = True
                 self.holds_completed[i] += 1
+                self.completed(i, j, obs)
             return None
         if j is None:  # idle: get near the next slot's partner, if any
             j = self.partner(i, slot + 1)
         return j
 
     def _go(self, i: int, j: int, peers: dict[int, tuple[float, float]], obs: np.ndarray) -> np.ndarray:
-        """Robot i's step toward peer j: look for it, approach it, face it, then rock in place."""
-        compass = float(obs[3])
-        if j not in peers:
-            self.unseen[i] += 1
-            last = self.seen_deg[i][j]
-            if last is not None and self.unseen[i] < self.h.recall_steps:
-                error = wrap180(last - compass)
-                if abs(error) >= 15.0:  # else it should be in view and is not: keep turning
-                    self.spin_sign[i] = 1.0 if error > 0 else -1.0
-                return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
-            if (self.unseen[i] // self.h.search_steps) % 2 == 0:
-                return self._wheels(0.0, self.spin_sign[i] * self.h.seek_turn)
-            return self.wander.act(i, obs)
-        self.unseen[i] = 0
-        bearing, gap = peers[j]
-        wheels, arrived = self._close_in(bearing, gap)
+        """Robot i's step toward peer j: explore for it, approach it (seen, or where the team's picture
+        puts it), face it, then rock in place (or hold still)."""
+        located = self._located(i, peers)
+        if j not in located:
+            return self._explore(i, obs)
+        wheels, arrived = self._meet(i, j, located, obs)
         if not arrived:
             return wheels
         return self._rock(i) if self.h.rock_facing else self._wheels(0.0, 0.0)

@@ -27,18 +27,29 @@ w_left] in rad/s, ``u`` (n, 2) = commanded [u_right, u_left] in rad/s; ``x`` (n,
 
 Inputs are checked: NaN is a ``ValueError``; finite values beyond ``+-measurement_clip`` and
 ``+-inf`` are clipped, so any measurement keeps every number finite.
+
+**The rate channel dropped.** ``drop_rate(rows)`` stops those robots' filters from using phi_dot
+(for the rest of their episode, until ``reset``/``reset_rows``): from then on their models'
+first row of C is zero and the reading is taken as 0, so it weighs the same (nothing) under every
+hypothesis. phi_dot comes from the compass, and a compass found faulty says nothing of the turn
+rate. Without it a slip looks like the nominal model and a stuck wheel like its dead encoder; the
+bank can still tell both wheels stuck (both encoders at 0) from the rest. The numpy backend's
+covariances then follow the recursion of these models from the nominal fixed point (the switch
+comes after the table has converged: the filterpy reference, which starts it from its own P,
+agrees to machine precision).
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import numbers
 
 import numpy as np
 
-from .kernels import cholesky3, inv3, inv_lower3, mm, product, sparsity, tr
+from .kernels import product, sparsity
 from .models import N_HYPOTHESES, ModelSet
 from .posterior import floor_normalise, gaussian_log_likelihood, posterior_probabilities
+from .riccati import riccati_table
 
 __all__ = [
     "BACKENDS",
@@ -55,8 +66,6 @@ BACKENDS: tuple[str, ...] = ("numpy", "filterpy")
 _DIM_X = 3  # [phi_dot, w1, w2]
 _DIM_Z = 3  # the same, measured (eq. 11)
 _DIM_U = 2  # commanded [u1, u2]
-_LOG_2PI = math.log(2.0 * math.pi)
-_RICCATI_MAX_STEPS = 100_000
 
 
 def row_indices(rows: object, n: int) -> np.ndarray:
@@ -126,6 +135,7 @@ class KalmanBank:
         self._posterior = models.params.residual == "posterior"
         n = self.n_robots
         self._uy = np.zeros((n, _DIM_U + _DIM_Z))  # [u1, u2, phi_dot, w1, w2], checked and clipped
+        self._rate_free = np.zeros(n, dtype=bool)  # the rate channel dropped (drop_rate)
         self._p = np.full((n, N_HYPOTHESES), 1.0 / N_HYPOTHESES)
         self._log_p = np.log(self._p)
         self._loglik = np.zeros((n, N_HYPOTHESES))
@@ -170,6 +180,28 @@ class KalmanBank:
     def _rows(self, rows: object) -> np.ndarray:
         return row_indices(rows, self.n_robots)
 
+    @property
+    def rate_free(self) -> np.ndarray:
+        """(n,) bool: the robots whose rate channel is dropped (see the module docstring)."""
+        return self._rate_free.copy()
+
+    def drop_rate(self, rows: object) -> None:
+        """Stop the robots ``rows`` (indices or a bool mask) from using phi_dot, from their next update
+        on, until they are reset (the module docstring); robots already without it are unchanged."""
+        rows = self._rows(rows)
+        new = rows[~self._rate_free[rows]]
+        if new.size:
+            self._rate_free[new] = True
+            self._dropped(new)
+
+    def _dropped(self, rows: np.ndarray) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def restart_probabilities(self, rows: object, prior: object = None) -> None:
+        """The probabilities of robots ``rows`` back to ``prior`` (shape (8,) or None for uniform); their
+        filters' states go on."""
+        self._reset_rows_probabilities(self._rows(rows), prior)
+
     def _reset_rows_probabilities(self, rows: np.ndarray, prior: object) -> None:
         fresh = np.full((rows.size, N_HYPOTHESES), 1.0 / N_HYPOTHESES)
         if prior is not None:
@@ -209,6 +241,7 @@ class KalmanBank:
         uy[:, _DIM_U:] = y
         if not np.all(np.abs(uy) <= self._clip):
             uy[...] = self._sanitise(uy)
+        uy[self._rate_free, _DIM_U] = 0.0  # a dropped rate channel reads nothing
         return uy
 
     def _finish(self, loglik: np.ndarray) -> np.ndarray:
@@ -271,6 +304,7 @@ class NumpyKalmanBank(KalmanBank):
 
     _VIEWS = ("_vx", "_vu", "_vy", "_uy_rows", "_uy_abs")
     _TABLES = ("_M", "_M_columns", "_M_starts", "_log_norm", "_S_t", "_P_t", "_K_t")
+    _TABLES += tuple(f"_F{name}" for name in _TABLES)  # the rate channel dropped
 
     def _bind_views(self) -> None:
         nx = N_HYPOTHESES * _DIM_X
@@ -293,66 +327,22 @@ class NumpyKalmanBank(KalmanBank):
 
     def _build_table(self) -> None:
         m = self.models
-        A, B, C, Q, R = m.A, m.B, m.C, m.Q, m.R
-        At, Ct = tr(A), tr(C)
-        eye = np.eye(_DIM_X)
-        eps = np.finfo(float).eps
-        scale = max(float(np.abs(R).max()), float(np.abs(Q).max()))
-        P = np.broadcast_to(m.P0, (N_HYPOTHESES, _DIM_X, _DIM_X)).copy()
-        rows: list[tuple[np.ndarray, ...]] = []
-        for _ in range(_RICCATI_MAX_STEPS):
-            Pm = mm(mm(A, P), At) + Q  # P^- = A P A' + Q                        (eq. 2)
-            PCt = mm(Pm, Ct)
-            S = mm(C, PCt) + R  # S = C P^- C' + R                               (eq. 5)
-            S = 0.5 * (S + tr(S))
-            K = mm(PCt, inv3(S))  # K = P^- C' S^-1                              (eq. 4)
-            IKC = eye - mm(K, C)
-            P_new = mm(mm(IKC, Pm), tr(IKC)) + mm(mm(K, R), tr(K))  # (eq. 3), Joseph
-            P_new = 0.5 * (P_new + tr(P_new))
-            rows.append((S, K, P_new))
-            change = float(np.abs(P_new - P).max())
-            P = P_new
-            if change <= 4.0 * eps * max(scale, float(np.abs(P).max())):
-                break
-        else:  # the models are stable and Q, R > 0: this does not happen
-            raise RuntimeError(f"the Riccati recursion did not converge in {_RICCATI_MAX_STEPS} steps")
-
-        S_t, K_t, P_t = (np.stack(col) for col in zip(*rows))  # (N, 8, 3, 3) each
-        n_steps = S_t.shape[0]
-        L = cholesky3(S_t)
-        W = inv_lower3(L)  # whitening: D = r' S^-1 r = |L^-1 r|^2
-        log_det_S = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
-        IKC = eye - mm(K_t, C)
-        F = mm(IKC, A)  # x_k = F x_{k-1} + G u + K y
-        G = mm(IKC, B)
-        if self._posterior:  # r = y - C x_k                                    (eq. 10)
-            Rx, Ru, Ry = -mm(C, F), -mm(C, G), eye - mm(C, K_t)
-        else:  # r = y - C x^- = y - C A x_{k-1} - C B u
-            shape = (n_steps,) + F.shape[1:]
-            Rx = np.broadcast_to(-mm(C, A), shape)
-            Ru = np.broadcast_to(-mm(C, B), (n_steps,) + G.shape[1:])
-            Ry = np.broadcast_to(eye, shape)
-        Ex, Eu, Ey = mm(W, Rx), mm(W, Ru), mm(W, Ry)
-
-        nx = N_HYPOTHESES * _DIM_X
-        M = np.zeros((n_steps, 2 * nx, nx + _DIM_U + _DIM_Z))
-        for i in range(N_HYPOTHESES):
-            rx = slice(_DIM_X * i, _DIM_X * (i + 1))  # x_i rows and columns
-            re = slice(nx + _DIM_X * i, nx + _DIM_X * (i + 1))  # e_i rows
-            M[:, rx, rx] = F[:, i]
-            M[:, rx, nx : nx + _DIM_U] = G[:, i]
-            M[:, rx, nx + _DIM_U :] = K_t[:, i]
-            M[:, re, rx] = Ex[:, i]
-            M[:, re, nx : nx + _DIM_U] = Eu[:, i]
-            M[:, re, nx + _DIM_U :] = Ey[:, i]
-
-        self.riccati_steps = n_steps  # table length; step >= n_steps - 1 uses the fixed point
+        M, S_t, K_t, P_t, log_norm = riccati_table(m, m.P0, self._posterior)
+        self.riccati_steps = M.shape[0]  # table length; step >= riccati_steps - 1 uses the fixed point
         self._M = M
         self._M_columns, self._M_starts = sparsity(M)  # the terms of M that are not zero at any step
-        self._log_norm = log_det_S + _DIM_Z * _LOG_2PI  # log((2 pi)^m |S|)         (eq. 9)
-        self._S_t = S_t
-        self._P_t = P_t
-        self._K_t = K_t
+        self._log_norm = log_norm  # log((2 pi)^m |S|)                            (eq. 9)
+        self._S_t, self._P_t, self._K_t = S_t, P_t, K_t
+        # the rate channel dropped: the same models with no first row of C, from the fixed point on
+        C = np.array(m.C)
+        C[:, 0, :] = 0.0
+        C.flags.writeable = False
+        M, S_t, K_t, P_t, log_norm = riccati_table(dataclasses.replace(m, C=C), P_t[-1], self._posterior)
+        self.free_steps = M.shape[0]
+        self._F_M = M
+        self._F_M_columns, self._F_M_starts = sparsity(M)
+        self._F_log_norm = log_norm
+        self._F_S_t, self._F_P_t, self._F_K_t = S_t, P_t, K_t
         for name in self._TABLES:
             getattr(self, name).flags.writeable = False
 
@@ -367,6 +357,8 @@ class NumpyKalmanBank(KalmanBank):
         self._reset_probabilities(prior)
         self._row_steps = np.zeros(self.n_robots, dtype=np.int64)  # updates since each robot's reset
         self._ragged = False  # some robots were reset on their own: table indices differ per robot
+        self._rate_free[:] = False
+        self._free_steps = np.zeros(self.n_robots, dtype=np.int64)  # updates since the rate was dropped
 
     def reset_rows(self, rows: object, prior: object = None) -> None:
         """Reset only the robots ``rows`` (indices or a bool mask): states to 0, P to P0, probabilities
@@ -376,9 +368,14 @@ class NumpyKalmanBank(KalmanBank):
         self._vx[:, rows] = 0.0
         self._reset_rows_probabilities(rows, prior)
         self._row_steps[rows] = 0
+        self._rate_free[rows] = False
+        self._free_steps[rows] = 0
         self._ragged = bool(rows.size) and bool((self._row_steps != self._row_steps[0]).any())
         if not self._ragged:
             self.steps = int(self._row_steps[0])
+
+    def _dropped(self, rows: np.ndarray) -> None:
+        self._free_steps[rows] = 0
 
     def update(self, y: object, u: object) -> np.ndarray:
         """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied.
@@ -396,8 +393,13 @@ class NumpyKalmanBank(KalmanBank):
         if not np.maximum.reduce(np.abs(self._uy_rows, out=self._uy_abs), axis=None) <= self._clip:  # NaN, inf, huge
             self._uy_rows[...] = self._sanitise(self._uy_rows.T).T
         self._row_steps += 1
+        free = self._rate_free
+        if free.any():
+            self._vy[0, free] = 0.0  # a dropped rate channel reads nothing
+            self._free_steps[free] += 1
+            return self._finish(self._grouped_loglik())
         if self._ragged:
-            return self._finish(self._ragged_loglik())
+            return self._finish(self._grouped_loglik())
         k = self.steps if self.steps < self.riccati_steps else self.riccati_steps - 1
         # (48, n): [x_k of the 8 models; e of the 8 models]
         out = product(self._M[k], self._v, self._M_columns, self._M_starts)
@@ -406,20 +408,27 @@ class NumpyKalmanBank(KalmanBank):
         e = out[nx:]
         return self._finish(gaussian_log_likelihood(_distances(e), self._log_norm[k]))
 
-    def _ragged_loglik(self) -> np.ndarray:
-        """The update when robots are at different table steps: one product per group of equal steps
-        (a product's columns do not depend on the other columns, so each robot gets the numbers it
-        would get alone)."""
+    def _grouped_loglik(self) -> np.ndarray:
+        """The update when robots are at different table steps, or some have dropped the rate channel:
+        one product per group of robots at the same step of the same table (a product's columns do
+        not depend on the other columns, so each robot gets the numbers it would get alone)."""
         last = self.riccati_steps - 1
         ks = np.minimum(self._row_steps - 1, last)
+        free = self._rate_free
+        fks = np.minimum(self._free_steps - 1, self.free_steps - 1)
         nx = N_HYPOTHESES * _DIM_X
         loglik = np.empty((N_HYPOTHESES, self.n_robots)).T  # (n, 8), in the posterior's memory order
-        for k in np.unique(ks).tolist():
-            cols = np.flatnonzero(ks == k)
-            out = product(self._M[k], np.ascontiguousarray(self._v[:, cols]), self._M_columns, self._M_starts)
-            self._vx[:, cols] = out[:nx]
-            loglik[cols] = gaussian_log_likelihood(_distances(out[nx:]), self._log_norm[k])
-        if ks.min() == last:  # every robot at the fixed point: one product again
+        tables = (
+            (~free, ks, self._M, self._M_columns, self._M_starts, self._log_norm),
+            (free, fks, self._F_M, self._F_M_columns, self._F_M_starts, self._F_log_norm),
+        )
+        for rows, steps, M, columns, starts, log_norm in tables:
+            for k in np.unique(steps[rows]).tolist():
+                cols = np.flatnonzero(rows & (steps == k))
+                out = product(M[k], np.ascontiguousarray(self._v[:, cols]), columns, starts)
+                self._vx[:, cols] = out[:nx]
+                loglik[cols] = gaussian_log_likelihood(_distances(out[nx:]), log_norm[k])
+        if self._ragged and ks.min() == last:  # every robot at the fixed point: one product again
             self._ragged = False
             self.steps = max(self.steps, last)
         return loglik
@@ -429,13 +438,18 @@ class NumpyKalmanBank(KalmanBank):
             return np.minimum(self._row_steps, self.riccati_steps) - 1
         return min(self.steps, self.riccati_steps) - 1
 
-    def _per_robot(self, table: np.ndarray, before: np.ndarray) -> np.ndarray:
-        """Robot-wise entries of a Riccati table (``before`` for robots not yet updated), read-only."""
+    def _per_robot(self, table: np.ndarray, free: np.ndarray, before: np.ndarray) -> np.ndarray:
+        """Robot-wise entries of a Riccati table (``free``: the same with the rate channel dropped;
+        ``before`` for robots not yet updated), read-only."""
         k = self._table_index()
-        if isinstance(k, int):
+        if isinstance(k, int) and not self._rate_free.any():
             out = before if k < 0 else table[k]
             return np.broadcast_to(out, (self.n_robots, *out.shape))
+        k = np.broadcast_to(k, (self.n_robots,))
         out = np.where((k < 0)[:, None, None, None], before, table[np.maximum(k, 0)])
+        fk = np.minimum(self._free_steps, self.free_steps) - 1
+        dropped = self._rate_free & (fk >= 0)
+        out[dropped] = free[fk[dropped]]
         out.flags.writeable = False
         return out
 
@@ -446,18 +460,18 @@ class NumpyKalmanBank(KalmanBank):
 
     @property
     def P(self) -> np.ndarray:
-        """Posterior covariances P_k, (n, 8, 3, 3), read-only (shared by all robots)."""
-        return self._per_robot(self._P_t, np.broadcast_to(self.models.P0, self._P_t.shape[1:]))
+        """Posterior covariances P_k, (n, 8, 3, 3), read-only."""
+        return self._per_robot(self._P_t, self._F_P_t, np.broadcast_to(self.models.P0, self._P_t.shape[1:]))
 
     @property
     def S(self) -> np.ndarray:
         """Innovation covariances S_k of the last update (eq. 5), (n, 8, 3, 3), read-only."""
-        return self._per_robot(self._S_t, np.zeros(self._S_t.shape[1:]))
+        return self._per_robot(self._S_t, self._F_S_t, np.zeros(self._S_t.shape[1:]))
 
     @property
     def K(self) -> np.ndarray:
         """Kalman gains of the last update (eq. 4), (n, 8, 3, 3), read-only."""
-        return self._per_robot(self._K_t, np.zeros(self._K_t.shape[1:]))
+        return self._per_robot(self._K_t, self._F_K_t, np.zeros(self._K_t.shape[1:]))
 
 
 class FilterpyKalmanBank(KalmanBank):
@@ -506,6 +520,8 @@ class FilterpyKalmanBank(KalmanBank):
             for i, kf in enumerate(row):
                 kf.x = x0[r, i].reshape(_DIM_X, 1).copy()
                 kf.P = np.array(self.models.P0)
+                kf.H = np.array(self.models.C[i])
+        self._rate_free[:] = False
         self._x[...] = x0
         self._P[...] = self.models.P0
         self._S[...] = 0.0
@@ -516,14 +532,22 @@ class FilterpyKalmanBank(KalmanBank):
         """Reset only the robots ``rows``; see :meth:`NumpyKalmanBank.reset_rows`."""
         rows = self._rows(rows)
         for r in rows.tolist():
-            for kf in self._filters[r]:
+            for i, kf in enumerate(self._filters[r]):
                 kf.x = np.zeros((_DIM_X, 1))
                 kf.P = np.array(self.models.P0)
+                kf.H = np.array(self.models.C[i])
+        self._rate_free[rows] = False
         self._x[rows] = 0.0
         self._P[rows] = self.models.P0
         self._S[rows] = 0.0
         self._K[rows] = 0.0
         self._reset_rows_probabilities(rows, prior)
+
+    def _dropped(self, rows: np.ndarray) -> None:
+        for r in rows.tolist():
+            for kf in self._filters[r]:
+                kf.H = np.array(kf.H)
+                kf.H[0, :] = 0.0  # phi_dot measures nothing of the state any more
 
     def update(self, y: object, u: object) -> np.ndarray:
         """One step for every robot: ``y`` (n, 3) measured after ``u`` (n, 2) was applied. Returns P(H_i), (n, 8)."""

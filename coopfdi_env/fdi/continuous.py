@@ -21,10 +21,12 @@ from coopfdi_env.sim.config import NoiseParams, RobotParams
 from .bank import BACKENDS, KalmanBank, row_indices
 from .models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
 
-__all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "ContinuousDetector"]
+__all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "RATE_CHANNEL", "WITHDRAW_REASONS", "ContinuousDetector"]
 
 PROBE_MODES: tuple[str, ...] = ("off", "auto", "policy")
 PROBE_STATES: tuple[str, ...] = ("idle", "running", "collision", "confirmed")
+RATE_CHANNEL: tuple[str, ...] = ("used", "dropped")  # the report's "rate_channel"
+WITHDRAW_REASONS: tuple[str, ...] = ("compass_faulty",)  # the report's "withdrawn_reason"
 # Hypotheses a probe can test (H1..H5) and the wheels (right, left) whose command it reverses.
 PROBE_WHEELS: dict[int, tuple[bool, bool]] = {
     1: (True, False),  # right_wheel_slip
@@ -90,6 +92,15 @@ class ContinuousDetector:
     that a ``"collision"`` outcome re-arms it. The probe state ``"collision"`` (with
     ``virtual_bumper`` True) holds until the next probe starts; ``"confirmed"`` holds until reset.
 
+    **A faulty compass** (beyond the paper; layer 2 tells, :meth:`drop_rate`): phi_dot is the
+    compass's difference between steps, so a stuck compass reads no turn, which the bank takes for
+    a slip. Once a robot's compass is known faulty its bank drops the rate channel
+    (:meth:`KalmanBank.drop_rate`), and its layer-1 state starts again from the prior: a standing
+    isolation is *withdrawn* (every isolation leans on phi_dot: a slip shows only there, and it is
+    what tells a stuck wheel from its dead encoder), reported as ``withdrawn`` with
+    ``withdrawn_reason`` ``"compass_faulty"``, and detection and the probe are re-armed. Without
+    the rate the bank can still isolate both wheels stuck; the other faults stay unresolved.
+
     Per-robot results: :meth:`report` ``(i)``, or the team-wide properties ``probabilities``
     (n, 8), ``detected`` (n,), ``isolated`` (names or None), ``probe`` (states),
     ``virtual_bumper`` (n,). The decision thresholds, the probe window and ``p_recover`` live in
@@ -126,10 +137,7 @@ class ContinuousDetector:
         ``robots`` (indices or a bool mask) resets only those robots, the others going on: in a
         batch of teams (``n_robots`` = teams x robots) a team whose episode ended starts again.
         """
-        prior = None
-        if self.params.initial_prior == "nominal":
-            prior = np.zeros(N_HYPOTHESES)
-            prior[0] = 1.0  # floored by the bank: P(H0) = 1 - 7 floor
+        prior = self._prior()
         if robots is None:
             self.bank.reset(prior=prior)
             n = self.n_robots
@@ -143,17 +151,64 @@ class ContinuousDetector:
             self._probe_evidence = np.zeros(n, dtype=bool)  # P(H0) < P_DT seen at the start or during the window
             self._held = np.full((n, 2), np.nan)  # a running probe's held (right, left) commands, rad/s; NaN: free
             self._last_u = np.zeros((n, 2))  # each wheel's last nonzero command sent, rad/s
+            self._withdrawn = np.zeros(n, dtype=np.int64)  # the isolation withdrawn (hypothesis 1..7), 0 none
+            self._withdrawn_reason = np.full(n, -1, dtype=np.int64)  # index into WITHDRAW_REASONS, -1 none
             self.steps = 0
         else:
             self.bank.reset_rows(robots, prior=prior)
             rows = row_indices(robots, self.n_robots)
-            for state in (self._low_steps, self._isolated, self._state, self._probe_hyp, self._probe_left):
+            for state in (
+                self._low_steps,
+                self._isolated,
+                self._state,
+                self._probe_hyp,
+                self._probe_left,
+                self._withdrawn,
+            ):
                 state[rows] = 0
+            self._withdrawn_reason[rows] = -1
             for flag in (self._detected, self._bumper, self._probe_evidence):
                 flag[rows] = False
             self._held[rows] = np.nan
             self._last_u[rows] = 0.0
         self._p = self.bank.probabilities
+
+    def drop_rate(self, robots: object, reason: str = "compass_faulty") -> None:
+        """The robots ``robots`` (bool mask (n,), or indices) stop using phi_dot from their next step
+        on, for the rest of their episode: a standing isolation is withdrawn (``reason``, one of
+        ``WITHDRAW_REASONS``) and their decisions and probabilities start again (the class
+        docstring). Robots that dropped it before are unchanged, so the same mask may come every step."""
+        if reason not in WITHDRAW_REASONS:
+            raise ValueError(f"reason: expected one of {', '.join(WITHDRAW_REASONS)}, got {reason!r}")
+        new = np.zeros(self.n_robots, dtype=bool)
+        new[row_indices(robots, self.n_robots)] = True
+        new &= ~self.bank.rate_free
+        if not new.any():
+            return
+        self.bank.drop_rate(new)
+        was = new & (self._isolated != 0)
+        self._withdrawn[was] = self._isolated[was]
+        self._withdrawn_reason[was] = WITHDRAW_REASONS.index(reason)
+        for state in (self._low_steps, self._isolated, self._probe_hyp, self._probe_left):
+            state[new] = 0
+        self._state[new] = _IDLE
+        for flag in (self._detected, self._bumper, self._probe_evidence):
+            flag[new] = False
+        self._held[new] = np.nan
+        self.bank.restart_probabilities(new, self._prior())
+        self._p = self.bank.probabilities
+
+    def _prior(self) -> np.ndarray | None:
+        if self.params.initial_prior != "nominal":
+            return None
+        prior = np.zeros(N_HYPOTHESES)
+        prior[0] = 1.0  # floored by the bank: P(H0) = 1 - 7 floor
+        return prior
+
+    @property
+    def rate_dropped(self) -> np.ndarray:
+        """(n,) bool: the robots whose bank no longer uses phi_dot (:meth:`drop_rate`)."""
+        return self.bank.rate_free
 
     def command_override(self, u_cmd: object, unit_rad_s: float = 1.0) -> np.ndarray:
         """The commands (n, 2) = [u_right, u_left] per robot to send this step.
@@ -282,19 +337,26 @@ class ContinuousDetector:
         """Robot ``i``'s layer-1 result, fresh objects every call::
 
         {"probabilities": [8 floats, H0..H7], "detected": bool, "isolated": name or None,
-         "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool}
+         "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool,
+         "rate_channel": "used" | "dropped", "withdrawn": name or None,
+         "withdrawn_reason": None | "compass_faulty"}
+
+        ``withdrawn``: the isolation :meth:`drop_rate` withdrew (the class docstring).
         """
         if type(i) is not int and (isinstance(i, bool) or not isinstance(i, numbers.Integral)):
             raise TypeError(f"i: expected a robot index (int), got {type(i).__name__} {i!r}")
         if not 0 <= i < self.n_robots:
             raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")
-        j = int(self._isolated[i])
+        j, w, why = int(self._isolated[i]), int(self._withdrawn[i]), int(self._withdrawn_reason[i])
         return {
             "probabilities": self._p[i].tolist(),
             "detected": bool(self._detected[i]),
             "isolated": None if j == 0 else HYPOTHESES[j],
             "probe": PROBE_STATES[int(self._state[i])],
             "virtual_bumper": bool(self._bumper[i]),
+            "rate_channel": RATE_CHANNEL[int(self.bank._rate_free[i])],
+            "withdrawn": None if w == 0 else HYPOTHESES[w],
+            "withdrawn_reason": None if why < 0 else WITHDRAW_REASONS[why],
         }
 
     @property
@@ -309,6 +371,16 @@ class ContinuousDetector:
     @property
     def isolated(self) -> tuple[str | None, ...]:
         return tuple(None if j == 0 else HYPOTHESES[j] for j in self._isolated.tolist())
+
+    @property
+    def withdrawn_index(self) -> np.ndarray:
+        """(n,) int: the isolation :meth:`drop_rate` withdrew, hypothesis 1..7, 0 none."""
+        return self._withdrawn.copy()
+
+    @property
+    def withdrawn_reason_index(self) -> np.ndarray:
+        """(n,) int: why, an index into ``WITHDRAW_REASONS``, -1 none."""
+        return self._withdrawn_reason.copy()
 
     @property
     def isolated_index(self) -> np.ndarray:

@@ -372,6 +372,12 @@ class CooperativeDiagnoser:
             }
         return out
 
+    def faulty(self, sensor: str) -> np.ndarray:
+        """(n,) bool: the robots whose ``sensor`` (``"sonar"`` or ``"compass"``) is marked faulty."""
+        if sensor not in SENSORS:
+            raise ValueError(f"sensor: expected one of {', '.join(SENSORS)}, got {sensor!r}")
+        return np.array([s.status == "faulty" for s in self._ledgers[sensor].status])
+
     def needs_sizing(self, i: int) -> bool:
         """Robot i's sonar is suspect or faulty, of unknown kind, and a test clipped its readings at a
         limit of its range: a test at another gap can size it (``CoopParams.sizing_min_gap_m``)."""

@@ -177,21 +177,29 @@ class SensorLedger:
                 continue
             diffs.append(t.d_ij if side == 0 else -t.d_ij)  # c minus peer ~ c minus the truth
             flats.append(t.flat[side])
-        m = len(diffs)
-        if m < 2:
+        if len(diffs) < 2:
             return None, None
+        consistent, mean = self._one_offset(diffs)
+        if not consistent and len(diffs) >= 3:
+            # the first test since the onset may have begun before it (its readings part healthy):
+            # an offset that the later tests agree on, without it
+            consistent, mean = self._one_offset(diffs[1:])
+        if not consistent or 2 * sum(flats) >= len(flats):
+            return "stuck", None
+        return "offset", mean
+
+    def _one_offset(self, diffs: list[float]) -> tuple[bool, float]:
+        """Whether ``diffs`` are one offset seen ``m`` times (at the false-"stuck" rate), and their mean.
+
+        The scatter of one offset seen m times, sum (d - mean)^2 / sigma_t^2, is chi-square(m - 1);
+        for m = 2 the test is |d1 - d2| > k sigma_t sqrt(2)."""
+        m = len(diffs)
         if self.sensor == "compass":
             mean = float(wrap180(angle_mean_deg(diffs)))
             scatter = math.fsum(wrap180(d - mean) ** 2 for d in diffs)
         else:
             mean = math.fsum(diffs) / m
             scatter = math.fsum((d - mean) ** 2 for d in diffs)
-        # One offset seen m times: scatter / sigma_t^2 ~ chi-square(m - 1). For m = 2 the test is
-        # |d1 - d2| > k sigma_t sqrt(2).
         if self.sigma_test > 0.0:
-            consistent = chi2_sf(scatter / self.sigma_test**2, m - 1) >= self.alpha_consistency
-        else:  # noise-free sensors: an offset repeats exactly
-            consistent = scatter <= 1e-18 * m
-        if not consistent or 2 * sum(flats) >= m:
-            return "stuck", None
-        return "offset", mean
+            return chi2_sf(scatter / self.sigma_test**2, m - 1) >= self.alpha_consistency, mean
+        return scatter <= 1e-18 * m, mean  # noise-free sensors: an offset repeats exactly

@@ -135,7 +135,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from coopfdi_env.control.team import CAPABLE, Capability
 from coopfdi_env.fdi.cooperative import CooperativeDiagnoser
+from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.core import TeamSim
 from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv, draws_human_frame, human_core, parallel_env
 from coopfdi_env.wrappers.base import find_layer
@@ -185,6 +187,26 @@ def obs_layout(n_robots: int = 3) -> dict[str, slice]:
     if n_robots > 1:
         sizes += [("in_meeting", 1), ("since_met", peers), ("last_partner", peers)]
     return slices_of(sizes)
+
+
+_STATUS_SUSPECT, _STATUS_FAULTY = 2, 3  # in a status one-hot (unknown, ok, suspect, faulty)
+_P_ISOLATE = BankParams().p_isolate
+
+
+def capability(row, layout: dict[str, slice]) -> Capability:
+    """What a robot's task observation ``row`` says it can do (:class:`~coopfdi_env.control.team.Capability`),
+    from its FDI entries alone: a sonar is not trusted once layer 2 marks it suspect or faulty; a
+    stuck wheel (P(H3), P(H4) or P(H5) above layer 1's P_IS) stops it driving straight, both stuck
+    (H5) also turning. ``layout``: :func:`obs_layout`'s."""
+    status = layout["coop_status"].start
+    p = layout["probabilities"].start
+    p_is = _P_ISOLATE
+    sonar = not (row[status + _STATUS_SUSPECT] > 0.5 or row[status + _STATUS_FAULTY] > 0.5)
+    both = row[p + 5] > p_is
+    drives = not (both or row[p + 3] > p_is or row[p + 4] > p_is)
+    if sonar and drives:
+        return CAPABLE
+    return Capability(sonar=sonar, drives=drives, turns=not both)
 
 
 def slices_of(sizes: list[tuple[str, int]]) -> dict[str, slice]:

@@ -68,7 +68,7 @@ from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
 from coopfdi_env.control.steering import one_wheel
 
-from .env import MAX_CYCLES, make_task_parallel_env, obs_layout, slices_of
+from .env import MAX_CYCLES, capability, make_task_parallel_env, obs_layout, slices_of
 
 __all__ = [
     "OPTIONS",
@@ -205,13 +205,15 @@ class OptionDriver:
         if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect
             self.suspect_step = self.step
         self.suspects = suspects
+        self._core = [r[lay["core"]] for r in values]
+        self.motion.observe_team(self._core, [capability(r, lay) for r in values])
         since = lay["since_met"]
         for i, r in enumerate(values):
             for k, v in enumerate(r[since]):
                 if v == 0.0:  # a meeting of i and its peer k completed now
                     j = self.peer_order[i][k]
                     self.met_step[i, j] = self.met_step[j, i] = self.step
-        self._core = [r[lay["core"]] for r in values]
+                    self.motion.completed(i, j, self._core[i])
         self._probe = [[v > 0.5 for v in r[lay["probe"]]] for r in values]
         self._probabilities = [r[lay["probabilities"]] for r in values]
         self.peers = [self.motion.observe(i, core) for i, core in enumerate(self._core)]
@@ -284,7 +286,7 @@ class OptionDriver:
             if opt == HOLD:
                 wheels = np.zeros(2)
             elif opt == EXPLORE:
-                wheels = self.motion.wander.act(i, core)
+                wheels = self.motion.wander.act(i, core, self.motion.sonar_ok(i))
             elif opt == EXCITE:
                 v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
                 wheels = np.array([v, v])

@@ -50,6 +50,7 @@ class RobotRecord:
     onset_s: float | None
     isolated: str | None = None  # layer 1's final isolation
     isolated_s: float | None = None
+    withdrawn: str | None = None  # a layer-1 isolation withdrawn (its compass found faulty by layer 2)
     sensors: dict | None = None  # layer 2's final {"sonar": {...}, "compass": {...}}
     correct_s: float | None = None  # first time the diagnosis was exactly right (strict), None if never
     sensor_isolated_s: float | None = None  # first time the faulty sensor was marked faulty

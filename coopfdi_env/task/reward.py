@@ -35,9 +35,10 @@ class RewardParams:
     """The reward terms (see the module docstring's table). Signs are part of the values."""
 
     correct_isolation: float = 5.0
-    """Layer 1 isolates the robot's active actuator fault (once: isolations latch)."""
+    """Layer 1 isolates the robot's active actuator fault (once: isolations latch; taken back if
+    layer 1 withdraws it, its compass found faulty)."""
     wrong_isolation: float = -5.0
-    """Layer 1 isolates a fault the robot does not have."""
+    """Layer 1 isolates a fault the robot does not have (taken back likewise)."""
     dismissal: float = 0.5
     """A probe ends "collision" on a robot without a slip or stuck wheel."""
     wrong_dismissal: float = -1.0
@@ -93,6 +94,8 @@ class BatchScorer:
         self.probes, self.dismissals, self.collisions, self.misdiagnosed = z.copy(), z.copy(), z.copy(), z.copy()
         self.meetings, self.repeat_meetings = z.copy(), z.copy()
         self.isolated = z.copy()  # the latched layer-1 isolation: hypothesis index, 0 none
+        self.withdrawn = z.copy()  # the last layer-1 isolation withdrawn (its compass found faulty), 0 none
+        self._iso_right = np.zeros((E, n), dtype=bool)  # the standing isolation was right when made
         self.isolated_s, self.correct_s, self.sensor_isolated_s = (np.full((E, n), np.nan) for _ in range(3))
         self.false_alarm = np.zeros((E, n), dtype=bool)
         self.peers_met: list[list[list[int]]] = [[[] for _ in range(n)] for _ in range(E)]
@@ -110,8 +113,9 @@ class BatchScorer:
         for a in (self.episode_return, self._score):
             a[t] = 0.0
         for a in (self.probes, self.dismissals, self.collisions, self.misdiagnosed, self.meetings,
-                  self.repeat_meetings, self.isolated, self._probe, self._iso):  # fmt: skip
+                  self.repeat_meetings, self.isolated, self.withdrawn, self._probe, self._iso):  # fmt: skip
             a[t] = 0
+        self._iso_right[t] = False
         for a in (self.isolated_s, self.correct_s, self.sensor_isolated_s):
             a[t] = np.nan
         self.false_alarm[t], self._contact[t], self._last_contact_s[t], self._partner[t] = False, False, -np.inf, -1
@@ -164,20 +168,30 @@ class BatchScorer:
         terms[..., _T["dismissal"]] = np.where(dismissed & ~slip_stuck, p.dismissal, 0.0)
         self.dismissals += dismissed & ~slip_stuck
         self._probe = probe.copy()
-        # layer-1 isolation (latches)
+        # layer-1 isolation (latches, unless layer 1 withdraws it: its terms are then taken back)
         iso = infos["isolated"]
         new_iso = (iso != 0) & (self._iso == 0)
+        gone = (iso == 0) & (self._iso != 0)
         self._iso = iso.copy()
+        if gone.any():
+            terms[..., _T["correct_isolation"]] -= np.where(gone & self._iso_right, p.correct_isolation, 0.0)
+            terms[..., _T["wrong_isolation"]] -= np.where(gone & ~self._iso_right, p.wrong_isolation, 0.0)
+            self.withdrawn = np.where(gone, self.isolated, self.withdrawn)
+            self.isolated = np.where(gone, 0, self.isolated)
+            self.isolated_s = np.where(gone, np.nan, self.isolated_s)
+            self.false_alarm &= ~gone
+            self._iso_right &= ~gone
         if new_iso.any():
             self.isolated_s = np.where(new_iso, after, self.isolated_s)
             self.false_alarm = np.where(new_iso, active < 0, self.false_alarm)
             right = iso - 1 == active
-            terms[..., _T["correct_isolation"]] = np.where(new_iso & right, p.correct_isolation, 0.0)
+            terms[..., _T["correct_isolation"]] += np.where(new_iso & right, p.correct_isolation, 0.0)
             wrong = new_iso & ~right
-            terms[..., _T["wrong_isolation"]] = np.where(wrong, p.wrong_isolation, 0.0)
+            terms[..., _T["wrong_isolation"]] += np.where(wrong, p.wrong_isolation, 0.0)
             soon = after - self._last_contact_s <= _COLLISION_WINDOW_S
             self.misdiagnosed += wrong & ~np.isin(active, _ACTUATOR_CODES) & soon
             self.isolated = np.where(new_iso, iso, self.isolated)
+            self._iso_right = np.where(new_iso, right, self._iso_right)
         # layer-2 statuses: a potential, so withdrawn statuses take their terms back
         true_sensor = np.where(active >= _FIRST_SENSOR, (active - _FIRST_SENSOR) // 2, -1)
         true_kind = np.where(active >= _FIRST_SENSOR, (active - _FIRST_SENSOR) % 2, -1)
@@ -245,6 +259,7 @@ class BatchScorer:
                 None if code < 0 else float(self.onset_s[k, i]),
                 isolated=None if self.isolated[k, i] == 0 else HYPOTHESES[int(self.isolated[k, i])],
                 isolated_s=_opt(self.isolated_s[k, i]),
+                withdrawn=None if self.withdrawn[k, i] == 0 else HYPOTHESES[int(self.withdrawn[k, i])],
                 sensors=self._sensors(k, i),
                 correct_s=_opt(self.correct_s[k, i]),
                 sensor_isolated_s=_opt(self.sensor_isolated_s[k, i]),

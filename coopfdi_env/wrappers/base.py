@@ -70,6 +70,12 @@ class Layer(ABC):
         """(n, k) float32, the appended observation features of every robot."""
         return np.zeros((0, 0), np.float32)
 
+    def link(self, other: Layer) -> None:
+        """Called with each other FDI layer of the same wrapper stack, whichever was wrapped first,
+        after both are bound: layers that inform each other keep what they need of the other here.
+        The default keeps nothing."""
+        return None
+
     def overlay(self) -> OverlayView | None:
         """What this layer believes, per robot, for the rendered frames (None: nothing to draw).
 
@@ -94,14 +100,19 @@ def _add_report(info: dict, key: str, report: dict) -> None:
 
 def find_layer(env, cls: type) -> Layer | None:
     """The first FDI layer of type ``cls`` in ``env``'s wrapper stack, or None."""
-    e = env
+    return next((layer for layer in _layers_in(env) if isinstance(layer, cls)), None)
+
+
+def _layers_in(env) -> list[Layer]:
+    """The FDI layers of ``env``'s wrapper stack, outermost first."""
+    out, e = [], env
     while e is not None:
         layer = e.__dict__.get("layer") if hasattr(e, "__dict__") else None
-        if isinstance(layer, cls):
-            return layer
+        if isinstance(layer, Layer):
+            out.append(layer)
         inner = e.__dict__.get("env") if hasattr(e, "__dict__") else None
         e = None if inner is e else inner
-    return None
+    return out
 
 
 class _Driver:
@@ -121,6 +132,9 @@ class _Driver:
             )
         self.layer, self.observe = layer, observe
         layer.bind(self.sim)
+        for other in _layers_in(env):
+            layer.link(other)
+            other.link(layer)
         env.unwrapped.add_overlay_source(layer)
         self.n, self.inner_width = self.sim.n, inner_width
         self.width = inner_width + layer.action_extra

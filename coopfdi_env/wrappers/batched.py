@@ -36,6 +36,8 @@ team restart with it.
 | ``isolated`` | (E, n) int | layer 1: isolated hypothesis 1..7, 0 none |
 | ``probe`` | (E, n) int | layer 1: index into ``PROBE_STATES`` |
 | ``virtual_bumper`` | (E, n) bool | layer 1 |
+| ``rate_dropped`` | (E, n) bool | layer 1: the rate channel dropped (its compass found faulty by layer 2) |
+| ``withdrawn``, ``withdrawn_reason`` | (E, n) int | layer 1: the isolation withdrawn then, 1..7, 0 none; why, index into ``WITHDRAW_REASONS``, -1 none |
 | ``status`` | (E, n, 2) int | layer 2, (sonar, compass): index into ``STATUSES`` |
 | ``kind`` | (E, n, 2) int | layer 2: -1 unknown, 0 offset, 1 stuck |
 | ``sensor_magnitude`` | (E, n, 2) | layer 2: the estimated offset, nan if none |
@@ -62,7 +64,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from coopfdi_env.fdi.continuous import PROBE_STATES
+from coopfdi_env.fdi.continuous import PROBE_STATES, RATE_CHANNEL, WITHDRAW_REASONS
 from coopfdi_env.fdi.cooperative import KINDS, SENSORS, STATUSES
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.arrays import Measurements
@@ -77,6 +79,7 @@ __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_
 
 LAYERS = ("none", "continuous", "cooperative", "both")
 _STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
+_FAULTY = STATUSES.index("faulty")
 _MAGNITUDES = ("sensor_magnitude", "sensor_magnitude_max")
 
 
@@ -125,6 +128,7 @@ class BatchedTeamEnv:
         observe: bool = False,
         max_cycles: int = 600,
         autoreset: bool = True,
+        trust_layer2: bool = True,
         **env_kwargs,
     ):
         if not isinstance(autoreset, bool):
@@ -150,6 +154,8 @@ class BatchedTeamEnv:
                 layer = CooperativeLayer(None, coop_params, meeting)
                 layer.bind(_TeamView(sim, k))
                 self.cooperative.append(layer)
+        if self.continuous is not None and self.cooperative and trust_layer2:  # as the scalar layers link
+            self.continuous.compass_faulty = lambda: self._l2_status[..., 1].reshape(-1) == _FAULTY
         shape = (self.num_envs, self.n_robots, len(SENSORS))
         self._l2_status = np.zeros(shape, dtype=np.int64)
         self._l2_kind = np.full(shape, -1, dtype=np.int64)
@@ -320,6 +326,9 @@ class BatchedTeamEnv:
             infos["isolated"] = det.isolated_index.reshape(E, n)
             infos["probe"] = det.probe_index.reshape(E, n)
             infos["virtual_bumper"] = det.virtual_bumper.reshape(E, n)
+            infos["rate_dropped"] = det.rate_dropped.reshape(E, n)
+            infos["withdrawn"] = det.withdrawn_index.reshape(E, n)
+            infos["withdrawn_reason"] = det.withdrawn_reason_index.reshape(E, n)
         if self.cooperative:
             status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound
             for k in np.flatnonzero(self._l2_changed).tolist():  # statuses change only when a test completes
@@ -363,13 +372,16 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
             }
         }
         if "probabilities" in infos:
-            j = int(infos["isolated"][k, i])
+            j, w, why = (int(infos[key][k, i]) for key in ("isolated", "withdrawn", "withdrawn_reason"))
             info.setdefault("fdi", {})["continuous"] = {
                 "probabilities": infos["probabilities"][k, i].tolist(),
                 "detected": bool(infos["detected"][k, i]),
                 "isolated": None if j == 0 else HYPOTHESES[j],
                 "probe": PROBE_STATES[int(infos["probe"][k, i])],
                 "virtual_bumper": bool(infos["virtual_bumper"][k, i]),
+                "rate_channel": RATE_CHANNEL[int(infos["rate_dropped"][k, i])],
+                "withdrawn": None if w == 0 else HYPOTHESES[w],
+                "withdrawn_reason": None if why < 0 else WITHDRAW_REASONS[why],
             }
         if "status" in infos:
             report = {}

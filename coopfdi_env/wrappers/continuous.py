@@ -12,7 +12,18 @@ actually sent. Every step, for every live agent::
                                                # right_wheel_stuck, left_wheel_stuck,
                                                # both_wheels_stuck, right_encoder_zero, left_encoder_zero
         "detected": bool, "isolated": name or None,
-        "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool}
+        "probe": "idle" | "running" | "collision" | "confirmed", "virtual_bumper": bool,
+        "rate_channel": "used" | "dropped", "withdrawn": name or None,
+        "withdrawn_reason": None | "compass_faulty"}
+
+**Layers that inform each other** (beyond the paper): in a stack that also runs
+``CooperativeFDI`` (either order), once layer 2 marks a robot's compass faulty, that robot's
+layer 1 drops its rate channel phi_dot (which is the compass's difference between steps: a stuck
+compass reads no turn, which the bank takes for a slip), withdraws a standing isolation
+(``withdrawn``, ``withdrawn_reason``) and starts its decisions again
+(:meth:`~coopfdi_env.fdi.continuous.ContinuousDetector.drop_rate`). Layer 1 reads layer 2's
+statuses as the last step left them, before the step's commands. ``trust_layer2=False`` keeps
+the layers apart.
 
 Arguments
 =========
@@ -24,6 +35,7 @@ Arguments
 | ``backend`` | ``"numpy"`` (batched, fast) or ``"filterpy"`` (the reference: 8 ``KalmanFilter`` per robot) |
 | ``residual`` | ``"innovation"`` (default) or ``"posterior"`` (eq. 10 as printed) |
 | ``params`` | a ``BankParams`` (P_DT, P_IS, detection steps, floor, probe window, ...) |
+| ``trust_layer2`` | with ``CooperativeFDI`` in the stack, a compass it finds faulty stops feeding phi_dot (default True; above) |
 
 Action space
 ============
@@ -46,12 +58,14 @@ as bars labelled H0..H7 (the legend names them), the isolated one outlined.
 
 Version history
 ===============
-* v0: initial release.
+* v0: initial release; the rate channel's keys and ``trust_layer2`` added to the info and the
+  arguments (the observation is unchanged).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import gymnasium
 import numpy as np
@@ -74,7 +88,12 @@ class ContinuousLayer(Layer):
     key = "continuous"
 
     def __init__(
-        self, probe: str = "off", backend: str = "numpy", residual: str | None = None, params: BankParams | None = None
+        self,
+        probe: str = "off",
+        backend: str = "numpy",
+        residual: str | None = None,
+        params: BankParams | None = None,
+        trust_layer2: bool = True,
     ):
         if params is None:
             params = BankParams()
@@ -84,9 +103,11 @@ class ContinuousLayer(Layer):
             params = dataclasses.replace(params, residual=residual)  # validated by BankParams
         if not isinstance(probe, str) or probe not in PROBE_MODES:
             raise ValueError(f"probe: expected one of {', '.join(PROBE_MODES)}, got {probe!r}")
-        self.probe, self.backend, self.params = probe, backend, params
+        _check_bool("trust_layer2", trust_layer2)
+        self.probe, self.backend, self.params, self.trust_layer2 = probe, backend, params, trust_layer2
         self.action_extra = 1 if probe == "policy" else 0
         self._request: np.ndarray | None = None
+        self.compass_faulty: Callable[[], np.ndarray] | None = None  # layer 2's (n,) faulty compasses, once linked
 
     def bind(self, sim) -> None:
         self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend, self.probe)
@@ -102,7 +123,15 @@ class ContinuousLayer(Layer):
         self.detector.reset()
         self._request = None
 
+    def link(self, other) -> None:
+        if self.trust_layer2 and other.key == "cooperative":
+            self.compass_faulty = other.compass_faulty
+
     def before_step(self, commands, extra):
+        if self.compass_faulty is not None:  # layer 2's statuses as the last step left them
+            faulty = self.compass_faulty()
+            if faulty.any():
+                self.detector.drop_rate(faulty)
         self._request = None if extra is None else extra[:, 0] > 0.0
         return self.detector.command_override(commands, self._unit_rad_s)  # normalised commands
 
@@ -152,12 +181,19 @@ class GymContinuousFDI(GymFDIWrapper):
         backend: str = "numpy",
         residual: str = "innovation",
         params: BankParams | None = None,
+        trust_layer2: bool = True,
     ):
         gymnasium.utils.RecordConstructorArgs.__init__(
-            self, probe=probe, observe=observe, backend=backend, residual=residual, params=params
+            self,
+            probe=probe,
+            observe=observe,
+            backend=backend,
+            residual=residual,
+            params=params,
+            trust_layer2=trust_layer2,
         )
         _check_observe(observe)
-        super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
+        super().__init__(env, ContinuousLayer(probe, backend, residual, params, trust_layer2), observe)
 
 
 class ParallelContinuousFDI(ParallelFDIWrapper):
@@ -171,14 +207,19 @@ class ParallelContinuousFDI(ParallelFDIWrapper):
         backend: str = "numpy",
         residual: str = "innovation",
         params: BankParams | None = None,
+        trust_layer2: bool = True,
     ):
         _check_observe(observe)
-        super().__init__(env, ContinuousLayer(probe, backend, residual, params), observe)
+        super().__init__(env, ContinuousLayer(probe, backend, residual, params, trust_layer2), observe)
+
+
+def _check_bool(name: str, value) -> None:
+    if not isinstance(value, bool):
+        raise TypeError(f"{name}: expected a bool, got {value!r}")
 
 
 def _check_observe(observe) -> None:
-    if not isinstance(observe, bool):
-        raise TypeError(f"observe: expected a bool, got {observe!r}")
+    _check_bool("observe", observe)
 
 
 def ContinuousFDI(
@@ -188,6 +229,7 @@ def ContinuousFDI(
     backend: str = "numpy",
     residual: str = "innovation",
     params: BankParams | None = None,
+    trust_layer2: bool = True,
 ):
     """Wrap ``env`` with the continuous FDI layer (see the module docstring for the manual).
 
@@ -196,4 +238,6 @@ def ContinuousFDI(
     layer inside is the same class either way.
     """
     cls = ParallelContinuousFDI if hasattr(env, "possible_agents") else GymContinuousFDI
-    return cls(env, probe=probe, observe=observe, backend=backend, residual=residual, params=params)
+    return cls(
+        env, probe=probe, observe=observe, backend=backend, residual=residual, params=params, trust_layer2=trust_layer2
+    )

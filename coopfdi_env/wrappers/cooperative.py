@@ -122,6 +122,10 @@ class CooperativeLayer(Layer):
     def report(self, i: int) -> dict:
         return self.diagnoser.report(i)
 
+    def compass_faulty(self) -> np.ndarray:
+        """(n,) bool: the robots whose compass the diagnoser marks faulty (what layer 1 reads, linked)."""
+        return self.diagnoser.faulty("compass")
+
     def overlay(self) -> OverlayView:
         """Per robot: each sensor's status (with kind and magnitude once known), its meeting in progress.
 

@@ -14,7 +14,7 @@ Observations, actions, rewards, terminations and truncations pass through unchan
 
 Info
 ====
-``info[agent]`` (PettingZoo) holds these keys; rows 5-9 only when ``ContinuousFDI`` is in the
+``info[agent]`` (PettingZoo) holds these keys; rows 5-9b only when ``ContinuousFDI`` is in the
 stack, rows 10-17 only when ``CooperativeFDI`` is:
 
 | # | key | shape | dtype | meaning | unit | bounds |
@@ -28,6 +28,8 @@ stack, rows 10-17 only when ``CooperativeFDI`` is:
 | 7 | ``continuous_isolated`` | () | int64 | layer 1: the isolated fault, ``FAULT_CODES`` (0: none) | - | 0..7 |
 | 8 | ``continuous_probe`` | () | int64 | layer 1: the probe state, ``PROBE_CODES`` | - | 0..3 |
 | 9 | ``continuous_virtual_bumper`` | () | bool | layer 1: the last probe found a collision | - | |
+| 9a | ``continuous_rate_dropped`` | () | bool | layer 1: its rate channel dropped (the compass found faulty by layer 2) | - | |
+| 9b | ``continuous_withdrawn``, ``continuous_withdrawn_reason`` | () | int64 | layer 1: the isolation withdrawn then, ``FAULT_CODES`` (0: none); why, ``WITHDRAW_CODES`` (0: none, 1: compass_faulty) | - | 0..7, 0..1 |
 | 10 | ``cooperative_sonar_status`` | () | int64 | layer 2: the sonar's status, ``STATUS_CODES`` | - | 0..3 |
 | 11 | ``cooperative_sonar_kind`` | () | int64 | layer 2: its fault kind, ``KIND_CODES`` (0: none) | - | 0..2 |
 | 12 | ``cooperative_sonar_magnitude`` | () | float64 | layer 2: its identified offset (NaN: none) | m | |
@@ -135,7 +137,7 @@ import gymnasium
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from coopfdi_env.fdi.continuous import PROBE_STATES
+from coopfdi_env.fdi.continuous import PROBE_STATES, WITHDRAW_REASONS
 from coopfdi_env.fdi.ledger import KINDS, SENSORS, STATUSES
 from coopfdi_env.fdi.models import N_HYPOTHESES
 from coopfdi_env.sim.faults import FAULTS
@@ -149,6 +151,7 @@ __all__ = [
     "PROBE_CODES",
     "STATUS_CODES",
     "KIND_CODES",
+    "WITHDRAW_CODES",
     "InfoFlattener",
     "FlatInfo",
     "ParallelFlatInfo",
@@ -159,6 +162,7 @@ FAULT_CODES: dict[str | None, int] = {name: code for code, name in enumerate((No
 PROBE_CODES: dict[str, int] = {name: code for code, name in enumerate(PROBE_STATES)}
 STATUS_CODES: dict[str, int] = {name: code for code, name in enumerate(STATUSES)}
 KIND_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *KINDS))}
+WITHDRAW_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *WITHDRAW_REASONS))}
 
 _INT, _FLOAT, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(bool)
 
@@ -188,6 +192,9 @@ class InfoFlattener:
                 continuous_isolated=((), _INT),
                 continuous_probe=((), _INT),
                 continuous_virtual_bumper=((), _BOOL),
+                continuous_rate_dropped=((), _BOOL),
+                continuous_withdrawn=((), _INT),
+                continuous_withdrawn_reason=((), _INT),
             )
         if self.cooperative:
             for sensor in SENSORS:
@@ -212,6 +219,9 @@ class InfoFlattener:
             out["continuous_isolated"] = np.array(FAULT_CODES[rep["isolated"]], _INT)
             out["continuous_probe"] = np.array(PROBE_CODES[rep["probe"]], _INT)
             out["continuous_virtual_bumper"] = np.array(rep["virtual_bumper"], _BOOL)
+            out["continuous_rate_dropped"] = np.array(rep["rate_channel"] == "dropped", _BOOL)
+            out["continuous_withdrawn"] = np.array(FAULT_CODES[rep["withdrawn"]], _INT)
+            out["continuous_withdrawn_reason"] = np.array(WITHDRAW_CODES[rep["withdrawn_reason"]], _INT)
         if self.cooperative:
             rep = info["fdi"]["cooperative"]
             for sensor in SENSORS:

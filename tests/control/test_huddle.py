@@ -75,14 +75,24 @@ def test_after_the_meeting_the_robot_rocks_until_the_next_slot_and_then_turns_to
     assert policy.target[0] == 1 and turn[0] == -turn[1] and abs(turn[0]) == pytest.approx(0.5)
 
 
-def test_a_robot_turns_toward_where_it_last_saw_its_partner():
+def test_a_robot_turns_toward_where_the_team_last_placed_its_partner():
+    """The team's picture: robot 0 saw robot 1 at -20 deg while heading 100 (so at 80 deg in the
+    compass frame, 1.5 m off); out of view later, it turns toward that direction the short way."""
     policy = HuddlePolicy(3, seed=0)
     policy.steps[0] = 80  # slot 2: partner robot 1 (peer 0)
-    policy.act(0, _core({0: (-20.0, 1.5)}, compass=100.0))  # seen at 80 deg (world)
+    quiet = [_core(compass=0.0), _core(compass=0.0)]  # robots 1 and 2 see nobody
+    policy.observe_team([_core({0: (-20.0, 1.5)}, compass=100.0), *quiet])
+    policy.act(0, _core({0: (-20.0, 1.5)}, compass=100.0))
+    policy.observe_team([_core(compass=170.0), *quiet])
     right = policy.act(0, _core(compass=170.0))  # now heading 170: robot 1 is 90 deg clockwise
     assert right[0] < 0 < right[1]
+    policy.observe_team([_core(compass=10.0), *quiet])
     left = policy.act(0, _core(compass=10.0))  # heading 10: 70 deg counter-clockwise
     assert left[0] > 0 > left[1]
+    fresh = HuddlePolicy(3, seed=0)  # never placed: it explores, scanning on the spot
+    fresh.steps[0] = 80
+    scan = fresh.act(0, _core(compass=170.0))
+    assert scan[0] == -scan[1] and abs(scan[0]) == pytest.approx(fresh.p.scan_turn)
 
 
 @pytest.mark.parametrize(
@@ -92,8 +102,8 @@ def test_a_robot_turns_toward_where_it_last_saw_its_partner():
         ({"slot_steps": 4.5}, TypeError, "HuddleParams.slot_steps: expected an int, got float 4.5"),
         ({"rock_speed": -0.1}, ValueError, r"HuddleParams.rock_speed: expected a finite value >= 0, got -0.1"),
         ({"rock_speed": 1.5}, ValueError, r"HuddleParams.rock_speed: expected a wheel command <= 1, got 1.5"),
-        ({"seek_turn": float("nan")}, ValueError, "HuddleParams.seek_turn: expected a finite value > 0"),
-        ({"recall_steps": True}, TypeError, "HuddleParams.recall_steps: expected an int, got bool"),
+        ({"clear_m": float("nan")}, ValueError, "HuddleParams.clear_m: expected a finite value > 0"),
+        ({"slot_steps": True}, TypeError, "HuddleParams.slot_steps: expected an int, got bool"),
         ({"rock_facing": 1}, TypeError, "HuddleParams.rock_facing: expected a bool, got int"),
     ],
 )

@@ -290,3 +290,32 @@ def test_filterpy_bank_survives_hostile_steps():
         _check_state(bank)
         _check_spd(bank.P)
         _check_spd(bank.S, exact=False)
+
+
+@pytest.mark.parametrize("residual", ["innovation", "posterior"])
+def test_a_dropped_rate_channel_matches_filterpy_and_weighs_nothing(residual):
+    """Robots 1 and 3 drop phi_dot at step 100 (after the table has converged): the numpy bank follows
+    filterpy's filters with the rate row of C zero and the reading 0, to 1e-9 over 300 steps; and
+    from then on those robots' probabilities do not depend on the rate they read at all."""
+    models = make_models(residual=residual)
+    fast, ref = KalmanBank(models, 4, "numpy"), KalmanBank(models, 4, "filterpy")
+    other = KalmanBank(models, 4, "numpy")
+    rng = np.random.default_rng(0)
+    for step in range(300):
+        u, y = rng.uniform(-10, 10, (4, 2)), rng.normal(0, 2, (4, 3))
+        if step == 100:
+            fast.drop_rate([1, 3])
+            ref.drop_rate(np.array([False, True, False, True]))
+            other.drop_rate([3, 1])
+        garbled = y.copy()
+        if step >= 100:
+            garbled[[1, 3], 0] = rng.normal(0, 50, 2)  # any rate at all on the dropped robots
+        p, q, r = fast.update(y, u), ref.update(y, u), other.update(garbled, u)
+        assert np.abs(p - q).max() < 1e-9 and np.abs(fast.x - ref.x).max() < 1e-9, step
+        assert np.abs(fast.P - ref.P).max() < 1e-9 and np.abs(fast.S - ref.S).max() < 1e-9, step
+        assert np.array_equal(p, r), step
+    assert fast.rate_free.tolist() == [False, True, False, True] == ref.rate_free.tolist()
+    fast.reset_rows([1])
+    assert fast.rate_free.tolist() == [False, False, False, True]
+    fast.reset()
+    assert not fast.rate_free.any()

@@ -362,7 +362,17 @@ def test_report_is_exact_and_fresh():
     plant = SynthPlant(["left_wheel_stuck", "nominal", "nominal"], [5, 10**9, 10**9], seed=23)
     run_detector(det, plant, RandomCommands(3, seed=24), 40)
     rep = det.report(0)
-    assert set(rep) == {"probabilities", "detected", "isolated", "probe", "virtual_bumper"}
+    assert set(rep) == {
+        "probabilities",
+        "detected",
+        "isolated",
+        "probe",
+        "virtual_bumper",
+        "rate_channel",
+        "withdrawn",
+        "withdrawn_reason",
+    }
+    assert rep["rate_channel"] == "used" and rep["withdrawn"] is None and rep["withdrawn_reason"] is None
     assert isinstance(rep["probabilities"], list) and len(rep["probabilities"]) == 8
     assert all(type(v) is float for v in rep["probabilities"])
     assert abs(sum(rep["probabilities"]) - 1) < 1e-12
@@ -409,3 +419,30 @@ def test_bad_arguments():
         det.step(np.zeros((3, 3)), np.zeros((3, 2)), probe_request=np.array([1, 0, 1]))
     with pytest.raises(ValueError, match=r"y: expected shape \(3, 3\)"):
         det.step(np.zeros((3,)), np.zeros((3, 2)))
+
+
+def test_drop_rate_withdraws_the_isolation_and_starts_again():
+    """A right-wheel slip isolated on robot 0; its compass then found faulty (drop_rate): the isolation
+    is withdrawn with its reason, the robot starts again from the prior, the rate no longer counts;
+    robot 1, healthy and untouched, goes on. Bad input names what was expected."""
+    det = detector(2)
+    plant = SynthPlant(["right_wheel_slip", "nominal"], [5, 10**9], seed=3)
+    run_detector(det, plant, RandomCommands(2, seed=4), 80)
+    assert det.isolated[0] == "right_wheel_slip"
+    before = det.report(1)
+    det.drop_rate(np.array([True, False]))
+    rep = det.report(0)
+    assert rep["isolated"] is None and not rep["detected"] and rep["probe"] == "idle"
+    assert rep["withdrawn"] == "right_wheel_slip" and rep["withdrawn_reason"] == "compass_faulty"
+    assert rep["rate_channel"] == "dropped" and rep["probabilities"][0] == pytest.approx(1 - 7e-4)
+    assert det.report(1) == before and det.report(1)["rate_channel"] == "used"
+    det.drop_rate([0])  # again: nothing changes
+    assert det.report(0) == rep
+    run_detector(det, plant, RandomCommands(2, seed=5), 80)  # the slip goes on: it no longer shows
+    assert det.isolated[0] is None and det.withdrawn_index.tolist() == [1, 0]
+    with pytest.raises(ValueError, match="reason: expected one of compass_faulty, got 'bored'"):
+        det.drop_rate([0], reason="bored")
+    with pytest.raises(ValueError, match=r"rows: expected a bool mask of shape \(2,\)"):
+        det.drop_rate(np.array([True]))
+    det.reset()
+    assert det.report(0)["rate_channel"] == "used" and det.report(0)["withdrawn"] is None

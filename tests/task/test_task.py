@@ -292,6 +292,33 @@ def test_an_isolation_before_the_onset_is_a_false_alarm_even_when_it_names_the_l
     assert s["time_to_diagnosis_s"]["wheel_slip"] == pytest.approx((0.6 + 1.0) / 2)
 
 
+def test_a_withdrawn_isolation_takes_its_terms_back_and_leaves_the_record():
+    """Layer 1 isolates a slip on a robot whose compass is stuck, then withdraws it once layer 2
+    finds the compass: the wrong isolation's -5 is given back, the record keeps the withdrawal, and
+    the final diagnosis is the sensor alone (exactly right)."""
+    p = RewardParams()
+    sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=True)
+    stuck = dict(fault="compass_stuck", onset=0.0)
+    sc.reset([_info(**stuck), _info()])
+    infos = [_info(**stuck, iso="left_wheel_slip"), _info()]
+    sc.step(infos, 0.0, 0.1)
+    assert infos[0]["task"]["terms"]["wrong_isolation"] == p.wrong_isolation
+    infos = [_info(**stuck), _info()]
+    infos[0]["fdi"]["cooperative"]["compass"] = {
+        "status": "faulty",
+        "kind": "stuck",
+        "magnitude": None,
+        "magnitude_max": None,
+    }
+    sc.step(infos, 0.1, 0.2)
+    t = infos[0]["task"]["terms"]
+    assert t["wrong_isolation"] == -p.wrong_isolation and t["correct_sensor"] == p.correct_sensor
+    rec = sc.records[0]
+    assert rec.isolated is None and rec.isolated_s is None and rec.withdrawn == "left_wheel_slip"
+    assert rec.diagnoses() == ["compass_stuck"] and rec.correct and rec.correct_s == pytest.approx(0.2)
+    assert sc.records[1].withdrawn is None
+
+
 def test_summarise():
     ok = RobotRecord(
         "right_wheel_stuck",

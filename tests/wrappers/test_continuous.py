@@ -20,7 +20,16 @@ from helpers.envs import rollout, same
 from helpers.layer1 import wrapper_run
 from helpers.stats import binomial
 
-CONTINUOUS_KEYS = {"probabilities", "detected", "isolated", "probe", "virtual_bumper"}
+CONTINUOUS_KEYS = {
+    "probabilities",
+    "detected",
+    "isolated",
+    "probe",
+    "virtual_bumper",
+    "rate_channel",
+    "withdrawn",
+    "withdrawn_reason",
+}
 VARIANTS = [dict(probe="off"), dict(probe="auto", observe=True), dict(probe="policy", observe=True)]
 
 
@@ -61,6 +70,7 @@ def test_info_contract_every_step():
             assert abs(sum(rep["probabilities"]) - 1) < 1e-9
             assert rep["probe"] in ("idle", "running", "collision", "confirmed")
             assert rep["isolated"] is None or rep["isolated"] in HYPOTHESES[1:]
+            assert rep["rate_channel"] == "used" and rep["withdrawn"] is None  # no layer 2 here
             assert set(info["truth"]) == {"fault", "onset_s", "magnitude", "in_collision"}
         *_, infos = env.step({a: np.array([0.5, 0.3], np.float32) for a in env.agents})
 

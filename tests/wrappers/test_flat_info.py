@@ -21,6 +21,7 @@ from coopfdi_env.wrappers import (
     KIND_CODES,
     PROBE_CODES,
     STATUS_CODES,
+    WITHDRAW_CODES,
     ContinuousFDI,
     CooperativeFDI,
     FlatInfo,
@@ -36,6 +37,9 @@ CONTINUOUS = {
     "continuous_isolated",
     "continuous_probe",
     "continuous_virtual_bumper",
+    "continuous_rate_dropped",
+    "continuous_withdrawn",
+    "continuous_withdrawn_reason",
 }
 COOPERATIVE = {
     f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("status", "kind", "magnitude", "magnitude_max")
@@ -81,7 +85,10 @@ GYM_STACKS = {
 SHAPES = {"continuous_probabilities": (8,)}
 DTYPES = {"truth_onset_s": np.float64, "truth_magnitude": np.float64, "continuous_probabilities": np.float64}
 DTYPES |= {k: np.float64 for k in COOPERATIVE if k.endswith(("magnitude", "magnitude_max"))}
-DTYPES |= {k: np.bool_ for k in ("truth_in_collision", "continuous_detected", "continuous_virtual_bumper")}
+DTYPES |= {
+    k: np.bool_
+    for k in ("truth_in_collision", "continuous_detected", "continuous_virtual_bumper", "continuous_rate_dropped")
+}
 SCENARIO_FAULTS = [
     {"agent": "robot_0", "fault": "left_wheel_stuck", "onset_s": 0.3},
     {"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.0, "magnitude": 0.3},
@@ -205,6 +212,9 @@ def test_flat_values_are_the_nested_infos(probe):
             assert _decode(FAULT_CODES, row["continuous_isolated"]) == cont["isolated"]
             assert _decode(PROBE_CODES, row["continuous_probe"]) == cont["probe"]
             assert bool(row["continuous_virtual_bumper"]) is cont["virtual_bumper"]
+            assert bool(row["continuous_rate_dropped"]) is (cont["rate_channel"] == "dropped")
+            assert _decode(FAULT_CODES, row["continuous_withdrawn"]) == cont["withdrawn"]
+            assert _decode(WITHDRAW_CODES, row["continuous_withdrawn_reason"]) == cont["withdrawn_reason"]
             for sensor in ("sonar", "compass"):
                 rep = coop[sensor]
                 assert _decode(STATUS_CODES, row[f"cooperative_{sensor}_status"]) == rep["status"]
