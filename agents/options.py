@@ -15,14 +15,19 @@ option env (``--policy options-random``, ``--policy oracle``).
     ``excite``;
   - an active dead encoder (H6, H7) not yet isolated: ``excite``;
   - otherwise its part in the team's sensor work: the robot with the earliest-begun active
-    sensor fault whose sensor is not yet ``faulty`` (the subject) meets its peers in turn, each
+    sensor fault whose kind layer 2 has not named (not yet ``faulty``, or ``faulty`` but not
+    sized: layer 2's report, read through the env) (the subject) meets its peers in turn, each
     one it has not met since the onset (a peer with an undiagnosed wheel fault last), then again
-    the one met longest ago; that partner meets it; every other robot ``rock``\\ s in place. With
+    the one met longest ago (while its sonar asks for tests at the sizing gap, the nearest by the
+    team's picture, met or not); that
+    partner meets it; every other robot ``rock``\\ s in place. With
     no such subject (before any onset, or all found), the pairs take turns by the clock as in
     ``HuddlePolicy`` (slots of 4 s), so that the team is together when a sensor fault begins.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -32,6 +37,7 @@ from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
 from coopfdi_env.task import obs_layout
 from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
+from coopfdi_env.wrappers import find_diagnoser
 
 __all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
 
@@ -39,7 +45,6 @@ P_ISOLATE = BankParams().p_isolate  # layer 1's isolation threshold P_IS (0.99)
 ENCODER = {f for f in ACTUATOR_FAULTS if "encoder" in f}
 WHEEL = set(ACTUATOR_FAULTS) - ENCODER  # the slips and stuck wheels: H1..H5, the faults the probe tests
 SENSOR = set(SENSOR_FAULTS)
-FAULTY = 3  # index in a status one-hot (unknown, ok, suspect, faulty)
 
 
 class RandomChooser:
@@ -62,6 +67,7 @@ class OracleChooser:
 
     def __init__(self, env):
         self.sim = env.unwrapped.sim
+        self.diagnoser = find_diagnoser(env)
         self.layout = obs_layout(self.sim.n)
         self.rounds = round_robin(self.sim.n)
         self.slot_steps = HuddleParams().slot_steps
@@ -84,8 +90,8 @@ class OracleChooser:
             elif fault in ENCODER and p[6:8].max() < P_ISOLATE:
                 pending[i] = EXCITE
             elif fault in SENSOR:
-                status = o[lay["coop_status"]].reshape(2, 4)[0 if fault.startswith("sonar") else 1]
-                if status[FAULTY] < 0.5:
+                sensor = fault.split("_")[0]
+                if self.diagnoser.report(i)[sensor]["kind"] is None:  # not found, or found but not sized
                     onset = next(s.onset_s for s in sim.faults if s.robot == i)
                     subjects.append((onset, i))
         for i, c in pending.items():
@@ -100,8 +106,13 @@ class OracleChooser:
             onset_step = int(np.ceil(onset_s / sim.dt_s - 1e-9))
             peers = drv.peer_order[a]
 
+            sizing = drv.motion.sizing_left[a] > 0  # found, its sonar clipped: tests at the sizing gap next
+
             def rank(j: int) -> tuple:
                 met_after = drv.met_step[a, j] >= onset_step
+                if sizing:  # the nearest by the team's picture
+                    where = drv.motion.picture.locate(a, j)
+                    return (j in pending, math.inf if where is None else where[1])
                 return (met_after, j in pending, drv.met_step[a, j])
 
             j = min(peers, key=rank)

@@ -8,7 +8,7 @@ slot and the third robot idle), the same schedule for every robot, from the step
 robot counts its own steps from the episode's start; no message is needed). Per robot and step:
 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
-  (``MeetingPolicy._close_in``: turn toward the peer, close the gap by the camera's range to
+  (``TeamApproach._close_in``, ``coopfdi_env.control.approach``: turn toward the peer, close the gap by the camera's range to
   ``distance_m``, at ``HUDDLE_APPROACH``'s brisker gain), then face it squarely and hold still
   until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot. A
   robot that has met its partner stays where it is, and the next slot's partner is near: once the
@@ -17,9 +17,9 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 * **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
   faces that partner, which is busy facing another robot; when the partner turns to it (its own
   meeting over, or in the next slot) their meeting starts at once.
-* **partner not in view**: approach it where the team's picture puts it (``MeetingPolicy``'s
-  module docstring: every robot's camera and odometry, shared by radio), passing the robots in
-  the way; never placed, or placed too long ago: explore for it as ``MeetingPolicy`` does (scan
+* **partner not in view**: approach it where the team's picture puts it (``coopfdi_env.control.approach``:
+  every robot's camera and odometry, shared by radio), passing the robots in
+  the way; never placed, or placed too long ago: explore for it (scan
   on the spot, then drive toward open space). A partner that cannot turn is met at its front.
 * **out of the way**: a robot that would rock within ``clear_m`` of the line between two robots
   approaching each other drives off it.
@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopfdi_env._checks import positive_fields
-from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.control.approach import MeetingParams, TeamApproach
 
 
 @dataclass(frozen=True)
@@ -112,10 +112,10 @@ def round_robin(n: int) -> list[list[tuple[int, int]]]:
     return rounds
 
 
-class HuddlePolicy(MeetingPolicy):
+class HuddlePolicy(TeamApproach):
     """Scheduled meetings for ``n_agents`` robots; see the module docstring.
 
-    Same interface as ``MeetingPolicy``: ``act(i, obs)`` gives robot i's normalised wheel commands
+    The interface of ``MeetingPolicy``: ``act(i, obs)`` gives robot i's normalised wheel commands
     from its own observation (the core layout), ``done(i, j)`` says whether robot i's meeting with
     robot j has just completed. ``params`` are the approach's settings (``MeetingParams``; None:
     ``HUDDLE_APPROACH``), ``huddle`` the schedule's (``HuddleParams``).

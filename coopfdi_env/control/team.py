@@ -11,7 +11,8 @@ keeps, for every ordered pair (i, j), the vector from robot i to robot j in the 
 * a robot that sees two peers gives the vector between them (the difference of its two sightings),
   for a pair that does not see each other;
 * between sightings each vector moves with the two robots' odometry: each robot's displacement
-  over the step, its encoders' mean wheel speed times the wheel radius along its heading.
+  over the step, its encoders' mean wheel speed times the wheel radius along its heading (none
+  forward while its trusted sonar reads under ``contact_m``: it pushes what it touches).
 
 A robot whose compass reading has repeated to the bit for ``frozen_steps`` steps (a compass with
 noise never does; a stuck one does at once) turns its headings from its own wheels instead: the
@@ -20,8 +21,8 @@ turn rate r (w_right - w_left) / 2b, integrated from the last reading before the
 others', so its sightings serve its own estimates only, and it takes none of theirs. (An offset
 compass, a few degrees off, still gives the frame.) The same repetition marks a frozen sonar
 (:meth:`TeamPicture.sonar_frozen`; readings at the range's limits, 0 m and the maximum, repeat
-honestly and do not count). An estimate older than ``memory_steps`` is dropped. All of it is what
-the robots measure or are told: no ground truth.
+honestly and do not count). An estimate older than ``memory_steps`` is dropped. All of it is
+what the robots measure or are told: no ground truth.
 """
 
 from __future__ import annotations
@@ -70,9 +71,11 @@ class TeamPicture:
         memory_steps: int = 300,
         frozen_steps: int = 3,
         sonar_range_m: float = 3.0,
+        contact_m: float = 0.02,
     ):
         self.n, self.r, self.axle, self.dt = int(n), float(wheel_radius_m), float(axle_length_m), float(dt_s)
         self.memory_steps, self.frozen_steps, self.sonar_range_m = int(memory_steps), int(frozen_steps), sonar_range_m
+        self.contact_m = contact_m
         self.reset()
 
     def reset(self) -> None:
@@ -94,8 +97,9 @@ class TeamPicture:
         """Robot i's heading as the picture uses it (deg), None before the first update."""
         return self.heading_deg[i]
 
-    def update(self, rows: Sequence[Sequence[float]]) -> None:
-        """One control step of every robot (see the class docstring)."""
+    def update(self, rows: Sequence[Sequence[float]], sonar_trusted: Sequence[bool] | None = None) -> None:
+        """One control step of every robot (see the class docstring); ``sonar_trusted``: whose sonar
+        the FDI layers have not found suspect or faulty (None: all), for the contact rule."""
         n = self.n
         moves = []
         for i, row in enumerate(rows):
@@ -121,6 +125,8 @@ class TeamPicture:
                 h = (last + turn) % 360.0
             self.heading_deg[i] = h
             v = self.r * (right + left) / 2.0 * self.dt
+            if v > 0.0 and 0.0 <= sonar <= self.contact_m and (sonar_trusted is None or sonar_trusted[i]):
+                v = 0.0  # pushing what its sonar touches ahead: the wheels turn, the robot does not go
             a = math.radians(h)
             moves.append((v * math.cos(a), v * math.sin(a)))
         for i in range(n):  # odometry: every estimate moves with both robots, and ages
@@ -159,15 +165,20 @@ class TeamPicture:
         for (i, j), e in fresh.items():
             self.vec[i][j], self.age[i][j] = e, 0
 
+    def forget(self, i: int, j: int) -> None:
+        """Drop the estimate of robot j from robot i (looked for there and not found)."""
+        self.vec[i][j] = None
+
     def vector(self, i: int, j: int) -> tuple[float, float] | None:
         """The estimated vector from robot i to robot j (dx, dy in the compass frame, m), or None."""
         return self.vec[i][j]
 
-    def locate(self, i: int, j: int) -> tuple[float, float, int] | None:
+    def locate(self, i: int, j: int, max_age: int | None = None) -> tuple[float, float, int] | None:
         """Robot j as robot i would see it: (bearing from i's heading, deg, CCW positive, in
-        [-180, 180); centre distance, m; the estimate's age, steps), or None when unknown."""
-        e, h = self.vec[i][j], self.heading_deg[i]
-        if e is None or h is None:
+        [-180, 180); centre distance, m; the estimate's age, steps), or None when unknown or older
+        than ``max_age`` steps (None: any age)."""
+        e, h, age = self.vec[i][j], self.heading_deg[i], self.age[i][j]
+        if e is None or h is None or (max_age is not None and age > max_age):
             return None
         bearing = (math.degrees(math.atan2(e[1], e[0])) - h + 180.0) % 360.0 - 180.0
-        return bearing, math.hypot(e[0], e[1]), self.age[i][j]
+        return bearing, math.hypot(e[0], e[1]), age

@@ -56,11 +56,12 @@ class CoopParams:
     """``meeting="close"``: the sonar cone's half-angle (RobotParams.sonar_half_angle_deg), deg."""
     body_radius_m: float = 0.10
     """``meeting="close"``: the robots' radius (RobotParams.body_radius_m), for a peer's angular size."""
-    sizing_min_gap_m: float = 0.3
+    sizing_min_gap_m: float = 0.6
     """``meeting="close"``: a pair in which a sonar needs sizing (its readings were clipped at 0 m in a
-    close test, so the close test could not size its offset) also meets at the paper's geometry:
+    close test, so the close test could not size its offset) also meets in the paper's geometry:
     facing within ``bearing_tolerance_deg``, both cameras' gaps between this and ``meeting_range_m``,
-    m. Other pairs meet only at close range."""
+    m (within the paper's 0.3-1.5 m, past the task's largest negative offset, 0.5 m, by five sonar
+    sigmas: a nearer test would clip again). Other pairs meet only at close range."""
     obstruction_margin_m: float = 0.05
     """``meeting="close"``: a sonar test is void when both robots' sonar means lie more than this
     below their cameras' gaps: with at most one faulty sonar in the team, at least one of the two

@@ -90,8 +90,8 @@ so that isolation keeps the paper's logic (two robots alone never isolate).
 Offset or stuck (section 4.1): the faulty robot's tests since its onset against ``ok`` peers
 give differences "this robot minus the truth" (all of them, passed or failed: dropping the
 passes would bias a small offset's size upwards). With two or more from different meetings, the
-kind is ``offset`` when they are consistent, with their mean as the magnitude; ``stuck`` when
-not. Consistent, for two: ``|d1 - d2| <= k sigma_t sqrt 2``, where ``sigma_t = sigma_d /
+kind is ``offset`` when they are consistent, with their mean as the magnitude (beyond the test's
+threshold: an offset within it would pass the tests it failed); ``stuck`` when not. Consistent, for two: ``|d1 - d2| <= k sigma_t sqrt 2``, where ``sigma_t = sigma_d /
 sqrt(n)`` is one test's standard deviation and ``k = consistency_sigmas`` (default D_P, so two
 honest estimates of one offset agree with probability P_n). For m > 2 the same rule as one
 chi-square test of the scatter, ``sum (d - mean)^2 / sigma_t^2 ~ chi-square(m - 1)``, at the same
@@ -100,8 +100,8 @@ which the faulty robot's readings were clipped at 0 m (a negative offset larger 
 nothing of the offset's size and is left out; it bounds it instead (the report's
 ``magnitude_max``: "offset <= -gap"), and the sensor *needs
 sizing* (:meth:`CooperativeDiagnoser.needs_sizing`): in the close-range meeting, a pair with such
-a sonar may also meet at the paper's geometry, both cameras' gaps within ``sizing_min_gap_m`` ..
-``meeting_range_m`` (0.3-1.5 m), where a larger negative offset still reads above 0. Supporting evidence
+a sonar may also meet in the paper's geometry, both cameras' gaps within ``sizing_min_gap_m`` ..
+``meeting_range_m`` (0.6-1.5 m), where a larger negative offset still reads above 0. Supporting evidence
 (``use_flat_readings``): a stuck sensor returns one constant, so its readings within a meeting
 have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
 (false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
@@ -251,8 +251,10 @@ class CooperativeDiagnoser:
         self._nodes = [RobotNode(i, self._spec) for i in range(self.n_robots)]
         close = p.meeting == "close"  # constant readings isolate too (a stuck sensor at a meeting's gap)
         self._ledgers = {
-            s: SensorLedger(s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k, constant_isolates=close)
-            for s in SENSORS
+            s: SensorLedger(
+                s, self.n_robots, w_fail, w_pass, self._sigma_test[s], k, constant_isolates=close, threshold=th
+            )
+            for s, th in zip(SENSORS, (self.threshold_sonar_m, self.threshold_compass_deg))
         }
         self._active: dict[tuple[int, int], _Meeting] = {}
         self._blocked: set[tuple[int, int]] = set()  # completed pairs that have not separated yet

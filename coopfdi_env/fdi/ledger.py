@@ -60,14 +60,15 @@ class SensorLedger:
         sigma_test: float,
         k: float,
         constant_isolates: bool = False,
+        threshold: float = 0.0,
     ):
-        """``constant_isolates``: a robot's readings that are all one value within a test (no noise
+        """``threshold``: the test's D_TH (an identified offset must exceed it). ``constant_isolates``: a robot's readings that are all one value within a test (no noise
         at all: a stuck sensor) are evidence against that robot's sensor alone, weighed as a failed
         test that only "this robot is faulty" explains (the close-range meeting); False: only the
         pass/fail outcomes isolate (the paper)."""
         self.sensor, self.n = sensor, n_robots
         self.w_fail, self.w_pass = w_fail, w_pass
-        self.constant_isolates = constant_isolates
+        self.constant_isolates, self.threshold = constant_isolates, threshold
         self.sigma_test = sigma_test
         self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
         self.tests: list[PairTest] = []
@@ -181,10 +182,13 @@ class SensorLedger:
             return None, None
         consistent, mean = self._one_offset(diffs)
         if not consistent and len(diffs) >= 3:
-            # the first test since the onset may have begun before it (its readings part healthy):
-            # an offset that the later tests agree on, without it
-            consistent, mean = self._one_offset(diffs[1:])
-        if not consistent or 2 * sum(flats) >= len(flats):
+            # the first test since the onset may have begun before it (its readings part healthy, its
+            # difference part way from 0 to the offset): an offset the later tests agree on, without it
+            later, offset = self._one_offset(diffs[1:])
+            if later and 0.0 <= diffs[0] / offset <= 1.0:
+                consistent, mean = later, offset
+        # an offset within the test's threshold would pass its tests: it is not what failed them
+        if not consistent or 2 * sum(flats) >= len(flats) or abs(mean) <= self.threshold:
             return "stuck", None
         return "offset", mean
 

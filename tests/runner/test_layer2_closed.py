@@ -233,7 +233,7 @@ def test_one_meeting_with_constant_readings_names_a_stuck_sensor():
 def test_a_sonar_clipped_at_0_is_sized_at_a_longer_gap():
     """Robot 0's sonar is offset by -0.35 m: at the close gap (0.2 m) it reads 0, so the test isolates
     it with its kind open and an upper bound (the difference), and it needs sizing. Pairs with it may
-    then meet 0.3-1.5 m apart (by the cameras) and the 5-degree bearing a close meeting refuses; two
+    then meet 0.6-1.5 m apart (by the cameras) and the 5-degree bearing a close meeting refuses; two
     such tests against ok peers size the offset. Without a sonar to size, no pair meets that far."""
     rng = np.random.default_rng(4)
     offset, far = -0.35, 0.7
