@@ -131,6 +131,7 @@ class ScriptedPolicy:
     def reset(self, seed: int | None = None) -> None:
         """A new episode; an int ``seed`` restarts the meeting behaviour's generators."""
         self._obs: list[np.ndarray | None] = [None] * self.n
+        self._sent: list[np.ndarray] | None = None  # the last actions, for the team's odometry
         self.meeting.reset(None if seed is None else int(seed))
         self.low_steps = np.zeros(self.n, dtype=int)
 
@@ -166,8 +167,12 @@ class ScriptedPolicy:
         if len(rows) == self.n:  # the team's messages: every robot's readings, and what its FDI says of it
             lay = self.layout
             values = [r.tolist() for r in rows]
-            self.meeting.observe_team([v[lay["core"]] for v in values], [capability(v, lay) for v in values])
-        return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
+            self.meeting.observe_team(
+                [v[lay["core"]] for v in values], [capability(v, lay) for v in values], self._sent
+            )
+        actions = {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in sorted(observations.items())}
+        self._sent = [actions[a] for a in sorted(actions, key=lambda a: int(a.rsplit("_", 1)[1]))]
+        return actions
 
 
 def make_scripted(variant: str = "scripted", n_agents: int = 3, seed: int = 0) -> ScriptedPolicy:

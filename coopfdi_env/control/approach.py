@@ -165,8 +165,9 @@ class MeetingParams:
     front_speed: float = 0.3
     """Coming in along the partner's axis: the largest forward command (room to steer onto the axis)."""
     front_reline_deg: float = 4.0
-    """Coming in along the axis: the partner's camera bearing of this robot beyond this, out to the
-    axis point again."""
+    """Coming in along the axis to the close gap: the partner's camera bearing of this robot beyond
+    this, out to the axis point again (1.5 times layer 2's tolerance at the sizing gap, which is
+    also the axis point there)."""
     body_radius_m: float = 0.10
     """The robots' radius (RobotParams.body_radius_m): the camera ranges a peer's centre."""
     wheel_radius_m: float = 0.03
@@ -175,6 +176,8 @@ class MeetingParams:
     """The axle's length (RobotParams.axle_length_m), for a turn from the wheels."""
     dt_s: float = 0.1
     """The control step, s."""
+    max_wheel_speed_rad_s: float = 10.0
+    """The wheel-speed limit (RobotParams.max_wheel_speed_rad_s): a command of 1 asks for it."""
     pass_margin_m: float = 0.05
     """A nearer peer whose disc comes within this of the line to the target is in the way: the
     approach steers past it (else the robot would push it, and face it at close range: a meeting
@@ -184,6 +187,12 @@ class MeetingParams:
     close beside the line cannot be got round, and the robots only need to turn)."""
     detour_deg: float = 25.0
     """The largest steer off the target's bearing when passing a peer (the camera sees +-30 deg)."""
+    progress_steps: int = 40
+    """Approaching a peer out of view where the picture puts it, and getting no nearer by
+    ``progress_m`` in this many steps (a wall or a pillar in the way, or a wrong estimate): the
+    estimate is dropped and the robot explores."""
+    progress_m: float = 0.05
+    """See ``progress_steps``."""
     detour_steps: int = 12
     """Steps of driving twice ``detour_deg`` off the line to a peer out of view, when the sonar sees
     something nearer than the peer on the way."""
@@ -251,21 +260,33 @@ class TeamApproach:
         self.scan_left = [0] * n
         self.scan: list[list[tuple[float, float]]] = [[] for _ in range(n)]  # (heading, sonar) of the scan
         self.leg = [(0.0, 0.0)] * n  # exploring: the leg's heading (deg) and metres left
+        self.chase: list[tuple[int | None, float, int]] = [(None, 0.0, 0)] * n  # (peer, nearest gap, steps since)
         self.detour = [0] * n  # steps left passing an obstacle on the way to a peer out of view
         self.detour_sign = [1.0] * n
         self.front_phase = [_LINE] * n  # meeting a partner that cannot turn: to its axis, or in along it
         self.front_axis: list[tuple[int | None, float]] = [(None, 0.0)] * n  # (partner, its axis in i's frame, deg)
 
     # ------------------------------------------------------------------ the team's messages
-    def observe_team(self, rows: Sequence[Sequence[float]], capability: Sequence[Capability] | None = None) -> None:
+    def observe_team(
+        self,
+        rows: Sequence[Sequence[float]],
+        capability: Sequence[Capability] | None = None,
+        commands: Sequence[Sequence[float]] | None = None,
+    ) -> None:
         """Every robot's observation of this step (rows starting with the core layout, robot i in
-        row i) and, optionally, what each can do: call once per step before the robots act."""
+        row i) and, optionally, what each can do and the wheel commands each was given for the step
+        (normalised, (n, 2) or wider: the first two entries; for its odometry): call once per step
+        before the robots act."""
         caps = [CAPABLE] * self.n if capability is None else list(capability)
         self.capability = caps
         self.rows = [r.tolist() if isinstance(r, np.ndarray) else list(r) for r in rows]
         for i, r in enumerate(self.rows):
             self.sonar_history[i].append(float(r[4]))
-        self.picture.update(self.rows, [c.sonar for c in caps])
+        rad_s = None
+        if commands is not None:
+            unit = self.p.max_wheel_speed_rad_s
+            rad_s = [(float(c[0]) * unit, float(c[1]) * unit) for c in commands]
+        self.picture.update(self.rows, [c.sonar for c in caps], rad_s)
 
     def completed(self, i: int, j: int, obs: Sequence[float]) -> None:
         """Robot i's meeting with j completed at this step (its observation ``obs``): a sonar clipped
@@ -405,8 +426,15 @@ class TeamApproach:
             return self._front(i, j, located, distance, tol)
         aim = self._aim(located, j)
         if not seen:  # where the picture puts it, passing the robots in the way and round obstacles
-            if gap < p.distance_m and abs(bearing) < p.drive_within_deg:  # there, and nothing in view
+            last, best, since = self.chase[i]
+            if last != j or gap < best - p.progress_m:
+                self.chase[i] = (j, gap, 0)
+            else:
+                self.chase[i] = (j, best, since + 1)
+            there = gap < p.distance_m and abs(bearing) < p.drive_within_deg
+            if there or since >= p.progress_steps:  # there and nothing in view, or it gets no nearer
                 self.picture.forget(i, j)
+                self.chase[i] = (None, 0.0, 0)
             return self._unseen(i, aim, gap, obs), False
         wheels, arrived = self._close_in(aim, gap, distance, tol)
         return wheels, arrived and aim == bearing
@@ -448,9 +476,11 @@ class TeamApproach:
             axis = self.picture.heading(j)  # j's compass, by radio (i's own frame may have drifted a little)
         # the partner's camera must see this robot fill its sonar cone too (the close meeting's
         # condition, CoopParams.cone_fill, at 0.6 here): at the close gap within about 1.5 deg
-        square = p.front_align_deg if distance < p.sizing_gap_m else p.drive_within_deg / 2.0
+        close = distance < p.sizing_gap_m
+        square = p.front_align_deg if close else p.drive_within_deg / 2.0  # layer 2's 7.5 deg at the sizing gap
+        reline = p.front_reline_deg if close else 1.5 * square
         if self.front_phase[i] == _IN:
-            if not seen or back is None or abs(back) > p.front_reline_deg:
+            if not seen or back is None or abs(back) > reline:
                 self.front_phase[i] = _LINE
             elif abs(back) > square and gap < distance + p.front_reach_m:
                 self.front_phase[i] = _LINE  # there but off the axis: out again and back in
@@ -469,7 +499,7 @@ class TeamApproach:
             return self._wheels(0.0, self._turn(bearing)), False
         a = math.radians(axis)
         ux, uy = math.cos(a), math.sin(a)
-        reach = distance + 2.0 * p.body_radius_m + p.front_clear_m
+        reach = distance + 2.0 * p.body_radius_m + (p.front_clear_m if close else 0.0)
         tx, ty = v[0] + reach * ux, v[1] + reach * uy  # the point on j's axis, from robot i
         if math.hypot(tx, ty) < p.front_reach_m:
             self.front_phase[i] = _IN

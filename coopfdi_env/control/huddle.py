@@ -10,7 +10,8 @@ robot counts its own steps from the episode's start; no message is needed). Per 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
   (``TeamApproach._close_in``, ``coopfdi_env.control.approach``: turn toward the peer, close the gap by the camera's range to
   ``distance_m``, at ``HUDDLE_APPROACH``'s brisker gain), then face it squarely and hold still
-  until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot. A
+  until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot (or,
+  while either robot's sonar asks for tests at the sizing gap, meet again there). A
   robot that has met its partner stays where it is, and the next slot's partner is near: once the
   team has gathered (a huddle), a meeting often completes about 1 s into its slot (traced
   episodes).
@@ -226,6 +227,8 @@ class HuddlePolicy(TeamApproach):
                 self.finished[i] = True
                 self.holds_completed[i] += 1
                 self.completed(i, j, obs)
+            if self.sizing_left[i] > 0 or self.sizing_left[j] > 0:  # a sonar to size: again, farther apart
+                return j
             return None
         if j is None:  # idle: get near the next slot's partner, if any
             j = self.partner(i, slot + 1)

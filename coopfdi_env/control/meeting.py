@@ -102,6 +102,7 @@ class MeetingPolicy(TeamApproach):
         self.last_bearing = [0.0] * n
         self.met: list[set[int]] = [set() for _ in range(n)]
         self.timer = [self.p.scan_steps] * n  # steps left in the current approach / hold / leave
+        self.commands = None  # the team's last actions, for its odometry
 
     def act(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Robot i's wheel commands from its own observation ``obs`` (and what the team shared)."""
@@ -175,8 +176,10 @@ class MeetingPolicy(TeamApproach):
         """Actions for a PettingZoo parallel env's observation dict (agents robot_0, robot_1, ...)."""
         agents = sorted(observations, key=lambda a: int(a.rsplit("_", 1)[1]))
         if len(agents) == self.n:
-            self.observe_team([observations[a] for a in agents])
-        return {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in observations.items()}
+            self.observe_team([observations[a] for a in agents], commands=self.commands)
+        actions = {a: self.act(int(a.rsplit("_", 1)[1]), o) for a, o in observations.items()}
+        self.commands = [actions[a] for a in agents] if len(agents) == self.n else None
+        return actions
 
     def _finish_hold(self, i: int) -> None:
         target = self.target[i]

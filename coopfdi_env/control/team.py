@@ -11,15 +11,18 @@ keeps, for every ordered pair (i, j), the vector from robot i to robot j in the 
 * a robot that sees two peers gives the vector between them (the difference of its two sightings),
   for a pair that does not see each other;
 * between sightings each vector moves with the two robots' odometry: each robot's displacement
-  over the step, its encoders' mean wheel speed times the wheel radius along its heading (none
+  over the step, its mean wheel speed (by its commands, or its encoders where they disagree)
+  times the wheel radius along its heading (none
   forward while its trusted sonar reads under ``contact_m``: it pushes what it touches).
 
 A robot whose compass reading has repeated to the bit for ``frozen_steps`` steps (a compass with
 noise never does; a stuck one does at once) turns its headings from its own wheels instead: the
 turn rate r (w_right - w_left) / 2b, integrated from the last reading before the repeats began
 (the first stuck value is a jump away from the truth). Its own frame then drifts from the
-others', so its sightings serve its own estimates only, and it takes none of theirs. (An offset
-compass, a few degrees off, still gives the frame.) The same repetition marks a frozen sonar
+others', so its sightings serve its own estimates only, and it takes none of theirs; nor do the
+others take a sighting made with a reading that repeated the last one, or that jumped by more
+than ``jump_deg`` beyond the wheels' turn (a compass sticking gives itself away so before the
+repeats have lasted long enough). (An offset compass, a few degrees off, still gives the frame.) The same repetition marks a frozen sonar
 (:meth:`TeamPicture.sonar_frozen`; readings at the range's limits, 0 m and the maximum, repeat
 honestly and do not count). An estimate older than ``memory_steps`` is dropped. All of it is
 what the robots measure or are told: no ground truth.
@@ -72,10 +75,14 @@ class TeamPicture:
         frozen_steps: int = 3,
         sonar_range_m: float = 3.0,
         contact_m: float = 0.02,
+        motor_time_constant_s: float = 0.05,
+        encoder_tol_rad_s: float = 3.0,
+        jump_deg: float = 20.0,
     ):
         self.n, self.r, self.axle, self.dt = int(n), float(wheel_radius_m), float(axle_length_m), float(dt_s)
         self.memory_steps, self.frozen_steps, self.sonar_range_m = int(memory_steps), int(frozen_steps), sonar_range_m
-        self.contact_m = contact_m
+        self.contact_m, self.encoder_tol_rad_s, self.jump_deg = contact_m, encoder_tol_rad_s, jump_deg
+        self._lag = math.exp(-self.dt / motor_time_constant_s)  # the motors' lag over a step
         self.reset()
 
     def reset(self) -> None:
@@ -88,6 +95,8 @@ class TeamPicture:
         self._last = [(None, None)] * n  # (compass, sonar) of the last step
         self._repeats = [[0, 0] for _ in range(n)]  # steps in a row each reading repeated to the bit
         self._anchor = [(0.0, 0.0)] * n  # (the compass reading before the latest run began, the wheels' turn since)
+        self._model = [[0.0, 0.0] for _ in range(n)]  # each robot's wheel speeds by its commands, rad/s
+        self._shares = [True] * n  # its compass reading this step gives the frame the team shares
 
     def sonar_frozen(self, i: int) -> bool:
         """Robot i's sonar reading (strictly inside its range) repeated to the bit for ``frozen_steps`` steps."""
@@ -97,13 +106,23 @@ class TeamPicture:
         """Robot i's heading as the picture uses it (deg), None before the first update."""
         return self.heading_deg[i]
 
-    def update(self, rows: Sequence[Sequence[float]], sonar_trusted: Sequence[bool] | None = None) -> None:
+    def update(
+        self,
+        rows: Sequence[Sequence[float]],
+        sonar_trusted: Sequence[bool] | None = None,
+        commands_rad_s: Sequence[Sequence[float]] | None = None,
+    ) -> None:
         """One control step of every robot (see the class docstring); ``sonar_trusted``: whose sonar
-        the FDI layers have not found suspect or faulty (None: all), for the contact rule."""
+        the FDI layers have not found suspect or faulty (None: all), for the contact rule;
+        ``commands_rad_s``: the wheel speeds each robot was commanded for the step, (n, 2), right and
+        left (None: not known), for its wheel speeds (:meth:`_wheel_speeds`)."""
         n = self.n
         moves = []
         for i, row in enumerate(rows):
-            right, left, compass, sonar = float(row[0]), float(row[1]), float(row[3]), float(row[4])
+            compass, sonar = float(row[3]), float(row[4])
+            right, left = self._wheel_speeds(
+                i, float(row[0]), float(row[1]), None if commands_rad_s is None else commands_rad_s[i]
+            )
             turn = math.degrees(self.r * (right - left) / self.axle * self.dt)  # by the wheels, this step
             before, reps = self._last[i], self._repeats[i]
             if compass == before[0]:
@@ -112,6 +131,9 @@ class TeamPicture:
             else:
                 reps[0] = 0
                 self._anchor[i] = (compass if before[0] is None else before[0], 0.0 if before[0] is None else turn)
+            # a reading that repeats, or jumps by more than the wheels turned, does not go to the others
+            jump = 0.0 if before[0] is None else (compass - before[0] - turn + 180.0) % 360.0 - 180.0
+            self._shares[i] = reps[0] == 0 and abs(jump) <= self.jump_deg
             reps[1] = reps[1] + 1 if sonar == before[1] and 0.0 < sonar < self.sonar_range_m else 0
             self._last[i] = (compass, sonar)
             was_ok = self.compass_ok[i]
@@ -148,7 +170,7 @@ class TeamPicture:
                     a = math.radians(h + float(row[6 + 3 * k]))
                     d = float(row[7 + 3 * k])
                     seen[(i, j)] = (d * math.cos(a), d * math.sin(a))
-        ok = self.compass_ok
+        ok = [a and b for a, b in zip(self.compass_ok, self._shares)]  # frames the others may take
         fresh: dict[tuple[int, int], tuple[float, float]] = {}  # (i, j): in i's frame
         for (i, j), s in seen.items():
             back = seen.get((j, i))
@@ -164,6 +186,24 @@ class TeamPicture:
                     fresh[(i, j)] = (b[0] - a[0], b[1] - a[1])
         for (i, j), e in fresh.items():
             self.vec[i][j], self.age[i][j] = e, 0
+
+    def _wheel_speeds(self, i: int, right: float, left: float, command) -> tuple[float, float]:
+        """Robot i's wheel speeds over the step: the commanded speeds through the motors' lag, unless
+        an encoder reads more than ``encoder_tol_rad_s`` from them (a wheel that does not follow its
+        command: then the encoder's reading). The encoders' noise is far larger than the model's
+        error, and a heading turned from them drifts by degrees a second."""
+        if command is None:
+            return right, left
+        a = self._lag
+        model = self._model[i]
+        out = []
+        for k, (read, u) in enumerate(((right, float(command[0])), (left, float(command[1])))):
+            w = a * model[k] + (1.0 - a) * u
+            if abs(read - w) > self.encoder_tol_rad_s:
+                w = read
+            model[k] = w
+            out.append(w)
+        return out[0], out[1]
 
     def forget(self, i: int, j: int) -> None:
         """Drop the estimate of robot j from robot i (looked for there and not found)."""

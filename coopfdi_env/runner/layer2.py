@@ -116,7 +116,7 @@ def _names(sim, pair: Sequence[int]) -> tuple[str, ...]:
 
 
 OPEN_LOOP_OFFSETS = (2.0, 10.0)  # offsets, in thresholds, of the open-loop (paper) campaign
-CLOSED_LOOP_OFFSETS = (2.0, 4.0)  # ... and of the closed-loop one (see layer2_closed_run)
+CLOSED_LOOP_OFFSETS = (2.0, 10.0)  # ... and of the closed-loop one: the same (see layer2_closed_run)
 
 
 def _draw_magnitude(
@@ -240,13 +240,14 @@ def layer2_closed_run(
     """Layer 2 in closed loop: three robots drive to meet among the pillars, no teleporting.
 
     The fault is drawn as in :func:`layer2_run` (none or one sensor fault, from onset 0, on a
-    random robot), but offsets are 2-4 thresholds (``CLOSED_LOOP_OFFSETS``) instead of 2-10: the
-    robots meet 0.15-0.25 m apart, and a sonar offset more negative than the gap reads 0 m in
-    every test, which isolates the sonar but cannot tell an offset from a sonar stuck at 0 (with
-    2-10 thresholds, 38 of 50 sonar offsets were identified on seeds 30000-30099). The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
+    random robot), offsets 2-10 thresholds (``CLOSED_LOOP_OFFSETS``: sonar offsets of 0.1-0.5 m
+    either way). The robots meet 0.15-0.25 m apart, where a sonar offset more negative than the
+    gap reads 0 m; that test isolates the sonar but cannot size it, and the pair then meets again
+    in the paper's geometry, 0.6-1.5 m apart, where it can (``CooperativeDiagnoser.needs_sizing``).
+    The robots run :class:`~coopfdi_env.control.meeting.MeetingPolicy` (settings
     ``behaviour``), told by the diagnoser when their meeting has completed, in the env's default
     arena (pillars drawn from the seed; ``arena`` to change it), until every pair has completed
-    ``rounds`` meetings or ``max_s`` has passed. ``params.meeting`` chooses the handshake:
+    ``rounds`` meetings and no sonar needs sizing, or ``max_s`` has passed. ``params.meeting`` chooses the handshake:
     ``CoopParams(meeting="close")`` by default here (``params=None``), ``"paper"`` for the paper's.
     Besides the :class:`Layer2Record` figures, the record gives per completed meeting the time from
     the start of the approach (the first step at which either robot of the pair targeted the
@@ -277,7 +278,8 @@ def layer2_closed_run(
     met = dict.fromkeys(itertools.combinations(range(sim.n), 2), 0)
     since: dict[tuple[int, int], int] = {}  # (i, j): the step robot i started targeting j
     durations: list[float] = []
-    while env.agents and min(met.values()) < rounds:
+    sizing = diagnoser.needs_sizing
+    while env.agents and (min(met.values()) < rounds or any(sizing(i) for i in range(sim.n))):
         obs, _, _, _, infos = env.step(policy(obs))
         step = sim.step_count
         for i in range(sim.n):
@@ -300,7 +302,7 @@ def layer2_closed_run(
         **asdict(base),
         approach_to_test_s=tuple(durations),
         time_s=round(sim.time_s, 6),
-        finished=min(met.values()) >= rounds,
+        finished=min(met.values()) >= rounds and not any(sizing(i) for i in range(sim.n)),
         healthy_sonar_tests=tally.healthy["sonar"],
         healthy_compass_tests=tally.healthy["compass"],
         void_sonar_tests=tally.void,

@@ -184,6 +184,7 @@ class OptionDriver:
         self.suspect_step = -(10**9)  # the latest step a status turned suspect
         self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
         self.obs: list[np.ndarray] | None = None
+        self._sent: np.ndarray | None = None  # the last action rows, for the team's odometry
 
     # ---------------------------------------------------------------- per control step
     def observe(self, observations: Mapping[str, np.ndarray]) -> None:
@@ -206,7 +207,7 @@ class OptionDriver:
             self.suspect_step = self.step
         self.suspects = suspects
         self._core = [r[lay["core"]] for r in values]
-        self.motion.observe_team(self._core, [capability(r, lay) for r in values])
+        self.motion.observe_team(self._core, [capability(r, lay) for r in values], self._sent)
         since = lay["since_met"]
         for i, r in enumerate(values):
             for k, v in enumerate(r[since]):
@@ -304,7 +305,8 @@ class OptionDriver:
                 wheels = one_wheel(wheels, self._probabilities[i])
             out.append((wheels[0], wheels[1], probe))
         self.age += 1
-        return np.array(out, dtype=np.float32)
+        self._sent = np.array(out, dtype=np.float32)
+        return self._sent.copy()
 
 
 # ------------------------------------------------------------------------------------------------
