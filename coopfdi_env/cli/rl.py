@@ -181,6 +181,22 @@ def _fmt(value, digits: int = 2, percent: bool = False) -> str:
     return f"{100 * value:.0f} %" if percent else f"{value:.{digits}f}"
 
 
+def _wrong_line(wrong: dict | None) -> str:
+    if not wrong:
+        return "sensor faults ended wrong: -"
+    n = max(1, wrong["n"])
+    parts = [
+        ("never met after the onset", "never_met"),
+        ("kind unknown", "kind_unknown"),
+        ("suspect", "suspect"),
+        ("with a layer-1 isolation beside", "layer1_beside"),
+        ("other", "other"),
+    ]
+    return f"of {wrong['n']} sensor faults, ended wrong: " + ", ".join(
+        f"{label} {wrong[key]} ({100 * wrong[key] / n:.1f} %)" for label, key in parts
+    )
+
+
 def format_table(summary: dict) -> str:
     """The summary as a plain-text table."""
     lines = [
@@ -209,6 +225,7 @@ def format_table(summary: dict) -> str:
         f"their robot met every peer after the onset: {_fmt(summary.get('sensor_met_all_peers'), percent=True)}, "
         f"and of those isolated {_fmt(summary.get('sensor_isolated_met_all_peers'), percent=True)}, "
         f"right {_fmt(summary.get('sensor_accuracy_met_all_peers'), percent=True)}",
+        _wrong_line(summary.get("sensor_wrong")),
         "layer 1 alone right (its isolation, whatever layer 2 adds): "
         + ", ".join(f"{cls} {_fmt(v, percent=True)}" for cls, v in summary["layer1_right"].items()),
         f"healthy sensors isolated as faulty (layer 2), per episode: "

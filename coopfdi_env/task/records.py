@@ -146,6 +146,11 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
       peer after the onset (what the paper's rules need to isolate; the opportunity the meeting
       behaviour gave); ``sensor_isolated_met_all_peers`` and ``sensor_accuracy_met_all_peers``:
       the isolated share and the accuracy over those robots.
+    * ``sensor_wrong``: the sensor faults that ended wrong, by why (counts, each robot under its
+      first reason): ``never_met`` (no meeting completed after the onset), ``kind_unknown`` (the
+      sensor ``faulty`` but of unknown kind), ``suspect`` (left ``suspect``: one peer alone cannot
+      tell which sensor), ``layer1_beside`` (the sensor right, a layer-1 isolation beside it),
+      ``other``; with ``n``, the sensor faults.
     * ``layer1_right[class]``, for the classes layer 1 diagnoses (slip, stuck, encoder): share of
       those robots whose layer-1 isolation at the end names their fault and was not a false alarm,
       whatever layer 2 adds. A robot right here but not in ``accuracy`` has a healthy sensor
@@ -192,6 +197,20 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
     def isolated(r: RobotRecord) -> bool:  # its faulty sensor ends faulty, kind or not
         return (r.sensors or {}).get(sensor_of(r.fault), {}).get("status") == "faulty"
 
+    wrong = dict.fromkeys(("never_met", "kind_unknown", "suspect", "layer1_beside", "other"), 0)
+    for r in sensor:
+        if not r.correct:
+            rep = (r.sensors or {}).get(sensor_of(r.fault), {})
+            if not r.peers_met_after_onset:
+                wrong["never_met"] += 1
+            elif rep.get("status") == "faulty" and rep.get("kind") is None:
+                wrong["kind_unknown"] += 1
+            elif rep.get("status") == "suspect":
+                wrong["suspect"] += 1
+            elif rep.get("status") == "faulty" and r.isolated is not None:
+                wrong["layer1_beside"] += 1
+            else:
+                wrong["other"] += 1
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
     return {
         "episodes": len(episodes),
@@ -204,6 +223,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "sensor_met_all_peers": _mean(met_every_peer),
         "sensor_isolated_met_all_peers": _mean([isolated(r) for r in met_all]),
         "sensor_accuracy_met_all_peers": _mean([r.correct for r in met_all]),
+        "sensor_wrong": {"n": len(sensor), **wrong},
         "layer1_right": layer1,
         "false_sensor_isolations_per_episode": sum(
             rep["status"] == "faulty" and sensor != sensor_of(r.fault)

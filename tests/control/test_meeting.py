@@ -282,3 +282,108 @@ def test_the_approach_passes_a_peer_in_the_way():
     assert policy._aim({2: (0.0, 1.0), 1: (-3.0, 0.3)}, 2) == p.detour_deg  # right of the line: pass on its left
     assert policy._aim({2: (0.0, 1.0), 1: (40.0, 0.3)}, 2) == 0.0  # clear of the line
     assert policy._aim({2: (0.0, 0.5), 1: (1.0, 0.9)}, 2) == 0.0  # beyond the target
+
+
+# ------------------------------------------------------------------------------------------
+# What the team shares: the picture, a partner that cannot turn, exploring
+# ------------------------------------------------------------------------------------------
+
+
+def _row(compass, seen=(), right=0.0, left=0.0, sonar=2.0, n=3):
+    """A core observation row: {peer k: (bearing, range)} in ``seen``."""
+    row = [right, left, 0.0, compass, sonar] + [0.0] * (3 * (n - 1))
+    for k, (bearing, range_m) in dict(seen).items():
+        row[5 + 3 * k : 8 + 3 * k] = [1.0, bearing, range_m]
+    return row
+
+
+def test_the_picture_places_peers_by_sightings_relays_and_odometry():
+    from coopfdi_env.control.team import TeamPicture
+
+    pic = TeamPicture(3)
+    # robot 0 (heading 90) sees robot 1 1 m ahead and robot 2 at +90 deg, 2 m: 1 and 2 learn of each other
+    pic.update([_row(90.0, {0: (0.0, 1.0), 1: (90.0, 2.0)}), _row(10.0), _row(20.0)])
+    assert pic.vector(0, 1) == pytest.approx((0.0, 1.0), abs=1e-9) and pic.vector(1, 0) == pytest.approx(
+        (0.0, -1.0), abs=1e-9
+    )
+    assert pic.vector(1, 2) == pytest.approx((-2.0, -1.0), abs=1e-9)  # through robot 0's two sightings
+    b, d, age = pic.locate(1, 2)  # robot 1 heads 10 deg
+    assert d == pytest.approx(math.hypot(2.0, 1.0)) and age == 0
+    assert b == pytest.approx((math.degrees(math.atan2(-1.0, -2.0)) - 10.0 + 180.0) % 360.0 - 180.0)
+    # robot 1 drives 10 steps at 5 rad/s heading 10 deg: 0.15 m along it, the vectors follow
+    for k in range(10):
+        noisy = 0.01 * (k + 1)  # compass noise: no reading repeats to the bit
+        pic.update([_row(90.0 + noisy), _row(10.0 - noisy, right=5.0, left=5.0), _row(20.0 + noisy)])
+    step = 0.03 * 5.0 * 0.1 * 10
+    along = (step * math.cos(math.radians(10.0)), step * math.sin(math.radians(10.0)))
+    assert pic.vector(0, 1) == pytest.approx((along[0], 1.0 + along[1]), abs=1e-3)  # the headings have noise
+    assert pic.locate(0, 1)[2] == 10 and pic.locate(0, 1, max_age=5) is None
+
+
+def test_a_frozen_compass_turns_by_the_wheels_and_is_not_shared():
+    from coopfdi_env.control.team import TeamPicture
+
+    pic = TeamPicture(3)
+    pic.update([_row(40.0), _row(100.0), _row(200.0)])
+    for k in range(5):  # robot 0's compass reads 123.0 to the bit, while its wheels turn it left
+        noisy = 0.01 * (k + 1)  # the others' readings have noise
+        pic.update([_row(123.0, {0: (0.0, 1.0)}, right=2.0, left=-2.0), _row(100.0 + noisy), _row(200.0 - noisy)])
+    assert not pic.compass_ok[0] and pic.compass_ok[1]
+    turn = math.degrees(0.03 * 4.0 / 0.16 * 0.1)  # per step
+    # from the last reading before the repeats (40 deg), by the wheels: the jump to 123 is not believed
+    assert pic.heading(0) == pytest.approx(40.0 + 5 * turn)
+    assert pic.vector(0, 1) is not None  # its own sighting serves it
+    assert pic.vector(1, 0) is None  # but the others take none of a frame they do not share
+
+
+def test_a_partner_that_cannot_turn_is_met_at_its_front():
+    """Robot 1 has both wheels stuck, facing east; robot 0 starts beside or behind it, out of its
+    camera's view. Told that robot 1 cannot turn, robot 0 drives round to its front and in along its
+    axis until both cameras see each other squarely: a completed meeting, for every start."""
+    from coopfdi_env.control.team import CAPABLE, Capability
+
+    stuck = [{"agent": "robot_1", "fault": "both_wheels_stuck", "onset_s": 0.0}]
+    caps = [CAPABLE, Capability(drives=False, turns=False)]
+    starts = [(1.6, 2.6, -60.0), (1.3, 1.7, 30.0), (2.0, 1.5, 90.0), (1.5, 2.0, 0.0)]
+    for k, start in enumerate(starts):
+        env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=2, noise="paper_layer2", arena=OPEN, max_cycles=400))
+        diag = find_diagnoser(env)
+        policy = MeetingPolicy(2, seed=k, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+        obs, _ = env.reset(seed=k, options={"faults": stuck, "poses": {"robot_0": start, "robot_1": (2.2, 2.0, 0.0)}})
+        sent = None
+        while env.agents and not diag.meetings:
+            policy.observe_team([obs["robot_0"], obs["robot_1"]], caps, sent)
+            acts = {a: policy.act(int(a[-1]), obs[a]) for a in env.agents}
+            sent = [acts["robot_0"], acts["robot_1"]]
+            obs, *_ = env.step(acts)
+        assert diag.meetings, start
+
+
+def test_robots_far_apart_find_each_other_by_exploring():
+    """Two robots in opposite corners of the open arena, facing the walls, beyond each other's 3 m
+    camera range: the scans and the legs toward open space bring them into a completed meeting
+    within 40 s, for every seed."""
+    for seed in range(3):
+        env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=2, noise="paper_layer2", arena=OPEN, max_cycles=400))
+        diag = find_diagnoser(env)
+        policy = MeetingPolicy(2, seed=seed, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+        poses = {"robot_0": (0.4, 0.4, 225.0), "robot_1": (3.6, 3.6, 45.0)}
+        obs, _ = env.reset(seed=seed, options={"faults": [], "poses": poses})
+        while env.agents and not diag.meetings:
+            obs, *_ = env.step(policy(obs))
+        assert diag.meetings, seed
+
+
+def test_the_wander_ignores_a_sonar_it_cannot_trust():
+    """A sonar stuck at a short reading: trusted, the wander spins away a few times, then drives
+    ahead a while anyway; not trusted, it drives ahead at once."""
+    from coopfdi_env.control.wander import WanderPolicy
+
+    obs = np.zeros(11, np.float32)
+    obs[4] = 0.2  # something ahead, always
+    wander = WanderPolicy(1, seed=0)
+    acts = [wander.act(0, obs) for _ in range(120)]
+    spinning = [a[0] == -a[1] for a in acts]
+    assert spinning[0] and not all(spinning) and sum(not s for s in spinning) >= wander.escape_steps
+    blind = WanderPolicy(1, seed=0)
+    assert blind.act(0, obs, sonar_trusted=False)[0] > 0 and blind.turning[0] == 0

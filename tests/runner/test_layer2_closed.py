@@ -266,3 +266,17 @@ def test_a_sonar_clipped_at_0_is_sized_at_a_longer_gap():
     rep = d.report(0)["sonar"]
     assert rep["status"] == "faulty" and rep["kind"] == "offset" and rep["magnitude_max"] is None
     assert rep["magnitude"] == pytest.approx(offset, abs=0.04) and not d.needs_sizing(0)
+
+
+@pytest.mark.parametrize("offset", [-0.4, -0.25])
+def test_a_large_negative_sonar_offset_is_sized_in_closed_loop(offset):
+    """Closed loop: a sonar offset more negative than the close meeting's gap reads 0 m there; the
+    team then meets in the paper's geometry and sizes it: the mean of at least two tests' differences,
+    within 4 of its standard deviations (sigma_t / sqrt 2 with sigma_t one test's, eqs. 14-15; a miss
+    once in 1.6e4 runs)."""
+    sigma_t = CooperativeDiagnoser(3, noise_preset("paper_layer2"), CoopParams(meeting="close")).sigma_test_sonar_m
+    for seed in (50_001, 50_002):
+        rec = layer2_closed_run(seed, "sonar_offset", magnitude=offset, robot_index=seed % 3)
+        rep = _faulty_report(rec)
+        assert rep["status"] == "faulty" and rep["kind"] == "offset" and rec.correct, (seed, rep)
+        assert abs(rep["magnitude"] - offset) <= 4.0 * sigma_t / math.sqrt(2.0), (seed, rep)

@@ -190,3 +190,21 @@ def test_oracle_reads_the_truth_and_policies_build():
     assert isinstance(make_option_policy("oracle", task).chooser, OracleChooser)
     with pytest.raises(ValueError, match="expected one of"):
         make_option_policy("nope", task)
+
+
+def test_a_pair_that_keeps_meeting_tests_again():
+    """Robots 0 and 1 keep choosing to meet each other (face to face from the start): layer 2 counts
+    one test per meeting until the pair parts, so the behaviour parts them now and then, and a pair
+    that stays together is tested again and again (a fault that begins later is seen)."""
+    env = TeamOptions()
+    poses = {"robot_0": (1.5, 2.0, 0.0), "robot_1": (1.88, 2.0, 180.0), "robot_2": (3.5, 3.5, -90.0)}
+    env.reset(seed=3, options={"faults": [], "poses": poses})
+    meet = {
+        "robot_0": MEET,
+        "robot_1": MEET + 1,
+        "robot_2": 0,
+    }  # robot 0 meets its peer 1 (robot 1), robot 1 its peer 2 (robot 0); robot 2 holds
+    for _ in range(40):  # 20 s
+        env.step(meet)
+    pair = [r.meetings for r in env.records]
+    assert pair[0] >= 4 and pair[1] >= 4 and pair[2] == 0, pair

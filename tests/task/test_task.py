@@ -398,3 +398,33 @@ def test_bad_arguments():
         make_task_parallel_env(nosie="paper_layer1")  # a typo is not swallowed
     with pytest.raises(ValueError, match="seed: expected an int >= 0"):
         make_task_parallel_env().reset(seed=-3)
+
+
+def test_summarise_says_why_sensor_faults_ended_wrong():
+    """Each wrong sensor fault under its first reason: no meeting after the onset, the kind unknown,
+    left suspect, a layer-1 isolation beside the right sensor."""
+
+    def sensors(status, kind=None):
+        return {"sonar": {"status": status, "kind": kind, "magnitude": None, "magnitude_max": None}}
+
+    ep = [
+        RobotRecord("sonar_offset", 1.0, sensors=sensors("unknown")),  # never met
+        RobotRecord("sonar_offset", 1.0, sensors=sensors("faulty"), peers_met_after_onset=[1]),  # kind unknown
+        RobotRecord("sonar_stuck", 1.0, sensors=sensors("suspect"), peers_met_after_onset=[2]),  # suspect
+        RobotRecord(
+            "sonar_stuck",
+            1.0,
+            isolated="left_wheel_slip",
+            sensors=sensors("faulty", "stuck"),
+            peers_met_after_onset=[0, 2],
+        ),
+        RobotRecord("sonar_stuck", 1.0, sensors=sensors("faulty", "stuck"), peers_met_after_onset=[1]),  # right
+    ]
+    assert summarise([ep])["sensor_wrong"] == {
+        "n": 5,
+        "never_met": 1,
+        "kind_unknown": 1,
+        "suspect": 1,
+        "layer1_beside": 1,
+        "other": 0,
+    }
