@@ -348,7 +348,9 @@ def test_a_partner_that_cannot_turn_is_met_at_its_front():
     for k, start in enumerate(starts):
         env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=2, noise="paper_layer2", arena=OPEN, max_cycles=400))
         diag = find_diagnoser(env)
-        policy = MeetingPolicy(2, seed=k, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+        policy = MeetingPolicy(
+            2, seed=k, done=lambda i, j, d=diag: any(set(m.robots) == {i, j} for m in d.last_meetings)
+        )
         obs, _ = env.reset(seed=k, options={"faults": stuck, "poses": {"robot_0": start, "robot_1": (2.2, 2.0, 0.0)}})
         sent = None
         while env.agents and not diag.meetings:
@@ -366,7 +368,9 @@ def test_robots_far_apart_find_each_other_by_exploring():
     for seed in range(3):
         env = CooperativeFDI(coopfdi_env.parallel_env(n_robots=2, noise="paper_layer2", arena=OPEN, max_cycles=400))
         diag = find_diagnoser(env)
-        policy = MeetingPolicy(2, seed=seed, done=lambda i, j: any(set(m.robots) == {i, j} for m in diag.last_meetings))
+        policy = MeetingPolicy(
+            2, seed=seed, done=lambda i, j, d=diag: any(set(m.robots) == {i, j} for m in d.last_meetings)
+        )
         poses = {"robot_0": (0.4, 0.4, 225.0), "robot_1": (3.6, 3.6, 45.0)}
         obs, _ = env.reset(seed=seed, options={"faults": [], "poses": poses})
         while env.agents and not diag.meetings:
