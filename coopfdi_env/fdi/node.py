@@ -98,7 +98,10 @@ class RobotNode:
         # peer is a gap away has no echo at all: the stuck sonar's signature, not an offset's.)
         saturated = min(self.sonar[: s.n_sonar]) <= 0.0
         # All one value, to the bit: no noise at all, as only a stuck sensor (or one pinned at 0) reads.
-        constant_sonar = len(set(self.sonar[: s.n_sonar])) == 1
+        # Pinned at 0 says so only while the peer ranges a gap (two robots touching both read 0).
+        constant_sonar = len(set(self.sonar[: s.n_sonar])) == 1 and not (
+            saturated and msg.sonar_mean_m < 2.0 * s.threshold_sonar_m
+        )
         constant_compass = len(set(self.compass[: s.n_compass])) == 1
         # Both sonars read well below what both cameras range: with at most one faulty sonar in the
         # team, at least one of them ranges something between the two robots; the test says nothing.

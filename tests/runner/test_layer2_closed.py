@@ -280,3 +280,16 @@ def test_a_large_negative_sonar_offset_is_sized_in_closed_loop(offset):
         rep = _faulty_report(rec)
         assert rep["status"] == "faulty" and rep["kind"] == "offset" and rec.correct, (seed, rep)
         assert abs(rep["magnitude"] - offset) <= 4.0 * sigma_t / math.sqrt(2.0), (seed, rep)
+
+
+def test_two_robots_touching_read_0_and_blame_nobody():
+    """Both sonars pinned at 0 m (the robots touch): each robot's readings are all one value, but
+    neither peer ranges a gap, so neither is evidence against its sonar: both ok. Against a peer
+    that ranges 0.2 m, they are a stuck (or clipped) sonar's signature and robot 0 is faulty."""
+    rng = np.random.default_rng(5)
+    for peer_gap, expected in ((0.0, ["ok", "ok"]), (0.2, ["faulty", "ok"])):
+        d = _close()
+        for _ in range(d.n_readings):
+            peer = max(0.0, peer_gap + 0.02 * rng.standard_normal()) if peer_gap else 0.0
+            d.step(_readings(gap_0=max(peer_gap, 0.01), gap_1=max(peer_gap, 0.01), sonar=(0.0, peer)))
+        assert [d.report(i)["sonar"]["status"] for i in (0, 1)] == expected, peer_gap
