@@ -201,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_seed,
         default=7,
         help="seed of the episode and of the meeting policy (default %(default)s: layer 1 isolates robot_1's "
-        "wheel at 9.7 s, layer 2 robot_2's compass at 17.7 s)",
+        "wheel at 10.0 s, layer 2 robot_2's compass at 26.2 s)",
     )
     demo.add_argument("--plant", choices=["pymunk", "kinematic"], default="pymunk", help="default %(default)s")
     demo.add_argument(

@@ -16,18 +16,18 @@ def _demo(tmp_path, *argv):
 
 
 def test_demo_default_episode_shows_both_layers_at_work(tmp_path, capsys):
-    """The default scenario (seed 7), cut at 18 s: layer 1 isolates robot_1's stuck wheel after a
+    """The default scenario (seed 7), cut at 27 s: layer 1 isolates robot_1's stuck wheel after a
     probe, layer 2 robot_2's compass offset after meetings; the video has one frame per step and the reset."""
-    summary = _demo(tmp_path, "--steps", "180")
+    summary = _demo(tmp_path, "--steps", "270")
     robots = summary["robots"]
     assert robots["robot_1"]["truth"] == {"fault": "right_wheel_stuck", "onset_s": 5.0, "magnitude": None}
     assert robots["robot_2"]["truth"] == {"fault": "compass_offset", "onset_s": 2.0, "magnitude": 5.0}
     l1 = robots["robot_1"]["layer1"]
     assert l1["isolated"] == "right_wheel_stuck" and l1["probe"] == "confirmed"
-    assert 5.0 < l1["detected_s"] <= l1["isolated_s"] == pytest.approx(9.7)  # as --help says
+    assert 5.0 < l1["detected_s"] <= l1["isolated_s"] == pytest.approx(10.0)  # as --help says
     compass = robots["robot_2"]["layer2"]["compass"]
     assert compass["status"] == "faulty" and compass["kind"] == "offset"
-    assert compass["faulty_s"] == pytest.approx(17.7)
+    assert compass["faulty_s"] == pytest.approx(26.2)
     assert robots["robot_1"]["verdicts"]["layer 1"] == {"named": "right_wheel_stuck", "judged": "right"}
     assert robots["robot_2"]["verdicts"]["layer 2"] == {"named": "compass_offset", "judged": "right"}
     assert robots["robot_0"]["verdicts"] == {
@@ -37,12 +37,12 @@ def test_demo_default_episode_shows_both_layers_at_work(tmp_path, capsys):
     assert len(summary["meetings"]) >= 2 and all(len(m["robots"]) == 2 for m in summary["meetings"])
     assert any("layer 2: compass faulty" in what for _, agent, what in summary["timeline"] if agent == "robot_2")
     # the frame is taken once both faults stand diagnosed
-    assert summary["frame_time_s"] >= 17.7
+    assert summary["frame_time_s"] >= 26.2
 
     video = tmp_path / "demo.mp4"
-    assert summary["files"]["video"] == str(video) and summary["video"]["frames"] == 181
+    assert summary["files"]["video"] == str(video) and summary["video"]["frames"] == 271
     reader = iio2.get_reader(video)
-    assert reader.count_frames() == 181
+    assert reader.count_frames() == 271
     first = reader.get_data(0)
     reader.close()
     assert first.shape == (600, 1080, 3) and summary["video"]["size_px"] == [1080, 600]
@@ -51,7 +51,7 @@ def test_demo_default_episode_shows_both_layers_at_work(tmp_path, capsys):
     plot = iio.imread(tmp_path / "probabilities.png")
     assert plot.ndim == 3 and plot.shape[0] > 400
     out = capsys.readouterr().out
-    assert "right_wheel_stuck @9.7s" in out and "compass faulty (offset)" in out
+    assert "right_wheel_stuck @10.0s" in out and "compass faulty (offset)" in out
 
 
 def test_demo_gif_and_determinism(tmp_path):
