@@ -17,7 +17,8 @@ option env (``--policy options-random``, ``--policy oracle``).
   - otherwise its part in the team's sensor work: the robot with the earliest-begun active
     sensor fault whose kind layer 2 has not named (not yet ``faulty``, or ``faulty`` but not
     sized: layer 2's report, read through the env) (the subject) meets its peers in turn, each
-    one it has not met since the onset (a peer with an undiagnosed wheel fault last), then again
+    one it has not met since the onset (a peer with an undiagnosed wheel fault last, one the team's
+    picture does not place next to last), then again
     the one met longest ago (while its sonar asks for tests at the sizing gap, the nearest by the
     team's picture, met or not); that
     partner meets it; every other robot ``rock``\\ s in place. With
@@ -113,7 +114,8 @@ class OracleChooser:
                 if sizing:  # the nearest by the team's picture
                     where = drv.motion.picture.locate(a, j)
                     return (j in pending, math.inf if where is None else where[1])
-                return (met_after, j in pending, drv.met_step[a, j])
+                placed = drv.motion.picture.locate(a, j, drv.motion.p.located_steps) is not None
+                return (met_after, j in pending, not placed, drv.met_step[a, j])
 
             j = min(peers, key=rank)
             choices[a] = MEET + peers.index(j)

@@ -33,7 +33,8 @@ negative offset larger than the gap (or is stuck at 0): the reading was clipped 
 nothing (layer 2 keeps an upper bound and asks for a test at a longer gap,
 ``CooperativeDiagnoser.needs_sizing``). Its next ``sizing_meetings`` meetings are held
 ``sizing_gap_m`` apart, where an offset up to about minus that gap still reads above 0; once
-that many read above 0, it asks no more in the episode. Between two such meetings with the same
+that many read above 0 (or once a pair held there ``sizing_wait_steps`` without a test: layer 2
+sized the offset already), it asks no more in the episode. Between two such meetings with the same
 partner, both turn off each other for ``blink_steps``, so that the pair parts and meets anew; a
 pair that stays together tests again so every ``retest_steps``.
 
@@ -108,6 +109,11 @@ class MeetingParams:
     sizing_meetings: int = 2
     """Meetings at ``sizing_gap_m`` a robot asks for once its sonar read 0 m in a close meeting:
     layer 2 sizes an offset from two consistent tests."""
+    sizing_wait_steps: int = 30
+    """A pair facing each other at ``sizing_gap_m`` (within 7.5 deg, the gap within twice
+    ``sizing_tol_m``) this many steps without a completed test:
+    layer 2 holds no test that far apart for it (it needs no sizing: one unclipped test sized the
+    offset), so the pair asks no more and meets at ``distance_m``."""
     align_deg: float = 1.0
     """Facing the peer: |bearing| within this."""
     hold_steps: int = 30
@@ -256,6 +262,7 @@ class TeamApproach:
         self.sonar_history = [deque(maxlen=self.p.meeting_readings) for _ in range(n)]  # the last readings
         self.blink = [0] * n  # steps left turning off the partner, so that layer 2 counts the next test anew
         self.last_test: list[tuple[int | None, int]] = [(None, 0)] * n  # (partner, step) of its last completed test
+        self.at_sizing_gap: list[tuple[int | None, int]] = [(None, 0)] * n  # (partner, step) arrived at the sizing gap
         self.explore = [_SCAN] * n
         self.scan_left = [0] * n
         self.scan: list[list[tuple[float, float]]] = [[] for _ in range(n)]  # (heading, sonar) of the scan
@@ -301,6 +308,7 @@ class TeamApproach:
         if self.sizing_left[i] > 0 or self.sizing_left[j] > 0:  # another test at the sizing gap: part first
             self.blink[i] = self.p.blink_steps
         self.last_test[i] = (j, self.steps[i])
+        self.at_sizing_gap[i] = (None, 0)
 
     def _obstructed(self, j: int, i: int) -> bool:
         """Robot j's sonar (by radio) reads well below its camera's gap to robot i: something stands
@@ -413,6 +421,33 @@ class TeamApproach:
 
     def _meet(self, i: int, j: int, located: dict, obs: Sequence[float]) -> tuple[np.ndarray, bool]:
         """Robot i's step toward meeting j, which ``located`` holds: (wheels, arrived at the hold)."""
+        wheels, arrived = self._reach(i, j, located, obs)
+        if not self._facing_at_sizing_gap(i, j, located):
+            self.at_sizing_gap[i] = (None, 0)
+        elif self.at_sizing_gap[i][0] != j:
+            self.at_sizing_gap[i] = (j, self.steps[i])
+        elif self.steps[i] - self.at_sizing_gap[i][1] >= self.p.sizing_wait_steps:  # no test there: ask no more
+            for k in (i, j):
+                if self.sizing_left[k] > 0:
+                    self.sizing_left[k], self.sized[k] = 0, self.p.sizing_meetings
+            self.at_sizing_gap[i] = (None, 0)
+        return wheels, arrived
+
+    def _facing_at_sizing_gap(self, i: int, j: int, located: dict) -> bool:
+        """A sizing pair in the geometry layer 2 tests it in: each in the other's view within
+        ``drive_within_deg / 2`` (7.5 deg), the gap within twice ``sizing_tol_m`` of ``sizing_gap_m``."""
+        if self.sizing_left[i] == 0 and self.sizing_left[j] == 0:
+            return False
+        bearing, gap, seen = located[j]
+        back = self._sighting(j, i)
+        square = self.p.drive_within_deg / 2.0
+        return (
+            seen and back is not None and abs(bearing) <= square and abs(back) <= square
+            and abs(gap - self.p.sizing_gap_m) <= 2.0 * self.p.sizing_tol_m
+        )
+
+    def _reach(self, i: int, j: int, located: dict, obs: Sequence[float]) -> tuple[np.ndarray, bool]:
+        """``_meet``'s way to the hold, at the pair's gap: (wheels, arrived)."""
         p = self.p
         bearing, gap, seen = located[j]
         distance, tol = self._pair_gap(i, j)

@@ -106,11 +106,12 @@ a sonar may also meet in the paper's geometry, both cameras' gaps within ``sizin
 have no spread; a chi-square lower-tail test of the robot's own readings against its noise sigma
 (false "flat" rate ``1 - P_n``) marks them flat, and a faulty sensor flat in at least half of
 its tests is ``stuck`` even when its differences happen to agree (a stuck sonar meeting peers
-at nearly the same distance twice). Until there are two differences, ``kind`` stays None; in
-the close-range meeting, one test in which the faulty robot's readings were all one value (not
-pinned at 0 m) makes it ``stuck`` at once; and the converse: a robot whose readings had noise in
-every test since the onset is not stuck, so if its differences are inconsistent (not an offset
-either) no fault model explains its record, and it stays ``suspect`` instead of ``faulty``
+at nearly the same distance twice). Until there are two differences, ``kind`` stays None. In
+the close-range meeting (not in the paper), one test in which the faulty robot's readings were
+all one value (not pinned at 0 m) makes it ``stuck`` at once; and the converse: a robot whose
+readings had noise in every test since the onset is not stuck, so one difference makes it an
+``offset`` of that size (more refine it, as above), and if its differences are inconsistent (not
+an offset either) no fault model explains its record, and it stays ``suspect`` instead of ``faulty``
 (typically a false alarm, as a pillar at one robot's nose makes; no other robot is blamed). A
 real offset is left suspect so only when its differences look inconsistent by chance, at the
 false-"stuck" rate 1 - P_n.

@@ -165,7 +165,8 @@ class SensorLedger:
     def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
         """Offset or stuck, from c's tests since onset against ok peers (section 4.1); with
         ``constant_isolates``, one test whose readings from c were all one value, and not pinned at
-        the sonar's 0 m, says stuck alone (a sensor with noise never repeats a reading exactly)."""
+        the sonar's 0 m, says stuck alone (a sensor with noise never repeats a reading exactly),
+        and otherwise one unclipped difference says offset, with its size."""
         diffs, flats = [], []
         for t in self.tests[onset_index:]:
             if c not in (t.i, t.j):
@@ -178,9 +179,11 @@ class SensorLedger:
                 continue
             diffs.append(t.d_ij if side == 0 else -t.d_ij)  # c minus peer ~ c minus the truth
             flats.append(t.flat[side])
-        if len(diffs) < 2:
+        if not diffs or (len(diffs) < 2 and not self.constant_isolates):
             return None, None
-        consistent, mean = self._one_offset(diffs)
+        # with constant_isolates, readings that had noise in every test are not a stuck sensor's:
+        # an offset is the only fault model left, and one difference sizes it
+        consistent, mean = self._one_offset(diffs) if len(diffs) > 1 else (True, diffs[0])
         if not consistent and len(diffs) >= 3:
             # the first test since the onset may have begun before it (its readings part healthy, its
             # difference part way from 0 to the offset): an offset the later tests agree on, without it

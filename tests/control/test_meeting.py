@@ -391,3 +391,29 @@ def test_the_wander_ignores_a_sonar_it_cannot_trust():
     assert spinning[0] and not all(spinning) and sum(not s for s in spinning) >= wander.escape_steps
     blind = WanderPolicy(1, seed=0)
     assert blind.act(0, obs, sonar_trusted=False)[0] > 0 and blind.turning[0] == 0
+
+
+@pytest.mark.parametrize("partner_bearing", [0.0, 20.0])
+def test_a_pair_that_gets_no_test_at_the_sizing_gap_asks_no_more(partner_bearing):
+    """Robot 0 asks for meetings at the sizing gap (its sonar read 0 m in a close meeting). Facing
+    robot 1 squarely there while robot 1 faces it too, and no test completing for
+    ``sizing_wait_steps`` (layer 2 sized the offset already and holds no test that far apart), it
+    asks no more, and the pair meets at the close gap. A partner that does not face it (20 deg off)
+    keeps the request open."""
+    from coopfdi_env.control.huddle import HuddlePolicy
+
+    policy = HuddlePolicy(2, seed=0)
+    policy.sizing_left[0] = policy.p.sizing_meetings
+    centre = policy.p.sizing_gap_m + 2.0 * policy.p.body_radius_m
+    rows = [_row(0.0, {0: (0.0, centre)}, n=2), _row(180.0, {0: (partner_bearing, centre)}, n=2)]
+    for step in range(2 * policy.p.sizing_wait_steps):
+        policy.observe_team(rows)
+        for i in range(2):
+            policy.toward(i, 1 - i, policy.observe(i, rows[i]), rows[i])
+        if step == policy.p.sizing_wait_steps - 2:
+            assert policy.sizing_left[0] == policy.p.sizing_meetings  # not yet
+    if partner_bearing == 0.0:
+        assert policy.sizing_left == [0, 0] and policy.sized[0] == policy.p.sizing_meetings
+        assert policy._pair_gap(0, 1) == (policy.p.distance_m, policy.p.distance_tol_m)
+    else:
+        assert policy.sizing_left[0] == policy.p.sizing_meetings

@@ -733,3 +733,24 @@ def test_the_close_meeting_still_isolates_offsets_and_stuck_sensors():
     ):
         ledger.add(PairTest(step, step, i, j, passed, d, (False, False), (False, False), const))
     assert (ledger.status[0].status, ledger.status[0].kind) == ("faulty", "stuck")
+
+
+@pytest.mark.parametrize("close", [True, False])
+def test_one_unclipped_difference_sizes_an_offset_in_the_close_meeting_only(close):
+    """Robot 0's sonar, clipped at 0 m against robot 1 (an upper bound, -0.18 m), then read with
+    noise against robot 2 (-0.33 m), while 1 and 2 agree. In the close meeting a sensor with noise
+    is not stuck, so the one unclipped difference makes it an offset of that size; the paper's
+    rule waits for a second difference and keeps the bound."""
+    ledger = _ledger(close)
+    tests = [(0, 1, False, -0.18, (True, False)), (1, 2, True, 0.004, (False, False)), (0, 2, False, -0.33, (False, False))]
+    for step, (i, j, passed, d, clipped) in enumerate(tests):
+        ledger.add(PairTest(step, step, i, j, passed, d, (False, False), clipped))
+        if step == 1:  # the clipped test alone: faulty, its size bounded, sizing needed in either mode
+            s = ledger.status[0]
+            assert (s.status, s.kind, s.magnitude_max, s.sizing) == ("faulty", None, -0.18, True)
+    s = ledger.status[0]
+    if close:
+        assert (s.status, s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("faulty", "offset", -0.33, None, False)
+    else:
+        assert (s.status, s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("faulty", None, None, -0.18, True)
+    assert [t.status for t in ledger.status[1:]] == ["ok", "ok"]
