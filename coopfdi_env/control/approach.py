@@ -442,7 +442,10 @@ class TeamApproach:
         back = self._sighting(j, i)
         square = self.p.drive_within_deg / 2.0
         return (
-            seen and back is not None and abs(bearing) <= square and abs(back) <= square
+            seen
+            and back is not None
+            and abs(bearing) <= square
+            and abs(back) <= square
             and abs(gap - self.p.sizing_gap_m) <= 2.0 * self.p.sizing_tol_m
         )
 

@@ -742,7 +742,11 @@ def test_one_unclipped_difference_sizes_an_offset_in_the_close_meeting_only(clos
     is not stuck, so the one unclipped difference makes it an offset of that size; the paper's
     rule waits for a second difference and keeps the bound."""
     ledger = _ledger(close)
-    tests = [(0, 1, False, -0.18, (True, False)), (1, 2, True, 0.004, (False, False)), (0, 2, False, -0.33, (False, False))]
+    tests = [
+        (0, 1, False, -0.18, (True, False)),
+        (1, 2, True, 0.004, (False, False)),
+        (0, 2, False, -0.33, (False, False)),
+    ]
     for step, (i, j, passed, d, clipped) in enumerate(tests):
         ledger.add(PairTest(step, step, i, j, passed, d, (False, False), clipped))
         if step == 1:  # the clipped test alone: faulty, its size bounded, sizing needed in either mode
