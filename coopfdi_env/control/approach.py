@@ -237,7 +237,7 @@ class TeamApproach:
         if done is not None and not callable(done):
             raise TypeError(f"done: expected a callable done(i, j) -> bool or None, got {done!r}")
         self.n, self.p, self.done = int(n_agents), params, done
-        self.wander = WanderPolicy(n_agents=self.n, speed=0.6, seed=seed)
+        self.wander = WanderPolicy(n_agents=self.n, speed=0.6, seed=seed, escape_after=3)
         p = params
         self.picture = TeamPicture(self.n, p.wheel_radius_m, p.axle_length_m, p.dt_s)
         self.reset(seed)

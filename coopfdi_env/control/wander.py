@@ -15,9 +15,10 @@ class WanderPolicy:
     The wheels get different speeds now and then so that both wheels are excited, which the
     layer-1 detector needs (a robot driving dead straight tells it little about a slip).
 
-    A sonar that still reads an obstacle after ``escape_after`` spins in a row (a sonar stuck at a
-    short reading sees one in every direction) is ignored for ``escape_steps`` steps of driving
-    ahead. ``act(i, obs, sonar_trusted=False)`` (the team's FDI found the sonar suspect or faulty)
+    With ``escape_after`` set (None: never, the single robot of the layer-1 campaign, which reads a
+    healthy sonar), a sonar that still reads an obstacle after that many spins in a row (a sonar
+    stuck at a short reading sees one in every direction) is ignored for ``escape_steps`` steps of
+    driving ahead. ``act(i, obs, sonar_trusted=False)`` (the team's FDI found the sonar suspect or faulty)
     drives without it: ahead, turning a random way at random times.
     """
 
@@ -27,11 +28,12 @@ class WanderPolicy:
         speed: float = 0.6,
         avoid_m: float = 0.45,
         seed: int = 0,
-        escape_after: int = 3,
+        escape_after: int | None = None,
         escape_steps: int = 15,
     ):
         self.n, self.speed, self.avoid_m = int(n_agents), speed, avoid_m
-        self.escape_after, self.escape_steps = int(escape_after), int(escape_steps)
+        self.escape_after = None if escape_after is None else int(escape_after)
+        self.escape_steps = int(escape_steps)
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -52,7 +54,8 @@ class WanderPolicy:
                     self.turning[i] = int(self.rng.integers(8, 20))
                     self.turn_sign[i] = 1.0 if self.rng.random() < 0.5 else -1.0
             elif obs[4] < self.avoid_m:
-                if self.spins[i] >= self.escape_after:  # it sees something wherever it turns: ignore it a while
+                # it sees something wherever it turns: ignore it a while
+                if self.escape_after is not None and self.spins[i] >= self.escape_after:
                     self.spins[i], self.blind[i] = 0, self.escape_steps
                 else:
                     self.spins[i] += 1

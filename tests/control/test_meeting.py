@@ -385,11 +385,11 @@ def test_the_wander_ignores_a_sonar_it_cannot_trust():
 
     obs = np.zeros(11, np.float32)
     obs[4] = 0.2  # something ahead, always
-    wander = WanderPolicy(1, seed=0)
+    wander = WanderPolicy(1, seed=0, escape_after=3)
     acts = [wander.act(0, obs) for _ in range(120)]
     spinning = [a[0] == -a[1] for a in acts]
     assert spinning[0] and not all(spinning) and sum(not s for s in spinning) >= wander.escape_steps
-    blind = WanderPolicy(1, seed=0)
+    blind = WanderPolicy(1, seed=0, escape_after=3)
     assert blind.act(0, obs, sonar_trusted=False)[0] > 0 and blind.turning[0] == 0
 
 
