@@ -12,7 +12,7 @@ From each robot's own task observation only (layout: ``coopfdi_env.task.obs_layo
   wanders when no peer is in view.
 
 That is the scripted baseline of the task as specified, and the default. One option goes
-beyond it (used as the base of the shipped residual PPO baseline, ``agents.residual``):
+beyond it:
 
 * **Investigate** (``investigate_below``, off by default): while P(H0) is below this, with a
   wheel slip (H1 or H2) the most probable fault and no probe running or confirmed,

@@ -1,7 +1,7 @@
 """Wall time of `coopfdi train` on the batched envs against the scalar envs, and whether the models are the same.
 
     python benchmarks/train_batched.py [--section coopfdi_options] [--timesteps N] [--seed 0]
-        [--variants scalar,batched] [--together] [--reference agents/baselines/ppo-options] [--json out.json]
+        [--variants scalar,batched] [--together] [--reference agents/baselines/ppo-baseline] [--json out.json]
 
 Each variant is one `coopfdi train` run in its own process, with the same section, timesteps and
 seed: ``scalar`` (``--backend scalar``: one scalar env per team, the training as shipped before the
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default="scalar,batched", help=f"comma-separated, of {', '.join(VARIANTS)}")
     ap.add_argument("--together", action="store_true", help="run the variants at once, not one after the other")
     ap.add_argument(
-        "--reference", default="agents/baselines/ppo-options", help="a run folder to compare with ('' none)"
+        "--reference", default="agents/baselines/ppo-baseline", help="a run folder to compare with ('' none)"
     )
     ap.add_argument("--out", default=None, help="folder for the runs (default: a temporary one)")
     ap.add_argument("--json", default=None)

@@ -2,80 +2,6 @@
 # Read by agents/ppo.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
 # What was tried, and measured, is in the README.
 
-# The shipped baseline (agents/baselines/ppo-baseline): residual PPO over the huddling scripted policy
-# (agents/residual.py, agents/scripted.py, coopfdi_env/control/huddle.py), exploring with gSDE, trained by
-#   coopfdi train --algo ppo --timesteps 3600000 --seed 0 --out runs/ppo-baseline
-# (3600000 robot-steps, rounded up by SB3 to 147 rollouts of 24576 samples: 3612672.)
-coopfdi_task: &shipped
-  n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
-  frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
-  policy: MlpPolicy
-  n_steps: 1024             # per sub-env and rollout: 24 x 1024 = 24576 samples (256 tried: the policy drifted, README)
-  batch_size: 1024
-  n_epochs: 5
-  learning_rate: 1.0e-4     # 3e-4 tried: better at 1M steps, then the meetings broke down (README)
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.1
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  use_sde: true             # gSDE: noise = last hidden layer x a matrix W, the same function of the state for a
-  sde_sample_freq: -1       # whole rollout (W drawn once per rollout), so a probe can be withheld over a whole alarm
-  policy_kwargs:
-    net_arch: [256, 256]
-    activation_fn: tanh
-  residual:
-    base: scripted-huddle   # the policy's action is added to this scripted variant's, which it also sees
-    log_std: [-6.17, -6.17, -3.46]  # per column of W; |latent|^2 is about 91 at start, so action noise std 0.02 on
-                            # the wheels and 0.3 on the probe (spurious probes stop meetings)
-    critic_warmup: 61440    # robot-steps fitting only the critic before the actor moves
-  env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
-
-# The baseline shipped until the huddle (2026-12-13): the same, over the investigating scripted policy,
-#   coopfdi train --algo ppo --section coopfdi_task_investigate_base --timesteps 3600000 --seed 0 --out runs/ppo-investigate-base
-coopfdi_task_investigate_base:
-  <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead
-  residual:
-    base: scripted-investigate
-    log_std: [-6.17, -6.17, -3.46]
-    critic_warmup: 61440
-
-# The baseline shipped before that (until 2026-12-13): the same, over the plain scripted policy,
-#   coopfdi train --algo ppo --section coopfdi_task_plain_base --timesteps 3600000 --seed 0 --out runs/ppo-plain-base
-coopfdi_task_plain_base:
-  <<: *shipped              # the shipped section (YAML merge key), with this residual mapping instead
-  residual:
-    base: scripted
-    log_std: [-6.17, -6.17, -3.46]
-    critic_warmup: 61440
-
-# The former baseline: the same residual PPO with per-step Gaussian noise and rollouts of 256 steps,
-#   coopfdi train --algo ppo --section coopfdi_task_step_noise --timesteps 3600000 --seed 0 --out runs/ppo-step-noise
-# (3600000 = 586 PPO updates of 6144 samples, rounded up by SB3 to 3600384.)
-coopfdi_task_step_noise:
-  n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
-  frame_stack: 4            # the policy sees its last 4 observations (SB3 VecFrameStack)
-  policy: MlpPolicy
-  n_steps: 256              # per sub-env and rollout: 24 x 256 = 6144 samples
-  batch_size: 1024
-  n_epochs: 5
-  learning_rate: 1.0e-4     # 3e-4 tried: better at 1M steps, then the meetings broke down (README)
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.1
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  policy_kwargs:
-    net_arch: [256, 256]
-    activation_fn: tanh
-  residual:
-    base: scripted          # the policy's action is added to agents/scripted.py's, which it also sees
-    log_std: [-3.9, -3.9, -1.2]   # std 0.02 on the wheels, 0.3 on the probe (spurious probes stop meetings)
-    critic_warmup: 61440    # robot-steps (10 updates) fitting only the critic before the actor moves
-  env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
-
 # Behaviour cloning of the scripted policy, then PPO with the cloning loss kept (a policy acting from
 # observations alone); the former baseline:
 #   coopfdi train --algo ppo --section coopfdi_task_clone --timesteps 399360 --seed 0 --out runs/ppo-clone
@@ -158,3 +84,47 @@ coopfdi_options_central:
   central_critic: true
   env_kwargs:
     rewards: {meeting: 1.0}
+
+# Issue 33 candidates (validation seeds; docs/rl_baseline.md): the same with the option layer's action masks
+# (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks).
+coopfdi_options_masked:
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 60
+  batch_size: 360
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.96
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [128, 128]
+    activation_fn: tanh
+  options: {decision_steps: 10}
+  maskable: true
+  env_kwargs:
+    rewards: {meeting: 1.0}
+
+# The same as coopfdi_options with a wrong isolation costing 20 in training (the task scores 5).
+coopfdi_options_wrong20:
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 60
+  batch_size: 360
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.96
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: [128, 128]
+    activation_fn: tanh
+  options: {decision_steps: 10}
+  env_kwargs:
+    rewards: {meeting: 1.0, wrong_isolation: -20.0}

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.scripted import VARIANTS
 from coopfdi_env.task import DRAWN_SEED_LOW, RewardParams, TaskFaults
 
 __all__ = [
@@ -16,12 +15,11 @@ __all__ = [
     "TrainArgs",
     "load_hyperparams",
     "env_kwargs_from",
-    "residual_config",
     "training_seed",
 ]
 
 HYPERPARAMS = Path(__file__).resolve().parent.parent / "hyperparams" / "ppo.yml"
-SECTION = "coopfdi_task"
+SECTION = "coopfdi_options"
 BACKENDS = ("batched", "scalar")  # the training envs: the teams as one batch, or one scalar env per team
 PPO_KEYS = {
     "policy",
@@ -41,9 +39,14 @@ PPO_KEYS = {
     "use_sde",
     "sde_sample_freq",
 }
-CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "residual", "options", "central_critic"}
-OPTION_KEYS = {"decision_steps", "excite_speed", "clear_m", "probe_speed"}  # coopfdi_env.task.options.OptionParams
-RESIDUAL_KEYS = {"base", "log_std", "critic_warmup"}
+CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "options", "central_critic", "maskable"}
+OPTION_KEYS = {
+    "decision_steps",
+    "excite_speed",
+    "clear_m",
+    "probe_speed",
+    "alarm_p",
+}  # coopfdi_env.task.options.OptionParams
 WARM_START_KEYS = {
     "episodes",
     "epochs",
@@ -114,34 +117,6 @@ def env_kwargs_from(config: dict) -> dict:
     if "faults" in kw:
         kw["faults"] = TaskFaults(**(kw["faults"] or {}))
     return kw
-
-
-def residual_config(value, section: str) -> dict | None:
-    """The YAML's ``residual`` mapping, checked: ``{base: a scripted variant, log_std: [3 numbers],
-    critic_warmup: robot-steps}`` or None."""
-    if value is None:
-        return None
-    if not isinstance(value, dict) or set(value) - RESIDUAL_KEYS or value.get("base") not in VARIANTS:
-        raise ValueError(
-            f"hyperparams [{section}] residual: expected a mapping with base: one of "
-            f"{', '.join(VARIANTS)}, and optionally log_std: [right, left, probe] and "
-            f"critic_warmup: robot-steps, got {value!r}"
-        )
-    log_std = value.get("log_std")
-    if log_std is not None and (
-        not isinstance(log_std, list)
-        or len(log_std) != 3
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in log_std)
-    ):
-        raise ValueError(
-            f"hyperparams [{section}] residual.log_std: expected 3 numbers (per action component), got {log_std!r}"
-        )
-    warmup = value.get("critic_warmup", 0)
-    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
-        raise ValueError(
-            f"hyperparams [{section}] residual.critic_warmup: expected an int >= 0 (robot-steps), got {warmup!r}"
-        )
-    return dict(value)
 
 
 def options_config(value, section: str) -> dict | None:

@@ -8,7 +8,6 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 
-from agents.residual import RESIDUAL_ACTION_SPACE, ScriptedBase, residual_observation_space
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.options import OptionParams, OptionPolicy, TeamOptions
 
@@ -31,10 +30,7 @@ class PPOPolicy:
     """A saved model as ``policy(observations) -> actions`` (deterministic) for the task's parallel env.
 
     A model trained on stacked observations (``frame_stack`` in the YAML) gets them here too: the
-    stack depth follows from the model's input size, and ``reset`` empties it at each episode. A
-    residual model (its action space is ``agents.residual.RESIDUAL_ACTION_SPACE``) gets the
-    scripted policy beside it (the variant it was trained over, which training saves in the zip as
-    ``residual_base``), reset with the episode's seed, as the training wrapper does.
+    stack depth follows from the model's input size, and ``reset`` empties it at each episode.
     """
 
     name = "ppo"
@@ -51,12 +47,6 @@ class PPOPolicy:
             env = make_task_parallel_env()
             observation_space = env.observation_space(env.possible_agents[0])
             env.close()
-        # A residual model (agents.residual) acts in the residual's box and sees the scripted action too.
-        self.base = None
-        if self.model.action_space == RESIDUAL_ACTION_SPACE:
-            # models saved before the base was named (2026-12-13) ran over the plain scripted policy
-            self.base = ScriptedBase(base=getattr(self.model, "residual_base", "scripted"))
-            observation_space = residual_observation_space(observation_space)
         self.low = observation_space.low.astype(np.float64)
         self.high = observation_space.high.astype(np.float64)
         dim, size = observation_space.shape[0], int(np.prod(self.model.observation_space.shape))
@@ -79,23 +69,16 @@ class PPOPolicy:
         return cls(path, observation_space)
 
     def reset(self, seed: int | None = None) -> None:
-        """A new episode: the frame stack starts empty (the policy itself is deterministic); a
-        residual model's scripted base restarts from the episode's seed, as in training."""
+        """A new episode: the frame stack starts empty (the policy itself is deterministic)."""
         self.frames = None
-        if self.base is not None:
-            self.base.reset(seed)
 
     def __call__(self, observations: dict) -> dict:
         agents = sorted(observations)
-        if self.base is not None:
-            observations = self.base.observe(observations)
         obs = scale_obs(np.stack([observations[a] for a in agents]), self.low, self.high)
         if self.frames is None:
             self.frames = FrameStack(self.frame_stack, len(agents), obs.shape[1])
         actions, _ = self.model.predict(self.frames.push(obs), deterministic=True)
         actions = dict(zip(agents, actions))
-        if self.base is not None:
-            return self.base.compose(actions)
         return {a: np.clip(act, -1.0, 1.0).astype(np.float32) for a, act in actions.items()}
 
 
@@ -108,7 +91,13 @@ class OptionPPOPolicy(OptionPolicy):
         path = Path(path)
         model_file = path / "model.zip" if path.is_dir() else path
         torch.set_num_threads(1)
-        self.model = PPO.load(model_file, device="cpu")
+        self.masked = "masked" in _saved_attributes(model_file)
+        if self.masked:
+            from sb3_contrib import MaskablePPO
+
+            self.model = MaskablePPO.load(model_file, device="cpu")
+        else:
+            self.model = PPO.load(model_file, device="cpu")
         self.path = model_file
         params = OptionParams(**getattr(self.model, "option_params", {}))
         super().__init__(self._choose, n_agents=3, params=params)
@@ -121,9 +110,12 @@ class OptionPPOPolicy(OptionPolicy):
                 f"the option layer has {space.shape} per robot"
             )
         self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
-        self.name = "ppo-options"
+        self.name = "ppo-baseline"
 
     def _choose(self, features: np.ndarray, policy) -> np.ndarray:
         obs = scale_obs(features, self.low, self.high)
+        if self.masked:  # trained with the option layer's masks (MaskablePPO): chooses among the allowed
+            choices, _ = self.model.predict(obs, deterministic=True, action_masks=policy.driver.action_masks())
+            return np.asarray(choices, dtype=np.int64)
         choices, _ = self.model.predict(team_view(obs) if self.team else obs, deterministic=True)
         return np.asarray(choices, dtype=np.int64)

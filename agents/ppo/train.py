@@ -6,37 +6,33 @@ hyperparameters live in ``agents/hyperparams/ppo.yml`` (rl-baselines3-zoo style)
 used, with the arguments, is saved as ``config.yml`` beside the model. ``coopfdi train --algo
 ppo`` and ``python -m agents.ppo.train`` are the ways in.
 
-Parameter sharing: every robot of every parallel env is one sub-env of a
-:class:`~coopfdi_env.vec.ParallelVecEnv`, so one network drives the three robots from each
-robot's own observation. Observations are scaled to [-1, 1] by the observation space's bounds
-(:func:`~agents.ppo.vec.scale_obs`; fixed, so no statistics to save), and the last ``frame_stack`` of them are
-stacked (SB3's ``VecFrameStack``; :class:`~agents.ppo.vec.FrameStack` does the same at evaluation): the scripted
-policy's probe rule counts three steps of alarm, which one observation cannot show. Training
-episodes are seeded from ``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range disjoint from
-evaluation seeds.
+Parameter sharing: every robot of every team is one sub-env of the training VecEnv
+(:mod:`~agents.ppo.vec`), so one network drives the three robots from each robot's own
+observation. Observations are scaled to [-1, 1] by the observation space's bounds
+(:func:`~agents.ppo.vec.scale_obs`; fixed, so no statistics to save); ``frame_stack`` > 1 stacks
+the last observations (SB3's ``VecFrameStack``; :class:`~agents.ppo.vec.FrameStack` does the same
+at evaluation). Training episodes are seeded from ``coopfdi_env.task.DRAWN_SEED_LOW`` up, a range
+disjoint from evaluation seeds.
 
-Ways to start from the scripted policy, one per YAML section:
+The YAML's sections (docs/rl_baseline.md has what each gave):
 
-* ``coopfdi_task`` (the shipped baseline): **residual** PPO (``residual: {base:
-  scripted-huddle}``; ``agents.residual``). The policy's action is added to that scripted
-  variant's (``agents.scripted.VARIANTS``), which it also sees; the action mean's last layer
-  starts at zero, so training starts exactly at the base behaviour, and for the first
-  ``critic_warmup`` robot-steps only the critic learns (:class:`~agents.ppo.callbacks.CriticWarmup`), so the first
-  actor updates follow a fitted critic. It explores with gSDE (SB3's ``use_sde``), whose noise
-  columns ``residual.log_std`` sets per action component. The base's name is saved in the model
-  (``residual_base``), for :class:`~agents.ppo.policy.PPOPolicy`.
-* ``coopfdi_task_plain_base``: the same over the plain scripted policy (shipped until 2026-12-13).
-* ``coopfdi_task_step_noise``: the same over the plain scripted policy with per-step Gaussian
-  noise (``residual.log_std``: one log-std per action component) and rollouts of 256 steps.
-* ``coopfdi_task_clone``: behaviour cloning of the scripted policy (:func:`~agents.ppo.cloning.warm_start`), then
-  PPO with the cloning loss kept in every gradient step (``warm_start.bc_coef``;
-  :class:`~agents.ppo.cloning.BCAnchoredAdam`); the policy acts from observations alone.
+* ``coopfdi_options`` (the shipped baseline, ``ppo-baseline``): PPO from scratch on the option
+  layer (``options:``; ``coopfdi_env.task.options.TeamOptions``): every 1 s each robot chooses
+  one of seven closed-loop behaviours; ``maskable: true`` trains sb3-contrib's ``MaskablePPO``
+  with the option layer's action masks. No scripted policy at run time, no cloning.
+* ``coopfdi_options_central``: the same with a centralised critic (``central_critic: true``;
+  :mod:`~agents.ppo.central`).
+* ``coopfdi_task_clone``: PPO on wheel speeds after behaviour cloning of the scripted policy
+  (:func:`~agents.ppo.cloning.warm_start`), the cloning loss kept in every gradient step
+  (``warm_start.bc_coef``; :class:`~agents.ppo.cloning.BCAnchoredAdam`).
 
 A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
 the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
 ``progress.csv`` (SB3's logger: rollout/ep_rew_mean is the mean return per robot over the last
 100 episodes), ``learning_curve.png`` (from that CSV, when matplotlib is installed),
-``tensorboard/`` when tensorboard is installed, and ``train.json`` (wall time, steps).
+``tensorboard/`` when tensorboard is installed, and ``train.json`` (wall time, steps). On the
+batched backend a resume point is written at the start of every rollout (:mod:`~agents.ppo.resume`):
+``coopfdi train --resume RUN`` goes on from it to the uninterrupted run's model, bit for bit.
 """
 
 from __future__ import annotations
@@ -56,7 +52,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 from coopfdi_env.task.options import OptionParams
 
-from .callbacks import CriticWarmup, FirstSeeds, TqdmProgress
+from .callbacks import FirstSeeds, TqdmProgress
 from .central import CentralCriticPolicy
 from .cloning import BCAnchoredAdam, warm_start
 from .config import (
@@ -66,32 +62,12 @@ from .config import (
     env_kwargs_from,
     load_hyperparams,
     options_config,
-    residual_config,
     training_seed,
 )
+from .resume import ResumePoint, latest_resume_point, load_resume_point
 from .vec import make_vec_env
 
-__all__ = ["train", "plot_learning_curve", "start_residual", "main"]
-
-
-def start_residual(policy, log_std) -> None:
-    """A residual policy starts as the scripted one: the action mean's layer zeroed (mean 0 everywhere);
-    ``log_std`` per component (exploration: small on the wheels, larger on the probe request).
-
-    With gSDE (``use_sde``) the noise is ``latent(s) @ W``, W drawn per rollout (or every
-    ``sde_sample_freq`` steps) with one log-std per entry: ``log_std`` then sets W's columns (needs
-    ``policy_kwargs.full_std``, the default), and the action noise's std is exp(log_std) x |latent(s)|."""
-    with torch.no_grad():
-        policy.action_net.weight.zero_()
-        policy.action_net.bias.zero_()
-        if log_std is not None:
-            if policy.log_std.shape[-1] != len(log_std):
-                raise ValueError(
-                    f"residual.log_std: expected one log-std column per action component "
-                    f"(gSDE needs policy_kwargs.full_std: true), got log-std shape "
-                    f"{tuple(policy.log_std.shape)}"
-                )
-            policy.log_std.copy_(torch.as_tensor(log_std, dtype=policy.log_std.dtype).expand_as(policy.log_std))
+__all__ = ["train", "resume", "plot_learning_curve", "main"]
 
 
 def _tensorboard_available() -> bool:
@@ -102,13 +78,35 @@ def _tensorboard_available() -> bool:
     return True
 
 
-def train(args: TrainArgs) -> Path:
-    """Train PPO as ``args`` and the YAML say; returns the run folder."""
+def resume(run: str | Path) -> Path:
+    """Go on with the killed run in folder ``run`` from its last resume point
+    (:mod:`~agents.ppo.resume`), with its saved arguments and hyperparameters, to its end; the
+    model equals the uninterrupted run's, bit for bit. Returns the run folder."""
+    run = Path(run)
+    saved_file = run / "config.yml"
+    if not saved_file.is_file():
+        raise ValueError(f"--resume: expected a run folder holding config.yml, got {str(run)!r}")
+    point = latest_resume_point(run)
+    if point is None:
+        raise ValueError(
+            f"--resume: {str(run)!r} has no resume point yet (checkpoints/resume.json; one is written at the "
+            "start of every rollout after the first): train it again from the start"
+        )
+    saved = yaml.safe_load(saved_file.read_text())
+    fields = {f.name for f in dataclasses.fields(TrainArgs) if f.init}
+    args = TrainArgs(**{k: v for k, v in saved["args"].items() if k in fields})
+    return train(args, config=saved["hyperparams"], resume_from=point)
+
+
+def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None = None) -> Path:
+    """Train PPO as ``args`` and the YAML say (or ``config``, a section already read); returns the run
+    folder. ``resume_from``: a resume point of this run to go on from (:func:`resume`)."""
     if isinstance(args.timesteps, bool) or not isinstance(args.timesteps, int) or args.timesteps < 0:
         raise ValueError(f"timesteps: expected an int >= 0 (0: save the untrained network), got {args.timesteps!r}")
     if isinstance(args.seed, bool) or not isinstance(args.seed, int) or not 0 <= args.seed < 10**6:
         raise ValueError(f"seed: expected an int in [0, 1000000), got {args.seed!r}")
-    config = load_hyperparams(args.hyperparams, args.section)
+    if config is None:
+        config = load_hyperparams(args.hyperparams, args.section)
     n_envs = int(args.n_envs if args.n_envs is not None else config.get("n_envs", 8))
     if n_envs < 1:
         raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
@@ -122,16 +120,15 @@ def train(args: TrainArgs) -> Path:
             f"hyperparams [{args.section}] warm_start: unknown key(s) {sorted(set(warm) - WARM_START_KEYS)}; "
             f"expected some of {sorted(WARM_START_KEYS)}"
         )
-    residual = residual_config(config.get("residual"), args.section)
     options = options_config(config.get("options"), args.section)
     central = bool(config.get("central_critic", False))
+    maskable = bool(config.get("maskable", False))
+    if maskable and (options is None or central):
+        raise ValueError(
+            f"hyperparams [{args.section}] maskable: only on the option layer (options: ...), without central_critic"
+        )
     if central and options is None:
         raise ValueError(f"hyperparams [{args.section}] central_critic: only with the option layer (options: ...)")
-    if residual and warm.get("episodes"):
-        raise ValueError(
-            f"hyperparams [{args.section}]: residual and warm_start.episodes exclude each other "
-            "(a residual policy starts as the scripted one; there is nothing to clone)"
-        )
     ppo_kwargs = {k: v for k, v in config.items() if k in PPO_KEYS}
     policy = ppo_kwargs.pop("policy", "MlpPolicy")
     pk = dict(ppo_kwargs.pop("policy_kwargs", {}) or {})
@@ -143,22 +140,26 @@ def train(args: TrainArgs) -> Path:
     set_random_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    saved = {
-        "args": dataclasses.asdict(args),
-        "algo": "ppo",
-        "section": args.section,
-        "hyperparams": config,
-        "n_envs": n_envs,
-    }
-    (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
+    if resume_from is None:
+        args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        saved = {
+            "args": dataclasses.asdict(args),
+            "algo": "ppo",
+            "section": args.section,
+            "hyperparams": config,
+            "n_envs": n_envs,
+        }
+        (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
+    else:
+        args.run_name = yaml.safe_load((out / "config.yml").read_text())["args"]["run_name"]
+        if args.backend != "batched":
+            raise ValueError("--resume: runs on the batched backend only (the scalar envs keep no snapshot)")
 
     venv = make_vec_env(
         n_envs,
         args.seed,
         env_kwargs,
         frame_stack,
-        residual=residual and residual["base"],
         options=options,
         team_obs=central,
         backend=args.backend,
@@ -170,16 +171,29 @@ def train(args: TrainArgs) -> Path:
         pk["local_dim"] = team.observation_space.shape[0] // team.n
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
-    model = PPO(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
+    if maskable:  # sb3-contrib's MaskablePPO: the option layer's action masks (OptionDriver.action_masks)
+        from sb3_contrib import MaskablePPO
+
+        algo = MaskablePPO
+    else:
+        algo = PPO
+    model = algo(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
     venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
-    if residual:
-        start_residual(model.policy, residual.get("log_std"))
-        model.residual_base = residual["base"]  # saved in model.zip: PPOPolicy runs the same base
     if options is not None:
         model.option_params = options  # saved in model.zip: PPOPolicy runs the same option layer
+    if maskable:
+        model.masked = True  # saved in model.zip: OptionPPOPolicy loads it as MaskablePPO and passes the masks
     model.set_logger(logger)
-    first_seeds = FirstSeeds()
+    resumed = None if resume_from is None else load_resume_point(model, resume_from)
+    first_seeds = FirstSeeds(None if resumed is None else resumed["first_episode_seeds"])
     callbacks = [first_seeds]
+    before = 0.0 if resumed is None else resumed["wall_time_s"]  # the killed run's training time
+
+    def point_extra() -> dict:
+        return {"first_episode_seeds": first_seeds.seeds, "wall_time_s": before + time.perf_counter() - start}
+
+    if args.backend == "batched":  # the batched env keeps a snapshot: a resume point per rollout
+        callbacks.append(ResumePoint(out / "checkpoints", point_extra))
     if args.checkpoint_every:
         callbacks.append(
             CheckpointCallback(
@@ -188,8 +202,6 @@ def train(args: TrainArgs) -> Path:
         )
     if args.progress_bar:
         callbacks.append(TqdmProgress(args.timesteps))
-    if residual and residual.get("critic_warmup"):
-        callbacks.append(CriticWarmup(residual["critic_warmup"]))
     start = time.perf_counter()
     warm_figures = None
     if warm.get("episodes"):
@@ -211,9 +223,16 @@ def train(args: TrainArgs) -> Path:
             model.policy.optimizer = BCAnchoredAdam.for_policy(
                 model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
             )
-    if args.timesteps:  # 0: the network as initialised from the seed, saved as is (the "untrained" comparison)
+    if resumed is not None:
+        if args.timesteps > model.num_timesteps:
+            model.learn(
+                total_timesteps=args.timesteps - model.num_timesteps,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=False,
+            )
+    elif args.timesteps:  # 0: the network as initialised from the seed, saved as is (the "untrained" comparison)
         model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
-    wall = time.perf_counter() - start
+    wall = before + time.perf_counter() - start
     model.save(out / "model.zip")
     venv.close()
     csv = out / "progress.csv"

@@ -8,7 +8,6 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecMonitor
 
-from agents.residual import BatchedResidual, ScriptedResidual
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
 from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
@@ -68,13 +67,12 @@ class VecScaleObs(VecEnvWrapper):
         return scale_obs(obs, self.low, self.high), rewards, dones, infos
 
 
-def training_batch(num_envs: int, options: dict | None, residual: str | None, env_kwargs: dict):
-    """The batch of ``num_envs`` training teams: the option layer, the residual over a scripted
-    base, or the plain task (module-level, so that worker processes can build it)."""
+def training_batch(num_envs: int, options: dict | None, env_kwargs: dict):
+    """The batch of ``num_envs`` training teams: the option layer, or the plain task (module-level,
+    so that worker processes can build it)."""
     if options is not None:
         return BatchedTeamOptions(num_envs, OptionParams(**options), **env_kwargs)
-    task = BatchedTaskEnv(num_envs, **env_kwargs)
-    return BatchedResidual(task, residual) if residual else task
+    return BatchedTaskEnv(num_envs, **env_kwargs)
 
 
 def make_vec_env(
@@ -82,7 +80,6 @@ def make_vec_env(
     seed: int | None,
     env_kwargs: dict | None = None,
     frame_stack: int = 1,
-    residual: str | None = None,
     options: dict | None = None,
     team_obs: bool = False,
     backend: str = "batched",
@@ -90,8 +87,7 @@ def make_vec_env(
 ):
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
-    ``residual`` (a scripted variant's name, ``agents.scripted.VARIANTS``): each task env wrapped
-    in ``agents.residual.ScriptedResidual`` over that base. ``options`` (``OptionParams``
+    ``options`` (``OptionParams``
     keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``).
     ``team_obs``: each robot sees its team's observations too (``agents.ppo.central.VecTeamObs``,
     for a centralised critic).
@@ -102,18 +98,13 @@ def make_vec_env(
     same training run. ``workers`` > 1 (batched only) splits the batch over that many processes
     (``coopfdi_env.task.workers.WorkerBatch``): again the same episodes."""
     kw = dict(env_kwargs or {})
-    if residual and options is not None:
-        raise ValueError(
-            "residual and options exclude each other: the option layer chooses behaviours, not wheel speeds"
-        )
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
 
     def make():
         if options is not None:
             return TeamOptions(params=OptionParams(**options), **kw)
-        env = make_task_parallel_env(**kw)
-        return ScriptedResidual(env, residual) if residual else env
+        return make_task_parallel_env(**kw)
 
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= int(n_envs):
         raise ValueError(f"workers: expected an int in [1, n_envs = {n_envs}], got {workers!r}")
@@ -122,7 +113,7 @@ def make_vec_env(
     if backend == "scalar":
         venv = ParallelVecEnv([make for _ in range(int(n_envs))])
     else:
-        build = functools.partial(training_batch, options=options, residual=residual, env_kwargs=kw)
+        build = functools.partial(training_batch, options=options, env_kwargs=kw)
         venv = BatchedSB3VecEnv(build(int(n_envs)) if workers == 1 else WorkerBatch(build, int(n_envs), workers))
     if seed is not None:
         venv.seed(training_seed(seed))

@@ -5,10 +5,12 @@ a bad argument exits with code 2 and a message naming what was expected.
 
 * ``coopfdi train --algo ppo --timesteps N --seed S --out DIR [--section NAME]``: ``agents.ppo.train``
   (hyperparameters from a section of ``agents/hyperparams/ppo.yml``, config saved beside the model,
-  checkpoints, a progress bar, TensorBoard logs when tensorboard is installed).
-* ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|options-random|oracle|ppo-baseline|ppo-options|PATH --episodes N --seed S [--quick]
-  [--workers W] [--json FILE]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
-  policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table.
+  checkpoints and resume points, a progress bar, TensorBoard logs when tensorboard is installed);
+  ``coopfdi train --resume DIR`` goes on with a killed run.
+* ``coopfdi evaluate --policy random|scripted|scripted-investigate|scripted-huddle|options-random|oracle|ppo-baseline|PATH --episodes N --seed S [--quick]
+  [--workers W] [--json FILE] [--video DIR]``: N episodes of the task on seeds S .. S+N-1 (each seeds the env and the
+  policy), the figures of ``coopfdi_env.task.summarise`` as JSON and a table; ``--video`` also writes
+  each episode as a video.
 * ``coopfdi compare A.json B.json [--resamples R] [--seed S] [--json FILE]``: two evaluate JSONs on
   the same seeds, A minus B with paired bootstrap intervals (``coopfdi_env.task.compare``).
 """
@@ -31,11 +33,10 @@ POLICIES = (
     "options-random",
     "oracle",
     "ppo-baseline",
-    "ppo-options",
 )
 ALGOS = ("ppo",)
 BASELINE_DIR = Path(agents.__file__).resolve().parent / "baselines" / "ppo-baseline"
-SHIPPED = {"ppo-baseline": BASELINE_DIR, "ppo-options": BASELINE_DIR.parent / "ppo-options"}  # shipped models
+SHIPPED = {"ppo-baseline": BASELINE_DIR}  # the shipped model: PPO from scratch on the option layer
 QUICK_EPISODES = 3
 
 
@@ -46,6 +47,22 @@ QUICK_EPISODES = 3
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an RL baseline on the active-diagnosis task (one policy shared by the robots)."""
+    if args.resume is not None:
+        given = [f"--{k.replace('_', '-')}" for k in ("timesteps", "out") if getattr(args, k) is not None]
+        if given:
+            _fail(args, f"--resume: the run's own arguments are used; drop {', '.join(given)}")
+        from agents.ppo.train import resume
+
+        try:
+            out = resume(args.resume)
+        except ValueError as exc:
+            _fail(args, str(exc))
+        info = json.loads((out / "train.json").read_text())
+        print(f"coopfdi train: resumed {out}; {info['timesteps']} in all; model {out / 'model.zip'}")
+        return 0
+    for k in ("timesteps", "out"):
+        if getattr(args, k) is None:
+            _fail(args, f"--{k}: required (unless --resume RUN)")
     _check_int(args, "timesteps", 0)
     _check_int(args, "checkpoint_every", 0)
     if not 0 <= args.seed < 10**6:
@@ -105,16 +122,28 @@ def make_policy(spec: str, env, seed: int = 0):
     return PPOPolicy.load(path, env.observation_space(env.possible_agents[0]))
 
 
-def _run_seeds(spec: str, seeds: list[int]) -> list:
+def _run_seeds(spec: str, seeds: list[int], video: str | None = None) -> list:
     """The records of policy ``spec`` on each of ``seeds`` (one fresh env and policy; what a worker runs).
 
     Each episode resets the env and the policy from its own seed, so the records do not depend on
-    how the seeds are split between workers."""
+    how the seeds are split between workers. ``video``: a folder to write each episode to as
+    ``<policy>-<seed>.mp4`` (the env's frames with the diagnosis panel; the records are the same)."""
     from coopfdi_env.task import make_task_parallel_env, run_episode
 
-    env = make_task_parallel_env()
+    env = make_task_parallel_env(render_mode="rgb_array" if video else None)
     policy = make_policy(spec, env, seeds[0])
-    runs = [run_episode(env, policy, s) for s in seeds]
+    runs = []
+    for s in seeds:
+        if video is None:
+            runs.append(run_episode(env, policy, s))
+            continue
+        from .demo import _video_writer
+
+        writer = _video_writer(Path(video) / f"{Path(spec).stem}-{s}.mp4", env.metadata["render_fps"])()
+        try:
+            runs.append(run_episode(env, policy, s, frame=writer.append_data))
+        finally:
+            writer.close()
     env.close()
     return runs
 
@@ -141,16 +170,17 @@ def _torch_safe_pool_context():
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else None)
 
 
-def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
+def evaluate(spec: str, episodes: int, seed: int, workers: int = 1, video: str | None = None) -> dict:
     """``episodes`` episodes of policy ``spec`` on seeds ``seed`` ..; the summary and every record.
 
-    ``workers`` > 1 runs chunks of seeds in a process pool; the records are the same as with one."""
+    ``workers`` > 1 runs chunks of seeds in a process pool; the records are the same as with one.
+    ``video``: a folder, each episode written there as a video (:func:`_run_seeds`)."""
     from coopfdi_env.task import summarise
 
     seeds = list(range(seed, seed + episodes))
     start = time.perf_counter()
     if workers == 1:
-        runs = _run_seeds(spec, seeds)
+        runs = _run_seeds(spec, seeds, video)
     else:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -163,7 +193,11 @@ def evaluate(spec: str, episodes: int, seed: int, workers: int = 1) -> dict:
             initializer=_worker_init,
             initargs=(os.getpid(), uses_torch),
         ) as pool:
-            runs = [run for part in pool.map(_run_seeds, [spec] * len(chunks), chunks) for run in part]
+            runs = [
+                run
+                for part in pool.map(_run_seeds, [spec] * len(chunks), chunks, [video] * len(chunks))
+                for run in part
+            ]
     summary = summarise(runs)
     summary = {
         "policy": spec,
@@ -263,7 +297,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 f"holding model.zip, got {args.policy!r}",
             )
     _check_int(args, "workers", 1)
-    summary = evaluate(args.policy, episodes, args.seed, workers=min(args.workers, episodes))
+    if args.video is not None:
+        from .demo import _video_writer
+
+        try:
+            _video_writer(Path(args.video) / "check.mp4", 10)  # the codec is there: fail before the episodes
+        except (ImportError, ValueError) as exc:
+            _fail(args, f"--video: {exc}")
+        Path(args.video).mkdir(parents=True, exist_ok=True)
+    summary = evaluate(args.policy, episodes, args.seed, workers=min(args.workers, episodes), video=args.video)
     out = (
         Path(args.json)
         if args.json
@@ -329,11 +371,21 @@ def add_subcommands(subparsers) -> None:
     train.add_argument(
         "--timesteps",
         type=int,
-        required=True,
-        help="robot-steps to train for (3 per team step; 0 saves the untrained network)",
+        default=None,
+        help="robot-steps to train for (3 per team step; robot-decisions on the option layer; 0 saves the "
+        "untrained network); required unless --resume",
     )
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--out", required=True, help="run folder: model.zip, config.yml, checkpoints/, logs")
+    train.add_argument(
+        "--out", default=None, help="run folder: model.zip, config.yml, checkpoints/, logs; required unless --resume"
+    )
+    train.add_argument(
+        "--resume",
+        metavar="RUN",
+        default=None,
+        help="go on with the killed run in folder RUN from its last resume point (its own arguments; "
+        "the same model as the uninterrupted run, bit for bit)",
+    )
     train.add_argument("--hyperparams", default=str(HYPERPARAMS), help="YAML file of hyperparameters")
     train.add_argument(
         "--section", default=SECTION, help=f"the YAML's section to use (default {SECTION}: the shipped baseline's)"
@@ -367,6 +419,12 @@ def add_subcommands(subparsers) -> None:
     )
     ev.add_argument(
         "--json", default=None, help="write the figures here (default runs/evaluate/<policy>-s<seed>-n<N>.json)"
+    )
+    ev.add_argument(
+        "--video",
+        metavar="DIR",
+        default=None,
+        help="also write each episode to DIR as <policy>-<seed>.mp4, with the diagnosis panel (give few --episodes)",
     )
     ev.set_defaults(func=cmd_evaluate, _parser=ev)
 

@@ -2,7 +2,7 @@
 
 ``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
 (the same keywords) stepped together; ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
-copies of ``TeamOptions`` (``agents.residual.BatchedResidual`` is the residual's batch). Their
+copies of ``TeamOptions``. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
 per team the task's ``_TaskCore`` (fault sampling, episode seeds, the meeting-memory entries) and
 the option layer's ``OptionDriver``; and one ``BatchScorer`` for the rewards and records of every
@@ -151,6 +151,19 @@ class BatchedTaskEnv:
         """(E,) the seed of each team's current episode (the scalar task reset with it replays it)."""
         return np.array([c.episode_seed for c in self.cores], dtype=np.int64)
 
+    def seed_states(self) -> list[dict]:
+        """Each team's generator of the next episodes' seeds, as numpy bit-generator states: with the
+        current episodes' seeds and the actions since, all a batch needs to go on exactly
+        (``BatchedSB3VecEnv.snapshot``)."""
+        return [c.seed_rng.bit_generator.state for c in self.cores]
+
+    def set_seed_states(self, states: Sequence[dict]) -> None:
+        """Set what :meth:`seed_states` gave (after a ``reset`` to the episodes it was taken in)."""
+        if len(states) != self.num_envs:
+            raise ValueError(f"states: expected one per team ({self.num_envs}), got {len(states)}")
+        for c, state in zip(self.cores, states):
+            c.seed_rng.bit_generator.state = state
+
     def reset(self, seed=None, options=None):
         """Start every team: team k as the scalar task reset with ``seed + k`` (or ``seed[k]``; None:
         drawn) and ``options`` (one dict for all teams or one per team). Returns ``(obs, infos)``."""
@@ -226,12 +239,23 @@ class BatchedTeamOptions:
     def records(self, k: int) -> list[RobotRecord]:
         return self.task.records(k)
 
+    def seed_states(self) -> list[dict]:
+        return self.task.seed_states()
+
+    def set_seed_states(self, states: Sequence[dict]) -> None:
+        self.task.set_seed_states(states)
+
     def _observe(self, teams, obs: np.ndarray) -> None:
         for k in teams:
             self.drivers[k].observe_rows(obs[k])
 
     def _features(self) -> np.ndarray:
         return np.stack([d.features() for d in self.drivers])
+
+    def action_masks(self) -> np.ndarray:
+        """Which options each robot of each team may choose now, int8 ``(E, n, n_options)``
+        (``OptionDriver.action_masks``)."""
+        return np.stack([d.action_masks() for d in self.drivers])
 
     def reset(self, seed=None, options=None):
         obs, infos = self.task.reset(seed=seed, options=options)

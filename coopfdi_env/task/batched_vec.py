@@ -15,6 +15,12 @@ observation is the next episode's first). ``reset_infos`` hold each robot's ``ep
 The per-robot info dicts carry only those keys (building the scalar env's nested dicts for every
 robot every step would cost more than the step); the batched infos of the last step are in
 ``last_infos`` (arrays, see ``coopfdi_env.wrappers.batched``).
+
+``snapshot()`` gives what the batch needs to go on exactly from here (the seeds of the current
+episodes, the teams' generators of the next seeds, the actions since the episodes began: the
+teams of a batch begin and end together), and ``restore(snapshot)`` on a new VecEnv over the same
+batch replays it and returns the observations; from there the two step alike, bit for bit (for
+``coopfdi train --resume``). The batch needs ``seed_states``/``set_seed_states``.
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ class BatchedSB3VecEnv(VecEnv):
         self._seed: int | None = None
         self.actions: np.ndarray | None = None
         self.last_infos: dict = {}
+        self._begun: dict | None = None  # the current episodes' seeds and seed generators; actions since
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         if seed is None:
@@ -62,7 +69,37 @@ class BatchedSB3VecEnv(VecEnv):
         self._seed = None
         self._reset_seeds()
         self._seed_infos(np.ones(self.env.num_envs, dtype=bool))
+        self._began()
         return obs.reshape(self.num_envs, -1)
+
+    def _began(self) -> None:
+        if hasattr(self.env, "seed_states"):
+            seeds = [int(s) for s in self.last_infos["episode_seed"]]
+            self._begun = {"seeds": seeds, "seed_states": self.env.seed_states(), "actions": []}
+
+    def snapshot(self) -> dict:
+        """What :meth:`restore` needs to go on exactly from here (see the module docstring)."""
+        if self._begun is None:
+            raise RuntimeError("snapshot(): reset first (and the batch needs seed_states())")
+        return {k: list(v) for k, v in self._begun.items()}
+
+    def restore(self, snapshot: dict) -> VecEnvObs:
+        """Replay :meth:`snapshot`'s episodes to where it was taken; returns the observations then."""
+        if not isinstance(snapshot, dict) or set(snapshot) != {"seeds", "seed_states", "actions"}:
+            raise ValueError(f"snapshot: expected what snapshot() returned, got {type(snapshot).__name__}")
+        obs, self.last_infos = self.env.reset(seed=list(snapshot["seeds"]))
+        self.env.set_seed_states(snapshot["seed_states"])
+        self._seed = None
+        self._reset_seeds()
+        self._seed_infos(np.ones(self.env.num_envs, dtype=bool))
+        self._began()
+        out = obs.reshape(self.num_envs, -1)
+        for actions in snapshot["actions"]:
+            self.step_async(actions)
+            out, _, dones, _ = self.step_wait()
+            if dones.any():
+                raise ValueError("snapshot: its actions run past the end of its episodes")
+        return out
 
     def _seed_infos(self, teams: np.ndarray) -> None:
         seeds = self.last_infos["episode_seed"]
@@ -82,6 +119,8 @@ class BatchedSB3VecEnv(VecEnv):
         e, n = self.env, self.n_agents
         actions, self.actions = self.actions, None
         obs, rewards, terms, truncs, self.last_infos = e.step(actions.reshape(e.num_envs, n, *self.action_space.shape))
+        if self._begun is not None:
+            self._begun["actions"].append(np.array(actions, copy=True))
         ended = np.repeat(terms | truncs, n)
         limit = np.repeat(truncs & ~terms, n)
         infos: list[dict] = [{"TimeLimit.truncated": bool(t)} for t in limit]
@@ -90,6 +129,8 @@ class BatchedSB3VecEnv(VecEnv):
             for idx in np.flatnonzero(ended).tolist():
                 infos[idx]["terminal_observation"] = final[idx].copy()
             self._seed_infos(terms | truncs)
+            if (terms | truncs).all():  # the teams of a batch end together: new episodes begin
+                self._began()
         return obs.reshape(self.num_envs, -1), rewards.reshape(-1).astype(np.float32), ended, infos
 
     def close(self) -> None:
@@ -107,7 +148,20 @@ class BatchedSB3VecEnv(VecEnv):
         raise AttributeError("set_attr: the sub-envs of a batch share one env; set the attribute on .env")
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
-        raise AttributeError("env_method: the sub-envs of a batch share one env; call the method on .env")
+        """Only ``"action_masks"`` (for sb3-contrib's ``MaskablePPO``), of a batch that has it: each
+        sub-env's robot's mask. The sub-envs share one env: call other methods on ``.env``."""
+        if (
+            method_name == "action_masks"
+            and hasattr(self.env, "action_masks")
+            and not method_args
+            and not method_kwargs
+        ):
+            masks = np.asarray(self.env.action_masks()).reshape(self.num_envs, -1)
+            return [masks[i] for i in self._get_indices(indices)]
+        raise AttributeError(
+            f"env_method({method_name!r}): the sub-envs of a batch share one env; call the method on .env "
+            "(action_masks() is answered per sub-env, for a batch of the option layer)"
+        )
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

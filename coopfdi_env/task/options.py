@@ -12,7 +12,7 @@ and probe requests step by step, closed loop, from the robot's own task observat
 | ``explore`` | wander: ahead, away from what the sonar sees (``coopfdi_env.control.WanderPolicy``) |
 | ``excite`` | both wheels at ``excite_speed`` straight ahead (back when the sonar reads under ``clear_m``): layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not |
 | ``rock`` | rock in place, back and ahead (``HuddlePolicy.rock``): excites the wheels without leaving a partner |
-| ``probe`` | ask for the wheel-reversal probe (when none runs and none confirmed), drive ahead at ``probe_speed`` while it runs |
+| ``probe`` | investigate, then probe: with no probe running or confirmed, drive as ``excite`` until layer 1 has alarmed for ``alarm_steps`` on a clear leader among H1..H5 (:meth:`OptionDriver.alarmed`), then ask for the wheel-reversal probe; drive ahead at ``probe_speed`` while it runs |
 | ``meet_1``, ``meet_2`` | meet peer k (cyclic order: robot (i + k) mod n): look for it, approach it by the camera's range, face it, hold still until layer 2's check completes (``HuddlePolicy.toward``, with the huddle's defaults: scripted-huddle's meeting) |
 
 In every option but ``probe`` (and while no probe runs) a robot whose layer 1 gives one stuck
@@ -41,9 +41,22 @@ Decision-level observation per robot (:func:`option_obs_layout`; ``Box``, float3
 | ``agent`` (n) | this robot's index, one-hot (one policy shared by the robots) | [0, 1] |
 | ``option`` (7) | the option it runs, one-hot | [0, 1] |
 | ``option_age`` (1) | steps it has run it / ``memory_steps`` | [0, 1] |
+| ``peer_options`` (4 per peer) | per peer, what it runs, one-hot: meets this robot, meets another, works a wheel (``excite``, ``rock``, ``probe``), ``hold`` or ``explore`` | [0, 1] |
+| ``capability`` (3 per robot) | per robot (this one, then its peers): trusts its sonar, drives straight, turns (``coopfdi_env.task.env.capability``: layer 2's statuses, layer 1's stuck wheels) | [0, 1] |
+| ``sizing`` (1 per robot) | per robot (same order): its sonar, clipped at the close gap, still asks for meetings at the sizing gap | [0, 1] |
+| ``located`` (2 per peer) | per peer: the team's picture places it (0/1; odometry and the camera, ``coopfdi_env.control.team.TeamPicture``), its distance / ``camera_range_m`` (capped at 1; 1 when not placed) | [0, 1] |
 
 No ground truth: everything here is what the robot measures or what the team's FDI layers
-report (layer-2 statuses, and meetings, are shared by the team's messages).
+report (layer-2 statuses, layer-1 isolations, meetings and the options chosen are shared by the
+team's messages).
+
+Action masks (:meth:`OptionDriver.action_masks`, ``(n, n_options)`` int8, 1: may be chosen, the
+dtype of Gymnasium's ``sample(mask=...)`` and PettingZoo's ``action_mask``),
+for ``MaskablePPO`` (sb3-contrib) and any masked policy: while a probe runs, ``probe`` alone (any
+other option's wheel commands would spoil the reversal test, and layer 1 would confirm the wrong
+wheel); otherwise ``probe`` only with none confirmed and once it would ask for the probe at once
+(:meth:`OptionDriver.alarmed`), and every other option. The envs give the masks as
+``action_masks()`` and in each robot's info (``"action_mask"``).
 
 Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) over the task's
 parallel env; ``coopfdi_env/TeamOptions-v0`` (:class:`GymTeamOptions`, one centralised controller,
@@ -110,12 +123,24 @@ class OptionParams:
     """``excite`` drives back instead of ahead when the sonar reads less than this."""
     probe_speed: float = 0.5
     """Wheel command ahead while a probe runs (the scripted policy's)."""
+    alarm_p: float = 0.01
+    """``probe`` asks for the probe (none running or confirmed) once P(H0) has been below this
+    (layer 1's detection threshold P_DT) for ``alarm_steps`` control steps in a row, with a fault
+    the probe tests (H1..H5) the most probable, at least ``lead_p`` (:meth:`OptionDriver.alarmed`);
+    the action mask allows ``probe`` then only."""
+    alarm_steps: int = 3
+    """See ``alarm_p`` (the scripted policy's probe rule counts the same three steps)."""
+    lead_p: float = 0.9
+    """``probe`` asks for the probe only once the most probable fault has at least this probability."""
 
     def __post_init__(self) -> None:
         positive_fields(self)
         for name in ("excite_speed", "probe_speed"):
             if getattr(self, name) > 1:
                 raise ValueError(f"OptionParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
+        for name in ("alarm_p", "lead_p"):
+            if getattr(self, name) >= 1:
+                raise ValueError(f"OptionParams.{name}: expected a probability < 1, got {getattr(self, name)!r}")
 
 
 def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
@@ -135,6 +160,10 @@ def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
         ("agent", n),
         ("option", 5 + peers),
         ("option_age", 1),
+        ("peer_options", 4 * peers),
+        ("capability", 3 * n),
+        ("sizing", n),
+        ("located", 2 * peers),
     ]
     return slices_of(sizes)
 
@@ -183,6 +212,7 @@ class OptionDriver:
         self.met_step = np.full((n, n), -(10**9), dtype=np.int64)  # last completed meeting of each pair
         self.suspect_step = -(10**9)  # the latest step a status turned suspect
         self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
+        self.low_steps = [0] * n  # per robot: control steps in a row with P(H0) below alarm_p
         self.obs: list[np.ndarray] | None = None
         self._sent: np.ndarray | None = None  # the last action rows, for the team's odometry
 
@@ -207,7 +237,8 @@ class OptionDriver:
             self.suspect_step = self.step
         self.suspects = suspects
         self._core = [r[lay["core"]] for r in values]
-        self.motion.observe_team(self._core, [capability(r, lay) for r in values], self._sent)
+        self._capability = [capability(r, lay) for r in values]
+        self.motion.observe_team(self._core, self._capability, self._sent)
         since = lay["since_met"]
         for i, r in enumerate(values):
             for k, v in enumerate(r[since]):
@@ -217,6 +248,7 @@ class OptionDriver:
                     self.motion.completed(i, j, self._core[i])
         self._probe = [[v > 0.5 for v in r[lay["probe"]]] for r in values]
         self._probabilities = [r[lay["probabilities"]] for r in values]
+        self.low_steps = [k + 1 if p[0] < self.p.alarm_p else 0 for k, p in zip(self.low_steps, self._probabilities)]
         self.peers = [self.motion.observe(i, core) for i, core in enumerate(self._core)]
 
     def features(self) -> np.ndarray:
@@ -224,6 +256,8 @@ class OptionDriver:
         if self.obs is None:
             raise RuntimeError("features() before observe(): reset the env first")
         lay, tl, n = self.layout, self.task_layout, self.n
+        motion = self.motion
+        located_steps = motion.p.located_steps
         out = np.zeros((n, lay["all"].stop), dtype=np.float32)
         status = [o[tl["coop_status"]] for o in self.obs]
         any_suspect = any(self.suspects)
@@ -248,6 +282,52 @@ class OptionDriver:
             row[lay["agent"].start + i] = 1.0
             row[lay["option"].start + int(self.option[i])] = 1.0
             row[lay["option_age"]] = min(1.0, self.age[i] / self.memory_steps)
+            order = [i, *self.peer_order[i]]
+            po = lay["peer_options"].start
+            for k, j in enumerate(self.peer_order[i]):
+                row[po + 4 * k + self._relation(j, i)] = 1.0
+            cap = lay["capability"].start
+            for k, j in enumerate(order):
+                c = self._capability[j]
+                row[cap + 3 * k : cap + 3 * k + 3] = (c.sonar, c.drives, c.turns)
+            row[lay["sizing"]] = [1.0 if motion.sizing_left[j] > 0 else 0.0 for j in order]
+            loc = lay["located"].start
+            for k, j in enumerate(self.peer_order[i]):
+                where = motion.picture.locate(i, j, located_steps)
+                if where is None:
+                    row[loc + 2 * k : loc + 2 * k + 2] = (0.0, 1.0)
+                else:
+                    row[loc + 2 * k : loc + 2 * k + 2] = (1.0, min(1.0, where[1] / self.camera_range_m))
+        return out
+
+    def _relation(self, j: int, i: int) -> int:
+        """What robot j runs, seen from robot i: 0 meets i, 1 meets another, 2 works a wheel, 3 holds or explores."""
+        opt = int(self.option[j])
+        if opt >= MEET:
+            return 0 if self.peer_order[j][opt - MEET] == i else 1
+        return 2 if opt in (EXCITE, ROCK, PROBE) else 3
+
+    def alarmed(self, i: int) -> bool:
+        """Robot i's layer 1 has alarmed for ``alarm_steps`` control steps on a fault the probe
+        tests, and names it clearly: P(H0) < ``alarm_p`` all that time, the most probable fault
+        one of H1..H5 and at least ``lead_p`` (a robot that spun in place leaves H1 and H2 near
+        equal, and a probe then reverses a wheel at random)."""
+        p = self._probabilities[i]
+        lead = max(range(1, 8), key=lambda h: p[h])  # the first of equals, as argmax
+        return self.low_steps[i] >= self.p.alarm_steps and lead <= 5 and p[lead] >= self.p.lead_p
+
+    def action_masks(self) -> np.ndarray:
+        """Which options each robot may choose now, ``(n, n_options)`` int8 (see the module docstring)."""
+        if self.obs is None:
+            raise RuntimeError("action_masks() before observe(): reset the env first")
+        out = np.ones((self.n, len(self.names)), dtype=np.int8)
+        for i in range(self.n):
+            _, running, _, confirmed = self._probe[i]
+            if running:
+                out[i] = 0
+                out[i, PROBE] = 1
+            else:
+                out[i, PROBE] = not confirmed and self.alarmed(i)
         return out
 
     def choose(self, choices) -> None:
@@ -295,9 +375,14 @@ class OptionDriver:
                 wheels = self.motion.rock(i)
             elif opt == PROBE:
                 idle, running, _, confirmed = flags
-                if not running and not confirmed:
+                if running or confirmed:
+                    wheels = np.array([p.probe_speed, p.probe_speed])
+                elif self.alarmed(i):
                     probe = 1.0
-                wheels = np.array([p.probe_speed, p.probe_speed])
+                    wheels = np.array([p.probe_speed, p.probe_speed])
+                else:  # investigate: straight and hard, so that the alarm names the wheel
+                    v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
+                    wheels = np.array([v, v])
             else:
                 j = self.peer_order[i][opt - MEET]
                 wheels = self.motion.toward(i, j, self.peers[i], core)
@@ -378,11 +463,21 @@ class TeamOptions(ParallelEnv):
     def _obs(self) -> dict:
         return dict(zip(self.possible_agents, self.driver.features()))
 
+    def action_masks(self) -> dict[str, np.ndarray]:
+        """Which options each robot may choose now: ``{agent: int8 (n_options,)}`` (module docstring)."""
+        return dict(zip(self.possible_agents, self.driver.action_masks()))
+
+    def _masks_into(self, infos: dict) -> None:
+        for a, m in self.action_masks().items():
+            if a in infos:
+                infos[a]["action_mask"] = m
+
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.task.reset(seed=seed, options=options)
         self.driver.reset(self.task.episode_seed)
         self.driver.observe(obs)
         self.agents = list(self.possible_agents)
+        self._masks_into(infos)
         return self._obs(), infos
 
     def step(self, actions: Mapping):
@@ -412,6 +507,7 @@ class TeamOptions(ParallelEnv):
         names = self.driver.names
         for i, a in enumerate(self.possible_agents):
             infos[a]["options"] = {"steps": steps, "option": names[int(self.driver.option[i])]}
+        self._masks_into(infos)
         out = self._obs()
         self.agents = list(self.task.agents)
         return out, total, terms, truncs, infos
@@ -445,6 +541,11 @@ class GymTeamOptions(gymnasium.Env):
     @property
     def records(self):
         return self.par.records
+
+    def action_masks(self) -> np.ndarray:
+        """The robots' option masks concatenated, int8 ``(n * n_options,)`` (sb3-contrib's layout for
+        ``MultiDiscrete``)."""
+        return self.par.driver.action_masks().reshape(-1)
 
     def _flat(self, obs: dict) -> np.ndarray:
         return np.concatenate([obs[a] for a in self.par.possible_agents]).astype(np.float32)

@@ -116,15 +116,22 @@ class RobotRecord:
         return self.end_s - self.onset_s if t is None else t
 
 
-def run_episode(env, policy, seed: int) -> list[RobotRecord]:
+def run_episode(env, policy, seed: int, frame=None) -> list[RobotRecord]:
     """One episode of ``policy`` (``reset(seed)`` and ``policy(observations) -> actions``) on seed ``seed``.
 
     ``env``: the task's parallel env (a :class:`~coopfdi_env.task.env.TaskReward`), whose records it returns.
+    ``frame``: called with ``env.render()`` after the reset and after every step (a video writer's
+    ``append_data``; ``env`` made with ``render_mode="rgb_array"``); rendering changes nothing of the
+    episode.
     """
     policy.reset(seed)
     obs, _ = env.reset(seed=seed)
+    if frame is not None:
+        frame(env.render())
     while env.agents:
         obs, *_ = env.step(policy(obs))
+        if frame is not None:
+            frame(env.render())
     return [copy.deepcopy(r) for r in env.records]
 
 

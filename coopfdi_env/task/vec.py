@@ -162,6 +162,14 @@ class ParallelVecEnv(VecEnv):
             setattr(self.envs[k], attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Each sub-env's team env's method; ``"action_masks"`` (for sb3-contrib's ``MaskablePPO``)
+        gives each sub-env its robot's mask from the team's ``{agent: mask}``."""
+        if method_name == "action_masks" and not method_args and not method_kwargs:
+            out = []
+            for i in self._get_indices(indices):
+                masks = self.envs[i // self.n_agents].action_masks()
+                out.append(np.asarray(masks[self.agents[i % self.n_agents]]))
+            return out
         return [getattr(self.envs[k], method_name)(*method_args, **method_kwargs) for k in self._env_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:

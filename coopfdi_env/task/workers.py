@@ -1,12 +1,13 @@
 """A batch of teams split over worker processes, each stepping its share as one batch.
 
 ``WorkerBatch(factory, num_envs, workers)``: ``factory(m)`` builds a batch of m teams (a
-``BatchedTaskEnv``, ``BatchedTeamOptions``, ``agents.residual.BatchedResidual`` or the core's
+``BatchedTaskEnv``, ``BatchedTeamOptions`` or the core's
 ``batched_env``; it must be picklable: a module-level function or a ``functools.partial`` of one).
 The E teams are cut into ``workers`` consecutive shares (``numpy.array_split``); worker w builds
 its batch and steps it in its own process. The object has the batch interface that
 ``BatchedSB3VecEnv`` drives (``num_envs``, ``n_robots``, ``agents``, the per-robot spaces,
-``reset(seed, options)``, ``step(actions)``, ``records(k)``), and team k is the same team as in one
+``reset(seed, options)``, ``step(actions)``, ``records(k)``; ``action_masks()`` and the seed
+generators' ``seed_states()``/``set_seed_states()`` of batches that have them), and team k is the same team as in one
 batch of E: ``reset(seed=s)`` gives it seed ``s + k`` whichever worker holds it, so the episodes,
 and a training run over them, do not depend on the number of workers.
 
@@ -60,6 +61,12 @@ def _worker(remote, parent, factory: Callable, count: int, owner_pid: int) -> No
                 out = batch.step(args)
             elif cmd == "records":
                 out = batch.records(args)
+            elif cmd == "action_masks":
+                out = batch.action_masks()
+            elif cmd == "seed_states":
+                out = batch.seed_states()
+            elif cmd == "set_seed_states":
+                out = batch.set_seed_states(args)
             else:
                 raise ValueError(f"unknown command {cmd!r}")
             remote.send(("ok", out))
@@ -145,6 +152,25 @@ class WorkerBatch:
         elif not np.all(np.isfinite(a)):
             raise ValueError("actions: expected finite numbers, got NaN or inf")
         return a
+
+    def action_masks(self) -> np.ndarray:
+        """The batch's action masks (a batch of the option layer: ``BatchedTeamOptions.action_masks``)."""
+        for remote in self._remotes:
+            remote.send(("action_masks", None))
+        return np.concatenate(self._gather())
+
+    def seed_states(self) -> list[dict]:
+        """Each team's generator of the next episodes' seeds (``BatchedTaskEnv.seed_states``)."""
+        for remote in self._remotes:
+            remote.send(("seed_states", None))
+        return [state for part in self._gather() for state in part]
+
+    def set_seed_states(self, states) -> None:
+        if len(states) != self.num_envs:
+            raise ValueError(f"states: expected one per team ({self.num_envs}), got {len(states)}")
+        for remote, share in zip(self._remotes, self.shares):
+            remote.send(("set_seed_states", [states[k] for k in share]))
+        self._gather()
 
     def records(self, k: int):
         if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 0 <= k < self.num_envs:

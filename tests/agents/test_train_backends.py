@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from stable_baselines3 import PPO
 
+from agents.ppo.policy import OptionPPOPolicy
 from coopfdi_env.cli.commands import main as coopfdi_main
 
 
@@ -11,7 +11,7 @@ def _params(out, section, timesteps, n_envs, *extra):
     argv = ["train", "--algo", "ppo", "--section", section, "--timesteps", str(timesteps), "--seed", "5"]
     argv += ["--out", str(out), "--n-envs", str(n_envs), "--checkpoint-every", "0", "--no-progress-bar", *extra]
     assert coopfdi_main(argv) == 0
-    model = PPO.load(out / "model.zip", device="cpu")
+    model = OptionPPOPolicy(out).model  # PPO or MaskablePPO, as trained
     return {k: v.detach().numpy().copy() for k, v in model.policy.state_dict().items()}
 
 
@@ -24,7 +24,7 @@ def _same(a, b):
     [
         ("coopfdi_options", 720, 2, (["--backend", "scalar"], ["--workers", "2"])),  # 2 rollouts, an episode end
         ("coopfdi_options_central", 360, 2, (["--backend", "scalar"],)),
-        ("coopfdi_task", 3072, 1, (["--backend", "scalar"],)),  # the residual over scripted-huddle, 3 episode ends
+        ("coopfdi_options_masked", 720, 2, (["--backend", "scalar"], ["--workers", "2"])),  # MaskablePPO, masks
     ],
 )
 def test_the_batched_backend_trains_the_scalar_model(tmp_path, section, timesteps, n_envs, variants):

@@ -96,29 +96,16 @@ def test_the_shipped_baseline_is_small_and_complete():
     import yaml
 
     from agents.ppo import PPOPolicy, load_hyperparams
+    from agents.ppo.policy import OptionPPOPolicy
 
     folder = rl_cli.BASELINE_DIR
     assert (folder / "model.zip").stat().st_size < 5 * 2**20
     assert (folder / "config.yml").is_file() and (folder / "learning_curve.png").is_file()
     config = yaml.safe_load((folder / "config.yml").read_text())
-    assert config["hyperparams"] == load_hyperparams(section=config["section"])  # the YAML still holds its settings
-    base = config["hyperparams"]["residual"]["base"]
-    assert PPOPolicy(folder).base.name == base  # evaluation runs the base it was trained over
-
-
-def test_the_shipped_option_model_is_small_and_complete():
-    import yaml
-
-    from agents.ppo import PPOPolicy, load_hyperparams
-    from agents.ppo.policy import OptionPPOPolicy
-
-    folder = rl_cli.SHIPPED["ppo-options"]
-    assert (folder / "model.zip").stat().st_size < 5 * 2**20
-    assert (folder / "config.yml").is_file() and (folder / "learning_curve.png").is_file()
-    config = yaml.safe_load((folder / "config.yml").read_text())
     assert config["section"] == "coopfdi_options"
     assert config["hyperparams"] == load_hyperparams(section=config["section"])  # the YAML still holds its settings
-    assert isinstance(PPOPolicy.load(folder), OptionPPOPolicy)
+    policy = PPOPolicy.load(folder)
+    assert isinstance(policy, OptionPPOPolicy) and policy.masked == bool(config["hyperparams"].get("maskable"))
 
 
 @pytest.mark.parametrize(
@@ -138,7 +125,7 @@ def test_evaluation_is_deterministic_per_seed(policy, tmp_path):
     assert len(runs[0]["records"][0]) == 3 and runs[0]["seeds"] == [7, 7]
 
 
-@pytest.mark.parametrize("policy", ["random", "scripted-huddle", "ppo-baseline", "oracle", "ppo-options"])
+@pytest.mark.parametrize("policy", ["random", "scripted-huddle", "ppo-baseline", "oracle"])
 def test_workers_give_the_same_records_as_one_process(policy):
     serial = rl_cli.evaluate(policy, 3, 100000)
     pooled = rl_cli.evaluate(policy, 3, 100000, workers=2)
@@ -151,7 +138,7 @@ def test_workers_give_the_same_records_as_one_process(policy):
         (["evaluate", "--policy", "random", "--workers", "0"], "--workers: expected an int >= 1"),
         (
             ["evaluate", "--policy", "nope"],
-            "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, options-random, oracle, ppo-baseline, ppo-options",
+            "--policy: expected one of random, scripted, scripted-investigate, scripted-huddle, options-random, oracle, ppo-baseline",
         ),
         (["evaluate", "--policy", "random", "--episodes", "0"], "--episodes: expected an int >= 1"),
         (["evaluate", "--policy", "random", "--seed", "-1"], "--seed: expected an int in"),
@@ -173,7 +160,7 @@ def test_bad_arguments(argv, match, capsys):
 
 def test_bad_hyperparams_file_is_a_clear_error(tmp_path, capsys):
     bad = tmp_path / "h.yml"
-    bad.write_text("coopfdi_task:\n  n_stepz: 10\n")
+    bad.write_text("coopfdi_options:\n  n_stepz: 10\n")
     code = coopfdi_main(["train", "--timesteps", "10", "--out", str(tmp_path / "r"), "--hyperparams", str(bad)])
     assert code == 2
     assert "unknown key(s) ['n_stepz']" in capsys.readouterr().err
@@ -280,3 +267,21 @@ def test_warm_start_with_a_dagger_round_on_stacked_observations():
     assert math.isfinite(figures["actor_mse"]) and math.isfinite(figures["value_mse"])
     # the DAgger half carries probe labels only: its wheel components weigh nothing
     assert (w[60:, :2] == 0).all() and (w[:60, :2] == 1).all() and (w[60:, 2] > 0).all()
+
+
+def test_evaluate_writes_each_episode_as_a_video_and_the_same_records(tmp_path):
+    """``--video DIR``: one video per episode, a frame per control step and the reset's, with the
+    diagnosis panel; the records are those of the run without video."""
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("imageio_ffmpeg")
+    plain, filmed = tmp_path / "plain.json", tmp_path / "filmed.json"
+    base = ["evaluate", "--policy", "oracle", "--episodes", "1", "--seed", "300002"]
+    assert coopfdi_main([*base, "--json", str(plain)]) == 0
+    assert coopfdi_main([*base, "--json", str(filmed), "--video", str(tmp_path / "vid")]) == 0
+    assert json.loads(plain.read_text())["records"] == json.loads(filmed.read_text())["records"]
+    videos = sorted((tmp_path / "vid").iterdir())
+    assert [v.name for v in videos] == ["oracle-300002.mp4"]
+    reader = imageio.get_reader(videos[0])
+    frame = reader.get_data(0)
+    assert reader.count_frames() == 301 and frame.shape[1] > frame.shape[0]  # the arena and the panel beside it
+    reader.close()

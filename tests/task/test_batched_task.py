@@ -1,15 +1,14 @@
-"""The task, its option layer and the residual on the batched simulator: team k is the scalar env of seed s + k."""
+"""The task and its option layer on the batched simulator: team k is the scalar env of seed s + k."""
 
 import numpy as np
 import pytest
 
 from agents.ppo.vec import training_batch
-from agents.residual import BatchedResidual, ScriptedResidual
 from agents.scripted import make_scripted
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
 from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
-from coopfdi_env.task.options import OptionParams, TeamOptions
+from coopfdi_env.task.options import OptionParams, TeamOptions, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 
 AGENTS = ("robot_0", "robot_1", "robot_2")
@@ -91,28 +90,8 @@ def test_the_batched_option_layer_is_the_scalar_one():
     assert ends == 2 * E
 
 
-def test_the_batched_residual_is_the_scalar_one():
-    E = 2
-    batch = BatchedResidual(BatchedTaskEnv(E, max_cycles=60), "scripted-huddle")
-    scalar = [ScriptedResidual(make_task_parallel_env(max_cycles=60), "scripted-huddle") for _ in range(E)]
-    obs, _ = batch.reset(seed=3)
-    for k, env in enumerate(scalar):
-        assert np.array_equal(obs[k], _rows(env.reset(seed=3 + k)[0]))
-    rng = np.random.default_rng(2)
-    for t in range(130):
-        res = rng.normal(0.0, 0.3, (E, 3, 3)).astype(np.float32)
-        obs, rewards, terms, truncs, infos = batch.step(res)
-        for k, env in enumerate(scalar):
-            o, r, te, tr, _ = env.step(dict(zip(AGENTS, res[k])))
-            assert np.array_equal(rewards[k], [r[a] for a in AGENTS])
-            if tr["robot_0"]:
-                assert np.array_equal(infos["final_obs"][k], _rows(o))
-                o, _ = env.reset()
-            assert np.array_equal(obs[k], _rows(o)), (t, k)
-
-
 def _option_batch(m):
-    return training_batch(m, {"decision_steps": 10}, None, {"max_cycles": 50})
+    return training_batch(m, {"decision_steps": 10}, {"max_cycles": 50})
 
 
 def test_worker_processes_give_the_one_batch_and_survive_bad_input():
@@ -135,11 +114,18 @@ def test_worker_processes_give_the_one_batch_and_survive_bad_input():
             ra, rb = one.step(c), split.step(c)
             for x, y in zip(ra[:4], rb[:4]):
                 assert np.array_equal(x, y), t
+            assert np.array_equal(one.action_masks(), split.action_masks())
+            assert one.seed_states() == split.seed_states()
             assert ("final_obs" in ra[4]) == ("final_obs" in rb[4])
             if "final_obs" in ra[4]:
                 assert np.array_equal(ra[4]["final_obs"], rb[4]["final_obs"])
                 assert ra[4]["final_records"] == rb[4]["final_records"]
         assert split.records(2) == one.records(2)
+        states = split.seed_states()
+        split.set_seed_states(states[::-1])  # each worker takes its share's states
+        assert split.seed_states() == states[::-1]
+        with pytest.raises(ValueError, match="one per team"):
+            split.set_seed_states(states[:2])
     finally:
         split.close()
 
@@ -164,7 +150,7 @@ def test_the_sb3_adapter_over_the_option_batch():
     venv = BatchedSB3VecEnv(BatchedTeamOptions(2, max_cycles=20))
     venv.seed(4)
     obs = venv.reset()
-    assert obs.shape == (6, 58) and venv.reset_infos[3] == {"episode_seed": 5}
+    assert obs.shape == (6, option_obs_layout(3)["all"].stop) and venv.reset_infos[3] == {"episode_seed": 5}
     assert venv.observation_space.contains(obs[0])
     ends = 0
     for _ in range(8):  # 4 decisions an episode
@@ -178,9 +164,9 @@ def test_the_sb3_adapter_over_the_option_batch():
     assert all(venv.observation_space.contains(o) for o in obs)
 
 
-def test_bad_task_and_residual_actions_raise_and_change_nothing():
-    a = BatchedResidual(BatchedTaskEnv(2, plant="kinematic", max_cycles=30), "scripted")
-    b = BatchedResidual(BatchedTaskEnv(2, plant="kinematic", max_cycles=30), "scripted")
+def test_bad_task_actions_raise_and_change_nothing():
+    a = BatchedTaskEnv(2, plant="kinematic", max_cycles=30)
+    b = BatchedTaskEnv(2, plant="kinematic", max_cycles=30)
     a.reset(seed=8)
     b.reset(seed=8)
     good = np.zeros((2, 3, 3), np.float32)
@@ -188,11 +174,11 @@ def test_bad_task_and_residual_actions_raise_and_change_nothing():
     nan[1, 2, 0] = np.nan
     with pytest.raises(ValueError, match="finite"):
         a.step(nan)
-    with pytest.raises(ValueError, match="residuals"):
+    with pytest.raises(ValueError, match="actions"):
         a.step(good[:1])
     with pytest.raises(ValueError, match="actions"):
-        a.task.step(np.zeros((2, 3, 2), np.float32))  # the task takes (wheels, probe request)
+        a.step(np.zeros((2, 3, 2), np.float32))  # the task takes (wheels, probe request)
     for x, y in zip(a.step(good)[:4], b.step(good)[:4]):
         assert np.array_equal(x, y)
     with pytest.raises(ValueError, match="seed"):
-        a.task.reset(seed="7")
+        a.reset(seed="7")

@@ -126,14 +126,16 @@ def test_bad_gym_action_is_refused():
     env.step(np.array([1, 1, 1]))
 
 
-def test_probe_option_starts_the_probe():
+def test_probe_option_investigates_then_probes():
+    """``probe`` on a healthy robot drives straight and asks for nothing; on a slipping one it asks
+    once layer 1 alarms on a clear leader, and the probe confirms the slip."""
     env = TeamOptions()
     lay = option_obs_layout(3)
-    obs, _ = env.reset(seed=8, options={"faults": []})
-    obs, *_ = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
-    probe = obs["robot_0"][lay["probe"]]
-    assert probe[1] == 1.0 or probe[2] == 1.0  # running, or already ended as a collision (virtual bumper)
-    assert env.records[0].probes == 1 and env.records[1].probes == 0
+    env.reset(seed=8, options={"faults": [{"agent": "robot_1", "fault": "right_wheel_slip", "onset_s": 0.5}]})
+    for _ in range(6):
+        obs, *_ = env.step({"robot_0": PROBE, "robot_1": PROBE, "robot_2": 0})
+    assert env.records[0].probes == 0 and obs["robot_0"][lay["probe"]][0] == 1.0  # healthy: idle, never asked
+    assert env.records[1].probes == 1 and env.records[1].isolated == "right_wheel_slip"
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -208,3 +210,57 @@ def test_a_pair_that_keeps_meeting_tests_again():
         env.step(meet)
     pair = [r.meetings for r in env.records]
     assert pair[0] >= 4 and pair[1] >= 4 and pair[2] == 0, pair
+
+
+def test_action_masks_follow_the_alarm_and_the_probe():
+    """``probe`` is allowed only with an alarm on a fault the probe tests; while a probe runs, only
+    ``probe``; the masks reach the infos, the Gym env and both VecEnvs alike; the peers' options
+    show in the observation, one-hot and in bounds."""
+    from coopfdi_env.task.batched import BatchedTeamOptions
+    from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
+    from coopfdi_env.task.options import EXCITE, GymTeamOptions
+
+    env = TeamOptions()
+    lay, tl = option_obs_layout(3), env.driver.task_layout
+    fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.0}]
+    obs, infos = env.reset(seed=5, options={"faults": fault})
+    masks = env.action_masks()
+    assert not any(masks[a][PROBE] for a in env.agents)  # no alarm yet
+    assert all(masks[a].dtype == np.int8 and np.array_equal(infos[a]["action_mask"], masks[a]) for a in env.agents)
+    # robots 1 and 2 meet each other (robot 1's peer 1 is robot 2, robot 2's peer 2 is robot 1), robot 0 excites
+    obs, _, _, _, infos = env.step({"robot_0": EXCITE, "robot_1": MEET + 0, "robot_2": MEET + 1})
+    po = lay["peer_options"]
+    assert np.array_equal(obs["robot_0"][po].reshape(2, 4), [[0, 1, 0, 0], [0, 1, 0, 0]])
+    assert np.array_equal(obs["robot_1"][po].reshape(2, 4), [[1, 0, 0, 0], [0, 0, 1, 0]])
+    alarmed = False
+    for _ in range(20):  # robot 0 excites its stuck wheel until layer 1 alarms
+        p = env.driver.obs[0][tl["probabilities"]]
+        alarm = p[0] < 0.01 and int(np.argmax(p[1:])) + 1 <= 5
+        assert infos["robot_0"]["action_mask"][PROBE] == alarm
+        if alarm:
+            alarmed = True
+            break
+        obs, _, _, _, infos = env.step({"robot_0": EXCITE, "robot_1": 0, "robot_2": 0})
+    assert alarmed
+    obs, _, _, _, infos = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
+    if env.driver.obs[0][tl["probe"]][1] > 0.5:  # still running: probe alone
+        assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]
+    space = TeamOptions.decision_space(3)
+    assert all(space.contains(o) for o in obs.values())
+
+    gym_env = GymTeamOptions()
+    gym_env.reset(seed=5, options={"faults": fault})
+    assert gym_env.action_masks().shape == (3 * len(OPTIONS),)
+    batch = BatchedSB3VecEnv(BatchedTeamOptions(2))
+    batch.seed(9)
+    batch.reset()
+    venv = ParallelVecEnv([TeamOptions, TeamOptions])
+    venv.seed(9)
+    venv.reset()
+    for _ in range(12):
+        assert np.array_equal(np.stack(batch.env_method("action_masks")), np.stack(venv.env_method("action_masks")))
+        choice = np.full(6, PROBE if _ % 2 else EXCITE)
+        batch.step(choice)
+        venv.step(choice)
+    with pytest.raises(AttributeError, match="action_masks"):
+        batch.env_method("render")
