@@ -1,6 +1,6 @@
 # PPO for the active-diagnosis task (coopfdi_env.task), one policy shared by the three robots.
-# Read by agents/ppo.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
-# What was tried, and measured, is in the README.
+# Read by agents/ppo/train.py (`coopfdi train --algo ppo [--section NAME]`); the section used is saved beside each model.
+# What was tried, and measured, is in docs/options.md and docs/rl_baseline.md.
 
 # Behaviour cloning of the scripted policy, then PPO with the cloning loss kept (a policy acting from
 # observations alone); the former baseline:
@@ -34,14 +34,14 @@ coopfdi_task_clone:
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 
-# PPO from scratch on the option layer (coopfdi_env.task.options, issue 19): every 1 s each robot
-# chooses one of 7 closed-loop behaviours; no residual, no cloning, no scripted policy at run time.
-# Chosen on validation seeds (docs/options.md): 1 s decisions (0.5 s learned no meetings in 480k
-# decisions), the task's meeting shaping on for training (+1 per completed meeting with a new partner),
-# 540000 decisions (seed 0 on validation: 81.3 % at 270k, 84.3 % at 540k, 83.3 % at 720k).
-#   coopfdi train --algo ppo --section coopfdi_options --timesteps 540000 --seed 0 --out runs/ppo-options
-# (540000 decisions = 375 rollouts of 1440; about 30 s of the task per 30 decisions; shipped until 2026-12-18: 270000.)
-coopfdi_options:
+# The shipped baseline (agents/baselines/ppo-baseline, the default section): PPO from scratch on the
+# option layer (coopfdi_env.task.options): every 1 s each robot chooses one of 7 closed-loop behaviours;
+# no residual, no cloning, no scripted policy at run time. Chosen on validation seeds (docs/options.md):
+# 1 s decisions (0.5 s learned no meetings in 480k decisions), the task's meeting shaping on for
+# training (+1 per completed meeting with a new partner), 540000 decisions, no action masks.
+#   coopfdi train --algo ppo --timesteps 540000 --seed 0 --out runs/ppo-baseline
+# (540000 decisions = 375 rollouts of 1440; about 30 s of the task per 30 decisions.)
+coopfdi_options: &options
   n_envs: 8                 # parallel team envs: 8 x 3 robots = 24 sub-envs (one policy shared by the robots)
   policy: MlpPolicy
   n_steps: 60               # decisions per sub-env and rollout (2 episodes): 24 x 60 = 1440 samples
@@ -85,46 +85,18 @@ coopfdi_options_central:
   env_kwargs:
     rewards: {meeting: 1.0}
 
-# Issue 33 candidates (validation seeds; docs/rl_baseline.md): the same with the option layer's action masks
-# (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks).
+# Ablations measured on validation seeds (docs/options.md, "ppo-baseline"), not adopted: the same with the
+# option layer's action masks (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks),
+# with a wrong isolation costing 20 in training (the task scores 5), and both.
 coopfdi_options_masked:
-  n_envs: 8
-  policy: MlpPolicy
-  n_steps: 60
-  batch_size: 360
-  n_epochs: 10
-  learning_rate: 3.0e-4
-  gamma: 0.96
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.01
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  policy_kwargs:
-    net_arch: [128, 128]
-    activation_fn: tanh
-  options: {decision_steps: 10}
+  <<: *options
   maskable: true
-  env_kwargs:
-    rewards: {meeting: 1.0}
-
-# The same as coopfdi_options with a wrong isolation costing 20 in training (the task scores 5).
 coopfdi_options_wrong20:
-  n_envs: 8
-  policy: MlpPolicy
-  n_steps: 60
-  batch_size: 360
-  n_epochs: 10
-  learning_rate: 3.0e-4
-  gamma: 0.96
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.01
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  policy_kwargs:
-    net_arch: [128, 128]
-    activation_fn: tanh
-  options: {decision_steps: 10}
+  <<: *options
+  env_kwargs:
+    rewards: {meeting: 1.0, wrong_isolation: -20.0}
+coopfdi_options_masked_wrong20:
+  <<: *options
+  maskable: true
   env_kwargs:
     rewards: {meeting: 1.0, wrong_isolation: -20.0}

@@ -154,6 +154,8 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
         args.run_name = yaml.safe_load((out / "config.yml").read_text())["args"]["run_name"]
         if args.backend != "batched":
             raise ValueError("--resume: runs on the batched backend only (the scalar envs keep no snapshot)")
+        if warm.get("episodes"):
+            raise ValueError("--resume: not for a section with a warm start (warm_start.episodes); train it again")
 
     venv = make_vec_env(
         n_envs,
@@ -170,7 +172,10 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
         team = venv.venv  # the VecTeamObs inside VecMonitor
         pk["local_dim"] = team.observation_space.shape[0] // team.n
     formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
-    logger = configure(str(out / "tensorboard" / args.run_name) if "tensorboard" in formats else str(out), formats)
+    log_dir = out / "tensorboard" / args.run_name if "tensorboard" in formats else out
+    earlier = log_dir / "progress.csv"
+    earlier = earlier.read_text() if resume_from is not None and earlier.is_file() else None  # SB3 rewrites it
+    logger = configure(str(log_dir), formats)
     if maskable:  # sb3-contrib's MaskablePPO: the option layer's action masks (OptionDriver.action_masks)
         from sb3_contrib import MaskablePPO
 
@@ -185,6 +190,7 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
         model.masked = True  # saved in model.zip: OptionPPOPolicy loads it as MaskablePPO and passes the masks
     model.set_logger(logger)
     resumed = None if resume_from is None else load_resume_point(model, resume_from)
+    point_steps = model.num_timesteps
     first_seeds = FirstSeeds(None if resumed is None else resumed["first_episode_seeds"])
     callbacks = [first_seeds]
     before = 0.0 if resumed is None else resumed["wall_time_s"]  # the killed run's training time
@@ -235,6 +241,9 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
     wall = before + time.perf_counter() - start
     model.save(out / "model.zip")
     venv.close()
+    logger.close()
+    if earlier is not None:  # the killed run's rows up to the resume point, then the resumed run's
+        _join_progress(log_dir / "progress.csv", earlier, point_steps)
     csv = out / "progress.csv"
     if not csv.exists():  # with tensorboard on, the csv sits in the run's log folder
         found = sorted((out / "tensorboard").glob("*/progress.csv"))
@@ -260,6 +269,28 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
     )
     plot_learning_curve(csv, out / "learning_curve.png", unit)
     return out
+
+
+def _join_progress(csv: Path, earlier: str, steps: int) -> None:
+    """``csv`` (SB3's progress.csv of a resumed run) preceded by the killed run's rows ``earlier`` up to
+    ``steps`` timesteps (its later rows were trained again). Joined by column name: SB3 orders the
+    columns as a set, so two processes may write them in different orders."""
+    import csv as csvlib
+    import io
+
+    old = csvlib.DictReader(io.StringIO(earlier))
+    new = csvlib.DictReader(io.StringIO(csv.read_text()))
+    old_rows, new_rows = list(old), list(new)
+    key = "time/total_timesteps"
+    if not new.fieldnames or key not in (old.fieldnames or []):
+        return
+    fields = list(new.fieldnames) + [f for f in old.fieldnames if f not in new.fieldnames]
+    kept = [r for r in old_rows if r.get(key) and float(r[key]) <= steps]
+    out = io.StringIO()
+    writer = csvlib.DictWriter(out, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(kept + new_rows)
+    csv.write_text(out.getvalue())
 
 
 def plot_learning_curve(csv: Path, png: Path, unit: str = "robot-steps") -> bool:

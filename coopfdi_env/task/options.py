@@ -52,14 +52,13 @@ team's messages).
 
 Action masks (:meth:`OptionDriver.action_masks`, ``(n, n_options)`` int8, 1: may be chosen, the
 dtype of Gymnasium's ``sample(mask=...)`` and PettingZoo's ``action_mask``),
-for ``MaskablePPO`` (sb3-contrib) and any masked policy: while a probe runs, ``probe`` alone (any
-other option's wheel commands would spoil the reversal test, and layer 1 would confirm the wrong
-wheel); otherwise ``probe`` only with none confirmed and once it would ask for the probe at once
+for ``MaskablePPO`` (sb3-contrib) and any masked policy: while a probe runs, ``probe`` alone (it
+drives straight ahead through the reversal test); otherwise ``probe`` only with none confirmed and once it would ask for the probe at once
 (:meth:`OptionDriver.alarmed`), and every other option. The envs give the masks as
 ``action_masks()`` and in each robot's info (``"action_mask"``).
 
 Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) over the task's
-parallel env; ``coopfdi_env/TeamOptions-v0`` (:class:`GymTeamOptions`, one centralised controller,
+parallel env; ``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
 ``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed). For one
 policy shared by the robots in SB3, ``coopfdi_env.task.vec.ParallelVecEnv`` over
 :class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
@@ -70,21 +69,36 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from coopfdi_env._checks import positive_fields
-from coopfdi_env.control.huddle import HuddlePolicy
-from coopfdi_env.control.steering import one_wheel
+from .driver import (
+    EXCITE,
+    EXPLORE,
+    HOLD,
+    MEET,
+    OPTIONS,
+    PROBE,
+    ROCK,
+    OptionDriver,
+    OptionParams,
+    option_names,
+    option_obs_layout,
+)
+from .env import make_task_parallel_env
 
-from .env import MAX_CYCLES, capability, make_task_parallel_env, obs_layout, slices_of
-
-__all__ = [
+__all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this module's API
     "OPTIONS",
+    "HOLD",
+    "EXPLORE",
+    "EXCITE",
+    "ROCK",
+    "PROBE",
+    "MEET",
+    "option_names",
     "OptionParams",
     "OptionDriver",
     "OptionPolicy",
@@ -97,301 +111,8 @@ __all__ = [
     "OPTIONS_ID",
 ]
 
-OPTIONS_ID = "coopfdi_env/TeamOptions-v0"
-HOLD, EXPLORE, EXCITE, ROCK, PROBE = range(5)  # then MEET + k - 1 for peer k = 1 .. n - 1
-MEET = 5
-STATUS_SUSPECT = 2  # index in a status one-hot (unknown, ok, suspect, faulty)
 
-
-def option_names(n_robots: int = 3) -> tuple[str, ...]:
-    """The options of a robot in a team of ``n_robots``: the five behaviours, then ``meet_k`` per peer."""
-    return ("hold", "explore", "excite", "rock", "probe") + tuple(f"meet_{k}" for k in range(1, n_robots))
-
-
-OPTIONS = option_names(3)
-
-
-@dataclass(frozen=True)
-class OptionParams:
-    """The option layer's settings (steps are control steps of 0.1 s)."""
-
-    decision_steps: int = 5
-    """Control steps per decision."""
-    excite_speed: float = 1.0
-    """Wheel command of ``excite`` (the scripted policy's investigation speed)."""
-    clear_m: float = 0.6
-    """``excite`` drives back instead of ahead when the sonar reads less than this."""
-    probe_speed: float = 0.5
-    """Wheel command ahead while a probe runs (the scripted policy's)."""
-    alarm_p: float = 0.01
-    """``probe`` asks for the probe (none running or confirmed) once P(H0) has been below this
-    (layer 1's detection threshold P_DT) for ``alarm_steps`` control steps in a row, with a fault
-    the probe tests (H1..H5) the most probable, at least ``lead_p`` (:meth:`OptionDriver.alarmed`);
-    the action mask allows ``probe`` then only."""
-    alarm_steps: int = 3
-    """See ``alarm_p`` (the scripted policy's probe rule counts the same three steps)."""
-    lead_p: float = 0.9
-    """``probe`` asks for the probe only once the most probable fault has at least this probability."""
-
-    def __post_init__(self) -> None:
-        positive_fields(self)
-        for name in ("excite_speed", "probe_speed"):
-            if getattr(self, name) > 1:
-                raise ValueError(f"OptionParams.{name}: expected a wheel command <= 1, got {getattr(self, name)!r}")
-        for name in ("alarm_p", "lead_p"):
-            if getattr(self, name) >= 1:
-                raise ValueError(f"OptionParams.{name}: expected a probability < 1, got {getattr(self, name)!r}")
-
-
-def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
-    """Where each part of a robot's decision-level observation lies (see the module docstring)."""
-    if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 2:
-        raise ValueError(f"n_robots: expected an int >= 2 (a team), got {n_robots!r}")
-    n, peers = int(n_robots), int(n_robots) - 1
-    pairs = n * (n - 1) // 2
-    sizes = [
-        ("log_p", 8),
-        ("probe", 4),
-        ("statuses", 8 * n),
-        ("since_met", pairs),
-        ("met_since_suspect", pairs),
-        ("peers", 2 * peers),
-        ("time_left", 1),
-        ("agent", n),
-        ("option", 5 + peers),
-        ("option_age", 1),
-        ("peer_options", 4 * peers),
-        ("capability", 3 * n),
-        ("sizing", n),
-        ("located", 2 * peers),
-    ]
-    return slices_of(sizes)
-
-
-class OptionDriver:
-    """A team's options, step by step: ``observe(task_obs)``, ``features()``, ``choose(c)``, ``actions()``.
-
-    ``observe`` takes the task's observation dict of each control step (after ``reset`` and after
-    every ``step``), ``features`` gives the decision-level observations ``(n, d)`` from the last
-    one, ``choose`` sets each robot's option (ints in ``range(len(options))``), ``actions`` gives the
-    task's action dict for the last observation. Deterministic given ``reset(seed)``.
-    """
-
-    def __init__(
-        self,
-        n_agents: int = 3,
-        params: OptionParams | None = None,
-        *,
-        memory_steps: int = 300,
-        max_cycles: int = MAX_CYCLES,
-        camera_range_m: float = 3.0,
-        seed: int = 0,
-    ):
-        params = OptionParams() if params is None else params
-        if not isinstance(params, OptionParams):
-            raise TypeError(f"params: expected an OptionParams or None, got {type(params).__name__}")
-        self.p, self.n = params, int(n_agents)
-        self.names = option_names(self.n)
-        self.layout, self.task_layout = option_obs_layout(self.n), obs_layout(self.n)
-        self.memory_steps, self.max_cycles, self.camera_range_m = int(memory_steps), int(max_cycles), camera_range_m
-        self.motion = HuddlePolicy(self.n, seed=seed)  # approach, face, rock; its WanderPolicy explores
-        # the pairs in each robot's relative order: (self, peer 1), (self, peer 2), ..., (peer 1, peer 2), ...
-        n = self.n
-        rel = [[(i + k) % n for k in range(n)] for i in range(n)]
-        self.peer_order = [r[1:] for r in rel]
-        self.pair_rows = [[(r[a], r[b]) for a in range(n) for b in range(a + 1, n)] for r in rel]
-        self.reset(seed)
-
-    def reset(self, seed: int | None = None) -> None:
-        """A new episode (every robot on ``hold``); an int ``seed`` restarts the generators."""
-        self.motion.reset(seed)
-        n = self.n
-        self.option = np.full(n, HOLD, dtype=np.int64)
-        self.age = np.zeros(n, dtype=np.int64)
-        self.step = -1  # control steps observed so far, minus one
-        self.met_step = np.full((n, n), -(10**9), dtype=np.int64)  # last completed meeting of each pair
-        self.suspect_step = -(10**9)  # the latest step a status turned suspect
-        self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
-        self.low_steps = [0] * n  # per robot: control steps in a row with P(H0) below alarm_p
-        self.obs: list[np.ndarray] | None = None
-        self._sent: np.ndarray | None = None  # the last action rows, for the team's odometry
-
-    # ---------------------------------------------------------------- per control step
-    def observe(self, observations: Mapping[str, np.ndarray]) -> None:
-        """Take the task observations of a control step (all robots)."""
-        if len(observations) != self.n:
-            raise ValueError(f"observations: expected one for each of the {self.n} robots, got {len(observations)}")
-        self.observe_rows(np.stack([observations[a] for a in sorted(observations)]))
-
-    def observe_rows(self, rows: np.ndarray) -> None:
-        """:meth:`observe` from the observations as rows ``(n, 43)``, robot i in row i."""
-        lay = self.task_layout
-        rows = np.asarray(rows, dtype=np.float64)
-        self.obs = list(rows)
-        self.step += 1
-        # the per-robot logic reads Python numbers: single entries of an array cost more
-        values = rows.tolist()
-        status = lay["coop_status"].start
-        suspects = tuple(r[status + 4 * s + STATUS_SUSPECT] > 0.5 for r in values for s in (0, 1))
-        if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect
-            self.suspect_step = self.step
-        self.suspects = suspects
-        self._core = [r[lay["core"]] for r in values]
-        self._capability = [capability(r, lay) for r in values]
-        self.motion.observe_team(self._core, self._capability, self._sent)
-        since = lay["since_met"]
-        for i, r in enumerate(values):
-            for k, v in enumerate(r[since]):
-                if v == 0.0:  # a meeting of i and its peer k completed now
-                    j = self.peer_order[i][k]
-                    self.met_step[i, j] = self.met_step[j, i] = self.step
-                    self.motion.completed(i, j, self._core[i])
-        self._probe = [[v > 0.5 for v in r[lay["probe"]]] for r in values]
-        self._probabilities = [r[lay["probabilities"]] for r in values]
-        self.low_steps = [k + 1 if p[0] < self.p.alarm_p else 0 for k, p in zip(self.low_steps, self._probabilities)]
-        self.peers = [self.motion.observe(i, core) for i, core in enumerate(self._core)]
-
-    def features(self) -> np.ndarray:
-        """The decision-level observations ``(n, d)`` float32 of the last observed step."""
-        if self.obs is None:
-            raise RuntimeError("features() before observe(): reset the env first")
-        lay, tl, n = self.layout, self.task_layout, self.n
-        motion = self.motion
-        located_steps = motion.p.located_steps
-        out = np.zeros((n, lay["all"].stop), dtype=np.float32)
-        status = [o[tl["coop_status"]] for o in self.obs]
-        any_suspect = any(self.suspects)
-        for i, o in enumerate(self.obs):
-            row = out[i]
-            p = o[tl["probabilities"]]
-            row[lay["log_p"]] = np.maximum(np.log10(np.maximum(p, 1e-300)) / 10.0, -1.0)
-            row[lay["probe"]] = o[tl["probe"]]
-            row[lay["statuses"]] = np.concatenate([status[j] for j in [i, *self.peer_order[i]]])
-            pairs = self.pair_rows[i]
-            since = [(self.step - self.met_step[a, b]) / self.memory_steps for a, b in pairs]
-            row[lay["since_met"]] = np.clip(since, 0.0, 1.0)
-            row[lay["met_since_suspect"]] = [
-                1.0 if any_suspect and self.met_step[a, b] >= self.suspect_step else 0.0 for a, b in pairs
-            ]
-            core = o[tl["core"]]
-            seen = [(core[5 + 3 * k] > 0.5, core[7 + 3 * k]) for k in range(n - 1)]
-            row[lay["peers"]] = np.ravel(
-                [(1.0, min(1.0, r / self.camera_range_m)) if s else (0.0, 0.0) for s, r in seen]
-            )
-            row[lay["time_left"]] = max(0.0, 1.0 - self.step / self.max_cycles)
-            row[lay["agent"].start + i] = 1.0
-            row[lay["option"].start + int(self.option[i])] = 1.0
-            row[lay["option_age"]] = min(1.0, self.age[i] / self.memory_steps)
-            order = [i, *self.peer_order[i]]
-            po = lay["peer_options"].start
-            for k, j in enumerate(self.peer_order[i]):
-                row[po + 4 * k + self._relation(j, i)] = 1.0
-            cap = lay["capability"].start
-            for k, j in enumerate(order):
-                c = self._capability[j]
-                row[cap + 3 * k : cap + 3 * k + 3] = (c.sonar, c.drives, c.turns)
-            row[lay["sizing"]] = [1.0 if motion.sizing_left[j] > 0 else 0.0 for j in order]
-            loc = lay["located"].start
-            for k, j in enumerate(self.peer_order[i]):
-                where = motion.picture.locate(i, j, located_steps)
-                if where is None:
-                    row[loc + 2 * k : loc + 2 * k + 2] = (0.0, 1.0)
-                else:
-                    row[loc + 2 * k : loc + 2 * k + 2] = (1.0, min(1.0, where[1] / self.camera_range_m))
-        return out
-
-    def _relation(self, j: int, i: int) -> int:
-        """What robot j runs, seen from robot i: 0 meets i, 1 meets another, 2 works a wheel, 3 holds or explores."""
-        opt = int(self.option[j])
-        if opt >= MEET:
-            return 0 if self.peer_order[j][opt - MEET] == i else 1
-        return 2 if opt in (EXCITE, ROCK, PROBE) else 3
-
-    def alarmed(self, i: int) -> bool:
-        """Robot i's layer 1 has alarmed for ``alarm_steps`` control steps on a fault the probe
-        tests, and names it clearly: P(H0) < ``alarm_p`` all that time, the most probable fault
-        one of H1..H5 and at least ``lead_p`` (a robot that spun in place leaves H1 and H2 near
-        equal, and a probe then reverses a wheel at random)."""
-        p = self._probabilities[i]
-        lead = max(range(1, 8), key=lambda h: p[h])  # the first of equals, as argmax
-        return self.low_steps[i] >= self.p.alarm_steps and lead <= 5 and p[lead] >= self.p.lead_p
-
-    def action_masks(self) -> np.ndarray:
-        """Which options each robot may choose now, ``(n, n_options)`` int8 (see the module docstring)."""
-        if self.obs is None:
-            raise RuntimeError("action_masks() before observe(): reset the env first")
-        out = np.ones((self.n, len(self.names)), dtype=np.int8)
-        for i in range(self.n):
-            _, running, _, confirmed = self._probe[i]
-            if running:
-                out[i] = 0
-                out[i, PROBE] = 1
-            else:
-                out[i, PROBE] = not confirmed and self.alarmed(i)
-        return out
-
-    def choose(self, choices) -> None:
-        """Set each robot's option: ``choices`` a sequence of ``n`` ints in ``range(len(self.names))``."""
-        c = self.check(choices)
-        self.age = np.where(c == self.option, self.age, 0)
-        self.option = c
-
-    def check(self, choices) -> np.ndarray:
-        """``choices`` as validated option indices (int64), or a ``ValueError`` naming what was expected."""
-        c = np.asarray(choices)
-        if c.shape != (self.n,) or not np.issubdtype(c.dtype, np.integer):
-            if c.shape == (self.n,) and np.issubdtype(c.dtype, np.floating) and np.all(c == np.round(c)):
-                c = c.astype(np.int64)  # whole floats, as some vector wrappers hand Discrete actions back
-            else:
-                raise ValueError(
-                    f"choices: expected {self.n} ints in [0, {len(self.names)}) (one option per robot), got {choices!r}"
-                )
-        if np.any((c < 0) | (c >= len(self.names))):
-            raise ValueError(
-                f"choices: expected ints in [0, {len(self.names)}) ({', '.join(self.names)}), got {c.tolist()}"
-            )
-        return c.astype(np.int64)
-
-    def actions(self) -> dict[str, np.ndarray]:
-        """The task's actions (wheels, probe request) for the last observed step, per robot."""
-        return {f"robot_{i}": row for i, row in enumerate(self.action_rows())}
-
-    def action_rows(self) -> np.ndarray:
-        """:meth:`actions` as rows ``(n, 3)`` float32, robot i in row i."""
-        if self.obs is None:
-            raise RuntimeError("actions() before observe(): reset the env first")
-        p = self.p
-        out = []
-        for i, (opt, core, flags) in enumerate(zip(self.option.tolist(), self._core, self._probe)):
-            probe = -1.0
-            if opt == HOLD:
-                wheels = np.zeros(2)
-            elif opt == EXPLORE:
-                wheels = self.motion.wander.act(i, core, self.motion.sonar_ok(i))
-            elif opt == EXCITE:
-                v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
-                wheels = np.array([v, v])
-            elif opt == ROCK:
-                wheels = self.motion.rock(i)
-            elif opt == PROBE:
-                idle, running, _, confirmed = flags
-                if running or confirmed:
-                    wheels = np.array([p.probe_speed, p.probe_speed])
-                elif self.alarmed(i):
-                    probe = 1.0
-                    wheels = np.array([p.probe_speed, p.probe_speed])
-                else:  # investigate: straight and hard, so that the alarm names the wheel
-                    v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
-                    wheels = np.array([v, v])
-            else:
-                j = self.peer_order[i][opt - MEET]
-                wheels = self.motion.toward(i, j, self.peers[i], core)
-            if opt != PROBE and not flags[1]:  # no probe running: a stuck wheel steers with the other
-                wheels = one_wheel(wheels, self._probabilities[i])
-            out.append((wheels[0], wheels[1], probe))
-        self.age += 1
-        self._sent = np.array(out, dtype=np.float32)
-        return self._sent.copy()
+OPTIONS_ID = "coopfdi_env/TeamOptions-v1"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -409,7 +130,7 @@ class TeamOptions(ParallelEnv):
     "option": name}``). ``records`` and ``episode_seed`` are the task's.
     """
 
-    metadata = {"name": "coopfdi_team_options_v0", "is_parallelizable": True, "render_modes": ["rgb_array", "human"]}
+    metadata = {"name": "coopfdi_team_options_v1", "is_parallelizable": True, "render_modes": ["rgb_array", "human"]}
 
     def __init__(self, task_env=None, params: OptionParams | None = None, **task_kwargs):
         if task_env is None:
@@ -520,7 +241,7 @@ class TeamOptions(ParallelEnv):
 
 
 class GymTeamOptions(gymnasium.Env):
-    """``coopfdi_env/TeamOptions-v0``: :class:`TeamOptions` for one centralised controller.
+    """``coopfdi_env/TeamOptions-v1``: :class:`TeamOptions` for one centralised controller.
 
     Action ``MultiDiscrete([7] * n)`` (robot i's option), observation the robots' decision-level
     observations concatenated ``(n * d,)``, reward their sum; truncated at the task's end
@@ -592,7 +313,7 @@ def make_options_gym_env(params: OptionParams | None = None, **task_kwargs) -> G
 
 
 def register_option_envs() -> None:
-    """Register ``coopfdi_env/TeamOptions-v0`` (idempotent)."""
+    """Register ``coopfdi_env/TeamOptions-v1`` (idempotent)."""
     from gymnasium.envs.registration import register, registry
 
     if OPTIONS_ID not in registry:

@@ -52,6 +52,13 @@ def _tensors(run: Path) -> dict[str, bytes]:
         return {name: zf.read(name) for name in zf.namelist() if name.endswith(".pth")}
 
 
+def _steps_logged(run: Path) -> list[str]:
+    import csv
+
+    with open(run / "progress.csv") as fh:
+        return [row["time/total_timesteps"] for row in csv.DictReader(fh)]
+
+
 def test_a_killed_run_resumes_to_the_uninterrupted_model(tmp_path):
     whole = tmp_path / "whole"
     assert coopfdi_main(_argv(tmp_path, whole)) == 0
@@ -90,6 +97,7 @@ def test_a_killed_run_resumes_to_the_uninterrupted_model(tmp_path):
     assert coopfdi_main(["train", "--resume", str(killed)]) == 0
     assert _tensors(killed) == _tensors(whole)
     assert json.loads((killed / "train.json").read_text())["timesteps"] == TIMESTEPS
+    assert _steps_logged(killed) == _steps_logged(whole)  # the killed run's rows to the point, then the resumed
     assert (
         json.loads((killed / "train.json").read_text())["first_episode_seeds"]
         == json.loads((whole / "train.json").read_text())["first_episode_seeds"]

@@ -1,43 +1,39 @@
 args:
-  timesteps: 3600000
+  timesteps: 540000
   seed: 0
-  out: /tmp/fit/train/ppo
-  hyperparams: /work/wt/fit/agents/hyperparams/ppo.yml
-  section: coopfdi_task
+  out: /tmp/tr33/np-coopfdi_options-s0
+  hyperparams: /work/main/agents/hyperparams/ppo.yml
+  section: coopfdi_options
   checkpoint_every: 200000
-  progress_bar: true
+  progress_bar: false
   n_envs: null
   threads: 1
-  run_name: coopfdi_task__ppo__s0__20261217-173550
+  backend: batched
+  workers: 1
+  run_name: coopfdi_task__ppo__s0__20261224-063403
 algo: ppo
-section: coopfdi_task
+section: coopfdi_options
 hyperparams:
   n_envs: 8
-  frame_stack: 4
   policy: MlpPolicy
-  n_steps: 1024
-  batch_size: 1024
-  n_epochs: 5
-  learning_rate: 0.0001
-  gamma: 0.99
+  n_steps: 60
+  batch_size: 360
+  n_epochs: 10
+  learning_rate: 0.0003
+  gamma: 0.96
   gae_lambda: 0.95
-  clip_range: 0.1
-  ent_coef: 0.0
+  clip_range: 0.2
+  ent_coef: 0.01
   vf_coef: 0.5
   max_grad_norm: 0.5
-  use_sde: true
-  sde_sample_freq: -1
   policy_kwargs:
     net_arch:
-    - 256
-    - 256
+    - 128
+    - 128
     activation_fn: tanh
-  residual:
-    base: scripted-huddle
-    log_std:
-    - -6.17
-    - -6.17
-    - -3.46
-    critic_warmup: 61440
-  env_kwargs: {}
+  options:
+    decision_steps: 10
+  env_kwargs:
+    rewards:
+      meeting: 1.0
 n_envs: 8
