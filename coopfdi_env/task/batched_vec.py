@@ -66,11 +66,15 @@ class BatchedSB3VecEnv(VecEnv):
 
     def reset(self) -> VecEnvObs:
         obs, self.last_infos = self.env.reset(seed=self._seed)
+        self._started()
+        return obs.reshape(self.num_envs, -1)
+
+    def _started(self) -> None:
+        """After the batch's reset: seeds used, reset infos, the episodes' snapshot begun."""
         self._seed = None
         self._reset_seeds()
         self._seed_infos(np.ones(self.env.num_envs, dtype=bool))
         self._began()
-        return obs.reshape(self.num_envs, -1)
 
     def _began(self) -> None:
         if hasattr(self.env, "seed_states"):
@@ -89,10 +93,7 @@ class BatchedSB3VecEnv(VecEnv):
             raise ValueError(f"snapshot: expected what snapshot() returned, got {type(snapshot).__name__}")
         obs, self.last_infos = self.env.reset(seed=list(snapshot["seeds"]))
         self.env.set_seed_states(snapshot["seed_states"])
-        self._seed = None
-        self._reset_seeds()
-        self._seed_infos(np.ones(self.env.num_envs, dtype=bool))
-        self._began()
+        self._started()
         out = obs.reshape(self.num_envs, -1)
         for actions in snapshot["actions"]:
             self.step_async(actions)

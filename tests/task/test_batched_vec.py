@@ -1,6 +1,7 @@
 """The SB3 VecEnv over the batched env: one sub-env per robot, SB3's auto-reset contract, PPO runs on it."""
 
 import numpy as np
+import pytest
 from stable_baselines3 import PPO
 
 from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
@@ -28,3 +29,29 @@ def test_ppo_learns_on_it():
     model.learn(total_timesteps=2 * 16 * 6)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (6, 3)
+
+
+def test_a_snapshot_restores_the_batch_exactly_across_episode_ends():
+    """Taken mid-episode, after a same-step reset: a new VecEnv restored from it steps as the original, bit for bit."""
+    from coopfdi_env.task.batched import BatchedTeamOptions
+    from coopfdi_env.task.options import OptionParams
+
+    def make():
+        return BatchedSB3VecEnv(BatchedTeamOptions(2, OptionParams(decision_steps=10), max_cycles=100))
+
+    a = make()
+    a.seed(7)
+    a.reset()
+    rng = np.random.default_rng(0)
+    choices = [rng.integers(0, 7, size=6) for _ in range(40)]
+    for c in choices[:14]:  # one episode end (10 decisions), then 4 decisions into the next
+        a.step(c)
+    snap = a.snapshot()
+    assert len(snap["actions"]) == 4
+    b = make()
+    b.restore(snap)
+    for t, c in enumerate(choices[14:]):
+        for x, y in zip(a.step(c)[:3], b.step(c)[:3]):
+            assert np.array_equal(x, y), t
+    with pytest.raises(ValueError, match="snapshot"):
+        b.restore({"seeds": []})
