@@ -304,6 +304,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             _video_writer(Path(args.video) / "check.mp4", 10)  # the codec is there: fail before the episodes
         except (ImportError, ValueError) as exc:
             _fail(args, f"--video: {exc}")
+        if Path(args.video).exists() and not Path(args.video).is_dir():
+            _fail(args, f"--video: expected a folder for the videos, got the file {args.video!r}")
         Path(args.video).mkdir(parents=True, exist_ok=True)
     summary = evaluate(args.policy, episodes, args.seed, workers=min(args.workers, episodes), video=args.video)
     out = (

@@ -149,6 +149,7 @@ def test_workers_give_the_same_records_as_one_process(policy):
         (["train", "--algo", "sac", "--timesteps", "10", "--out", "x"], "invalid choice"),
         (["train", "--timesteps", "10"], "--out"),
         (["train", "--timesteps", "10", "--out", "x", "--seed", "-5"], "--seed: expected an int in"),
+        (["evaluate", "--policy", "random", "--video", "pyproject.toml"], "--video: expected a folder"),
     ],
 )
 def test_bad_arguments(argv, match, capsys):
