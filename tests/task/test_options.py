@@ -264,3 +264,21 @@ def test_action_masks_follow_the_alarm_and_the_probe():
         venv.step(choice)
     with pytest.raises(AttributeError, match="action_masks"):
         batch.env_method("render")
+
+
+def test_maskable_ppo_trains_on_the_gym_id_with_no_wrapper():
+    """sb3-contrib's MaskablePPO finds the masks on ``gymnasium.make(OPTIONS_ID)`` by itself, and its
+    choices keep to them (a robot with a probe running may only go on probing)."""
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+    env = gym.make(OPTIONS_ID, max_cycles=60)
+    model = sb3_contrib.MaskablePPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    obs, _ = env.reset(seed=4, options={"faults": [{"agent": "robot_0", "fault": "left_wheel_stuck", "onset_s": 0.0}]})
+    n = len(OPTIONS)
+    for _ in range(20):
+        masks = env.unwrapped.action_masks()
+        action, _ = model.predict(obs, action_masks=masks)
+        assert all(masks[k * n + int(a)] for k, a in enumerate(action))
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
