@@ -43,8 +43,8 @@ A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives on
 closes the gap. ``meeting_params`` and ``huddle_params`` set the meeting behaviour's settings
 (None: its defaults).
 
-``scripted-huddle`` is the huddle with stuck steering (with the huddle's defaults since
-2026-12-17: a brisker final approach, and no rocking while it faces its partner). The three were
+``scripted-huddle`` is the huddle with stuck steering (with the huddle's defaults: a brisker
+final approach, and no rocking while it faces its partner). The three were
 chosen on validation blocks 1-2 (400 episodes, seeds 300000-300399, docs/layer2_closed_loop.md):
 sensor faults isolated 74.6 % against 67.2 % without them, meetings per episode 4.5 against 3.2.
 

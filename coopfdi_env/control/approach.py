@@ -65,10 +65,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopfdi_env._checks import positive_fields
+from coopfdi_env.sim.config import RobotParams
 
 from .team import CAPABLE, Capability, TeamPicture
 from .wander import WanderPolicy
 
+_ROBOT = RobotParams()  # the defaults below are the robot's
 __all__ = ["MeetingParams", "TeamApproach"]
 
 _SCAN, _GO = "scan", "go"
@@ -174,15 +176,15 @@ class MeetingParams:
     """Coming in along the axis to the close gap: the partner's camera bearing of this robot beyond
     this, out to the axis point again (1.5 times layer 2's tolerance at the sizing gap, which is
     also the axis point there)."""
-    body_radius_m: float = 0.10
+    body_radius_m: float = _ROBOT.body_radius_m
     """The robots' radius (RobotParams.body_radius_m): the camera ranges a peer's centre."""
-    wheel_radius_m: float = 0.03
+    wheel_radius_m: float = _ROBOT.wheel_radius_m
     """The wheels' radius (RobotParams.wheel_radius_m), for odometry."""
-    axle_length_m: float = 0.16
+    axle_length_m: float = _ROBOT.axle_length_m
     """The axle's length (RobotParams.axle_length_m), for a turn from the wheels."""
     dt_s: float = 0.1
     """The control step, s."""
-    max_wheel_speed_rad_s: float = 10.0
+    max_wheel_speed_rad_s: float = _ROBOT.max_wheel_speed_rad_s
     """The wheel-speed limit (RobotParams.max_wheel_speed_rad_s): a command of 1 asks for it."""
     pass_margin_m: float = 0.05
     """A nearer peer whose disc comes within this of the line to the target is in the way: the

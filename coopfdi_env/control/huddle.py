@@ -38,13 +38,8 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   rocking at 0.6, 1.4 s and 2.9 s (9 of 10). A left wheel stuck was confirmed 1.7 s after its
   onset with either.
 
-Measured on validation block 1 (200 episodes, seeds 300000-300199; docs/layer2_closed_loop.md),
-inside ``agents.scripted``, with the close-range meeting. With the settings before 2026-12-17
-(rocking at the partner, ``approach_gain`` 1.5): 3.3 meetings per episode (1.0 robot-meetings
-with the previous partner again: the idle robot's approach often completes the next slot's
-meeting ahead of time, and the slot then repeats it) against 3.1 for ``scripted``; 73 % of
-sensor faults isolated within the episode (68 %); no healthy sensor isolated. With these defaults
-and stuck steering (``scripted-huddle`` now): 4.6 meetings per episode, 79 % isolated.
+What the settings gave on the validation seeds (meetings per episode, sensor faults isolated) is
+in docs/rl_baseline.md ("scripted-huddle").
 
 Known limits: a robot with a stuck wheel turns too slowly to face its partner with its command
 spread over both wheels (layer 1 isolates that fault anyway), so its slots are lost, unless its
@@ -78,8 +73,8 @@ class HuddleParams:
     rock_steps: int = 5
     """Steps of each half of a rock (back, then ahead)."""
     rock_facing: bool = False
-    """Rock while facing the partner, before the check completes (True, the behaviour before
-    2026-12-17); False: hold still there. A partner still closing in chases the gap of a robot that
+    """Rock while facing the partner, before the check completes (True, the earlier behaviour,
+    CHANGELOG); False: hold still there. A partner still closing in chases the gap of a robot that
     rocks (docs/layer2_closed_loop.md)."""
     clear_m: float = 0.3
     """A robot that would rock within this of the line between two robots approaching each other

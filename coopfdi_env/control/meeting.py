@@ -3,14 +3,7 @@
 The cooperative FDI layer (paper section 4) tests sonars and compasses only while two robots
 meet. ``MeetingPolicy`` makes the team do that, closed loop, from the robots' own observations
 and what they tell each other (any coopfdi team env, wrapped or not, whose observation starts
-with the core layout):
-
-| index | used as |
-|---|---|
-| 0, 1 | encoders: odometry, for where the peers are between sightings |
-| 3 | compass heading, deg: the frame the robots share |
-| 4 | sonar distance ahead, m (only to explore without bumping into things, while it is trusted) |
-| 5 + 3k, 6 + 3k, 7 + 3k | peer k in view (0/1), its bearing (deg, CCW positive), the camera's range to its centre (m); robot i's peer k is robot (i + 1 + k) mod n |
+with the core layout; the entries it reads are those of ``coopfdi_env.control.approach``'s table).
 
 It is built for the close-range meeting of ``CooperativeFDI`` (``meeting="close"``, the
 default): a meeting starts only when each robot sees the other fill its sonar cone, which at the

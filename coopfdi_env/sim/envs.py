@@ -95,7 +95,7 @@ own window (or surface) at its first frame. ``close()`` shuts the window; safe t
 
 Version history
 ===============
-* v0: initial release. Amended before any release (2026-12-17): the camera also gives each peer's
+* v0: initial release. Amended before any release (CHANGELOG): the camera also gives each peer's
   range (entry 7 + 3k), for the close-range layer-2 meeting; the other entries moved up.
 """
 

@@ -120,7 +120,7 @@ Arguments
 
 Version history
 ===============
-* v0: initial release. Amended before any release (2026-12-13): a layer-1 isolation made before the
+* v0: initial release. Amended before any release (CHANGELOG): a layer-1 isolation made before the
   robot's fault began no longer counts as its diagnosis, so the ``undiagnosed`` term goes on after the
   onset (it had stopped when the latched isolation happened to name the fault).
 """

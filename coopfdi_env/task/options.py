@@ -17,7 +17,7 @@ and probe requests step by step, closed loop, from the robot's own task observat
 
 In every option but ``probe`` (and while no probe runs) a robot whose layer 1 gives one stuck
 wheel turns with the other alone (``coopfdi_env.control.steering.one_wheel``), as scripted-huddle
-does. (Since 2026-12-17; the models trained before it met with the older meeting, CHANGELOG.)
+does.
 
 Choosing the option a robot already runs continues it (its state, e.g. the approach, is kept);
 another starts afresh. A completed meeting ends nothing by itself: a robot that keeps choosing
