@@ -243,8 +243,8 @@ def test_action_masks_follow_the_alarm_and_the_probe():
         obs, _, _, _, infos = env.step({"robot_0": EXCITE, "robot_1": 0, "robot_2": 0})
     assert alarmed
     obs, _, _, _, infos = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
-    if env.driver.obs[0][tl["probe"]][1] > 0.5:  # still running: probe alone
-        assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]
+    assert env.driver.obs[0][tl["probe"]][1] == 1.0  # the probe (15 steps) still runs after the decision's 10
+    assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]  # probe alone
     space = TeamOptions.decision_space(3)
     assert all(space.contains(o) for o in obs.values())
 
