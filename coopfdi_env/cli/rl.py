@@ -132,13 +132,13 @@ def _run_seeds(spec: str, seeds: list[int], video: str | None = None) -> list:
 
     env = make_task_parallel_env(render_mode="rgb_array" if video else None)
     policy = make_policy(spec, env, seeds[0])
+    from .demo import _video_writer
+
     runs = []
     for s in seeds:
         if video is None:
             runs.append(run_episode(env, policy, s))
             continue
-        from .demo import _video_writer
-
         writer = _video_writer(Path(video) / f"{Path(spec).stem}-{s}.mp4", env.metadata["render_fps"])()
         try:
             runs.append(run_episode(env, policy, s, frame=writer.append_data))
