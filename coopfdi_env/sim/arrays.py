@@ -1,12 +1,13 @@
-"""The simulation core's array programs, with a leading env axis E (the README, *Batched simulator*).
+"""The simulation core's programs over a leading env axis E (the README, *Batched simulator*).
 
 Everything a control step computes from arrays lives here once, for E teams of R robots at a
 time: the fault schedule as arrays, the actuator faults it implies, the kinematic plant's step,
-and the sensor model (noise, faults, clipping). ``TeamSim`` (one team) calls these with E = 1 and
-``BatchSim`` (``coopfdi_env.sim.batched``) with E teams, so the scalar envs are the batch of one
-and there is no second copy of the dynamics or of the sensor model. Every operation is
-elementwise along E (or a reduction within one team), so team k's numbers do not depend on how
-many teams share the call.
+and the sensor model (noise, faults, clipping); the last two are the compiled kernels of
+:mod:`coopfdi_env.sim.kernels`, called here with their parameters unpacked. ``TeamSim`` (one
+team) calls these with E = 1 and ``BatchSim`` (``coopfdi_env.sim.batched``) with E teams, so the
+scalar envs are the batch of one and there is no second copy of the dynamics or of the sensor
+model. Every operation is elementwise along E (or a reduction within one team), so team k's
+numbers do not depend on how many teams share the call.
 
 Shapes: ``pose`` (E, R, 3) = x_m, y_m, heading_rad; ``wheel`` (E, R, 2) = true right and left
 wheel speeds, rad/s; fault arrays (E, R).
@@ -20,17 +21,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .config import ArenaParams, NoiseParams, RobotParams
-from .dynamics import body_twist, integrate_pose
 from .faults import FAULTS, FaultSpec
 
 __all__ = ["FaultTable", "actuator_faults", "pillar_limits", "kinematic_step", "SensorModel", "Measurements"]
 
 _CODE = {name: k for k, name in enumerate(FAULTS)}
-_SENSOR_FAULTS = frozenset(
-    {"right_encoder_zero", "left_encoder_zero", "sonar_offset", "sonar_stuck", "compass_offset", "compass_stuck"}
-)  # the faults the sensor model applies
-_DEG = 180.0 / math.pi
+_EFFECTS = np.array([kernels.EFFECTS.get(name, kernels.EFFECT_NONE) for name in FAULTS], dtype=np.int64)
+_NO_PREV = np.zeros((1, 1))  # the sensor kernel's prev_compass when there is none
 
 
 @dataclass
@@ -135,71 +134,13 @@ def kinematic_step(
     read 0; the body moves on the arc of eq. 12. Robots move in index order: robot i's move is
     cancelled (it still turns) when its new centre would overlap a wall, a pillar or a robot,
     those before it at their new places and those after it at their old ones; that sets
-    ``blocked``. ``pillars`` is the teams' :func:`pillar_limits`.
+    ``blocked``. ``pillars`` is the teams' :func:`pillar_limits`. The compiled kernel
+    :func:`coopfdi_env.sim.kernels.kinematic`; new arrays, the inputs untouched.
     """
-    w = pole * wheel + (1 - pole) * u
-    np.copyto(w, 0.0, where=locked)
-    v, phi_dot = body_twist(w, transmit, robot)
-    new = integrate_pose(pose, v, phi_dot, dt_s)  # the target poses; the blocked moves are undone below
-    rad = robot.body_radius_m
-    xy = new[..., :2]
-    # walls and pillars, for every robot's new centre at once (pose_is_free with no clearance)
-    free = _all((xy >= rad) & (xy <= _upper(arena, rad)), 2)
-    if pillars.shape[-1]:
-        gap = np.hypot(new[..., 0, None] - pillars[0], new[..., 1, None] - pillars[1])  # (E, R, P)
-        free &= ~_any(gap < pillars[2], 2)
-    n = pose.shape[1]
-    if n > 1:
-        # Robot i checks the robots before it at their new places and those after it at their old
-        # ones. Where every robot is free on the assumption that those before it moved, they all
-        # did: one array test; a team with a blocked robot takes the loop in index order.
-        target = xy.transpose(2, 0, 1)  # (2, E, R): x and y planes
-        d = np.empty((2,) + pose.shape[:2] + (n,))  # (2, E, R, R): robot j's centre as robot i checks it
-        d[...] = pose[..., :2].transpose(2, 0, 1)[:, :, None, :]
-        np.copyto(d, target[:, :, None, :], where=_before(n))
-        np.subtract(target[..., None], d, out=d)
-        gap = np.hypot(d[0], d[1])
-        gap.reshape(gap.shape[0], n * n)[:, :: n + 1] = np.inf  # not itself
-        clear = free & _all(gap >= 2 * rad, 2)
-        if not clear.all():
-            loop = np.flatnonzero(~_all(clear, 1))
-            clear[loop] = _in_order(new[loop], pose[loop], free[loop], rad)
-        free = clear
-    np.copyto(new[..., :2], pose[..., :2], where=~free[..., None])
-    return new, w, ~free
-
-
-_any, _all = np.logical_or.reduce, np.logical_and.reduce  # bool reductions without ndarray.any()'s wrapper
-_BEFORE: dict[int, np.ndarray] = {}
-_UPPER: dict[tuple[float, float, float], np.ndarray] = {}
-
-
-def _upper(arena: ArenaParams, rad: float) -> np.ndarray:
-    """(2,): the largest x and y of a free centre, width - rad and height - rad; kept per arena."""
-    key = (arena.width_m, arena.height_m, rad)
-    if key not in _UPPER:
-        _UPPER[key] = np.array([arena.width_m - rad, arena.height_m - rad])
-    return _UPPER[key]
-
-
-def _before(n: int) -> np.ndarray:
-    """(n, n) bool: j < i (robot j moves before robot i); read-only, kept per n."""
-    if n not in _BEFORE:
-        _BEFORE[n] = np.tri(n, k=-1, dtype=bool)
-        _BEFORE[n].flags.writeable = False
-    return _BEFORE[n]
-
-
-def _in_order(target: np.ndarray, pose: np.ndarray, free: np.ndarray, rad: float) -> np.ndarray:
-    """The robots' moves one by one in index order (``kinematic_step``): which of them are free."""
-    new = pose[..., :2].copy()
-    free = free.copy()
-    for i in range(pose.shape[1]):
-        d = np.hypot(target[:, i, None, 0] - new[..., 0], target[:, i, None, 1] - new[..., 1])
-        d[:, i] = np.inf  # not itself
-        free[:, i] &= (d >= 2 * rad).all(axis=1)
-        new[:, i] = np.where(free[:, i, None], target[:, i, :2], new[:, i])
-    return free
+    return kernels.kinematic(
+        pose, wheel, u, transmit, locked, pole, robot.wheel_radius_m, robot.axle_length_m, robot.body_radius_m,
+        arena.width_m, arena.height_m, dt_s, pillars,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -286,64 +227,23 @@ class SensorModel:
         with this reading. A first reading's rate channel is noise alone.
         """
         n_envs, n, sl = pose.shape[0], self.n, self.slices
-        v *= self._scale
-        v[:, sl["enc"]] += wheel.reshape(n_envs, 2 * n)
-        v[:, sl["compass"]] += pose[..., 2] * _DEG
-        v[:, sl["sonar"]] += sonar_m
-        # range from the ball's apparent size: relative error grows with the range (sigma = k d^2)
-        x, y = pose[..., 0], pose[..., 1]
-        d = np.hypot(x[:, :, None] - x[:, None, :], y[:, :, None] - y[:, None, :])
-        rng_m = self._range_per_m * d  # d (1 + k d z), in place
-        rng_m *= z
-        rng_m += 1.0
-        rng_m *= d
-        np.maximum(rng_m, 0.0, out=rng_m)  # np.clip's overhead is most of this block's
-        np.minimum(rng_m, self.range_limit, out=rng_m)
-        rng_m *= visible
-        b = v[:, sl["bearing"]]
-        b += bearing_rad.reshape(n_envs, n * n) * _DEG
-        b *= visible.reshape(n_envs, n * n)
-        if faults.present & _SENSOR_FAULTS:
-            active = faults.active(time_s)
-            if active.any():  # none before the onsets
-                self._apply_faults(v, wheel, faults, active)
-        compass = v[:, sl["compass"]]
-        compass %= 360.0
-        compass[compass >= 360.0] = 0.0  # -1e-17 % 360 rounds to 360
-        if prev_compass is not None:
-            turned = (compass - prev_compass + 180.0) % 360.0 - 180.0
-            rate = v[:, sl["rate"]]
-            if fresh is None or not fresh.any():
-                rate += turned * self._rate_gain
-            else:
-                rate[...] = np.where(fresh[:, None], rate, rate + turned * self._rate_gain)
-        np.minimum(v, self._high, out=v)
-        np.maximum(v, self._low, out=v)
+        c = np.ascontiguousarray  # one compiled signature: C-contiguous arrays
+        prev = None if prev_compass is None else c(prev_compass, dtype=np.float64)
+        rng_m = kernels.sensors(
+            c(time_s, dtype=np.float64), c(pose), c(wheel), c(sonar_m), c(visible), c(bearing_rad),
+            faults.code, faults.onset_s, faults.magnitude, _EFFECTS, v, z,
+            _NO_PREV if prev is None else prev, prev is not None, np.zeros(n_envs, dtype=bool) if fresh is None else fresh,
+            self._scale, self._low, self._high, self._range_per_m, self.range_limit, self._rate_gain,
+        )  # fmt: skip
         return Measurements(
             v[:, sl["enc"]].reshape(n_envs, n, 2),
             v[:, sl["rate"]],
-            compass,
+            v[:, sl["compass"]],
             v[:, sl["sonar"]],
             visible,
             v[:, sl["bearing"]].reshape(n_envs, n, n),
             rng_m,
         )
-
-    def _apply_faults(self, v: np.ndarray, wheel: np.ndarray, faults: FaultTable, active: np.ndarray) -> None:
-        """Sensor faults, in place on the noisy readings: an encoder reading zero keeps its noise
-        (the true speed is taken out), an offset adds, a stuck sensor reads its constant."""
-        sl, present = self.slices, faults.present
-        enc = v[:, sl["enc"]].reshape(v.shape[0], self.n, 2)  # a view
-        # each a masked operation in place (where=): the readings it hits change, the others are untouched
-        for w, name in ((0, "right_encoder_zero"), (1, "left_encoder_zero")):
-            if name in present:
-                np.subtract(enc[..., w], wheel[..., w], out=enc[..., w], where=active & faults.is_(name))
-        for sensor in ("sonar", "compass"):
-            values = v[:, sl[sensor]]
-            if f"{sensor}_offset" in present:
-                np.add(values, faults.magnitude, out=values, where=active & faults.is_(f"{sensor}_offset"))
-            if f"{sensor}_stuck" in present:
-                np.copyto(values, faults.magnitude, where=active & faults.is_(f"{sensor}_stuck"))
 
 
 def observations(m: Measurements, peer_order: np.ndarray) -> np.ndarray:

@@ -1,0 +1,50 @@
+"""The simulation kernels (``coopfdi_env.sim.kernels``) run as Python under ``NUMBA_DISABLE_JIT=1`` with
+the same numbers, bit for bit."""
+
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import coopfdi_env
+
+TRACE = """
+import numpy as np
+from coopfdi_env.sim.batched import BatchSim
+
+def trace():
+    # both plants' sensor model, the kinematic plant's step with blocked moves, every sensor fault
+    faults = [
+        [{"agent": "robot_0", "fault": "sonar_offset", "onset_s": 0.5, "magnitude": -0.3},
+         {"agent": "robot_1", "fault": "compass_stuck", "onset_s": 1.0, "magnitude": 359.9},
+         {"agent": "robot_2", "fault": "left_encoder_zero", "onset_s": 0.2}],
+        [{"agent": "robot_0", "fault": "right_wheel_slip", "onset_s": 0.3, "magnitude": 0.4},
+         {"agent": "robot_1", "fault": "sonar_stuck", "onset_s": 0.0, "magnitude": 1.5},
+         {"agent": "robot_2", "fault": "compass_offset", "onset_s": 0.7, "magnitude": 5.0}],
+    ]
+    out = []
+    for plant in ("kinematic", "pymunk"):
+        sim = BatchSim(2, plant=plant, seed_mode="exact")
+        out.append(sim.reset(3, options=[{"faults": f} for f in faults]).tobytes())
+        rng = np.random.default_rng(7)
+        for t in range(25):
+            out.append(sim.step(rng.uniform(-1, 1, (2, 3, 2))).tobytes())
+            out.append((sim.pose.tobytes(), sim.wheel_speed.tobytes(), sim.in_collision.tobytes()))
+            if t == 12:
+                sim.reset_done(np.array([True, False]))
+    return out
+"""
+
+
+def test_the_same_bits_without_the_jit():
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")  # the parent's environment passed on (OPENBLAS_CORETYPE)
+    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    child = TRACE + "\nimport pickle, sys\nsys.stdout.buffer.write(pickle.dumps(trace()))\n"
+    got = pickle.loads(subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, check=True).stdout)
+    space: dict = {}
+    exec(TRACE, space)
+    want = space["trace"]()
+    assert len(got) == len(want)
+    assert got == want
