@@ -33,7 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     E = args.num_envs
     steps = -(-args.team_steps // E)
-    env = coopfdi_env.batched_env(E, layers="both", probe="policy", faults=HOSTILE_FAULTS)
+    env = coopfdi_env.batched_env(
+        E, plant="kinematic", layers="both", seed_mode="fast", probe="policy", faults=HOSTILE_FAULTS
+    )
     env.reset(seed=args.seed)
     kind = np.arange(E) % 3
     worst, bad, ended = 0.0, 0, 0

@@ -3,10 +3,13 @@
 * :mod:`~coopfdi_env.sim.config`: ``RobotParams``, ``ArenaParams``, ``NoiseParams`` and the noise presets;
 * :mod:`~coopfdi_env.sim.world`: the arena's walls and pillars, start poses, meeting poses;
 * :mod:`~coopfdi_env.sim.dynamics`: the differential drive's kinematics;
-* :mod:`~coopfdi_env.sim.plants`: the pymunk plant and the kinematic reference plant;
-* :mod:`~coopfdi_env.sim.sensors`: encoders, compass, rate channel, sonar, camera, with noise and faults;
+* :mod:`~coopfdi_env.sim.plants`: the pymunk plant (the kinematic reference plant is ``BatchSim``'s array step);
+* :mod:`~coopfdi_env.sim.arrays`, :mod:`~coopfdi_env.sim.kernels`: the fault table, the kinematic step, the sensor model (noise, faults);
+* :mod:`~coopfdi_env.sim.raycast`: the sonar and camera queries as closed forms;
 * :mod:`~coopfdi_env.sim.faults`: the fault catalogue and the per-episode fault distribution;
-* :mod:`~coopfdi_env.sim.core`: ``TeamSim``, one team's episode, which the envs adapt;
+* :mod:`~coopfdi_env.sim.episode`: the validated configuration (``TeamSpec``) and an episode's seeded draw;
+* :mod:`~coopfdi_env.sim.batched`: ``BatchSim``, E teams stepped as arrays, the one team simulation;
+* :mod:`~coopfdi_env.sim.core`: ``TeamSim``, one team's episode, the batch of one that the envs adapt;
 * :mod:`~coopfdi_env.sim.envs`: the PettingZoo parallel env and the two Gymnasium envs (their manual);
 * :mod:`~coopfdi_env.sim.scene`: the plain data the renderer draws (the scene, the FDI overlays, the palette);
 * :mod:`~coopfdi_env.sim.render`: the pygame renderer (with :mod:`~coopfdi_env.sim.draw`, its drawing primitives).

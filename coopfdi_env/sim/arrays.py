@@ -29,6 +29,7 @@ __all__ = ["FaultTable", "actuator_faults", "pillar_limits", "kinematic_step", "
 
 _CODE = {name: k for k, name in enumerate(FAULTS)}
 _EFFECTS = np.array([kernels.EFFECTS.get(name, kernels.EFFECT_NONE) for name in FAULTS], dtype=np.int64)
+_WHEELS = np.array([kernels.ACTUATION.get(name, (0, 0)) for name in FAULTS], dtype=np.int64)
 _NO_PREV = np.zeros((1, 1))  # the sensor kernel's prev_compass when there is none
 
 
@@ -94,15 +95,9 @@ class FaultTable:
 
 
 def actuator_faults(table: FaultTable, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The wheels' traction fractions (E, R, 2) and locked flags (E, R, 2) from the faults active now."""
-    active = table.active(time_s)
-    transmit = np.ones(table.code.shape + (2,))
-    transmit[..., 0] = np.where(active & table.is_("right_wheel_slip"), table.magnitude, 1.0)
-    transmit[..., 1] = np.where(active & table.is_("left_wheel_slip"), table.magnitude, 1.0)
-    locked = np.zeros(table.code.shape + (2,), dtype=bool)
-    locked[..., 0] = active & table.is_("right_wheel_stuck", "both_wheels_stuck")
-    locked[..., 1] = active & table.is_("left_wheel_stuck", "both_wheels_stuck")
-    return transmit, locked
+    """The wheels' traction fractions (E, R, 2) and locked flags (E, R, 2) from the faults active at
+    ``time_s`` (E,): :func:`coopfdi_env.sim.kernels.actuators`."""
+    return kernels.actuators(table.code, table.onset_s, table.magnitude, np.asarray(time_s, dtype=np.float64), _WHEELS)
 
 
 def pillar_limits(pillars: np.ndarray, pillar_mask: np.ndarray, robot: RobotParams) -> np.ndarray:

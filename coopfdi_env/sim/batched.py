@@ -1,21 +1,23 @@
-"""``BatchSim``: E teams stepped as arrays, the simulation core with an env axis (the README, *Batched simulator*).
+"""``BatchSim``: E teams stepped as arrays, the one team simulation (the README, *Batched simulator*).
 
-Each team is what ``TeamSim`` is for one: the same parameters, the same episode draw
-(:func:`~coopfdi_env.sim.core.draw_episode`), and the same array programs
-(:mod:`coopfdi_env.sim.arrays`, :mod:`coopfdi_env.sim.raycast`) for the actuator faults, the
-kinematic plant, the geometry and the sensors; ``TeamSim`` runs them with E = 1. The kinematic
-plant is one array update for all teams. The pymunk plant stays one physics space per team: it
-is stepped team by team and its poses feed the same batched sensor model (the geometry from each
-team's chipmunk queries for a few teams, from the closed forms for more; the same numbers).
+Every team of every env is a team of a ``BatchSim``: the scalar envs run one of E = 1 (through
+``coopfdi_env.sim.core.TeamSim``, a view of it), the batched envs one of E teams. A control step:
+wheel commands -> actuator faults -> plant -> true state -> sensors (noise, then sensor faults)
+-> readings, with one episode draw (:func:`~coopfdi_env.sim.episode.draw_episode`) and the array
+programs and kernels of :mod:`coopfdi_env.sim.arrays`. The kinematic plant is one compiled update
+for all teams, and its sonar and camera are the closed forms of :mod:`~coopfdi_env.sim.raycast`.
+The pymunk plant is one physics space per team, stepped team by team; its sensors read each
+team's chipmunk queries (``Geometry``; the closed forms give the same numbers). So each plant
+has one geometry path, whatever E is.
 
 Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
-``TeamSim.reset`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
+the scalar env's ``reset(seed=seed + k)`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
 episode count of that team, 1, 2, ...), so every episode of a batch is a scalar episode of a
 known seed. ``reset([s_0, ..., s_{E-1}])`` gives each team its own seed (then ``s_k + m E``). The sensor noise:
 
-* ``seed_mode="exact"``: each team draws its noise from its own two generators, spawned from
-  its episode seed as in ``TeamSim``: team k is then the scalar env reset with seed s + k, bit
-  for bit (E small draws a step).
+* ``seed_mode="exact"`` (the default): each team draws its noise from its own two generators,
+  spawned from its episode seed: team k is then the scalar env reset with seed s + k, bit for
+  bit (E small draws a step).
 * ``seed_mode="fast"``: one generator pair for the whole batch (one draw a step), seeded from
   the reset seed (``SeedSequence(seed, spawn_key=(5,))`` and ``(6,)``, streams no episode uses):
   episodes start as the scalar ones (pillars, poses, faults) and their noise is equal in
@@ -25,44 +27,40 @@ known seed. ``reset([s_0, ..., s_{E-1}])`` gives each team its own seed (then ``
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from . import raycast
 from .arrays import FaultTable, Measurements, actuator_faults, kinematic_step, observations, pillar_limits
-from .core import RESET_OPTIONS, TeamSim, draw_episode, teleport_target
 from .dynamics import motor_pole
+from .episode import RESET_OPTIONS, TeamSpec, draw_episode, teleport_target
 from .faults import FaultSpec
 from .plants import PymunkPlant
 from .world import Layout
 
-SEED_MODES = ("fast", "exact")
-CHIPMUNK_READS_MAX_TEAMS = 10
-"""With the pymunk plant, a batch of at most this many teams reads its sensors with each team's
-chipmunk queries (``Geometry``, as ``TeamSim`` does), a larger one with the closed forms of
-``raycast``: both give the same numbers. Measured in the option section's training (median of a
-step's sonar and camera, both on the same poses): 315 against 367 us at E = 8, 462 against 390 at
-E = 12."""
+SEED_MODES = ("exact", "fast")
 
 
 class BatchSim:
-    """``num_envs`` teams; ``config`` are ``TeamSim``'s keyword arguments (plant, noise, robot, arena, ...)."""
+    """``num_envs`` teams; ``config`` are every env's keyword arguments (:class:`~coopfdi_env.sim.episode.TeamSpec`:
+    plant, noise, robot, arena, faults, dt_s, physics_substeps, n_robots, max_steps)."""
 
-    def __init__(self, num_envs: int, *, seed_mode: str = "fast", **config):
+    def __init__(self, num_envs: int, *, seed_mode: str = "exact", **config):
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
             raise TypeError(f"num_envs: expected an int >= 1, got {type(num_envs).__name__} {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs!r}")
         if not isinstance(seed_mode, str) or seed_mode not in SEED_MODES:
             raise ValueError(f"seed_mode: expected one of {', '.join(SEED_MODES)}, got {seed_mode!r}")
-        self.spec = spec = TeamSim(**config)  # validates the configuration; one team's shapes and limits
+        self.spec = spec = TeamSpec(**config)  # validates the configuration; one team's shapes and limits
         self.num_envs, self.seed_mode = int(num_envs), seed_mode
         self.n, self.robot, self.arena, self.noise = spec.n, spec.robot, spec.arena, spec.noise
         self.dt_s, self.max_steps, self.plant_name = spec.dt_s, spec.max_steps, spec.plant_name
         self.agents, self.peer_order, self.obs_dim = spec.agents, spec.peer_order, spec.obs_dim
         self.obs_low, self.obs_high = spec.obs_low, spec.obs_high
-        self.model = spec.sensors.model
+        self.model = spec.model
         E, n = self.num_envs, self.n
         arena = self.arena
         self.max_pillars = len(arena.obstacles) if arena.obstacles is not None else arena.n_obstacles
@@ -75,13 +73,12 @@ class BatchSim:
         self.fault_specs: list[tuple[FaultSpec, ...]] = [()] * E
         self.layouts: list[Layout | None] = [None] * E
         self._set_pillars([Layout(())] * E)
-        self.episode_seed = np.zeros(E, dtype=np.int64)
+        self.episode_seed = np.zeros(E, dtype=object)  # each team's episode seed, a Python int
         self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
         self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
         # the pymunk plant: one physics space per team (the kinematic plant is the array step)
         self._plants = (
-            [spec.plant]
-            + [PymunkPlant(spec.robot, spec.arena, spec.dt_s, n, spec.physics_substeps) for _ in range(E - 1)]
+            [PymunkPlant(spec.robot, spec.arena, spec.dt_s, n, spec.physics_substeps) for _ in range(E)]
             if self.plant_name == "pymunk"
             else []
         )
@@ -104,7 +101,7 @@ class BatchSim:
         """Start every team: team k from seed ``seed + k`` (or ``seed[k]``, a sequence of E seeds).
         Returns the observations (E, n, obs_dim).
 
-        ``options``: None, one dict for every team, or a sequence of E dicts (or None) — ``TeamSim``'s
+        ``options``: None, one dict for every team, or a sequence of E dicts (or None) — the envs'
         reset options (``faults``, ``poses``) for each team's first episode; later episodes draw
         theirs. Everything is validated before anything changes.
         """
@@ -151,7 +148,11 @@ class BatchSim:
         options = {} if options is None else options
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"options: unknown key(s) {sorted(unknown)}; expected some of {list(RESET_OPTIONS)}")
+            # a warning, not an error: wrappers and checkers (PettingZoo's parallel_api_test) pass
+            # options of their own through reset
+            warnings.warn(
+                f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}", stacklevel=4
+            )
         return seed, draw_episode(
             np.random.SeedSequence(seed), options, self.agents, self.arena, self.robot,
             self.spec.fault_distribution, self.spec.episode_s, streams=self.seed_mode == "exact",
@@ -213,9 +214,14 @@ class BatchSim:
         self._pillar_limits = pillar_limits(self.pillars, self.pillar_mask, self.robot)
 
     def teleport(self, k: int, poses: Mapping) -> None:
-        """``TeamSim.teleport`` for team k: robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``),
-        at rest, in the running episode; the others of the batch go on. Checked as there (nothing
-        moves on a ``ValueError``); takes effect at the next ``step``."""
+        """Move team k's robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``) in the running
+        episode, at rest; the other teams go on.
+
+        Robots not named stay where they are. The episode, its fault schedule, the sensors' noise
+        streams and any FDI wrapper's state go on untouched; the new poses take effect at the next
+        ``step`` (its readings are the first from there; the rate channel jumps once). A pose that
+        overlaps a wall, a pillar or another robot (moved or not) is a ``ValueError``, and nothing
+        moves."""
         if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 0 <= k < self.num_envs:
             raise ValueError(f"k: expected a team index in [0, {self.num_envs}), got {k!r}")
         if self.layouts[k] is None:
@@ -270,12 +276,11 @@ class BatchSim:
             rngs = self._noise_rngs if teams is None else [self._noise_rngs[k] for k in teams]
             ranges = self._range_rngs if teams is None else [self._range_rngs[k] for k in teams]
             v, z = np.empty((count, size)), np.empty((count, n, n))
-            for k, (rng, range_rng) in enumerate(zip(rngs, ranges)):  # each team's draws, as TeamSim's
+            for k, (rng, range_rng) in enumerate(zip(rngs, ranges)):  # each team's draws from its own streams
                 rng.standard_normal(out=v[k])
                 range_rng.standard_normal(out=z[k])
         pose = self.pose[idx]
-        if self.plant_name == "pymunk" and count <= CHIPMUNK_READS_MAX_TEAMS:
-            # each team's own space answers chipmunk's queries (see CHIPMUNK_READS_MAX_TEAMS)
+        if self.plant_name == "pymunk":  # each team's own space answers chipmunk's queries
             geometry = [self._plants[k].geometry for k in (range(count) if teams is None else teams)]
             sonar = np.stack([g.sonar(p) for g, p in zip(geometry, pose)])
             views = [g.camera(p) for g, p in zip(geometry, pose)]

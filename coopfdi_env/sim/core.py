@@ -1,271 +1,165 @@
-"""The simulation engine shared by every env: one team of robots, one episode at a time.
+"""``TeamSim``: one team's episode, the view of a batch of one that the envs adapt.
 
 ``TeamSim`` knows nothing of Gymnasium or PettingZoo; the envs in ``envs.py`` are adapters over
-it. One control step (dt = 0.1 s by default, as in the paper): wheel commands -> actuator faults
--> plant -> true state -> sensors (noise, then sensor faults) -> readings.
+it. It is team 0 of a :class:`~coopfdi_env.sim.batched.BatchSim` of E = 1 in exact seed mode:
+the same code steps one team and a batch of them, so a scalar env's episode is team k's of a
+batch reset with the same seed, bit for bit. One control step (dt = 0.1 s by default, as in the
+paper): wheel commands -> actuator faults -> plant -> true state -> sensors (noise, then sensor
+faults) -> readings.
 
-Seeding: ``reset`` takes a ``numpy.random.SeedSequence``; five independent generators are
-spawned from it, for the arena layout, the start poses, the fault schedule, the sensor noise and
-the camera's range noise.
-So a wrapper that draws random numbers of its own cannot shift the fault schedule, and the same
-seed gives the same episode, bit for bit, in any process.
+Seeding: ``reset`` takes the episode's seed, from which five independent generators are spawned
+(:mod:`~coopfdi_env.sim.episode`), for the arena layout, the start poses, the fault schedule, the
+sensor noise and the camera's range noise. So a wrapper that draws random numbers of its own
+cannot shift the fault schedule, and the same seed gives the same episode, bit for bit, in any
+process.
 """
 
 from __future__ import annotations
 
 import copy
-import math
 import numbers
-import warnings
 from collections.abc import Mapping
 
 import numpy as np
 
-from .arrays import actuator_faults, observations
-from .config import ArenaParams, NoiseParams, RobotParams, resolve_noise
-from .faults import FaultDistribution, FaultSpec, parse_faults, sample_faults
-from .plants import PLANTS, make_plant
-from .sensors import Measurements, Sensors
-from .world import Layout, make_layout, parse_pose_entry, parse_poses, pose_is_free, sample_poses
+from .arrays import Measurements
+from .batched import BatchSim
+from .episode import RESET_OPTIONS, agent_names, draw_episode, teleport_target
+from .faults import FaultSpec
+from .world import Layout
 
-RESET_OPTIONS = ("faults", "poses")
-
-
-def agent_names(n: int) -> tuple[str, ...]:
-    return tuple(f"robot_{i}" for i in range(n))
+__all__ = ["TeamSim", "RESET_OPTIONS", "agent_names", "draw_episode", "teleport_target"]
 
 
-def _check_type(name: str, value, kind: type) -> None:
-    if not isinstance(value, kind):
-        raise TypeError(f"{name}: expected a {kind.__name__}, got {type(value).__name__} {value!r}")
+class _PlantView:
+    """The true state of the team's robots (the batch's rows): ``pose`` (n, 3: x_m, y_m,
+    heading_rad), ``wheel_speed`` (n, 2: right, left, rad/s), ``in_collision`` (n,)."""
 
+    def __init__(self, batch: BatchSim):
+        self._batch = batch
 
-def teleport_target(poses: Mapping, current: np.ndarray, agents, layout: Layout, arena, robot) -> np.ndarray:
-    """The team's poses (n, 3: x_m, y_m, heading_rad) after ``poses`` (``{agent: (x_m, y_m,
-    heading_deg)}``) from ``current``, checked: a pose that overlaps a wall, a pillar or another
-    robot (moved or not) is a ``ValueError`` (``TeamSim.teleport``, and a batch's)."""
-    if not isinstance(poses, Mapping):
-        raise TypeError(f"poses: expected a dict {{agent: (x_m, y_m, heading_deg)}}, got {poses!r}")
-    agents = list(agents)
-    target = np.array(current, dtype=np.float64)
-    for agent, pose in poses.items():
-        x, y, heading_deg = parse_pose_entry(agent, pose, agents, "poses")
-        target[agents.index(agent)] = (x, y, math.radians(heading_deg))
-    n = len(agents)
-    for k, (x, y, _) in enumerate(target):
-        others = [tuple(target[m, :2]) for m in range(n) if m != k]
-        if not pose_is_free(float(x), float(y), others, layout, arena, robot, clearance=0.0):
-            raise ValueError(f"teleport: {agents[k]} at ({x:.3f}, {y:.3f}) would overlap a wall, a pillar or a robot")
-    return target
+    @property
+    def pose(self) -> np.ndarray:
+        return self._batch.pose[0]
 
+    @property
+    def wheel_speed(self) -> np.ndarray:
+        return self._batch.wheel_speed[0]
 
-def draw_episode(
-    seed_seq: np.random.SeedSequence,
-    options: Mapping,
-    agents: tuple[str, ...],
-    arena: ArenaParams,
-    robot: RobotParams,
-    fault_distribution: FaultDistribution,
-    episode_s: float,
-    streams: bool = True,
-) -> tuple[Layout, np.ndarray, tuple[FaultSpec, ...], np.random.Generator | None, np.random.Generator | None]:
-    """One episode's start from its seed: (layout, poses, faults, noise generator, range generator).
-
-    Five generators are spawned from ``seed_seq`` by spawn key (layout, poses, faults, sensor
-    noise, camera range noise), so the same SeedSequence gives the same episode however often it
-    is used. ``options`` may fix ``poses`` and ``faults`` (validated here: a bad one raises).
-    ``streams=False`` leaves out the two noise generators (None), for a caller that draws its noise
-    elsewhere (a batch in fast seed mode); the others do not depend on them.
-    """
-    layout_rng, pose_rng, fault_rng, noise_rng, range_rng = (
-        np.random.default_rng(np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, k)))
-        if k < 3 or streams
-        else None
-        for k in range(5)
-    )
-    layout = make_layout(arena, layout_rng)
-    if options.get("poses") is not None:
-        poses = parse_poses(options["poses"], agents, layout, arena, robot, pose_rng)
-    else:
-        poses = sample_poses(pose_rng, len(agents), layout, arena, robot)
-    if "faults" in options and options["faults"] is not None:
-        faults = parse_faults(options["faults"], agents, robot.sonar_range_m, episode_s)
-    else:
-        faults = sample_faults(fault_rng, len(agents), fault_distribution, robot.sonar_range_m)
-    return layout, poses, faults, noise_rng, range_rng
+    @property
+    def in_collision(self) -> np.ndarray:
+        return self._batch.in_collision[0]
 
 
 class TeamSim:
-    """n robots in an arena, with sensors and faults. See the envs for the public manual."""
+    """n robots in an arena, with sensors and faults: the keyword arguments of every env
+    (:class:`~coopfdi_env.sim.episode.TeamSpec`). See the envs for the public manual."""
 
-    def __init__(
-        self,
-        *,
-        n_robots: int = 3,
-        plant: str = "pymunk",
-        noise: str | NoiseParams = "paper_layer1",
-        robot: RobotParams | None = None,
-        arena: ArenaParams | None = None,
-        faults: FaultDistribution | None = None,
-        dt_s: float = 0.1,
-        physics_substeps: int = 4,
-        max_steps: int = 600,
-    ):
-        self._config = dict(
-            n_robots=n_robots,
-            plant=plant,
-            noise=noise,
-            robot=robot,
-            arena=arena,
-            faults=faults,
-            dt_s=dt_s,
-            physics_substeps=physics_substeps,
-            max_steps=max_steps,
+    def __init__(self, **config):
+        self.batch = BatchSim(1, seed_mode="exact", **config)  # validates the configuration
+        spec = self.spec = self.batch.spec
+        self.noise, self.robot, self.arena, self.fault_distribution = (
+            spec.noise,
+            spec.robot,
+            spec.arena,
+            spec.fault_distribution,
         )
-        robot = RobotParams() if robot is None else robot
-        arena = ArenaParams() if arena is None else arena
-        faults = FaultDistribution() if faults is None else faults
-        _check_type("robot", robot, RobotParams)
-        _check_type("arena", arena, ArenaParams)
-        _check_type("faults", faults, FaultDistribution)
-        if not isinstance(plant, str) or plant not in PLANTS:
-            raise ValueError(f"unknown plant {plant!r}; expected one of {', '.join(PLANTS)}")
-        for name, value, lo, hi in (
-            ("n_robots", n_robots, 1, 8),
-            ("physics_substeps", physics_substeps, 1, 100),
-            ("max_steps", max_steps, 1, 10**7),
-        ):
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise TypeError(f"{name}: expected an int, got {type(value).__name__} {value!r}")
-            if not lo <= value <= hi:
-                raise ValueError(f"{name}: expected {lo} <= {name} <= {hi}, got {value!r}")
-        if isinstance(dt_s, bool) or not isinstance(dt_s, numbers.Real) or not (0 < dt_s <= 1 and math.isfinite(dt_s)):
-            raise ValueError(f"dt_s: expected a control interval in (0, 1] s, got {dt_s!r}")
-        self.noise = resolve_noise(noise, robot)
-        self.robot, self.arena, self.fault_distribution = robot, arena, faults
-        self.plant_name, self.n, self.dt_s, self.max_steps = plant, int(n_robots), float(dt_s), int(max_steps)
-        self.physics_substeps = int(physics_substeps)
-        self.agents = agent_names(self.n)
-        self.plant = make_plant(plant, robot, arena, self.dt_s, self.n, self.physics_substeps)
-        self.sensors = Sensors(robot, self.noise, self.dt_s, self.n)
-        self.n_peers = self.n - 1
-        # peers of robot i in its observation, in this order: i+1, i+2, ... (mod n)
-        self.peer_order = np.array([[(i + k) % self.n for k in range(1, self.n)] for i in range(self.n)], dtype=int)
-        self.obs_dim = 5 + 3 * self.n_peers
-        low = [-self.sensors.encoder_limit] * 2 + [-self.sensors.rate_limit, 0.0, 0.0]
-        high = [self.sensors.encoder_limit] * 2 + [self.sensors.rate_limit, 360.0, robot.sonar_range_m]
-        low += [0.0, -robot.camera_half_fov_deg, 0.0] * self.n_peers
-        high += [1.0, robot.camera_half_fov_deg, self.sensors.range_limit] * self.n_peers
-        self.obs_low = np.array(low, dtype=np.float32)
-        self.obs_high = np.array(high, dtype=np.float32)
-        self.episode_s = self.max_steps * self.dt_s
-        self.step_count = 0
-        self.layout: Layout | None = None
-        self.faults: tuple[FaultSpec, ...] = ()
-        self.last: Measurements | None = None
-        self.commands_rad_s = np.zeros((self.n, 2))
+        self.plant_name, self.n, self.dt_s, self.max_steps = spec.plant_name, spec.n, spec.dt_s, spec.max_steps
+        self.physics_substeps, self.agents, self.n_peers = spec.physics_substeps, spec.agents, spec.n_peers
+        self.peer_order, self.obs_dim, self.obs_low, self.obs_high = (
+            spec.peer_order,
+            spec.obs_dim,
+            spec.obs_low,
+            spec.obs_high,
+        )
+        self.episode_s = spec.episode_s
+        self.plant = _PlantView(self.batch)
         self._episode: tuple | None = None
-        self._actions: list[np.ndarray] = []
+        self._actions: list = []
 
     # Pickling replays the episode: its seed, options, actions and teleports. pymunk can pickle a
     # space, but not the solver's warm-start impulses, so a pickled space would drift from the
     # original (by 1e-4 m within a step); a replay is exact, and costs about a millisecond per 10 steps.
     def __getstate__(self):
-        return {"config": self._config, "episode": self._episode, "actions": self._actions}
+        return {"config": self.spec.config, "episode": self._episode, "actions": self._actions}
 
     def __setstate__(self, state):
         self.__init__(**state["config"])
         if state["episode"] is not None:
             self.reset(*state["episode"])
             for event in state["actions"]:
-                if isinstance(event, tuple):  # ("teleport", target poses)
-                    self._teleport(event[1])
+                if isinstance(event, tuple):  # ("teleport", poses)
+                    self.teleport(event[1])
                 else:
                     self.step(event)
 
     # ------------------------------------------------------------------ episode
     @property
+    def step_count(self) -> int:
+        return int(self.batch.step_count[0])
+
+    @property
     def time_s(self) -> float:
         return self.step_count * self.dt_s
 
-    def reset(self, seed_seq: np.random.SeedSequence, options: Mapping | None = None) -> np.ndarray:
-        """Start an episode; ``options`` may hold ``faults`` and ``poses`` (see the envs' manual).
+    @property
+    def layout(self) -> Layout | None:
+        return self.batch.layouts[0]
+
+    @property
+    def faults(self) -> tuple[FaultSpec, ...]:
+        """The episode's fault schedule, at most one per robot."""
+        return self.batch.fault_specs[0]
+
+    @property
+    def last(self) -> Measurements | None:
+        """The last step's readings, (n, ...) (None before the first reset)."""
+        return None if self.batch.last is None else self.batch.last.team(0)
+
+    @property
+    def commands_rad_s(self) -> np.ndarray:
+        """(n, 2) the wheel-speed commands of the last step, rad/s."""
+        return self.batch.commands_rad_s[0]
+
+    def reset(self, seed: int | np.random.SeedSequence, options: Mapping | None = None) -> np.ndarray:
+        """Start an episode from ``seed`` (an int >= 0, or a ``SeedSequence`` of one, with no spawn
+        key); ``options`` may hold ``faults`` and ``poses`` (see the envs' manual).
 
         Everything is validated before anything changes, so a bad option leaves the current
         episode as it was.
         """
+        if isinstance(seed, np.random.SeedSequence):
+            if seed.spawn_key or not isinstance(seed.entropy, numbers.Integral):
+                raise ValueError(f"seed: expected an int >= 0 or a SeedSequence(int) with no spawn key, got {seed!r}")
+            seed = int(seed.entropy)
         options = {} if options is None else options
         if not isinstance(options, Mapping):
             raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
-        unknown = set(options) - set(RESET_OPTIONS)
-        if unknown:
-            # a warning, not an error: wrappers and checkers (PettingZoo's parallel_api_test) pass
-            # options of their own through reset
-            warnings.warn(
-                f"reset ignores unknown option(s) {sorted(unknown)}; it reads {list(RESET_OPTIONS)}", stacklevel=3
-            )
-        layout, poses, faults, noise_rng, range_rng = draw_episode(
-            seed_seq, options, self.agents, self.arena, self.robot, self.fault_distribution, self.episode_s
-        )
-        # all valid: commit
-        self._episode, self._actions = (seed_seq, copy.deepcopy(dict(options))), []
-        self.layout, self.faults, self.step_count = layout, faults, 0
-        self.plant.reset(layout, poses)
-        self.sensors.reset(noise_rng, faults, range_rng)
-        self.commands_rad_s = np.zeros((self.n, 2))
-        self._n_active = 0  # the plant's reset leaves every wheel healthy
-        self._apply_actuator_faults()
-        self.last = self._read()
-        return self.observations()
-
-    def _apply_actuator_faults(self) -> None:
-        now = self.time_s
-        active = sum(1 for spec in self.faults if now >= spec.onset_s)
-        if active == self._n_active:
-            return  # nothing has started since the last step
-        self._n_active = active
-        transmit, locked = actuator_faults(self.sensors.table, np.array([self.time_s]))
-        self.plant.set_faults(transmit[0], locked[0])
+        obs = self.batch.reset([seed], [options])
+        self._episode, self._actions = (seed, copy.deepcopy(dict(options))), []
+        return obs[0]
 
     def teleport(self, poses: Mapping) -> None:
-        """Move robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``) in the running episode, at rest.
-
-        Robots not named stay where they are. The episode, its fault schedule, the sensors' noise
-        streams and any FDI wrapper's state go on untouched; the new poses take effect at the next
-        ``step`` (its readings are the first from there; the rate channel jumps once). A pose that
-        overlaps a wall, a pillar or another robot (moved or not) is a ``ValueError``, and nothing
-        moves. Pickling replays teleports with the actions.
-        """
+        """Move robots to ``poses`` (``{agent: (x_m, y_m, heading_deg)}``) in the running episode,
+        at rest: :meth:`BatchSim.teleport` for the team. Pickling replays teleports with the actions."""
         if self.layout is None:
             raise ValueError("teleport: call reset() first")
-        self._teleport(teleport_target(poses, self.plant.pose, self.agents, self.layout, self.arena, self.robot))
-
-    def _teleport(self, target: np.ndarray) -> None:
-        self._actions.append(("teleport", target.copy()))
-        self.plant.place(target)
+        self.batch.teleport(0, poses)
+        self._actions.append(("teleport", copy.deepcopy(dict(poses))))
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """One control step with normalised, already validated and clipped commands (n, 2)."""
         self._actions.append(action.copy())
-        self._apply_actuator_faults()
-        self.commands_rad_s = action * self.robot.max_wheel_speed_rad_s
-        self.plant.step(self.commands_rad_s)
-        self.step_count += 1
-        self.last = self._read()
-        return self.observations()
-
-    def _read(self) -> Measurements:
-        p = self.plant
-        return self.sensors.read(self.time_s, p.pose, p.wheel_speed, p.geometry)
+        return self.batch.step(action[None])[0]
 
     # ------------------------------------------------------------------ outputs
     def observations(self) -> np.ndarray:
         """(n, obs_dim) float32: each robot's own readings (layout in the envs' manual)."""
-        return observations(self.last, self.peer_order)
+        return self.batch.observations()[0]
 
     def truth(self, i: int) -> dict:
         """Ground truth of robot i (for scoring and rewards; never an input to a detector)."""
-        in_collision = bool(self.plant.in_collision[i])
+        in_collision = bool(self.batch.in_collision[0, i])
         for spec in self.faults:
             if spec.robot == i:
                 return {

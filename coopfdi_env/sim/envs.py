@@ -161,11 +161,11 @@ def stack_commands(actions: Mapping, agents: list[str], width: int = 2) -> np.nd
     return np.minimum(np.maximum(arr, -1.0, out=arr), 1.0, out=arr)
 
 
-def _episode_seed(np_random: np.random.Generator, seed: int | None) -> np.random.SeedSequence:
+def _episode_seed(np_random: np.random.Generator, seed: int | None) -> int:
     """The episode's seed: the reset seed itself, or a fresh draw from the env's generator."""
     if seed is not None:
-        return np.random.SeedSequence(seed)
-    return np.random.SeedSequence(int(np_random.integers(0, 2**63)))
+        return seed
+    return int(np_random.integers(0, 2**63))
 
 
 def _check_render_mode(render_mode) -> None:

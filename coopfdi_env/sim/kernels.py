@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["kinematic", "sensors", "EFFECT_NONE", "EFFECTS"]
+__all__ = ["actuators", "kinematic", "sensors", "EFFECT_NONE", "EFFECTS", "ACTUATION"]
 
 EFFECT_NONE = 0
 EFFECTS = {  # a sensor fault's effect in the sensor kernel, by fault name (the others: EFFECT_NONE)
@@ -35,6 +35,36 @@ EFFECTS = {  # a sensor fault's effect in the sensor kernel, by fault name (the 
     "compass_offset": 5,
     "compass_stuck": 6,
 }
+
+ACTUATION = {  # an actuator fault's wheels in the actuator kernel: (right, left), 1 = slips, 2 = locked
+    "right_wheel_slip": (1, 0),
+    "left_wheel_slip": (0, 1),
+    "right_wheel_stuck": (2, 0),
+    "left_wheel_stuck": (0, 2),
+    "both_wheels_stuck": (2, 2),
+}
+
+
+@njit(cache=True)
+def actuators(code, onset, magnitude, time_s, wheels):
+    """The wheels' traction fractions (E, R, 2) float64 and locked flags (E, R, 2) bool, from the fault
+    table ``code``, ``onset``, ``magnitude`` (E, R) and the teams' times ``time_s`` (E,): a started
+    fault with ``wheels[code]`` (2,) = 1 transmits ``magnitude`` on that wheel, = 2 locks it; every
+    other wheel transmits 1 and turns."""
+    n_env, n = code.shape
+    transmit = np.ones((n_env, n, 2))
+    locked = np.zeros((n_env, n, 2), np.bool_)
+    for e in range(n_env):
+        for i in range(n):
+            if code[e, i] < 0 or not onset[e, i] <= time_s[e]:
+                continue
+            for side in range(2):
+                how = wheels[code[e, i], side]
+                if how == 1:
+                    transmit[e, i, side] = magnitude[e, i]
+                elif how == 2:
+                    locked[e, i, side] = True
+    return transmit, locked
 
 
 @njit(cache=True)

@@ -15,16 +15,17 @@ would be invisible; real slips need a load that the lowered grip cannot carry. A
 ``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
 velocities per robot (the idea of pymunk's tank example, one control body per wheel).
 
-``KinematicPlant``: the ideal differential drive of the paper's Matlab setting (section 2.1):
-the wheel speeds follow the first-order lag exactly, w' = a w + (1 - a) u with a = exp(-dt/tau);
-the body moves with eq. 12 at the end-of-step wheel speeds, lambda and mu applied exactly. Its
-phi_dot and wheel speeds are therefore exactly what the layer-1 Kalman bank models. It has no
-contact dynamics: a move that would overlap a wall, pillar or robot is cancelled (the robot
-still turns on the spot), which sets ``in_collision``. Its robots are kinematic bodies in the same
-kind of space, so the sonar and camera ray casts are the same as with the pymunk plant.
+The kinematic plant, the ideal differential drive of the paper's Matlab setting (section 2.1),
+is no space: it is ``BatchSim``'s compiled array step (:func:`coopfdi_env.sim.arrays.kinematic_step`)
+with the closed-form ray casts of :mod:`coopfdi_env.sim.raycast`. The wheel speeds follow the
+first-order lag exactly, w' = a w + (1 - a) u with a = exp(-dt/tau); the body moves with eq. 12
+at the end-of-step wheel speeds, lambda and mu applied exactly, so its phi_dot and wheel speeds
+are exactly what the layer-1 Kalman bank models. It has no contact dynamics: a move that would
+overlap a wall, pillar or robot is cancelled (the robot still turns on the spot), which sets
+``in_collision``.
 
-Both expose ``pose`` (n, 3: x_m, y_m, heading_rad), ``wheel_speed`` (n, 2: the true right and
-left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (the sensors' queries).
+``PymunkPlant`` exposes ``pose`` (n, 3: x_m, y_m, heading_rad), ``wheel_speed`` (n, 2: the true
+right and left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (the sensors' queries).
 """
 
 from __future__ import annotations
@@ -35,8 +36,6 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk import lib as cp
 
-from . import raycast
-from .arrays import kinematic_step, pillar_limits
 from .config import ArenaParams, RobotParams
 from .dynamics import motor_pole
 from .world import ROBOT_COLLISION_TYPE, Geometry, Layout, build_space
@@ -219,47 +218,3 @@ class PymunkPlant(_PlantBase):
                 if i is not None:
                     in_contact[i] = True
         self.in_collision = in_contact | self._touched
-
-
-class KinematicPlant(_PlantBase):
-    def __init__(self, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int):
-        super().__init__(robot, arena, dt_s, n_robots)
-        self.a = motor_pole(dt_s, robot.motor_time_constant_s)
-
-    def reset(self, layout: Layout, poses: np.ndarray) -> None:
-        self.layout = layout
-        self.pillar_limits = pillar_limits(*raycast.pillar_arrays([layout]), self.robot)  # kinematic_step's, E = 1
-        space = build_space(self.arena, layout)
-        self.space = space
-        self.bodies, shapes = [], []
-        for i, (x, y, phi) in enumerate(poses):
-            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            shape = self._shape(body, i)
-            self.bodies.append(body)
-            shapes.append(shape)
-            self._put(i, x, y, phi)
-            space.add(body, shape)
-        self.geometry = Geometry(space, shapes, self.robot)
-        self.pose = np.array(poses, dtype=np.float64)
-        self.wheel_speed = np.zeros((self.n, 2))
-        self.in_collision = np.zeros(self.n, dtype=bool)
-        self.set_faults(np.ones((self.n, 2)), np.zeros((self.n, 2), dtype=bool))
-
-    def step(self, u: np.ndarray) -> None:
-        """One control interval with wheel-speed commands ``u`` (n, 2), rad/s: ``kinematic_step`` with E = 1."""
-        pose, w, blocked = kinematic_step(
-            self.pose[None], self.wheel_speed[None], u[None], self.transmit[None], self.locked[None], self.a,
-            self.robot, self.arena, self.dt_s, self.pillar_limits,
-        )  # fmt: skip
-        self.pose, self.wheel_speed, self.in_collision = pose[0], w[0], blocked[0]
-        for body, (x, y, phi) in zip(self.bodies, self.pose.tolist()):
-            body.position, body.angle = (float(x), float(y)), float(phi)
-            self.space.reindex_shapes_for_body(body)
-
-
-def make_plant(plant: str, robot: RobotParams, arena: ArenaParams, dt_s: float, n_robots: int, substeps: int):
-    if plant == "pymunk":
-        return PymunkPlant(robot, arena, dt_s, n_robots, substeps)
-    if plant == "kinematic":
-        return KinematicPlant(robot, arena, dt_s, n_robots)
-    raise ValueError(f"unknown plant {plant!r}; expected one of {', '.join(PLANTS)}")

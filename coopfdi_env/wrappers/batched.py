@@ -1,6 +1,6 @@
 """``batched_env``: E teams in one array step, with both FDI layers (the README, *Batched simulator*).
 
-``coopfdi_env.batched_env(num_envs, plant="kinematic", layers="both", seed_mode="fast", **env_kwargs)``
+``coopfdi_env.batched_env(num_envs, plant="pymunk", layers="both", seed_mode="exact", **env_kwargs)``
 takes the parallel env's keyword arguments (``noise``, ``robot``, ``arena``, ``faults``,
 ``dt_s``, ``max_cycles``, ...) and returns a :class:`BatchedTeamEnv`:
 
@@ -120,7 +120,7 @@ class BatchedTeamEnv:
         num_envs: int,
         *,
         layers: str = "both",
-        seed_mode: str = "fast",
+        seed_mode: str = "exact",
         probe: str = "off",
         bank_params: BankParams | None = None,
         coop_params=None,
@@ -138,7 +138,6 @@ class BatchedTeamEnv:
             raise ValueError(f"layers: expected one of {', '.join(LAYERS)}, got {layers!r}")
         if not isinstance(observe, bool):
             raise TypeError(f"observe: expected a bool, got {observe!r}")
-        env_kwargs.setdefault("plant", "kinematic")
         self.sim = sim = BatchSim(num_envs, seed_mode=seed_mode, max_steps=max_cycles, **env_kwargs)
         self.num_envs, self.n_robots, self.layers = sim.num_envs, sim.n, layers
         self.agents, self.obs_dim, self.max_cycles = sim.agents, sim.obs_dim, sim.max_steps
@@ -399,9 +398,7 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
     return out
 
 
-def batched_env(
-    num_envs: int, *, plant: str = "kinematic", layers: str = "both", seed_mode: str = "fast", **env_kwargs
-):
+def batched_env(num_envs: int, *, plant: str = "pymunk", layers: str = "both", seed_mode: str = "exact", **env_kwargs):
     """E teams in one array step; see the module docstring for the manual."""
     return BatchedTeamEnv(num_envs, plant=plant, layers=layers, seed_mode=seed_mode, **env_kwargs)
 

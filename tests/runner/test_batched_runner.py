@@ -44,7 +44,7 @@ def test_layer2_batch_records_equal_the_scalar_runner(sample_count, runs):
 def test_a_teleport_into_a_wall_raises_and_moves_nothing():
     from coopfdi_env import batched_env
 
-    env = batched_env(2, layers="cooperative", seed_mode="exact")
+    env = batched_env(2, plant="kinematic", layers="cooperative", seed_mode="exact")
     env.reset(seed=3)
     before = env.sim.pose.copy()
     with pytest.raises(ValueError, match="would overlap"):

@@ -55,28 +55,31 @@ def test_a_padded_batch_moves_each_team_as_alone():
     assert blocked_total >= n_env // 2  # robots did push into the pillars (and walls, and each other)
 
 
-def test_a_pymunk_batch_reads_the_same_with_chipmunk_queries_and_closed_forms(monkeypatch):
-    """A pymunk batch of a few teams reads its sensors with each team's chipmunk queries, a larger
-    one with the closed forms (``batched.CHIPMUNK_READS_MAX_TEAMS``): the readings must be the same,
-    also while robots push into pillars, walls and each other."""
-    from coopfdi_env.sim import batched
+def test_a_pymunk_batch_sees_what_the_closed_forms_see():
+    """A pymunk batch reads its sensors with each team's chipmunk queries, the kinematic plant with
+    the closed forms (``raycast``): on the poses the physics reaches, also while robots push into
+    pillars, walls and each other, both give the same true sonar distances, views and bearings."""
+    from coopfdi_env.sim import batched, raycast
 
-    def run(max_teams: int) -> list:
-        monkeypatch.setattr(batched, "CHIPMUNK_READS_MAX_TEAMS", max_teams)
-        sim = batched.BatchSim(4, seed_mode="exact", plant="pymunk", arena=ARENA)
-        sim.reset(11)
-        rng = np.random.default_rng(5)
-        out = []
-        for t in range(300):  # full speed ahead, spinning, or stuck in place: sonar and camera see contacts
-            action = np.sign(rng.normal(size=(4, 3, 2))) if t % 60 < 40 else np.ones((4, 3, 2))
-            sim.step(action)
-            m = sim.last  # the float64 readings (the float32 observations would hide the last bits)
-            out.append(np.concatenate([m.sonar_m.ravel(), m.bearing_deg.ravel(), m.range_m.ravel()]))
-        return np.stack(out)
-
-    few = batched.CHIPMUNK_READS_MAX_TEAMS
-    assert few >= 4
-    closed, chipmunk = run(0), run(few)
-    assert np.array_equal(closed, chipmunk)
+    sim = batched.BatchSim(4, seed_mode="exact", plant="pymunk", arena=ARENA)
+    sim.reset(11)
+    rng = np.random.default_rng(5)
+    closed, chipmunk = [], []
+    for t in range(300):  # full speed ahead, spinning, or stuck in place: sonar and camera see contacts
+        action = np.sign(rng.normal(size=(4, 3, 2))) if t % 60 < 40 else np.ones((4, 3, 2))
+        sim.step(action)
+        forms = (
+            raycast.sonar(sim.pose, sim.pillars, sim.pillar_mask, sim.arena, sim.robot),
+            *raycast.camera(sim.pose, sim.pillars, sim.pillar_mask, sim.robot),
+        )
+        geometry = [sim._plants[k].geometry for k in range(4)]
+        queries = (
+            np.stack([g.sonar(p) for g, p in zip(geometry, sim.pose)]),
+            *(np.stack(v) for v in zip(*(g.camera(p) for g, p in zip(geometry, sim.pose)))),
+        )
+        closed.append(np.concatenate([np.ravel(v).astype(float) for v in forms]))
+        chipmunk.append(np.concatenate([np.ravel(v).astype(float) for v in queries]))
+    closed = np.stack(closed)
+    assert np.array_equal(closed, np.stack(chipmunk))
     sonar = closed[:, : 4 * 3]
-    assert (sonar < ROBOT.sonar_range_m).mean() > 0.2 and (closed[:, 12:] != 0).mean() > 0.02  # things were seen
+    assert (sonar < ROBOT.sonar_range_m).mean() > 0.2 and (closed[:, 12:48] != 0).mean() > 0.02  # things were seen

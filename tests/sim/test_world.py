@@ -8,18 +8,16 @@ import pytest
 
 import coopfdi_env
 from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
-from coopfdi_env.sim.plants import KinematicPlant, PymunkPlant
+from coopfdi_env.sim.plants import PymunkPlant
 from coopfdi_env.sim.world import make_layout, sample_poses
 
 
-@pytest.mark.parametrize("plant_cls", [PymunkPlant, KinematicPlant])
-def test_fast_ray_casts_match_pymunk_queries(plant_cls):
+def test_fast_ray_casts_match_pymunk_queries():
     """Geometry calls pymunk's C query directly; it must agree with Space.segment_query_first."""
     robot, arena = RobotParams(), ArenaParams()
     rng = np.random.default_rng(0)
     layout = make_layout(arena, rng)
-    args = (robot, arena, 0.1, 3) + ((4,) if plant_cls is PymunkPlant else ())
-    plant = plant_cls(*args)
+    plant = PymunkPlant(robot, arena, 0.1, 3, 4)
     plant.reset(layout, sample_poses(rng, 3, layout, arena, robot))
     geo = plant.geometry
     robot_shapes = {s: i for i, b in enumerate(plant.bodies) for s in b.shapes}

@@ -9,11 +9,11 @@ from coopfdi_env.wrappers.batched import batched_env
 
 
 def test_sub_envs_are_robots_and_episodes_end_together():
-    venv = BatchedSB3VecEnv(batched_env(2, layers="continuous", max_cycles=4))
+    venv = BatchedSB3VecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
     assert venv.num_envs == 6 and venv.observation_space.shape == (venv.env.obs_dim,)
     assert venv.seed(7) == [7, 7, 7, 8, 8, 8]
     obs = venv.reset()
-    again = BatchedSB3VecEnv(batched_env(2, layers="continuous", max_cycles=4))
+    again = BatchedSB3VecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
     again.seed(7)
     assert np.array_equal(obs, again.reset())  # seeded: the same first observations
     for t in range(4):
@@ -24,7 +24,9 @@ def test_sub_envs_are_robots_and_episodes_end_together():
 
 
 def test_ppo_learns_on_it():
-    venv = BatchedSB3VecEnv(batched_env(2, layers="continuous", probe="policy", max_cycles=20))
+    venv = BatchedSB3VecEnv(
+        batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", probe="policy", max_cycles=20)
+    )
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=2 * 16 * 6)
     action, _ = model.predict(venv.reset(), deterministic=True)

@@ -31,7 +31,9 @@ def test_exact_mode_is_the_scalar_env_team_by_team(probe):
     """1,000 steps of 4 teams (two episodes of 600 and 400 steps each, so the auto-reset too) under the
     scripted meeting policy: observations, layer-1 probabilities and diagnoses, layer-2 statuses equal."""
     E, seed, max_cycles, steps = 4, 70, 600, 1000
-    batch = batched_env(E, layers="both", seed_mode="exact", faults=FAULTY, max_cycles=max_cycles, probe=probe)
+    batch = batched_env(
+        E, plant="kinematic", layers="both", seed_mode="exact", faults=FAULTY, max_cycles=max_cycles, probe=probe
+    )
     obs_b, infos_b = batch.reset(seed=seed)
     teams = [_scalar(seed + k, max_cycles, probe) for k in range(E)]
     policies = [MeetingPolicy(3, seed=k) for k in range(E)]
@@ -65,7 +67,7 @@ def test_exact_mode_is_the_scalar_env_team_by_team(probe):
 
 
 def test_fast_mode_starts_the_scalar_episodes_and_keeps_stepping():
-    batch = batched_env(8, layers="both", seed_mode="fast")
+    batch = batched_env(8, plant="kinematic", layers="both", seed_mode="fast")
     obs, infos = batch.reset(seed=5)
     scalar = coopfdi_env.parallel_env(plant="kinematic")
     for k in (0, 7):
@@ -91,8 +93,8 @@ def test_fast_mode_starts_the_scalar_episodes_and_keeps_stepping():
     ],
 )
 def test_bad_actions_raise_and_the_batch_steps_on(bad, error):
-    batch = batched_env(2, layers="both", seed_mode="exact")
-    twin = batched_env(2, layers="both", seed_mode="exact")
+    batch = batched_env(2, plant="kinematic", layers="both", seed_mode="exact")
+    twin = batched_env(2, plant="kinematic", layers="both", seed_mode="exact")
     batch.reset(seed=1)
     twin.reset(seed=1)
     ok = np.full((2, 3, 2), 0.5, np.float32)
@@ -135,7 +137,7 @@ def test_pymunk_plant_feeds_the_same_batched_layers():
 
 
 def test_gymnasium_vector_adapter():
-    venv = BatchedVectorEnv(batched_env(3, layers="continuous", seed_mode="fast", max_cycles=5))
+    venv = BatchedVectorEnv(batched_env(3, plant="kinematic", layers="continuous", seed_mode="fast", max_cycles=5))
     obs, _ = venv.reset(seed=0)
     assert obs.shape == venv.observation_space.shape == (3, 3 * venv.env.obs_dim)
     for _ in range(5):
@@ -148,7 +150,7 @@ def test_hostile_actions_keep_every_number_finite():
     """Saturated, alternating and stuck commands on every team: observations and probabilities stay
     finite, and each robot's probabilities sum to 1 within 1e-12 (the benchmark runs 10^6 team-steps)."""
     E = 48
-    batch = batched_env(E, layers="both", seed_mode="fast", faults=FAULTY, probe="policy")
+    batch = batched_env(E, plant="kinematic", layers="both", seed_mode="fast", faults=FAULTY, probe="policy")
     obs, _ = batch.reset(seed=11)
     kinds = np.arange(E) % 3
     for t in range(400):
@@ -172,7 +174,7 @@ def test_fast_mode_detection_times_agree_with_exact_mode():
                              actuator_faults=("right_wheel_slip",))  # fmt: skip
     times = {}
     for mode in ("fast", "exact"):
-        batch = batched_env(E, layers="continuous", seed_mode=mode, faults=slip)
+        batch = batched_env(E, plant="kinematic", layers="continuous", seed_mode=mode, faults=slip)
         batch.reset(seed=500)
         first = np.full((E, 3), np.nan)
         act = np.tile(np.array([[0.6, 0.2]], np.float32), (E, 3, 1))  # a left turn: the slip shows
@@ -192,7 +194,7 @@ def test_restarting_one_team_leaves_the_others_as_the_scalar_env():
     """Team 1 restarts at step 40 (its next seed is seed + 1 + E); team 0 goes on: both stay equal to
     their scalar envs, with both layers, so a partial restart draws no noise for the teams that go on."""
     E, seed = 2, 30
-    batch = batched_env(E, layers="both", seed_mode="exact", faults=FAULTY, probe="auto")
+    batch = batched_env(E, plant="kinematic", layers="both", seed_mode="exact", faults=FAULTY, probe="auto")
     batch.reset(seed=seed)
     scalar = [_scalar(seed + k, 600, "auto")[0] for k in range(E)]
     act = np.tile(np.array([0.5, 0.3], np.float32), (E, 3, 1))
@@ -213,7 +215,7 @@ def test_reset_options_per_team_are_the_scalar_envs():
     faults = [{"agent": "robot_1", "fault": "compass_offset", "onset_s": 0.5, "magnitude": 3.0}]
     poses = {"robot_0": (1.0, 1.0, 0.0)}
     options = [{"faults": faults}, {"faults": [], "poses": poses}, None]
-    batch = batched_env(3, layers="both", seed_mode="exact")
+    batch = batched_env(3, plant="kinematic", layers="both", seed_mode="exact")
     obs_b, infos_b = batch.reset(seed=8, options=options)
     for k, opts in enumerate(options):
         env = coopfdi_env.CooperativeFDI(coopfdi_env.ContinuousFDI(coopfdi_env.parallel_env(plant="kinematic")))
@@ -221,14 +223,21 @@ def test_reset_options_per_team_are_the_scalar_envs():
         _assert_team(obs_b, infos_b, k, obs_s, infos_s, 0)
     assert team_info(infos_b, 0)["robot_1"]["truth"]["fault"] == "compass_offset"
     before = batch.sim.pose.copy()
-    for bad, error in (([{"faults": "x"}, None, None], TypeError), ({"bogus": 1}, ValueError), ([None], TypeError)):
+    for bad, error in (([{"faults": "x"}, None, None], TypeError), ([None], TypeError)):
         with pytest.raises(error, match="options"):
             batch.reset(seed=9, options=bad)
     assert np.array_equal(batch.sim.pose, before)  # a bad reset changed nothing
+    # an unknown key is ignored with a warning, as by the scalar env (checkers pass options of their own)
+    with pytest.warns(UserWarning, match=r"ignores unknown option\(s\) \['bogus'\]"):
+        batch.reset(seed=8, options={"bogus": 1})
+    with pytest.warns(UserWarning, match=r"ignores unknown option\(s\) \['bogus'\]"):
+        env.reset(seed=8, options={"bogus": 1})
 
 
 def test_observe_appends_the_layers_features_as_the_scalar_wrappers():
-    batch = batched_env(2, layers="both", seed_mode="exact", faults=FAULTY, observe=True, probe="auto")
+    batch = batched_env(
+        2, plant="kinematic", layers="both", seed_mode="exact", faults=FAULTY, observe=True, probe="auto"
+    )
     obs_b, _ = batch.reset(seed=21)
     scalar = []
     for k in range(2):

@@ -79,7 +79,9 @@ def test_the_batch_links_its_layers_as_the_scalar_stack():
     """Exact seed mode, a stuck compass on robot 0 of both teams, the scripted meetings: every step's
     infos equal the scalar stack's, and the rate channel is dropped in the run."""
     E, seed, steps = 2, 11, 399  # the 400th step would start the next episode (auto-reset)
-    batch = batched_env(E, layers="both", seed_mode="exact", probe="off", max_cycles=400, noise="paper_layer2")
+    batch = batched_env(
+        E, plant="kinematic", layers="both", seed_mode="exact", probe="off", max_cycles=400, noise="paper_layer2"
+    )
     obs_b, infos_b = batch.reset(seed=seed, options={"faults": STUCK_COMPASS})
     teams = []
     for k in range(E):
