@@ -21,21 +21,18 @@ beyond it:
   the evidence fades. Layer 1 sees a slip only in the heading rate the wheels should have
   produced and did not, so a robot that stands still in a meeting hold, or turns slowly while
   approaching, shows it late; driving both wheels hard and straight also separates the wheels
-  (spinning on the spot makes H1 and H2 predict nearly the same turn rate). Measured with
-  robot_0 given a right-wheel slip at 1 s, and a probe requested as soon as P(H0) < 0.01 (10
-  seeds): standing still, P(H0) never got there in 29 s; straight at 0.5, it did 1.2 s after the
-  onset and the slip was confirmed at 2.7 s; straight at 1.0, 0.6 s and 2.1 s; spinning at 0.3,
-  2.6 s and no confirmation within the episode. The option also lets a stuck compass, which looks like a slip to layer 1 while
-  the robot turns, agree with the wheels again, so that no alarm comes: on 200 validation
-  episodes, 10 of the 42 robots with a stuck compass were probed (all 42 under the plain
-  policy) and 4 ended with a slip isolation (20). Stuck wheels (H3..H5) are
-  left out: layer 1 alarms on them soon anyway, and a stuck wheel driven hard and straight was
-  taken for a dead encoder (which isolates without a probe): 10 stuck wheels in 200 validation
-  episodes.
+  (spinning on the spot makes H1 and H2 predict nearly the same turn rate). The option also
+  lets a stuck compass, which looks like a slip to layer 1 while the robot turns, agree with the
+  wheels again, so that no alarm comes. Stuck wheels (H3..H5) are left out: layer 1 alarms on
+  them soon anyway, and a stuck wheel driven hard and straight can be taken for a dead encoder
+  (which isolates without a probe). What it measured (how soon a slip is found and confirmed,
+  the stuck compasses and stuck wheels on the validation seeds): docs/rl_baseline.md
+  ("scripted-investigate").
 
 A second option replaces the meetings (``meeting="huddle"``): ``coopfdi_env.control.huddle.HuddlePolicy``, in
 which the pairs take turns by the clock, the team stays together, and robots rock in place
-between meetings instead of standing still (about twice as many meetings per episode; README).
+between meetings instead of standing still (how often it meets: docs/rl_baseline.md,
+"scripted-huddle").
 
 A third, **stuck steering** (``stuck_steering``): a robot whose layer 1 gives one stuck wheel
 (P(H3) or P(H4) above P_IS, 0.99) puts the turn of its command on the other wheel alone
@@ -44,9 +41,9 @@ closes the gap. ``meeting_params`` and ``huddle_params`` set the meeting behavio
 (None: its defaults).
 
 ``scripted-huddle`` is the huddle with stuck steering (with the huddle's defaults: a brisker
-final approach, and no rocking while it faces its partner). The three were
-chosen on validation blocks 1-2 (400 episodes, seeds 300000-300399, docs/layer2_closed_loop.md):
-sensor faults isolated 74.6 % against 67.2 % without them, meetings per episode 4.5 against 3.2.
+final approach, and no rocking while it faces its partner). The three were chosen on the
+validation seeds (docs/layer2_closed_loop.md, "Stuck steering, a brisker approach, no rocking at
+the partner").
 
 Deterministic given its seed (``reset(seed)`` at each episode).
 """
@@ -63,10 +60,9 @@ from coopfdi_env.task import capability, obs_layout
 
 P_DETECT = BankParams().p_detect  # layer 1's detection threshold P_DT (0.01)
 INVESTIGATE_CLEAR_M = 0.6  # investigating, drive back instead of ahead when the sonar reads less
-INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant, chosen on validation seeds (README)
+INVESTIGATE_BELOW = 0.95  # the level of the "scripted-investigate" variant (how it was chosen: docs/rl_baseline.md)
 
-# The named variants (``coopfdi evaluate --policy NAME``; ``residual.base`` in agents/hyperparams/ppo.yml):
-# ScriptedPolicy keywords.
+# The named variants (``coopfdi evaluate --policy NAME``): ScriptedPolicy keywords.
 VARIANTS: dict[str, dict] = {
     "scripted": {},
     "scripted-investigate": {"investigate_below": INVESTIGATE_BELOW},
