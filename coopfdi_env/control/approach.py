@@ -125,8 +125,8 @@ class MeetingParams:
     """Largest forward command, a fraction of the wheel-speed limit."""
     approach_gain: float = 1.5
     """Forward command per metre of gap error while closing in (at least 0.08, at most ``speed``).
-    At 1.5 a robot closing alone takes about 3 s over the last 0.1 m (wheels at 0.3 m/s full
-    speed); ``HuddlePolicy`` uses 4.0 (``coopfdi_env.control.huddle.HUDDLE_APPROACH``)."""
+    ``HuddlePolicy`` uses 4.0 (``coopfdi_env.control.huddle.HUDDLE_APPROACH``; what 1.5 costs over
+    the last centimetres: docs/layer2_closed_loop.md)."""
     turn_gain_per_deg: float = 1.0 / 40.0
     """Turn command per degree of bearing error."""
     max_turn: float = 0.3

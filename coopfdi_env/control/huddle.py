@@ -1,11 +1,12 @@
 """A scheduled meeting behaviour: the team gathers and the pairs take turns by the clock.
 
 ``coopfdi_env.control.meeting.MeetingPolicy`` lets every robot pick the nearest peer it has not met; with three
-robots their choices often cross (0 waits for 1, 1 for 2, 2 for 0) and a meeting takes 10 s or
-more. ``HuddlePolicy`` removes the choice: time is cut into slots of ``slot_steps`` and in each
-slot the pairs of a round-robin schedule meet (``round_robin``: with three robots, one pair per
-slot and the third robot idle), the same schedule for every robot, from the step count alone (each
-robot counts its own steps from the episode's start; no message is needed). Per robot and step:
+robots their choices can cross (0 waits for 1, 1 for 2, 2 for 0) and hold every robot up
+(docs/rl_baseline.md, "scripted-huddle"). ``HuddlePolicy`` removes the choice: time is cut into
+slots of ``slot_steps`` and in each slot the pairs of a round-robin schedule meet
+(``round_robin``: with three robots, one pair per slot and the third robot idle), the same
+schedule for every robot, from the step count alone (each robot counts its own steps from the
+episode's start; no message is needed). Per robot and step:
 
 * **in this slot's pair**, with its partner in view: approach it as ``MeetingPolicy`` does
   (``TeamApproach._close_in``, ``coopfdi_env.control.approach``: turn toward the peer, close the gap by the camera's range to
@@ -13,8 +14,7 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   until the meeting completes (``done(i, j)``); then hold on, rocking, to the end of the slot (or,
   while either robot's sonar asks for tests at the sizing gap, meet again there). A
   robot that has met its partner stays where it is, and the next slot's partner is near: once the
-  team has gathered (a huddle), a meeting often completes about 1 s into its slot (traced
-  episodes).
+  team has gathered (a huddle), the next meeting needs little more than a turn.
 * **idle** (no partner this slot): the same approach toward the partner of the next slot, and it
   faces that partner, which is busy facing another robot; when the partner turns to it (its own
   meeting over, or in the next slot) their meeting starts at once.
@@ -31,21 +31,17 @@ robot counts its own steps from the episode's start; no message is needed). Per 
   Layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not; a
   robot standing still shows nothing. Rocking straight keeps the heading and the bearing to the
   peer, so it does not disturb the sonar and compass tests (both robots' readings are taken at
-  the same steps, so they range the same gap). Measured with robot_0 given a right-wheel slip at
-  1 s, and a probe requested as soon as P(H0) < 0.01 (10 seeds): standing still, P(H0) never got
-  there in 29 s; rocking at 1.0 with 5 steps each way, 0.6 s after the onset, and the slip was
-  confirmed 2.1 s after it in 8 of 10 runs (driving straight at 1.0: 0.6 s and 2.1 s, 10 of 10);
-  rocking at 0.6, 1.4 s and 2.9 s (9 of 10). A left wheel stuck was confirmed 1.7 s after its
-  onset with either.
+  the same steps, so they range the same gap).
 
-What the settings gave on the validation seeds (meetings per episode, sensor faults isolated) is
+What rocking gives layer 1 (how soon a slip is found and confirmed, against standing still) and
+what the settings gave on the validation seeds (meetings per episode, sensor faults isolated) are
 in docs/rl_baseline.md ("scripted-huddle").
 
 Known limits: a robot with a stuck wheel turns too slowly to face its partner with its command
 spread over both wheels (layer 1 isolates that fault anyway), so its slots are lost, unless its
 turn goes on the working wheel (``coopfdi_env.control.steering.one_wheel``); a team that never
-gathers (peers out of the cameras' 3 m, behind pillars) meets little: on that block, the faulty
-robot met every peer after the onset for 43 % of the sensor faults.
+gathers (peers out of the cameras' 3 m, behind pillars) meets little (how little, on the
+validation seeds: docs/rl_baseline.md, "scripted-huddle: the schedule and the rocking").
 
 Deterministic given ``seed``. Each robot's clock starts at ``reset()``: call it at the env's reset.
 """
@@ -73,9 +69,8 @@ class HuddleParams:
     rock_steps: int = 5
     """Steps of each half of a rock (back, then ahead)."""
     rock_facing: bool = False
-    """Rock while facing the partner, before the check completes (True, the earlier behaviour,
-    CHANGELOG); False: hold still there. A partner still closing in chases the gap of a robot that
-    rocks (docs/layer2_closed_loop.md)."""
+    """Rock while facing the partner, before the check completes (True); False: hold still there.
+    A partner still closing in chases the gap of a robot that rocks (docs/layer2_closed_loop.md)."""
     clear_m: float = 0.3
     """A robot that would rock within this of the line between two robots approaching each other
     (by the team's picture) drives off it instead, so that they see each other, m."""
@@ -90,7 +85,7 @@ class HuddleParams:
 
 HUDDLE_APPROACH = MeetingParams(approach_gain=4.0)
 """The huddle's approach settings when none are given: ``MeetingParams`` with the last centimetres
-closed faster (4.0 per metre of gap error, against 1.5; chosen on validation, docs/layer2_closed_loop.md)."""
+closed faster (4.0 per metre of gap error, against 1.5; how it was chosen: docs/layer2_closed_loop.md)."""
 
 
 def round_robin(n: int) -> list[list[tuple[int, int]]]:

@@ -1,9 +1,9 @@
 """Steering after a diagnosis: a robot whose layer 1 gives one stuck wheel turns with the other.
 
 With its turn spread over both wheels, the stuck one takes its half and the robot turns at half
-the rate or less (traced: 1.3 deg in 1.5 s at 9 deg of bearing), too slowly to face a partner for
-a meeting. :func:`one_wheel` puts the command's turn on the working wheel alone. It reads only the
-robot's own layer-1 probabilities (the task observation's ``probabilities``), never ground truth.
+the rate or less, too slowly to face a partner for a meeting (a trace: docs/layer2_closed_loop.md).
+:func:`one_wheel` puts the command's turn on the working wheel alone. It reads only the robot's
+own layer-1 probabilities (the task observation's ``probabilities``), never ground truth.
 Used by ``agents.scripted`` (``stuck_steering``) and by the option layer
 (``coopfdi_env.task.options``).
 """
