@@ -271,9 +271,8 @@ class CusumParams:
     when healthy); the larger nu, the larger a change must be to accumulate."""
     threshold: float = 40.0
     """h: a fault is detected when the CUSUM exceeds this. With ``drift`` 2 a healthy robot's
-    CUSUM drifts down by 2 per step; measured on 300 seeded layer-1 runs per plant (drift 1-3,
-    h 25 or 40): drift 2, h 40 gave no false alarm on the kinematic plant and 2 on the pymunk
-    plant, missing 4 % and 3 % of the faults (mostly slips at low wheel speed)."""
+    CUSUM drifts down by 2 per step (the false alarms and misses of drift 1-3 and h 25 or 40:
+    docs/layer1.md)."""
     window_steps: int = 10
     """At most this many steps since the change point (the last step the CUSUM sat at 0) are used
     to isolate."""

@@ -117,11 +117,8 @@ class BankParams:
     * ``p_recover``: during a probe, P(H0) > ``p_recover`` means the fault-like behaviour went away
       when the wheel was reversed: a collision (virtual bumper), not a fault. Default 0.9. From
       the floor, that takes ~11 nats of evidence for H0 over the leading fault: a freed robot
-      gathers them in a few steps (median 5-6 on the synthetic wall below), while under a real
-      fault the chance is of order e^-11 per step of the window. Measured on the synthetic plant
-      (right wheel blocked while its command is positive, commands 3-10 rad/s, 1000 runs):
-      0.5, 0.9 and 0.99 gave 99.8 %, 99.6 %, 99.6 % "collision" on the first probe; on 5000
-      probes of real slip and stuck faults 0.5 gave one false "collision", 0.9 and 0.99 none.
+      gathers them in a few steps, while under a real fault the chance is of order e^-11 per step
+      of the window (the levels measured against each other: docs/layer1.md).
     * ``measurement_clip``: measurements and commands are clipped to +-this before use. It is far
       above any physical value and only keeps the arithmetic finite for absurd inputs.
     * ``initial_prior``: the hypothesis probabilities a :class:`ContinuousDetector` starts from
@@ -130,9 +127,8 @@ class BankParams:
       false alarm needs ~14 nats of evidence against the truth, as in steady state.
       ``"uniform"``: 1/8 each (what ``KalmanBank.reset`` does by itself). P(H0) then starts at
       1/8, and a few weak first measurements of slow wheels can push it under P_DT for three
-      steps: on the synthetic reference plant 8 of 6000 healthy 30 s runs raised a false alarm
-      that way, all at start-up (none after the first 3 s in another 2000 runs), against 0 of
-      6000 from ``"nominal"``. The price: a fault present from t = 0 is detected 0.1-0.6 s later.
+      steps: a false alarm at start-up, which ``"nominal"`` avoids. The price: a fault present
+      from t = 0 is detected a little later (both measured: docs/layer1.md).
     """
 
     p_detect: float = 0.01

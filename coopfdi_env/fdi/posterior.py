@@ -43,15 +43,15 @@ def _columns(a: np.ndarray) -> np.ndarray:
     array (what these functions return), else a copy.
 
     The work runs on (8, n): a reduction over the 8 hypotheses is then an element-wise operation
-    over rows of n, where NumPy is fast, while over rows of 8 it pays a loop per robot (12x slower
-    for 768 robots). The numbers are the same either way; only the memory order differs.
+    over rows of n, where NumPy is fast, while over rows of 8 it pays a loop per robot (timed:
+    docs/batched.md). The numbers are the same either way; only the memory order differs.
     """
     return np.ascontiguousarray(a.T)
 
 
 def _sorted(w: np.ndarray) -> np.ndarray:
-    """(8, n) C-contiguous -> each column sorted ascending, (8, n) C-contiguous (sorting rows of 8
-    and transposing twice is 3x faster than sorting the columns in place)."""
+    """(8, n) C-contiguous -> each column sorted ascending, (8, n) C-contiguous (by sorting rows of 8
+    and transposing twice, which is faster than sorting the columns in place: docs/batched.md)."""
     rows = w.T.copy()
     rows.sort(axis=1)
     return np.ascontiguousarray(rows.T)
