@@ -10,9 +10,9 @@ slippery patch. A slip fault puts the wheel on such a patch: its contact transmi
 traction fraction of the rim speed (a slip ratio, as on a loose or slick floor) and its friction
 limit is cut by the same fraction. Cutting the friction alone is not enough: on a flat floor with
 a light caster a wheel with 40 % of its grip still pulls the robot to full speed after a short
-transient (measured: 1.86 rad/s against 1.875 commanded, turning on the spot), so the fault
-would be invisible; real slips need a load that the lowered grip cannot carry. A third joint to the static body is the caster's drag (Coulomb,
-``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
+transient, so the fault would be invisible (measured: docs/layer1.md); real slips need a load
+that the lowered grip cannot carry. A third joint to the static body is the caster's drag
+(Coulomb, ``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
 velocities per robot (the idea of pymunk's tank example, one control body per wheel).
 
 ``KinematicPlant``: the ideal differential drive of the paper's Matlab setting (section 2.1):
@@ -191,7 +191,7 @@ class PymunkPlant(_PlantBase):
         # a slipping wheel's contact moves at its traction fraction of the rim speed
         rim = (speeds * self._rim_per_rad).tolist()
         self._touched[:] = False
-        # pymunk's own C functions, called directly: the property wrappers cost 3x more here
+        # pymunk's own C functions, called directly: the property wrappers cost more (docs/batched.md)
         get_rot, set_vel = cp.cpBodyGetRotation, cp.cpBodySetVelocity
         handles, h, space = self._handles, self.h, self.space
         if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:

@@ -164,8 +164,9 @@ class Geometry:
     ``robot_shapes[i]`` is robot i's body circle; each robot's shapes are in pymunk group
     ``i + 1`` so that its own ray casts pass through itself. The casts call pymunk's
     ``cpSpaceSegmentQueryFirst`` directly with a reused result struct (the same C function as
-    ``Space.segment_query_first``, without its per-call allocations: 5x faster, and the sonar
-    is the hottest loop of a step); ``tests/sim/test_world.py`` pins the two against each other.
+    ``Space.segment_query_first``, without its per-call allocations, which the sonar, the hottest
+    loop of a step, cannot afford: docs/batched.md); ``tests/sim/test_world.py`` pins the two
+    against each other.
     """
 
     N_SONAR_RAYS = 5
