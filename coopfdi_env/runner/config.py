@@ -39,7 +39,7 @@ BUMPER_FAULTS = ("right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck")
 QUICK_RUNS = 24
 QUICK_PAIRWISE_DRAWS = 20_000
 QUICK_CLOSED_RUNS = 6
-CLOSED_RUNS = 400  # the closed-loop campaign's default (1,000 take about 2.5 min on 2 cores: --closed-runs 1000)
+CLOSED_RUNS = 400  # the closed-loop campaign's default (--closed-runs N; what 1,000 cost: docs/layer2_closed_loop.md)
 
 
 def _choices(name: str, values: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
@@ -67,8 +67,8 @@ class ReproduceConfig:
     """The layer-1 detector of the main tables: ``"bank"``, ``"cusum"`` or ``"module:Class"``."""
     compare: tuple[str, ...] = ("bank", "cusum")
     """More layer-1 detectors run on the same rollouts, for the comparison table. Add
-    ``"bank_posterior"`` for eq. 10's posterior residual beside the default innovation (it costs
-    about a third more layer-1 time, which the 60 s budget of the default run does not have)."""
+    ``"bank_posterior"`` for eq. 10's posterior residual beside the default innovation (its cost:
+    docs/layer1.md)."""
     pairwise_draws: int = 1_000_000
     """Synthetic healthy pairwise tests per sensor and sample count (measured vs predicted rate)."""
     figures: bool = True
@@ -87,7 +87,7 @@ class ReproduceConfig:
     layer2_every_plant: bool = False
     """False: run layer 2 on one plant (pymunk if asked for) and report it for every plant. The
     robots stand still in their meeting poses while they measure, so the plant never enters a
-    layer-2 reading: the records are identical on both plants (tests/test_runner.py pins it).
+    layer-2 reading: the records are identical on both plants (tests/runner/test_runner.py pins it).
     True: run it on every plant anyway."""
     # layer 2 in closed loop (this project's: robots that drive to meet among the pillars)
     closed_runs: int = CLOSED_RUNS

@@ -20,7 +20,7 @@ Campaign codes and draws:
 * ``pairwise`` (code 4; variant = the sample count, one task): ``pairwise_draws`` synthetic
   healthy pairwise tests of each sensor (:func:`pairwise_false_alarms`).
 * ``sweep`` (code 6; variant = the noise scale): ``coopfdi sweep``'s rollouts
-  (:func:`coopfdi_env.runner.sweep.sweep_record`).
+  (:func:`coopfdi_env.runner.layer1.sweep_record`).
 """
 
 from __future__ import annotations
