@@ -12,7 +12,11 @@ The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coo
   each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
   ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions;
 * :mod:`~coopfdi_env.task.vec`: an SB3 ``VecEnv`` over parallel envs, one sub-env per robot (needs
-  stable-baselines3; not imported here).
+  stable-baselines3; not imported here);
+* :mod:`~coopfdi_env.task.batched`: the task and its option layer on the batched simulator
+  (``BatchedTaskEnv``, ``BatchedTeamOptions``), :mod:`~coopfdi_env.task.batched_vec` their SB3
+  ``VecEnv`` (``BatchedSB3VecEnv``; needs stable-baselines3, not imported here) and
+  :mod:`~coopfdi_env.task.workers` a batch split over worker processes (``WorkerBatch``).
 """
 
 from .env import (
