@@ -1,4 +1,4 @@
-"""``batched_env``: E teams in one array step, with both FDI layers (the README, *Batched simulator*).
+"""``batched_env``: E teams in one array step, with both FDI layers (built as docs/batched.md says).
 
 ``coopfdi_env.batched_env(num_envs, plant="kinematic", layers="both", seed_mode="fast", **env_kwargs)``
 takes the parallel env's keyword arguments (``noise``, ``robot``, ``arena``, ``faults``,
