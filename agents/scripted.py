@@ -25,8 +25,8 @@ beyond it:
   lets a stuck compass, which looks like a slip to layer 1 while the robot turns, agree with the
   wheels again, so that no alarm comes. Stuck wheels (H3..H5) are left out: layer 1 alarms on
   them soon anyway, and a stuck wheel driven hard and straight can be taken for a dead encoder
-  (which isolates without a probe). What it measured (how soon a slip is found and confirmed,
-  the stuck compasses and stuck wheels on the validation seeds): docs/rl_baseline.md
+  (which isolates without a probe). Measured (how soon a slip is found and confirmed, the
+  stuck compasses and stuck wheels on the validation seeds): docs/rl_baseline.md
   ("scripted-investigate").
 
 A second option replaces the meetings (``meeting="huddle"``): ``coopfdi_env.control.huddle.HuddlePolicy``, in
