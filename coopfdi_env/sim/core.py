@@ -79,7 +79,7 @@ class TeamSim:
 
     # Pickling replays the episode: its seed, options, actions and teleports. pymunk can pickle a
     # space, but not the solver's warm-start impulses, so a pickled space would drift from the
-    # original (by 1e-4 m within a step); a replay is exact, and costs about a millisecond per 10 steps.
+    # original; a replay is exact.
     def __getstate__(self):
         return {"config": self.spec.config, "episode": self._episode, "actions": self._actions}
 
