@@ -41,6 +41,7 @@ from .plants import PymunkPlant
 from .world import Layout
 
 SEED_MODES = ("exact", "fast")
+SEED_LIMIT = 2**63  # episode seeds are int64
 
 
 class BatchSim:
@@ -73,7 +74,7 @@ class BatchSim:
         self.fault_specs: list[tuple[FaultSpec, ...]] = [()] * E
         self.layouts: list[Layout | None] = [None] * E
         self._set_pillars([Layout(())] * E)
-        self.episode_seed = np.zeros(E, dtype=object)  # each team's episode seed, a Python int
+        self.episode_seed = np.zeros(E, dtype=np.int64)
         self.episodes = np.zeros(E, dtype=np.int64)  # episodes started per team since reset(seed)
         self._pole = motor_pole(self.dt_s, self.robot.motor_time_constant_s)
         # the pymunk plant: one physics space per team (the kinematic plant is the array step)
@@ -122,14 +123,16 @@ class BatchSim:
 
     def _seeds(self, seed) -> list[int]:
         def check(s, what):
-            if isinstance(s, bool) or not isinstance(s, numbers.Integral) or s < 0:
-                raise ValueError(f"{what}: expected an int >= 0, got {s!r}")
+            if isinstance(s, bool) or not isinstance(s, numbers.Integral) or not 0 <= s < SEED_LIMIT:
+                raise ValueError(f"{what}: expected an int in [0, 2**63), got {s!r}")
             return int(s)
 
         if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
             return [check(seed, "seed") + k for k in range(self.num_envs)]
         if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray) or len(seed) != self.num_envs:
-            raise ValueError(f"seed: expected an int >= 0 or a sequence of {self.num_envs} of them, got {seed!r}")
+            raise ValueError(
+                f"seed: expected an int in [0, 2**63) or a sequence of {self.num_envs} of them, got {seed!r}"
+            )
         return [check(s, f"seed[{k}]") for k, s in enumerate(seed)]
 
     def _team_options(self, options) -> list:
@@ -178,8 +181,8 @@ class BatchSim:
         for k, s, o in zip(teams, seeds, options):
             if s is None:
                 s = self._seeds_of[k] + int(self.episodes[k]) * self.num_envs
-            elif isinstance(s, bool) or not isinstance(s, numbers.Integral) or s < 0:
-                raise ValueError(f"seeds: expected ints >= 0 (or None), got {s!r}")
+            elif isinstance(s, bool) or not isinstance(s, numbers.Integral) or not 0 <= s < SEED_LIMIT:
+                raise ValueError(f"seeds: expected ints in [0, 2**63) (or None), got {s!r}")
             if o is not None and not isinstance(o, Mapping):
                 raise TypeError(f"options: expected dicts or None, got {type(o).__name__}")
             draws[k] = self._draw(int(s), o)

@@ -122,7 +122,7 @@ class TeamSim:
         return self.batch.commands_rad_s[0]
 
     def reset(self, seed: int | np.random.SeedSequence, options: Mapping | None = None) -> np.ndarray:
-        """Start an episode from ``seed`` (an int >= 0, or a ``SeedSequence`` of one, with no spawn
+        """Start an episode from ``seed`` (an int in [0, 2**63), or a ``SeedSequence`` of one, with no spawn
         key); ``options`` may hold ``faults`` and ``poses`` (see the envs' manual).
 
         Everything is validated before anything changes, so a bad option leaves the current
