@@ -199,7 +199,7 @@ class Geometry:
         out = [0.0] * self.n
         query, space, info, null = cp.cpSpaceSegmentQueryFirst, self._space_ptr, self._info, ffi.NULL
         rays = self._rays
-        heading = pose[:, 2]  # NumPy's cos and sin, as the closed forms (raycast.sonar) take them
+        heading = pose[:, 2]  # NumPy's cos and sin; raycast.sonar's kernel takes the C library's, equal on this CPU
         for i, ((x, y, _), cos, sin) in enumerate(
             zip(pose.tolist(), np.cos(heading).tolist(), np.sin(heading).tolist())
         ):
