@@ -59,24 +59,23 @@ The kernels divide as C does (numba's NumPy error model): a division by zero giv
 NaN, as in chipmunk, not an exception (a line of sight of length 0, between two robots at one
 point, hits no pillar). They keep no state between calls: the module holds only read-only tables
 computed once (the walls of an arena, the sonar's ray angles), so threads may query at once, and
-the kernels release the GIL while they run.
+the kernels release the GIL while they run. They compile at their first call, into numba's cache
+(``cache=True``), so a process that reads no batch (the scalar env asks chipmunk) compiles nothing;
+the Python wrappers pass them C-contiguous, writeable float64 and bool arrays and Python floats
+whatever they are given, so that each compiles once.
 """
 
 import functools
 import math
 
 import numpy as np
-from numba import njit, types
+from numba import njit
 
 from .config import ArenaParams, RobotParams
 from .world import WALL_THICKNESS_M, Geometry, Layout
 
 _DBL_MIN = 2.2250738585072014e-308  # chipmunk's CPFLOAT_MIN, added to the length in cpvnormalize
 _WALL_R = WALL_THICKNESS_M / 2  # the walls' radius, as build_space gives it to pymunk.Segment
-
-_ARRAY3 = types.Array(types.float64, 3, "C", readonly=True)  # accepts writeable C arrays too
-_MASK = types.Array(types.boolean, 2, "C", readonly=True)
-_ARRAY2 = types.Array(types.float64, 2, "C", readonly=True)
 
 
 @functools.lru_cache(maxsize=64)
@@ -210,8 +209,7 @@ def _wall_segment(sx, sy, ex, ey, wall, r):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(types.float64[:, ::1](_ARRAY3, _ARRAY3, _MASK, _ARRAY2, types.float64, _ARRAY2, types.float64, types.float64),
-      cache=True, nogil=True, error_model="numpy")  # fmt: skip
+@njit(cache=True, nogil=True, error_model="numpy")
 def _sonar(pose, pillars, mask, walls, wall_r, rays, reach, rad):
     """(E, R) sonar readings: ``Geometry.sonar`` for each env (see :func:`sonar`)."""
     n_env, n, n_pillars = pose.shape[0], pose.shape[1], pillars.shape[1]
@@ -276,9 +274,7 @@ def _line_of_sight(pose, pillars, mask, e, i, j, rad):
     return True
 
 
-@njit(types.Tuple((types.boolean[:, :, ::1], types.float64[:, :, ::1]))(
-          _ARRAY3, _ARRAY3, _MASK, _ARRAY3, types.float64, types.float64, types.float64),
-      cache=True, nogil=True, error_model="numpy")  # fmt: skip
+@njit(cache=True, nogil=True, error_model="numpy")
 def _camera(pose, pillars, mask, direction, half_fov, reach, rad):
     """``visible`` and ``bearing`` (E, R, R): ``Geometry.camera`` for each env (see :func:`camera`);
     ``direction[e, i, j]`` is NumPy's arctan2 of j's offset from i."""
@@ -303,7 +299,7 @@ def _camera(pose, pillars, mask, direction, half_fov, reach, rad):
     return visible, bearing
 
 
-@njit(types.float64[:, :, :, ::1](_ARRAY3), cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _offsets(pose):
     """(2, E, R, R): ``[0, e, i, j]`` = y_j - y_i, ``[1, e, i, j]`` = x_j - x_i, for NumPy's arctan2."""
     n_env, n = pose.shape[0], pose.shape[1]
@@ -316,11 +312,17 @@ def _offsets(pose):
     return out
 
 
+def _kernel_array(a, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous, writeable array of ``dtype``: one numba type for each argument, so
+    that each kernel compiles once (a read-only array would be another type)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 def _batch(pose, pillars, pillar_mask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The kernels' arguments: C-contiguous float64 poses and pillars and a bool mask, shapes checked."""
-    pose = np.ascontiguousarray(pose, dtype=np.float64)
-    pillars = np.ascontiguousarray(pillars, dtype=np.float64)
-    mask = np.ascontiguousarray(pillar_mask, dtype=np.bool_)
+    """The kernels' arguments: float64 poses and pillars and a bool mask (:func:`_kernel_array`), shapes checked."""
+    pose, pillars = _kernel_array(pose, np.float64), _kernel_array(pillars, np.float64)
+    mask = _kernel_array(pillar_mask, np.bool_)
     if pose.ndim != 3 or pose.shape[2] != 3:
         raise ValueError(f"pose: expected (E, R, 3), got {pose.shape}")
     if pillars.ndim != 3 or pillars.shape[::2] != (pose.shape[0], 3) or mask.shape != pillars.shape[:2]:
