@@ -5,8 +5,9 @@
 numba kernels over a leading env axis E: poses ``(E, R, 3)`` (x_m, y_m, heading_rad), pillars
 ``(E, P, 3)`` (x_m, y_m, radius_m) padded to a common P with a mask ``(E, P)``
 (:func:`pillar_arrays`). Each kernel loops over the envs, robots, rays and shapes and runs
-chipmunk's full query for every ray and every shape: the four walls as segments of radius t/2,
-every unmasked pillar and every other robot as a circle.
+chipmunk's full query for each ray and shape: the four walls as segments of radius t/2, the
+unmasked pillars and the other robots as circles (the sonar leaves out the shapes that no ray of
+a robot's cone can meet, below).
 
 The results are bit-identical to ``Geometry``'s (``tests/sim/test_raycast.py`` pins them), so a
 team of a batch (``coopfdi_env.sim.batched``) reads what the scalar env's team reads: each query
@@ -30,7 +31,26 @@ radius, is <= 0), and then hits it at alpha 0; otherwise it hits
   ray as its nearest.
 
 The point queries do not depend on the ray, so the sonar asks them once per robot: a start inside
-any shape reads 0, as each of its rays would hit that shape at alpha 0.
+any shape reads 0, as each of its rays would hit that shape at alpha 0. Then it casts each ray at
+the shapes that a ray of the cone may meet, and leaves out (with no change to any alpha below 1):
+
+* a wall whose face the start lies more than ``_MARGIN_M`` inside (chipmunk's d > 0 and
+  d_offset = d - t/2 > ``_MARGIN_M``), when the heading turns away from the wall by more than the
+  cone's half angle (the heading's dot product with the wall's normal below -sin(half), with
+  ``_MARGIN_COS`` to spare), so that every ray moves away from it (cpvdot(delta, n) < 0). Then the
+  face is never hit, exactly: ad = -d_offset and bd = cpvdot(delta, n) - d_offset are both
+  negative, so ad bd < 0 fails. Its end caps, and the whole wall, lie beyond the face's plane,
+  more than ``_MARGIN_M`` from every point of the ray: for them ``CircleSegmentQuery``'s
+  discriminant is negative, or both roots lie behind the start, by far more than its rounding
+  errors. And its point query's distance exceeds its radius by as much, so it is not asked.
+* a circle that no ray of the cone comes within ``_MARGIN_M`` of (:func:`_may_meet`: too far, its
+  centre too far off the cone's rays' lines, or behind the start): its discriminant is negative,
+  or its root lies outside [0, 1], by far more than the rounding errors (a ray near a tangent has
+  the worst-conditioned root, off by about sqrt(eps) ~ 1e-8 of the ray's length, against the
+  margin's 3e-5).
+
+``tests/sim/test_raycast_kernels.py`` runs rays along the walls, about the first bound;
+``tests/sim/test_raycast.py``'s cone-edge and range-edge cases put peers about the second.
 
 ``cpSpaceSegmentQueryFirst`` keeps the smallest alpha below 1. Its bounding-box tree could only
 change that where two shapes are hit at the same alpha to within a rounding error; for such ties
@@ -76,6 +96,8 @@ from .world import WALL_THICKNESS_M, Geometry, Layout
 
 _DBL_MIN = 2.2250738585072014e-308  # chipmunk's CPFLOAT_MIN, added to the length in cpvnormalize
 _WALL_R = WALL_THICKNESS_M / 2  # the walls' radius, as build_space gives it to pymunk.Segment
+_MARGIN_M = 1e-4  # the sonar leaves out a shape that no ray of the cone comes within this of
+_MARGIN_COS = 1e-6  # nor a wall that the cone's heading turns away from by this much more than the half angle
 
 
 @functools.lru_cache(maxsize=64)
@@ -168,10 +190,11 @@ def _circle(ax, ay, bx, by, cx, cy, r):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _inside_wall(px, py, wall, r):
-    """``cpSegmentShapePointQuery``'s distance <= 0: the point p within r of the segment ``wall``
-    (a row of :func:`_walls`); the closest point by ``cpClosetPointOnSegment``."""
-    ax, ay, bx, by = wall[0], wall[1], wall[2], wall[3]
+def _inside_wall(px, py, walls, w, r):
+    """``cpSegmentShapePointQuery``'s distance <= 0: the point p within r of the segment ``walls[w]``
+    (:func:`_walls`); the closest point by ``cpClosetPointOnSegment``. (The walls and an index, not a
+    row: a view would cost a reference count in the loops.)"""
+    ax, ay, bx, by = walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
     dx, dy = ax - bx, ay - by
     f = (dx * (px - bx) + dy * (py - by)) / (dx * dx + dy * dy)
     f = f if f < 1.0 else 1.0  # cpfclamp01: cpfmax(0, cpfmin(f, 1))
@@ -181,9 +204,10 @@ def _inside_wall(px, py, wall, r):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _wall_segment(sx, sy, ex, ey, wall, r):
-    """``cpSegmentShapeSegmentQuery``: alpha of the ray from s to e on the segment ``wall`` of radius r, or inf."""
-    ax, ay, bx, by, nx, ny = wall[0], wall[1], wall[2], wall[3], wall[4], wall[5]
+def _wall_segment(sx, sy, ex, ey, walls, w, r):
+    """``cpSegmentShapeSegmentQuery``: alpha of the ray from s to e on the segment ``walls[w]`` of
+    radius r, or inf."""
+    ax, ay, bx, by, nx, ny = walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], walls[w, 4], walls[w, 5]
     d = (ax - sx) * nx + (ay - sy) * ny
     fx, fy = (-nx, -ny) if d > 0.0 else (nx, ny)
     ox, oy = fx * r - sx, fy * r - sy
@@ -210,44 +234,79 @@ def _wall_segment(sx, sy, ex, ey, wall, r):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _sonar(pose, pillars, mask, walls, wall_r, rays, reach, rad):
-    """(E, R) sonar readings: ``Geometry.sonar`` for each env (see :func:`sonar`)."""
+def _may_meet(dax, day, dist, r, cos_p, sin_p, reach, cos_h, sin_h):
+    """Whether a ray of the sonar cone could come within ``_MARGIN_M`` of the circle of radius r whose
+    centre is at (-dax, -day) from the start, ``dist`` away; (cos_p, sin_p) is the heading, (cos_h,
+    sin_h) the cone's half angle, ``reach`` the rays' length. With ``along`` and ``lat`` the centre's
+    offsets along and across the heading, a ray at angle |a| <= half comes within r of the centre
+    only if (1) dist <= reach + r; (2) its line passes within r of the centre, a distance of at
+    least cos(half) lat - sin(half) dist; (3) the centre lies no more than r behind the start along
+    the ray, an offset of at most cos(half) along + sin(half) dist where along < 0 (where along >= 0
+    the bound holds anyway)."""
+    along = -(dax * cos_p + day * sin_p)
+    lat = abs(dax * sin_p - day * cos_p)
+    slack = sin_h * dist
+    lim = r + _MARGIN_M
+    return dist <= reach + lim and cos_h * lat - slack <= lim and cos_h * along + slack >= -lim
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sonar(pose, pillars, mask, walls, wall_r, rays, reach, rad, cos_h, sin_h):
+    """(E, R) sonar readings: ``Geometry.sonar`` for each env (see :func:`sonar`), each robot's rays
+    cast at the shapes that its cone may meet (see the module docstring)."""
     n_env, n, n_pillars = pose.shape[0], pose.shape[1], pillars.shape[1]
     out = np.empty((n_env, n))
+    near_walls = np.empty(4, dtype=np.int64)  # a robot's walls that a ray of its cone may meet
+    circles = np.empty((n_pillars + n, 3))  # its circles (x, y, r) that a ray may meet
     for e in range(n_env):
         for i in range(n):
             x, y = pose[e, i, 0], pose[e, i, 1]
+            cos_p, sin_p = math.cos(pose[e, i, 2]), math.sin(pose[e, i, 2])
             inside = False  # the point queries, the same for every ray
+            n_walls = 0
             for w in range(4):
-                inside = inside or _inside_wall(x, y, walls[w], wall_r)
-            for p in range(n_pillars):
-                inside = inside or (
-                    mask[e, p] and _inside_circle(x, y, pillars[e, p, 0], pillars[e, p, 1], pillars[e, p, 2])
-                )
-            for j in range(n):
-                inside = inside or (j != i and _inside_circle(x, y, pose[e, j, 0], pose[e, j, 1], rad))
+                d = (walls[w, 0] - x) * walls[w, 4] + (walls[w, 1] - y) * walls[w, 5]  # chipmunk's d
+                ahead = True
+                if d > 0.0 and d - wall_r > _MARGIN_M:  # the start this far inside the face: not in the wall
+                    ahead = cos_p * walls[w, 4] + sin_p * walls[w, 5] >= -sin_h - _MARGIN_COS
+                elif _inside_wall(x, y, walls, w, wall_r):
+                    inside = True
+                if ahead:
+                    near_walls[n_walls] = w
+                    n_walls += 1
+            n_circles = 0
+            for q in range(n_pillars + n):
+                if q < n_pillars:
+                    if not mask[e, q]:
+                        continue
+                    cx, cy, r = pillars[e, q, 0], pillars[e, q, 1], pillars[e, q, 2]
+                else:
+                    if q - n_pillars == i:
+                        continue  # its own body
+                    cx, cy, r = pose[e, q - n_pillars, 0], pose[e, q - n_pillars, 1], rad
+                dax, day = x - cx, y - cy
+                dist = math.sqrt(dax * dax + day * day)  # cpCircleShapePointQuery's
+                if dist - r <= 0.0:
+                    inside = True
+                elif _may_meet(dax, day, dist, r, cos_p, sin_p, reach, cos_h, sin_h):
+                    circles[n_circles, 0], circles[n_circles, 1], circles[n_circles, 2] = cx, cy, r
+                    n_circles += 1
             best = 1.0
             if inside:
                 best = 0.0
             else:
-                c, s = reach * math.cos(pose[e, i, 2]), reach * math.sin(pose[e, i, 2])
+                c, s = reach * cos_p, reach * sin_p
                 for k in range(rays.shape[0]):
                     ca, sa = rays[k, 0], rays[k, 1]
                     ex, ey = x + c * ca - s * sa, y + s * ca + c * sa  # the ray at phi + a, by the angle-sum rule
-                    for w in range(4):
-                        alpha = _wall_segment(x, y, ex, ey, walls[w], wall_r)
+                    for q in range(n_walls):
+                        alpha = _wall_segment(x, y, ex, ey, walls, near_walls[q], wall_r)
                         if alpha < best:
                             best = alpha
-                    for p in range(n_pillars):
-                        if mask[e, p]:
-                            alpha = _circle_segment(x, y, ex, ey, pillars[e, p, 0], pillars[e, p, 1], pillars[e, p, 2])
-                            if alpha < best:
-                                best = alpha
-                    for j in range(n):
-                        if j != i:
-                            alpha = _circle_segment(x, y, ex, ey, pose[e, j, 0], pose[e, j, 1], rad)
-                            if alpha < best:
-                                best = alpha
+                    for q in range(n_circles):
+                        alpha = _circle_segment(x, y, ex, ey, circles[q, 0], circles[q, 1], circles[q, 2])
+                        if alpha < best:
+                            best = alpha
             v = best * reach - rad
             out[e, i] = 0.0 if 0.0 > v else v  # Python's max(v, 0.0)
     return out
@@ -344,7 +403,9 @@ def sonar(
     rad = robot.body_radius_m
     reach = rad + robot.sonar_range_m
     walls = _walls(arena.width_m, arena.height_m)
-    return _sonar(pose, pillars, mask, walls, _WALL_R, _rays(robot.sonar_half_angle_deg), float(reach), float(rad))
+    half = math.radians(robot.sonar_half_angle_deg)
+    rays = _rays(robot.sonar_half_angle_deg)
+    return _sonar(pose, pillars, mask, walls, _WALL_R, rays, float(reach), float(rad), math.cos(half), math.sin(half))
 
 
 def camera(

@@ -7,6 +7,7 @@ without compiling again, and run as plain Python under ``NUMBA_DISABLE_JIT=1`` w
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import subprocess
@@ -144,11 +145,8 @@ def test_the_same_bits_without_the_jit():
     assert _bytes(got[1:]) == _bytes(here[1:])
 
 
-def test_two_robots_at_one_point_read_as_chipmunk():
-    """A line of sight of length 0 divides by 0 in ``CircleSegmentQuery`` (NaN in C, so no hit): the
-    kernels divide as C does (numba's NumPy error model), they do not raise."""
-    arena, layout = ArenaParams(width_m=4.0, height_m=4.0, n_obstacles=1), Layout(((2.0, 2.6, 0.2),))
-    poses = np.array([[1.0, 1.0, 0.3], [1.0, 1.0, 0.2], [2.0, 1.5, 0.0]])
+def _geometry(arena: ArenaParams, layout: Layout, poses: np.ndarray) -> Geometry:
+    """Chipmunk's geometry of ``poses``, as ``tests/sim/test_raycast.py`` builds it."""
     space = build_space(arena, layout)
     shapes = []
     for i, (x, y, phi) in enumerate(poses.tolist()):
@@ -158,8 +156,44 @@ def test_two_robots_at_one_point_read_as_chipmunk():
         shape.filter = pymunk.ShapeFilter(group=i + 1)
         space.add(body, shape)
         shapes.append(shape)
-    geo = Geometry(space, shapes, ROBOT)
+    return Geometry(space, shapes, ROBOT)
+
+
+def test_two_robots_at_one_point_read_as_chipmunk():
+    """A line of sight of length 0 divides by 0 in ``CircleSegmentQuery`` (NaN in C, so no hit): the
+    kernels divide as C does (numba's NumPy error model), they do not raise."""
+    arena, layout = ArenaParams(width_m=4.0, height_m=4.0, n_obstacles=1), Layout(((2.0, 2.6, 0.2),))
+    poses = np.array([[1.0, 1.0, 0.3], [1.0, 1.0, 0.2], [2.0, 1.5, 0.0]])
+    geo = _geometry(arena, layout, poses)
     pillars, mask = raycast.pillar_arrays([layout])
     got = read(poses[None], pillars, mask, arena)
     assert _bytes(r[0] for r in got) == _bytes([geo.sonar(poses), *geo.camera(poses)])
     assert got[1][0, 0, 1]  # robot 0 sees robot 1 (its start inside robot 1, alpha 0)
+
+
+def test_a_ray_along_a_wall_matches_chipmunk():
+    """The sonar casts no ray at a wall that every ray of the cone moves away from, when the start
+    lies more than ``_MARGIN_M`` inside its face: robots whose outermost ray runs along a wall,
+    turned towards it or away by 0 to 1e-3 rad, their centres from 0 to 3 mm off the face (or
+    beyond it), read as chipmunk, byte for byte."""
+    rng = np.random.default_rng(12)
+    half = math.radians(ROBOT.sonar_half_angle_deg)
+    turns = [0.0, 1e-12, 1e-9, 1e-7, 1e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3]
+    gaps = [0.0, 1e-12, -1e-12, 1e-9, 1e-6, 0.99e-4, 1e-4, 1.01e-4, 2e-4, 5e-4, 1e-3, 3e-3]
+    for k in range(800):
+        pose, pillars, mask, arena = scene(200 + k, 1)
+        w, h = arena.width_m, arena.height_m
+        side, sign = k % 4, (1, -1)[(k // 4) % 2]  # the wall; which outermost ray runs along it
+        along = (0.0, math.pi / 2, math.pi, -math.pi / 2)[side] + (0.0, math.pi)[(k // 8) % 2]
+        gap = float(rng.choice(gaps)) if k % 5 else float(rng.uniform(0, 0.3))
+        x, y = [
+            (rng.uniform(0, w), gap),
+            (w - gap, rng.uniform(0, h)),
+            (rng.uniform(0, w), h - gap),
+            (gap, rng.uniform(0, h)),
+        ][side]
+        pose[0, 0] = x, y, along + sign * half + float(rng.choice(turns)) * rng.choice([-1, 1])
+        layout = Layout(tuple(map(tuple, pillars[0][mask[0]].tolist())))
+        sonar = raycast.sonar(pose, pillars, mask, arena, ROBOT)
+        reference = _geometry(arena, layout, pose[0]).sonar(pose[0])
+        assert sonar[0].tobytes() == reference.tobytes(), (k, pose[0].tolist(), sonar[0] - reference)
