@@ -68,9 +68,9 @@ ulp, a reading could differ in its last bits, and ``tests/sim/test_raycast.py`` 
 (the cure then: NumPy's sines and cosines in the Python wrapper, passed to the kernel, as the arc
 tangents are). The camera's arc tangents are NumPy's on both sides, for that reason: on this CPU
 NumPy's float64 arctan2 (an AVX-512 kernel) differs from the C library's ``atan2`` in the last
-bit for about 8 % of random offsets of a few metres (the same scratch check; with ``math.atan2`` in the kernel, 20 of
-the 400 random scenes of the tests read other bearings than ``Geometry``), so :func:`camera`
-computes the directions with ``np.arctan2`` between two kernels. That relies on NumPy's result
+bit for about 8 % of random offsets of a few metres (the same scratch check; with ``math.atan2``
+in the kernel, 20 of the 400 random scenes of the tests read other bearings than ``Geometry``),
+so :func:`camera` computes the directions with ``np.arctan2`` between two kernels. That relies on NumPy's result
 for an element not depending on its place in the array (which the kinematic plant's
 ``integrate_pose`` assumes as well); on this CPU an element alone, in a long array at any offset
 and in a strided view gives the same bits.
