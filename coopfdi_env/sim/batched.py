@@ -5,10 +5,9 @@ Every team of every env is a team of a ``BatchSim``: the scalar envs run one of 
 wheel commands -> actuator faults -> plant -> true state -> sensors (noise, then sensor faults)
 -> readings, with one episode draw (:func:`~coopfdi_env.sim.episode.draw_episode`) and the array
 programs and kernels of :mod:`coopfdi_env.sim.arrays`. The kinematic plant is one compiled update
-for all teams, and its sonar and camera are the closed forms of :mod:`~coopfdi_env.sim.raycast`.
-The pymunk plant is one physics space per team, stepped team by team; its sensors read each
-team's chipmunk queries (``Geometry``; the closed forms give the same numbers). So each plant
-has one geometry path, whatever E is.
+for all teams; the pymunk plant is one physics space per team, stepped team by team. With either
+plant the sonar and the camera are the compiled ray casts of :mod:`~coopfdi_env.sim.raycast`
+(chipmunk's queries, bit for bit), for all teams at once: one geometry path, whatever E is.
 
 Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
 the scalar env's ``reset(seed=seed + k)`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
@@ -283,15 +282,9 @@ class BatchSim:
                 rng.standard_normal(out=v[k])
                 range_rng.standard_normal(out=z[k])
         pose = self.pose[idx]
-        if self.plant_name == "pymunk":  # each team's own space answers chipmunk's queries
-            geometry = [self._plants[k].geometry for k in (range(count) if teams is None else teams)]
-            sonar = np.stack([g.sonar(p) for g, p in zip(geometry, pose)])
-            views = [g.camera(p) for g, p in zip(geometry, pose)]
-            visible, bearing = np.stack([v[0] for v in views]), np.stack([v[1] for v in views])
-        else:
-            pillars, mask = self.pillars[idx], self.pillar_mask[idx]
-            sonar = raycast.sonar(pose, pillars, mask, self.arena, self.robot)
-            visible, bearing = raycast.camera(pose, pillars, mask, self.robot)
+        pillars, mask = self.pillars[idx], self.pillar_mask[idx]
+        sonar = raycast.sonar(pose, pillars, mask, self.arena, self.robot)
+        visible, bearing = raycast.camera(pose, pillars, mask, self.robot)
         faults = self.faults if teams is None else self.faults.rows(teams)
         fresh = self._fresh[idx]
         prev = None if fresh.all() else self._prev_compass[idx]
