@@ -1,16 +1,16 @@
 """The layer-1 and layer-2 campaigns on the batched env: many runs in one array step, the same records.
 
-``coopfdi reproduce --backend batched`` runs the layer-1 and the (open-loop) layer-2 runs of the
-kinematic plant here, all of a chunk as the teams of one :func:`coopfdi_env.batched_env` in exact
-seed mode, and every other task (the pymunk plant, the closed-loop layer 2, the bumper) as
-``--backend local`` does. A layer-2 run is what :func:`coopfdi_env.runner.layer2.layer2_run` makes
-of it: its team is teleported into the same meetings (``BatchSim.teleport``) and stepped at rest,
-all runs in lockstep (:func:`layer2_batch`). A run is
-what :func:`coopfdi_env.runner.layer1.layer1_rollout` makes of it: the same seed, fault and onset,
-the same wander policy, the paper's bank as ``ContinuousFDI`` runs it, stopped at the same step;
-team k is the scalar env of its run's seed, bit for bit, so the records are equal
-(``tests/runner/test_batched_runner.py``). The paper's bank is one detector over all the runs of
-a batch; any other detector (``cusum``, a plugin) runs as one scalar instance per run.
+``coopfdi reproduce --backend batched`` runs the layer-1 runs of either plant and the (open-loop)
+layer-2 runs of the kinematic plant here, all of a chunk as the teams of one
+:func:`coopfdi_env.batched_env` in exact seed mode, and every other task (the pymunk plant's
+layer 2, the closed-loop layer 2, the bumper) as ``--backend local`` does. A layer-1 run is one
+team of :func:`coopfdi_env.runner.layer1.layer1_rollouts`, the loop the scalar runner's
+``layer1_rollout`` runs with one team; the paper's bank is one detector over all the runs of a
+batch, any other detector (``cusum``, a plugin) one instance per run. A layer-2 run is what
+:func:`coopfdi_env.runner.layer2.layer2_run` makes of it: its team is teleported into the same
+meetings (``BatchSim.teleport``) and stepped at rest, all runs in lockstep (:func:`layer2_batch`).
+Team k is the scalar env of its run's seed, bit for bit, so the records are equal
+(``tests/runner/test_batched_runner.py``).
 """
 
 from __future__ import annotations
@@ -21,13 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from coopfdi_env.control.wander import WanderPolicy
-from coopfdi_env.fdi.detectors import check_decision
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.wrappers.batched import batched_env
 
-from .layer1 import DetectorOutcome, layer1_env
+from .layer1 import layer1_env, layer1_rollouts
 from .tasks import draw_scenario, layer1_detectors, task_key
 
 _DT = 0.1  # the layer-1 env's control interval (SingleRobotEnv's default)
@@ -36,10 +34,10 @@ __all__ = ["batchable", "run_batch", "layer1_batch", "layer2_batch"]
 
 
 def batchable(config: dict, task: Sequence) -> bool:
-    """Whether ``task`` runs on the batched env: a layer-1 run of the kinematic plant (any detectors
-    that do not override the commands, as every layer-1 campaign's: the probe is off there), or a
-    layer-2 run (open loop, teleported meetings) of the kinematic plant."""
-    return task[0] in ("layer1", "layer2") and task[1] == "kinematic"
+    """Whether ``task`` runs on the batched env: a layer-1 run of either plant (any detectors that do
+    not override the commands, as every layer-1 campaign's: the probe is off there), or a layer-2 run
+    (open loop, teleported meetings) of the kinematic plant."""
+    return task[0] == "layer1" or (task[0] == "layer2" and task[1] == "kinematic")
 
 
 def run_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exact") -> list[dict]:
@@ -47,25 +45,25 @@ def run_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exact")
     groups: dict[tuple, list[int]] = {}
     for i, t in enumerate(tasks):
         if not batchable(config, t):
-            raise ValueError(f"run_batch: expected layer-1 or layer-2 tasks of the kinematic plant, got {t!r}")
-        groups.setdefault((t[0], t[2]), []).append(i)
+            raise ValueError(f"run_batch: expected layer-1 tasks or layer-2 tasks of the kinematic plant, got {t!r}")
+        groups.setdefault((t[0], t[1], t[2]), []).append(i)
     out: list[dict | None] = [None] * len(tasks)
-    for (campaign, _), idx in groups.items():
+    for (campaign, _, _), idx in groups.items():
         run = layer1_batch if campaign == "layer1" else layer2_batch
         for i, rec in zip(idx, run(config, [tasks[i] for i in idx], seed_mode)):
             out[i] = rec
     return out
 
 
-def _detectors(config: dict, n: int) -> list[tuple[str, Any, bool]]:
+def _detectors(config: dict, n: int, plant: str) -> list[tuple[str, Any, bool]]:
     """(name, detector, batched) per detector spec of the campaign: the paper's bank as one detector
     over the n runs (its rows do not depend on each other, ``tests/fdi/test_bank_rows.py``), any
     other as n copies of the scalar runner's instance, one per run (the scalar code exactly)."""
     from coopfdi_env.fdi.detectors import make_detector
 
     specs = tuple(dict.fromkeys([config["detector"], *config["compare"]]))
-    protos = layer1_detectors(config, "kinematic")
-    sim = layer1_env("kinematic", config["layer1_noise"]).sim
+    protos = layer1_detectors(config, plant)
+    sim = layer1_env(plant, config["layer1_noise"]).sim
     out = []
     for spec in specs:
         if getattr(protos[spec], "probes", False):
@@ -79,116 +77,44 @@ def _detectors(config: dict, n: int) -> list[tuple[str, Any, bool]]:
     return out
 
 
-def _since(time: float | None, onset: float | None) -> float | None:
-    """A time from the onset, as ``layer1_rollout`` reports it (None before the onset or without one)."""
-    return None if time is None or onset is None or time < onset else round(time - onset, 6)
-
-
 _ROW_WISE = ("bank", "bank_posterior")  # the Kalman bank: one detector for every run of the batch
 
 
 def layer1_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exact") -> list[dict]:
-    """The records of the layer-1 ``tasks`` of the kinematic plant (``batchable``), as ``run_task`` gives them.
+    """The records of the layer-1 ``tasks`` (``batchable``; one plant), as ``run_task`` gives them: the
+    runs as the teams of one batch (:func:`coopfdi_env.runner.layer1.layer1_rollouts`).
 
     ``seed_mode="fast"`` draws the batch's noise from one generator: the records are then equal in
     distribution only (docs/batched.md compares the two tables)."""
-    runs = []
+    plants = {t[1] for t in tasks}
     for task in tasks:
-        if not batchable(config, task):
-            raise ValueError(f"layer1_batch: expected layer-1 tasks of the kinematic plant, got {task!r}")
-        mode, seed = draw_scenario(config, "layer1", task[3])
-        if mode is None:
-            onset, faults, steps = None, [], int(round(config["layer1_healthy_s"] / _DT))
-        else:
-            rng = np.random.default_rng([seed, 1])  # as layer1_rollout draws the onset
-            onset = float(np.round(rng.uniform(*config["layer1_onset_range_s"]), 1))
-            faults = [{"agent": "robot_0", "fault": mode, "onset_s": onset}]
-            steps = int(round((onset + config["layer1_after_onset_s"]) / _DT))
-        runs.append((mode, seed, onset, faults, steps))
-    E = len(runs)
-    planned = np.array([r[4] for r in runs])
-    env = batched_env(
-        E, plant="kinematic", layers="none", seed_mode=seed_mode, n_robots=1, noise=config["layer1_noise"],
-        max_cycles=int(planned.max()) + 1,
+        if not batchable(config, task) or task[0] != "layer1":
+            raise ValueError(f"layer1_batch: expected layer-1 tasks, got {task!r}")
+    if len(plants) != 1:
+        raise ValueError(f"layer1_batch: expected the tasks of one plant, got {sorted(plants)}")
+    (plant,) = plants
+    scenarios = [tuple(reversed(draw_scenario(config, "layer1", t[3]))) for t in tasks]  # (seed, mode)
+    runs = layer1_rollouts(
+        scenarios, _detectors(config, len(tasks), plant), plant=plant, noise=config["layer1_noise"],
+        onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
+        healthy_s=config["layer1_healthy_s"], seed_mode=seed_mode,
     )  # fmt: skip
-    if env.sim.dt_s != _DT:  # pragma: no cover - the layer-1 env's default
-        raise RuntimeError(f"layer1_batch: expected dt {_DT} s, got {env.sim.dt_s}")
-    detectors = _detectors(config, E)
-    for _, det, batched in detectors:
-        for d in [det] if batched else det:
-            d.reset()
-    obs, _ = env.reset(seed=[r[1] for r in runs], options=[{"faults": r[3]} for r in runs])
-    policies = [WanderPolicy(n_agents=1, seed=r[1]) for r in runs]
-    n_det = len(detectors)
-    detected_at = np.full((n_det, E), np.nan)
-    isolated_at = np.full((n_det, E), np.nan)
-    isolated: list[list[str | None]] = [[None] * E for _ in range(n_det)]
-    probe: list[list[str]] = [["idle"] * E for _ in range(n_det)]
-    stopped = np.zeros(E, dtype=np.int64)  # the step each run ended at (0: running)
-    action = np.zeros((E, 1, 2), np.float32)
-    latching = all(getattr(det if b else det[0], "latches", False) is True for _, det, b in detectors)
-    for k in range(1, int(planned.max()) + 1):
-        live = stopped == 0
-        if not live.any():
-            break
-        for e in np.flatnonzero(live).tolist():
-            action[e, 0] = policies[e].act(0, obs[e, 0, :5])
-        obs, *_ = env.step(action)
-        m = env.sim.last
-        y = np.column_stack([m.rate_rad_s[:, 0], m.encoders_rad_s[:, 0]])
-        u = env.sim.commands_rad_s[:, 0]
-        t = k * _DT
-        done = live & latching
-        for d, (name, det, batched) in enumerate(detectors):
-            if batched:
-                dec = check_decision(det.update(y.copy(), u.copy()), E, name)
-                det_now, iso_now, probe_now = np.asarray(dec.detected, bool), list(dec.isolated), dec.probe
-            else:
-                det_now, iso_now, probe_now = np.zeros(E, bool), [None] * E, [None] * E
-                for e in np.flatnonzero(live).tolist():
-                    one = check_decision(det[e].update(y[e : e + 1].copy(), u[e : e + 1].copy()), 1, name)
-                    det_now[e], iso_now[e] = bool(one.detected[0]), one.isolated[0]
-                    probe_now[e] = None if one.probe is None else one.probe[0]
-            for e in np.flatnonzero(live).tolist():
-                if np.isnan(detected_at[d, e]) and det_now[e]:
-                    detected_at[d, e] = t
-                if np.isnan(isolated_at[d, e]) and iso_now[e] is not None:
-                    isolated_at[d, e] = t
-                isolated[d][e] = iso_now[e]
-                probe[d][e] = "idle" if probe_now is None or probe_now[e] is None else str(probe_now[e])
-                if done[e] and (np.isnan(detected_at[d, e]) or iso_now[e] is None):
-                    done[e] = False
-        stopped[done | (live & (k >= planned))] = k
-    records = []
-    for e, (task, (mode, seed, onset, _, steps)) in enumerate(zip(tasks, runs)):
-        outcomes = {}
-        for d, (name, _, _) in enumerate(detectors):
-            first = None if np.isnan(detected_at[d, e]) else float(detected_at[d, e])
-            iso = None if np.isnan(isolated_at[d, e]) else float(isolated_at[d, e])
-            outcomes[name] = DetectorOutcome(
-                isolated=isolated[d][e],
-                false_alarm=first is not None and (onset is None or first < onset),
-                detection_s=_since(first, onset),
-                isolation_s=_since(iso, onset),
-                first_detection_s=None if first is None else round(first, 6),
-                probe=probe[d][e],
-            ).as_dict()
-        records.append(
-            {
-                "key": task_key(task),
-                "campaign": "layer1",
-                "plant": "kinematic",
-                "variant": task[2],
-                "index": task[3],
-                "seed": seed,
-                "fault": mode,
-                "onset_s": onset,
-                "steps": int(stopped[e]),
-                "planned_steps": steps,
-                "detectors": outcomes,
-            }
-        )
-    return records
+    return [
+        {
+            "key": task_key(task),
+            "campaign": "layer1",
+            "plant": plant,
+            "variant": task[2],
+            "index": task[3],
+            "seed": run.seed,
+            "fault": run.fault,
+            "onset_s": run.onset_s,
+            "steps": run.steps,
+            "planned_steps": run.planned_steps,
+            "detectors": {name: o.as_dict() for name, o in run.outcomes.items()},
+        }
+        for task, run in zip(tasks, runs)
+    ]
 
 
 class _Layer2Team:

@@ -29,6 +29,7 @@ from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import NoiseParams, noise_preset
 from coopfdi_env.sim.envs import SingleRobotEnv
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+from coopfdi_env.wrappers.batched import batched_env
 from coopfdi_env.wrappers.continuous import ContinuousFDI
 
 __all__ = [
@@ -111,6 +112,164 @@ class Layer1Rollout:
     outcomes: dict[str, DetectorOutcome]
 
 
+def layer1_scenario(seed: int, fault: str | None, onset_range_s, after_onset_s: float, healthy_s: float, dt_s: float):
+    """A layer-1 run's scenario from its seed: (onset_s, reset ``faults`` option, planned steps). The onset
+    is drawn uniformly in ``onset_range_s`` from ``default_rng([seed, 1])``, rounded to 0.1 s; the run
+    lasts ``after_onset_s`` after it, or ``healthy_s`` without a fault."""
+    if fault is not None and fault not in ACTUATOR_FAULTS:
+        raise ValueError(f"fault: expected None or one of {', '.join(ACTUATOR_FAULTS)}, got {fault!r}")
+    if fault is None:
+        return None, [], int(round(healthy_s / dt_s))
+    onset = float(np.round(np.random.default_rng([seed, 1]).uniform(*onset_range_s), 1))
+    return onset, [{"agent": "robot_0", "fault": fault, "onset_s": onset}], int(round((onset + after_onset_s) / dt_s))
+
+
+def layer1_rollouts(
+    scenarios: list[tuple[int, str | None]],
+    detectors: list[tuple[str, Any, bool]],
+    *,
+    plant: str = "kinematic",
+    noise: str | NoiseParams = "paper_layer1",
+    onset_range_s: tuple[float, float] = (1.0, 6.0),
+    after_onset_s: float = 6.0,
+    healthy_s: float = 30.0,
+    stop_early: bool = True,
+    trace: list | None = None,
+    seed_mode: str = "exact",
+) -> list[Layer1Rollout]:
+    """Runs of one robot wandering the arena, one per ``(seed, fault)`` scenario, as the teams of one
+    batched env (``coopfdi_env.batched_env``, no FDI layers): the one loop of every layer-1 run.
+
+    ``detectors``: ``(name, detector, batched)`` each; ``batched`` True: one detector whose robots are
+    the runs (its rows must not depend on each other, as the Kalman bank's), else a list of one
+    instance per run. Each is reset here and fed every step's ``y`` = [phi_dot, w_right, w_left] and
+    ``u`` = the commanded wheel speeds (rad/s), (runs, 3) and (runs, 2) or (1, .) per instance. A lone
+    run's lone detector may override the commands (``command_override``, the probe). In exact seed mode
+    each run is the scalar ``SingleRobotEnv`` reset with its seed, bit for bit. With ``stop_early`` a
+    run ends as soon as every detector latches (``latches`` True) and has detected and isolated:
+    nothing it reports can change after that. With ``trace`` (a list; one run only) the run goes to
+    its end and appends, per step, ``(t_s, {name: Decision})``.
+    """
+    if not detectors:
+        raise ValueError("detectors: expected at least one detector")
+    E = len(scenarios)
+    if trace is not None and E != 1:
+        raise ValueError(f"trace: expected one run, got {E}")
+    overrides = [getattr(d if b else d[0], "command_override", None) for _, d, b in detectors]
+    probing = [name for (name, d, b) in detectors if getattr(d if b else d[0], "probes", False)]
+    if probing and (len(detectors) > 1 or E > 1):
+        raise ValueError(
+            f"detectors: {', '.join(probing)} override the commands (a probe) and must run alone, "
+            f"got {len(detectors)} detectors over {E} runs"
+        )
+    override = overrides[0] if len(detectors) == 1 and E == 1 else None
+    dt = _DT_S
+    runs = [
+        (seed, fault, *layer1_scenario(seed, fault, onset_range_s, after_onset_s, healthy_s, dt))
+        for seed, fault in scenarios
+    ]
+    planned = np.array([r[4] for r in runs])
+    env = batched_env(
+        E, plant=plant, layers="none", seed_mode=seed_mode, n_robots=1, noise=noise, max_cycles=int(planned.max()) + 1
+    )
+    for _, det, batched in detectors:
+        for d in [det] if batched else det:
+            d.reset()
+    obs, _ = env.reset(seed=[r[0] for r in runs], options=[{"faults": r[3]} for r in runs])
+    policies = [WanderPolicy(n_agents=1, seed=r[0]) for r in runs]
+    n_det = len(detectors)
+    detected_at = np.full((n_det, E), np.nan)
+    isolated_at = np.full((n_det, E), np.nan)
+    last: list[list[Any]] = [[None] * E for _ in range(n_det)]  # each run's last Decision, per detector
+    stopped = np.zeros(E, dtype=np.int64)  # the step each run ended at (0: running)
+    action = np.zeros((E, 1, 2), np.float32)
+    latching = (
+        stop_early
+        and trace is None
+        and all(getattr(d if b else d[0], "latches", False) is True for _, d, b in detectors)
+    )
+    for k in range(1, int(planned.max()) + 1):
+        live = stopped == 0
+        if not live.any():
+            break
+        for e in np.flatnonzero(live).tolist():
+            action[e, 0] = policies[e].act(0, obs[e, 0, :5])
+        if override is not None:
+            clipped = np.clip(np.asarray(action[0], dtype=np.float64), -1.0, 1.0)
+            action[0] = override(clipped.reshape(1, 2)).reshape(1, 2)
+        obs, *_ = env.step(action)
+        m = env.sim.last
+        y = np.column_stack([m.rate_rad_s[:, 0], m.encoders_rad_s[:, 0]])
+        u = env.sim.commands_rad_s[:, 0]
+        t = k * dt
+        done = live & latching
+        decisions = {} if trace is not None else None
+        for d, (name, det, batched) in enumerate(detectors):
+            if batched:
+                dec = check_decision(det.update(y.copy(), u.copy()), E, name)
+                per_run = [_Row(dec, e) for e in range(E)]
+            else:
+                per_run = [None] * E
+                for e in np.flatnonzero(live).tolist():
+                    one = check_decision(det[e].update(y[e : e + 1].copy(), u[e : e + 1].copy()), 1, name)
+                    per_run[e] = _Row(one, 0)
+                    if decisions is not None:
+                        decisions[name] = one
+            if batched and decisions is not None:
+                decisions[name] = dec
+            for e in np.flatnonzero(live).tolist():
+                row = per_run[e]
+                last[d][e] = row
+                if np.isnan(detected_at[d, e]) and row.detected:
+                    detected_at[d, e] = t
+                if np.isnan(isolated_at[d, e]) and row.isolated is not None:
+                    isolated_at[d, e] = t
+                if done[e] and (np.isnan(detected_at[d, e]) or row.isolated is None):
+                    done[e] = False
+        if trace is not None:
+            trace.append((round(t, 6), decisions))
+        stopped[done | (live & (k >= planned))] = k
+    out = []
+    for e, (seed, fault, onset, _, steps) in enumerate(runs):
+        outcomes = {}
+        for d, (name, _, _) in enumerate(detectors):
+            first = None if np.isnan(detected_at[d, e]) else float(detected_at[d, e])
+            iso = None if np.isnan(isolated_at[d, e]) else float(isolated_at[d, e])
+            row = last[d][e]
+            outcomes[name] = DetectorOutcome(
+                isolated=None if row is None else row.isolated,
+                false_alarm=first is not None and (onset is None or first < onset),
+                detection_s=_since(first, onset),
+                isolation_s=_since(iso, onset),
+                first_detection_s=None if first is None else round(first, 6),
+                probe="idle" if row is None or row.probe is None else str(row.probe),
+            )
+        out.append(Layer1Rollout(seed, fault, onset, int(stopped[e]), steps, outcomes))
+    return out
+
+
+_DT_S = 0.1  # the layer-1 env's control interval (the envs' default)
+
+
+@dataclass(frozen=True)
+class _Row:
+    """Run e's entries of a Decision."""
+
+    detected: bool
+    isolated: str | None
+    probe: Any
+
+    def __init__(self, dec, e: int):
+        object.__setattr__(self, "detected", bool(dec.detected[e]))
+        object.__setattr__(self, "isolated", dec.isolated[e])
+        object.__setattr__(self, "probe", None if dec.probe is None else dec.probe[e])
+
+
+def _since(time: float | None, onset: float | None) -> float | None:
+    """A time from the onset (None before the onset or without one)."""
+    return None if time is None or onset is None or time < onset else round(time - onset, 6)
+
+
 def layer1_rollout(
     seed: int,
     fault: str | None,
@@ -124,7 +283,8 @@ def layer1_rollout(
     stop_early: bool = True,
     trace: list | None = None,
 ) -> Layer1Rollout:
-    """One robot wandering the arena with one fault (or none) at a random onset, watched by ``detectors``.
+    """One robot wandering the arena with one fault (or none) at a random onset, watched by ``detectors``:
+    :func:`layer1_rollouts` with one run.
 
     The wander policy drives ahead with a varying bias between the wheels and spins away from
     what its sonar sees, so both wheels are excited. The run lasts ``after_onset_s`` after the
@@ -133,90 +293,16 @@ def layer1_rollout(
     is reset here and fed every step's ``y`` (1, 3) = [phi_dot, w_right, w_left] and ``u`` (1, 2)
     = the commanded wheel speeds (rad/s). A detector run alone may override the commands
     (``command_override``, the probe); one whose ``probes`` is True cannot share a rollout.
-
-    With ``stop_early`` the run ends as soon as every detector latches (``latches`` True) and
-    has detected and isolated: nothing it reports can change after that, so the outcomes are
-    those of the full run. With ``trace`` (a list) the run goes to its end and appends, per
-    step, ``(t_s, {name: Decision})``.
+    ``stop_early`` and ``trace`` as :func:`layer1_rollouts` has them.
     """
-    if fault is not None and fault not in ACTUATOR_FAULTS:
-        raise ValueError(f"fault: expected None or one of {', '.join(ACTUATOR_FAULTS)}, got {fault!r}")
     if not detectors:
         raise ValueError("detectors: expected at least one detector")
-    probing = [name for name, d in detectors.items() if getattr(d, "probes", False)]
-    if probing and len(detectors) > 1:
-        raise ValueError(
-            f"detectors: {', '.join(probing)} override the commands (a probe) and must run alone, "
-            f"got {len(detectors)} detectors"
-        )
-    (only,) = detectors.values() if len(detectors) == 1 else (None,)
-    override = getattr(only, "command_override", None) if only is not None else None
-    rng = np.random.default_rng([seed, 1])
-    env = layer1_env(plant, noise)
-    sim = env.sim
-    dt = sim.dt_s
-    if fault is None:
-        onset, faults, steps = None, [], int(round(healthy_s / dt))
-    else:
-        onset = float(np.round(rng.uniform(*onset_range_s), 1))
-        faults = [{"agent": "robot_0", "fault": fault, "onset_s": onset}]
-        steps = int(round((onset + after_onset_s) / dt))
-    items = list(detectors.items())
-    for _, det in items:
-        det.reset()
-    obs, _ = env.reset(seed=seed, options={"faults": faults})
-    latching = all(getattr(det, "latches", False) is True for _, det in items) and stop_early and trace is None
-    policy = WanderPolicy(n_agents=1, seed=seed)
-    n_det = len(items)
-    detected_at: list[float | None] = [None] * n_det
-    isolated_at: list[float | None] = [None] * n_det
-    last: list[Any] = [None] * n_det
-    y = np.empty((1, 3))
-    k = 0
-    for k in range(1, steps + 1):
-        action = policy.act(0, obs[:5])  # the env validates and clips it, as the wrapper's adapter does
-        if override is not None:
-            action = override(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0).reshape(1, 2)).reshape(-1)
-        obs, *_ = env.step(action)
-        m = sim.last
-        y[0, 0] = m.rate_rad_s[0]
-        y[0, 1:] = m.encoders_rad_s[0]
-        u = sim.commands_rad_s
-        t = k * dt
-        done = latching
-        decisions = {} if trace is not None else None
-        for d, (name, det) in enumerate(items):
-            dec = check_decision(det.update(y.copy(), u.copy()), 1, name)
-            last[d] = dec
-            if detected_at[d] is None and dec.detected[0]:
-                detected_at[d] = t
-            if isolated_at[d] is None and dec.isolated[0] is not None:
-                isolated_at[d] = t
-            if done and (detected_at[d] is None or dec.isolated[0] is None):
-                done = False
-            if decisions is not None:
-                decisions[name] = dec
-        if trace is not None:
-            trace.append((round(t, 6), decisions))
-        if done:
-            break
-
-    def since_onset(t):
-        return None if t is None or onset is None or t < onset else round(t - onset, 6)
-
-    outcomes = {}
-    for d, (name, _) in enumerate(items):
-        dec = last[d]
-        first = detected_at[d]
-        outcomes[name] = DetectorOutcome(
-            isolated=None if dec is None else dec.isolated[0],
-            false_alarm=first is not None and (onset is None or first < onset),
-            detection_s=since_onset(first),
-            isolation_s=since_onset(isolated_at[d]),
-            first_detection_s=None if first is None else round(first, 6),
-            probe="idle" if dec is None or dec.probe is None else str(dec.probe[0]),
-        )
-    return Layer1Rollout(seed, fault, onset, k, steps, outcomes)
+    return layer1_rollouts(
+        [(seed, fault)],
+        [(name, [det], False) for name, det in detectors.items()],
+        plant=plant, noise=noise, onset_range_s=onset_range_s, after_onset_s=after_onset_s,
+        healthy_s=healthy_s, stop_early=stop_early, trace=trace,
+    )[0]  # fmt: skip
 
 
 def layer1_run(

@@ -21,14 +21,23 @@ def test_layer1_batch_records_equal_the_scalar_runner():
 
 def test_the_batched_backend_keeps_every_other_task_on_the_pool():
     config = ReproduceConfig().as_dict()
-    tasks = [("layer1", "kinematic", "", 0), ("layer1", "pymunk", "", 0), ("layer1", "kinematic", "", 1)]
+    tasks = [("layer1", "kinematic", "", 0), ("layer2", "pymunk", "eq14", 0), ("layer1", "pymunk", "", 1)]
     assert [batchable(config, t) for t in tasks] == [True, False, True]
     records = [r for chunk in execute(config, [tasks], workers=1, backend="batched") for r in chunk]
     assert sorted(records, key=lambda r: r["key"]) == sorted(
         (run_task(config, t) for t in tasks), key=lambda r: r["key"]
     )
-    with pytest.raises(ValueError, match="kinematic"):
-        layer1_batch(config, [("layer1", "pymunk", "", 0)])
+    with pytest.raises(ValueError, match="one plant"):
+        layer1_batch(config, [("layer1", "pymunk", "", 0), ("layer1", "kinematic", "", 0)])
+
+
+def test_layer1_batch_of_the_pymunk_plant_equals_the_scalar_runner():
+    """The pymunk plant's layer-1 runs as the teams of one batch (one physics space each): equal records."""
+    config = ReproduceConfig().as_dict()
+    tasks = [("layer1", "pymunk", "", k) for k in range(12)]
+    scalar = [run_task(config, t) for t in tasks]
+    assert layer1_batch(config, tasks) == scalar
+    assert len({r["fault"] for r in scalar}) >= 4
 
 
 @pytest.mark.parametrize("sample_count,runs", [("eq14", 24), ("paper", 12)])
