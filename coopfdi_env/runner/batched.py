@@ -19,16 +19,10 @@ import copy
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 from coopfdi_env.fdi.models import BankParams
-from coopfdi_env.sim.world import meeting_poses
-from coopfdi_env.wrappers.batched import batched_env
 
 from .layer1 import layer1_env, layer1_rollouts
 from .tasks import draw_scenario, layer1_detectors, task_key
-
-_DT = 0.1  # the layer-1 env's control interval (SingleRobotEnv's default)
 
 __all__ = ["batchable", "run_batch", "layer1_batch", "layer2_batch"]
 
@@ -117,60 +111,13 @@ def layer1_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exac
     ]
 
 
-class _Layer2Team:
-    """One layer-2 run's schedule, step by step (what ``layer2_run``'s loop does, in lockstep with a batch)."""
-
-    def __init__(self, rng, order: list, n_readings: int):
-        self.rng, self.order, self.n_readings = rng, order, n_readings
-        self.next, self.previous, self.phase, self.count, self.done, self.steps = 0, None, "pair", 0, 0, 0
-        self.poses: dict | None = None
-
-    def before_step(self, sim, k: int, diagnoser, lo: float, hi: float, misalignment_deg: float) -> None:
-        """Draws and teleports before the batch's step (``layer2_run``: a new pair's poses, the
-        back-to-back step of a pair meeting again, then the poses of the meeting)."""
-        if self.phase == "pair":
-            pair = self.order[self.next]
-            distance = float(self.rng.uniform(lo, hi))
-            self.poses = meeting_poses(
-                self.rng, pair, distance, sim.arena, sim.robot, misalignment_deg, n_robots=sim.n, layout=sim.layouts[k]
-            )
-            if pair == self.previous:  # it must separate first: one step back to back
-                names = [sim.agents[i] for i in pair]
-                away = {a: (x, y, h + 180.0) for a, (x, y, h) in self.poses.items() if a in names}
-                sim.teleport(k, {**self.poses, **away})
-                self.phase = "separate"
-                self.previous = pair
-                return
-            self.previous = pair
-            self.phase = "poses"
-        if self.phase == "poses":
-            sim.teleport(k, self.poses)
-            self.done, self.count, self.phase = len(diagnoser.meetings), 0, "meet"
-
-    def after_step(self, diagnoser) -> bool:
-        """After the step: whether the run has ended (its last meeting completed or given up)."""
-        self.steps += 1
-        if self.phase == "separate":
-            self.phase = "poses"
-            return False
-        self.count += 1
-        if len(diagnoser.meetings) > self.done or self.count >= self.n_readings + 3:
-            self.next += 1
-            self.phase = "pair"
-            return self.next >= len(self.order)
-        return False
-
-
 def layer2_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exact") -> list[dict]:
     """The records of the layer-2 ``tasks`` of the kinematic plant (one sample count), as ``run_task``
-    gives them: each run is a team of one batched env (layer 2 only), teleported into its meetings
-    and stepped at rest as :func:`~coopfdi_env.runner.layer2.layer2_run` does, all runs in lockstep.
-    A run that has ended is scored then; its team stands at rest until the slowest run ends.
+    gives them: the runs as the teams of one batch (:func:`coopfdi_env.runner.layer2.layer2_runs`).
     ``seed_mode="fast"``: records equal in distribution only (docs/batched.md compares the tables)."""
     from coopfdi_env.fdi.cooperative import CoopParams
-    from coopfdi_env.wrappers.batched import team_info
 
-    from .layer2 import DISTANCE_RANGE_M, MISALIGNMENT_DEG, PAIRS, _check_run, _draw_fault, _round_orders, _score
+    from .layer2 import layer2_runs
 
     variants = {t[2] for t in tasks}
     if len(variants) != 1 or not all(t[0] == "layer2" and t[1] == "kinematic" for t in tasks):
@@ -179,38 +126,15 @@ def layer2_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exac
         )
     sample_count = variants.pop()
     params = CoopParams(**{**config["layer2_params"], "sample_count": sample_count})
-    params, robot = _check_run(None, config["layer2_rounds"], params, None, None)
-    runs = []
-    for task in tasks:
-        mode, seed = draw_scenario(config, "layer2", task[3])
-        rng = np.random.default_rng([seed, 2])  # as layer2_run draws
-        faulty, magnitude, faults = _draw_fault(rng, mode, params, robot, None, tuple(f"robot_{i}" for i in range(3)))
-        runs.append((task, mode, seed, rng, faulty, magnitude, faults))
-    E = len(runs)
-    env = batched_env(
-        E, plant="kinematic", layers="cooperative", seed_mode=seed_mode, noise=config["layer2_noise"],
-        coop_params=params, meeting=params.meeting, max_cycles=600, autoreset=False,
+    scenarios = [tuple(reversed(draw_scenario(config, "layer2", t[3]))) for t in tasks]  # (seed, mode)
+    runs = layer2_runs(
+        scenarios, plant="kinematic", noise=config["layer2_noise"], sample_count=None, rounds=config["layer2_rounds"],
+        params=params, seed_mode=seed_mode,
     )  # fmt: skip
-    infos = env.reset(seed=[r[2] for r in runs], options=[{"faults": r[6]} for r in runs])[1]
-    sim = env.sim
-    diagnosers = [layer.diagnoser for layer in env.cooperative]
-    n_readings = diagnosers[0].n_readings
-    teams = [_Layer2Team(r[3], _round_orders(r[3], config["layer2_rounds"], PAIRS), n_readings) for r in runs]
-    rest = np.zeros((E, sim.n, 2), np.float32)
-    records: list[dict | None] = [None] * E
-    live = list(range(E))
-    while live:
-        for k in live:
-            teams[k].before_step(sim, k, diagnosers[k], *DISTANCE_RANGE_M, MISALIGNMENT_DEG)
-        infos = env.step(rest)[4]
-        ended = [k for k in live if teams[k].after_step(diagnosers[k])]
-        for k in ended:  # (idle steps the batch has not handed to the diagnoser change no status or meeting)
-            task, mode, seed, _, faulty, magnitude, _ = runs[k]
-            info = team_info(infos, k, sim.agents)
-            reports = tuple(info[a]["fdi"]["cooperative"] for a in sim.agents)
-            rec = _score(seed, mode, faulty, magnitude, reports, diagnosers[k], teams[k].steps).as_dict()
-            rec["reports"] = [dict(r) for r in rec["reports"]]
-            records[k] = {"key": task_key(task), "campaign": "layer2", "plant": "kinematic", "variant": sample_count,
-                          "index": task[3], **rec}  # fmt: skip
-        live = [k for k in live if records[k] is None]
+    records = []
+    for task, run in zip(tasks, runs):
+        rec = run.as_dict()
+        rec["reports"] = [dict(r) for r in rec["reports"]]
+        records.append({"key": task_key(task), "campaign": "layer2", "plant": "kinematic", "variant": sample_count,
+                        "index": task[3], **rec})  # fmt: skip
     return records

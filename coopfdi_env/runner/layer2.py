@@ -2,22 +2,23 @@
 
 The cooperative layer tests sensors only when two robots meet (paper section 4). The paper's
 simulation campaign "assumed that the robots are close together whenever a sensor check is
-made" (section 4.2); :func:`layer2_run` does the same in the real env: within **one episode**
+made" (section 4.2); :func:`layer2_runs` does the same in the real env: within **one episode**
 (so the diagnoser keeps its history), before each meeting the robots are moved into meeting
-poses (:func:`coopfdi_env.sim.world.meeting_poses`) by
-:meth:`~coopfdi_env.sim.core.TeamSim.teleport`, then the env is stepped with the wheels at rest
-until the CooperativeFDI wrapper's diagnoser completes the meeting. Nothing bypasses the
-diagnoser's message model: the robots' own sensors (with their noise and faults) produce every
-reading, the wrapper feeds them to the diagnoser, and the meeting starts only when the
-diagnoser's own handshake holds (each sees the other squarely, near enough). The closed-loop
-alternative (robots that drive to each other) is :class:`coopfdi_env.control.meeting.MeetingPolicy`.
+poses (:func:`coopfdi_env.sim.world.meeting_poses`) by ``BatchSim.teleport``, then the team is
+stepped with the wheels at rest until its cooperative layer's diagnoser completes the meeting.
+Nothing bypasses the diagnoser's message model: the robots' own sensors (with their noise and
+faults) produce every reading, the layer feeds them to the diagnoser, and the meeting starts only
+when the diagnoser's own handshake holds (each sees the other squarely, near enough). The runs of
+a batch are the teams of one batched env; :func:`layer2_run` is the batch of one. The closed-loop
+alternative (robots that drive to each other, :func:`layer2_closed_run`) runs
+:class:`coopfdi_env.control.meeting.MeetingPolicy` on the CooperativeFDI wrapper.
 
-It is the twin of :func:`coopfdi_env.runner.layer1.layer1_run`: a run is a pure function of its
-arguments, the env is built once per configuration and process and reset for every run.
+A run is a pure function of its arguments.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import numbers
 from collections.abc import Sequence
@@ -31,9 +32,10 @@ from coopfdi_env.sim.config import ArenaParams, NoiseParams, RobotParams
 from coopfdi_env.sim.envs import CoopFDIParallelEnv
 from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.wrappers.batched import batched_env, team_info
 from coopfdi_env.wrappers.cooperative import CooperativeFDI, find_diagnoser
 
-__all__ = ["PAIRS", "Layer2Record", "Layer2ClosedRecord", "layer2_run", "layer2_closed_run"]
+__all__ = ["PAIRS", "Layer2Record", "Layer2ClosedRecord", "layer2_runs", "layer2_run", "layer2_closed_run"]
 
 PAIRS = ((0, 1), (1, 2), (0, 2))  # one round: every pair of the three robots meets once
 DISTANCE_RANGE_M = (0.3, 1.2)  # the gaps of the open-loop meetings, drawn uniformly
@@ -149,6 +151,121 @@ def _round_orders(rng: np.random.Generator, rounds: int, pairs: Sequence[tuple[i
     return order
 
 
+class _Schedule:
+    """One open-loop run's meetings, step by step: before each meeting its robots are teleported into
+    meeting poses (a pair meeting again first stands back to back for one step, so that the diagnoser
+    sees it separate), then the team stands at rest until the meeting completes or is given up."""
+
+    def __init__(self, rng, order: list, n_readings: int, distance_range_m, misalignment_deg: float):
+        self.rng, self.order, self.n_readings = rng, order, n_readings
+        self.distance_range_m, self.misalignment_deg = distance_range_m, misalignment_deg
+        self.next, self.previous, self.phase, self.count, self.done, self.steps = 0, None, "pair", 0, 0, 0
+        self.poses: dict | None = None
+
+    def before_step(self, sim, k: int, diagnoser) -> None:
+        """The draws and teleports of team k before the batch's step."""
+        if self.phase == "pair":
+            pair = self.order[self.next]
+            distance = float(self.rng.uniform(*self.distance_range_m))
+            self.poses = meeting_poses(
+                self.rng, pair, distance, sim.arena, sim.robot, self.misalignment_deg, n_robots=sim.n,
+                layout=sim.layouts[k],
+            )  # fmt: skip
+            if pair == self.previous:  # it must separate first: one step back to back
+                names = _names(sim, pair)
+                away = {a: (x, y, h + 180.0) for a, (x, y, h) in self.poses.items() if a in names}
+                sim.teleport(k, {**self.poses, **away})
+                self.phase = "separate"
+                return
+            self.previous = pair
+            self.phase = "poses"
+        if self.phase == "poses":
+            sim.teleport(k, self.poses)
+            self.done, self.count, self.phase = len(diagnoser.meetings), 0, "meet"
+
+    def after_step(self, diagnoser) -> bool:
+        """After the step: whether the run has ended (its last meeting completed or given up)."""
+        self.steps += 1
+        if self.phase == "separate":
+            self.phase = "poses"
+            return False
+        self.count += 1
+        if len(diagnoser.meetings) > self.done or self.count >= self.n_readings + 3:
+            self.next += 1
+            self.phase = "pair"
+            return self.next >= len(self.order)
+        return False
+
+
+def layer2_runs(
+    scenarios: Sequence[tuple[int, str | None]],
+    *,
+    plant: str = "pymunk",
+    noise: str | NoiseParams = "paper_layer2",
+    sample_count: str | int | None = "eq14",
+    rounds: int = 3,
+    params: CoopParams | None = None,
+    pairs: Sequence[tuple[int, int]] = PAIRS,
+    distance_range_m: tuple[float, float] = DISTANCE_RANGE_M,
+    misalignment_deg: float = MISALIGNMENT_DEG,
+    arena: ArenaParams | None = None,
+    robot: RobotParams | None = None,
+    physics_substeps: int = 4,
+    robot_index: int | None = None,
+    seed_mode: str = "exact",
+) -> list[Layer2Record]:
+    """Open-loop layer-2 runs, one per ``(seed, fault)`` scenario, as the teams of one batched env
+    with layer 2 (``coopfdi_env.batched_env(layers="cooperative")``), in lockstep: the one loop of
+    every open-loop run (:func:`layer2_run` is its batch of one). A run that has ended is scored then;
+    its team stands at rest until the slowest run ends. In exact seed mode each run is its scalar
+    env's episode, bit for bit. The arguments are :func:`layer2_run`'s."""
+    lo, hi = distance_range_m
+    if not 0.0 < lo <= hi:
+        raise ValueError(f"distance_range_m: expected 0 < low <= high, got {distance_range_m!r}")
+    if not scenarios:
+        raise ValueError("scenarios: expected at least one (seed, fault)")
+    for _, fault in scenarios[1:]:
+        _check_run(fault, rounds, params, robot, robot_index)
+    params, robot = _check_run(scenarios[0][1], rounds, params, robot, robot_index)
+    if sample_count is not None:
+        params = dataclasses.replace(params, sample_count=sample_count)  # validated there
+    agents = tuple(f"robot_{i}" for i in range(3))
+    runs = []
+    for seed, fault in scenarios:
+        rng = np.random.default_rng([seed, 2])
+        faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, agents)
+        runs.append((seed, fault, rng, faulty, magnitude, faults))
+    E = len(runs)
+    env = batched_env(
+        E, plant=plant, layers="cooperative", seed_mode=seed_mode, noise=noise, coop_params=params,
+        meeting=params.meeting, max_cycles=600, autoreset=False, arena=arena, robot=robot,
+        physics_substeps=physics_substeps,
+    )  # fmt: skip
+    infos = env.reset(seed=[r[0] for r in runs], options=[{"faults": r[5]} for r in runs])[1]
+    sim = env.sim
+    diagnosers = [layer.diagnoser for layer in env.cooperative]
+    n_readings = diagnosers[0].n_readings
+    schedules = [
+        _Schedule(r[2], _round_orders(r[2], rounds, pairs), n_readings, distance_range_m, misalignment_deg)
+        for r in runs
+    ]
+    rest = np.zeros((E, sim.n, 2), np.float32)
+    records: list[Layer2Record | None] = [None] * E
+    live = list(range(E))
+    while live:
+        for k in live:
+            schedules[k].before_step(sim, k, diagnosers[k])
+        infos = env.step(rest)[4]
+        ended = [k for k in live if schedules[k].after_step(diagnosers[k])]
+        for k in ended:  # (idle steps the batch has not handed to the diagnoser change no status or meeting)
+            seed, fault, _, faulty, magnitude, _ = runs[k]
+            info = team_info(infos, k, sim.agents)
+            reports = tuple(info[a]["fdi"]["cooperative"] for a in sim.agents)
+            records[k] = _score(seed, fault, faulty, magnitude, reports, diagnosers[k], schedules[k].steps)
+        live = [k for k in live if records[k] is None]
+    return records
+
+
 def layer2_run(
     seed: int,
     fault: str | None,
@@ -176,48 +293,20 @@ def layer2_run(
     gap drawn uniformly from ``distance_range_m``, new headings) and the env is stepped, wheels at rest, until the
     diagnoser completes the meeting (``n_readings`` steps; at most 3 more before the meeting is
     given up, which shows as fewer ``meetings``). Everything goes through the real env and the
-    CooperativeFDI wrapper, in one episode. ``pairs=((0, 1),)`` is the two-robots-only case
+    cooperative layer, in one episode. ``pairs=((0, 1),)`` is the two-robots-only case
     (a pair meeting twice in a row is first turned back to back for one step, so that the
     diagnoser sees it separate). ``robot_index`` fixes the faulty robot instead of drawing it.
 
     ``sample_count`` overrides ``params.sample_count``, as in CooperativeFDI. ``arena=None``: the
     env's default arena (pillars from the seed, avoided). ``physics_substeps`` is passed to the
     env; the robots stand still while they measure, so it changes the cost, not the record. A run
-    is a pure function of its arguments; the wrapped env is built once per configuration and
-    process and reset for every run.
+    is a pure function of its arguments: :func:`layer2_runs` with one run.
     """
-    lo, hi = distance_range_m
-    if not 0.0 < lo <= hi:
-        raise ValueError(f"distance_range_m: expected 0 < low <= high, got {distance_range_m!r}")
-    params, robot = _check_run(fault, rounds, params, robot, robot_index)
-    env = _layer2_env(plant, noise, sample_count, params, arena, robot, physics_substeps)
-    sim = env.unwrapped.sim
-    diagnoser = find_diagnoser(env)
-    rng = np.random.default_rng([seed, 2])
-    faulty, magnitude, faults = _draw_fault(rng, fault, params, robot, robot_index, sim.agents)
-    env.reset(seed=seed, options={"faults": faults})
-    rest = {a: np.zeros(2, np.float32) for a in sim.agents}
-    steps, infos, previous = 0, None, None
-    for pair in _round_orders(rng, rounds, pairs):
-        distance = float(rng.uniform(lo, hi))
-        poses = meeting_poses(
-            rng, pair, distance, sim.arena, sim.robot, misalignment_deg, n_robots=sim.n, layout=sim.layout
-        )
-        if pair == previous:  # the same pair again: it must separate first, so one step back to back
-            away = {a: (x, y, h + 180.0) for a, (x, y, h) in poses.items() if a in _names(sim, pair)}
-            sim.teleport({**poses, **away})
-            _, _, _, _, infos = env.step(rest)
-            steps += 1
-        sim.teleport(poses)
-        previous = pair
-        done = len(diagnoser.meetings)
-        for _ in range(diagnoser.n_readings + 3):
-            _, _, _, _, infos = env.step(rest)
-            steps += 1
-            if len(diagnoser.meetings) > done:
-                break
-    reports = tuple(infos[a]["fdi"]["cooperative"] for a in sim.agents)
-    return _score(seed, fault, faulty, magnitude, reports, diagnoser, steps)
+    return layer2_runs(
+        [(seed, fault)], plant=plant, noise=noise, sample_count=sample_count, rounds=rounds, params=params,
+        pairs=pairs, distance_range_m=distance_range_m, misalignment_deg=misalignment_deg, arena=arena,
+        robot=robot, physics_substeps=physics_substeps, robot_index=robot_index,
+    )[0]  # fmt: skip
 
 
 def layer2_closed_run(
