@@ -3,8 +3,8 @@
 ``coopfdi train --algo ppo`` and ``python -m agents.ppo.train`` are the ways in; the YAML
 sections, the run folder and the resume points are described in :mod:`~agents.ppo.train`.
 
-Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (the
-training VecEnv), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
+Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (SB3
+VecEnvs with one sub-env per robot, ``ParallelVecEnv`` and ``BatchedSB3VecEnv``, and the training VecEnv), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
 :mod:`~agents.ppo.resume` (resume points), :mod:`~agents.ppo.train` (``train``, ``resume``),
 :mod:`~agents.ppo.policy` (``PPOPolicy``, ``OptionPPOPolicy``), :mod:`~agents.ppo.central` (the
 centralised critic). The names below are importable from ``agents.ppo``; the ones that need
@@ -26,6 +26,8 @@ __all__ = [
     "PPOPolicy",
     "OptionPPOPolicy",
     "make_vec_env",
+    "ParallelVecEnv",
+    "BatchedSB3VecEnv",
     "FrameStack",
     "scale_obs",
     "warm_start",
@@ -36,6 +38,8 @@ _LAZY = {
     "PPOPolicy": "policy",
     "OptionPPOPolicy": "policy",
     "make_vec_env": "vec",
+    "ParallelVecEnv": "vec",
+    "BatchedSB3VecEnv": "vec",
     "FrameStack": "vec",
     "scale_obs": "vec",
     "warm_start": "cloning",

@@ -10,9 +10,10 @@ The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coo
 * :mod:`~coopfdi_env.task.compare`: two evaluations on the same seeds, paired;
 * :mod:`~coopfdi_env.task.options`: the option layer (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``):
   each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
-  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions;
-* :mod:`~coopfdi_env.task.vec`: an SB3 ``VecEnv`` over parallel envs, one sub-env per robot (needs
-  stable-baselines3; not imported here).
+  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions.
+
+Nothing here needs stable-baselines3: its ``VecEnv`` adapters (one sub-env per robot) are in
+:mod:`agents.ppo.vec`.
 """
 
 from .env import (

@@ -60,7 +60,7 @@ drives straight ahead through the reversal test); otherwise ``probe`` only with 
 Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) over the task's
 parallel env; ``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
 ``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed). For one
-policy shared by the robots in SB3, ``coopfdi_env.task.vec.ParallelVecEnv`` over
+policy shared by the robots in SB3, ``agents.ppo.vec.ParallelVecEnv`` over
 :class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
 driver: :class:`OptionPolicy` (a chooser called every ``decision_steps``).
 """

@@ -6,8 +6,8 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 
 from agents.ppo.central import CentralCriticPolicy, VecTeamObs, team_view
+from agents.ppo.vec import ParallelVecEnv
 from coopfdi_env.task.options import TeamOptions
-from coopfdi_env.task.vec import ParallelVecEnv
 
 
 def test_team_view_puts_each_robot_first_then_its_peers():

@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from agents.ppo.vec import training_batch
+from agents.ppo.vec import BatchedSB3VecEnv, training_batch
 from agents.scripted import make_scripted
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
-from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
 from coopfdi_env.task.options import OptionParams, TeamOptions, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 

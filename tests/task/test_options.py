@@ -9,6 +9,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env  # noqa: F401  (registers the gym ids)
 from agents.options import OracleChooser, RandomChooser, make_option_policy
+from agents.ppo.vec import ParallelVecEnv
 from coopfdi_env.task import make_task_parallel_env, run_episode
 from coopfdi_env.task.options import (
     MEET,
@@ -20,7 +21,6 @@ from coopfdi_env.task.options import (
     TeamOptions,
     option_obs_layout,
 )
-from coopfdi_env.task.vec import ParallelVecEnv
 
 
 def test_parallel_api_and_aec():
@@ -216,8 +216,8 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     """``probe`` is allowed only with an alarm on a fault the probe tests; while a probe runs, only
     ``probe``; the masks reach the infos, the Gym env and both VecEnvs alike; the peers' options
     show in the observation, one-hot and in bounds."""
+    from agents.ppo.vec import BatchedSB3VecEnv
     from coopfdi_env.task.batched import BatchedTeamOptions
-    from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
     from coopfdi_env.task.options import EXCITE, GymTeamOptions
 
     env = TeamOptions()

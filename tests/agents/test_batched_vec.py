@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
-from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
+from agents.ppo.vec import BatchedSB3VecEnv
 from coopfdi_env.wrappers.batched import batched_env
 
 

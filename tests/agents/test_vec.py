@@ -1,11 +1,11 @@
-"""ParallelVecEnv (coopfdi_env.task.vec) against what stable-baselines3 expects of a VecEnv."""
+"""ParallelVecEnv (agents.ppo.vec) against what stable-baselines3 expects of a VecEnv."""
 
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
+from agents.ppo.vec import ParallelVecEnv
 from coopfdi_env.task import make_task_parallel_env
-from coopfdi_env.task.vec import ParallelVecEnv
 
 from helpers.target_env import TargetParallelEnv
 
