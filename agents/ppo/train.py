@@ -67,7 +67,24 @@ from .config import (
 from .resume import ResumePoint, latest_resume_point, load_resume_point
 from .vec import make_vec_env
 
-__all__ = ["train", "resume", "plot_learning_curve", "main"]
+__all__ = [
+    "train",
+    "resume",
+    "RunPlan",
+    "plan_run",
+    "open_fresh_run",
+    "reopen_run",
+    "open_logger",
+    "algorithm",
+    "build_model",
+    "training_callbacks",
+    "run_warm_start",
+    "learn_fresh",
+    "learn_resumed",
+    "finish_run",
+    "plot_learning_curve",
+    "main",
+]
 
 
 def _tensorboard_available() -> bool:
@@ -98,15 +115,47 @@ def resume(run: str | Path) -> Path:
     return train(args, config=saved["hyperparams"], resume_from=point)
 
 
-def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None = None) -> Path:
-    """Train PPO as ``args`` and the YAML say (or ``config``, a section already read); returns the run
-    folder. ``resume_from``: a resume point of this run to go on from (:func:`resume`)."""
+# ------------------------------------------------------------------------------------------------
+# The run, phase by phase. train() calls them in this order; each phase's docstring is its contract.
+# The modes: a fresh run or a resumed one (resume_from), on the batched or the scalar training envs
+# (args.backend), plain PPO or MaskablePPO (maskable), with or without a centralised critic
+# (central_critic) and a warm start (warm_start.episodes).
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPlan:
+    """A YAML section read and checked (:func:`plan_run`): what the run builds."""
+
+    n_envs: int
+    """Team envs in the training VecEnv (``--n-envs`` over the section's ``n_envs``, default 8)."""
+    frame_stack: int
+    """Observations stacked per input (1: none)."""
+    env_kwargs: dict
+    """``make_task_parallel_env`` keywords for training (rewards, faults as objects)."""
+    warm: dict
+    """The ``warm_start`` keys (empty: no warm start)."""
+    options: dict | None
+    """``OptionParams`` keywords: train on the option layer; None: on the task's wheel speeds."""
+    central: bool
+    """A centralised critic (:mod:`~agents.ppo.central`); option layer only."""
+    maskable: bool
+    """sb3-contrib's ``MaskablePPO`` with the option layer's action masks; option layer only."""
+    policy: str
+    """SB3's policy name (``MlpPolicy``); replaced by ``CentralCriticPolicy`` with ``central``."""
+    policy_kwargs: dict
+    """SB3's ``policy_kwargs``, ``activation_fn`` as a torch class."""
+    ppo_kwargs: dict
+    """The other PPO keywords of the section (n_steps, batch_size, gamma, ...)."""
+
+
+def plan_run(args: TrainArgs, config: dict) -> RunPlan:
+    """Check ``args.timesteps`` and ``args.seed`` and read the section ``config``; a ``ValueError``
+    names the bad argument or key. Nothing is built, seeded or written."""
     if isinstance(args.timesteps, bool) or not isinstance(args.timesteps, int) or args.timesteps < 0:
         raise ValueError(f"timesteps: expected an int >= 0 (0: save the untrained network), got {args.timesteps!r}")
     if isinstance(args.seed, bool) or not isinstance(args.seed, int) or not 0 <= args.seed < 10**6:
         raise ValueError(f"seed: expected an int in [0, 1000000), got {args.seed!r}")
-    if config is None:
-        config = load_hyperparams(args.hyperparams, args.section)
     n_envs = int(args.n_envs if args.n_envs is not None else config.get("n_envs", 8))
     if n_envs < 1:
         raise ValueError(f"n_envs: expected an int >= 1, got {n_envs!r}")
@@ -134,70 +183,79 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
     pk = dict(ppo_kwargs.pop("policy_kwargs", {}) or {})
     if isinstance(pk.get("activation_fn"), str):
         pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[pk["activation_fn"]]
+    return RunPlan(n_envs, frame_stack, env_kwargs, warm, options, central, maskable, policy, pk, ppo_kwargs)
 
-    # --- seeding: one block ---
-    torch.set_num_threads(int(args.threads))
-    set_random_seed(args.seed)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if resume_from is None:
-        args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-        saved = {
-            "args": dataclasses.asdict(args),
-            "algo": "ppo",
-            "section": args.section,
-            "hyperparams": config,
-            "n_envs": n_envs,
-        }
-        (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
-    else:
-        args.run_name = yaml.safe_load((out / "config.yml").read_text())["args"]["run_name"]
-        if args.backend != "batched":
-            raise ValueError("--resume: runs on the batched backend only (the scalar envs keep no snapshot)")
-        if warm.get("episodes"):
-            raise ValueError("--resume: not for a section with a warm start (warm_start.episodes); train it again")
 
-    venv = make_vec_env(
-        n_envs,
-        args.seed,
-        env_kwargs,
-        frame_stack,
-        options=options,
-        team_obs=central,
-        backend=args.backend,
-        workers=args.workers,
-    )
-    if central:  # the actor reads the robot's own decision-level observation, the critic the team's
+def open_fresh_run(args: TrainArgs, plan: RunPlan, config: dict, out: Path) -> None:
+    """A fresh run: name it (``args.run_name``: seed and start time) and write ``out/config.yml``
+    (the arguments, the section, the team envs), replacing a run there."""
+    args.run_name = f"coopfdi_task__ppo__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    saved = {
+        "args": dataclasses.asdict(args),
+        "algo": "ppo",
+        "section": args.section,
+        "hyperparams": config,
+        "n_envs": plan.n_envs,
+    }
+    (out / "config.yml").write_text(yaml.safe_dump(saved, sort_keys=False))
+
+
+def reopen_run(args: TrainArgs, plan: RunPlan, out: Path) -> None:
+    """A resumed run: take its name from ``out/config.yml`` (left as it is). Only runs on the batched
+    backend (the scalar envs keep no snapshot) and without a warm start resume: ``ValueError`` else."""
+    args.run_name = yaml.safe_load((out / "config.yml").read_text())["args"]["run_name"]
+    if args.backend != "batched":
+        raise ValueError("--resume: runs on the batched backend only (the scalar envs keep no snapshot)")
+    if plan.warm.get("episodes"):
+        raise ValueError("--resume: not for a section with a warm start (warm_start.episodes); train it again")
+
+
+def open_logger(out: Path, run_name: str, resuming: bool):
+    """SB3's logger for the run: CSV, and TensorBoard when it is installed (then in
+    ``out/tensorboard/<run_name>``). Returns ``(logger, log_dir, earlier)``: ``earlier`` is a resumed
+    run's progress.csv as the killed run left it (SB3 rewrites the file), else None."""
+    formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+    log_dir = out / "tensorboard" / run_name if "tensorboard" in formats else out
+    earlier = log_dir / "progress.csv"
+    earlier = earlier.read_text() if resuming and earlier.is_file() else None
+    return configure(str(log_dir), formats), log_dir, earlier
+
+
+def algorithm(plan: RunPlan) -> type:
+    """The algorithm class: sb3-contrib's ``MaskablePPO`` with ``maskable`` (the option layer's action
+    masks, ``OptionDriver.action_masks``, reach it through the VecEnv's ``env_method``), else SB3's ``PPO``."""
+    if plan.maskable:
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    return PPO
+
+
+def build_model(args: TrainArgs, plan: RunPlan, venv):
+    """The model as the section says, on ``venv`` (the training VecEnv of :func:`make_vec_env`), seeded
+    by ``args.seed``; then ``venv`` is seeded again with the training range's first seed (``PPO(seed=)``
+    seeds it with the bare seed). With ``central`` the policy is ``CentralCriticPolicy``, its actor
+    reading the robot's own share of each team observation. Consumes torch's generator (the initial
+    network): call it at the same point of every run."""
+    policy, pk = plan.policy, dict(plan.policy_kwargs)
+    if plan.central:  # the actor reads the robot's own decision-level observation, the critic the team's
         policy = CentralCriticPolicy
         team = venv.venv  # the VecTeamObs inside VecMonitor
         pk["local_dim"] = team.observation_space.shape[0] // team.n
-    formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
-    log_dir = out / "tensorboard" / args.run_name if "tensorboard" in formats else out
-    earlier = log_dir / "progress.csv"
-    earlier = earlier.read_text() if resume_from is not None and earlier.is_file() else None  # SB3 rewrites it
-    logger = configure(str(log_dir), formats)
-    if maskable:  # sb3-contrib's MaskablePPO: the option layer's action masks (OptionDriver.action_masks)
-        from sb3_contrib import MaskablePPO
-
-        algo = MaskablePPO
-    else:
-        algo = PPO
-    model = algo(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **ppo_kwargs)
+    model = algorithm(plan)(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **plan.ppo_kwargs)
     venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
-    if options is not None:
-        model.option_params = options  # saved in model.zip: PPOPolicy runs the same option layer
-    if maskable:
+    if plan.options is not None:
+        model.option_params = plan.options  # saved in model.zip: PPOPolicy runs the same option layer
+    if plan.maskable:
         model.masked = True  # saved in model.zip: OptionPPOPolicy loads it as MaskablePPO and passes the masks
-    model.set_logger(logger)
-    resumed = None if resume_from is None else load_resume_point(model, resume_from)
-    point_steps = model.num_timesteps
-    first_seeds = FirstSeeds(None if resumed is None else resumed["first_episode_seeds"])
+    return model
+
+
+def training_callbacks(args: TrainArgs, out: Path, venv, first_seeds: FirstSeeds, point_extra) -> CallbackList:
+    """The run's callbacks: ``first_seeds``; on the batched backend a resume point at every rollout
+    (``point_extra()`` what else it keeps; the scalar envs keep no snapshot, so no resume there);
+    a checkpoint every ``args.checkpoint_every`` robot-steps (0: none); the progress bar."""
     callbacks = [first_seeds]
-    before = 0.0 if resumed is None else resumed["wall_time_s"]  # the killed run's training time
-
-    def point_extra() -> dict:
-        return {"first_episode_seeds": first_seeds.seeds, "wall_time_s": before + time.perf_counter() - start}
-
     if args.backend == "batched":  # the batched env keeps a snapshot: a resume point per rollout
         callbacks.append(ResumePoint(out / "checkpoints", point_extra))
     if args.checkpoint_every:
@@ -208,42 +266,68 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
         )
     if args.progress_bar:
         callbacks.append(TqdmProgress(args.timesteps))
-    start = time.perf_counter()
-    warm_figures = None
-    if warm.get("episodes"):
-        warm_figures, demos = warm_start(
-            model,
-            env_kwargs,
-            args.seed,
-            warm["episodes"],
-            warm.get("epochs", 10),
-            warm.get("batch_size", 1024),
-            warm.get("learning_rate", 1e-3),
-            warm.get("probe_weight", 10.0),
-            warm.get("dagger_rounds", 0),
-            warm.get("dagger_episodes", 50),
-            frame_stack,
+    return CallbackList(callbacks)
+
+
+def run_warm_start(args: TrainArgs, plan: RunPlan, model, out: Path) -> dict | None:
+    """With ``warm_start.episodes`` (a fresh run): clone the scripted policy into ``model``
+    (:func:`~agents.ppo.cloning.warm_start`), save it as ``out/warm_start.zip``, and with ``bc_coef``
+    keep the cloning loss in every PPO step (:class:`~agents.ppo.cloning.BCAnchoredAdam`). Returns the
+    warm start's figures (None without one)."""
+    warm = plan.warm
+    if not warm.get("episodes"):
+        return None
+    figures, demos = warm_start(
+        model,
+        plan.env_kwargs,
+        args.seed,
+        warm["episodes"],
+        warm.get("epochs", 10),
+        warm.get("batch_size", 1024),
+        warm.get("learning_rate", 1e-3),
+        warm.get("probe_weight", 10.0),
+        warm.get("dagger_rounds", 0),
+        warm.get("dagger_episodes", 50),
+        plan.frame_stack,
+    )
+    model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
+    if warm.get("bc_coef"):
+        model.policy.optimizer = BCAnchoredAdam.for_policy(
+            model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
         )
-        model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
-        if warm.get("bc_coef"):
-            model.policy.optimizer = BCAnchoredAdam.for_policy(
-                model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
-            )
-    if resumed is not None:
-        if args.timesteps > model.num_timesteps:
-            model.learn(
-                total_timesteps=args.timesteps - model.num_timesteps,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=False,
-            )
-    elif args.timesteps:  # 0: the network as initialised from the seed, saved as is (the "untrained" comparison)
-        model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks))
-    wall = before + time.perf_counter() - start
+    return figures
+
+
+def learn_fresh(model, timesteps: int, callbacks: CallbackList) -> None:
+    """A fresh run's PPO: ``timesteps`` robot-steps (robot-decisions on the option layer); 0 trains
+    nothing and leaves the network as initialised from the seed (the "untrained" comparison)."""
+    if timesteps:
+        model.learn(total_timesteps=timesteps, callback=callbacks)
+
+
+def learn_resumed(model, timesteps: int, callbacks: CallbackList) -> None:
+    """A resumed run's PPO: from the resume point loaded into ``model`` on to ``timesteps`` in all,
+    counting on from it (``reset_num_timesteps=False``): the uninterrupted run's updates, bit for bit."""
+    if timesteps > model.num_timesteps:
+        model.learn(
+            total_timesteps=timesteps - model.num_timesteps,
+            callback=callbacks,
+            reset_num_timesteps=False,
+        )
+
+
+def finish_run(
+    args: TrainArgs, plan: RunPlan, model, venv, logger, out: Path, record: dict, resumed_at: int | None
+) -> None:
+    """Write the run's results: ``out/model.zip``, then (``venv`` and ``logger`` closed)
+    ``progress.csv`` (for a resumed run, the killed run's rows up to ``resumed_at`` timesteps, then the
+    resumed run's: ``record["earlier"]`` is the CSV as the killed run left it in ``record["log_dir"]``),
+    ``train.json`` (``record``'s wall time, first seeds and warm-start figures) and the learning curve."""
     model.save(out / "model.zip")
     venv.close()
     logger.close()
-    if earlier is not None:  # the killed run's rows up to the resume point, then the resumed run's
-        _join_progress(log_dir / "progress.csv", earlier, point_steps)
+    if record["earlier"] is not None:  # the killed run's rows up to the resume point, then the resumed run's
+        _join_progress(record["log_dir"] / "progress.csv", record["earlier"], resumed_at)
     csv = out / "progress.csv"
     if not csv.exists():  # with tensorboard on, the csv sits in the run's log folder
         found = sorted((out / "tensorboard").glob("*/progress.csv"))
@@ -253,21 +337,82 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
         json.dumps(
             {
                 "run_name": args.run_name,
-                "wall_time_s": round(wall, 1),
+                "wall_time_s": round(record["wall_time_s"], 1),
                 "timesteps": int(model.num_timesteps),
                 "seed": args.seed,
-                "first_episode_seeds": first_seeds.seeds,
-                "warm_start": warm_figures,
+                "first_episode_seeds": record["first_episode_seeds"],
+                "warm_start": record["warm_start"],
             },
             indent=2,
         )
     )
     unit = (
-        f"robot-decisions ({OptionParams(**options).decision_steps} steps each)"
-        if options is not None
+        f"robot-decisions ({OptionParams(**plan.options).decision_steps} steps each)"
+        if plan.options is not None
         else "robot-steps"
     )
     plot_learning_curve(csv, out / "learning_curve.png", unit)
+
+
+def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None = None) -> Path:
+    """Train PPO as ``args`` and the YAML say (or ``config``, a section already read); returns the run
+    folder. ``resume_from``: a resume point of this run to go on from (:func:`resume`).
+
+    The phases, in order (each function's docstring is its contract): :func:`plan_run`; seeding
+    (torch threads, SB3's ``set_random_seed``); :func:`open_fresh_run` or :func:`reopen_run`; the
+    training VecEnv (:func:`~agents.ppo.vec.make_vec_env`: batched or scalar); :func:`open_logger`;
+    :func:`build_model` (PPO or MaskablePPO); for a resumed run the resume point
+    (:func:`~agents.ppo.resume.load_resume_point`); :func:`training_callbacks`;
+    :func:`run_warm_start`; :func:`learn_fresh` or :func:`learn_resumed`; :func:`finish_run`."""
+    if config is None:
+        config = load_hyperparams(args.hyperparams, args.section)
+    plan = plan_run(args, config)
+    # --- seeding: one block ---
+    torch.set_num_threads(int(args.threads))
+    set_random_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if resume_from is None:
+        open_fresh_run(args, plan, config, out)
+    else:
+        reopen_run(args, plan, out)
+    venv = make_vec_env(
+        plan.n_envs,
+        args.seed,
+        plan.env_kwargs,
+        plan.frame_stack,
+        options=plan.options,
+        team_obs=plan.central,
+        backend=args.backend,
+        workers=args.workers,
+    )
+    logger, log_dir, earlier = open_logger(out, args.run_name, resuming=resume_from is not None)
+    model = build_model(args, plan, venv)
+    model.set_logger(logger)
+    resumed = None if resume_from is None else load_resume_point(model, resume_from)
+    point_steps = model.num_timesteps
+    first_seeds = FirstSeeds(None if resumed is None else resumed["first_episode_seeds"])
+    before = 0.0 if resumed is None else resumed["wall_time_s"]  # the killed run's training time
+
+    def point_extra() -> dict:
+        return {"first_episode_seeds": first_seeds.seeds, "wall_time_s": before + time.perf_counter() - start}
+
+    callbacks = training_callbacks(args, out, venv, first_seeds, point_extra)
+    start = time.perf_counter()
+    if resumed is None:
+        warm_figures = run_warm_start(args, plan, model, out)
+        learn_fresh(model, args.timesteps, callbacks)
+    else:
+        warm_figures = None
+        learn_resumed(model, args.timesteps, callbacks)
+    record = {
+        "wall_time_s": before + time.perf_counter() - start,
+        "first_episode_seeds": first_seeds.seeds,
+        "warm_start": warm_figures,
+        "log_dir": log_dir,
+        "earlier": earlier,
+    }
+    finish_run(args, plan, model, venv, logger, out, record, point_steps if resumed is not None else None)
     return out
 
 
