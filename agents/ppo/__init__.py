@@ -5,7 +5,8 @@ sections, the run folder and the resume points are described in :mod:`~agents.pp
 
 Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (SB3
 VecEnvs with one sub-env per robot, ``ParallelVecEnv`` and ``BatchedSB3VecEnv``, and the training VecEnv), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
-:mod:`~agents.ppo.resume` (resume points), :mod:`~agents.ppo.train` (``train``, ``resume``),
+:mod:`~agents.ppo.resume` (resume points), :mod:`~agents.ppo.saved` (a model file: SB3's zip
+and the option layer's settings, ``save_model``, ``load_model``), :mod:`~agents.ppo.train` (``train``, ``resume``),
 :mod:`~agents.ppo.policy` (``PPOPolicy``, ``OptionPPOPolicy``), :mod:`~agents.ppo.central` (the
 centralised critic). The names below are importable from ``agents.ppo``; the ones that need
 torch load on first use.
@@ -16,12 +17,17 @@ from __future__ import annotations
 import importlib
 
 from .config import HYPERPARAMS, SECTION, TrainArgs, load_hyperparams
+from .saved import ModelInfo, load_model, read_info, save_model
 
 __all__ = [
     "HYPERPARAMS",
     "SECTION",
     "TrainArgs",
     "load_hyperparams",
+    "ModelInfo",
+    "save_model",
+    "load_model",
+    "read_info",
     "train",
     "PPOPolicy",
     "OptionPPOPolicy",

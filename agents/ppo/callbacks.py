@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from stable_baselines3.common.callbacks import BaseCallback
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from tqdm import tqdm
 
-__all__ = ["TqdmProgress", "FirstSeeds"]
+from .saved import ModelInfo, save_model
+
+__all__ = ["TqdmProgress", "FirstSeeds", "Checkpoint"]
 
 
 class TqdmProgress(BaseCallback):
@@ -44,4 +48,19 @@ class FirstSeeds(BaseCallback):
         self.seeds = sorted({int(s) for s in found if s is not None})
 
     def _on_step(self) -> bool:
+        return True
+
+
+class Checkpoint(CheckpointCallback):
+    """SB3's ``CheckpointCallback`` (the same files, ``<name_prefix>_<timesteps>_steps.zip`` every
+    ``save_freq`` calls), each saved with ``info`` (:func:`~agents.ppo.saved.save_model`), so that a
+    checkpoint runs as the final model does."""
+
+    def __init__(self, save_freq: int, save_path: str | Path, info: ModelInfo, name_prefix: str = "ppo"):
+        super().__init__(save_freq, str(save_path), name_prefix=name_prefix)
+        self.info = info
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            save_model(self.model, self._checkpoint_path(extension="zip"), self.info)
         return True

@@ -6,24 +6,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.options import OptionParams, OptionPolicy, TeamOptions
 
 from .central import team_view
+from .saved import load_model, read_info
 from .vec import FrameStack, scale_obs
 
 __all__ = ["PPOPolicy", "OptionPPOPolicy"]
-
-
-def _saved_attributes(model_file: Path) -> set:
-    """The attribute names SB3 saved in a model zip's ``data`` (without loading the networks)."""
-    import json
-    import zipfile
-
-    with zipfile.ZipFile(model_file) as zf:
-        return set(json.loads(zf.read("data")))
 
 
 class PPOPolicy:
@@ -41,7 +32,7 @@ class PPOPolicy:
         if not model_file.is_file():
             raise ValueError(f"policy: expected a model .zip or a run folder holding model.zip, got {str(path)!r}")
         torch.set_num_threads(1)
-        self.model = PPO.load(model_file, device="cpu")
+        self.model, self.info = load_model(model_file)
         self.path = model_file
         if observation_space is None:
             env = make_task_parallel_env()
@@ -61,10 +52,11 @@ class PPOPolicy:
     @classmethod
     def load(cls, path: str | Path, observation_space=None):
         """The policy of a saved model: a :class:`PPOPolicy`, or, for a model trained on the option
-        layer (its action space ``Discrete``), an :class:`OptionPPOPolicy`."""
+        layer (its :class:`~agents.ppo.saved.ModelInfo` names the option layer's settings), an
+        :class:`OptionPPOPolicy`."""
         path = Path(path)
         model_file = path / "model.zip" if path.is_dir() else path
-        if model_file.is_file() and "option_params" in _saved_attributes(model_file):
+        if model_file.is_file() and read_info(model_file).option_params is not None:
             return OptionPPOPolicy(model_file)
         return cls(path, observation_space)
 
@@ -85,21 +77,18 @@ class PPOPolicy:
 class OptionPPOPolicy(OptionPolicy):
     """A model trained on the option layer (``coopfdi_env.task.options``) as a policy of the task's
     parallel env: every ``decision_steps`` the model chooses each robot's option (deterministic)
-    from the decision-level observations, scaled as in training; the option driver does the rest."""
+    from the decision-level observations, scaled as in training; the option driver does the rest.
+    The option layer's settings and the algorithm (``PPO`` or ``MaskablePPO``, :attr:`masked`) are
+    the model file's :class:`~agents.ppo.saved.ModelInfo`."""
 
     def __init__(self, path: str | Path):
         path = Path(path)
         model_file = path / "model.zip" if path.is_dir() else path
         torch.set_num_threads(1)
-        self.masked = "masked" in _saved_attributes(model_file)
-        if self.masked:
-            from sb3_contrib import MaskablePPO
-
-            self.model = MaskablePPO.load(model_file, device="cpu")
-        else:
-            self.model = PPO.load(model_file, device="cpu")
+        self.model, self.info = load_model(model_file)
+        self.masked = self.info.masked
         self.path = model_file
-        params = OptionParams(**getattr(self.model, "option_params", {}))
+        params = OptionParams(**(self.info.option_params or {}))
         super().__init__(self._choose, n_agents=3, params=params)
         space = TeamOptions.decision_space(3)
         shape = self.model.observation_space.shape

@@ -26,7 +26,8 @@ The YAML's sections (docs/rl_baseline.md has what each gave):
   (:func:`~agents.ppo.cloning.warm_start`), the cloning loss kept in every gradient step
   (``warm_start.bc_coef``; :class:`~agents.ppo.cloning.BCAnchoredAdam`).
 
-A run folder holds ``model.zip`` (the final policy), ``warm_start.zip`` (the policy cloned from
+A run folder holds ``model.zip`` (the final policy; SB3's zip with the option layer's settings and
+whether it is a MaskablePPO in ``coopfdi.json``, :mod:`~agents.ppo.saved`), ``warm_start.zip`` (the policy cloned from
 the scripted one before PPO, when the YAML asks for a warm start), ``config.yml``, ``checkpoints/``,
 ``progress.csv`` (SB3's logger: rollout/ep_rew_mean is the mean return per robot over the last
 100 episodes), ``learning_curve.png`` (from that CSV, when matplotlib is installed),
@@ -46,13 +47,13 @@ from pathlib import Path
 import torch
 import yaml
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 
 from coopfdi_env.task.options import OptionParams
 
-from .callbacks import FirstSeeds, TqdmProgress
+from .callbacks import Checkpoint, FirstSeeds, TqdmProgress
 from .central import CentralCriticPolicy
 from .cloning import BCAnchoredAdam, warm_start
 from .config import (
@@ -65,6 +66,7 @@ from .config import (
     training_seed,
 )
 from .resume import ResumePoint, latest_resume_point, load_resume_point
+from .saved import ModelInfo, save_model
 from .vec import make_vec_env
 
 __all__ = [
@@ -147,6 +149,11 @@ class RunPlan:
     """SB3's ``policy_kwargs``, ``activation_fn`` as a torch class."""
     ppo_kwargs: dict
     """The other PPO keywords of the section (n_steps, batch_size, gamma, ...)."""
+
+    @property
+    def info(self) -> ModelInfo:
+        """What the run's model files carry beside SB3's own (:mod:`~agents.ppo.saved`)."""
+        return ModelInfo(option_params=self.options, masked=self.maskable)
 
 
 def plan_run(args: TrainArgs, config: dict) -> RunPlan:
@@ -244,24 +251,23 @@ def build_model(args: TrainArgs, plan: RunPlan, venv):
         pk["local_dim"] = team.observation_space.shape[0] // team.n
     model = algorithm(plan)(policy, venv, seed=args.seed, device="cpu", verbose=0, policy_kwargs=pk, **plan.ppo_kwargs)
     venv.seed(training_seed(args.seed))  # after PPO(seed=...), which seeds the env with the bare seed
-    if plan.options is not None:
-        model.option_params = plan.options  # saved in model.zip: PPOPolicy runs the same option layer
-    if plan.maskable:
-        model.masked = True  # saved in model.zip: OptionPPOPolicy loads it as MaskablePPO and passes the masks
     return model
 
 
-def training_callbacks(args: TrainArgs, out: Path, venv, first_seeds: FirstSeeds, point_extra) -> CallbackList:
+def training_callbacks(
+    args: TrainArgs, plan: RunPlan, out: Path, venv, first_seeds: FirstSeeds, point_extra
+) -> CallbackList:
     """The run's callbacks: ``first_seeds``; on the batched backend a resume point at every rollout
     (``point_extra()`` what else it keeps; the scalar envs keep no snapshot, so no resume there);
-    a checkpoint every ``args.checkpoint_every`` robot-steps (0: none); the progress bar."""
+    a checkpoint every ``args.checkpoint_every`` robot-steps (0: none), each with ``plan.info``; the
+    progress bar."""
     callbacks = [first_seeds]
     if args.backend == "batched":  # the batched env keeps a snapshot: a resume point per rollout
         callbacks.append(ResumePoint(out / "checkpoints", point_extra))
     if args.checkpoint_every:
         callbacks.append(
-            CheckpointCallback(
-                max(1, args.checkpoint_every // venv.num_envs), str(out / "checkpoints"), name_prefix="ppo"
+            Checkpoint(
+                max(1, args.checkpoint_every // venv.num_envs), out / "checkpoints", plan.info, name_prefix="ppo"
             )
         )
     if args.progress_bar:
@@ -290,7 +296,7 @@ def run_warm_start(args: TrainArgs, plan: RunPlan, model, out: Path) -> dict | N
         warm.get("dagger_episodes", 50),
         plan.frame_stack,
     )
-    model.save(out / "warm_start.zip")  # the cloned policy before PPO, for comparison
+    save_model(model, out / "warm_start.zip", plan.info)  # the cloned policy before PPO, for comparison
     if warm.get("bc_coef"):
         model.policy.optimizer = BCAnchoredAdam.for_policy(
             model.policy, demos, warm["bc_coef"], warm.get("batch_size", 1024), args.seed
@@ -319,11 +325,11 @@ def learn_resumed(model, timesteps: int, callbacks: CallbackList) -> None:
 def finish_run(
     args: TrainArgs, plan: RunPlan, model, venv, logger, out: Path, record: dict, resumed_at: int | None
 ) -> None:
-    """Write the run's results: ``out/model.zip``, then (``venv`` and ``logger`` closed)
+    """Write the run's results: ``out/model.zip`` (with ``plan.info``, :func:`~agents.ppo.saved.save_model`), then (``venv`` and ``logger`` closed)
     ``progress.csv`` (for a resumed run, the killed run's rows up to ``resumed_at`` timesteps, then the
     resumed run's: ``record["earlier"]`` is the CSV as the killed run left it in ``record["log_dir"]``),
     ``train.json`` (``record``'s wall time, first seeds and warm-start figures) and the learning curve."""
-    model.save(out / "model.zip")
+    save_model(model, out / "model.zip", plan.info)
     venv.close()
     logger.close()
     if record["earlier"] is not None:  # the killed run's rows up to the resume point, then the resumed run's
@@ -397,7 +403,7 @@ def train(args: TrainArgs, config: dict | None = None, resume_from: Path | None 
     def point_extra() -> dict:
         return {"first_episode_seeds": first_seeds.seeds, "wall_time_s": before + time.perf_counter() - start}
 
-    callbacks = training_callbacks(args, out, venv, first_seeds, point_extra)
+    callbacks = training_callbacks(args, plan, out, venv, first_seeds, point_extra)
     start = time.perf_counter()
     if resumed is None:
         warm_figures = run_warm_start(args, plan, model, out)

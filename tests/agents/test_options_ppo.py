@@ -8,6 +8,7 @@ from stable_baselines3 import PPO
 
 from agents.ppo.central import CentralCriticPolicy
 from agents.ppo.policy import OptionPPOPolicy, PPOPolicy
+from agents.ppo.saved import read_info
 from coopfdi_env.cli.commands import main as coopfdi_main
 
 
@@ -28,7 +29,7 @@ def test_the_option_section_trains_bit_for_bit_from_its_seed(tmp_path):
     pa, pb, pc = _params(a), _params(b), _params(c)
     assert all(np.array_equal(pa[k], pb[k]) for k in pa)
     assert not all(np.array_equal(pa[k], pc[k]) for k in pa)
-    assert a.option_params == {"decision_steps": 10}
+    assert read_info(tmp_path / "a" / "model.zip").option_params == {"decision_steps": 10}
     assert json.loads((tmp_path / "a" / "train.json").read_text())["timesteps"] >= 120
 
 
