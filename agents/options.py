@@ -36,7 +36,6 @@ from agents.scripted import P_DETECT
 from coopfdi_env.control.huddle import HuddleParams, round_robin
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
-from coopfdi_env.task import obs_layout
 from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
 from coopfdi_env.wrappers import find_diagnoser
 
@@ -69,21 +68,20 @@ class OracleChooser:
     def __init__(self, env):
         self.sim = env.unwrapped.sim
         self.diagnoser = find_diagnoser(env)
-        self.layout = obs_layout(self.sim.n)
         self.rounds = round_robin(self.sim.n)
         self.slot_steps = HuddleParams().slot_steps
 
     def __call__(self, features: np.ndarray, policy: OptionPolicy) -> np.ndarray:
-        sim, lay, drv = self.sim, self.layout, policy.driver
+        sim, drv = self.sim, policy.driver
+        readings = drv.readings  # the team's, by name (coopfdi_env.task.readings)
         n = sim.n
         choices = np.full(n, ROCK, dtype=np.int64)
         pending = {}  # robots with work of their own, and the undiagnosed wheels
         subjects = []
         for i in range(n):
-            o = drv.obs[i]
             fault = sim.active_fault(i)
-            p = o[lay["probabilities"]]
-            _, running, _, confirmed = o[lay["probe"]] > 0.5
+            p = readings.probabilities[i]
+            running, confirmed = readings.probe_running[i], readings.probe_confirmed[i]
             if fault in WHEEL and not confirmed:
                 lead = int(np.argmax(p[1:])) + 1
                 alarm = p[0] < P_DETECT and lead <= 5

@@ -10,7 +10,8 @@ The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coo
 * :mod:`~coopfdi_env.task.compare`: two evaluations on the same seeds, paired;
 * :mod:`~coopfdi_env.task.options`: the option layer (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``):
   each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
-  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions.
+  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions,
+  from the team's readings by name (:mod:`~coopfdi_env.task.readings`, ``TeamReadings``).
 
 Nothing here needs stable-baselines3: its ``VecEnv`` adapters (one sub-env per robot) are in
 :mod:`agents.ppo.vec`.

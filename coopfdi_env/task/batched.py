@@ -46,6 +46,7 @@ from coopfdi_env.wrappers.batched import BatchedTeamEnv
 from .env import MAX_CYCLES, _TaskCore, task_features
 from .faults import TaskFaults
 from .options import OptionDriver, OptionParams, TeamOptions
+from .readings import TeamReadings
 from .records import RobotRecord
 from .reward import BatchScorer, RewardParams
 
@@ -246,8 +247,9 @@ class BatchedTeamOptions:
         self.task.set_seed_states(states)
 
     def _observe(self, teams, obs: np.ndarray) -> None:
+        readings = TeamReadings.from_task_obs(obs)  # every team's, at once
         for k in teams:
-            self.drivers[k].observe_rows(obs[k])
+            self.drivers[k].observe(readings.team(k))
 
     def _features(self) -> np.ndarray:
         return np.stack([d.features() for d in self.drivers])

@@ -1,12 +1,12 @@
 """The option layer's driver: options, their settings, the decision-level observation, and
 :class:`OptionDriver`, which turns each robot's option into wheel commands and probe requests step
 by step. The manual, with the options and the observation's entries, is
-:mod:`coopfdi_env.task.options`, which exports these names."""
+:mod:`coopfdi_env.task.options`, which exports these names. The driver's input is the team's
+:class:`~coopfdi_env.task.readings.TeamReadings` (named arrays), not the task's observation rows."""
 
 from __future__ import annotations
 
 import numbers
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +15,8 @@ from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
 from coopfdi_env.control.steering import one_wheel
 
-from .env import MAX_CYCLES, capability, obs_layout, slices_of
+from .env import MAX_CYCLES, capability_of, slices_of
+from .readings import PROBE_CONFIRMED, PROBE_RUNNING, STATUS_FAULTY, STATUS_SUSPECT, TeamReadings
 
 __all__ = [
     "OPTIONS",
@@ -33,7 +34,7 @@ __all__ = [
 
 HOLD, EXPLORE, EXCITE, ROCK, PROBE = range(5)  # then MEET + k - 1 for peer k = 1 .. n - 1
 MEET = 5
-STATUS_SUSPECT = 2  # index in a status one-hot (unknown, ok, suspect, faulty)
+_EYE4 = np.eye(4)  # one-hot rows of a layer-2 status (4 values) and of layer 1's probe state (4)
 
 
 def option_names(n_robots: int = 3) -> tuple[str, ...]:
@@ -102,12 +103,14 @@ def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
 
 
 class OptionDriver:
-    """A team's options, step by step: ``observe(task_obs)``, ``features()``, ``choose(c)``, ``actions()``.
+    """A team's options, step by step: ``observe(readings)``, ``features()``, ``choose(c)``, ``actions()``.
 
-    ``observe`` takes the task's observation dict of each control step (after ``reset`` and after
-    every ``step``), ``features`` gives the decision-level observations ``(n, d)`` from the last
-    one, ``choose`` sets each robot's option (ints in ``range(len(options))``), ``actions`` gives the
-    task's action dict for the last observation. Deterministic given ``reset(seed)``.
+    ``observe`` takes the team's :class:`~coopfdi_env.task.readings.TeamReadings` of each control
+    step (``TeamReadings.from_task_obs`` of the task's observations, after ``reset`` and after every
+    ``step``; the last ones stay in ``readings``), ``features`` gives the decision-level
+    observations ``(n, d)`` from them, ``choose`` sets each robot's option (ints in
+    ``range(len(options))``), ``actions`` gives the task's action dict for the last readings.
+    Deterministic given ``reset(seed)``.
     """
 
     def __init__(
@@ -125,7 +128,7 @@ class OptionDriver:
             raise TypeError(f"params: expected an OptionParams or None, got {type(params).__name__}")
         self.p, self.n = params, int(n_agents)
         self.names = option_names(self.n)
-        self.layout, self.task_layout = option_obs_layout(self.n), obs_layout(self.n)
+        self.layout = option_obs_layout(self.n)
         self.memory_steps, self.max_cycles, self.camera_range_m = int(memory_steps), int(max_cycles), camera_range_m
         self.motion = HuddlePolicy(self.n, seed=seed)  # approach, face, rock; its WanderPolicy explores
         # the pairs in each robot's relative order: (self, peer 1), (self, peer 2), ..., (peer 1, peer 2), ...
@@ -146,59 +149,63 @@ class OptionDriver:
         self.suspect_step = -(10**9)  # the latest step a status turned suspect
         self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
         self.low_steps = [0] * n  # per robot: control steps in a row with P(H0) below alarm_p
-        self.obs: list[np.ndarray] | None = None
+        self.readings: TeamReadings | None = None  # the last control step's
         self._sent: np.ndarray | None = None  # the last action rows, for the team's odometry
 
     # ---------------------------------------------------------------- per control step
-    def observe(self, observations: Mapping[str, np.ndarray]) -> None:
-        """Take the task observations of a control step (all robots)."""
-        if len(observations) != self.n:
-            raise ValueError(f"observations: expected one for each of the {self.n} robots, got {len(observations)}")
-        self.observe_rows(np.stack([observations[a] for a in sorted(observations)]))
-
-    def observe_rows(self, rows: np.ndarray) -> None:
-        """:meth:`observe` from the observations as rows ``(n, 43)``, robot i in row i."""
-        lay = self.task_layout
-        rows = np.asarray(rows, dtype=np.float64)
-        self.obs = list(rows)
+    def observe(self, readings: TeamReadings) -> None:
+        """Take the team's readings of a control step."""
+        if not isinstance(readings, TeamReadings):
+            raise TypeError(
+                "readings: expected a TeamReadings (TeamReadings.from_task_obs(observations)), "
+                f"got {type(readings).__name__}"
+            )
+        if readings.probe.shape != (self.n,):
+            raise ValueError(f"readings: expected those of one team of {self.n} robots, got {readings.probe.shape}")
+        self.readings = readings
         self.step += 1
         # the per-robot logic reads Python numbers: single entries of an array cost more
-        values = rows.tolist()
-        status = lay["coop_status"].start
-        suspects = tuple(r[status + 4 * s + STATUS_SUSPECT] > 0.5 for r in values for s in (0, 1))
+        status = readings.status.tolist()
+        suspects = tuple(v == STATUS_SUSPECT for r in status for v in r)
         if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect
             self.suspect_step = self.step
         self.suspects = suspects
-        self._core = [r[lay["core"]] for r in values]
-        self._capability = [capability(r, lay) for r in values]
+        self._core = readings.core.tolist()
+        self._sonar = readings.sonar_m.tolist()
+        self._probabilities = readings.probabilities.tolist()
+        self._capability = [
+            capability_of(r[0] not in (STATUS_SUSPECT, STATUS_FAULTY), p) for r, p in zip(status, self._probabilities)
+        ]
         self.motion.observe_team(self._core, self._capability, self._sent)
-        since = lay["since_met"]
-        for i, r in enumerate(values):
-            for k, v in enumerate(r[since]):
-                if v == 0.0:  # a meeting of i and its peer k completed now
+        for i, met in enumerate(readings.met_now.tolist()):
+            for k, now in enumerate(met):
+                if now:  # a meeting of i and its peer k completed now
                     j = self.peer_order[i][k]
                     self.met_step[i, j] = self.met_step[j, i] = self.step
                     self.motion.completed(i, j, self._core[i])
-        self._probe = [[v > 0.5 for v in r[lay["probe"]]] for r in values]
-        self._probabilities = [r[lay["probabilities"]] for r in values]
+        probe = readings.probe.tolist()
+        self._running = [v == PROBE_RUNNING for v in probe]
+        self._confirmed = [v == PROBE_CONFIRMED for v in probe]
         self.low_steps = [k + 1 if p[0] < self.p.alarm_p else 0 for k, p in zip(self.low_steps, self._probabilities)]
         self.peers = [self.motion.observe(i, core) for i, core in enumerate(self._core)]
 
     def features(self) -> np.ndarray:
         """The decision-level observations ``(n, d)`` float32 of the last observed step."""
-        if self.obs is None:
+        r = self.readings
+        if r is None:
             raise RuntimeError("features() before observe(): reset the env first")
-        lay, tl, n = self.layout, self.task_layout, self.n
+        lay, n = self.layout, self.n
         motion = self.motion
         located_steps = motion.p.located_steps
         out = np.zeros((n, lay["all"].stop), dtype=np.float32)
-        status = [o[tl["coop_status"]] for o in self.obs]
+        status = _EYE4[r.status].reshape(n, -1)  # each robot's sonar and compass status, one-hot
+        visible, ranges = r.peer_visible.tolist(), r.peer_range_m.tolist()
         any_suspect = any(self.suspects)
-        for i, o in enumerate(self.obs):
+        for i in range(n):
             row = out[i]
-            p = o[tl["probabilities"]]
+            p = r.probabilities[i]
             row[lay["log_p"]] = np.maximum(np.log10(np.maximum(p, 1e-300)) / 10.0, -1.0)
-            row[lay["probe"]] = o[tl["probe"]]
+            row[lay["probe"]] = _EYE4[r.probe[i]]
             row[lay["statuses"]] = np.concatenate([status[j] for j in [i, *self.peer_order[i]]])
             pairs = self.pair_rows[i]
             since = [(self.step - self.met_step[a, b]) / self.memory_steps for a, b in pairs]
@@ -206,10 +213,8 @@ class OptionDriver:
             row[lay["met_since_suspect"]] = [
                 1.0 if any_suspect and self.met_step[a, b] >= self.suspect_step else 0.0 for a, b in pairs
             ]
-            core = o[tl["core"]]
-            seen = [(core[5 + 3 * k] > 0.5, core[7 + 3 * k]) for k in range(n - 1)]
             row[lay["peers"]] = np.ravel(
-                [(1.0, min(1.0, r / self.camera_range_m)) if s else (0.0, 0.0) for s, r in seen]
+                [(1.0, min(1.0, d / self.camera_range_m)) if s else (0.0, 0.0) for s, d in zip(visible[i], ranges[i])]
             )
             row[lay["time_left"]] = max(0.0, 1.0 - self.step / self.max_cycles)
             row[lay["agent"].start + i] = 1.0
@@ -251,11 +256,11 @@ class OptionDriver:
 
     def action_masks(self) -> np.ndarray:
         """Which options each robot may choose now, ``(n, n_options)`` int8 (see the module docstring)."""
-        if self.obs is None:
+        if self.readings is None:
             raise RuntimeError("action_masks() before observe(): reset the env first")
         out = np.ones((self.n, len(self.names)), dtype=np.int8)
         for i in range(self.n):
-            _, running, _, confirmed = self._probe[i]
+            running, confirmed = self._running[i], self._confirmed[i]
             if running:
                 out[i] = 0
                 out[i, PROBE] = 1
@@ -291,35 +296,35 @@ class OptionDriver:
 
     def action_rows(self) -> np.ndarray:
         """:meth:`actions` as rows ``(n, 3)`` float32, robot i in row i."""
-        if self.obs is None:
+        if self.readings is None:
             raise RuntimeError("actions() before observe(): reset the env first")
         p = self.p
         out = []
-        for i, (opt, core, flags) in enumerate(zip(self.option.tolist(), self._core, self._probe)):
+        for i, (opt, core) in enumerate(zip(self.option.tolist(), self._core)):
+            running, confirmed, sonar = self._running[i], self._confirmed[i], self._sonar[i]
             probe = -1.0
             if opt == HOLD:
                 wheels = np.zeros(2)
             elif opt == EXPLORE:
                 wheels = self.motion.wander.act(i, core, self.motion.sonar_ok(i))
             elif opt == EXCITE:
-                v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
+                v = p.excite_speed if sonar > p.clear_m else -p.excite_speed
                 wheels = np.array([v, v])
             elif opt == ROCK:
                 wheels = self.motion.rock(i)
             elif opt == PROBE:
-                idle, running, _, confirmed = flags
                 if running or confirmed:
                     wheels = np.array([p.probe_speed, p.probe_speed])
                 elif self.alarmed(i):
                     probe = 1.0
                     wheels = np.array([p.probe_speed, p.probe_speed])
                 else:  # investigate: straight and hard, so that the alarm names the wheel
-                    v = p.excite_speed if core[4] > p.clear_m else -p.excite_speed
+                    v = p.excite_speed if sonar > p.clear_m else -p.excite_speed
                     wheels = np.array([v, v])
             else:
                 j = self.peer_order[i][opt - MEET]
                 wheels = self.motion.toward(i, j, self.peers[i], core)
-            if opt != PROBE and not flags[1]:  # no probe running: a stuck wheel steers with the other
+            if opt != PROBE and not running:  # no probe running: a stuck wheel steers with the other
                 wheels = one_wheel(wheels, self._probabilities[i])
             out.append((wheels[0], wheels[1], probe))
         self.age += 1

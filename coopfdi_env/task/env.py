@@ -155,6 +155,8 @@ __all__ = [
     "make_task_gym_env",
     "register_task_envs",
     "obs_layout",
+    "capability",
+    "capability_of",
     "TEAM_ID",
     "SINGLE_ID",
     "MAX_CYCLES",
@@ -200,13 +202,19 @@ def capability(row, layout: dict[str, slice]) -> Capability:
     (H5) also turning. ``layout``: :func:`obs_layout`'s."""
     status = layout["coop_status"].start
     p = layout["probabilities"].start
-    p_is = _P_ISOLATE
     sonar = not (row[status + _STATUS_SUSPECT] > 0.5 or row[status + _STATUS_FAULTY] > 0.5)
-    both = row[p + 5] > p_is
-    drives = not (both or row[p + 3] > p_is or row[p + 4] > p_is)
-    if sonar and drives:
+    return capability_of(sonar, row[p : p + 8])
+
+
+def capability_of(sonar_trusted: bool, probabilities) -> Capability:
+    """:func:`capability` from its two inputs: whether layer 2 leaves the sonar trusted (neither
+    suspect nor faulty), and layer 1's P(H0)..P(H7)."""
+    p_is = _P_ISOLATE
+    both = probabilities[5] > p_is
+    drives = not (both or probabilities[3] > p_is or probabilities[4] > p_is)
+    if sonar_trusted and drives:
         return CAPABLE
-    return Capability(sonar=sonar, drives=drives, turns=not both)
+    return Capability(sonar=sonar_trusted, drives=drives, turns=not both)
 
 
 def slices_of(sizes: list[tuple[str, int]]) -> dict[str, slice]:

@@ -4,7 +4,8 @@ The decisions of active diagnosis (when to excite a wheel, when to probe, whom t
 few and slow; at 10 Hz over 300 steps they are buried under wheel-speed control. Here a robot
 chooses every ``decision_steps`` control steps (default 5: 0.5 s, 60 decisions per 30 s
 episode) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
-and probe requests step by step, closed loop, from the robot's own task observation:
+and probe requests step by step, closed loop, from the robot's own task observation (read by
+name: :class:`~coopfdi_env.task.readings.TeamReadings`):
 
 | option | behaviour (per control step) |
 |---|---|
@@ -89,6 +90,7 @@ from .driver import (
     option_obs_layout,
 )
 from .env import make_task_parallel_env
+from .readings import TeamReadings
 
 __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this module's API
     "OPTIONS",
@@ -101,6 +103,7 @@ __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this mod
     "option_names",
     "OptionParams",
     "OptionDriver",
+    "TeamReadings",
     "OptionPolicy",
     "TeamOptions",
     "GymTeamOptions",
@@ -196,7 +199,7 @@ class TeamOptions(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.task.reset(seed=seed, options=options)
         self.driver.reset(self.task.episode_seed)
-        self.driver.observe(obs)
+        self.driver.observe(TeamReadings.from_task_obs(obs))
         self.agents = list(self.possible_agents)
         self._masks_into(infos)
         return self._obs(), infos
@@ -222,7 +225,7 @@ class TeamOptions(ParallelEnv):
             for a, r in rewards.items():
                 total[a] += r
             if obs:
-                self.driver.observe(obs)
+                self.driver.observe(TeamReadings.from_task_obs(obs))
             if not self.task.agents:
                 break
         names = self.driver.names
@@ -357,7 +360,7 @@ class OptionPolicy:
             reset(seed)
 
     def __call__(self, observations: dict) -> dict:
-        self.driver.observe(observations)
+        self.driver.observe(TeamReadings.from_task_obs(observations))
         if self.t % self.driver.p.decision_steps == 0:
             self.driver.choose(self.chooser(self.driver.features(), self))
         self.t += 1

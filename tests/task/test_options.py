@@ -157,12 +157,12 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
     env = TeamOptions()
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
     env.reset(seed=3, options={"faults": fault})
-    driver, lay, rights = env.driver, env.driver.task_layout, []
+    driver, rights = env.driver, []
     actions = driver.actions
 
     def recorded():  # the driver's commands, as the task env receives them
         out = actions()
-        if driver.obs[0][lay["probabilities"]][3] > 0.99:
+        if driver.readings.probabilities[0][3] > 0.99:
             rights.append(float(out["robot_0"][0]))
         return out
 
@@ -221,7 +221,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     from coopfdi_env.task.options import EXCITE, GymTeamOptions
 
     env = TeamOptions()
-    lay, tl = option_obs_layout(3), env.driver.task_layout
+    lay = option_obs_layout(3)
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.0}]
     obs, infos = env.reset(seed=5, options={"faults": fault})
     masks = env.action_masks()
@@ -234,7 +234,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     assert np.array_equal(obs["robot_1"][po].reshape(2, 4), [[1, 0, 0, 0], [0, 0, 1, 0]])
     alarmed = False
     for _ in range(20):  # robot 0 excites its stuck wheel until layer 1 alarms
-        p = env.driver.obs[0][tl["probabilities"]]
+        p = env.driver.readings.probabilities[0]
         alarm = p[0] < 0.01 and int(np.argmax(p[1:])) + 1 <= 5
         assert infos["robot_0"]["action_mask"][PROBE] == alarm
         if alarm:
@@ -243,7 +243,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
         obs, _, _, _, infos = env.step({"robot_0": EXCITE, "robot_1": 0, "robot_2": 0})
     assert alarmed
     obs, _, _, _, infos = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
-    assert env.driver.obs[0][tl["probe"]][1] == 1.0  # the probe (15 steps) still runs after the decision's 10
+    assert env.driver.readings.probe_running[0]  # the probe (15 steps) still runs after the decision's 10
     assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]  # probe alone
     space = TeamOptions.decision_space(3)
     assert all(space.contains(o) for o in obs.values())
