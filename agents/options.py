@@ -2,7 +2,9 @@
 
 Both are ``chooser(features, policy) -> choices`` for :class:`~coopfdi_env.task.options.OptionPolicy`,
 so ``coopfdi evaluate`` runs them on the task's parallel env through the same driver as the
-option env (``--policy options-random``, ``--policy oracle``).
+option env (``--policy options-random``, ``--policy oracle``). Both choose every 0.5 s
+(``EVALUATED_PARAMS``, ``decision_steps=5``), as they did when their figures in the README and
+docs/options.md were measured; the option layer's default, and ppo-baseline's, is 1 s.
 
 * :class:`RandomChooser`: each robot's option uniform among the seven at every decision; the
   learned policy's "choices made at random" row.
@@ -36,10 +38,10 @@ from agents.scripted import P_DETECT
 from coopfdi_env.control.huddle import HuddleParams, round_robin
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
-from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
+from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionParams, OptionPolicy, option_names
 from coopfdi_env.wrappers import find_diagnoser
 
-__all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
+__all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES", "EVALUATED_PARAMS"]
 
 P_ISOLATE = BankParams().p_isolate  # layer 1's isolation threshold P_IS (0.99)
 ENCODER = {f for f in ACTUATOR_FAULTS if "encoder" in f}
@@ -123,10 +125,14 @@ class OracleChooser:
 
 
 OPTION_POLICIES = ("options-random", "oracle")
+# The option layer as options-random and the oracle were evaluated (the README's and docs/options.md's
+# figures): a decision every 0.5 s, OptionParams' default until the default became the shipped model's 1 s.
+EVALUATED_PARAMS = OptionParams(decision_steps=5)
 
 
 def make_option_policy(spec: str, env, seed: int = 0) -> OptionPolicy:
-    """``options-random`` or ``oracle`` as a policy of the task's parallel env ``env``."""
+    """``options-random`` or ``oracle`` as a policy of the task's parallel env ``env``, on the option
+    layer of ``EVALUATED_PARAMS``."""
     n = len(env.possible_agents)
     if spec == "options-random":
         chooser = RandomChooser(len(option_names(n)), seed=seed)
@@ -134,6 +140,6 @@ def make_option_policy(spec: str, env, seed: int = 0) -> OptionPolicy:
         chooser = OracleChooser(env)
     else:
         raise ValueError(f"option policy: expected one of {', '.join(OPTION_POLICIES)}, got {spec!r}")
-    policy = OptionPolicy(chooser, n, seed=seed)
+    policy = OptionPolicy(chooser, n, params=EVALUATED_PARAMS, seed=seed)
     policy.name = spec
     return policy

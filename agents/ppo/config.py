@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from coopfdi_env.task import DRAWN_SEED_LOW, RewardParams, TaskFaults
+from coopfdi_env.task.options import OptionParams
 
 __all__ = [
     "HYPERPARAMS",
@@ -40,13 +41,7 @@ PPO_KEYS = {
     "sde_sample_freq",
 }
 CONFIG_KEYS = PPO_KEYS | {"n_envs", "env_kwargs", "warm_start", "frame_stack", "options", "central_critic", "maskable"}
-OPTION_KEYS = {
-    "decision_steps",
-    "excite_speed",
-    "clear_m",
-    "probe_speed",
-    "alarm_p",
-}  # coopfdi_env.task.options.OptionParams
+OPTION_KEYS = {f.name for f in fields(OptionParams)}  # a section's options: OptionParams keywords
 WARM_START_KEYS = {
     "episodes",
     "epochs",

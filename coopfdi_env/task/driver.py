@@ -47,10 +47,11 @@ OPTIONS = option_names(3)
 
 @dataclass(frozen=True)
 class OptionParams:
-    """The option layer's settings (steps are control steps of 0.1 s)."""
+    """The option layer's settings (steps are control steps of 0.1 s). The defaults are the shipped
+    model's configuration (section ``coopfdi_options`` of ``agents/hyperparams/ppo.yml``)."""
 
-    decision_steps: int = 5
-    """Control steps per decision."""
+    decision_steps: int = 10
+    """Control steps per decision (1 s: docs/options.md has why, and what 0.5 s gave)."""
     excite_speed: float = 1.0
     """Wheel command of ``excite`` (the scripted policy's investigation speed)."""
     clear_m: float = 0.6

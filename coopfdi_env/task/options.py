@@ -2,8 +2,8 @@
 
 The decisions of active diagnosis (when to excite a wheel, when to probe, whom to meet next) are
 few and slow; at 10 Hz over 300 steps they are buried under wheel-speed control. Here a robot
-chooses every ``decision_steps`` control steps (default 5: 0.5 s, 60 decisions per 30 s
-episode) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
+chooses every ``decision_steps`` control steps (default 10: 1 s, 30 decisions per 30 s
+episode, as the shipped model; :class:`OptionParams`' defaults are its configuration) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
 and probe requests step by step, closed loop, from the robot's own task observation (read by
 name: :class:`~coopfdi_env.task.readings.TeamReadings`):
 
@@ -22,7 +22,7 @@ does.
 
 Choosing the option a robot already runs continues it (its state, e.g. the approach, is kept);
 another starts afresh. A completed meeting ends nothing by itself: a robot that keeps choosing
-``meet_k`` keeps facing its partner, and the next decision, at most 0.5 s later, moves on. So
+``meet_k`` keeps facing its partner, and the next decision, at most 1 s later, moves on. So
 every decision lasts the same time and SB3's PPO, which discounts per step with one ``gamma``,
 discounts and charges time per decision uniformly; the reward of a decision is the sum of the
 task's rewards over its control steps (``coopfdi_env.task.env``: ground truth, as for the
@@ -248,7 +248,7 @@ class GymTeamOptions(gymnasium.Env):
 
     Action ``MultiDiscrete([7] * n)`` (robot i's option), observation the robots' decision-level
     observations concatenated ``(n * d,)``, reward their sum; truncated at the task's end
-    (300 control steps, 60 decisions); ``info`` is the last control step's, per agent.
+    (300 control steps, 30 decisions by default); ``info`` is the last control step's, per agent.
     """
 
     metadata = TeamOptions.metadata

@@ -52,3 +52,27 @@ def test_an_option_model_evaluates_through_the_cli(tmp_path, section, central):
         == 0
     )
     assert json.loads(out.read_text())["episodes"] == 3
+
+
+def test_the_option_layer_s_defaults_are_the_shipped_configuration():
+    """OptionParams() is the option layer of the shipped model and of the YAML's option sections, and
+    the driver's own defaults are those the option env gives it; options-random and the oracle state
+    theirs (0.5 s decisions, as evaluated)."""
+    import yaml
+
+    from agents.options import EVALUATED_PARAMS, make_option_policy
+    from agents.ppo import load_hyperparams
+    from coopfdi_env.cli import rl as rl_cli
+    from coopfdi_env.task import make_task_parallel_env
+    from coopfdi_env.task.options import OptionDriver, OptionParams, TeamOptions
+
+    shipped = read_info(rl_cli.BASELINE_DIR / "model.zip").option_params
+    saved = yaml.safe_load((rl_cli.BASELINE_DIR / "config.yml").read_text())["hyperparams"]["options"]
+    sections = [load_hyperparams(section=s)["options"] for s in ("coopfdi_options", "coopfdi_options_central")]
+    assert all(OptionParams(**o) == OptionParams() for o in [shipped, saved, *sections])
+    env_driver, bare = TeamOptions().driver, OptionDriver()
+    for name in ("p", "memory_steps", "max_cycles", "camera_range_m"):
+        assert getattr(env_driver, name) == getattr(bare, name), name
+    task = make_task_parallel_env()
+    assert EVALUATED_PARAMS.decision_steps == 5
+    assert all(make_option_policy(s, task).driver.p == EVALUATED_PARAMS for s in ("oracle", "options-random"))

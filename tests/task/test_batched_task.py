@@ -146,7 +146,7 @@ def test_bad_choices_raise_and_change_nothing():
 
 
 def test_the_sb3_adapter_over_the_option_batch():
-    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, max_cycles=20))
+    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
     venv.seed(4)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop) and venv.reset_infos[3] == {"episode_seed": 5}

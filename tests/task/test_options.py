@@ -22,6 +22,8 @@ from coopfdi_env.task.options import (
     option_obs_layout,
 )
 
+HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for the tests written with them
+
 
 def test_parallel_api_and_aec():
     parallel_api_test(TeamOptions(max_cycles=60), num_cycles=12)
@@ -60,9 +62,9 @@ def _episode(env, seed, choices_seed, decisions=None):
 
 
 def test_same_seed_same_episode_over_many_decisions():
-    a = _episode(TeamOptions(), 11, 0, decisions=40)
-    b = _episode(TeamOptions(), 11, 0, decisions=40)
-    c = _episode(TeamOptions(), 12, 0, decisions=40)
+    a = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
+    b = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
+    c = _episode(TeamOptions(params=HALF_S), 12, 0, decisions=40)
     assert len(a) == 41 and all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
 
@@ -198,7 +200,7 @@ def test_a_pair_that_keeps_meeting_tests_again():
     """Robots 0 and 1 keep choosing to meet each other (face to face from the start): layer 2 counts
     one test per meeting until the pair parts, so the behaviour parts them now and then, and a pair
     that stays together is tested again and again (a fault that begins later is seen)."""
-    env = TeamOptions()
+    env = TeamOptions(params=HALF_S)
     poses = {"robot_0": (1.5, 2.0, 0.0), "robot_1": (1.88, 2.0, 180.0), "robot_2": (3.5, 3.5, -90.0)}
     env.reset(seed=3, options={"faults": [], "poses": poses})
     meet = {
