@@ -48,7 +48,7 @@ def _layout(n: int) -> dict[str, slice]:
     return obs_layout(n)
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # arrays: compare them field by field
 class TeamReadings:
     """A team's readings at one control step, by name (the module docstring has the fields).
 
@@ -119,4 +119,5 @@ class TeamReadings:
 
     def capability(self, i: int) -> Capability:
         """Robot i's capability (:func:`~coopfdi_env.task.env.capability`'s rule, from these fields)."""
-        return capability_of(int(self.status[i, 0]) not in (STATUS_SUSPECT, STATUS_FAULTY), self.probabilities[i])
+        sonar = int(self.status[i, 0]) not in (STATUS_SUSPECT, STATUS_FAULTY)
+        return capability_of(sonar, self.probabilities[i].tolist())
