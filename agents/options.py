@@ -2,7 +2,9 @@
 
 Both are ``chooser(features, policy) -> choices`` for :class:`~coopfdi_env.task.options.OptionPolicy`,
 so ``coopfdi evaluate`` runs them on the task's parallel env through the same driver as the
-option env (``--policy options-random``, ``--policy oracle``).
+option env (``--policy options-random``, ``--policy oracle``). Both choose every 0.5 s
+(``EVALUATED_PARAMS``, ``decision_steps=5``), as they did when their figures in the README and
+docs/options.md were measured; the option layer's default, and ppo-baseline's, is 1 s.
 
 * :class:`RandomChooser`: each robot's option uniform among the seven at every decision; the
   learned policy's "choices made at random" row.
@@ -36,11 +38,10 @@ from agents.scripted import P_DETECT
 from coopfdi_env.control.huddle import HuddleParams, round_robin
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
-from coopfdi_env.task import obs_layout
-from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionPolicy, option_names
+from coopfdi_env.task.options import EXCITE, MEET, PROBE, ROCK, OptionParams, OptionPolicy, option_names
 from coopfdi_env.wrappers import find_diagnoser
 
-__all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES"]
+__all__ = ["RandomChooser", "OracleChooser", "make_option_policy", "OPTION_POLICIES", "EVALUATED_PARAMS"]
 
 P_ISOLATE = BankParams().p_isolate  # layer 1's isolation threshold P_IS (0.99)
 ENCODER = {f for f in ACTUATOR_FAULTS if "encoder" in f}
@@ -69,21 +70,20 @@ class OracleChooser:
     def __init__(self, env):
         self.sim = env.unwrapped.sim
         self.diagnoser = find_diagnoser(env)
-        self.layout = obs_layout(self.sim.n)
         self.rounds = round_robin(self.sim.n)
         self.slot_steps = HuddleParams().slot_steps
 
     def __call__(self, features: np.ndarray, policy: OptionPolicy) -> np.ndarray:
-        sim, lay, drv = self.sim, self.layout, policy.driver
+        sim, drv = self.sim, policy.driver
+        readings = drv.readings  # the team's, by name (coopfdi_env.task.readings)
         n = sim.n
         choices = np.full(n, ROCK, dtype=np.int64)
         pending = {}  # robots with work of their own, and the undiagnosed wheels
         subjects = []
         for i in range(n):
-            o = drv.obs[i]
             fault = sim.active_fault(i)
-            p = o[lay["probabilities"]]
-            _, running, _, confirmed = o[lay["probe"]] > 0.5
+            p = readings.probabilities[i]
+            running, confirmed = readings.probe_running[i], readings.probe_confirmed[i]
             if fault in WHEEL and not confirmed:
                 lead = int(np.argmax(p[1:])) + 1
                 alarm = p[0] < P_DETECT and lead <= 5
@@ -125,10 +125,14 @@ class OracleChooser:
 
 
 OPTION_POLICIES = ("options-random", "oracle")
+# The option layer as options-random and the oracle were evaluated (the README's and docs/options.md's
+# figures): a decision every 0.5 s, OptionParams' default until the default became the shipped model's 1 s.
+EVALUATED_PARAMS = OptionParams(decision_steps=5)
 
 
 def make_option_policy(spec: str, env, seed: int = 0) -> OptionPolicy:
-    """``options-random`` or ``oracle`` as a policy of the task's parallel env ``env``."""
+    """``options-random`` or ``oracle`` as a policy of the task's parallel env ``env``, on the option
+    layer of ``EVALUATED_PARAMS``."""
     n = len(env.possible_agents)
     if spec == "options-random":
         chooser = RandomChooser(len(option_names(n)), seed=seed)
@@ -136,6 +140,6 @@ def make_option_policy(spec: str, env, seed: int = 0) -> OptionPolicy:
         chooser = OracleChooser(env)
     else:
         raise ValueError(f"option policy: expected one of {', '.join(OPTION_POLICIES)}, got {spec!r}")
-    policy = OptionPolicy(chooser, n, seed=seed)
+    policy = OptionPolicy(chooser, n, params=EVALUATED_PARAMS, seed=seed)
     policy.name = spec
     return policy

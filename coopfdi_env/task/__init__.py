@@ -10,13 +10,14 @@ The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coo
 * :mod:`~coopfdi_env.task.compare`: two evaluations on the same seeds, paired;
 * :mod:`~coopfdi_env.task.options`: the option layer (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``):
   each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
-  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions;
-* :mod:`~coopfdi_env.task.vec`: an SB3 ``VecEnv`` over parallel envs, one sub-env per robot (needs
-  stable-baselines3; not imported here);
+  ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions,
+  from the team's readings by name (:mod:`~coopfdi_env.task.readings`, ``TeamReadings``);
 * :mod:`~coopfdi_env.task.batched`: the task and its option layer on the batched simulator
-  (``BatchedTaskEnv``, ``BatchedTeamOptions``), :mod:`~coopfdi_env.task.batched_vec` their SB3
-  ``VecEnv`` (``BatchedSB3VecEnv``; needs stable-baselines3, not imported here) and
-  :mod:`~coopfdi_env.task.workers` a batch split over worker processes (``WorkerBatch``).
+  (``BatchedTaskEnv``, ``BatchedTeamOptions``), and :mod:`~coopfdi_env.task.workers` a batch split
+  over worker processes (``WorkerBatch``).
+
+Nothing here needs stable-baselines3: its ``VecEnv`` adapters (one sub-env per robot) are in
+:mod:`agents.ppo.vec`.
 """
 
 from .env import (

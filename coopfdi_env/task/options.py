@@ -2,9 +2,10 @@
 
 The decisions of active diagnosis (when to excite a wheel, when to probe, whom to meet next) are
 few and slow; at 10 Hz over 300 steps they are buried under wheel-speed control. Here a robot
-chooses every ``decision_steps`` control steps (default 5: 0.5 s, 60 decisions per 30 s
-episode) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
-and probe requests step by step, closed loop, from the robot's own task observation:
+chooses every ``decision_steps`` control steps (default 10: 1 s, 30 decisions per 30 s
+episode, as the shipped model; :class:`OptionParams`' defaults are its configuration) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
+and probe requests step by step, closed loop, from the robot's own task observation (read by
+name: :class:`~coopfdi_env.task.readings.TeamReadings`):
 
 | option | behaviour (per control step) |
 |---|---|
@@ -21,7 +22,7 @@ does.
 
 Choosing the option a robot already runs continues it (its state, e.g. the approach, is kept);
 another starts afresh. A completed meeting ends nothing by itself: a robot that keeps choosing
-``meet_k`` keeps facing its partner, and the next decision, at most 0.5 s later, moves on. So
+``meet_k`` keeps facing its partner, and the next decision, at most 1 s later, moves on. So
 every decision lasts the same time and SB3's PPO, which discounts per step with one ``gamma``,
 discounts and charges time per decision uniformly; the reward of a decision is the sum of the
 task's rewards over its control steps (``coopfdi_env.task.env``: ground truth, as for the
@@ -60,7 +61,7 @@ drives straight ahead through the reversal test); otherwise ``probe`` only with 
 Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) over the task's
 parallel env; ``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
 ``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed). For one
-policy shared by the robots in SB3, ``coopfdi_env.task.vec.ParallelVecEnv`` over
+policy shared by the robots in SB3, ``agents.ppo.vec.ParallelVecEnv`` over
 :class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
 driver: :class:`OptionPolicy` (a chooser called every ``decision_steps``).
 """
@@ -89,6 +90,7 @@ from .driver import (
     option_obs_layout,
 )
 from .env import make_task_parallel_env
+from .readings import TeamReadings
 
 __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this module's API
     "OPTIONS",
@@ -101,6 +103,7 @@ __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this mod
     "option_names",
     "OptionParams",
     "OptionDriver",
+    "TeamReadings",
     "OptionPolicy",
     "TeamOptions",
     "GymTeamOptions",
@@ -196,7 +199,7 @@ class TeamOptions(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.task.reset(seed=seed, options=options)
         self.driver.reset(self.task.episode_seed)
-        self.driver.observe(obs)
+        self.driver.observe(TeamReadings.from_task_obs(obs))
         self.agents = list(self.possible_agents)
         self._masks_into(infos)
         return self._obs(), infos
@@ -222,7 +225,7 @@ class TeamOptions(ParallelEnv):
             for a, r in rewards.items():
                 total[a] += r
             if obs:
-                self.driver.observe(obs)
+                self.driver.observe(TeamReadings.from_task_obs(obs))
             if not self.task.agents:
                 break
         names = self.driver.names
@@ -245,7 +248,7 @@ class GymTeamOptions(gymnasium.Env):
 
     Action ``MultiDiscrete([7] * n)`` (robot i's option), observation the robots' decision-level
     observations concatenated ``(n * d,)``, reward their sum; truncated at the task's end
-    (300 control steps, 60 decisions); ``info`` is the last control step's, per agent.
+    (300 control steps, 30 decisions by default); ``info`` is the last control step's, per agent.
     """
 
     metadata = TeamOptions.metadata
@@ -357,7 +360,7 @@ class OptionPolicy:
             reset(seed)
 
     def __call__(self, observations: dict) -> dict:
-        self.driver.observe(observations)
+        self.driver.observe(TeamReadings.from_task_obs(observations))
         if self.t % self.driver.p.decision_steps == 0:
             self.driver.choose(self.chooser(self.driver.features(), self))
         self.t += 1

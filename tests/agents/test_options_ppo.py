@@ -8,6 +8,7 @@ from stable_baselines3 import PPO
 
 from agents.ppo.central import CentralCriticPolicy
 from agents.ppo.policy import OptionPPOPolicy, PPOPolicy
+from agents.ppo.saved import read_info
 from coopfdi_env.cli.commands import main as coopfdi_main
 
 
@@ -28,7 +29,7 @@ def test_the_option_section_trains_bit_for_bit_from_its_seed(tmp_path):
     pa, pb, pc = _params(a), _params(b), _params(c)
     assert all(np.array_equal(pa[k], pb[k]) for k in pa)
     assert not all(np.array_equal(pa[k], pc[k]) for k in pa)
-    assert a.option_params == {"decision_steps": 10}
+    assert read_info(tmp_path / "a" / "model.zip").option_params == {"decision_steps": 10}
     assert json.loads((tmp_path / "a" / "train.json").read_text())["timesteps"] >= 120
 
 
@@ -51,3 +52,27 @@ def test_an_option_model_evaluates_through_the_cli(tmp_path, section, central):
         == 0
     )
     assert json.loads(out.read_text())["episodes"] == 3
+
+
+def test_the_option_layer_s_defaults_are_the_shipped_configuration():
+    """OptionParams() is the option layer of the shipped model and of the YAML's option sections, and
+    the driver's own defaults are those the option env gives it; options-random and the oracle state
+    theirs (0.5 s decisions, as evaluated)."""
+    import yaml
+
+    from agents.options import EVALUATED_PARAMS, make_option_policy
+    from agents.ppo import load_hyperparams
+    from coopfdi_env.cli import rl as rl_cli
+    from coopfdi_env.task import make_task_parallel_env
+    from coopfdi_env.task.options import OptionDriver, OptionParams, TeamOptions
+
+    shipped = read_info(rl_cli.BASELINE_DIR / "model.zip").option_params
+    saved = yaml.safe_load((rl_cli.BASELINE_DIR / "config.yml").read_text())["hyperparams"]["options"]
+    sections = [load_hyperparams(section=s)["options"] for s in ("coopfdi_options", "coopfdi_options_central")]
+    assert all(OptionParams(**o) == OptionParams() for o in [shipped, saved, *sections])
+    env_driver, bare = TeamOptions().driver, OptionDriver()
+    for name in ("p", "memory_steps", "max_cycles", "camera_range_m"):
+        assert getattr(env_driver, name) == getattr(bare, name), name
+    task = make_task_parallel_env()
+    assert EVALUATED_PARAMS.decision_steps == 5
+    assert all(make_option_policy(s, task).driver.p == EVALUATED_PARAMS for s in ("oracle", "options-random"))

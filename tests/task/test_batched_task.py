@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from agents.ppo.vec import training_batch
+from agents.ppo.vec import BatchedSB3VecEnv, training_batch
 from agents.scripted import make_scripted
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
-from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
 from coopfdi_env.task.options import OptionParams, TeamOptions, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 
@@ -147,7 +146,7 @@ def test_bad_choices_raise_and_change_nothing():
 
 
 def test_the_sb3_adapter_over_the_option_batch():
-    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, max_cycles=20))
+    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
     venv.seed(4)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop) and venv.reset_infos[3] == {"episode_seed": 5}

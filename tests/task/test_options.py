@@ -9,6 +9,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env  # noqa: F401  (registers the gym ids)
 from agents.options import OracleChooser, RandomChooser, make_option_policy
+from agents.ppo.vec import ParallelVecEnv
 from coopfdi_env.task import make_task_parallel_env, run_episode
 from coopfdi_env.task.options import (
     MEET,
@@ -20,7 +21,8 @@ from coopfdi_env.task.options import (
     TeamOptions,
     option_obs_layout,
 )
-from coopfdi_env.task.vec import ParallelVecEnv
+
+HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for the tests written with them
 
 
 def test_parallel_api_and_aec():
@@ -60,9 +62,9 @@ def _episode(env, seed, choices_seed, decisions=None):
 
 
 def test_same_seed_same_episode_over_many_decisions():
-    a = _episode(TeamOptions(), 11, 0, decisions=40)
-    b = _episode(TeamOptions(), 11, 0, decisions=40)
-    c = _episode(TeamOptions(), 12, 0, decisions=40)
+    a = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
+    b = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
+    c = _episode(TeamOptions(params=HALF_S), 12, 0, decisions=40)
     assert len(a) == 41 and all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
 
@@ -157,12 +159,12 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
     env = TeamOptions()
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
     env.reset(seed=3, options={"faults": fault})
-    driver, lay, rights = env.driver, env.driver.task_layout, []
+    driver, rights = env.driver, []
     actions = driver.actions
 
     def recorded():  # the driver's commands, as the task env receives them
         out = actions()
-        if driver.obs[0][lay["probabilities"]][3] > 0.99:
+        if driver.readings.probabilities[0][3] > 0.99:
             rights.append(float(out["robot_0"][0]))
         return out
 
@@ -198,7 +200,7 @@ def test_a_pair_that_keeps_meeting_tests_again():
     """Robots 0 and 1 keep choosing to meet each other (face to face from the start): layer 2 counts
     one test per meeting until the pair parts, so the behaviour parts them now and then, and a pair
     that stays together is tested again and again (a fault that begins later is seen)."""
-    env = TeamOptions()
+    env = TeamOptions(params=HALF_S)
     poses = {"robot_0": (1.5, 2.0, 0.0), "robot_1": (1.88, 2.0, 180.0), "robot_2": (3.5, 3.5, -90.0)}
     env.reset(seed=3, options={"faults": [], "poses": poses})
     meet = {
@@ -216,12 +218,12 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     """``probe`` is allowed only with an alarm on a fault the probe tests; while a probe runs, only
     ``probe``; the masks reach the infos, the Gym env and both VecEnvs alike; the peers' options
     show in the observation, one-hot and in bounds."""
+    from agents.ppo.vec import BatchedSB3VecEnv
     from coopfdi_env.task.batched import BatchedTeamOptions
-    from coopfdi_env.task.batched_vec import BatchedSB3VecEnv
     from coopfdi_env.task.options import EXCITE, GymTeamOptions
 
     env = TeamOptions()
-    lay, tl = option_obs_layout(3), env.driver.task_layout
+    lay = option_obs_layout(3)
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.0}]
     obs, infos = env.reset(seed=5, options={"faults": fault})
     masks = env.action_masks()
@@ -234,7 +236,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     assert np.array_equal(obs["robot_1"][po].reshape(2, 4), [[1, 0, 0, 0], [0, 0, 1, 0]])
     alarmed = False
     for _ in range(20):  # robot 0 excites its stuck wheel until layer 1 alarms
-        p = env.driver.obs[0][tl["probabilities"]]
+        p = env.driver.readings.probabilities[0]
         alarm = p[0] < 0.01 and int(np.argmax(p[1:])) + 1 <= 5
         assert infos["robot_0"]["action_mask"][PROBE] == alarm
         if alarm:
@@ -243,7 +245,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
         obs, _, _, _, infos = env.step({"robot_0": EXCITE, "robot_1": 0, "robot_2": 0})
     assert alarmed
     obs, _, _, _, infos = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
-    assert env.driver.obs[0][tl["probe"]][1] == 1.0  # the probe (15 steps) still runs after the decision's 10
+    assert env.driver.readings.probe_running[0]  # the probe (15 steps) still runs after the decision's 10
     assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]  # probe alone
     space = TeamOptions.decision_space(3)
     assert all(space.contains(o) for o in obs.values())
