@@ -21,7 +21,10 @@ from coopfdi_env.sim.config import NoiseParams, RobotParams
 from .bank import BACKENDS, KalmanBank, row_indices
 from .models import HYPOTHESES, N_HYPOTHESES, BankParams, ModelSet, build_models
 
-__all__ = ["PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "RATE_CHANNEL", "WITHDRAW_REASONS", "ContinuousDetector"]
+__all__ = [
+    "PROBE_MODES", "PROBE_STATES", "PROBE_WHEELS", "RATE_CHANNEL", "WITHDRAW_REASONS", "ContinuousDetector",
+    "continuous_report",
+]  # fmt: skip
 
 PROBE_MODES: tuple[str, ...] = ("off", "auto", "policy")
 PROBE_STATES: tuple[str, ...] = ("idle", "running", "collision", "confirmed")
@@ -347,17 +350,10 @@ class ContinuousDetector:
             raise TypeError(f"i: expected a robot index (int), got {type(i).__name__} {i!r}")
         if not 0 <= i < self.n_robots:
             raise ValueError(f"i: expected a robot index in 0..{self.n_robots - 1}, got {i!r}")
-        j, w, why = int(self._isolated[i]), int(self._withdrawn[i]), int(self._withdrawn_reason[i])
-        return {
-            "probabilities": self._p[i].tolist(),
-            "detected": bool(self._detected[i]),
-            "isolated": None if j == 0 else HYPOTHESES[j],
-            "probe": PROBE_STATES[int(self._state[i])],
-            "virtual_bumper": bool(self._bumper[i]),
-            "rate_channel": RATE_CHANNEL[int(self.bank._rate_free[i])],
-            "withdrawn": None if w == 0 else HYPOTHESES[w],
-            "withdrawn_reason": None if why < 0 else WITHDRAW_REASONS[why],
-        }
+        return continuous_report(
+            self._p[i], self._detected[i], self._isolated[i], self._state[i], self._bumper[i],
+            self.bank._rate_free[i], self._withdrawn[i], self._withdrawn_reason[i],
+        )  # fmt: skip
 
     @property
     def probabilities(self) -> np.ndarray:
@@ -405,3 +401,23 @@ class ContinuousDetector:
     def probing(self) -> np.ndarray:
         """(n,) bool: a probe is running (its wheel(s) held reversed)."""
         return self._state == _RUNNING
+
+
+def continuous_report(
+    probabilities, detected, isolated, probe, virtual_bumper, rate_dropped, withdrawn, reason
+) -> dict:
+    """One robot's layer-1 report (``ContinuousDetector.report``'s dict) from its array entries:
+    ``probabilities`` (8,), ``isolated`` and ``withdrawn`` hypothesis indices (0: none), ``probe`` an
+    index into ``PROBE_STATES``, ``reason`` into ``WITHDRAW_REASONS`` (-1: none); the batched env's
+    infos and the detector's own state both give these."""
+    j, w, why = int(isolated), int(withdrawn), int(reason)
+    return {
+        "probabilities": probabilities.tolist(),
+        "detected": bool(detected),
+        "isolated": None if j == 0 else HYPOTHESES[j],
+        "probe": PROBE_STATES[int(probe)],
+        "virtual_bumper": bool(virtual_bumper),
+        "rate_channel": RATE_CHANNEL[int(rate_dropped)],
+        "withdrawn": None if w == 0 else HYPOTHESES[w],
+        "withdrawn_reason": None if why < 0 else WITHDRAW_REASONS[why],
+    }

@@ -144,6 +144,8 @@ from .pairwise import (
 __all__ = [
     "MEETING_MODES",
     "CoopParams",
+    "sensor_report",
+    "sensor_codes",
     "CooperativeDiagnoser",
     "SENSORS",
     "STATUSES",
@@ -158,6 +160,31 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 # The diagnoser
 # --------------------------------------------------------------------------------------------
+
+
+def sensor_report(status: int, kind: int, magnitude: float, magnitude_max: float) -> dict:
+    """One sensor's entry of ``CooperativeDiagnoser.report`` from its codes: ``status`` an index into
+    ``STATUSES``, ``kind`` into ``KINDS`` (-1: unknown), the magnitudes NaN where there is none (the
+    batched env's arrays; :func:`sensor_codes` is the inverse)."""
+    k, m, hi = int(kind), float(magnitude), float(magnitude_max)
+    return {
+        "status": STATUSES[int(status)],
+        "kind": None if k < 0 else KINDS[k],
+        "magnitude": None if math.isnan(m) else m,
+        "magnitude_max": None if math.isnan(hi) else hi,
+    }
+
+
+def sensor_codes(entry: dict) -> tuple[int, int, float, float]:
+    """(status, kind, magnitude, magnitude_max) codes of one sensor's report entry, as
+    :func:`sensor_report` reads them."""
+    kind, m, hi = entry["kind"], entry["magnitude"], entry["magnitude_max"]
+    return (
+        STATUSES.index(entry["status"]),
+        -1 if kind is None else KINDS.index(kind),
+        math.nan if m is None else m,
+        math.nan if hi is None else hi,
+    )
 
 
 def _opt(x: float | None) -> float | None:

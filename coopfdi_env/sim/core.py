@@ -25,7 +25,7 @@ import numpy as np
 from .arrays import Measurements
 from .batched import BatchSim
 from .episode import RESET_OPTIONS, agent_names, draw_episode, teleport_target
-from .faults import FaultSpec
+from .faults import FaultSpec, truth_report
 from .world import Layout
 
 __all__ = ["TeamSim", "RESET_OPTIONS", "agent_names", "draw_episode", "teleport_target"]
@@ -159,16 +159,9 @@ class TeamSim:
 
     def truth(self, i: int) -> dict:
         """Ground truth of robot i (for scoring and rewards; never an input to a detector)."""
-        in_collision = bool(self.batch.in_collision[0, i])
-        for spec in self.faults:
-            if spec.robot == i:
-                return {
-                    "fault": spec.fault,
-                    "onset_s": spec.onset_s,
-                    "magnitude": spec.magnitude,
-                    "in_collision": in_collision,
-                }
-        return {"fault": None, "onset_s": None, "magnitude": None, "in_collision": in_collision}
+        b = self.batch
+        f = b.faults
+        return truth_report(f.code[0, i], f.onset_s[0, i], f.magnitude[0, i], b.in_collision[0, i])
 
     def infos(self) -> list[dict]:
         return [{"truth": self.truth(i)} for i in range(self.n)]

@@ -59,6 +59,19 @@ def fault_layer(fault: str) -> int:
     return 1 if fault in ACTUATOR_FAULTS else 2
 
 
+def truth_report(code: int, onset_s: float, magnitude: float, in_collision: bool) -> dict:
+    """A robot's ``info["truth"]`` from its fault table entries (``arrays.FaultTable``: ``code`` an index
+    into ``FAULTS``, -1 healthy; ``magnitude`` NaN where there is none): ``{"fault", "onset_s",
+    "magnitude", "in_collision"}``, None where there is no fault or no magnitude."""
+    c, m = int(code), float(magnitude)
+    return {
+        "fault": None if c < 0 else FAULTS[c],
+        "onset_s": None if c < 0 else float(onset_s),
+        "magnitude": None if c < 0 or math.isnan(m) else m,
+        "in_collision": bool(in_collision),
+    }
+
+
 @dataclass(frozen=True)
 class FaultSpec:
     """One fault on one robot: ``robot`` is the robot's index (robot_0 is 0)."""

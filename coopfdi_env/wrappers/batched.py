@@ -64,13 +64,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from coopfdi_env.fdi.continuous import PROBE_STATES, RATE_CHANNEL, WITHDRAW_REASONS
-from coopfdi_env.fdi.cooperative import KINDS, SENSORS, STATUSES
+from coopfdi_env.fdi.continuous import continuous_report
+from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, sensor_codes, sensor_report
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.arrays import Measurements
 from coopfdi_env.sim.batched import BatchSim
 from coopfdi_env.sim.envs import as_commands
-from coopfdi_env.sim.faults import FAULTS
+from coopfdi_env.sim.faults import truth_report
 
 from .continuous import ContinuousLayer
 from .cooperative import CooperativeLayer, cooperative_features
@@ -78,9 +78,8 @@ from .cooperative import CooperativeLayer, cooperative_features
 __all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_info"]
 
 LAYERS = ("none", "continuous", "cooperative", "both")
-_STATUS_INDEX = {s: k for k, s in enumerate(STATUSES)}
 _FAULTY = STATUSES.index("faulty")
-_MAGNITUDES = ("sensor_magnitude", "sensor_magnitude_max")
+_L2_KEYS = ("status", "kind", "sensor_magnitude", "sensor_magnitude_max")  # sensor_report's arguments
 
 
 class _FlatView:
@@ -336,13 +335,9 @@ class BatchedTeamEnv:
                 for i in range(n):
                     report = layer.report(i)
                     for s, sensor in enumerate(SENSORS):
-                        r = report[sensor]
-                        status[k, i, s] = _STATUS_INDEX[r["status"]]
-                        if r["kind"] is not None:
-                            kind[k, i, s] = KINDS.index(r["kind"])
-                        for a, key in ((magnitude, "magnitude"), (bound, "magnitude_max")):
-                            if r[key] is not None:
-                                a[k, i, s] = r[key]
+                        status[k, i, s], kind[k, i, s], magnitude[k, i, s], bound[k, i, s] = sensor_codes(
+                            report[sensor]
+                        )
             self._l2_changed[:] = False
             infos["status"], infos["kind"], infos["sensor_magnitude"] = status.copy(), kind.copy(), magnitude.copy()
             infos["sensor_magnitude_max"] = bound.copy()
@@ -360,40 +355,21 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
     agents = tuple(f"robot_{i}" for i in range(n)) if agents is None else agents
     out = {}
     for i, agent in enumerate(agents):
-        c = int(code[k, i])
-        mag = float(infos["magnitude"][k, i])
         info = {
-            "truth": {
-                "fault": None if c < 0 else FAULTS[c],
-                "onset_s": None if c < 0 else float(infos["onset_s"][k, i]),
-                "magnitude": None if c < 0 or np.isnan(mag) else mag,
-                "in_collision": bool(infos["in_collision"][k, i]),
-            }
+            "truth": truth_report(
+                code[k, i], infos["onset_s"][k, i], infos["magnitude"][k, i], infos["in_collision"][k, i]
+            )
         }
         if "probabilities" in infos:
-            j, w, why = (int(infos[key][k, i]) for key in ("isolated", "withdrawn", "withdrawn_reason"))
-            info.setdefault("fdi", {})["continuous"] = {
-                "probabilities": infos["probabilities"][k, i].tolist(),
-                "detected": bool(infos["detected"][k, i]),
-                "isolated": None if j == 0 else HYPOTHESES[j],
-                "probe": PROBE_STATES[int(infos["probe"][k, i])],
-                "virtual_bumper": bool(infos["virtual_bumper"][k, i]),
-                "rate_channel": RATE_CHANNEL[int(infos["rate_dropped"][k, i])],
-                "withdrawn": None if w == 0 else HYPOTHESES[w],
-                "withdrawn_reason": None if why < 0 else WITHDRAW_REASONS[why],
-            }
+            info.setdefault("fdi", {})["continuous"] = continuous_report(
+                infos["probabilities"][k, i], infos["detected"][k, i], infos["isolated"][k, i], infos["probe"][k, i],
+                infos["virtual_bumper"][k, i], infos["rate_dropped"][k, i], infos["withdrawn"][k, i],
+                infos["withdrawn_reason"][k, i],
+            )  # fmt: skip
         if "status" in infos:
-            report = {}
-            for s, sensor in enumerate(SENSORS):
-                kind = int(infos["kind"][k, i, s])
-                m, hi = (float(infos[key][k, i, s]) for key in _MAGNITUDES)
-                report[sensor] = {
-                    "status": STATUSES[int(infos["status"][k, i, s])],
-                    "kind": None if kind < 0 else KINDS[kind],
-                    "magnitude": None if np.isnan(m) else m,
-                    "magnitude_max": None if np.isnan(hi) else hi,
-                }
-            info.setdefault("fdi", {})["cooperative"] = report
+            info.setdefault("fdi", {})["cooperative"] = {
+                sensor: sensor_report(*(infos[key][k, i, s] for key in _L2_KEYS)) for s, sensor in enumerate(SENSORS)
+            }
         out[agent] = info
     return out
 
