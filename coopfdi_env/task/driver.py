@@ -165,7 +165,7 @@ class OptionDriver:
             raise ValueError(f"readings: expected those of one team of {self.n} robots, got {readings.probe.shape}")
         self.readings = readings
         self.step += 1
-        # the per-robot logic reads Python numbers: single entries of an array cost more
+        # the per-robot logic below reads Python numbers (lists), not array entries
         status = readings.status.tolist()
         suspects = tuple(v == STATUS_SUSPECT for r in status for v in r)
         if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect

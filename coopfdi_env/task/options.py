@@ -1,7 +1,7 @@
 """The task's option layer: each robot chooses among closed-loop behaviours, not wheel speeds.
 
-The decisions of active diagnosis (when to excite a wheel, when to probe, whom to meet next) are
-few and slow; at 10 Hz over 300 steps they are buried under wheel-speed control. Here a robot
+The decisions of active diagnosis (when to excite a wheel, when to probe, whom to meet next)
+are taken here, not per control step (why: docs/options.md, "What it is"). A robot
 chooses every ``decision_steps`` control steps (default 10: 1 s, 30 decisions per 30 s
 episode, as the shipped model; :class:`OptionParams`' defaults are its configuration) one of ``OPTIONS``, and :class:`OptionDriver` turns that choice into wheel commands
 and probe requests step by step, closed loop, from the robot's own task observation (read by
