@@ -28,7 +28,7 @@ def collect(env, model, seeds, gamma: float, learner: bool, low, high, frame_sta
     is kept as a label there (the wheel labels are NaN: no label): the probe rule depends on the
     last three steps' readings alone, which the stacked input shows, so its label is right in
     any state; the wheel commands come from the meeting state machine, whose state drifts from
-    what the learner actually does (measured: DAgger with wheel labels lowered the accuracy).
+    what the learner actually does (why the wheel labels are left out: docs/rl_baseline.md).
     """
     agents = list(env.possible_agents)
     xs, ys, gs = [], [], []
@@ -87,9 +87,8 @@ def cloning_loss(policy, x, y, w):
 class BCAnchoredAdam(torch.optim.Adam):
     """The policy's Adam, with a behaviour-cloning term added to every PPO gradient step.
 
-    Fine-tuning the cloned policy by PPO alone loses what the cloning gave (measured: the
-    deterministic policy's accuracy and return both fall within 200k steps, the advantages being
-    noisy), so, as in DAPG (Rajeswaran et al., 2018), each optimiser step also descends ``coef``
+    Keeps what the cloning gave while PPO fine-tunes (why: docs/rl_baseline.md): as in DAPG
+    (Rajeswaran et al., 2018), each optimiser step also descends ``coef``
     times the cloning loss (the warm start's weighted MSE) on a fresh minibatch of ``batch_size``
     demonstrations (``demos``: :func:`demo_tensors`), drawn from a generator seeded by ``seed``.
     SB3's PPO computes, clips and applies its own gradient as usual; this step adds the cloning
