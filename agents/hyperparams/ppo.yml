@@ -3,7 +3,7 @@
 # What was tried, and measured, is in docs/options.md and docs/rl_baseline.md.
 
 # Behaviour cloning of the scripted policy, then PPO with the cloning loss kept (a policy acting from
-# observations alone); the former baseline:
+# observations alone; its figures: docs/rl_baseline.md, "The earlier PPO baselines"):
 #   coopfdi train --algo ppo --section coopfdi_task_clone --timesteps 399360 --seed 0 --out runs/ppo-clone
 coopfdi_task_clone:
   n_envs: 8                 # parallel team envs inside the VecEnv: 8 x 3 robots = 24 sub-envs
@@ -29,18 +29,18 @@ coopfdi_task_clone:
     batch_size: 1024
     learning_rate: 1.0e-3
     probe_weight: 10.0      # the rare probe requests weigh this much more
-    dagger_rounds: 0        # DAgger rounds after the cloning, probe labels only (1 x 100 tried: lower accuracy)
+    dagger_rounds: 0        # DAgger rounds after the cloning, probe labels only (0: none; docs/rl_baseline.md)
     dagger_episodes: 100
     bc_coef: 1.0            # the cloning loss stays in every PPO step with this weight (DAPG-style)
   env_kwargs: {}            # keywords of coopfdi_env.task.make_task_parallel_env, for training only
 
 # The shipped baseline (agents/baselines/ppo-baseline, the default section): PPO from scratch on the
 # option layer (coopfdi_env.task.options): every 1 s each robot chooses one of 7 closed-loop behaviours;
-# no residual, no cloning, no scripted policy at run time. Chosen on validation seeds (docs/options.md):
-# 1 s decisions (0.5 s learned no meetings in 480k decisions), the task's meeting shaping on for
-# training (+1 per completed meeting with a new partner), 540000 decisions, no action masks.
+# no residual, no cloning, no scripted policy at run time. 1 s decisions, the task's meeting shaping on
+# for training (+1 per completed meeting with a new partner), 540000 decisions, no action masks (how
+# these were chosen: docs/options.md, "How the configuration was chosen" and "ppo-baseline").
 #   coopfdi train --algo ppo --timesteps 540000 --seed 0 --out runs/ppo-baseline
-# (540000 decisions = 375 rollouts of 1440; about 30 s of the task per 30 decisions.)
+# (540000 decisions = 375 rollouts of 1440; 30 decisions per 30 s episode.)
 coopfdi_options: &options
   n_envs: 8                 # parallel team envs: 8 x 3 robots = 24 sub-envs (one policy shared by the robots)
   policy: MlpPolicy
@@ -85,9 +85,9 @@ coopfdi_options_central:
   env_kwargs:
     rewards: {meeting: 1.0}
 
-# Ablations measured on validation seeds (docs/options.md, "ppo-baseline"), not adopted: the same with the
-# option layer's action masks (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks),
-# with a wrong isolation costing 20 in training (the task scores 5), and both.
+# Ablations (their figures: docs/options.md, "ppo-baseline"): the same with the option layer's action
+# masks (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks), with a wrong
+# isolation costing 20 in training (the task scores 5), and both.
 coopfdi_options_masked:
   <<: *options
   maskable: true
