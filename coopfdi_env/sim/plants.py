@@ -17,7 +17,7 @@ velocities per robot (the idea of pymunk's tank example, one control body per wh
 
 The kinematic plant, the ideal differential drive of the paper's Matlab setting (section 2.1),
 is no space: it is ``BatchSim``'s compiled array step (:func:`coopfdi_env.sim.arrays.kinematic_step`)
-with the closed-form ray casts of :mod:`coopfdi_env.sim.raycast`. The wheel speeds follow the
+with the compiled ray casts of :mod:`coopfdi_env.sim.raycast`. The wheel speeds follow the
 first-order lag exactly, w' = a w + (1 - a) u with a = exp(-dt/tau); the body moves with eq. 12
 at the end-of-step wheel speeds, lambda and mu applied exactly, so its phi_dot and wheel speeds
 are exactly what the layer-1 Kalman bank models. It has no contact dynamics: a move that would

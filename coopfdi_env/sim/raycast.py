@@ -9,14 +9,15 @@ chipmunk's full query for each ray and shape: the four walls as segments of radi
 unmasked pillars and the other robots as circles (the sonar leaves out the shapes that no ray of
 a robot's cone can meet, below).
 
-The results are bit-identical to ``Geometry``'s (``tests/sim/test_raycast.py`` pins them), so a
-team of a batch (``coopfdi_env.sim.batched``) reads what the scalar env's team reads: each query
-repeats chipmunk's floating-point formulas operation by operation, in doubles (pymunk's
-``cpFloat``), in chipmunk's order. The kernels are compiled without fastmath, so LLVM neither
-reorders nor fuses (FMA) their operations; ``NUMBA_DISABLE_JIT=1`` runs the same code as Python,
-with the same numbers (pinned too). ``cpShapeSegmentQuery`` with radius 0 first asks whether the
-ray starts inside the shape (its point query: the distance from the start to the shape, minus its
-radius, is <= 0), and then hits it at alpha 0; otherwise it hits
+The results are bit-identical to ``Geometry``'s (``tests/sim/test_raycast.py`` pins them), so
+every team of a ``BatchSim`` (``coopfdi_env.sim.batched``), with either plant, reads what
+chipmunk's queries on its space would give: each query repeats chipmunk's floating-point formulas
+operation by operation, in doubles (pymunk's ``cpFloat``), in chipmunk's order. The kernels are
+compiled without fastmath, so LLVM neither reorders nor fuses (FMA) their operations;
+``NUMBA_DISABLE_JIT=1`` runs the same code as Python, with the same numbers (pinned too).
+``cpShapeSegmentQuery`` with radius 0 first asks whether the ray starts inside the shape (its
+point query: the distance from the start to the shape, minus its radius, is <= 0), and then hits
+it at alpha 0; otherwise it hits
 
 * a circle (a pillar, a robot) at the smaller root of the ray's quadratic, when that lies in
   [0, 1] (``CircleSegmentQuery``);
@@ -60,27 +61,24 @@ inside the arena cannot meet them.
 
 The trigonometry. The kernels take the headings' sines and cosines from ``math.sin`` and
 ``math.cos``: the C library's (compiled, numba calls the process's libm, as Python's ``math``
-does). ``Geometry`` takes NumPy's (``np.sin``, ``np.cos``). On this CPU the two are equal (2
-million random headings through a numba loop against NumPy, a scratch check), and the readings
-are bit-identical only because of that: on a CPU whose NumPy SIMD kernels for float64 sin or cos
+does). ``Geometry`` takes NumPy's (``np.sin``, ``np.cos``). The readings are bit-identical to
+``Geometry``'s only where the two are equal (they are on the machine of docs/batched.md, which
+gives the check): on a CPU whose NumPy SIMD kernels for float64 sin or cos
 differ from the C library's in the last bit, a ray's end would differ from ``Geometry``'s by an
 ulp, a reading could differ in its last bits, and ``tests/sim/test_raycast.py`` would fail there
 (the cure then: NumPy's sines and cosines in the Python wrapper, passed to the kernel, as the arc
-tangents are). The camera's arc tangents are NumPy's on both sides, for that reason: on this CPU
-NumPy's float64 arctan2 (an AVX-512 kernel) differs from the C library's ``atan2`` in the last
-bit for about 8 % of random offsets of a few metres (the same scratch check; with ``math.atan2``
-in the kernel, 20 of the 400 random scenes of the tests read other bearings than ``Geometry``),
-so :func:`camera` computes the directions with ``np.arctan2`` between two kernels. That relies on NumPy's result
-for an element not depending on its place in the array (which the kinematic plant's
-``integrate_pose`` assumes as well); on this CPU an element alone, in a long array at any offset
-and in a strided view gives the same bits.
+tangents are). The camera's arc tangents are NumPy's on both sides, for that reason: NumPy's
+float64 arctan2 may differ from the C library's ``atan2`` in the last bit (it does on that
+machine: docs/batched.md), so :func:`camera` computes the directions with ``np.arctan2`` between
+two kernels. That relies on NumPy's result for an element not depending on its place in the
+array (alone, in a long array at any offset, or in a strided view).
 
 The kernels divide as C does (numba's NumPy error model): a division by zero gives an infinity or
 NaN, as in chipmunk, not an exception (a line of sight of length 0, between two robots at one
 point, hits no pillar). They keep no state between calls: the module holds only read-only tables
 computed once (the walls of an arena, the sonar's ray angles), so threads may query at once, and
 the kernels release the GIL while they run. They compile at their first call, into numba's cache
-(``cache=True``), so a process that reads no batch (the scalar env asks chipmunk) compiles nothing;
+(``cache=True``), so a process that casts no ray compiles none of them;
 the Python wrappers pass them C-contiguous, writeable float64 and bool arrays and Python floats
 whatever they are given, so that each compiles once.
 """

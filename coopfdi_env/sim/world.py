@@ -200,7 +200,7 @@ class Geometry:
         out = [0.0] * self.n
         query, space, info, null = cp.cpSpaceSegmentQueryFirst, self._space_ptr, self._info, ffi.NULL
         rays = self._rays
-        heading = pose[:, 2]  # NumPy's cos and sin; raycast.sonar's kernel takes the C library's, equal on this CPU
+        heading = pose[:, 2]  # NumPy's cos and sin; raycast.sonar's kernel takes the C library's (raycast's docstring)
         for i, ((x, y, _), cos, sin) in enumerate(
             zip(pose.tolist(), np.cos(heading).tolist(), np.sin(heading).tolist())
         ):
@@ -232,7 +232,7 @@ class Geometry:
                 near.append((i, j, dx, dy))
         if not near:
             return visible, bearing
-        # NumPy's arc tangents, in one call, as the closed forms (raycast.camera) take them
+        # NumPy's arc tangents, in one call, as raycast.camera takes them
         directions = np.arctan2([d[3] for d in near], [d[2] for d in near]).tolist()
         for (i, j, _, _), direction in zip(near, directions):
             xi, yi, pi_ = p[i]
