@@ -51,7 +51,7 @@ def _columns(a: np.ndarray) -> np.ndarray:
 
 def _sorted(w: np.ndarray) -> np.ndarray:
     """(8, n) C-contiguous -> each column sorted ascending, (8, n) C-contiguous (by sorting rows of 8
-    and transposing twice, which is faster than sorting the columns in place: docs/batched.md)."""
+    and transposing twice rather than sorting the columns in place; why: docs/batched.md)."""
     rows = w.T.copy()
     rows.sort(axis=1)
     return np.ascontiguousarray(rows.T)
