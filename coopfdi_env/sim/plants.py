@@ -10,8 +10,9 @@ slippery patch. A slip fault puts the wheel on such a patch: its contact transmi
 traction fraction of the rim speed (a slip ratio, as on a loose or slick floor) and its friction
 limit is cut by the same fraction. Cutting the friction alone is not enough (it leaves the fault
 invisible to layer 1: docs/layer1.md); real slips need a load that the lowered grip cannot carry.
-A third joint to the static body is the caster's drag (Coulomb, ``caster_drag_coeff`` x the caster's load). The only Python work per substep is setting two
-velocities per robot (the idea of pymunk's tank example, one control body per wheel).
+A third joint to the static body is the caster's drag (Coulomb, ``caster_drag_coeff`` x the
+caster's load). The only Python work per substep is setting two velocities per robot (the idea of
+pymunk's tank example, one control body per wheel).
 
 The kinematic plant, the ideal differential drive of the paper's Matlab setting (section 2.1),
 is no space: it is ``BatchSim``'s compiled array step (:func:`coopfdi_env.sim.arrays.kinematic_step`)
