@@ -5,7 +5,7 @@
 * :mod:`~coopfdi_env.sim.dynamics`: the differential drive's kinematics;
 * :mod:`~coopfdi_env.sim.plants`: the pymunk plant (the kinematic reference plant is ``BatchSim``'s array step);
 * :mod:`~coopfdi_env.sim.arrays`, :mod:`~coopfdi_env.sim.kernels`: the fault table, the kinematic step, the sensor model (noise, faults);
-* :mod:`~coopfdi_env.sim.raycast`: the sonar and camera queries as closed forms;
+* :mod:`~coopfdi_env.sim.raycast`: the sonar and camera queries as compiled (numba) kernels, chipmunk's bit for bit;
 * :mod:`~coopfdi_env.sim.faults`: the fault catalogue and the per-episode fault distribution;
 * :mod:`~coopfdi_env.sim.episode`: the validated configuration (``TeamSpec``) and an episode's seeded draw;
 * :mod:`~coopfdi_env.sim.batched`: ``BatchSim``, E teams stepped as arrays, the one team simulation;

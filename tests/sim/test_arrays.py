@@ -56,9 +56,10 @@ def test_a_padded_batch_moves_each_team_as_alone():
 
 
 def test_a_pymunk_batch_sees_what_the_closed_forms_see():
-    """A pymunk batch reads its sensors with each team's chipmunk queries, the kinematic plant with
-    the closed forms (``raycast``): on the poses the physics reaches, also while robots push into
-    pillars, walls and each other, both give the same true sonar distances, views and bearings."""
+    """Both plants read the sonar and camera through the compiled ray casts (``raycast``); on the
+    poses a pymunk batch's physics reaches, also while robots push into pillars, walls and each
+    other, they give the same true sonar distances, views and bearings as each team's chipmunk
+    queries (``Geometry``)."""
     from coopfdi_env.sim import batched, raycast
 
     sim = batched.BatchSim(4, seed_mode="exact", plant="pymunk", arena=ARENA)

@@ -1,9 +1,9 @@
-"""``raycast``, the closed-form sonar, camera and free-pose test, against pymunk's, bit for bit.
+"""``raycast``, the compiled sonar and camera, against pymunk's, bit for bit.
 
 The reference is :class:`~coopfdi_env.sim.world.Geometry`: chipmunk's ``cpSpaceSegmentQueryFirst``
 in the space of ``build_space`` with one kinematic disc per robot, in pymunk group i + 1 so that
 its own rays pass through it. Every reading must be identical, bit for bit (the same dtype, shape and
-bytes), not close: on random scenes, and on the cases where a closed form could slip: robots at
+bytes), not close: on random scenes, and on the cases where a kernel could slip: robots at
 the walls and in the corners facing them, a ray grazing a corner, robots touching pillars and each
 other, a peer at the edge of the sonar cone or at the far end of a ray, a third robot or a pillar
 on the line of sight, ray starts inside a shape or beyond a wall. The camera's cases keep the
