@@ -13,7 +13,7 @@ gives each team its own; None: each team draws from its generator); each later e
 k is the one its scalar env would start at ``reset(seed=None)``, drawn from the same generator.
 The sim runs in ``seed_mode="exact"`` (default): team k's episodes are then its scalar env's, bit
 for bit (observations, rewards, infos, records), and a training run on the batch is the run on
-``ParallelVecEnv`` over the scalar envs. ``seed_mode="fast"`` draws the sensor noise of the
+``agents.ppo.vec.ParallelVecEnv`` over the scalar envs. ``seed_mode="fast"`` draws the sensor noise of the
 whole batch from one generator.
 
 Shapes (E teams, n robots): ``BatchedTaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
