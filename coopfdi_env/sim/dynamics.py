@@ -1,4 +1,7 @@
-"""Differential-drive kinematics: the one place where wheel speeds become body motion.
+"""Differential-drive kinematics: how wheel speeds become body motion, in NumPy.
+
+The kinematic plant's compiled step (:func:`coopfdi_env.sim.kernels.kinematic`) implements the
+same equations itself, robot by robot; both plants take the motor lag's pole from :func:`motor_pole`.
 
 Frames: world x right, y up; heading phi counter-clockwise from +x. Wheel 1 is the right wheel
 and wheel 2 the left (the paper's w1, w2, r1, r2). Eq. 12 of the paper with its fault factors:
