@@ -55,7 +55,7 @@ def test_a_padded_batch_moves_each_team_as_alone():
     assert blocked_total >= n_env // 2  # robots did push into the pillars (and walls, and each other)
 
 
-def test_a_pymunk_batch_sees_what_the_closed_forms_see():
+def test_a_pymunk_batch_sees_what_chipmunk_sees():
     """Both plants read the sonar and camera through the compiled ray casts (``raycast``); on the
     poses a pymunk batch's physics reaches, also while robots push into pillars, walls and each
     other, they give the same true sonar distances, views and bearings as each team's chipmunk
