@@ -3,17 +3,14 @@ independence of the columns, the 3 x 3 helpers against LAPACK, and the same bits
 
 from __future__ import annotations
 
-import os
 import pickle
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import coopfdi_env
 from coopfdi_env.fdi.kernels import cholesky3, inv3, inv_lower3, mm, product, sparsity, tr
+
+from helpers.nojit import trace_without_jit
 
 
 def _sparse(rng, shape, density=0.3):
@@ -117,11 +114,7 @@ def trace():
 def test_the_same_bits_without_the_jit():
     """``NUMBA_DISABLE_JIT=1`` runs the kernels as Python: a short trace of the bank (both residuals,
     a partial reset) and of the CUSUM detector is the same bit for bit."""
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    child = TRACE + "\nimport pickle, sys\nsys.stdout.buffer.write(pickle.dumps(trace()))\n"
-    got = pickle.loads(subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, check=True).stdout)
+    got = trace_without_jit(TRACE)
     space: dict = {}
     exec(TRACE, space)
     assert pickle.dumps(got) == pickle.dumps(space["trace"]())

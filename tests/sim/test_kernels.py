@@ -1,13 +1,7 @@
 """The simulation kernels (``coopfdi_env.sim.kernels``) run as Python under ``NUMBA_DISABLE_JIT=1`` with
 the same numbers, bit for bit."""
 
-import os
-import pickle
-import subprocess
-import sys
-from pathlib import Path
-
-import coopfdi_env
+from helpers.nojit import trace_without_jit
 
 TRACE = """
 import numpy as np
@@ -38,11 +32,7 @@ def trace():
 
 
 def test_the_same_bits_without_the_jit():
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")  # the parent's environment passed on (OPENBLAS_CORETYPE)
-    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    child = TRACE + "\nimport pickle, sys\nsys.stdout.buffer.write(pickle.dumps(trace()))\n"
-    got = pickle.loads(subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, check=True).stdout)
+    got = trace_without_jit(TRACE)
     space: dict = {}
     exec(TRACE, space)
     want = space["trace"]()

@@ -14,12 +14,13 @@ sight between two of them).
 import math
 
 import numpy as np
-import pymunk
 import pytest
 
 from coopfdi_env.sim import raycast
 from coopfdi_env.sim.config import ArenaParams, RobotParams
-from coopfdi_env.sim.world import Geometry, Layout, build_space, make_layout, sample_poses
+from coopfdi_env.sim.world import Geometry, Layout, make_layout, sample_poses
+
+from helpers.geometry import chipmunk_geometry
 
 ROBOT = RobotParams()
 RAD = ROBOT.body_radius_m
@@ -32,17 +33,8 @@ def _identical(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _reference(arena: ArenaParams, layout: Layout, poses: np.ndarray) -> Geometry:
-    """pymunk's geometry of ``poses``: the arena's space and one kinematic disc per robot."""
-    space = build_space(arena, layout)
-    shapes = []
-    for i, (x, y, phi) in enumerate(poses.tolist()):
-        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        body.position, body.angle = (x, y), phi
-        shape = pymunk.Circle(body, RAD)
-        shape.filter = pymunk.ShapeFilter(group=i + 1)
-        space.add(body, shape)
-        shapes.append(shape)
-    return Geometry(space, shapes, ROBOT)
+    """Chipmunk's geometry of ``poses`` (``helpers.geometry``)."""
+    return chipmunk_geometry(arena, layout, poses, ROBOT)
 
 
 def _inside(arena: ArenaParams, poses: np.ndarray) -> bool:

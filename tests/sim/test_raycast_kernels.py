@@ -8,21 +8,18 @@ without compiling again, and run as plain Python under ``NUMBA_DISABLE_JIT=1`` w
 from __future__ import annotations
 
 import math
-import os
-import pickle
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
-import pymunk
 import pytest
 
-import coopfdi_env
 from coopfdi_env.sim import raycast
 from coopfdi_env.sim.config import ArenaParams
-from coopfdi_env.sim.world import Geometry, Layout, build_space
+from coopfdi_env.sim.world import Geometry, Layout
+
+from helpers.geometry import chipmunk_geometry
+from helpers.nojit import trace_without_jit
 
 SCENES = r"""
 import math
@@ -135,28 +132,15 @@ def test_bad_shapes_are_named():
 def test_the_same_bits_without_the_jit():
     """``NUMBA_DISABLE_JIT=1`` runs the kernels as Python: four batches of random and hard scenes
     (corners, walls, starts inside shapes and beyond the walls) read the same bytes."""
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    root = str(Path(coopfdi_env.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    child = SCENES + "\nimport pickle, sys\nsys.stdout.buffer.write(pickle.dumps(trace()))\n"
-    got = pickle.loads(subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, check=True).stdout)
+    got = trace_without_jit(SCENES)
     here = _SPACE["trace"]()
     assert got[0] == "function" and here[0] == "CPUDispatcher"  # Python there, compiled here
     assert _bytes(got[1:]) == _bytes(here[1:])
 
 
 def _geometry(arena: ArenaParams, layout: Layout, poses: np.ndarray) -> Geometry:
-    """Chipmunk's geometry of ``poses``, as ``tests/sim/test_raycast.py`` builds it."""
-    space = build_space(arena, layout)
-    shapes = []
-    for i, (x, y, phi) in enumerate(poses.tolist()):
-        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        body.position, body.angle = (x, y), phi
-        shape = pymunk.Circle(body, ROBOT.body_radius_m)
-        shape.filter = pymunk.ShapeFilter(group=i + 1)
-        space.add(body, shape)
-        shapes.append(shape)
-    return Geometry(space, shapes, ROBOT)
+    """Chipmunk's geometry of ``poses`` (``helpers.geometry``)."""
+    return chipmunk_geometry(arena, layout, poses, ROBOT)
 
 
 def test_two_robots_at_one_point_read_as_chipmunk():
