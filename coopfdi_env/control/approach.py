@@ -288,14 +288,17 @@ class TeamApproach:
         before the robots act."""
         caps = [CAPABLE] * self.n if capability is None else list(capability)
         self.capability = caps
-        self.rows = [r.tolist() if isinstance(r, np.ndarray) else list(r) for r in rows]
+        if isinstance(rows, np.ndarray) and rows.ndim == 2:  # the picture reads the array as it is
+            self.rows, table = rows.tolist(), rows
+        else:
+            self.rows = [r.tolist() if isinstance(r, np.ndarray) else list(r) for r in rows]
+            table = self.rows
         for i, r in enumerate(self.rows):
             self.sonar_history[i].append(float(r[4]))
         rad_s = None
-        if commands is not None:
-            unit = self.p.max_wheel_speed_rad_s
-            rad_s = [(float(c[0]) * unit, float(c[1]) * unit) for c in commands]
-        self.picture.update(self.rows, [c.sonar for c in caps], rad_s)
+        if commands is not None:  # the same products as float(c[0]) * unit, one robot at a time
+            rad_s = np.asarray(commands, dtype=np.float64)[:, :2] * self.p.max_wheel_speed_rad_s
+        self.picture.update(table, [c.sonar for c in caps], rad_s)
 
     def completed(self, i: int, j: int, obs: Sequence[float]) -> None:
         """Robot i's meeting with j completed at this step (its observation ``obs``): a sonar clipped

@@ -34,6 +34,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
+from .kernels import picture_update
+
 __all__ = ["Capability", "TeamPicture"]
 
 
@@ -63,6 +67,12 @@ class TeamPicture:
     robot (i + 1 + k) mod n); ``vector(i, j)`` is then the estimate (dx, dy) from i to j or None,
     ``locate(i, j)`` the same as robot i sees it: (bearing from i's heading, deg; centre distance,
     m; age in steps).
+
+    The state is NumPy arrays, updated in place by the kernel
+    :func:`~coopfdi_env.control.kernels.picture_update`: ``vec`` (n, n, 2) the estimates, valid where
+    ``known`` (n, n) is True; ``age`` (n, n) int64, their ages; ``heading_deg`` (n,) the headings,
+    valid where ``heading_known`` (n,); ``compass_ok`` (n,) bool, whose compass gives the shared
+    frame this step. Read them through the methods, or as arrays.
     """
 
     def __init__(
@@ -83,28 +93,38 @@ class TeamPicture:
         self.memory_steps, self.frozen_steps, self.sonar_range_m = int(memory_steps), int(frozen_steps), sonar_range_m
         self.contact_m, self.encoder_tol_rad_s, self.jump_deg = contact_m, encoder_tol_rad_s, jump_deg
         self._lag = math.exp(-self.dt / motor_time_constant_s)  # the motors' lag over a step
+        self._params = np.array(
+            [self.r, self.axle, self.dt, self._lag, sonar_range_m, contact_m, encoder_tol_rad_s, jump_deg],
+            dtype=np.float64,
+        )
+        self._all_trusted = np.ones(self.n, dtype=np.bool_)
+        self._no_commands = np.zeros((self.n, 2))
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (a new episode)."""
         n = self.n
-        self.vec: list[list[tuple[float, float] | None]] = [[None] * n for _ in range(n)]
-        self.age = [[0] * n for _ in range(n)]
-        self.heading_deg: list[float | None] = [None] * n  # each robot's heading as the team uses it
-        self.compass_ok = [True] * n  # its compass gives the shared frame this step
-        self._last = [(None, None)] * n  # (compass, sonar) of the last step
-        self._repeats = [[0, 0] for _ in range(n)]  # steps in a row each reading repeated to the bit
-        self._anchor = [(0.0, 0.0)] * n  # (the compass reading before the latest run began, the wheels' turn since)
-        self._model = [[0.0, 0.0] for _ in range(n)]  # each robot's wheel speeds by its commands, rad/s
-        self._shares = [True] * n  # its compass reading this step gives the frame the team shares
+        self.vec = np.zeros((n, n, 2))  # the vector from robot i to robot j, where ``known[i, j]``
+        self.known = np.zeros((n, n), dtype=np.bool_)
+        self.age = np.zeros((n, n), dtype=np.int64)  # steps since the estimate was set (where known)
+        self.heading_deg = np.zeros(n)  # each robot's heading as the team uses it, where ``heading_known``
+        # per robot: its heading is set; its compass gives the shared frame this step; its compass
+        # reading this step gives the frame the team shares; _last holds its readings of a step
+        self._flags = np.zeros((4, n), dtype=np.bool_)
+        self._flags[1] = True
+        self.heading_known, self.compass_ok = self._flags[0], self._flags[1]
+        self._last = np.zeros((n, 2))  # (compass, sonar) of the last step
+        self._repeats = np.zeros((n, 2), dtype=np.int64)  # steps in a row each reading repeated to the bit
+        self._anchor = np.zeros((n, 2))  # (the compass reading before the latest run began, the wheels' turn since)
+        self._model = np.zeros((n, 2))  # each robot's wheel speeds by its commands, rad/s
 
     def sonar_frozen(self, i: int) -> bool:
         """Robot i's sonar reading (strictly inside its range) repeated to the bit for ``frozen_steps`` steps."""
-        return self._repeats[i][1] >= self.frozen_steps
+        return self._repeats.item(i, 1) >= self.frozen_steps
 
     def heading(self, i: int) -> float | None:
         """Robot i's heading as the picture uses it (deg), None before the first update."""
-        return self.heading_deg[i]
+        return self.heading_deg.item(i) if self.heading_known.item(i) else None
 
     def update(
         self,
@@ -115,110 +135,57 @@ class TeamPicture:
         """One control step of every robot (see the class docstring); ``sonar_trusted``: whose sonar
         the FDI layers have not found suspect or faulty (None: all), for the contact rule;
         ``commands_rad_s``: the wheel speeds each robot was commanded for the step, (n, 2), right and
-        left (None: not known), for its wheel speeds (:meth:`_wheel_speeds`)."""
-        n = self.n
-        moves = []
-        for i, row in enumerate(rows):
-            compass, sonar = float(row[3]), float(row[4])
-            right, left = self._wheel_speeds(
-                i, float(row[0]), float(row[1]), None if commands_rad_s is None else commands_rad_s[i]
-            )
-            turn = math.degrees(self.r * (right - left) / self.axle * self.dt)  # by the wheels, this step
-            before, reps = self._last[i], self._repeats[i]
-            if compass == before[0]:
-                reps[0] += 1
-                self._anchor[i] = (self._anchor[i][0], self._anchor[i][1] + turn)
-            else:
-                reps[0] = 0
-                self._anchor[i] = (compass if before[0] is None else before[0], 0.0 if before[0] is None else turn)
-            # a reading that repeats, or jumps by more than the wheels turned, does not go to the others
-            jump = 0.0 if before[0] is None else (compass - before[0] - turn + 180.0) % 360.0 - 180.0
-            self._shares[i] = reps[0] == 0 and abs(jump) <= self.jump_deg
-            reps[1] = reps[1] + 1 if sonar == before[1] and 0.0 < sonar < self.sonar_range_m else 0
-            self._last[i] = (compass, sonar)
-            was_ok = self.compass_ok[i]
-            self.compass_ok[i] = ok = reps[0] < self.frozen_steps
-            last = self.heading_deg[i]
-            if ok or last is None:
-                h = compass
-            elif was_ok:  # frozen from now on: from the reading before the repeats, by the wheels since
-                h = (self._anchor[i][0] + self._anchor[i][1]) % 360.0
-            else:  # the wheels' turn since the last step
-                h = (last + turn) % 360.0
-            self.heading_deg[i] = h
-            v = self.r * (right + left) / 2.0 * self.dt
-            if v > 0.0 and 0.0 <= sonar <= self.contact_m and (sonar_trusted is None or sonar_trusted[i]):
-                v = 0.0  # pushing what its sonar touches ahead: the wheels turn, the robot does not go
-            a = math.radians(h)
-            moves.append((v * math.cos(a), v * math.sin(a)))
-        for i in range(n):  # odometry: every estimate moves with both robots, and ages
-            for j in range(n):
-                e = self.vec[i][j]
-                if i == j or e is None:
-                    continue
-                self.age[i][j] += 1
-                if self.age[i][j] > self.memory_steps:
-                    self.vec[i][j] = None
-                    continue
-                self.vec[i][j] = (e[0] + moves[j][0] - moves[i][0], e[1] + moves[j][1] - moves[i][1])
-        seen: dict[tuple[int, int], tuple[float, float]] = {}  # (i, j): i's sighting of j
-        for i, row in enumerate(rows):
-            h = self.heading_deg[i]
-            for k in range(n - 1):
-                if row[5 + 3 * k] > 0.5:
-                    j = (i + 1 + k) % n
-                    a = math.radians(h + float(row[6 + 3 * k]))
-                    d = float(row[7 + 3 * k])
-                    seen[(i, j)] = (d * math.cos(a), d * math.sin(a))
-        ok = [a and b for a, b in zip(self.compass_ok, self._shares)]  # frames the others may take
-        fresh: dict[tuple[int, int], tuple[float, float]] = {}  # (i, j): in i's frame
-        for (i, j), s in seen.items():
-            back = seen.get((j, i))
-            shared = ok[i] and ok[j]  # both frames are the compass frame: sightings serve both
-            if back is not None and shared:
-                s = ((s[0] - back[0]) / 2.0, (s[1] - back[1]) / 2.0)
-            fresh[(i, j)] = s
-            if shared and (j, i) not in seen:
-                fresh[(j, i)] = (-s[0], -s[1])
-        for (k, i), a in seen.items():  # k sees i and j: the pair (i, j) through k
-            for (k2, j), b in seen.items():
-                if k2 == k and i != j and (i, j) not in fresh and ok[k] and ok[i]:
-                    fresh[(i, j)] = (b[0] - a[0], b[1] - a[1])
-        for (i, j), e in fresh.items():
-            self.vec[i][j], self.age[i][j] = e, 0
-
-    def _wheel_speeds(self, i: int, right: float, left: float, command) -> tuple[float, float]:
-        """Robot i's wheel speeds over the step: the commanded speeds through the motors' lag, unless
-        an encoder reads more than ``encoder_tol_rad_s`` from them (a wheel that does not follow its
-        command: then the encoder's reading). The encoders' noise is far larger than the model's
-        error, and a heading turned from them drifts by degrees a second."""
-        if command is None:
-            return right, left
-        a = self._lag
-        model = self._model[i]
-        out = []
-        for k, (read, u) in enumerate(((right, float(command[0])), (left, float(command[1])))):
-            w = a * model[k] + (1.0 - a) * u
-            if abs(read - w) > self.encoder_tol_rad_s:
-                w = read
-            model[k] = w
-            out.append(w)
-        return out[0], out[1]
+        left (None: not known): the commanded speeds through the motors' lag, unless an encoder reads
+        more than ``encoder_tol_rad_s`` from them (a wheel that does not follow its command: then the
+        encoder's reading). The encoders' noise is far larger than the model's error, and a heading
+        turned from them drifts by degrees a second. The arithmetic is
+        :func:`coopfdi_env.control.kernels.picture_update`'s."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        trusted = self._all_trusted if sonar_trusted is None else np.ascontiguousarray(sonar_trusted, dtype=np.bool_)
+        if commands_rad_s is None:
+            commands = self._no_commands
+        else:
+            commands = np.ascontiguousarray(np.asarray(commands_rad_s, dtype=np.float64)[:, :2])
+        picture_update(
+            rows,
+            trusted,
+            commands,
+            commands_rad_s is not None,
+            self._params,
+            self.memory_steps,
+            self.frozen_steps,
+            self.vec,
+            self.known,
+            self.age,
+            self.heading_deg,
+            self._flags,
+            self._last,
+            self._repeats,
+            self._anchor,
+            self._model,
+        )
 
     def forget(self, i: int, j: int) -> None:
         """Drop the estimate of robot j from robot i (looked for there and not found)."""
-        self.vec[i][j] = None
+        self.known[i, j] = False
 
     def vector(self, i: int, j: int) -> tuple[float, float] | None:
         """The estimated vector from robot i to robot j (dx, dy in the compass frame, m), or None."""
-        return self.vec[i][j]
+        if not self.known.item(i, j):
+            return None
+        vec = self.vec
+        return vec.item(i, j, 0), vec.item(i, j, 1)
 
     def locate(self, i: int, j: int, max_age: int | None = None) -> tuple[float, float, int] | None:
         """Robot j as robot i would see it: (bearing from i's heading, deg, CCW positive, in
         [-180, 180); centre distance, m; the estimate's age, steps), or None when unknown or older
         than ``max_age`` steps (None: any age)."""
-        e, h, age = self.vec[i][j], self.heading_deg[i], self.age[i][j]
-        if e is None or h is None or (max_age is not None and age > max_age):
+        if not (self.known.item(i, j) and self.heading_known.item(i)):
             return None
-        bearing = (math.degrees(math.atan2(e[1], e[0])) - h + 180.0) % 360.0 - 180.0
-        return bearing, math.hypot(e[0], e[1]), age
+        age = self.age.item(i, j)
+        if max_age is not None and age > max_age:
+            return None
+        vec = self.vec
+        x, y, h = vec.item(i, j, 0), vec.item(i, j, 1), self.heading_deg.item(i)
+        bearing = (math.degrees(math.atan2(y, x)) - h + 180.0) % 360.0 - 180.0
+        return bearing, math.hypot(x, y), age

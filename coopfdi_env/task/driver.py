@@ -171,11 +171,11 @@ class OptionDriver:
         if any(now and not before for now, before in zip(suspects, self.suspects)):  # a status newly suspect
             self.suspect_step = self.step
         self.suspects = suspects
-        self._core = readings.core.tolist()
         self._sonar = readings.sonar_m.tolist()
         self._probabilities = readings.probabilities.tolist()
         self._capability = [readings.capability(i) for i in range(self.n)]
-        self.motion.observe_team(self._core, self._capability, self._sent)
+        self.motion.observe_team(readings.core, self._capability, self._sent)
+        self._core = self.motion.rows  # readings.core as lists (the motion's copy)
         for i, met in enumerate(readings.met_now.tolist()):
             for k, now in enumerate(met):
                 if now:  # a meeting of i and its peer k completed now
