@@ -146,6 +146,15 @@ class TeamPicture:
             commands = self._no_commands
         else:
             commands = np.ascontiguousarray(np.asarray(commands_rad_s, dtype=np.float64)[:, :2])
+        n = self.n  # the kernel reads within these shapes (numba checks no bounds)
+        if rows.ndim != 2 or rows.shape[0] != n or rows.shape[1] < 5 + 3 * (n - 1):
+            raise ValueError(
+                f"rows: expected {n} core observation rows of {5 + 3 * (n - 1)}+ entries, got {rows.shape}"
+            )
+        if trusted.shape != (n,) or commands.shape != (n, 2):
+            raise ValueError(
+                f"sonar_trusted, commands_rad_s: expected ({n},) and ({n}, 2), got {trusted.shape} and {commands.shape}"
+            )
         picture_update(
             rows,
             trusted,

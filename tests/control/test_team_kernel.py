@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import coopfdi_env
 from coopfdi_env.control.team import TeamPicture
@@ -98,3 +99,17 @@ def test_one_compiled_signature():
     pic.update(rows.astype(np.float64), np.ones(3, dtype=bool), np.zeros((3, 4), dtype=np.float32))
     if hasattr(picture_update, "signatures"):  # not under NUMBA_DISABLE_JIT=1
         assert len(picture_update.signatures) == 1
+
+
+def test_inputs_of_the_wrong_shape_raise():
+    """The kernel checks no bounds: the picture checks the shapes first."""
+    pic = TeamPicture(3)
+    rows = np.zeros((3, 11))
+    for bad in (np.zeros((2, 11)), np.zeros((3, 10)), np.zeros(11)):
+        with pytest.raises(ValueError, match="rows"):
+            pic.update(bad)
+    with pytest.raises(ValueError, match="sonar_trusted"):
+        pic.update(rows, [True, True])
+    with pytest.raises(ValueError, match="commands_rad_s"):
+        pic.update(rows, None, np.zeros((2, 2)))
+    assert pic.heading(0) is None  # nothing was updated
