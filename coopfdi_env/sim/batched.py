@@ -12,7 +12,8 @@ plant the sonar and the camera are the compiled ray casts of :mod:`~coopfdi_env.
 Seeding. ``reset(seed)`` starts team k's episode from ``SeedSequence(seed + k)``, as
 the scalar env's ``reset(seed=seed + k)`` would; a team that ends starts its next episode from ``seed + k + m E`` (m the
 episode count of that team, 1, 2, ...), so every episode of a batch is a scalar episode of a
-known seed. ``reset([s_0, ..., s_{E-1}])`` gives each team its own seed (then ``s_k + m E``). The sensor noise:
+known seed. ``reset([s_0, ..., s_{E-1}])`` gives each team its own seed (then ``s_k + m E``); seeds are
+ints in [0, 2**63), these sums taken modulo 2**63. The sensor noise:
 
 * ``seed_mode="exact"`` (the default): each team draws its noise from its own two generators,
   spawned from its episode seed: team k is then the scalar env reset with seed s + k, bit for
@@ -127,12 +128,16 @@ class BatchSim:
             return int(s)
 
         if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
-            return [check(seed, "seed") + k for k in range(self.num_envs)]
+            return [(check(seed, "seed") + k) % SEED_LIMIT for k in range(self.num_envs)]
         if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray) or len(seed) != self.num_envs:
             raise ValueError(
                 f"seed: expected an int in [0, 2**63) or a sequence of {self.num_envs} of them, got {seed!r}"
             )
         return [check(s, f"seed[{k}]") for k, s in enumerate(seed)]
+
+    def _next_seed(self, k: int) -> int:
+        """Team k's next episode seed: its reset seed + m E (m its episodes so far), modulo 2**63."""
+        return (self._seeds_of[k] + int(self.episodes[k]) * self.num_envs) % SEED_LIMIT
 
     def _team_options(self, options) -> list:
         if options is None or isinstance(options, Mapping):
@@ -179,7 +184,7 @@ class BatchSim:
         draws: list = [None] * self.num_envs
         for k, s, o in zip(teams, seeds, options):
             if s is None:
-                s = self._seeds_of[k] + int(self.episodes[k]) * self.num_envs
+                s = self._next_seed(k)
             elif isinstance(s, bool) or not isinstance(s, numbers.Integral) or not 0 <= s < SEED_LIMIT:
                 raise ValueError(f"seeds: expected ints in [0, 2**63) (or None), got {s!r}")
             if o is not None and not isinstance(o, Mapping):
@@ -192,7 +197,7 @@ class BatchSim:
             if draws is not None:
                 seed, draw = draws[k]
             else:
-                seed, draw = self._draw(self._seeds_of[k] + int(self.episodes[k]) * self.num_envs, None)
+                seed, draw = self._draw(self._next_seed(k), None)
             layout, poses, faults, noise_rng, range_rng = draw
             self.episodes[k] += 1
             self.episode_seed[k] = seed

@@ -216,3 +216,18 @@ def test_step_after_end_is_an_error():
     env.reset(seed=0)
     _, _, _, trunc, _ = env.step(GOOD)
     assert all(trunc.values())
+
+
+def test_batch_seeds_near_the_int64_limit_wrap():
+    """Episode seeds are int64: a reset seed near 2**63 gives the later teams and episodes seeds
+    taken modulo 2**63, and a seed outside [0, 2**63) is a named error."""
+    from coopfdi_env.sim.batched import SEED_LIMIT, BatchSim
+
+    sim = BatchSim(2, plant="kinematic", max_steps=2)
+    sim.reset(SEED_LIMIT - 1)
+    assert sim.episode_seed.tolist() == [SEED_LIMIT - 1, 0]
+    sim.reset_done(np.array([True, False]))
+    assert sim.episode_seed.tolist() == [1, 0]  # (2**63 - 1) + 1 x 2, modulo 2**63
+    for bad in (-1, SEED_LIMIT):
+        with pytest.raises(ValueError, match=r"\[0, 2\*\*63\)"):
+            sim.reset(bad)
