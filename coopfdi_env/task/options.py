@@ -181,6 +181,11 @@ class TeamOptions(ParallelEnv):
         return self.task.records
 
     @property
+    def fdi_env(self):
+        """The task env this layer runs on (its FDI layers and its sim): how ``FlatInfo`` finds them."""
+        return self.task
+
+    @property
     def episode_seed(self):
         return self.task.episode_seed
 
@@ -265,6 +270,11 @@ class GymTeamOptions(gymnasium.Env):
     @property
     def records(self):
         return self.par.records
+
+    @property
+    def fdi_env(self):
+        """The task env the option layer runs on, as :attr:`TeamOptions.fdi_env`."""
+        return self.par.task
 
     def action_masks(self) -> np.ndarray:
         """The robots' option masks concatenated, int8 ``(n * n_options,)`` (sb3-contrib's layout for

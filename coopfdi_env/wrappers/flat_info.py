@@ -8,20 +8,27 @@ cannot take them: TorchRL's ``PettingZooWrapper`` builds its info specs with ``t
 and fails at construction. ``FlatInfo(env)``, the outermost wrapper, replaces each agent's info
 by a flat dict of numpy arrays: the same keys, shapes and dtypes at every reset and step, decided
 at construction from the FDI layers in the stack. Names become integer codes (tables below),
-``None`` values become code 0 or NaN. Every call returns fresh arrays.
+``None`` values become code 0, or 0.0 beside a bool ``<key>_valid`` that is False (no NaN, no
+inf anywhere: loggers that average every info key, as BenchMARL does, get finite means). Every
+call returns fresh arrays.
 
 Observations, actions, rewards, terminations and truncations pass through unchanged.
 
 Info
 ====
 ``info[agent]`` (PettingZoo) holds these keys; rows 5-9b only when ``ContinuousFDI`` is in the
-stack, rows 10-17 only when ``CooperativeFDI`` is:
+stack, rows 10-17 only when ``CooperativeFDI`` is, rows 18-19 only on the option layer
+(``TeamOptions``, ``coopfdi_env/TeamOptions-v1``, which runs the task env with both layers).
+Each ``<key>_valid`` (rows 2v, 3v, 12v, 13v, 16v, 17v; bool, shape ()) is True where ``<key>`` has
+a value and False where the nested info has ``None``; ``<key>`` is then 0.0:
 
 | # | key | shape | dtype | meaning | unit | bounds |
 |---|---|---|---|---|---|---|
 | 1 | ``truth_fault`` | () | int64 | the robot's scheduled fault, ``FAULT_CODES`` (0: none) | - | 0..11 |
-| 2 | ``truth_onset_s`` | () | float64 | its onset time (NaN: no fault) | s | >= 0 |
-| 3 | ``truth_magnitude`` | () | float64 | its magnitude (NaN: no fault, or a fault without one) | see ``coopfdi_env.sim.faults`` | |
+| 2 | ``truth_onset_s`` | () | float64 | its onset time (0.0 and ``truth_onset_s_valid`` False: no fault) | s | >= 0 |
+| 2v | ``truth_onset_s_valid`` | () | bool | row 2 has a value (the robot has a fault) | - | |
+| 3 | ``truth_magnitude`` | () | float64 | its magnitude (0.0 and ``truth_magnitude_valid`` False: no fault, or a fault without one) | see ``coopfdi_env.sim.faults`` | |
+| 3v | ``truth_magnitude_valid`` | () | bool | row 3 has a value | - | |
 | 4 | ``truth_in_collision`` | () | bool | the robot touches a wall, a pillar or a robot | - | |
 | 5 | ``continuous_probabilities`` | (8,) | float64 | layer 1: P(H0) .. P(H7) | - | [0, 1] |
 | 6 | ``continuous_detected`` | () | bool | layer 1: a fault is detected | - | |
@@ -32,12 +39,18 @@ stack, rows 10-17 only when ``CooperativeFDI`` is:
 | 9b | ``continuous_withdrawn``, ``continuous_withdrawn_reason`` | () | int64 | layer 1: the isolation withdrawn then, ``FAULT_CODES`` (0: none); why, ``WITHDRAW_CODES`` (0: none, 1: compass_faulty) | - | 0..7, 0..1 |
 | 10 | ``cooperative_sonar_status`` | () | int64 | layer 2: the sonar's status, ``STATUS_CODES`` | - | 0..3 |
 | 11 | ``cooperative_sonar_kind`` | () | int64 | layer 2: its fault kind, ``KIND_CODES`` (0: none) | - | 0..2 |
-| 12 | ``cooperative_sonar_magnitude`` | () | float64 | layer 2: its identified offset (NaN: none) | m | |
-| 13 | ``cooperative_sonar_magnitude_max`` | () | float64 | layer 2: an upper bound on its offset while the kind is unknown (NaN: none) | m | |
+| 12 | ``cooperative_sonar_magnitude`` | () | float64 | layer 2: its identified offset (0.0 and row 12v False: none) | m | |
+| 12v | ``cooperative_sonar_magnitude_valid`` | () | bool | row 12 has a value | - | |
+| 13 | ``cooperative_sonar_magnitude_max`` | () | float64 | layer 2: an upper bound on its offset while the kind is unknown (0.0 and row 13v False: none) | m | |
+| 13v | ``cooperative_sonar_magnitude_max_valid`` | () | bool | row 13 has a value | - | |
 | 14 | ``cooperative_compass_status`` | () | int64 | as row 10, for the compass | - | 0..3 |
 | 15 | ``cooperative_compass_kind`` | () | int64 | as row 11 | - | 0..2 |
 | 16 | ``cooperative_compass_magnitude`` | () | float64 | as row 12 | deg | |
+| 16v | ``cooperative_compass_magnitude_valid`` | () | bool | as row 12v | - | |
 | 17 | ``cooperative_compass_magnitude_max`` | () | float64 | as row 13 | deg | |
+| 17v | ``cooperative_compass_magnitude_max_valid`` | () | bool | as row 13v | - | |
+| 18 | ``action_mask`` | (n_options,) | int8 | the options the robot may choose now (1: may), ``env.action_masks()`` (``coopfdi_env.task.options``) | - | 0..1 |
+| 19 | ``options_steps`` | () | int64 | control steps the last decision ran (``info[agent]["options"]["steps"]``: ``decision_steps``, fewer at the episode's end; 0 after a reset, no decision yet) | - | >= 0 |
 
 The meaning of each entry is that of the nested info it comes from: ``info[agent]["truth"]``
 (``coopfdi_env.sim.envs``), ``info[agent]["fdi"]["continuous"]`` (``ContinuousFDI``) and
@@ -45,14 +58,18 @@ The meaning of each entry is that of the nested info it comes from: ``info[agent
 ``CoopRobots-v0``, ``SingleRobot-v0`` and their stacks) gives the same keys at the top of the
 info dict, each with a leading robot axis: ``info["truth_fault"]`` has shape (n_robots,),
 ``info["continuous_probabilities"]`` (n_robots, 8), robots in the order ``robot_0``, ``robot_1``, ...
-Gymnasium's ``check_env`` compares the infos of two identical steps with ``np.allclose``, for
-which NaN != NaN: on a stack with a missing value (a healthy robot, a layer-2 magnitude not yet
-identified) its step-determinism check fails although the env is deterministic to the bit.
+On ``coopfdi_env/TeamOptions-v1``, ``info["action_mask"]`` is (n_robots, n_options): row i is
+robot i's mask, ``env.action_masks()`` (sb3-contrib's flat layout) reshaped. With no NaN, Gymnasium's
+``check_env`` (which compares the infos of two identical steps with ``np.allclose``) passes on
+every stack, a healthy robot's or a missing layer-2 magnitude included.
 
-Anything else in the infos is dropped, the task's ``info[agent]["task"]`` included: its terms sum
-to the reward, which the consumers carry already, and its ``episode_seed`` (up to 2**62) would
-not survive the float32 that TorchRL stores infos in. Read the task's per-term ledger from
-``env.records`` on the un-flattened stack.
+Anything else in the infos is dropped:
+
+* the task's ``info[agent]["task"]``: its terms sum to the reward, which the consumers carry
+  already, and its ``episode_seed`` (up to 2**62) would not survive the float32 that TorchRL stores
+  infos in. Read the task's per-term ledger from ``env.records`` on the un-flattened stack;
+* the option layer's ``info[agent]["options"]["option"]``: the option the robot was given, which
+  is the action the consumers carry already (and the ``option`` one-hot of its observation).
 
 Code tables
 ===========
@@ -122,16 +139,16 @@ Arguments
 =========
 | argument | meaning |
 |---|---|
-| ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos) |
+| ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, the option layer (``make_options_parallel_env()``, ``coopfdi_env/TeamOptions-v1``), or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos). On the option layer, the FDI layers and the sim are those of the task env it runs on (its ``fdi_env``) |
 
 Version history
 ===============
 * v0: initial release.
+* v1: validity masks instead of NaN (``<key>_valid`` beside each number that can be missing,
+  which is 0.0 then); the option layer (rows 18-19, ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1``).
 """
 
 from __future__ import annotations
-
-import math
 
 import gymnasium
 import numpy as np
@@ -164,25 +181,32 @@ STATUS_CODES: dict[str, int] = {name: code for code, name in enumerate(STATUSES)
 KIND_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *KINDS))}
 WITHDRAW_CODES: dict[str | None, int] = {name: code for code, name in enumerate((None, *WITHDRAW_REASONS))}
 
-_INT, _FLOAT, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(bool)
+_INT, _FLOAT, _BOOL, _MASK = np.dtype(np.int64), np.dtype(np.float64), np.dtype(bool), np.dtype(np.int8)
 
 
-def _number(value: float | None) -> float:
-    return math.nan if value is None else float(value)
+def _put_number(out: dict, key: str, value: float | None) -> None:
+    """``out[key]``: the value, 0.0 when missing; ``out[key + "_valid"]``: whether it is present."""
+    out[key] = np.array(0.0 if value is None else float(value), _FLOAT)
+    out[f"{key}_valid"] = np.array(value is not None, _BOOL)
 
 
 class InfoFlattener:
     """One agent's nested info -> the flat arrays of the module docstring (the plain class both wrappers use).
 
-    ``fields`` maps each key to its (shape, dtype), in output order.
+    ``fields`` maps each key to its (shape, dtype), in output order. ``n_options`` (the option
+    layer's): the width of ``action_mask``; None: no option layer, no ``action_mask`` nor
+    ``options_steps``.
     """
 
-    def __init__(self, continuous: bool, cooperative: bool):
+    def __init__(self, continuous: bool, cooperative: bool, n_options: int | None = None):
         self.continuous, self.cooperative = bool(continuous), bool(cooperative)
+        self.n_options = None if n_options is None else int(n_options)
         fields = {
             "truth_fault": ((), _INT),
             "truth_onset_s": ((), _FLOAT),
+            "truth_onset_s_valid": ((), _BOOL),
             "truth_magnitude": ((), _FLOAT),
+            "truth_magnitude_valid": ((), _BOOL),
             "truth_in_collision": ((), _BOOL),
         }
         if self.continuous:
@@ -200,18 +224,20 @@ class InfoFlattener:
             for sensor in SENSORS:
                 fields[f"cooperative_{sensor}_status"] = ((), _INT)
                 fields[f"cooperative_{sensor}_kind"] = ((), _INT)
-                fields[f"cooperative_{sensor}_magnitude"] = ((), _FLOAT)
-                fields[f"cooperative_{sensor}_magnitude_max"] = ((), _FLOAT)
+                for key in (f"cooperative_{sensor}_magnitude", f"cooperative_{sensor}_magnitude_max"):
+                    fields[key] = ((), _FLOAT)
+                    fields[f"{key}_valid"] = ((), _BOOL)
+        if self.n_options is not None:
+            fields["action_mask"] = ((self.n_options,), _MASK)
+            fields["options_steps"] = ((), _INT)
         self.fields: dict[str, tuple[tuple[int, ...], np.dtype]] = fields
 
     def __call__(self, info: dict) -> dict[str, np.ndarray]:
         truth = info["truth"]
-        out = {
-            "truth_fault": np.array(FAULT_CODES[truth["fault"]], _INT),
-            "truth_onset_s": np.array(_number(truth["onset_s"]), _FLOAT),
-            "truth_magnitude": np.array(_number(truth["magnitude"]), _FLOAT),
-            "truth_in_collision": np.array(truth["in_collision"], _BOOL),
-        }
+        out = {"truth_fault": np.array(FAULT_CODES[truth["fault"]], _INT)}
+        _put_number(out, "truth_onset_s", truth["onset_s"])
+        _put_number(out, "truth_magnitude", truth["magnitude"])
+        out["truth_in_collision"] = np.array(truth["in_collision"], _BOOL)
         if self.continuous:
             rep = info["fdi"]["continuous"]
             out["continuous_probabilities"] = np.array(rep["probabilities"], _FLOAT)
@@ -228,22 +254,61 @@ class InfoFlattener:
                 r = rep[sensor]
                 out[f"cooperative_{sensor}_status"] = np.array(STATUS_CODES[r["status"]], _INT)
                 out[f"cooperative_{sensor}_kind"] = np.array(KIND_CODES[r["kind"]], _INT)
-                out[f"cooperative_{sensor}_magnitude"] = np.array(_number(r["magnitude"]), _FLOAT)
-                out[f"cooperative_{sensor}_magnitude_max"] = np.array(_number(r["magnitude_max"]), _FLOAT)
+                _put_number(out, f"cooperative_{sensor}_magnitude", r["magnitude"])
+                _put_number(out, f"cooperative_{sensor}_magnitude_max", r["magnitude_max"])
+        if self.n_options is not None:
+            mask = np.array(info["action_mask"], _MASK)
+            if mask.shape != (self.n_options,):
+                raise ValueError(f"FlatInfo: info['action_mask'] has shape {mask.shape}, expected ({self.n_options},)")
+            out["action_mask"] = mask
+            out["options_steps"] = np.array(info["options"]["steps"] if "options" in info else 0, _INT)
         return out
 
 
-def _flattener_for(env) -> InfoFlattener:
-    _sim_of(env)  # a coopfdi env (TypeError otherwise)
+def _chain(env):
+    """The envs of ``env``'s wrapper stack, outermost first (through each wrapper's ``env``)."""
     e = env
-    while e is not None:  # refuse a second FlatInfo: the infos inside are flat already
-        if isinstance(e, (ParallelFlatInfo, GymFlatInfo)):
-            raise ValueError("FlatInfo: this env is already wrapped in FlatInfo; wrap it once, outermost")
+    while e is not None:
+        yield e
         inner = e.__dict__.get("env") if hasattr(e, "__dict__") else None
         e = None if inner is e else inner
+
+
+def _option_layer_of(env):
+    """The option layer (``TeamOptions``, ``GymTeamOptions``) in ``env``'s stack, or None.
+
+    The option layer is not a wrapper (it drives the task env it holds, with other actions and
+    observations), so the stack walk stops at it; it names the task env it runs on, with the FDI
+    layers and the sim, as ``fdi_env`` (duck-typed: the wrappers cannot import the task package).
+    """
+    return next((e for e in _chain(env) if getattr(type(e), "fdi_env", None) is not None), None)
+
+
+def _fdi_stack(env):
+    """The coopfdi stack that holds ``env``'s FDI layers and sim: itself, or the option layer's task env."""
+    options = _option_layer_of(env)
+    return env if options is None else options.fdi_env
+
+
+def _n_options(options) -> int:
+    space = options.action_space(options.possible_agents[0]) if hasattr(options, "possible_agents") else None
+    if space is None:
+        space = options.action_space
+    return int(space.n) if isinstance(space, gymnasium.spaces.Discrete) else int(space.nvec.reshape(-1)[0])
+
+
+def _flattener_for(env) -> InfoFlattener:
+    options = _option_layer_of(env)
+    stack = env if options is None else options.fdi_env
+    _sim_of(stack)  # a coopfdi env (TypeError otherwise)
+    # refuse a second FlatInfo: the infos inside are flat already
+    for e in (*_chain(env), *(_chain(stack) if options is not None else ())):
+        if isinstance(e, (ParallelFlatInfo, GymFlatInfo)):
+            raise ValueError("FlatInfo: this env is already wrapped in FlatInfo; wrap it once, outermost")
     return InfoFlattener(
-        continuous=find_layer(env, ContinuousLayer) is not None,
-        cooperative=find_layer(env, CooperativeLayer) is not None,
+        continuous=find_layer(stack, ContinuousLayer) is not None,
+        cooperative=find_layer(stack, CooperativeLayer) is not None,
+        n_options=None if options is None else _n_options(options),
     )
 
 
@@ -276,7 +341,7 @@ class GymFlatInfo(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         flatten = _flattener_for(env)
         gymnasium.Wrapper.__init__(self, env)
         self.flatten = flatten
-        self._agents = _sim_of(env).agents
+        self._agents = _sim_of(_fdi_stack(env)).agents
 
     def _flat(self, info: dict) -> dict:
         rows = [self.flatten(info[a]) for a in self._agents]

@@ -1,6 +1,5 @@
 """FlatInfo: the infos as fixed-shape numeric arrays; the code tables; PettingZoo, Gymnasium and TorchRL."""
 
-import math
 import re
 import warnings
 
@@ -31,6 +30,7 @@ from coopfdi_env.wrappers import (
 from coopfdi_env.wrappers import flat_info as flat_info_module
 
 TRUTH = {"truth_fault", "truth_onset_s", "truth_magnitude", "truth_in_collision"}
+TRUTH |= {"truth_onset_s_valid", "truth_magnitude_valid"}
 CONTINUOUS = {
     "continuous_probabilities",
     "continuous_detected",
@@ -42,8 +42,15 @@ CONTINUOUS = {
     "continuous_withdrawn_reason",
 }
 COOPERATIVE = {
-    f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("status", "kind", "magnitude", "magnitude_max")
+    f"cooperative_{s}_{k}"
+    for s in ("sonar", "compass")
+    for k in ("status", "kind", "magnitude", "magnitude_max", "magnitude_valid", "magnitude_max_valid")
 }
+OPTIONS = {"action_mask", "options_steps"}
+# the numbers that can be missing: 0.0 then, beside <key>_valid False
+OPTIONAL = ["truth_onset_s", "truth_magnitude"] + [
+    f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("magnitude", "magnitude_max")
+]
 
 STACKS = {
     "core": (lambda: coopfdi_env.parallel_env(max_cycles=60), TRUTH),
@@ -82,13 +89,15 @@ GYM_STACKS = {
         1,
     ),
 }
-SHAPES = {"continuous_probabilities": (8,)}
+SHAPES = {"continuous_probabilities": (8,), "action_mask": (7,)}
 DTYPES = {"truth_onset_s": np.float64, "truth_magnitude": np.float64, "continuous_probabilities": np.float64}
 DTYPES |= {k: np.float64 for k in COOPERATIVE if k.endswith(("magnitude", "magnitude_max"))}
 DTYPES |= {
     k: np.bool_
     for k in ("truth_in_collision", "continuous_detected", "continuous_virtual_bumper", "continuous_rate_dropped")
 }
+DTYPES |= {f"{k}_valid": np.bool_ for k in OPTIONAL}
+DTYPES |= {"action_mask": np.int8}
 SCENARIO_FAULTS = [
     {"agent": "robot_0", "fault": "left_wheel_stuck", "onset_s": 0.3},
     {"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.0, "magnitude": 0.3},
@@ -107,8 +116,17 @@ def _decode(table, code):
     return list(table)[int(code)]
 
 
-def _optional(value):
-    return None if math.isnan(float(value)) else float(value)
+def _optional(row, key):
+    """The nested value ``row[key]`` stands for: None where ``<key>_valid`` is False (and the value 0.0)."""
+    if bool(row[f"{key}_valid"]):
+        return float(row[key])
+    assert float(row[key]) == 0.0, key
+    return None
+
+
+def _no_nan(info):
+    for key, value in info.items():
+        assert np.isfinite(value).all(), key
 
 
 # ------------------------------------------------------------------------------------------
@@ -171,6 +189,7 @@ def test_same_keys_shapes_dtypes_every_step_fresh_arrays(name):
             for key, value in info.items():
                 assert type(value) is np.ndarray, key
                 assert value.shape == SHAPES.get(key, ()) and value.dtype == _dtype(key), key
+                assert np.isfinite(value).all(), key  # no NaN, no inf
                 assert id(value) not in seen  # a fresh array every call, for every agent
                 seen.add(id(value))
                 kept.append(value)
@@ -204,8 +223,8 @@ def test_flat_values_are_the_nested_infos(probe):
             raw, row = outs[0][-1][agent], outs[1][-1][agent]
             truth, cont, coop = raw["truth"], raw["fdi"]["continuous"], raw["fdi"]["cooperative"]
             assert _decode(FAULT_CODES, row["truth_fault"]) == truth["fault"]
-            assert _optional(row["truth_onset_s"]) == truth["onset_s"]
-            assert _optional(row["truth_magnitude"]) == truth["magnitude"]
+            assert _optional(row, "truth_onset_s") == truth["onset_s"]
+            assert _optional(row, "truth_magnitude") == truth["magnitude"]
             assert bool(row["truth_in_collision"]) is truth["in_collision"]
             assert row["continuous_probabilities"].tolist() == cont["probabilities"]
             assert bool(row["continuous_detected"]) is cont["detected"]
@@ -219,8 +238,9 @@ def test_flat_values_are_the_nested_infos(probe):
                 rep = coop[sensor]
                 assert _decode(STATUS_CODES, row[f"cooperative_{sensor}_status"]) == rep["status"]
                 assert _decode(KIND_CODES, row[f"cooperative_{sensor}_kind"]) == rep["kind"]
-                assert _optional(row[f"cooperative_{sensor}_magnitude"]) == rep["magnitude"]
-                assert _optional(row[f"cooperative_{sensor}_magnitude_max"]) == rep["magnitude_max"]
+                assert _optional(row, f"cooperative_{sensor}_magnitude") == rep["magnitude"]
+                assert _optional(row, f"cooperative_{sensor}_magnitude_max") == rep["magnitude_max"]
+            _no_nan(row)
             for key, value in row.items():
                 seen[key].add(None if value.ndim else float(value))
         # robot_0 drives (its stuck wheel shows) while it is not in the pair meeting
@@ -238,8 +258,9 @@ def test_flat_values_are_the_nested_infos(probe):
         assert PROBE_CODES["running"] in seen["continuous_probe"]
     assert STATUS_CODES["faulty"] in seen["cooperative_sonar_status"]
     assert KIND_CODES["offset"] in seen["cooperative_sonar_kind"]
-    assert any(math.isfinite(m) for m in seen["cooperative_sonar_magnitude"])
-    assert any(math.isnan(m) for m in seen["cooperative_compass_magnitude"])
+    assert 1.0 in seen["cooperative_sonar_magnitude_valid"]
+    assert 0.0 in seen["cooperative_compass_magnitude_valid"]
+    assert 0.0 in seen["truth_onset_s_valid"] and 1.0 in seen["truth_onset_s_valid"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -269,10 +290,10 @@ def test_gym_keys_have_a_robot_axis(name):
         assert set(info) == keys
         for key, value in info.items():
             assert type(value) is np.ndarray and value.shape == (n, *SHAPES.get(key, ())), key
-            assert value.dtype == _dtype(key), key
+            assert value.dtype == _dtype(key) and np.isfinite(value).all(), key
         for i in range(n):  # row i is robot i's entry, exactly the parallel flattener's
             row = env.flatten(raw[f"robot_{i}"])
-            assert all(np.array_equal(info[k][i], row[k], equal_nan=True) for k in keys)
+            assert all(np.array_equal(info[k][i], row[k]) for k in keys)
         action = env.action_space.sample()
         *_, truncated, info = env.step(action)
         *_, raw_truncated, raw = nested.step(action)
@@ -358,8 +379,10 @@ def test_torchrl_info_values_in_a_known_fault_scenario(name):
     td0 = env.reset(seed=4, options={"faults": faults})
     info0 = td0["robot", "info"]
     assert info0["truth_fault"].tolist() == [0.0, FAULT_CODES["right_wheel_stuck"], FAULT_CODES["compass_offset"]]
-    assert math.isnan(info0["truth_onset_s"][0]) and info0["truth_onset_s"][1:].tolist() == [1.0, 0.5]
-    assert math.isnan(info0["truth_magnitude"][1]) and info0["truth_magnitude"][2] == 20.0
+    assert info0["truth_onset_s"].tolist() == [0.0, 1.0, 0.5]
+    assert info0["truth_onset_s_valid"].tolist() == [False, True, True]
+    assert info0["truth_magnitude"].tolist() == [0.0, 0.0, 20.0]
+    assert info0["truth_magnitude_valid"].tolist() == [False, False, True]
     torch.manual_seed(0)
     td = env.rollout(50, auto_reset=False, tensordict=td0)
     assert td.batch_size == (50,)
@@ -372,7 +395,7 @@ def test_torchrl_info_values_in_a_known_fault_scenario(name):
         *_, infos = replay.step(actions)
         for key, column in td["next", "robot", "info"].items():
             expected = np.stack([infos[a][key] for a in agents]).astype(np.float32)
-            assert np.array_equal(column[t].numpy(), expected, equal_nan=True), (t, key)
+            assert np.array_equal(column[t].numpy(), expected), (t, key)
     # the episode did what the faults say: robot_1's wheel is stuck from 1 s on, and layer 1 saw it
     truth = td["next", "robot", "info", "truth_fault"]
     assert (truth[:, 1] == FAULT_CODES["right_wheel_stuck"]).all() and (truth[:, 0] == 0).all()
