@@ -15,6 +15,7 @@ from coopfdi_env.fdi import KINDS, PROBE_STATES, STATUSES
 from coopfdi_env.fdi.models import HYPOTHESES
 from coopfdi_env.sim.faults import FAULTS, FaultDistribution
 from coopfdi_env.sim.world import meeting_poses
+from coopfdi_env.task.faults import TaskFaults
 from coopfdi_env.wrappers import (
     FAULT_CODES,
     KIND_CODES,
@@ -318,6 +319,120 @@ def test_gym_checkers():
     sb3_checker.check_env(env, warn=True)
 
 
+def test_gym_checkers_on_missing_values():
+    """No NaN: check_env's step-determinism check (np.allclose on the infos) passes with healthy robots,
+    whose onset, magnitude and layer-2 magnitudes are all missing."""
+    healthy = FaultDistribution(p_healthy=1.0, p_actuator=0.0, p_sensor=0.0)
+    base = gym.make("coopfdi_env/CoopRobots-v0", faults=healthy).unwrapped
+    env = FlatInfo(ContinuousFDI(CooperativeFDI(base), probe="policy", observe=True))
+    _, info = env.reset(seed=0)
+    assert not info["truth_onset_s_valid"].any() and not info["cooperative_sonar_magnitude_valid"].any()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env, skip_render_check=True)
+
+
+# ------------------------------------------------------------------------------------------
+# The option layer
+# ------------------------------------------------------------------------------------------
+
+OPTION_FAULTS = [
+    {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0},
+    {"agent": "robot_2", "fault": "sonar_offset", "onset_s": 0.0, "magnitude": 0.3},
+]
+
+
+def _masked_choice(rng, mask):
+    return int(rng.choice(np.flatnonzero(mask)))
+
+
+def _check_against_nested(row, raw):
+    """One robot's flat info against the nested one it comes from (the option layer's infos)."""
+    truth, coop = raw["truth"], raw["fdi"]["cooperative"]
+    assert _decode(FAULT_CODES, row["truth_fault"]) == truth["fault"]
+    for key, value in (("truth_onset_s", truth["onset_s"]), ("truth_magnitude", truth["magnitude"])):
+        assert bool(row[f"{key}_valid"]) is (value is not None) and _optional(row, key) == value, key
+    for sensor in ("sonar", "compass"):
+        for k in ("magnitude", "magnitude_max"):
+            key, value = f"cooperative_{sensor}_{k}", coop[sensor][k]
+            assert bool(row[f"{key}_valid"]) is (value is not None) and _optional(row, key) == value, key
+    assert row["continuous_probabilities"].tolist() == raw["fdi"]["continuous"]["probabilities"]
+    assert np.array_equal(row["action_mask"], raw["action_mask"]) and row["action_mask"].dtype == np.int8
+    assert int(row["options_steps"]) == (raw["options"]["steps"] if "options" in raw else 0)
+
+
+def test_option_layer_parallel():
+    make = lambda: coopfdi_env.make_options_parallel_env(max_cycles=60)  # noqa: E731
+    env, nested = FlatInfo(make()), make()
+    assert isinstance(env, ParallelFlatInfo)
+    keys = TRUTH | CONTINUOUS | COOPERATIVE | OPTIONS
+    assert set(env.flatten.fields) == keys and env.flatten.n_options == 7
+    rng = np.random.default_rng(5)
+    seen = {key: set() for key in keys}
+    for episode in range(2):
+        options = {"faults": OPTION_FAULTS} if episode == 0 else None
+        (_, infos), (_, raw) = (
+            env.reset(seed=5 + episode, options=options),
+            nested.reset(seed=5 + episode, options=options),
+        )
+        for step in range(7):  # 6 decisions of 10 control steps each: through the truncation
+            masks = env.unwrapped.action_masks()
+            assert set(infos) == set(env.possible_agents)
+            for agent, info in infos.items():
+                assert set(info) == keys
+                for key, value in info.items():
+                    assert type(value) is np.ndarray and value.shape == SHAPES.get(key, ()), key
+                    assert value.dtype == _dtype(key) and np.isfinite(value).all(), key
+                    seen[key].add(None if value.ndim else float(value))
+                assert np.array_equal(info["action_mask"], masks[agent])
+                _check_against_nested(info, raw[agent])
+            if not env.agents:
+                assert step == 6
+                break
+            actions = {a: _masked_choice(rng, masks[a]) for a in env.agents}
+            *_, infos = env.step(actions)
+            *_, raw = nested.step(actions)
+    # missing and present values both came by; the steps of a decision, and none after a reset
+    for key in ("truth_onset_s_valid", "truth_magnitude_valid"):
+        assert seen[key] == {0.0, 1.0}, key
+    assert 0.0 in seen["cooperative_compass_magnitude_valid"]
+    assert seen["options_steps"] == {0.0, 10.0}
+
+
+def test_option_layer_gym():
+    env = FlatInfo(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=60))
+    assert isinstance(env, GymFlatInfo)
+    keys = TRUTH | CONTINUOUS | COOPERATIVE | OPTIONS
+    _, info = env.reset(seed=6, options={"faults": OPTION_FAULTS})
+    rng = np.random.default_rng(6)
+    for step in range(6):
+        assert set(info) == keys
+        for key, value in info.items():
+            assert type(value) is np.ndarray and value.shape == (3, *SHAPES.get(key, ())), key
+            assert value.dtype == _dtype(key) and np.isfinite(value).all(), key
+        masks = env.unwrapped.action_masks()  # sb3-contrib's flat layout
+        assert np.array_equal(info["action_mask"], masks.reshape(3, 7))
+        assert info["truth_onset_s_valid"].tolist() == [False, True, True]
+        assert info["truth_onset_s"].tolist() == [0.0, 1.0, 0.0]
+        action = np.array([_masked_choice(rng, m) for m in masks.reshape(3, 7)])
+        *_, truncated, info = env.step(action)
+        assert truncated == (step == 5)
+        assert info["options_steps"].tolist() == [10, 10, 10]
+
+
+def test_option_layer_checkers():
+    parallel_api_test(FlatInfo(coopfdi_env.make_options_parallel_env(max_cycles=100)), num_cycles=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "the environment is wrapped": it is the point
+        check_env(FlatInfo(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=100)), skip_render_check=True)
+        # healthy robots: every number that can be missing is (0.0, <key>_valid False), and no NaN
+        # breaks the step-determinism check
+        env = FlatInfo(coopfdi_env.task.options.make_options_gym_env(max_cycles=100, faults=TaskFaults(1.0, 0.0, 0.0)))
+        check_env(env, skip_render_check=True)
+    _, info = env.reset(seed=0)
+    assert not any(info[f"{key}_valid"].any() for key in OPTIONAL)
+
+
 def test_bad_input():
     with pytest.raises(TypeError, match="coopfdi env"):
         FlatInfo(gym.make("CartPole-v1"))
@@ -328,6 +443,8 @@ def test_bad_input():
         FlatInfo(FlatInfo(gym.make("coopfdi_env/SingleRobot-v0")))
     env.reset(seed=0)  # still usable
     env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    with pytest.raises(ValueError, match="already wrapped in FlatInfo"):  # FlatInfo under the option layer
+        FlatInfo(coopfdi_env.task.options.TeamOptions(FlatInfo(coopfdi_env.make_task_parallel_env())))
 
 
 # ------------------------------------------------------------------------------------------
