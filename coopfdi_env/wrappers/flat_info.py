@@ -133,7 +133,11 @@ Use with TorchRL
 
 The robots form one group, ``"robot"`` (TorchRL's default grouping by name; they share their
 spaces). TorchRL stores every info entry as float32 (its info specs have the default dtype): the
-codes and flags stay exact, the probabilities are rounded to float32.
+codes and flags stay exact, the probabilities are rounded to float32. On the option layer
+(``PettingZooWrapper(env=FlatInfo(make_options_parallel_env()))``, ``Discrete(7)`` per robot,
+TorchRL's default categorical actions) TorchRL takes ``action_mask`` out of the infos into
+``td["robot", "action_mask"]`` (bool, all True for a robot that is done) and masks its action
+spec with it, so that its random actions keep to the masks.
 
 Arguments
 =========

@@ -517,3 +517,39 @@ def test_torchrl_info_values_in_a_known_fault_scenario(name):
     truth = td["next", "robot", "info", "truth_fault"]
     assert (truth[:, 1] == FAULT_CODES["right_wheel_stuck"]).all() and (truth[:, 0] == 0).all()
     assert td["next", "robot", "info", "continuous_detected"][:, 1].any()
+
+
+def test_torchrl_option_layer():
+    """Discrete(7) per robot: TorchRL's categorical actions (its default); it lifts info["action_mask"] out of
+    the infos into ("robot", "action_mask") (bool), the masks FlatInfo gives."""
+    from torchrl.envs.utils import check_env_specs
+
+    env = _torchrl_env(coopfdi_env.make_options_parallel_env(max_cycles=100))
+    assert env.group_map == {"robot": ["robot_0", "robot_1", "robot_2"]}
+    assert env.full_action_spec["robot", "action"].space.n == 7
+    check_env_specs(env, seed=0)
+    td0 = env.reset(seed=3, options={"faults": OPTION_FAULTS})
+    td = env.rollout(10, auto_reset=False, tensordict=td0)
+    assert td.batch_size == (10,)
+    assert set(td["next", "robot", "info"].keys()) == TRUTH | CONTINUOUS | COOPERATIVE | {"options_steps"}
+    assert td["next", "robot", "action_mask"].shape == (10, 3, 7)
+
+    replay = FlatInfo(coopfdi_env.make_options_parallel_env(max_cycles=100))
+    _, infos = replay.reset(seed=3, options={"faults": OPTION_FAULTS})
+    agents = replay.possible_agents
+    assert td0["robot", "action_mask"].numpy().tolist() == [
+        infos[a]["action_mask"].astype(bool).tolist() for a in agents
+    ]
+    for t in range(10):
+        *_, infos = replay.step({a: int(td["robot", "action"][t, i]) for i, a in enumerate(agents)})
+        masks = np.stack([infos[a]["action_mask"] for a in agents]).astype(bool)
+        if not replay.agents:  # the episode's end: TorchRL sets every done agent's mask to all True
+            assert t == 9 and td["next", "robot", "action_mask"][t].all()
+        else:
+            assert np.array_equal(td["next", "robot", "action_mask"][t].numpy(), masks), t
+        # TorchRL's random actions keep to the masks (it updates its action spec's mask from them)
+        chosen = td["robot", "action"][t].numpy()
+        assert td["robot", "action_mask"][t].numpy()[np.arange(3), chosen].all(), t
+        for key, column in td["next", "robot", "info"].items():
+            expected = np.stack([infos[a][key] for a in agents]).astype(np.float32)
+            assert np.array_equal(column[t].numpy(), expected), (t, key)
