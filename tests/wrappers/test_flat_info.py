@@ -302,11 +302,8 @@ def test_gym_keys_have_a_robot_axis(name):
 
 
 def test_gym_checkers():
-    # Gymnasium's check_env compares the infos of two identical steps with np.allclose, for which
-    # NaN != NaN (gymnasium.utils.env_checker.data_equivalence): a stack with a missing value (no
-    # fault, no layer-2 magnitude) cannot pass it, however deterministic. So the checker runs on a
-    # stack where every robot has a slip from the start (onset and magnitude known); the NaN cases
-    # are pinned by the exact comparisons above and in test_copy.py.
+    # A stack where every robot has a slip from the start (onset and magnitude known); the missing
+    # values (no NaN since v1) are checked in test_gym_checkers_on_missing_values below.
     slips = FaultDistribution(
         p_healthy=0.0, p_actuator=1.0, p_sensor=0.0, onset_range_s=(0.0, 0.0), actuator_faults=("right_wheel_slip",)
     )
