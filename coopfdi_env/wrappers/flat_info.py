@@ -16,8 +16,8 @@ Observations, actions, rewards, terminations and truncations pass through unchan
 
 Info
 ====
-``info[agent]`` (PettingZoo) holds these keys; rows 5-9b only when ``ContinuousFDI`` is in the
-stack, rows 10-17 only when ``CooperativeFDI`` is, rows 18-19 only on the option layer
+``info[agent]`` (PettingZoo) holds these keys; rows 1-4 (the ground truth) only with
+``FlatInfo(env, truth=True)``, rows 5-9b only when ``ContinuousFDI`` is in the stack, rows 10-17 only when ``CooperativeFDI`` is, rows 18-19 only on the option layer
 (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``, which runs the task env with both layers).
 Each ``<key>_valid`` (rows 2v, 3v, 12v, 13v, 16v, 17v; bool, shape ()) is True where ``<key>`` has
 a value and False where the nested info has ``None``; ``<key>`` is then 0.0:
@@ -62,6 +62,12 @@ On ``coopfdi_env/TeamOptions-v1``, ``info["action_mask"]`` is (n_robots, n_optio
 robot i's mask, ``env.action_masks()`` (sb3-contrib's flat layout) reshaped. With no NaN, Gymnasium's
 ``check_env`` (which compares the infos of two identical steps with ``np.allclose``) passes on
 every stack, a healthy robot's or a missing layer-2 magnitude included.
+
+**Ground truth is left out by default.** TorchRL and BenchMARL put every info entry into the
+observation spec (under ``("robot", "info")``), one transform away from a policy's input; a
+detector or a policy must not read the faults. Evaluation code reads them where they are: the
+un-flattened stack's ``info[agent]["truth"]``, the task's ``env.records``, or ``FlatInfo(env,
+truth=True)``, which adds rows 1-4 (for a logger that is not a policy's input).
 
 Anything else in the infos is dropped:
 
@@ -129,7 +135,7 @@ Use with TorchRL
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     env = PettingZooWrapper(env=FlatInfo(CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env()))))
     td = env.rollout(50)
-    td["next", "robot", "info", "truth_fault"]  # (50, 3)
+    td["next", "robot", "info", "continuous_isolated"]  # (50, 3); no truth_* key by default
 
 The robots form one group, ``"robot"`` (TorchRL's default grouping by name; they share their
 spaces). TorchRL stores every info entry as float32 (its info specs have the default dtype): the
@@ -143,13 +149,15 @@ Arguments
 =========
 | argument | meaning |
 |---|---|
+| ``truth`` | keep the ground truth (rows 1-4) in the flat infos; default False (see above) |
 | ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, the option layer (``make_options_parallel_env()``, ``coopfdi_env/TeamOptions-v1``), or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos). On the option layer, the FDI layers and the sim are those of the task env it runs on (its ``fdi_env``) |
 
 Version history
 ===============
 * v0: initial release.
 * v1: validity masks instead of NaN (``<key>_valid`` beside each number that can be missing,
-  which is 0.0 then); the option layer (rows 18-19, ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1``).
+  which is 0.0 then); the option layer (rows 18-19, ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1``);
+  the ground truth (rows 1-4) only with ``truth=True``.
 """
 
 from __future__ import annotations
@@ -199,20 +207,24 @@ class InfoFlattener:
 
     ``fields`` maps each key to its (shape, dtype), in output order. ``n_options`` (the option
     layer's): the width of ``action_mask``; None: no option layer, no ``action_mask`` nor
-    ``options_steps``.
+    ``options_steps``. ``truth``: the ground-truth keys (rows 1-4) too.
     """
 
-    def __init__(self, continuous: bool, cooperative: bool, n_options: int | None = None):
-        self.continuous, self.cooperative = bool(continuous), bool(cooperative)
+    def __init__(self, continuous: bool, cooperative: bool, n_options: int | None = None, truth: bool = False):
+        if not isinstance(truth, bool):
+            raise TypeError(f"truth: expected a bool, got {truth!r}")
+        self.continuous, self.cooperative, self.truth = bool(continuous), bool(cooperative), truth
         self.n_options = None if n_options is None else int(n_options)
-        fields = {
-            "truth_fault": ((), _INT),
-            "truth_onset_s": ((), _FLOAT),
-            "truth_onset_s_valid": ((), _BOOL),
-            "truth_magnitude": ((), _FLOAT),
-            "truth_magnitude_valid": ((), _BOOL),
-            "truth_in_collision": ((), _BOOL),
-        }
+        fields = {}
+        if truth:
+            fields.update(
+                truth_fault=((), _INT),
+                truth_onset_s=((), _FLOAT),
+                truth_onset_s_valid=((), _BOOL),
+                truth_magnitude=((), _FLOAT),
+                truth_magnitude_valid=((), _BOOL),
+                truth_in_collision=((), _BOOL),
+            )
         if self.continuous:
             fields.update(
                 continuous_probabilities=((N_HYPOTHESES,), _FLOAT),
@@ -237,11 +249,13 @@ class InfoFlattener:
         self.fields: dict[str, tuple[tuple[int, ...], np.dtype]] = fields
 
     def __call__(self, info: dict) -> dict[str, np.ndarray]:
-        truth = info["truth"]
-        out = {"truth_fault": np.array(FAULT_CODES[truth["fault"]], _INT)}
-        _put_number(out, "truth_onset_s", truth["onset_s"])
-        _put_number(out, "truth_magnitude", truth["magnitude"])
-        out["truth_in_collision"] = np.array(truth["in_collision"], _BOOL)
+        out: dict[str, np.ndarray] = {}
+        if self.truth:
+            truth = info["truth"]
+            out["truth_fault"] = np.array(FAULT_CODES[truth["fault"]], _INT)
+            _put_number(out, "truth_onset_s", truth["onset_s"])
+            _put_number(out, "truth_magnitude", truth["magnitude"])
+            out["truth_in_collision"] = np.array(truth["in_collision"], _BOOL)
         if self.continuous:
             rep = info["fdi"]["continuous"]
             out["continuous_probabilities"] = np.array(rep["probabilities"], _FLOAT)
@@ -301,7 +315,7 @@ def _n_options(options) -> int:
     return int(space.n) if isinstance(space, gymnasium.spaces.Discrete) else int(space.nvec.reshape(-1)[0])
 
 
-def _flattener_for(env) -> InfoFlattener:
+def _flattener_for(env, truth: bool) -> InfoFlattener:
     options = _option_layer_of(env)
     stack = env if options is None else options.fdi_env
     _sim_of(stack)  # a coopfdi env (TypeError otherwise)
@@ -313,14 +327,15 @@ def _flattener_for(env) -> InfoFlattener:
         continuous=find_layer(stack, ContinuousLayer) is not None,
         cooperative=find_layer(stack, CooperativeLayer) is not None,
         n_options=None if options is None else _n_options(options),
+        truth=truth,
     )
 
 
 class ParallelFlatInfo(BaseParallelWrapper):
     """FlatInfo on a PettingZoo parallel coopfdi env (a ``BaseParallelWrapper``); see the module docstring."""
 
-    def __init__(self, env):
-        flatten = _flattener_for(env)
+    def __init__(self, env, truth: bool = False):
+        flatten = _flattener_for(env, truth)
         super().__init__(env)
         self.flatten = flatten
         self.metadata = env.metadata
@@ -340,9 +355,9 @@ class ParallelFlatInfo(BaseParallelWrapper):
 class GymFlatInfo(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     """FlatInfo on a coopfdi gym env (a ``gymnasium.Wrapper``): keys with a leading robot axis; see the module docstring."""
 
-    def __init__(self, env: gymnasium.Env):
-        gymnasium.utils.RecordConstructorArgs.__init__(self)
-        flatten = _flattener_for(env)
+    def __init__(self, env: gymnasium.Env, truth: bool = False):
+        gymnasium.utils.RecordConstructorArgs.__init__(self, truth=truth)
+        flatten = _flattener_for(env, truth)
         gymnasium.Wrapper.__init__(self, env)
         self.flatten = flatten
         self._agents = _sim_of(_fdi_stack(env)).agents
@@ -360,11 +375,12 @@ class GymFlatInfo(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, self._flat(info)
 
 
-def FlatInfo(env):
-    """Wrap ``env`` so that its infos are flat numeric arrays (see the module docstring for the manual).
+def FlatInfo(env, truth: bool = False):
+    """Wrap ``env`` so that its infos are flat numeric arrays (see the module docstring for the manual);
+    ``truth=True`` keeps the ground truth in them too (rows 1-4; left out by default).
 
     Returns a :class:`ParallelFlatInfo` for a PettingZoo parallel env and a :class:`GymFlatInfo`
     for a gym env, as ``ContinuousFDI`` and ``CooperativeFDI`` do.
     """
     cls = ParallelFlatInfo if hasattr(env, "possible_agents") else GymFlatInfo
-    return cls(env)
+    return cls(env, truth=truth)

@@ -1,5 +1,6 @@
 """FlatInfo: the infos as fixed-shape numeric arrays; the code tables; PettingZoo, Gymnasium and TorchRL."""
 
+import functools
 import re
 import warnings
 
@@ -29,6 +30,8 @@ from coopfdi_env.wrappers import (
     ParallelFlatInfo,
 )
 from coopfdi_env.wrappers import flat_info as flat_info_module
+
+FlatTruth = functools.partial(FlatInfo, truth=True)  # the full schema, the ground truth included
 
 TRUTH = {"truth_fault", "truth_onset_s", "truth_magnitude", "truth_in_collision"}
 TRUTH |= {"truth_onset_s_valid", "truth_magnitude_valid"}
@@ -177,7 +180,7 @@ def test_exports():
 @pytest.mark.parametrize("name", list(STACKS))
 def test_same_keys_shapes_dtypes_every_step_fresh_arrays(name):
     make, keys = STACKS[name]
-    env = FlatInfo(make())
+    env = FlatTruth(make())
     assert isinstance(env, ParallelFlatInfo)
     assert set(env.flatten.fields) == keys
     _, infos = env.reset(seed=2)
@@ -209,7 +212,7 @@ def test_flat_values_are_the_nested_infos(probe):
         core = coopfdi_env.parallel_env(noise="paper_layer2", max_cycles=200)
         return ContinuousFDI(CooperativeFDI(core), probe=probe)
 
-    nested, flat = make(), FlatInfo(make())
+    nested, flat = make(), FlatTruth(make())
     seen = {key: set() for key in TRUTH | CONTINUOUS | COOPERATIVE}
     outs = [e.reset(seed=1, options={"faults": SCENARIO_FAULTS}) for e in (nested, flat)]
     rng = np.random.default_rng(1)
@@ -271,18 +274,18 @@ def test_flat_values_are_the_nested_infos(probe):
 
 @pytest.mark.parametrize("name", ["cont_of_coop", "task"])
 def test_parallel_api(name):
-    parallel_api_test(FlatInfo(STACKS[name][0]()), num_cycles=100)
+    parallel_api_test(FlatTruth(STACKS[name][0]()), num_cycles=100)
 
 
 @pytest.mark.parametrize("name", ["core", "coop_of_cont", "task"])
 def test_aec_api(name):
-    api_test(parallel_to_aec(FlatInfo(STACKS[name][0]())), num_cycles=100)
+    api_test(parallel_to_aec(FlatTruth(STACKS[name][0]())), num_cycles=100)
 
 
 @pytest.mark.parametrize("name", list(GYM_STACKS))
 def test_gym_keys_have_a_robot_axis(name):
     make, keys, n = GYM_STACKS[name]
-    env = FlatInfo(make())
+    env = FlatTruth(make())
     assert isinstance(env, GymFlatInfo)
     _, info = env.reset(seed=3)
     nested = make()
@@ -308,7 +311,7 @@ def test_gym_checkers():
         p_healthy=0.0, p_actuator=1.0, p_sensor=0.0, onset_range_s=(0.0, 0.0), actuator_faults=("right_wheel_slip",)
     )
     base = gym.make("coopfdi_env/CoopRobots-v0", faults=slips).unwrapped
-    env = FlatInfo(ContinuousFDI(base, probe="policy", observe=True))
+    env = FlatTruth(ContinuousFDI(base, probe="policy", observe=True))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "the environment is wrapped": it is the point
         check_env(env, skip_render_check=True)
@@ -321,7 +324,7 @@ def test_gym_checkers_on_missing_values():
     whose onset, magnitude and layer-2 magnitudes are all missing."""
     healthy = FaultDistribution(p_healthy=1.0, p_actuator=0.0, p_sensor=0.0)
     base = gym.make("coopfdi_env/CoopRobots-v0", faults=healthy).unwrapped
-    env = FlatInfo(ContinuousFDI(CooperativeFDI(base), probe="policy", observe=True))
+    env = FlatTruth(ContinuousFDI(CooperativeFDI(base), probe="policy", observe=True))
     _, info = env.reset(seed=0)
     assert not info["truth_onset_s_valid"].any() and not info["cooperative_sonar_magnitude_valid"].any()
     with warnings.catch_warnings():
@@ -360,7 +363,7 @@ def _check_against_nested(row, raw):
 
 def test_option_layer_parallel():
     make = lambda: coopfdi_env.make_options_parallel_env(max_cycles=60)  # noqa: E731
-    env, nested = FlatInfo(make()), make()
+    env, nested = FlatTruth(make()), make()
     assert isinstance(env, ParallelFlatInfo)
     keys = TRUTH | CONTINUOUS | COOPERATIVE | OPTIONS
     assert set(env.flatten.fields) == keys and env.flatten.n_options == 7
@@ -397,7 +400,7 @@ def test_option_layer_parallel():
 
 
 def test_option_layer_gym():
-    env = FlatInfo(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=60))
+    env = FlatTruth(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=60))
     assert isinstance(env, GymFlatInfo)
     keys = TRUTH | CONTINUOUS | COOPERATIVE | OPTIONS
     _, info = env.reset(seed=6, options={"faults": OPTION_FAULTS})
@@ -418,30 +421,50 @@ def test_option_layer_gym():
 
 
 def test_option_layer_checkers():
-    parallel_api_test(FlatInfo(coopfdi_env.make_options_parallel_env(max_cycles=100)), num_cycles=20)
+    parallel_api_test(FlatTruth(coopfdi_env.make_options_parallel_env(max_cycles=100)), num_cycles=20)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "the environment is wrapped": it is the point
-        check_env(FlatInfo(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=100)), skip_render_check=True)
+        check_env(FlatTruth(gym.make("coopfdi_env/TeamOptions-v1", max_cycles=100)), skip_render_check=True)
         # healthy robots: every number that can be missing is (0.0, <key>_valid False), and no NaN
         # breaks the step-determinism check
-        env = FlatInfo(coopfdi_env.task.options.make_options_gym_env(max_cycles=100, faults=TaskFaults(1.0, 0.0, 0.0)))
+        env = FlatTruth(coopfdi_env.task.options.make_options_gym_env(max_cycles=100, faults=TaskFaults(1.0, 0.0, 0.0)))
         check_env(env, skip_render_check=True)
     _, info = env.reset(seed=0)
     assert not any(info[f"{key}_valid"].any() for key in OPTIONAL)
 
 
+def test_no_ground_truth_by_default():
+    """Without ``truth=True`` no flat info holds a ``truth_*`` key: the parallel env, a gym stack and the
+    option layer; ``truth`` must be a bool."""
+    envs = [
+        FlatInfo(CooperativeFDI(ContinuousFDI(coopfdi_env.parallel_env(max_cycles=20)))),
+        FlatInfo(coopfdi_env.make_options_parallel_env(max_cycles=30)),
+    ]
+    for env in envs:
+        _, infos = env.reset(seed=3)
+        for _ in range(3):
+            assert all(not k.startswith("truth") for info in infos.values() for k in info)
+            _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    gym_env = FlatInfo(ContinuousFDI(gym.make("coopfdi_env/CoopRobots-v0")))
+    _, info = gym_env.reset(seed=3)
+    assert info and not [k for k in info if k.startswith("truth")]
+    assert set(FlatTruth(coopfdi_env.parallel_env()).reset(seed=3)[1]["robot_0"]) == TRUTH
+    with pytest.raises(TypeError, match="truth"):
+        FlatInfo(coopfdi_env.parallel_env(), truth="yes")
+
+
 def test_bad_input():
     with pytest.raises(TypeError, match="coopfdi env"):
-        FlatInfo(gym.make("CartPole-v1"))
-    env = FlatInfo(coopfdi_env.parallel_env())
+        FlatTruth(gym.make("CartPole-v1"))
+    env = FlatTruth(coopfdi_env.parallel_env())
     with pytest.raises(ValueError, match="already wrapped in FlatInfo"):
-        FlatInfo(env)
+        FlatTruth(env)
     with pytest.raises(ValueError, match="already wrapped in FlatInfo"):
-        FlatInfo(FlatInfo(gym.make("coopfdi_env/SingleRobot-v0")))
+        FlatTruth(FlatTruth(gym.make("coopfdi_env/SingleRobot-v0")))
     env.reset(seed=0)  # still usable
     env.step({a: np.zeros(2, np.float32) for a in env.agents})
     with pytest.raises(ValueError, match="already wrapped in FlatInfo"):  # FlatInfo under the option layer
-        FlatInfo(coopfdi_env.task.options.TeamOptions(FlatInfo(coopfdi_env.make_task_parallel_env())))
+        FlatTruth(coopfdi_env.task.options.TeamOptions(FlatTruth(coopfdi_env.make_task_parallel_env())))
 
 
 # ------------------------------------------------------------------------------------------
@@ -449,7 +472,7 @@ def test_bad_input():
 # ------------------------------------------------------------------------------------------
 
 
-def _torchrl_env(stack):
+def _torchrl_env(stack, flat=FlatTruth):
     pytest.importorskip("torchrl")
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
@@ -457,7 +480,7 @@ def _torchrl_env(stack):
         warnings.simplefilter("ignore")  # TorchRL warns that it is tested with PettingZoo 1.24.3
         # The robots share their spaces and live and end together: one group ("robot", TorchRL's
         # default grouping by name), no agent mask; Box actions, so categorical_actions is moot.
-        return PettingZooWrapper(env=FlatInfo(stack), use_mask=False, done_on_any=True, return_state=False)
+        return PettingZooWrapper(env=flat(stack), use_mask=False, done_on_any=True, return_state=False)
 
 
 TORCHRL_STACKS = {
@@ -481,6 +504,17 @@ def test_torchrl_specs_and_rollout(name):
 
 
 @pytest.mark.parametrize("name", list(TORCHRL_STACKS))
+def test_torchrl_specs_hold_no_truth_by_default(name):
+    """``FlatInfo(env)``: no ground truth anywhere in TorchRL's specs or rollout (it is one transform
+    away from a policy's input there); the FDI layers' entries are all there."""
+    env = _torchrl_env(TORCHRL_STACKS[name](), flat=FlatInfo)
+    keys = {"/".join(k) for k in env.full_observation_spec.keys(include_nested=True, leaves_only=True)}
+    assert not [k for k in keys if "truth" in k]
+    td = env.rollout(10)
+    assert set(td["next", "robot", "info"].keys()) == CONTINUOUS | COOPERATIVE
+
+
+@pytest.mark.parametrize("name", list(TORCHRL_STACKS))
 def test_torchrl_info_values_in_a_known_fault_scenario(name):
     """The rollout's info entries are the flat infos of the same episode replayed without TorchRL (float32)."""
     import torch
@@ -501,7 +535,7 @@ def test_torchrl_info_values_in_a_known_fault_scenario(name):
     td = env.rollout(50, auto_reset=False, tensordict=td0)
     assert td.batch_size == (50,)
 
-    replay = FlatInfo(TORCHRL_STACKS[name]())
+    replay = FlatTruth(TORCHRL_STACKS[name]())
     _, infos = replay.reset(seed=4, options={"faults": faults})
     agents = replay.possible_agents
     for t in range(50):
@@ -531,7 +565,7 @@ def test_torchrl_option_layer():
     assert set(td["next", "robot", "info"].keys()) == TRUTH | CONTINUOUS | COOPERATIVE | {"options_steps"}
     assert td["next", "robot", "action_mask"].shape == (10, 3, 7)
 
-    replay = FlatInfo(coopfdi_env.make_options_parallel_env(max_cycles=100))
+    replay = FlatTruth(coopfdi_env.make_options_parallel_env(max_cycles=100))
     _, infos = replay.reset(seed=3, options={"faults": OPTION_FAULTS})
     agents = replay.possible_agents
     assert td0["robot", "action_mask"].numpy().tolist() == [
