@@ -24,7 +24,8 @@ overlap a wall, pillar or robot is cancelled (the robot still turns on the spot)
 ``in_collision``.
 
 ``PymunkPlant`` exposes ``pose`` (n, 3: x_m, y_m, heading_rad), ``wheel_speed`` (n, 2: the true
-right and left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (the sensors' queries).
+right and left wheel speeds, rad/s), ``in_collision`` (n,) and ``geometry`` (chipmunk's own queries, the
+reference of the compiled ray casts).
 """
 
 from __future__ import annotations
@@ -51,7 +52,15 @@ class _PlantBase:
         self.in_collision = np.zeros(n_robots, dtype=bool)
         self.transmit = np.ones((n_robots, 2))  # traction fraction per wheel (slip faults)
         self.locked = np.zeros((n_robots, 2), dtype=bool)  # stuck wheels
-        self.geometry: Geometry | None = None
+        self._geometry: Geometry | None = None
+
+    @property
+    def geometry(self) -> Geometry:
+        """Chipmunk's own sonar and camera queries on this space (``world.Geometry``): the reference the
+        compiled ray casts (``raycast``) are tested against; the sensors read the ray casts."""
+        if self._geometry is None:
+            self._geometry = Geometry(self.space, self._shapes, self.robot)
+        return self._geometry
 
     def set_faults(self, transmit: np.ndarray, locked: np.ndarray) -> None:
         """Per-wheel traction fraction and locked flags, from the faults active now."""
@@ -135,7 +144,7 @@ class PymunkPlant(_PlantBase):
         self._robot_of = {s: i for i, s in enumerate(shapes)}
         space.on_collision(ROBOT_COLLISION_TYPE, None, begin=self._begin, separate=self._separate)
         self._bind()
-        self.geometry = Geometry(space, shapes, robot)
+        self._shapes, self._geometry = shapes, None  # chipmunk's queries, built when first asked for
         self.pose = np.array(poses, dtype=np.float64)
         self.wheel_speed = np.zeros((self.n, 2))
         self.in_collision = np.zeros(self.n, dtype=bool)
