@@ -76,6 +76,7 @@ class TeamSim:
         self.plant = _PlantView(self.batch)
         self._episode: tuple | None = None
         self._actions: list = []
+        self._last_of = self._last = None  # the batch's readings and their team-0 views
 
     # Pickling replays the episode: its seed, options, actions and teleports. pymunk can pickle a
     # space, but not the solver's warm-start impulses, so a pickled space would drift from the
@@ -114,7 +115,10 @@ class TeamSim:
     @property
     def last(self) -> Measurements | None:
         """The last step's readings, (n, ...) (None before the first reset)."""
-        return None if self.batch.last is None else self.batch.last.team(0)
+        m = self.batch.last
+        if m is not self._last_of:  # the batch reads a new Measurements each step: its team-0 views once
+            self._last_of, self._last = m, None if m is None else m.team(0)
+        return self._last
 
     @property
     def commands_rad_s(self) -> np.ndarray:
