@@ -39,6 +39,7 @@ from .sim import (
 )
 from .task import make_task_gym_env, make_task_parallel_env, register_task_envs
 from .task.options import make_options_gym_env, make_options_parallel_env, register_option_envs
+from .task.vector import TeamVectorEnv
 from .wrappers import ContinuousFDI, CooperativeFDI, FlatInfo
 from .wrappers.batched import batched_env
 
@@ -61,6 +62,7 @@ __all__ = [
     "make_task_gym_env",
     "make_options_parallel_env",
     "make_options_gym_env",
+    "TeamVectorEnv",
     "RobotParams",
     "ArenaParams",
     "NoiseParams",
@@ -74,11 +76,16 @@ __all__ = [
 
 MAX_EPISODE_STEPS = 600  # 60 s at dt = 0.1 s
 
-for _id, _entry in (
-    ("coopfdi_env/SingleRobot-v0", "coopfdi_env.sim.envs:SingleRobotEnv"),
-    ("coopfdi_env/CoopRobots-v0", "coopfdi_env.sim.envs:CoopRobotsEnv"),
+for _id, _entry, _vector in (
+    ("coopfdi_env/SingleRobot-v0", "coopfdi_env.sim.envs:SingleRobotEnv", "vector_single_robot"),
+    ("coopfdi_env/CoopRobots-v0", "coopfdi_env.sim.envs:CoopRobotsEnv", "vector_coop_robots"),
 ):
     if _id not in registry:
-        register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
+        register(
+            id=_id,
+            entry_point=_entry,
+            vector_entry_point=f"coopfdi_env.task.vector:{_vector}",
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
 register_task_envs()
 register_option_envs()

@@ -1,7 +1,9 @@
 """The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
 
 ``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
-(the same keywords) stepped together; ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
+(the same keywords) stepped together (``layers="continuous"``, with ``n_robots=1``: of
+``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
+``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
 copies of ``TeamOptions``. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
 per team the task's ``_TaskCore`` (fault sampling, episode seeds, the meeting-memory entries) and
@@ -101,15 +103,18 @@ class BatchedTaskEnv:
         memory_steps: int = 300,
         sample_count: str | int = "eq14",
         seed_mode: str = "exact",
+        layers: str = "both",
         **env_config,
     ):
+        if not isinstance(layers, str) or layers not in ("both", "continuous"):
+            raise ValueError(f"layers: expected 'both' (the team) or 'continuous' (layer 1 alone), got {layers!r}")
         if "render_mode" in env_config:
             raise TypeError("BatchedTaskEnv: no render_mode (render one team with the scalar env and its seed)")
         env_config.setdefault("plant", "pymunk")  # the task's default plant
         coop = dataclasses.replace(CoopParams(), sample_count=sample_count)
         self.env = env = BatchedTeamEnv(
             num_envs,
-            layers="both",
+            layers=layers,
             seed_mode=seed_mode,
             probe="policy",
             coop_params=coop,
@@ -120,12 +125,20 @@ class BatchedTaskEnv:
         )
         sim = env.sim
         self.num_envs, self.n_robots, self.agents = env.num_envs, env.n_robots, list(env.agents)
+        self.cooperative = bool(env.cooperative)
         self.cores = [
-            _TaskCore(_TeamClock(sim, k), env.cooperative[k].diagnoser, rewards, faults, memory_steps, scorer=False)
+            _TaskCore(
+                _TeamClock(sim, k),
+                env.cooperative[k].diagnoser if self.cooperative else None,
+                rewards,
+                faults,
+                memory_steps,
+                scorer=False,
+            )
             for k in range(self.num_envs)
         ]
         core = self.cores[0]
-        self.scorer = BatchScorer(self.num_envs, self.n_robots, core.rewards, cooperative=True)
+        self.scorer = BatchScorer(self.num_envs, self.n_robots, core.rewards, cooperative=self.cooperative)
         self.memory_steps, self.max_cycles = core.memory_steps, env.max_cycles
         n = self.n_robots
         self._last_met = np.full((self.num_envs, n, n), -(10**9), dtype=np.int64)  # the cores' meeting memory,
@@ -135,7 +148,7 @@ class BatchedTaskEnv:
         # the scalar task's order: the core's entries, layer 2's, layer 1's, then the task's
         d0 = sim.obs_dim
         d1 = env.continuous.feature_bounds()[0].size
-        self._order = np.r_[0:d0, d0 + d1 : env.obs_dim, d0 : d0 + d1]
+        self._order = np.r_[0:d0, d0 + d1 : env.obs_dim, d0 : d0 + d1] if self.cooperative else np.arange(env.obs_dim)
         low = np.concatenate([env.obs_low[self._order], core.feat_low]).astype(np.float32)
         high = np.concatenate([env.obs_high[self._order], core.feat_high]).astype(np.float32)
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -205,10 +218,14 @@ class BatchedTaskEnv:
         self.scorer.reset(list(teams), infos)
 
     def _obs(self, obs: np.ndarray) -> np.ndarray:
+        sim = self.env.sim
+        if not self.cooperative:  # the progress entry alone, as the scalar task without layer 2
+            progress = np.minimum(1.0, sim.step_count / sim.max_steps).astype(np.float32)
+            task = np.broadcast_to(progress[:, None, None], (*obs.shape[:2], 1))
+            return np.concatenate([obs[..., self._order], task], axis=2).astype(np.float32)
         busy = np.zeros((self.num_envs, self.n_robots), dtype=bool)
         for k in np.flatnonzero(self.env.meeting_teams).tolist():  # layer-2 meetings run in few teams
             busy[k] = self.cores[k].busy()
-        sim = self.env.sim
         task = task_features(
             sim.step_count, self._last_met, self._last_partner, busy, sim.peer_order, self.memory_steps, sim.max_steps
         )
@@ -264,6 +281,7 @@ class BatchedTeamOptions:
         for d, s in zip(self.drivers, self.task.episode_seed.tolist()):
             d.reset(s)
         self._observe(range(self.num_envs), obs)
+        infos["action_mask"], infos["options_steps"] = self.action_masks(), np.zeros(self.num_envs, dtype=np.int64)
         return self._features(), infos
 
     def step(self, choices):
@@ -278,11 +296,12 @@ class BatchedTeamOptions:
             self.drivers[k].choose(c[k])
         total = np.zeros((E, n))
         everyone = range(E)
-        for _ in range(self.decision_steps):
+        for steps in range(1, self.decision_steps + 1):
             actions = np.stack([d.action_rows() for d in self.drivers])
             obs, rewards, terms, truncs, infos = self.task.step(actions)
             total += rewards
             ended = terms | truncs
+            infos["options_steps"] = np.full(E, steps, dtype=np.int64)
             if ended.any():
                 if not ended.all():  # every team starts at reset() and truncates after max_cycles
                     raise RuntimeError(
@@ -290,9 +309,13 @@ class BatchedTeamOptions:
                     )
                 self._observe(everyone, infos["final_obs"])
                 infos["final_obs"] = self._features()
+                final = infos["final_info"]
+                final["action_mask"], final["options_steps"] = self.action_masks(), infos["options_steps"]
                 for d, s in zip(self.drivers, infos["episode_seed"].tolist()):
                     d.reset(s)
                 self._observe(everyone, obs)
+                infos["action_mask"], infos["options_steps"] = self.action_masks(), np.zeros(E, dtype=np.int64)
                 return self._features(), total, terms, truncs, infos
             self._observe(everyone, obs)
+        infos["action_mask"] = self.action_masks()
         return self._features(), total, terms, truncs, infos

@@ -532,6 +532,7 @@ def register_task_envs() -> None:
             register(
                 id=env_id,
                 entry_point="coopfdi_env.task:make_task_gym_env",
+                vector_entry_point="coopfdi_env.task.vector:vector_task",
                 max_episode_steps=MAX_CYCLES,
                 kwargs={"n_robots": n},
             )

@@ -330,7 +330,11 @@ def register_option_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
     if OPTIONS_ID not in registry:
-        register(id=OPTIONS_ID, entry_point="coopfdi_env.task.options:make_options_gym_env")
+        register(
+            id=OPTIONS_ID,
+            entry_point="coopfdi_env.task.options:make_options_gym_env",
+            vector_entry_point="coopfdi_env.task.vector:vector_options",
+        )
 
 
 # ------------------------------------------------------------------------------------------------

@@ -15,7 +15,8 @@ Shapes (E teams, n robots): actions ``(E, n, act_dim)`` real, finite, clipped to
 ``ContinuousFDI``); observations ``(E, n, obs_dim)`` float32, the scalar env's entries; rewards
 ``(E, n)`` (0, as the core env's); with ``observe=True`` each robot's observation is followed
 by layer 1's and then layer 2's features, as the scalar wrappers' ``observe=True``; terminations and truncations ``(E,)`` (no termination;
-truncation after ``max_cycles`` steps).
+truncation after ``max_cycles`` steps, or ``episode_steps`` where given: the gym ids' TimeLimit,
+which may differ from the horizon ``max_cycles`` that the fault onsets are drawn within).
 
 **Auto-reset (same step).** A team that ends is reset inside that ``step``: the observation
 returned for it is its next episode's first, its last observation is ``infos["final_obs"]``
@@ -59,10 +60,8 @@ from __future__ import annotations
 
 import numbers
 
-import gymnasium
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector.utils import batch_space
 
 from coopfdi_env.fdi.continuous import continuous_report
 from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, sensor_codes, sensor_report
@@ -75,7 +74,7 @@ from coopfdi_env.sim.faults import truth_report
 from .continuous import ContinuousLayer
 from .cooperative import CooperativeLayer, cooperative_features
 
-__all__ = ["LAYERS", "BatchedTeamEnv", "BatchedVectorEnv", "batched_env", "team_info"]
+__all__ = ["LAYERS", "BatchedTeamEnv", "batched_env", "team_info"]
 
 LAYERS = ("none", "continuous", "cooperative", "both")
 _FAULTY = STATUSES.index("faulty")
@@ -126,6 +125,7 @@ class BatchedTeamEnv:
         meeting: str = "close",
         observe: bool = False,
         max_cycles: int = 600,
+        episode_steps: int | None = None,
         autoreset: bool = True,
         trust_layer2: bool = True,
         **env_kwargs,
@@ -140,6 +140,11 @@ class BatchedTeamEnv:
         self.sim = sim = BatchSim(num_envs, seed_mode=seed_mode, max_steps=max_cycles, **env_kwargs)
         self.num_envs, self.n_robots, self.layers = sim.num_envs, sim.n, layers
         self.agents, self.obs_dim, self.max_cycles = sim.agents, sim.obs_dim, sim.max_steps
+        if episode_steps is None:
+            episode_steps = self.max_cycles
+        elif isinstance(episode_steps, bool) or not isinstance(episode_steps, numbers.Integral) or episode_steps < 1:
+            raise ValueError(f"episode_steps: expected an int >= 1 or None (max_cycles), got {episode_steps!r}")
+        self.episode_steps = int(episode_steps)
         self.obs_low, self.obs_high = sim.obs_low, sim.obs_high
         self.continuous: ContinuousLayer | None = None
         self.cooperative: list[CooperativeLayer] = []
@@ -218,8 +223,8 @@ class BatchedTeamEnv:
             raise ValueError("step() before reset(); call reset(seed=...) first")
         E, n = self.num_envs, self.n_robots
         rows = as_commands(actions, (E, n, self.act_dim), "actions")
-        if not self.autoreset and np.any(self.sim.step_count >= self.max_cycles):
-            ended = np.flatnonzero(self.sim.step_count >= self.max_cycles).tolist()
+        if not self.autoreset and np.any(self.sim.step_count >= self.episode_steps):
+            ended = np.flatnonzero(self.sim.step_count >= self.episode_steps).tolist()
             raise ValueError(f"step(): teams {ended} have ended; restart(teams) them first (autoreset=False)")
         commands = rows[..., :2]
         if self.continuous is not None:
@@ -233,7 +238,7 @@ class BatchedTeamEnv:
             self._cooperative_step()
         infos = self._infos()
         obs = self._augment(obs, infos)
-        truncations = self.sim.step_count >= self.max_cycles
+        truncations = self.sim.step_count >= self.episode_steps
         terminations = np.zeros(E, dtype=bool)
         rewards = np.zeros((E, n), dtype=np.float32)
         if self.autoreset and truncations.any():
@@ -377,40 +382,3 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
 def batched_env(num_envs: int, *, plant: str = "pymunk", layers: str = "both", seed_mode: str = "exact", **env_kwargs):
     """E teams in one array step; see the module docstring for the manual."""
     return BatchedTeamEnv(num_envs, plant=plant, layers=layers, seed_mode=seed_mode, **env_kwargs)
-
-
-class BatchedVectorEnv(gymnasium.vector.VectorEnv):
-    """A ``gymnasium.vector.VectorEnv`` over a :class:`BatchedTeamEnv`: one centralised controller per team.
-
-    Each sub-env is one team, as ``CoopRobots-v0`` sees it: observations ``(num_envs, n x obs_dim)``
-    and actions ``(num_envs, n x act_dim)``, the robots' rows concatenated; the reward is the sum
-    over the team's robots. Autoreset is ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``):
-    ``infos["final_obs"]`` holds the flattened last observation of each team that ended
-    (``infos["_final_obs"]``), and ``infos["final_info"]`` its last infos. The infos are
-    :class:`BatchedTeamEnv`'s arrays.
-    """
-
-    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
-
-    def __init__(self, env: BatchedTeamEnv):
-        if not isinstance(env, BatchedTeamEnv):
-            raise TypeError(f"env: expected a BatchedTeamEnv (coopfdi_env.batched_env), got {type(env).__name__}")
-        self.env = env
-        n = env.n_robots
-        self.num_envs = env.num_envs
-        self.single_observation_space = spaces.Box(np.tile(env.obs_low, n), np.tile(env.obs_high, n), dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (n * env.act_dim,), dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        obs, infos = self.env.reset(seed=seed, options=options)
-        return obs.reshape(self.num_envs, -1), infos
-
-    def step(self, actions):
-        e = self.env
-        acts = as_commands(actions, self.action_space.shape, "actions").reshape(e.num_envs, e.n_robots, e.act_dim)
-        obs, rewards, terminations, truncations, infos = e.step(acts)
-        if "final_obs" in infos:
-            infos["final_obs"] = infos["final_obs"].reshape(self.num_envs, -1)
-        return obs.reshape(self.num_envs, -1), rewards.sum(axis=1), terminations, truncations, infos

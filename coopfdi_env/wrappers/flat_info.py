@@ -282,6 +282,51 @@ class InfoFlattener:
             out["options_steps"] = np.array(info["options"]["steps"] if "options" in info else 0, _INT)
         return out
 
+    def arrays(self, infos: dict) -> dict[str, np.ndarray]:
+        """The same keys for a whole batch at once, from the batched env's array infos (the table of
+        ``coopfdi_env.wrappers.batched``; on the option layer also ``action_mask`` (E, n, n_options)
+        and ``options_steps`` (E,)): each key's array has the leading axes (E, n) before its shape
+        above, and equals :meth:`__call__` of team k's robot i's nested info at [k, i]."""
+        out: dict[str, np.ndarray] = {}
+        if self.truth:
+            code = infos["fault"]
+            faulty = code >= 0
+            out["truth_fault"] = (code + 1).astype(_INT)  # FAULT_CODES: FAULTS[c] is code c + 1
+            _put_numbers(out, "truth_onset_s", infos["onset_s"], faulty)
+            magnitude = infos["magnitude"]
+            _put_numbers(out, "truth_magnitude", magnitude, faulty & ~np.isnan(magnitude))
+            out["truth_in_collision"] = infos["in_collision"].astype(_BOOL)
+        if self.continuous:
+            out["continuous_probabilities"] = infos["probabilities"].astype(_FLOAT)
+            out["continuous_detected"] = infos["detected"].astype(_BOOL)
+            out["continuous_isolated"] = infos["isolated"].astype(_INT)  # hypothesis j is FAULT_CODES' code j
+            out["continuous_probe"] = infos["probe"].astype(_INT)  # PROBE_CODES is PROBE_STATES' order
+            out["continuous_virtual_bumper"] = infos["virtual_bumper"].astype(_BOOL)
+            out["continuous_rate_dropped"] = infos["rate_dropped"].astype(_BOOL)
+            out["continuous_withdrawn"] = infos["withdrawn"].astype(_INT)
+            out["continuous_withdrawn_reason"] = (infos["withdrawn_reason"] + 1).astype(_INT)  # -1: none, code 0
+        if self.cooperative:
+            for s, sensor in enumerate(SENSORS):
+                out[f"cooperative_{sensor}_status"] = infos["status"][..., s].astype(_INT)
+                out[f"cooperative_{sensor}_kind"] = (infos["kind"][..., s] + 1).astype(_INT)  # -1: none, code 0
+                for key, entry in (("magnitude", "sensor_magnitude"), ("magnitude_max", "sensor_magnitude_max")):
+                    value = infos[entry][..., s]
+                    _put_numbers(out, f"cooperative_{sensor}_{key}", value, ~np.isnan(value))
+        if self.n_options is not None:
+            mask = infos["action_mask"]
+            if mask.shape[2:] != (self.n_options,):
+                raise ValueError(f"FlatInfo: action_mask has shape {mask.shape}, expected (E, n, {self.n_options})")
+            out["action_mask"] = mask.astype(_MASK)
+            steps = infos["options_steps"]
+            out["options_steps"] = np.repeat(steps[:, None], mask.shape[1], axis=1).astype(_INT)
+        return out
+
+
+def _put_numbers(out: dict, key: str, values: np.ndarray, valid: np.ndarray) -> None:
+    """:func:`_put_number` on arrays: ``values`` where ``valid``, 0.0 elsewhere."""
+    out[key] = np.where(valid, values, 0.0).astype(_FLOAT)
+    out[f"{key}_valid"] = valid.astype(_BOOL)
+
 
 def _chain(env):
     """The envs of ``env``'s wrapper stack, outermost first (through each wrapper's ``env``)."""

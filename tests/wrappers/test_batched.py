@@ -6,7 +6,8 @@ import pytest
 import coopfdi_env
 from coopfdi_env.control.meeting import MeetingPolicy
 from coopfdi_env.sim.faults import FaultDistribution
-from coopfdi_env.wrappers.batched import BatchedVectorEnv, batched_env, team_info
+from coopfdi_env.task.vector import TeamVectorEnv
+from coopfdi_env.wrappers.batched import batched_env, team_info
 
 AGENTS = ("robot_0", "robot_1", "robot_2")
 # more faulty robots than the default (60 %), so a short run covers several faults of both layers
@@ -136,14 +137,19 @@ def test_pymunk_plant_feeds_the_same_batched_layers():
     assert team_info(infos_b, 1) == {a: infos_s[a] for a in AGENTS}
 
 
-def test_gymnasium_vector_adapter():
-    venv = BatchedVectorEnv(batched_env(3, plant="kinematic", layers="continuous", seed_mode="fast", max_cycles=5))
-    obs, _ = venv.reset(seed=0)
-    assert obs.shape == venv.observation_space.shape == (3, 3 * venv.env.obs_dim)
+def test_gymnasium_vector_adapter_on_a_batch_with_layer_1():
+    """``TeamVectorEnv`` over a batch of any layers (autoreset left to it): spaces, shapes, the end."""
+    batch = batched_env(3, plant="kinematic", layers="continuous", seed_mode="fast", max_cycles=5, autoreset=False)
+    venv = TeamVectorEnv(batch, autoreset_mode="SameStep")
+    obs, infos = venv.reset(seed=0)
+    assert obs.shape == venv.observation_space.shape == (3, 3 * batch.obs_dim)
+    assert infos["continuous_probabilities"].shape == (3, 3, 8)
     for _ in range(5):
         obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())
-    assert trunc.all() and infos["_final_obs"].all() and infos["final_obs"].shape == obs.shape
+    assert trunc.all() and infos["_final_obs"].all() and infos["final_obs"][0].shape == obs.shape[1:]
     assert rew.shape == (3,) and obs in venv.observation_space
+    with pytest.raises(ValueError, match="autoreset=False"):
+        TeamVectorEnv(batched_env(2, layers="none"))
 
 
 def test_hostile_actions_keep_every_number_finite():
