@@ -90,7 +90,9 @@ def main() -> None:
     extra = {} if args.max_cycles is None else {"max_cycles": args.max_cycles, "max_episode_steps": args.max_cycles}
     env = make_env(args.env_id, args.num_envs, args.gamma, **extra)
     if not isinstance(env.single_action_space, gym.spaces.Box):
-        raise SystemExit(f"{args.env_id}: this example is for Box actions; see examples/sb3_maskable_ppo.py for options")
+        raise SystemExit(
+            f"{args.env_id}: this example is for Box actions; see examples/sb3_maskable_ppo.py for options"
+        )
     obs_dim, act_dim = env.single_observation_space.shape[0], env.single_action_space.shape[0]
     agent = Agent(obs_dim, act_dim)
     optim = torch.optim.Adam(agent.parameters(), lr=args.lr, eps=1e-5)
@@ -114,7 +116,10 @@ def main() -> None:
             nxt, reward, term, trunc, infos = env.step(action.numpy())
             rew_b[t] = torch.as_tensor(reward, dtype=torch.float32)
             ended = term | trunc
-            ended_b[t], term_b[t] = torch.as_tensor(ended, dtype=torch.float32), torch.as_tensor(term, dtype=torch.float32)
+            ended_b[t], term_b[t] = (
+                torch.as_tensor(ended, dtype=torch.float32),
+                torch.as_tensor(term, dtype=torch.float32),
+            )
             if "episode" in infos:
                 returns += infos["episode"]["r"][infos["_episode"]].tolist()
             was_ended = ended
