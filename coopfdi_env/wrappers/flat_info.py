@@ -145,6 +145,20 @@ TorchRL's default categorical actions) TorchRL takes ``action_mask`` out of the 
 ``td["robot", "action_mask"]`` (bool, all True for a robot that is done) and masks its action
 spec with it, so that its random actions keep to the masks.
 
+The gym version goes through ``GymWrapper``, which reads no info until asked::
+
+    from torchrl.envs.libs.gym import GymWrapper
+    env = GymWrapper(FlatInfo(gymnasium.make("coopfdi_env/TeamDiagnosis-v0"))).auto_register_info_dict()
+    env.rollout(50)["next", "continuous_isolated"]  # (50, 3), int64
+
+There the flat keys sit at the tensordict's root with their robot axis and keep their numpy
+dtypes (int64, bool, float64; int8 for ``action_mask``). On ``coopfdi_env/TeamOptions-v1`` build
+it with ``categorical_action_encoding=True`` (one option index per robot, shape (3,), as the
+PettingZoo wrapper gives; the default is one-hot, (3, 7)); ``GymWrapper`` does not mask its action
+spec by itself: cast ``action_mask`` to bool and append ``ActionMask()``
+(``TransformedEnv(env, Compose(DTypeCastTransform(torch.int8, torch.bool, in_keys=["action_mask"]),
+ActionMask()))``). Without ``FlatInfo``, ``auto_register_info_dict()`` fails on the nested infos.
+
 Arguments
 =========
 | argument | meaning |
