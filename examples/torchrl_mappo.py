@@ -7,7 +7,7 @@ observation (``centralised=True``: MAPPO; ``--ippo`` for IPPO), ``ClipPPOLoss`` 
 ``SyncDataCollector`` and a ``ReplayBuffer`` sampled without replacement.
 
 ``--env task``: the task's parallel env (``coopfdi_env.make_task_parallel_env``): per robot a Box
-observation (the task's layout, docs/rl_baseline.md) and a ``Box(-1, 1, (3,))`` action (two wheel
+observation (its layout: the docstring of ``coopfdi_env/task/env.py``) and a ``Box(-1, 1, (3,))`` action (two wheel
 speeds and the probe request), so a ``TanhNormal`` policy.
 
 ``--env options``: the option layer (``coopfdi_env.make_options_parallel_env``, docs/options.md):
@@ -16,7 +16,7 @@ of the infos into ``("robot", "action_mask")``; the policy is a ``MaskedCategori
 it never chooses an option the env forbids (the loss recomputes its log-probabilities under the
 same masks).
 
-``FlatInfo`` (docs and ``coopfdi_env/wrappers/flat_info.py``) flattens the nested infos that
+``FlatInfo`` (its manual: the docstring of ``coopfdi_env/wrappers/flat_info.py``) flattens the nested infos that
 TorchRL could not take, and keeps the ground truth out of them: TorchRL puts every info entry in
 the tensordict next to the observation. The policy and the critic read ``("robot",
 "observation")`` alone, scaled to [-1, 1] from the observation space's bounds (``ObservationNorm``).
@@ -220,7 +220,7 @@ def main(argv=None) -> None:
         critic_network=critic,
         clip_epsilon=args.clip_epsilon,
         entropy_coeff=args.entropy_coef,
-        normalize_advantage=False,  # the advantages of the three robots are not pooled
+        normalize_advantage=False,  # as TorchRL's multi-agent tutorial: no normalisation across the robots
     )
     loss_module.set_keys(
         reward=env.reward_key,
