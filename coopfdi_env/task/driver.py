@@ -15,8 +15,8 @@ from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
 from coopfdi_env.control.steering import one_wheel
 
-from .env import MAX_CYCLES, slices_of
-from .readings import PROBE_CONFIRMED, PROBE_RUNNING, STATUS_SUSPECT, TeamReadings
+from .env import MAX_CYCLES, capability_of, slices_of
+from .readings import PROBE_CONFIRMED, PROBE_RUNNING, STATUS_FAULTY, STATUS_SUSPECT, TeamReadings
 
 __all__ = [
     "OPTIONS",
@@ -173,7 +173,8 @@ class OptionDriver:
         self.suspects = suspects
         self._sonar = readings.sonar_m.tolist()
         self._probabilities = readings.probabilities.tolist()
-        self._capability = [readings.capability(i) for i in range(self.n)]
+        untrusted = (STATUS_SUSPECT, STATUS_FAULTY)  # readings.capability(i), from the lists above
+        self._capability = [capability_of(r[0] not in untrusted, p) for r, p in zip(status, self._probabilities)]
         self.motion.observe_team(readings.core, self._capability, self._sent)
         self._core = self.motion.rows  # readings.core as lists (the motion's copy)
         for i, met in enumerate(readings.met_now.tolist()):

@@ -93,7 +93,7 @@ class TeamReadings:
 
     def team(self, k: int) -> TeamReadings:
         """Team k's readings, of readings with a leading axis of teams."""
-        return TeamReadings(*(getattr(self, f.name)[k] for f in dataclasses.fields(self)))
+        return TeamReadings(self.core[k], self.status[k], self.probabilities[k], self.probe[k], self.met_now[k])
 
     @property
     def sonar_m(self) -> np.ndarray:
