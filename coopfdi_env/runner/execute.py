@@ -10,14 +10,15 @@ import multiprocessing
 import os
 import sys
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
 
 from coopfdi_env._lifeline import die_with_parent
 
 from .tasks import run_chunk
 
-__all__ = ["chunked", "execute", "RayUnavailable"]
+__all__ = ["chunked", "execute", "map_chunks", "RayUnavailable"]
 
 
 class RayUnavailable(ValueError):
@@ -57,6 +58,22 @@ def execute(
         yield from _pool(config, chunks, workers)
 
 
+def map_chunks(fn: Callable[[dict, Sequence], Any], config: dict, chunks: Sequence[Sequence], *, workers: int):
+    """Yield ``(i, fn(config, chunks[i]))`` for every chunk, in completion order: in this process with
+    one worker, else in the process pool ``coopfdi reproduce --workers`` uses. ``fn`` must be a
+    module-level function (it is sent to the workers by name)."""
+    if workers == 1:
+        for i, chunk in enumerate(chunks):
+            yield i, fn(config, chunk)
+        return
+    yield from _pool(config, [(i, fn, c) for i, c in enumerate(chunks)], workers, fn=_indexed)
+
+
+def _indexed(config: dict, item: tuple) -> tuple:
+    i, fn, chunk = item
+    return i, fn(config, chunk)
+
+
 BATCH_RUNS = 1000  # runs per batched env (``--backend batched``)
 
 
@@ -81,13 +98,18 @@ def _batched(config: dict, chunks: Sequence[Sequence], workers: int) -> Iterator
 
 
 def _pool(
-    config: dict, chunks: Sequence[Sequence], workers: int, meanwhile: Iterator[list[dict]] | None = None
-) -> Iterator[list[dict]]:
-    """The chunks in a process pool; ``meanwhile`` (records made in this process) is run and
-    yielded while the pool works. The workers end with this process (``coopfdi_env._lifeline``)."""
+    config: dict,
+    chunks: Sequence[Sequence],
+    workers: int,
+    meanwhile: Iterator[list[dict]] | None = None,
+    fn: Callable[[dict, Sequence], Any] = run_chunk,
+) -> Iterator[Any]:
+    """``fn(config, chunk)`` of each chunk in a process pool (by default the records of a chunk of
+    tasks), in completion order; ``meanwhile`` (records made in this process) is run and yielded
+    while the pool works. The workers end with this process (``coopfdi_env._lifeline``)."""
     context = _pool_context()
     with ProcessPoolExecutor(workers, context, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
-        pending = {pool.submit(run_chunk, config, chunk) for chunk in chunks}
+        pending = {pool.submit(fn, config, chunk) for chunk in chunks}
         try:
             if meanwhile is not None:
                 yield from meanwhile

@@ -17,7 +17,7 @@ so a reused env gives the same episode as a new one); :func:`clear_cache` drops 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -136,6 +136,7 @@ def layer1_rollouts(
     stop_early: bool = True,
     trace: list | None = None,
     seed_mode: str = "exact",
+    step_hook: Callable[[int, np.ndarray, Any, list], None] | None = None,
 ) -> list[Layer1Rollout]:
     """Runs of one robot wandering the arena, one per ``(seed, fault)`` scenario, as the teams of one
     batched env (``coopfdi_env.batched_env``, no FDI layers): the one loop of every layer-1 run.
@@ -149,6 +150,15 @@ def layer1_rollouts(
     run ends as soon as every detector latches (``latches`` True) and has detected and isolated:
     nothing it reports can change after that. With ``trace`` (a list; one run only) the run goes to
     its end and appends, per step, ``(t_s, {name: Decision})``.
+
+    ``step_hook`` (None: none) is called after every step, once the detectors have updated, as
+    ``step_hook(k, live, env, decisions)``: ``k`` the step (1, 2, ...; the time is ``k`` dt),
+    ``live`` the (runs,) bool mask of the runs this step belongs to (a run that has ended still
+    steps with the batch, its rows to be ignored), ``env`` the batched env (``env.sim.last`` the
+    readings, ``env.sim.commands_rad_s`` the commands, ``env.sim.faults`` and
+    ``env.sim.in_collision`` the truth), ``decisions`` per detector in order the step's Decision:
+    one over the runs for a batched detector, else a list of one per run (None where not live).
+    It must not change what it is given.
     """
     if not detectors:
         raise ValueError("detectors: expected at least one detector")
@@ -204,17 +214,23 @@ def layer1_rollouts(
         t = k * dt
         done = live & latching
         decisions = {} if trace is not None else None
+        step_decisions: list = []
         for d, (name, det, batched) in enumerate(detectors):
             if batched:
                 dec = check_decision(det.update(y.copy(), u.copy()), E, name)
                 per_run = [_Row(dec, e) for e in range(E)]
+                step_decisions.append(dec)
             else:
                 per_run = [None] * E
+                raw: list = [None] * E
                 for e in np.flatnonzero(live).tolist():
                     one = check_decision(det[e].update(y[e : e + 1].copy(), u[e : e + 1].copy()), 1, name)
                     per_run[e] = _Row(one, 0)
+                    raw[e] = one
                     if decisions is not None:
                         decisions[name] = one
+            if not batched:
+                step_decisions.append(raw)
             if batched and decisions is not None:
                 decisions[name] = dec
             for e in np.flatnonzero(live).tolist():
@@ -228,6 +244,8 @@ def layer1_rollouts(
                     done[e] = False
         if trace is not None:
             trace.append((round(t, 6), decisions))
+        if step_hook is not None:
+            step_hook(k, live, env, step_decisions)
         stopped[done | (live & (k >= planned))] = k
     out = []
     for e, (seed, fault, onset, _, steps) in enumerate(runs):
