@@ -1,0 +1,567 @@
+"""``coopfdi dataset``: per-step logs of every robot, for data-driven FDI (docs/dataset.md).
+
+Two settings, each a frozen table of seed blocks (:data:`SPLITS`) at :data:`DATASET_VERSION`:
+
+* ``layer1``: one robot alone, the layer-1 campaign of ``coopfdi reproduce`` (pymunk plant):
+  episode i of a split whose block seed is S is run i of ``coopfdi reproduce --seed S`` (its
+  mode uniform among M0..M7 and its seed from :func:`coopfdi_env.runner.tasks.draw_scenario`, the
+  onset from :func:`coopfdi_env.runner.layer1.layer1_scenario`), run by the campaign's own loop
+  (:func:`coopfdi_env.runner.layer1.layer1_rollouts`, exact seed mode, to the planned end) with the
+  paper's bank watching it.
+* ``team``: three robots with both FDI layers on the batched env (:func:`team_rollouts`): faults
+  drawn per robot from :data:`TEAM_FAULTS` (onsets on the 0.1 s grid), the robots driven by the
+  scripted :class:`~coopfdi_env.control.meeting.MeetingPolicy` (the closed-loop layer-2
+  campaign's behaviour), episode i's seed ``S + i``.
+
+:func:`write_split` writes one Parquet file per setting and split (one row group per chunk of
+:data:`CHUNK_EPISODES` episodes, rows ordered by episode, step, robot), ``card.json`` and
+``card.md``; the bytes depend on the version, the setting, the split and the episode count only
+(not on the workers). The unseen split (faults beyond the paper's) plugs in at :data:`UNSEEN_FAULTS`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from coopfdi_env._checks import integer
+from coopfdi_env.control.meeting import MeetingParams, MeetingPolicy
+from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CoopParams
+from coopfdi_env.fdi.detectors import make_detector
+from coopfdi_env.fdi.models import BankParams
+from coopfdi_env.sim.config import RobotParams, noise_preset
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, FaultDistribution, sample_faults
+from coopfdi_env.wrappers.batched import batched_env
+
+from .config import ReproduceConfig
+from .execute import map_chunks
+from .layer1 import layer1_env, layer1_rollouts
+from .tasks import draw_scenario
+
+__all__ = [
+    "DATASET_VERSION",
+    "SETTINGS",
+    "SPLITS",
+    "CHUNK_EPISODES",
+    "LAYER1_PLANT",
+    "TEAM_PLANT",
+    "TEAM_NOISE",
+    "TEAM_STEPS",
+    "TEAM_FAULTS",
+    "UNSEEN_FAULTS",
+    "split_faults",
+    "dataset_path",
+    "team_rollouts",
+    "episode_columns",
+    "write_split",
+]
+
+DATASET_VERSION = 1
+SETTINGS = ("layer1", "team")
+SPLITS: dict[str, tuple[int, int]] = {  # split: (block seed, episodes)
+    "train": (1_000_000, 2_000),
+    "val": (2_000_000, 200),
+    "test": (3_000_000, 500),
+    "unseen": (4_000_000, 500),  # faults beyond the paper's: UNSEEN_FAULTS
+}
+CHUNK_EPISODES = {"layer1": 100, "team": 20}  # episodes per row group (and per worker task)
+LAYER1_PLANT = "pymunk"
+TEAM_PLANT = "pymunk"
+TEAM_NOISE = "paper_layer2"  # layer 2's sensors as section 4.2, layer 1's channels as section 2.1
+TEAM_STEPS = 600  # 60 s episodes
+TEAM_FAULTS = FaultDistribution()  # the core env's default: per robot healthy 0.4, actuator 0.3, sensor 0.3
+TEAM_FAULT_KEY = 0xDA7A  # a team episode's faults: default_rng([episode seed, this])
+DT_S = 0.1
+
+# The unseen split's fault distribution (faults beyond the paper: incipient, intermittent, two per
+# robot, out-of-range magnitudes): set this one name to a FaultDistribution and `--split unseen`
+# runs the team setting with it (the layer-1 setting too, once layer1_rollouts takes a distribution).
+UNSEEN_FAULTS: FaultDistribution | None = None
+
+
+def split_faults(setting: str, split: str) -> FaultDistribution | None:
+    """The fault distribution of ``split``: :data:`TEAM_FAULTS` for the team setting's paper splits,
+    None for the layer-1 setting's (the layer-1 campaign's draw, M0..M7 uniform); the unseen split's
+    is :data:`UNSEEN_FAULTS`, a ``ValueError`` until it is defined."""
+    _check(setting, split)
+    if split != "unseen":
+        return TEAM_FAULTS if setting == "team" else None
+    if UNSEEN_FAULTS is None or setting == "layer1":
+        raise ValueError(
+            "split: 'unseen' is reserved for faults beyond the paper's and has no fault distribution yet "
+            "(coopfdi_env/runner/dataset.py UNSEEN_FAULTS is None"
+            + (", and the layer-1 setting draws the campaign's faults only" if setting == "layer1" else "")
+            + "); expected one of train, val, test"
+        )
+    return UNSEEN_FAULTS
+
+
+def _check(setting: str, split: str) -> None:
+    if setting not in SETTINGS:
+        raise ValueError(f"setting: expected one of {', '.join(SETTINGS)}, got {setting!r}")
+    if split not in SPLITS:
+        raise ValueError(f"split: expected one of {', '.join(SPLITS)}, got {split!r}")
+
+
+def dataset_path(out: Path, setting: str, split: str) -> Path:
+    """The Parquet file of ``setting`` and ``split`` in ``out``."""
+    return Path(out) / f"{setting}-{split}.parquet"
+
+
+# --------------------------------------------------------------------------------------------
+# The columns
+# --------------------------------------------------------------------------------------------
+
+_N_PEERS = {"layer1": 0, "team": 2}
+
+
+def _columns(setting: str) -> list[tuple[str, str, str]]:
+    """(name, arrow type, meaning) of every column of ``setting``, in file order."""
+    cols = [
+        ("episode", "int32", "episode index in the split, 0.."),
+        ("robot", "int8", "robot index (robot_0 is 0)"),
+        ("step", "int16", "control step, 1..; the row holds the step's command and the readings after it"),
+        ("t", "float64", "time at the end of the step, s (step x 0.1)"),
+        ("cmd_right", "float32", "right wheel speed command applied during the step, rad/s"),
+        ("cmd_left", "float32", "left wheel speed command, rad/s"),
+        ("enc_right", "float32", "right encoder (w1), rad/s"),
+        ("enc_left", "float32", "left encoder (w2), rad/s"),
+        ("rate", "float32", "turn rate phi_dot from successive compass readings, rad/s"),
+        ("compass", "float32", "compass heading, deg"),
+        ("sonar", "float32", "sonar distance ahead, m (the range limit if nothing)"),
+    ]
+    for k in range(_N_PEERS[setting]):
+        cols += [
+            (f"peer{k}_visible", "bool", f"peer {k} (robot (i + 1 + {k}) mod 3) in view of the camera"),
+            (f"peer{k}_bearing", "float32", f"bearing of peer {k}, deg CCW from the heading; 0 if not in view"),
+            (f"peer{k}_range", "float32", f"camera range to peer {k}'s centre, m; 0 if not in view"),
+        ]
+    cols += [
+        ("fault", "int8", "truth: the robot's scheduled fault, index into the card's fault_names, -1 healthy"),
+        ("onset_s", "float64", "truth: its onset, s (NaN if healthy)"),
+        ("magnitude", "float64", "truth: its magnitude (NaN if none; see coopfdi_env.sim.faults)"),
+        ("fault_active", "bool", "truth: t >= onset_s"),
+        ("in_collision", "bool", "truth: the robot touches a wall, a pillar or a peer"),
+    ]
+    cols += [(f"l1_p{h}", "float32", f"layer 1 (reference): P(H{h})") for h in range(8)]
+    cols += [
+        ("l1_detected", "bool", "layer 1 (reference): detected"),
+        ("l1_isolated", "int8", "layer 1 (reference): isolated fault, index into fault_names, -1 none"),
+    ]
+    if setting == "team":
+        for s in SENSORS:
+            cols += [
+                (f"l2_{s}_status", "int8", f"layer 2 (reference): {s} status, index into the card's statuses"),
+                (f"l2_{s}_kind", "int8", f"layer 2 (reference): {s} fault kind, -1 unknown, 0 offset, 1 stuck"),
+                (f"l2_{s}_magnitude", "float32", f"layer 2 (reference): estimated {s} offset, NaN if none"),
+            ]
+    return cols
+
+
+class _Rows:
+    """Per-step rows of a chunk of episodes, gathered as arrays and put in file order at the end."""
+
+    def __init__(self, setting: str):
+        self.names = [c[0] for c in _columns(setting)]
+        self.types = {c[0]: c[1] for c in _columns(setting)}
+        self.parts: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
+
+    def add(self, **cols) -> None:
+        for name in self.names:
+            self.parts[name].append(np.asarray(cols[name]).reshape(-1))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {n: np.concatenate(p).astype(_NUMPY[self.types[n]], copy=False) for n, p in self.parts.items()}
+        order = np.lexsort((out["robot"], out["step"], out["episode"]))
+        return {n: a[order] for n, a in out.items()}
+
+
+_NUMPY = {"int8": np.int8, "int16": np.int16, "int32": np.int32, "float32": np.float32, "float64": np.float64}
+_NUMPY["bool"] = np.bool_
+
+
+def _truth(sim, idx, t: float) -> dict:
+    f = sim.faults
+    code = f.code[idx]
+    onset = np.where(code >= 0, f.onset_s[idx], np.nan)
+    with np.errstate(invalid="ignore"):
+        active = (code >= 0) & (t >= onset - 1e-9)
+    return {
+        "fault": code,
+        "onset_s": onset,
+        "magnitude": np.where(code >= 0, f.magnitude[idx], np.nan),
+        "fault_active": active,
+        "in_collision": sim.in_collision[idx],
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The layer-1 setting: the layer-1 campaign's runs
+# --------------------------------------------------------------------------------------------
+
+
+def _layer1_config(block_seed: int) -> dict:
+    return ReproduceConfig(seed=block_seed, plants=(LAYER1_PLANT,), campaigns=("layer1",), compare=()).as_dict()
+
+
+def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
+    config = _layer1_config(payload["block_seed"])
+    scenarios = [tuple(reversed(draw_scenario(config, "layer1", i))) for i in episodes]  # (seed, mode)
+    E = len(scenarios)
+    sim1 = layer1_env(LAYER1_PLANT, config["layer1_noise"]).sim
+    bank = make_detector(
+        "bank", robot=sim1.robot, dt_s=sim1.dt_s, noise=sim1.noise, n_robots=E,
+        params=BankParams(**config["layer1_bank"]),
+    )  # fmt: skip
+    rows = _Rows("layer1")
+    ep = np.asarray(episodes, dtype=np.int32)
+    code_of = {name: FAULTS.index(name) for name in ACTUATOR_FAULTS}
+
+    def hook(k, live, env, decisions):
+        idx = np.flatnonzero(live)
+        m, sim, (dec,) = env.sim.last, env.sim, decisions
+        t = round(k * DT_S, 6)
+        iso = np.array([-1 if dec.isolated[e] is None else code_of[dec.isolated[e]] for e in idx], np.int8)
+        p = np.asarray(dec.probabilities)[idx]
+        rows.add(
+            episode=ep[idx], robot=np.zeros(idx.size), step=np.full(idx.size, k), t=np.full(idx.size, t),
+            cmd_right=sim.commands_rad_s[idx, 0, 0], cmd_left=sim.commands_rad_s[idx, 0, 1],
+            enc_right=m.encoders_rad_s[idx, 0, 0], enc_left=m.encoders_rad_s[idx, 0, 1], rate=m.rate_rad_s[idx, 0],
+            compass=m.compass_deg[idx, 0], sonar=m.sonar_m[idx, 0],
+            **{k_: v[:, 0] for k_, v in _truth(sim, idx, t).items()},
+            **{f"l1_p{h}": p[:, h] for h in range(8)},
+            l1_detected=np.asarray(dec.detected, bool)[idx], l1_isolated=iso,
+        )  # fmt: skip
+
+    layer1_rollouts(
+        scenarios, [("bank", bank, True)], plant=LAYER1_PLANT, noise=config["layer1_noise"],
+        onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
+        healthy_s=config["layer1_healthy_s"], stop_early=False, step_hook=hook,
+    )  # fmt: skip
+    return rows.arrays()
+
+
+# --------------------------------------------------------------------------------------------
+# The team setting: three robots, both layers, the meeting behaviour
+# --------------------------------------------------------------------------------------------
+
+
+def _team_faults(seed: int, dist: FaultDistribution, robot: RobotParams) -> list[dict]:
+    """A team episode's reset ``faults`` option: :func:`~coopfdi_env.sim.faults.sample_faults` from
+    ``default_rng([seed, TEAM_FAULT_KEY])``, onsets rounded to the 0.1 s grid (at least 0.1 s)."""
+    rng = np.random.default_rng([seed, TEAM_FAULT_KEY])
+    out = []
+    for spec in sample_faults(rng, 3, dist, robot.sonar_range_m):
+        item = {"agent": f"robot_{spec.robot}", "fault": spec.fault, "onset_s": max(0.1, round(spec.onset_s, 1))}
+        if spec.magnitude is not None:
+            item["magnitude"] = spec.magnitude
+        out.append(item)
+    return out
+
+
+def team_rollouts(seeds: Sequence[int], dist: FaultDistribution, *, steps: int = TEAM_STEPS, step_hook=None) -> None:
+    """Team episodes, one per seed, as the teams of one batched env with both layers (pymunk,
+    :data:`TEAM_NOISE`, layer 2's close-range meeting, the probe off), ``steps`` steps each.
+
+    Team k: reset with seed ``seeds[k]`` and the faults of :func:`_team_faults`; its robots driven
+    by a :class:`~coopfdi_env.control.meeting.MeetingPolicy` seeded with ``seeds[k]`` and told when
+    a meeting of theirs completed (the closed-loop layer-2 campaign's behaviour). After every step,
+    ``step_hook(k, env, infos)`` (``k`` = 1, 2, ...). A pure function of its arguments."""
+    E = len(seeds)
+    robot = RobotParams()
+    params = CoopParams(meeting="close")
+    env = batched_env(
+        E, plant=TEAM_PLANT, layers="both", noise=TEAM_NOISE, coop_params=params, meeting=params.meeting,
+        max_cycles=steps, autoreset=False, robot=robot,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=list(seeds), options=[{"faults": _team_faults(s, dist, robot)} for s in seeds])
+    met: set[tuple[int, int, int]] = set()
+    behaviour = MeetingParams(body_radius_m=robot.body_radius_m)
+    policies = [
+        MeetingPolicy(3, params=behaviour, seed=int(s), done=lambda i, j, e=e: (e, i, j) in met or (e, j, i) in met)
+        for e, s in enumerate(seeds)
+    ]
+    for p in policies:
+        p.reset(None)
+    actions = np.zeros((E, 3, 2), np.float32)
+    for k in range(1, steps + 1):
+        for e, pol in enumerate(policies):
+            pol.observe_team(obs[e], commands=pol.commands)
+            acts = [pol.act(i, obs[e, i]) for i in range(3)]
+            pol.commands = acts
+            actions[e] = acts
+        obs, _, _, _, infos = env.step(actions)
+        met = {tuple(m) for m in env.last_meetings}
+        if step_hook is not None:
+            step_hook(k, env, infos)
+
+
+def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
+    dist = split_faults("team", payload["split"])
+    seeds = [payload["block_seed"] + int(i) for i in episodes]
+    E = len(seeds)
+    rows = _Rows("team")
+    ep = np.repeat(np.asarray(episodes, dtype=np.int32), 3)
+    robot = np.tile(np.arange(3), E)
+    everyone = np.arange(E)
+
+    def hook(k, env, infos):
+        sim, m = env.sim, env.sim.last
+        t = round(k * DT_S, 6)
+        obs = sim.observations().reshape(E * 3, -1)
+        iso = infos["isolated"].reshape(-1)
+        peers = {}
+        for j in range(2):
+            peers[f"peer{j}_visible"] = obs[:, 5 + 3 * j] > 0.5
+            peers[f"peer{j}_bearing"] = obs[:, 6 + 3 * j]
+            peers[f"peer{j}_range"] = obs[:, 7 + 3 * j]
+        layer2 = {}
+        for s, sensor in enumerate(SENSORS):
+            layer2[f"l2_{sensor}_status"] = infos["status"][:, :, s]
+            layer2[f"l2_{sensor}_kind"] = infos["kind"][:, :, s]
+            layer2[f"l2_{sensor}_magnitude"] = infos["sensor_magnitude"][:, :, s]
+        p = infos["probabilities"].reshape(E * 3, 8)
+        rows.add(
+            episode=ep, robot=robot, step=np.full(E * 3, k), t=np.full(E * 3, t),
+            cmd_right=sim.commands_rad_s[..., 0], cmd_left=sim.commands_rad_s[..., 1],
+            enc_right=m.encoders_rad_s[..., 0], enc_left=m.encoders_rad_s[..., 1], rate=m.rate_rad_s,
+            compass=m.compass_deg, sonar=m.sonar_m, **peers,
+            **_truth(sim, everyone, t),
+            **{f"l1_p{h}": p[:, h] for h in range(8)},
+            l1_detected=infos["detected"], l1_isolated=np.where(iso > 0, iso - 1, -1), **layer2,
+        )  # fmt: skip
+
+    team_rollouts(seeds, dist, step_hook=hook)
+    return rows.arrays()
+
+
+def episode_columns(setting: str, split: str, episodes: Sequence[int]) -> dict[str, np.ndarray]:
+    """The columns (name -> array, in file order) of ``episodes`` (indices into ``split``) of ``setting``,
+    rows ordered by episode, step, robot: what one chunk of :func:`write_split` holds."""
+    split_faults(setting, split)  # the unseen split's clear error
+    payload = {"setting": setting, "split": split, "block_seed": SPLITS[split][0]}
+    return _chunk(payload, list(episodes))
+
+
+def _chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
+    return (_layer1_chunk if payload["setting"] == "layer1" else _team_chunk)(payload, episodes)
+
+
+# --------------------------------------------------------------------------------------------
+# Writing a split
+# --------------------------------------------------------------------------------------------
+
+
+def _pyarrow():
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ValueError("coopfdi dataset needs pyarrow: pip install 'coopfdi-env[dataset]'") from None
+    return pa, pq
+
+
+def _schema(setting: str, split: str, episodes: int):
+    pa, _ = _pyarrow()
+    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting)]
+    meta = {
+        "coopfdi.dataset_version": str(DATASET_VERSION),
+        "coopfdi.setting": setting,
+        "coopfdi.split": split,
+        "coopfdi.episodes": str(episodes),
+        "coopfdi.fault_names": json.dumps(list(FAULTS)),
+    }
+    return pa.schema(fields, metadata=meta)
+
+
+COMPRESSION = ("zstd", 9)
+
+
+def write_split(setting: str, split: str, out: Path, *, episodes: int | None = None, workers: int = 1) -> dict:
+    """Write ``out/{setting}-{split}.parquet`` (the first ``episodes`` of the split, default all),
+    ``card.json`` and ``card.md`` (the data card; several splits and settings share one folder, the
+    card lists each file written there); returns this file's card entry. The Parquet bytes are the
+    same for any ``workers``: chunks of :data:`CHUNK_EPISODES` episodes, each one row group, written
+    in episode order, zstd level 9 (floats byte-stream-split, the rest dictionary-encoded), no
+    timestamps."""
+    _check(setting, split)
+    dist = split_faults(setting, split)
+    block_seed, size = SPLITS[split]
+    n = size if episodes is None else integer(episodes, "episodes", 1)
+    if n > size:
+        raise ValueError(f"episodes: expected at most the {split} split's {size}, got {n}")
+    workers = integer(workers, "workers", 1)
+    pa, pq = _pyarrow()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = dataset_path(out, setting, split)
+    size_chunk = CHUNK_EPISODES[setting]
+    chunks = [list(range(a, min(n, a + size_chunk))) for a in range(0, n, size_chunk)]
+    payload = {"setting": setting, "split": split, "block_seed": block_seed}
+    schema = _schema(setting, split, n)
+    counts = np.zeros(len(FAULTS) + 1, dtype=np.int64)  # robots per truth class: healthy, then FAULTS
+    rows = 0
+    started = time.perf_counter()
+    tmp = path.with_suffix(".parquet.part")
+    floats = [f.name for f in schema if pa.types.is_floating(f.type)]
+    with pq.ParquetWriter(
+        tmp, schema, compression=COMPRESSION[0], compression_level=COMPRESSION[1], write_statistics=True,
+        use_dictionary=[f.name for f in schema if f.name not in floats], use_byte_stream_split=floats,
+        store_schema=True,
+    ) as writer:  # fmt: skip
+        ready: dict[int, dict] = {}
+        following = 0
+        for i, cols in map_chunks(_chunk, payload, chunks, workers=workers):
+            ready[i] = cols
+            while following in ready:
+                cols = ready.pop(following)
+                table = pa.Table.from_arrays([pa.array(cols[f.name], type=f.type) for f in schema], schema=schema)
+                writer.write_table(table, row_group_size=table.num_rows)
+                first = cols["step"] == 1
+                codes = cols["fault"][first].astype(np.int64)
+                counts += np.bincount(codes + 1, minlength=counts.size)
+                rows += table.num_rows
+                following += 1
+    tmp.replace(path)
+    elapsed = time.perf_counter() - started
+    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path)
+    _write_card(out, entry, elapsed, workers)
+    return entry
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict:
+    robots = int(counts.sum())
+    if setting == "layer1":
+        behaviour = (
+            "WanderPolicy(n_agents=1, seed=episode seed): drive ahead at 0.6 with a varying wheel bias, "
+            "spin away from what the sonar sees (the layer-1 campaign's, coopfdi_env.control.wander)"
+        )
+        seeds = (
+            f"episode i = run i of the layer-1 campaign of `coopfdi reproduce --seed {block_seed}`: "
+            "(mode, seed) = coopfdi_env.runner.tasks.draw_scenario({'seed': "
+            f"{block_seed}}}, 'layer1', i)"
+        )
+        faults = (
+            "the layer-1 campaign's: one robot, mode uniform among M0 (healthy) and the 7 actuator faults; "
+            "onset uniform in [1, 6] s rounded to 0.1 s; the run lasts 6 s after the onset, 30 s healthy; "
+            "slips at traction 0.4"
+        )
+        noise, plant, layers = "paper_layer1", LAYER1_PLANT, "layer 1 (the paper's bank, probe off)"
+    else:
+        behaviour = (
+            "MeetingPolicy(3, seed=episode seed, done=the diagnoser's completed meetings): find a peer, "
+            "face it close up, hold until layer 2's check completes, move on (the closed-loop layer-2 "
+            "campaign's, coopfdi_env.control.meeting)"
+        )
+        seeds = f"episode i's seed = {block_seed} + i; its faults from default_rng([seed, {TEAM_FAULT_KEY}])"
+        faults = {
+            "per robot, independently": {
+                "p_healthy": dist.p_healthy,
+                "p_actuator": dist.p_actuator,
+                "p_sensor": dist.p_sensor,
+            },
+            "onset_range_s": list(dist.onset_range_s),
+            "onsets": "rounded to 0.1 s (at least 0.1 s)",
+            "slip_traction": dist.slip_traction,
+            "sonar_offset_range_m": list(dist.sonar_offset_range_m),
+            "compass_offset_range_deg": list(dist.compass_offset_range_deg),
+            "stuck readings": "uniform over the sensor's range",
+            "episode_s": TEAM_STEPS * DT_S,
+        }
+        noise, plant = TEAM_NOISE, TEAM_PLANT
+        layers = "layer 1 (the bank, probe off) and layer 2 (close-range meeting)"
+    return {
+        "file": path.name,
+        "setting": setting,
+        "split": split,
+        "dataset_version": DATASET_VERSION,
+        "seed_block": {"seed": block_seed, "episodes": n, "split_size": SPLITS[split][1], "derivation": seeds},
+        "plant": plant,
+        "noise_preset": noise,
+        "noise": _plain(noise_preset(noise).__dict__),
+        "behaviour_policy": behaviour,
+        "fault_distribution": faults,
+        "reference_layers": layers,
+        "episodes": n,
+        "robots": robots,
+        "rows": rows,
+        "steps_per_robot_mean": round(rows / robots, 3) if robots else None,
+        "dt_s": DT_S,
+        "counts_per_fault": {"healthy": int(counts[0]), **{f: int(c) for f, c in zip(FAULTS, counts[1:])}},
+        "fault_names": list(FAULTS),
+        "statuses": list(STATUSES),
+        "compression": (
+            f"{COMPRESSION[0]} level {COMPRESSION[1]}, floats byte-stream-split, one row group per "
+            f"{CHUNK_EPISODES[setting]} episodes"
+        ),
+        "bytes": path.stat().st_size,
+        "sha256": _sha256(path),
+    }
+
+
+def _plain(d: dict) -> dict:
+    return {k: (float(v) if isinstance(v, float) else v) for k, v in d.items() if not k.startswith("_")}
+
+
+def _write_card(out: Path, entry: dict, elapsed: float, workers: int) -> None:
+    path = out / "card.json"
+    card = {"dataset_version": DATASET_VERSION, "files": {}}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+            if old.get("dataset_version") == DATASET_VERSION:
+                card = old
+        except (OSError, ValueError):
+            pass
+    card["files"][entry["file"]] = entry
+    card["files"] = dict(sorted(card["files"].items()))
+    path.write_text(json.dumps(card, indent=2, sort_keys=False) + "\n")
+    (out / "card.md").write_text(_card_md(card))
+    log = out / "build_log.json"  # how long it took: the only part that differs between builds
+    times = json.loads(log.read_text()) if log.exists() else {}
+    times[entry["file"]] = {"wall_s": round(elapsed, 1), "workers": workers}
+    log.write_text(json.dumps(times, indent=2, sort_keys=True) + "\n")
+
+
+def _card_md(card: dict) -> str:
+    lines = [
+        f"# coopfdi dataset, version {card['dataset_version']}",
+        "",
+        "Per-step logs of every robot for data-driven fault detection and isolation; the schema and the",
+        "scoring rules are in the coopfdi docs (docs/dataset.md). Score predictions with",
+        "`coopfdi score PREDICTIONS --split SPLIT --data THIS_FOLDER`.",
+        "",
+    ]
+    for entry in card["files"].values():
+        lines += [
+            f"## {entry['file']}",
+            "",
+            f"* setting **{entry['setting']}**, split **{entry['split']}**, dataset version {entry['dataset_version']}",
+            f"* episodes {entry['episodes']} (of the split's {entry['seed_block']['split_size']}), robots "
+            f"{entry['robots']}, rows {entry['rows']:,}, dt {entry['dt_s']} s",
+            f"* seed block {entry['seed_block']['seed']}: {entry['seed_block']['derivation']}",
+            f"* plant {entry['plant']}, noise preset {entry['noise_preset']}",
+            f"* behaviour policy: {entry['behaviour_policy']}",
+            f"* fault distribution: {json.dumps(entry['fault_distribution'])}",
+            f"* reference layers (columns l1_*, l2_*): {entry['reference_layers']}",
+            f"* {entry['compression']}; {entry['bytes']:,} bytes, sha256 `{entry['sha256']}`",
+            "",
+            "| truth class | robots |",
+            "|---|---|",
+            *(f"| {name} | {c} |" for name, c in entry["counts_per_fault"].items() if c),
+            "",
+        ]
+    return "\n".join(lines)
