@@ -1,4 +1,4 @@
-"""The ``coopfdi`` command line: ``coopfdi demo``, ``bench``, ``reproduce``, ``sweep``.
+"""The ``coopfdi`` command line: ``coopfdi demo``, ``bench``, ``reproduce``, ``sweep``, ``dataset``, ``score``.
 
 Every subcommand is a function ``cmd_<name>(args)``; nothing is parsed at import.
 """
@@ -163,6 +163,35 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dataset(args: argparse.Namespace) -> int:
+    """Per-step logs of every robot of a frozen split, as Parquet, with its data card (docs/dataset.md)."""
+    from coopfdi_env.runner.common import check_out_dir
+    from coopfdi_env.runner.dataset import write_split
+
+    out = check_out_dir(Path(args.out))
+    entry = write_split(args.setting, args.split, out, episodes=args.episodes, workers=args.workers)
+    print(
+        f"coopfdi dataset: {entry['episodes']} episodes, {entry['rows']:,} rows, {entry['bytes']:,} bytes -> "
+        f"{out / entry['file']} (sha256 {entry['sha256'][:16]}...); card: {out / 'card.md'}"
+    )
+    return 0
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    """Score a detector's per-step predictions against a dataset split's truth (docs/dataset.md)."""
+    import json
+
+    from coopfdi_env.runner.score import format_score, load_predictions, load_truth, score
+
+    truth = load_truth(Path(args.data), args.split, args.setting)
+    result = score(truth, load_predictions(Path(args.predictions)))
+    result = {"setting": truth["setting"], "split": args.split, **result}
+    print(format_score(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
 def _add_execution(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--workers",
@@ -322,6 +351,26 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="runs/sweep", help="folder for sweep.csv, sweep.json, the plot")
     _add_execution(sw)
     sw.set_defaults(func=cmd_sweep)
+    ds = sub.add_parser("dataset", help=cmd_dataset.__doc__, description=cmd_dataset.__doc__)
+    ds.add_argument("--setting", choices=["layer1", "team"], required=True, help="one robot (layer 1) or the team")
+    ds.add_argument("--split", choices=["train", "val", "test", "unseen"], required=True, help="a frozen seed block")
+    ds.add_argument(
+        "--episodes", type=_positive_int, default=None, help="the split's first N episodes (default: all of it)"
+    )
+    ds.add_argument(
+        "--workers", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: CPU count)"
+    )
+    ds.add_argument("--out", required=True, help="folder for SETTING-SPLIT.parquet, card.json, card.md")
+    ds.set_defaults(func=cmd_dataset)
+    sc = sub.add_parser("score", help=cmd_score.__doc__, description=cmd_score.__doc__)
+    sc.add_argument(
+        "predictions", help="Parquet or CSV: episode, robot, t (or step), detected, isolated (fault name or code)"
+    )
+    sc.add_argument("--split", choices=["train", "val", "test", "unseen"], required=True)
+    sc.add_argument("--data", default="runs/dataset", help="the coopfdi dataset folder (default %(default)s)")
+    sc.add_argument("--setting", choices=["layer1", "team"], default=None, help="needed if --data holds both")
+    sc.add_argument("--json", default=None, help="also write the scores to this JSON file")
+    sc.set_defaults(func=cmd_score)
     from .rl import add_subcommands as add_rl_subcommands
 
     add_rl_subcommands(sub)  # train, evaluate, compare (the RL baseline)
