@@ -169,7 +169,7 @@ def _align(truth: dict, pred: dict, dt: float) -> tuple[np.ndarray, np.ndarray]:
         off = np.abs(t - step * dt) > 1e-6
         if off.any():
             r = int(np.flatnonzero(off)[0])
-            raise ValueError(f"predictions: column 't', row {r}: expected a multiple of {dt} s, got {t[r]!r}")
+            raise ValueError(f"predictions: column 't', row {r}: expected a multiple of {dt} s, got {float(t[r])!r}")
     det = np.asarray(pred["detected"])
     if det.dtype.kind == "b":
         detected = det
