@@ -1,4 +1,5 @@
-"""The ``coopfdi`` command line: ``demo``, ``bench``, ``reproduce``, ``sweep`` (:mod:`.commands`) and
+"""The ``coopfdi`` command line: ``demo``, ``bench``, ``reproduce``, ``sweep``, ``dataset``, ``score``
+(:mod:`.commands`) and
 ``train``, ``evaluate``, ``compare`` (:mod:`.rl`). The only part of the package that imports ``agents/``."""
 
 from .commands import build_parser, main

@@ -503,6 +503,7 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
         "counts_per_fault": {"healthy": int(counts[0]), **{f: int(c) for f, c in zip(FAULTS, counts[1:])}},
         "fault_names": list(FAULTS),
         "statuses": list(STATUSES),
+        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting)],
         "compression": (
             f"{COMPRESSION[0]} level {COMPRESSION[1]}, floats byte-stream-split, one row group per "
             f"{CHUNK_EPISODES[setting]} episodes"
@@ -562,6 +563,10 @@ def _card_md(card: dict) -> str:
             "| truth class | robots |",
             "|---|---|",
             *(f"| {name} | {c} |" for name, c in entry["counts_per_fault"].items() if c),
+            "",
+            "| column | type | meaning |",
+            "|---|---|---|",
+            *(f"| `{c['name']}` | {c['type']} | {c['meaning']} |" for c in entry["columns"]),
             "",
         ]
     return "\n".join(lines)
