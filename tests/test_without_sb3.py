@@ -40,8 +40,10 @@ from coopfdi_env.task.batched import BatchedTeamOptions
 from coopfdi_env.task.options import OPTIONS_ID, TeamOptions
 
 modules = [m.name for m in pkgutil.walk_packages(coopfdi_env.__path__, "coopfdi_env.")]
-for name in modules:  # every module but the command line's, which imports agents/
-    if not name.startswith("coopfdi_env.cli"):
+# every module but the command line's, which imports agents/, and BenchMARL's, which needs the benchmarl
+# extra's env (it has no SB3 at all: tests/examples/test_benchmarl_example.py runs the module there)
+for name in modules:
+    if not name.startswith(("coopfdi_env.cli", "coopfdi_env.benchmarl")):
         importlib.import_module(name)
 
 env = gym.make(OPTIONS_ID, max_cycles=30)
