@@ -35,6 +35,9 @@ import gymnasium as gym
 import numpy as np
 
 import coopfdi_env
+
+# nor does `import coopfdi_env` import BenchMARL's module (it needs the benchmarl extra's env)
+assert not [m for m in sys.modules if "benchmarl" in m], sorted(m for m in sys.modules if "benchmarl" in m)
 import coopfdi_env.task
 from coopfdi_env.task.batched import BatchedTeamOptions
 from coopfdi_env.task.options import OPTIONS_ID, TeamOptions

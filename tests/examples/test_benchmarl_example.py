@@ -88,13 +88,6 @@ def test_mappo_example_logs_hold_no_nan(task, tmp_path):
     assert all(rows for rows in scalars.values()), [key for key, rows in scalars.items() if not rows]
 
 
-def test_import_coopfdi_env_imports_no_benchmarl():
-    code = "import sys, coopfdi_env; print(sorted(m for m in sys.modules if 'benchmarl' in m))"
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
-
-
 def test_module_without_benchmarl_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "benchmarl", None)  # as if not installed (the main env has none either)
     monkeypatch.delitem(sys.modules, "coopfdi_env.benchmarl", raising=False)
