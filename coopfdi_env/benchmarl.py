@@ -48,6 +48,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import numbers
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -150,6 +151,12 @@ class CoopfdiTaskClass(TaskClass):
         if unknown:
             raise ValueError(f"coopfdi/{name.lower()} config: unknown key(s) {unknown}; expected some of {names}")
         full = dataclasses.asdict(config_class(**copy.deepcopy(dict(config))))
+        for key in ("max_cycles", "memory_steps"):
+            value = full[key]
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise TypeError(f"coopfdi/{name.lower()} config {key!r}: expected an int, got {value!r}")
+            if value < 1:
+                raise ValueError(f"coopfdi/{name.lower()} config {key!r}: expected an int >= 1, got {value!r}")
         _params(RewardParams, full["rewards"], f"coopfdi/{name.lower()} config 'rewards'")
         _params(TaskFaults, full["faults"], f"coopfdi/{name.lower()} config 'faults'")
         if "options" in full:

@@ -62,6 +62,10 @@ def test_bad_config():
         CoopfdiTask.TASK.get_task({"rewards": {"bonus": 1.0}})
     with pytest.raises(TypeError, match="'faults': expected a mapping of TaskFaults fields, got list"):
         CoopfdiTask.TASK.get_task({"faults": [0.3]})
+    with pytest.raises(TypeError, match="config 'max_cycles': expected an int, got '300'"):
+        CoopfdiTask.TASK.get_task({"max_cycles": "300"})
+    with pytest.raises(ValueError, match="config 'memory_steps': expected an int >= 1, got 0"):
+        CoopfdiTask.OPTIONS.get_task({"memory_steps": 0})
     with pytest.raises(ValueError, match="excite_speed"):  # OptionParams' own check
         CoopfdiTask.OPTIONS.get_task({"options": {"excite_speed": 2.0}})
     with pytest.raises(TypeError, match="expected a mapping or a OptionsConfig, got str"):
