@@ -503,6 +503,26 @@ def test_torchrl_specs_and_rollout(name):
     assert td["next", "robot", "observation"].shape == (50, 3, env.observation_spec["robot", "observation"].shape[-1])
 
 
+@pytest.mark.parametrize(
+    "make, keys",
+    [
+        (lambda: coopfdi_env.parallel_env(max_cycles=40), set()),
+        (lambda: ContinuousFDI(coopfdi_env.parallel_env(max_cycles=40)), CONTINUOUS),
+        (lambda: CooperativeFDI(coopfdi_env.parallel_env(max_cycles=40)), COOPERATIVE),
+    ],
+    ids=["core", "continuous", "cooperative"],
+)
+def test_torchrl_specs_on_the_other_stacks(make, keys):
+    """The core env and each layer alone: specs pass, the infos hold that stack's keys (no truth)."""
+    from torchrl.envs.utils import check_env_specs
+
+    env = _torchrl_env(make(), flat=FlatInfo)
+    check_env_specs(env, seed=0)
+    td = env.rollout(10)
+    info = td["next", "robot"].get("info", None)
+    assert (set() if info is None else set(info.keys())) == keys
+
+
 @pytest.mark.parametrize("name", list(TORCHRL_STACKS))
 def test_torchrl_specs_hold_no_truth_by_default(name):
     """``FlatInfo(env)``: no ground truth anywhere in TorchRL's specs or rollout (it is one transform
