@@ -10,7 +10,7 @@ model. Every operation is elementwise along E (or a reduction within one team), 
 numbers do not depend on how many teams share the call.
 
 Shapes: ``pose`` (E, R, 3) = x_m, y_m, heading_rad; ``wheel`` (E, R, 2) = true right and left
-wheel speeds, rad/s; fault arrays (E, R).
+wheel speeds, rad/s; fault arrays (E, R, S), S = ``faults.MAX_FAULTS_PER_ROBOT`` slots per robot.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from . import kernels
 from .config import ArenaParams, NoiseParams, RobotParams
-from .faults import FAULTS, FaultSpec
+from .faults import FAULTS, MAX_FAULTS_PER_ROBOT, PROFILES, FaultSpec
 
 __all__ = ["FaultTable", "actuator_faults", "pillar_limits", "kinematic_step", "SensorModel", "Measurements"]
 
@@ -35,20 +35,32 @@ _NO_PREV = np.zeros((1, 1))  # the sensor kernel's prev_compass when there is no
 
 @dataclass
 class FaultTable:
-    """The faults of E teams as arrays: ``code`` (E, R) int (index into ``FAULTS``, -1 healthy),
-    ``onset_s`` (E, R) (inf when healthy) and ``magnitude`` (E, R) (nan where there is none)."""
+    """The faults of E teams as arrays, one slot per fault of a robot (E, R, S), S =
+    ``MAX_FAULTS_PER_ROBOT``: ``code`` int (index into ``FAULTS``, -1 an empty slot), ``onset_s`` (inf
+    when empty), ``magnitude`` (nan where there is none), ``profile`` int (index into ``PROFILES``,
+    -1 empty), ``ramp_s``, ``on_s``, ``off_s`` (nan where they do not apply). A robot's faults fill
+    its slots in order; slot 0 is its first (the one ``info["truth"]``'s top-level keys report)."""
 
     code: np.ndarray
     onset_s: np.ndarray
     magnitude: np.ndarray
+    profile: np.ndarray
+    ramp_s: np.ndarray
+    on_s: np.ndarray
+    off_s: np.ndarray
     _masks: dict = field(default_factory=dict, repr=False)  # is_() per fault name, until the table changes
 
     @classmethod
     def empty(cls, n_envs: int, n_robots: int) -> FaultTable:
+        shape = (n_envs, n_robots, MAX_FAULTS_PER_ROBOT)
         return cls(
-            np.full((n_envs, n_robots), -1, dtype=np.int16),
-            np.full((n_envs, n_robots), np.inf),
-            np.full((n_envs, n_robots), np.nan),
+            np.full(shape, -1, dtype=np.int16),
+            np.full(shape, np.inf),
+            np.full(shape, np.nan),
+            np.full(shape, -1, dtype=np.int16),
+            np.full(shape, np.nan),
+            np.full(shape, np.nan),
+            np.full(shape, np.nan),
         )
 
     @classmethod
@@ -59,12 +71,20 @@ class FaultTable:
         return table
 
     def set_team(self, k: int, specs: Sequence[FaultSpec]) -> None:
-        """Team k's row from its fault specs (at most one per robot)."""
-        self.code[k], self.onset_s[k], self.magnitude[k] = -1, np.inf, np.nan
+        """Team k's row from its fault specs (a robot's in slot order, at most S of them)."""
+        self.code[k], self.onset_s[k], self.magnitude[k], self.profile[k] = -1, np.inf, np.nan, -1
+        self.ramp_s[k], self.on_s[k], self.off_s[k] = np.nan, np.nan, np.nan
+        used = [0] * self.code.shape[1]
         for spec in specs:
-            self.code[k, spec.robot] = _CODE[spec.fault]
-            self.onset_s[k, spec.robot] = spec.onset_s
-            self.magnitude[k, spec.robot] = np.nan if spec.magnitude is None else spec.magnitude
+            i = spec.robot
+            s, used[i] = used[i], used[i] + 1
+            self.code[k, i, s] = _CODE[spec.fault]
+            self.onset_s[k, i, s] = spec.onset_s
+            self.magnitude[k, i, s] = np.nan if spec.magnitude is None else spec.magnitude
+            self.profile[k, i, s] = PROFILES.index(spec.profile)
+            for name in ("ramp_s", "on_s", "off_s"):
+                value = getattr(spec, name)
+                getattr(self, name)[k, i, s] = np.nan if value is None else value
         self._masks.clear()
 
     @property
@@ -76,28 +96,42 @@ class FaultTable:
 
     def rows(self, teams: np.ndarray) -> FaultTable:
         """The table of the teams ``teams`` (indices), a copy."""
-        return FaultTable(self.code[teams], self.onset_s[teams], self.magnitude[teams])
+        return FaultTable(*(getattr(self, name)[teams] for name in _TABLE_FIELDS))
 
     def active(self, time_s: np.ndarray) -> np.ndarray:
-        """(E, R) bool: the robot's fault has started by ``time_s`` (E,)."""
-        return self.onset_s <= np.asarray(time_s, dtype=float)[:, None]
+        """(E, R) bool: some fault of the robot has started by ``time_s`` (E,) (an intermittent one may be off)."""
+        return (self.onset_s <= np.asarray(time_s, dtype=float)[:, None, None]).any(axis=2)
+
+    def levels(self, time_s: np.ndarray) -> np.ndarray:
+        """(E, R, S): each fault's level at ``time_s`` (E,), as the kernels apply it (:func:`kernels.levels`)."""
+        return kernels.levels(
+            self.code, self.onset_s, self.profile, self.ramp_s, self.on_s, self.off_s,
+            np.asarray(time_s, dtype=np.float64),
+        )  # fmt: skip
 
     def is_(self, *names: str) -> np.ndarray:
-        """(E, R) bool: the robot's scheduled fault is one of ``names``."""
+        """(E, R) bool: one of the robot's scheduled faults is one of ``names``."""
         out = self._masks.get(names)
         if out is None:
-            out = self.code == _CODE[names[0]]
+            hit = self.code == _CODE[names[0]]
             for name in names[1:]:
-                out |= self.code == _CODE[name]
+                hit |= self.code == _CODE[name]
+            out = hit.any(axis=2)
             out.flags.writeable = False
             self._masks[names] = out
         return out
 
 
+_TABLE_FIELDS = ("code", "onset_s", "magnitude", "profile", "ramp_s", "on_s", "off_s")
+
+
 def actuator_faults(table: FaultTable, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The wheels' traction fractions (E, R, 2) and locked flags (E, R, 2) from the faults active at
     ``time_s`` (E,): :func:`coopfdi_env.sim.kernels.actuators`."""
-    return kernels.actuators(table.code, table.onset_s, table.magnitude, np.asarray(time_s, dtype=np.float64), _WHEELS)
+    return kernels.actuators(
+        table.code, table.onset_s, table.magnitude, table.profile, table.ramp_s, table.on_s, table.off_s,
+        np.asarray(time_s, dtype=np.float64), _WHEELS,
+    )  # fmt: skip
 
 
 def pillar_limits(pillars: np.ndarray, pillar_mask: np.ndarray, robot: RobotParams) -> np.ndarray:
@@ -226,7 +260,8 @@ class SensorModel:
         prev = None if prev_compass is None else c(prev_compass, dtype=np.float64)
         rng_m = kernels.sensors(
             c(time_s, dtype=np.float64), c(pose), c(wheel), c(sonar_m), c(visible), c(bearing_rad),
-            faults.code, faults.onset_s, faults.magnitude, _EFFECTS, v, z,
+            faults.code, faults.onset_s, faults.magnitude, faults.profile, faults.ramp_s, faults.on_s, faults.off_s,
+            _EFFECTS, v, z,
             _NO_PREV if prev is None else prev, prev is not None, np.zeros(n_envs, dtype=bool) if fresh is None else fresh,
             self._scale, self._low, self._high, self._range_per_m, self.range_limit, self._rate_gain,
         )  # fmt: skip

@@ -25,7 +25,7 @@ import numpy as np
 from .arrays import Measurements
 from .batched import BatchSim
 from .episode import RESET_OPTIONS, agent_names, draw_episode, teleport_target
-from .faults import FaultSpec, truth_report
+from .faults import FaultSpec, fault_slots, truth_report
 from .world import Layout
 
 __all__ = ["TeamSim", "RESET_OPTIONS", "agent_names", "draw_episode", "teleport_target"]
@@ -109,7 +109,7 @@ class TeamSim:
 
     @property
     def faults(self) -> tuple[FaultSpec, ...]:
-        """The episode's fault schedule, at most one per robot."""
+        """The episode's fault schedule (by robot; a robot's faults in slot order)."""
         return self.batch.fault_specs[0]
 
     @property
@@ -165,13 +165,24 @@ class TeamSim:
         """Ground truth of robot i (for scoring and rewards; never an input to a detector)."""
         b = self.batch
         f = b.faults
-        return truth_report(f.code[0, i], f.onset_s[0, i], f.magnitude[0, i], b.in_collision[0, i])
+        return truth_report(
+            f.code[0, i, 0],
+            f.onset_s[0, i, 0],
+            f.magnitude[0, i, 0],
+            b.in_collision[0, i],
+            fault_slots(f, b.time_s, 0, i),
+        )
 
     def infos(self) -> list[dict]:
         return [{"truth": self.truth(i)} for i in range(self.n)]
 
     def active_fault(self, i: int) -> str | None:
+        """Robot i's first fault acting now, or None: started, and for an intermittent fault in an on period."""
         for spec in self.faults:
-            if spec.robot == i and self.time_s >= spec.onset_s:
+            if (
+                spec.robot == i
+                and spec.active(self.time_s)
+                and (spec.profile != "intermittent" or spec.level(self.time_s) > 0)
+            ):
                 return spec.fault
         return None

@@ -15,6 +15,12 @@ Compilation. ``cache=True``: the first call in a fresh environment compiles each
 argument types and stores the machine code beside this file (``__pycache__``); later processes
 load it. Fault kinds reach the sensor kernel as a table argument (``effects``), not as globals
 frozen at compile time, so a change to the fault list cannot leave a stale cached kernel.
+
+Fault table. A robot has S slots (``faults.MAX_FAULTS_PER_ROBOT``), so the table's arrays are
+(E, R, S): ``code`` (-1 an empty slot), ``onset``, ``magnitude``, ``profile`` (0 abrupt, 1 incipient,
+2 intermittent: ``faults.PROFILES``), ``ramp``, ``on``, ``off`` (NaN where they do not apply). A
+fault acts at its :func:`level`; an abrupt fault's level is 1 from its onset, and it is applied
+with the paper's arithmetic unchanged (an offset adds its magnitude, a slip transmits it).
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["actuators", "kinematic", "sensors", "EFFECT_NONE", "EFFECTS", "ACTUATION"]
+__all__ = ["level", "levels", "actuators", "kinematic", "sensors", "EFFECT_NONE", "EFFECTS", "ACTUATION"]
 
 EFFECT_NONE = 0
 EFFECTS = {  # a sensor fault's effect in the sensor kernel, by fault name (the others: EFFECT_NONE)
@@ -46,24 +52,60 @@ ACTUATION = {  # an actuator fault's wheels in the actuator kernel: (right, left
 
 
 @njit(cache=True)
-def actuators(code, onset, magnitude, time_s, wheels):
+def level(profile, onset, ramp, on, off, t):
+    """The fraction of a fault's magnitude acting at time ``t``: 0 before ``onset``; then 1 (abrupt,
+    ``profile`` 0); ``min(1, (t - onset) / ramp)`` (incipient, 1); 1 where ``(t - onset) mod (on +
+    off) < on`` and 0 elsewhere (intermittent, 2)."""
+    if not onset <= t:
+        return 0.0
+    if profile == 1:
+        d = t - onset
+        return d / ramp if d < ramp else 1.0
+    if profile == 2:
+        return 1.0 if (t - onset) % (on + off) < on else 0.0
+    return 1.0
+
+
+@njit(cache=True)
+def levels(code, onset, profile, ramp, on, off, time_s):
+    """Every slot's :func:`level` (E, R, S) at the teams' times ``time_s`` (E,); 0 for an empty slot."""
+    n_env, n, slots = code.shape
+    out = np.zeros((n_env, n, slots))
+    for e in range(n_env):
+        for i in range(n):
+            for s in range(slots):
+                if code[e, i, s] >= 0:
+                    out[e, i, s] = level(
+                        profile[e, i, s], onset[e, i, s], ramp[e, i, s], on[e, i, s], off[e, i, s], time_s[e]
+                    )
+    return out
+
+
+@njit(cache=True)
+def actuators(code, onset, magnitude, profile, ramp, on, off, time_s, wheels):
     """The wheels' traction fractions (E, R, 2) float64 and locked flags (E, R, 2) bool, from the fault
-    table ``code``, ``onset``, ``magnitude`` (E, R) and the teams' times ``time_s`` (E,): a started
-    fault with ``wheels[code]`` (2,) = 1 transmits ``magnitude`` on that wheel, = 2 locks it; every
-    other wheel transmits 1 and turns."""
-    n_env, n = code.shape
+    table (E, R, S; the module docstring) and the teams' times ``time_s`` (E,): a fault acting now
+    (level > 0) with ``wheels[code]`` (2,) = 1 transmits ``magnitude`` on that wheel at level 1 and
+    ``1 - level (1 - magnitude)`` below, = 2 locks it; every other wheel transmits 1 and turns."""
+    n_env, n, slots = code.shape
     transmit = np.ones((n_env, n, 2))
     locked = np.zeros((n_env, n, 2), np.bool_)
     for e in range(n_env):
         for i in range(n):
-            if code[e, i] < 0 or not onset[e, i] <= time_s[e]:
-                continue
-            for side in range(2):
-                how = wheels[code[e, i], side]
-                if how == 1:
-                    transmit[e, i, side] = magnitude[e, i]
-                elif how == 2:
-                    locked[e, i, side] = True
+            for s in range(slots):
+                c = code[e, i, s]
+                if c < 0:
+                    continue
+                lv = level(profile[e, i, s], onset[e, i, s], ramp[e, i, s], on[e, i, s], off[e, i, s], time_s[e])
+                if lv <= 0.0:
+                    continue
+                for side in range(2):
+                    how = wheels[c, side]
+                    if how == 1:
+                        m = magnitude[e, i, s]
+                        transmit[e, i, side] = m if lv >= 1.0 else 1.0 - lv * (1.0 - m)
+                    elif how == 2:
+                        locked[e, i, side] = True
     return transmit, locked
 
 
@@ -127,18 +169,18 @@ def kinematic(pose, wheel, u, transmit, locked, pole, wheel_r, axle, rad, width,
 
 
 @njit(cache=True)
-def sensors(time_s, pose, wheel, sonar_m, visible, bearing_rad, code, onset, magnitude, effects, v, z,
-            prev, has_prev, fresh, scale, low, high, range_per_m, range_limit, rate_gain):  # fmt: skip
+def sensors(time_s, pose, wheel, sonar_m, visible, bearing_rad, code, onset, magnitude, profile, ramp, on, off,
+            effects, v, z, prev, has_prev, fresh, scale, low, high, range_per_m, range_limit, rate_gain):  # fmt: skip
     """The readings of E teams of R robots, in place in the noise buffer ``v`` (E, size); returns the
     camera's range estimates (E, R, R).
 
     ``v`` holds standard normal draws on entry, laid out as ``arrays.SensorModel`` says (encoders 2R,
     rate R, compass R, sonar R, bearings R x R), and the clipped readings on return; ``z`` (E, R, R)
-    the range's draws. ``code``, ``onset``, ``magnitude`` (E, R) are the fault table, ``effects``
+    the range's draws. ``code`` ... ``off`` (E, R, S) are the fault table (the module docstring), ``effects``
     maps a fault code to its effect (:data:`EFFECTS`); ``prev`` (E, R) is the last compass reading,
     used where ``has_prev`` and not ``fresh[e]``. Per reading: the true value plus the scaled noise,
-    then the fault (an encoder reading zero keeps its noise, an offset adds, a stuck sensor reads
-    its constant), the compass wrapped to [0, 360), the rate channel plus the compass's turn over
+    then each fault acting now (level > 0: an encoder reading zero keeps its noise, an offset adds
+    level x its magnitude, a stuck sensor reads its constant), the compass wrapped to [0, 360), the rate channel plus the compass's turn over
     the step times ``rate_gain``, then the clip to [low, high]. The range is ``d (1 + k d z)``
     clipped to [0, range_limit], and 0 with the bearing where the peer is not visible.
     """
@@ -164,20 +206,25 @@ def sensors(time_s, pose, wheel, sonar_m, visible, bearing_rad, code, onset, mag
                 b = bearing + i * n + j
                 v[e, b] = (v[e, b] + bearing_rad[e, i, j] * deg) * seen
         for i in range(n):
-            if code[e, i] < 0 or not onset[e, i] <= time_s[e]:
-                continue
-            effect = effects[code[e, i]]
-            if effect == 1 or effect == 2:
-                side = effect - 1
-                v[e, enc + 2 * i + side] -= wheel[e, i, side]
-            elif effect == 3:
-                v[e, sonar + i] += magnitude[e, i]
-            elif effect == 4:
-                v[e, sonar + i] = magnitude[e, i]
-            elif effect == 5:
-                v[e, compass + i] += magnitude[e, i]
-            elif effect == 6:
-                v[e, compass + i] = magnitude[e, i]
+            for s in range(code.shape[2]):
+                c = code[e, i, s]
+                if c < 0:
+                    continue
+                lv = level(profile[e, i, s], onset[e, i, s], ramp[e, i, s], on[e, i, s], off[e, i, s], time_s[e])
+                if lv <= 0.0:
+                    continue
+                effect, m = effects[c], magnitude[e, i, s]
+                if effect == 1 or effect == 2:
+                    side = effect - 1
+                    v[e, enc + 2 * i + side] -= wheel[e, i, side]
+                elif effect == 3:
+                    v[e, sonar + i] += m if lv >= 1.0 else lv * m
+                elif effect == 4:
+                    v[e, sonar + i] = m
+                elif effect == 5:
+                    v[e, compass + i] += m if lv >= 1.0 else lv * m
+                elif effect == 6:
+                    v[e, compass + i] = m
         for i in range(n):
             h = v[e, compass + i] % 360.0
             v[e, compass + i] = 0.0 if h >= 360.0 else h  # -1e-17 % 360 rounds to 360

@@ -31,6 +31,10 @@ team restart with it.
 | ``fault`` | (E, n) int | the scheduled fault, index into ``coopfdi_env.FAULTS``, -1 healthy |
 | ``onset_s``, ``magnitude`` | (E, n) | its onset (inf if none) and magnitude (nan if none) |
 | ``in_collision`` | (E, n) bool | |
+| ``faults_code``, ``faults_onset_s``, ``faults_magnitude`` | (E, n, S) | every fault of each robot, one slot each (S = ``MAX_FAULTS_PER_ROBOT``, 2; slot 0 is ``fault``, ``onset_s``, ``magnitude``); -1, inf, nan for an empty slot |
+| ``faults_profile`` | (E, n, S) int | index into ``PROFILES`` (0 abrupt, 1 incipient, 2 intermittent), -1 empty |
+| ``faults_ramp_s``, ``faults_on_s``, ``faults_off_s`` | (E, n, S) | an incipient fault's ramp, an intermittent one's on and off periods; nan where they do not apply |
+| ``faults_level`` | (E, n, S) | the fraction of each fault's magnitude acting on this step's readings (0 before the onset or in an off period; docs/faults.md) |
 | ``episode_seed`` | (E,) int | the seed of the team's episode: the scalar env reset with it is the same episode |
 | ``probabilities`` | (E, n, 8) | layer 1: P(H0)..P(H7) |
 | ``detected`` | (E, n) bool | layer 1 |
@@ -78,6 +82,7 @@ __all__ = ["LAYERS", "BatchedTeamEnv", "batched_env", "team_info"]
 
 LAYERS = ("none", "continuous", "cooperative", "both")
 _FAULTY = STATUSES.index("faulty")
+_SLOT_KEYS = ("code", "onset_s", "magnitude", "profile", "ramp_s", "on_s", "off_s", "level")  # truth_report's slots
 _L2_KEYS = ("status", "kind", "sensor_magnitude", "sensor_magnitude_max")  # sensor_report's arguments
 
 
@@ -315,11 +320,19 @@ class BatchedTeamEnv:
         sim = self.sim
         f = sim.faults
         infos = {
-            "fault": f.code.astype(np.int64),
-            "onset_s": f.onset_s.copy(),
-            "magnitude": f.magnitude.copy(),
+            "fault": f.code[..., 0].astype(np.int64),
+            "onset_s": f.onset_s[..., 0].copy(),
+            "magnitude": f.magnitude[..., 0].copy(),
             "in_collision": sim.in_collision.copy(),
             "episode_seed": sim.episode_seed.copy(),
+            "faults_code": f.code.astype(np.int64),
+            "faults_onset_s": f.onset_s.copy(),
+            "faults_magnitude": f.magnitude.copy(),
+            "faults_profile": f.profile.astype(np.int64),
+            "faults_ramp_s": f.ramp_s.copy(),
+            "faults_on_s": f.on_s.copy(),
+            "faults_off_s": f.off_s.copy(),
+            "faults_level": f.levels(sim.time_s),
         }
         E, n = self.num_envs, self.n_robots
         if self.continuous is not None:
@@ -360,9 +373,14 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
     agents = tuple(f"robot_{i}" for i in range(n)) if agents is None else agents
     out = {}
     for i, agent in enumerate(agents):
+        slots = None
+        if "faults_code" in infos and (
+            infos["faults_profile"][k, i, 0] > 0 or (infos["faults_code"][k, i, 1:] >= 0).any()
+        ):
+            slots = tuple(infos[f"faults_{key}"][k, i] for key in _SLOT_KEYS)
         info = {
             "truth": truth_report(
-                code[k, i], infos["onset_s"][k, i], infos["magnitude"][k, i], infos["in_collision"][k, i]
+                code[k, i], infos["onset_s"][k, i], infos["magnitude"][k, i], infos["in_collision"][k, i], slots
             )
         }
         if "probabilities" in infos:

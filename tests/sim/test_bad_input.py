@@ -112,10 +112,19 @@ def test_out_of_range_clipped_and_float64_accepted(env):
         (
             [
                 {"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1},
-                {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0},
+                {"agent": "robot_1", "fault": "sonar_stuck", "onset_s": 1.0, "magnitude": 1.0},
             ],
             ValueError,
-            "at most one fault per robot",
+            "already has sonar_offset on its sonar; two faults of one robot must be on different components",
+        ),
+        (
+            [
+                {"agent": "robot_1", "fault": "sonar_offset", "onset_s": 1.0, "magnitude": 0.1},
+                {"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1.0},
+                {"agent": "robot_1", "fault": "compass_stuck", "onset_s": 1.0, "magnitude": 10.0},
+            ],
+            ValueError,
+            "at most 2 per robot",
         ),
         ("right_wheel_stuck", TypeError, "list of fault dicts"),
         ([{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 1e6}], ValueError, "episode length"),
