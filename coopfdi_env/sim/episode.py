@@ -24,9 +24,10 @@ from .arrays import SensorModel
 from .config import ArenaParams, NoiseParams, RobotParams, resolve_noise
 from .faults import FaultDistribution, FaultSpec, parse_faults, sample_faults
 from .plants import PLANTS
+from .scenario import scenario_options
 from .world import Layout, make_layout, parse_pose_entry, parse_poses, pose_is_free, sample_poses
 
-RESET_OPTIONS = ("faults", "poses")
+RESET_OPTIONS = ("faults", "poses", "scenario")
 
 
 def agent_names(n: int) -> tuple[str, ...]:
@@ -71,7 +72,8 @@ def draw_episode(
 
     Five generators are spawned from ``seed_seq`` by spawn key (layout, poses, faults, sensor
     noise, camera range noise), so the same SeedSequence gives the same episode however often it
-    is used. ``options`` may fix ``poses`` and ``faults`` (validated here: a bad one raises).
+    is used. ``options`` may fix ``poses`` and ``faults``, or take them from a ``scenario`` file
+    (:mod:`~coopfdi_env.sim.scenario`); validated here: a bad one raises.
     ``streams=False`` leaves out the two noise generators (None), for a caller that draws its noise
     elsewhere (a batch in fast seed mode); the others do not depend on them.
     """
@@ -81,6 +83,7 @@ def draw_episode(
         else None
         for k in range(5)
     )
+    options = scenario_options(options, agents, robot.sonar_range_m, episode_s)
     layout = make_layout(arena, layout_rng)
     if options.get("poses") is not None:
         poses = parse_poses(options["poses"], agents, layout, arena, robot, pose_rng)
