@@ -70,7 +70,11 @@ def load_scenario(
             raise ValueError(f"scenario {where}: description: expected a string, got {data['description']!r}")
         out["description"] = data["description"]
     duration = data.get("duration_s", DEFAULT_DURATION_S)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (math.isfinite(duration) and duration > 0):
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float))
+        or not (math.isfinite(duration) and duration > 0)
+    ):
         raise ValueError(f"scenario {where}: duration_s: expected a time > 0 s, got {duration!r}")
     out["duration_s"] = float(duration)
     if sonar_range_m is None:
@@ -88,13 +92,19 @@ def load_scenario(
     if "poses" in data:
         poses = data["poses"]
         if not isinstance(poses, Mapping):
-            raise ValueError(f"scenario {where}: poses: expected a mapping agent -> [x_m, y_m, heading_deg], got {poses!r}")
+            raise ValueError(
+                f"scenario {where}: poses: expected a mapping agent -> [x_m, y_m, heading_deg], got {poses!r}"
+            )
         out["poses"] = {}
         for agent, pose in poses.items():
             if agent not in agents:
-                raise ValueError(f"scenario {where}: poses: unknown agent {agent!r}; expected one of {', '.join(agents)}")
+                raise ValueError(
+                    f"scenario {where}: poses: unknown agent {agent!r}; expected one of {', '.join(agents)}"
+                )
             ok = isinstance(pose, Sequence) and not isinstance(pose, str) and len(pose) == 3
-            if not ok or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in pose):
+            if not ok or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in pose
+            ):
                 raise ValueError(f"scenario {where}: poses[{agent}]: expected [x_m, y_m, heading_deg], got {pose!r}")
             out["poses"][agent] = tuple(float(v) for v in pose)
     return out

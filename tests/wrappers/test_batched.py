@@ -265,3 +265,33 @@ def test_observe_appends_the_layers_features_as_the_scalar_wrappers():
             assert np.array_equal(obs_b[k], np.stack([obs_s[a] for a in AGENTS])), (k, t)
             core[k] = {a: obs_s[a][:11] for a in AGENTS}
             assert np.all(obs_b[k] >= batch.obs_low) and np.all(obs_b[k] <= batch.obs_high)
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "pymunk"])
+def test_exact_mode_is_the_scalar_env_on_the_faults_beyond_the_paper(plant):
+    """The held-out distribution (incipient, intermittent, two faults, out-of-range magnitudes): the
+    batch equals the scalar env team by team, observations and infos (the truth's fault list) alike."""
+    E, seed, steps = 3, 40, 220
+    unseen = FaultDistribution.unseen()
+    batch = batched_env(E, plant=plant, layers="both", seed_mode="exact", faults=unseen, max_cycles=200)
+    obs_b, infos_b = batch.reset(seed=seed)
+    envs = []
+    for k in range(E):
+        env = coopfdi_env.CooperativeFDI(
+            coopfdi_env.ContinuousFDI(coopfdi_env.parallel_env(plant=plant, faults=unseen, max_cycles=200))
+        )
+        envs.append([env, *env.reset(seed=seed + k)])
+    for k, (_, obs_s, infos_s) in enumerate(envs):
+        _assert_team(obs_b, infos_b, k, obs_s, infos_s, 0)
+    rng = np.random.default_rng(1)
+    extended = 0
+    for step in range(1, steps + 1):
+        actions = rng.uniform(-1, 1, (E, 3, 2))
+        obs_b, _, _, trunc_b, infos_b = batch.step(actions)
+        for k, team in enumerate(envs):
+            obs_s, _, _, trunc_s, infos_s = team[0].step({a: actions[k, i] for i, a in enumerate(AGENTS)})
+            if trunc_s["robot_0"]:
+                obs_s, infos_s = team[0].reset(seed=seed + k + E)
+            _assert_team(obs_b, infos_b, k, obs_s, infos_s, step)
+            extended += sum("faults" in infos_s[a]["truth"] for a in AGENTS)
+    assert extended > 0  # the run had faults beyond one abrupt one
