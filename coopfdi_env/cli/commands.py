@@ -78,6 +78,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from coopfdi_env.runner import Interrupted, ReproduceConfig, reproduce
     from coopfdi_env.runner.config import CLOSED_RUNS, QUICK_CLOSED_RUNS, QUICK_PAIRWISE_DRAWS, QUICK_RUNS
 
+    echo = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
+    if args.scenario is not None:
+        return _reproduce_scenario(args, echo)
     runs = args.runs if args.runs is not None else (QUICK_RUNS if args.quick else 1000)
     closed = args.closed_runs if args.closed_runs is not None else (QUICK_CLOSED_RUNS if args.quick else CLOSED_RUNS)
     draws = (
@@ -96,7 +99,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         layer2_every_plant=args.layer2_every_plant,
     )
     execution = _execution(args)
-    echo = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     try:
         results = reproduce(config, execution, args.out, echo=echo)
     except Interrupted as err:
@@ -117,6 +119,26 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         f"coopfdi reproduce: {ex['new_runs']} runs ({ex['resumed_runs']} resumed) in {ex['wall_s']:.1f} s; "
         f"wrote {out / 'results.json'}, {out / 'report.md'}, {out / 'runs.jsonl'}"
         + (f" and {len(results.get('figures', {}))} figures" if results.get("figures") else "")
+    )
+    return 0
+
+
+def _reproduce_scenario(args: argparse.Namespace, echo) -> int:
+    """``reproduce --scenario FILE``: the file's runs with both layers instead of the paper's campaigns
+    (``coopfdi_env.runner.scenario``); --runs, --plant, --seed, --out, --quick and --quiet apply."""
+    from coopfdi_env.runner.scenario import QUICK_SCENARIO_RUNS, SCENARIO_RUNS, report, run_scenario
+
+    runs = args.runs if args.runs is not None else (QUICK_SCENARIO_RUNS if args.quick else SCENARIO_RUNS)
+    try:
+        result = run_scenario(args.scenario, runs, _plants(args.plant), args.seed, args.out, echo=echo)
+    except (ValueError, TypeError) as err:
+        print(f"coopfdi reproduce: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    if not args.quiet:
+        print(report(result))
+    print(
+        f"coopfdi reproduce: {len(result['runs'])} scenario runs; wrote {out / 'scenario.json'}, {out / 'scenario.md'}"
     )
     return 0
 
@@ -290,6 +312,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--layer2-every-plant",
         action="store_true",
         help="run layer 2 on every plant (its records do not depend on the plant)",
+    )
+    rep.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE.yml",
+        help="instead of the paper's campaigns: --runs runs (default 20; --quick: 4) of this scenario file's "
+        "faults and poses with both FDI layers, on each --plant; writes scenario.json and scenario.md "
+        "(docs/faults.md)",
     )
     _add_execution(rep)
     rep.set_defaults(func=cmd_reproduce)

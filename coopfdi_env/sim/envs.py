@@ -58,8 +58,15 @@ poses with random headings, at rest. ``reset(options=...)`` takes:
 * ``"faults"``: a list of ``{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 2.0,
   "magnitude": ...}`` (magnitude where the fault has one, see ``coopfdi_env.sim.faults``); ``[]``
   means a healthy team; absent or ``None``: faults drawn from the env's ``FaultDistribution``.
+  Optional per entry (docs/faults.md): ``"profile"``: ``"abrupt"`` (default), ``"incipient"``
+  (with ``"ramp_s"``: the magnitude grows linearly from the onset over ramp_s seconds; slips and
+  offsets only) or ``"intermittent"`` (with ``"on_s"``, ``"off_s"``: on and off periods from the
+  onset). A robot may have two faults, on different components (a wheel, an encoder, the sonar,
+  the compass). A bad value is a ``ValueError`` naming what is valid.
 * ``"poses"``: ``{"robot_0": (x_m, y_m, heading_deg), ...}`` for some or all robots; the others
   are placed at random. A pose that overlaps a wall, pillar or robot is a ``ValueError``.
+* ``"scenario"``: the path of a YAML scenario file holding ``faults`` and ``poses``
+  (``coopfdi_env.sim.scenario``, docs/faults.md); a key given both there and here is a ``ValueError``.
 
 Episode end
 ===========
@@ -70,7 +77,10 @@ Info
 ====
 ``infos[agent]["truth"] = {"fault", "onset_s", "magnitude", "in_collision"}`` for each agent, the
 same keys every step (``fault`` is the episode's scheduled fault, active from ``onset_s``). The
-gym envs use the same per-agent layout: ``info["robot_0"]["truth"]``.
+gym envs use the same per-agent layout: ``info["robot_0"]["truth"]``. A robot with an incipient
+or intermittent fault, or two faults, also has ``"profile"`` (its first fault's) and ``"faults"``
+(every fault with its profile, times and level now; docs/faults.md); the four keys are then its
+first fault's.
 
 Arguments
 =========
