@@ -36,19 +36,36 @@ _NO_PREV = np.zeros((1, 1))  # the sensor kernel's prev_compass when there is no
 @dataclass
 class FaultTable:
     """The faults of E teams as arrays, one slot per fault of a robot (E, R, S), S =
-    ``MAX_FAULTS_PER_ROBOT``: ``code`` int (index into ``FAULTS``, -1 an empty slot), ``onset_s`` (inf
-    when empty), ``magnitude`` (nan where there is none), ``profile`` int (index into ``PROFILES``,
-    -1 empty), ``ramp_s``, ``on_s``, ``off_s`` (nan where they do not apply). A robot's faults fill
-    its slots in order; slot 0 is its first (the one ``info["truth"]``'s top-level keys report)."""
+    ``MAX_FAULTS_PER_ROBOT``: ``codes`` int (index into ``FAULTS``, -1 an empty slot), ``onsets_s``
+    (inf when empty), ``magnitudes`` (nan where there is none), ``profile`` int (index into
+    ``PROFILES``, -1 empty), ``ramp_s``, ``on_s``, ``off_s`` (nan where they do not apply). A robot's
+    faults fill its slots in order; slot 0 is its first. ``code``, ``onset_s`` and ``magnitude`` are
+    slot 0's, (E, R) views: the paper's one fault per robot, as the table had it before the slots
+    (the one ``info["truth"]``'s top-level keys report)."""
 
-    code: np.ndarray
-    onset_s: np.ndarray
-    magnitude: np.ndarray
+    codes: np.ndarray
+    onsets_s: np.ndarray
+    magnitudes: np.ndarray
     profile: np.ndarray
     ramp_s: np.ndarray
     on_s: np.ndarray
     off_s: np.ndarray
     _masks: dict = field(default_factory=dict, repr=False)  # is_() per fault name, until the table changes
+
+    @property
+    def code(self) -> np.ndarray:
+        """(E, R) each robot's first fault (slot 0), -1 healthy."""
+        return self.codes[..., 0]
+
+    @property
+    def onset_s(self) -> np.ndarray:
+        """(E, R) its onset, inf healthy."""
+        return self.onsets_s[..., 0]
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """(E, R) its magnitude, nan where there is none."""
+        return self.magnitudes[..., 0]
 
     @classmethod
     def empty(cls, n_envs: int, n_robots: int) -> FaultTable:
@@ -72,15 +89,15 @@ class FaultTable:
 
     def set_team(self, k: int, specs: Sequence[FaultSpec]) -> None:
         """Team k's row from its fault specs (a robot's in slot order, at most S of them)."""
-        self.code[k], self.onset_s[k], self.magnitude[k], self.profile[k] = -1, np.inf, np.nan, -1
+        self.codes[k], self.onsets_s[k], self.magnitudes[k], self.profile[k] = -1, np.inf, np.nan, -1
         self.ramp_s[k], self.on_s[k], self.off_s[k] = np.nan, np.nan, np.nan
-        used = [0] * self.code.shape[1]
+        used = [0] * self.codes.shape[1]
         for spec in specs:
             i = spec.robot
             s, used[i] = used[i], used[i] + 1
-            self.code[k, i, s] = _CODE[spec.fault]
-            self.onset_s[k, i, s] = spec.onset_s
-            self.magnitude[k, i, s] = np.nan if spec.magnitude is None else spec.magnitude
+            self.codes[k, i, s] = _CODE[spec.fault]
+            self.onsets_s[k, i, s] = spec.onset_s
+            self.magnitudes[k, i, s] = np.nan if spec.magnitude is None else spec.magnitude
             self.profile[k, i, s] = PROFILES.index(spec.profile)
             for name in ("ramp_s", "on_s", "off_s"):
                 value = getattr(spec, name)
@@ -91,7 +108,7 @@ class FaultTable:
     def present(self) -> frozenset[str]:
         """The faults scheduled on some robot of some team."""
         if "present" not in self._masks:
-            self._masks["present"] = frozenset(FAULTS[c] for c in np.unique(self.code).tolist() if c >= 0)
+            self._masks["present"] = frozenset(FAULTS[c] for c in np.unique(self.codes).tolist() if c >= 0)
         return self._masks["present"]
 
     def rows(self, teams: np.ndarray) -> FaultTable:
@@ -100,12 +117,12 @@ class FaultTable:
 
     def active(self, time_s: np.ndarray) -> np.ndarray:
         """(E, R) bool: some fault of the robot has started by ``time_s`` (E,) (an intermittent one may be off)."""
-        return (self.onset_s <= np.asarray(time_s, dtype=float)[:, None, None]).any(axis=2)
+        return (self.onsets_s <= np.asarray(time_s, dtype=float)[:, None, None]).any(axis=2)
 
     def levels(self, time_s: np.ndarray) -> np.ndarray:
         """(E, R, S): each fault's level at ``time_s`` (E,), as the kernels apply it (:func:`kernels.levels`)."""
         return kernels.levels(
-            self.code, self.onset_s, self.profile, self.ramp_s, self.on_s, self.off_s,
+            self.codes, self.onsets_s, self.profile, self.ramp_s, self.on_s, self.off_s,
             np.asarray(time_s, dtype=np.float64),
         )  # fmt: skip
 
@@ -113,23 +130,23 @@ class FaultTable:
         """(E, R) bool: one of the robot's scheduled faults is one of ``names``."""
         out = self._masks.get(names)
         if out is None:
-            hit = self.code == _CODE[names[0]]
+            hit = self.codes == _CODE[names[0]]
             for name in names[1:]:
-                hit |= self.code == _CODE[name]
+                hit |= self.codes == _CODE[name]
             out = hit.any(axis=2)
             out.flags.writeable = False
             self._masks[names] = out
         return out
 
 
-_TABLE_FIELDS = ("code", "onset_s", "magnitude", "profile", "ramp_s", "on_s", "off_s")
+_TABLE_FIELDS = ("codes", "onsets_s", "magnitudes", "profile", "ramp_s", "on_s", "off_s")
 
 
 def actuator_faults(table: FaultTable, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The wheels' traction fractions (E, R, 2) and locked flags (E, R, 2) from the faults active at
     ``time_s`` (E,): :func:`coopfdi_env.sim.kernels.actuators`."""
     return kernels.actuators(
-        table.code, table.onset_s, table.magnitude, table.profile, table.ramp_s, table.on_s, table.off_s,
+        table.codes, table.onsets_s, table.magnitudes, table.profile, table.ramp_s, table.on_s, table.off_s,
         np.asarray(time_s, dtype=np.float64), _WHEELS,
     )  # fmt: skip
 
@@ -260,7 +277,7 @@ class SensorModel:
         prev = None if prev_compass is None else c(prev_compass, dtype=np.float64)
         rng_m = kernels.sensors(
             c(time_s, dtype=np.float64), c(pose), c(wheel), c(sonar_m), c(visible), c(bearing_rad),
-            faults.code, faults.onset_s, faults.magnitude, faults.profile, faults.ramp_s, faults.on_s, faults.off_s,
+            faults.codes, faults.onsets_s, faults.magnitudes, faults.profile, faults.ramp_s, faults.on_s, faults.off_s,
             _EFFECTS, v, z,
             _NO_PREV if prev is None else prev, prev is not None, np.zeros(n_envs, dtype=bool) if fresh is None else fresh,
             self._scale, self._low, self._high, self._range_per_m, self.range_limit, self._rate_gain,

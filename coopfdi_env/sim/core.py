@@ -166,9 +166,9 @@ class TeamSim:
         b = self.batch
         f = b.faults
         return truth_report(
-            f.code[0, i, 0],
-            f.onset_s[0, i, 0],
-            f.magnitude[0, i, 0],
+            f.code[0, i],
+            f.onset_s[0, i],
+            f.magnitude[0, i],
             b.in_collision[0, i],
             fault_slots(f, b.time_s, 0, i),
         )

@@ -150,13 +150,13 @@ def fault_slots(table, time_s, k: int, i: int):
     """Team k's robot i's ``slots`` for :func:`truth_report` from a fault table (``arrays.FaultTable``)
     at the teams' times ``time_s`` (E,), or None when it has one abrupt fault or none (so no level is
     computed for the paper's faults)."""
-    if table.profile[k, i, 0] <= 0 and not (table.code[k, i, 1:] >= 0).any():
+    if table.profile[k, i, 0] <= 0 and not (table.codes[k, i, 1:] >= 0).any():
         return None
     time = np.asarray(time_s, dtype=np.float64)[k : k + 1]
-    row = [getattr(table, name)[k : k + 1] for name in ("code", "onset_s", "profile", "ramp_s", "on_s", "off_s")]
+    row = [getattr(table, name)[k : k + 1] for name in ("codes", "onsets_s", "profile", "ramp_s", "on_s", "off_s")]
     lv = kernels.levels(*row, time)[0, i]
     return (
-        table.code[k, i], table.onset_s[k, i], table.magnitude[k, i], table.profile[k, i],
+        table.codes[k, i], table.onsets_s[k, i], table.magnitudes[k, i], table.profile[k, i],
         table.ramp_s[k, i], table.on_s[k, i], table.off_s[k, i], lv,
     )  # fmt: skip
 
@@ -175,6 +175,19 @@ class FaultSpec:
     ramp_s: float | None = None
     on_s: float | None = None
     off_s: float | None = None
+
+    def option(self, agents: Sequence[str]) -> dict:
+        """This fault as an ``options["faults"]`` entry (``agents[robot]`` its agent; only the keys that
+        apply): ``parse_faults`` gives this spec back."""
+        item = {"agent": agents[self.robot], "fault": self.fault, "onset_s": self.onset_s}
+        if self.magnitude is not None:
+            item["magnitude"] = self.magnitude
+        if self.profile != "abrupt":
+            item["profile"] = self.profile
+        for key in ("ramp_s", "on_s", "off_s"):
+            if getattr(self, key) is not None:
+                item[key] = getattr(self, key)
+        return item
 
     def active(self, time_s: float) -> bool:
         """The fault has started by ``time_s`` (an intermittent fault may be in an off period)."""

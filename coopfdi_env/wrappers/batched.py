@@ -320,14 +320,14 @@ class BatchedTeamEnv:
         sim = self.sim
         f = sim.faults
         infos = {
-            "fault": f.code[..., 0].astype(np.int64),
-            "onset_s": f.onset_s[..., 0].copy(),
-            "magnitude": f.magnitude[..., 0].copy(),
+            "fault": f.code.astype(np.int64),
+            "onset_s": f.onset_s.copy(),
+            "magnitude": f.magnitude.copy(),
             "in_collision": sim.in_collision.copy(),
             "episode_seed": sim.episode_seed.copy(),
-            "faults_code": f.code.astype(np.int64),
-            "faults_onset_s": f.onset_s.copy(),
-            "faults_magnitude": f.magnitude.copy(),
+            "faults_code": f.codes.astype(np.int64),
+            "faults_onset_s": f.onsets_s.copy(),
+            "faults_magnitude": f.magnitudes.copy(),
             "faults_profile": f.profile.astype(np.int64),
             "faults_ramp_s": f.ramp_s.copy(),
             "faults_on_s": f.on_s.copy(),

@@ -333,3 +333,13 @@ def test_a_level_is_what_the_kernels_apply():
     assert [spec.level(t) for t in (0.5, 1.0, 1.5, 2.0, 3.25)] == [0.0, 1.0, 1.0, 0.0, 1.0]
     assert FaultSpec(0, "sonar_stuck", 1.0, 1.0).level(math.inf) == 1.0
     assert all(f in ACTUATOR_FAULTS or f.startswith(("sonar", "compass")) for f in COMPONENTS)
+
+
+def test_a_spec_as_a_reset_option_parses_back_to_itself():
+    from coopfdi_env.sim.faults import parse_faults
+
+    agents = ("robot_0", "robot_1", "robot_2")
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        specs = sample_faults(rng, 3, FaultDistribution.unseen(), 3.0)
+        assert parse_faults([s.option(agents) for s in specs], agents, 3.0) == specs
