@@ -1,4 +1,5 @@
-"""The ``coopfdi`` command line: ``coopfdi demo``, ``bench``, ``reproduce``, ``sweep``, ``dataset``, ``score``.
+"""The ``coopfdi`` command line: ``coopfdi demo``, ``bench``, ``reproduce``, ``sweep``, ``dataset``, ``score``,
+``learned``.
 
 Every subcommand is a function ``cmd_<name>(args)``; nothing is parsed at import.
 """
@@ -192,6 +193,41 @@ def cmd_score(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_learned(args: argparse.Namespace) -> int:
+    """A learned layer-1 detector (HistGradientBoosting on windowed features): train, predict, compare
+    (docs/learned_detector.md)."""
+    import json
+
+    from coopfdi_env.runner import learned
+
+    if args.action == "train":
+        bundle = learned.train(
+            Path(args.data), args.setting, window=args.window, seed=args.seed, episodes=args.episodes,
+            shuffle_labels=args.shuffle_labels,
+        )  # fmt: skip
+        meta = learned.save_model(bundle, Path(args.out))
+        s = bundle["settings"]
+        print(
+            f"coopfdi learned train: {s['train']['episodes']} train episodes ({s['train']['rows']:,} rows), fit "
+            f"{s['fit_s']:.1f} s; rule {s['rule']} chosen on val ({s['rule_chosen_on']['objective'][0]} of "
+            f"{s['rule_chosen_on']['episodes']} runs right) in {s['tune_s']:.1f} s -> {args.out}, {meta}"
+        )
+        return 0
+    if args.action == "predict":
+        pred = learned.predict(learned.load_model(Path(args.model)), Path(args.data), args.split, args.setting)
+        path = learned.write_predictions(pred, Path(args.out))
+        print(f"coopfdi learned predict: {len(pred['detected']):,} rows -> {path}")
+        return 0
+    result = learned.compare(
+        Path(args.data), args.split, Path(args.model), Path(args.shuffled) if args.shuffled else None,
+        args.setting or "layer1",
+    )  # fmt: skip
+    print(learned.format_compare(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
 def _add_execution(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--workers",
@@ -371,6 +407,30 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--setting", choices=["layer1", "team"], default=None, help="needed if --data holds both")
     sc.add_argument("--json", default=None, help="also write the scores to this JSON file")
     sc.set_defaults(func=cmd_score)
+    le = sub.add_parser("learned", help=cmd_learned.__doc__, description=cmd_learned.__doc__)
+    la = le.add_subparsers(dest="action", required=True)
+    lt = la.add_parser("train", help="fit on the train split, choose the decision rule on the val split")
+    lt.add_argument("--data", default="runs/dataset", help="the coopfdi dataset folder, with train and val")
+    lt.add_argument("--setting", choices=["layer1"], default="layer1")
+    lt.add_argument("--window", type=_positive_int, default=10, help="feature window, steps (default %(default)s)")
+    lt.add_argument("--episodes", type=_positive_int, default=None, help="the train split's first N episodes")
+    lt.add_argument("--seed", type=int, default=0, help="the classifier's random_state (default %(default)s)")
+    lt.add_argument("--shuffle-labels", action="store_true", help="the baseline: labels permuted before the fit")
+    lt.add_argument("--out", required=True, help="the model file (joblib); its settings go to OUT.json")
+    lp = la.add_parser("predict", help="per-step predictions of a split, in the format of coopfdi score")
+    lp.add_argument("model", help="a model written by coopfdi learned train")
+    lp.add_argument("--data", default="runs/dataset")
+    lp.add_argument("--split", choices=["train", "val", "test", "unseen"], required=True)
+    lp.add_argument("--setting", choices=["layer1", "team"], default=None, help="default: the model's")
+    lp.add_argument("--out", required=True, help="predictions, Parquet (.parquet) or CSV")
+    lc = la.add_parser("compare", help="bank, CUSUM (replayed on the rows), learned (and shuffled) on one split")
+    lc.add_argument("model", help="a model written by coopfdi learned train")
+    lc.add_argument("--shuffled", default=None, help="the same pipeline's model trained with --shuffle-labels")
+    lc.add_argument("--data", default="runs/dataset")
+    lc.add_argument("--split", choices=["train", "val", "test", "unseen"], required=True)
+    lc.add_argument("--setting", choices=["layer1", "team"], default=None)
+    lc.add_argument("--json", default=None, help="also write the scores to this JSON file")
+    le.set_defaults(func=cmd_learned)
     from .rl import add_subcommands as add_rl_subcommands
 
     add_rl_subcommands(sub)  # train, evaluate, compare (the RL baseline)
