@@ -201,8 +201,9 @@ def cmd_learned(args: argparse.Namespace) -> int:
     from coopfdi_env.runner import learned
 
     if args.action == "train":
+        window = learned.WINDOW if args.window is None else args.window
         bundle = learned.train(
-            Path(args.data), args.setting, window=args.window, seed=args.seed, episodes=args.episodes,
+            Path(args.data), args.setting, window=window, seed=args.seed, episodes=args.episodes,
             shuffle_labels=args.shuffle_labels,
         )  # fmt: skip
         meta = learned.save_model(bundle, Path(args.out))
@@ -412,7 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     lt = la.add_parser("train", help="fit on the train split, choose the decision rule on the val split")
     lt.add_argument("--data", default="runs/dataset", help="the coopfdi dataset folder, with train and val")
     lt.add_argument("--setting", choices=["layer1"], default="layer1")
-    lt.add_argument("--window", type=_positive_int, default=10, help="feature window, steps (default %(default)s)")
+    lt.add_argument(
+        "--window", type=_positive_int, default=None, help="feature window, steps (default: the val choice, 5)"
+    )
     lt.add_argument("--episodes", type=_positive_int, default=None, help="the train split's first N episodes")
     lt.add_argument("--seed", type=int, default=0, help="the classifier's random_state (default %(default)s)")
     lt.add_argument("--shuffle-labels", action="store_true", help="the baseline: labels permuted before the fit")

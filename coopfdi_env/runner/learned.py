@@ -44,6 +44,7 @@ from .score import load_truth, score
 
 __all__ = [
     "MODEL_FORMAT",
+    "WINDOW",
     "RULE_GRID",
     "HGB_PARAMS",
     "load_runs",
@@ -60,6 +61,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = 1
+WINDOW = 5  # steps; chosen on the val split among 5 and 10 (docs/learned_detector.md)
 LAYER1_NOISE = "paper_layer1"  # the layer-1 setting's noise preset (docs/dataset.md)
 HGB_PARAMS = {  # fixed, not tuned: scikit-learn's defaults but early stopping off (no random split of the rows)
     "max_iter": 100,
@@ -218,7 +220,7 @@ def train(
     data: Path,
     setting: str = "layer1",
     *,
-    window: int = 10,
+    window: int = WINDOW,
     seed: int = 0,
     episodes: int | None = None,
     val_episodes: int | None = None,
