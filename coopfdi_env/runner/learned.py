@@ -102,7 +102,7 @@ def load_runs(data: Path, setting: str, split: str, classes: tuple[str, ...] = (
     episode, robot order): ``y`` (R, K, 3) = [rate, enc_right, enc_left], ``u`` (R, K, 2), ``valid``
     (R, K) (rows past a run's end are padding), ``label`` (R, K): the index in ``classes`` of the
     robot's fault where ``fault_active``, else 0 (``none``), and per run ``episode``, ``robot``,
-    ``fault`` (code, -1 none), plus the file's ``sha256``-free identity (``setting``, ``split``,
+    ``fault`` (code, -1 none), and ``setting``, ``split``,
     ``episodes``)."""
     _check_setting(setting)
     if split not in SPLITS:
