@@ -21,6 +21,7 @@ Two settings, each a frozen table of seed blocks (:data:`SPLITS`) at :data:`DATA
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -78,10 +79,10 @@ TEAM_FAULTS = FaultDistribution()  # the core env's default: per robot healthy 0
 TEAM_FAULT_KEY = 0xDA7A  # a team episode's faults: default_rng([episode seed, this])
 DT_S = 0.1
 
-# The unseen split's fault distribution (faults beyond the paper: incipient, intermittent, two per
-# robot, out-of-range magnitudes): set this one name to a FaultDistribution and `--split unseen`
-# runs the team setting with it (the layer-1 setting too, once layer1_rollouts takes a distribution).
-UNSEEN_FAULTS: FaultDistribution | None = None
+# The team setting's unseen split: faults beyond the paper (incipient, intermittent, two per robot,
+# milder magnitudes), docs/faults.md.
+UNSEEN_FAULTS: FaultDistribution | None = FaultDistribution.unseen()
+LAYER1_UNSEEN_FAULTS: FaultDistribution | None = None
 
 
 def split_faults(setting: str, split: str) -> FaultDistribution | None:
@@ -91,14 +92,14 @@ def split_faults(setting: str, split: str) -> FaultDistribution | None:
     _check(setting, split)
     if split != "unseen":
         return TEAM_FAULTS if setting == "team" else None
-    if UNSEEN_FAULTS is None or setting == "layer1":
+    dist = UNSEEN_FAULTS if setting == "team" else LAYER1_UNSEEN_FAULTS
+    if dist is None:
         raise ValueError(
-            "split: 'unseen' is reserved for faults beyond the paper's and has no fault distribution yet "
-            "(coopfdi_env/runner/dataset.py UNSEEN_FAULTS is None"
-            + (", and the layer-1 setting draws the campaign's faults only" if setting == "layer1" else "")
-            + "); expected one of train, val, test"
+            f"split: 'unseen' has no fault distribution for the {setting} setting "
+            f"(coopfdi_env/runner/dataset.py {'UNSEEN_FAULTS' if setting == 'team' else 'LAYER1_UNSEEN_FAULTS'} "
+            "is None); expected one of train, val, test"
         )
-    return UNSEEN_FAULTS
+    return dist
 
 
 def _check(setting: str, split: str) -> None:
@@ -253,15 +254,16 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
 
 def _team_faults(seed: int, dist: FaultDistribution, robot: RobotParams) -> list[dict]:
     """A team episode's reset ``faults`` option: :func:`~coopfdi_env.sim.faults.sample_faults` from
-    ``default_rng([seed, TEAM_FAULT_KEY])``, onsets rounded to the 0.1 s grid (at least 0.1 s)."""
+    ``default_rng([seed, TEAM_FAULT_KEY])``, each spec whole (:meth:`FaultSpec.option`: profile, its
+    times, a robot's second fault) with its onset rounded to the 0.1 s grid (at least 0.1 s); a robot's
+    faults ordered by onset (stable), so its first slot is the first to act."""
     rng = np.random.default_rng([seed, TEAM_FAULT_KEY])
-    out = []
-    for spec in sample_faults(rng, 3, dist, robot.sonar_range_m):
-        item = {"agent": f"robot_{spec.robot}", "fault": spec.fault, "onset_s": max(0.1, round(spec.onset_s, 1))}
-        if spec.magnitude is not None:
-            item["magnitude"] = spec.magnitude
-        out.append(item)
-    return out
+    agents = [f"robot_{i}" for i in range(3)]
+    specs = [
+        dataclasses.replace(spec, onset_s=max(0.1, round(spec.onset_s, 1)))
+        for spec in sample_faults(rng, 3, dist, robot.sonar_range_m)
+    ]
+    return [spec.option(agents) for spec in sorted(specs, key=lambda s: (s.robot, s.onset_s))]
 
 
 def team_rollouts(seeds: Sequence[int], dist: FaultDistribution, *, steps: int = TEAM_STEPS, step_hook=None) -> None:
@@ -480,6 +482,7 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
             "compass_offset_range_deg": list(dist.compass_offset_range_deg),
             "stuck readings": "uniform over the sensor's range",
             "episode_s": TEAM_STEPS * DT_S,
+            **_beyond_paper(dist),
         }
         noise, plant = TEAM_NOISE, TEAM_PLANT
         layers = "layer 1 (the bank, probe off) and layer 2 (close-range meeting)"
@@ -510,6 +513,27 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
         ),
         "bytes": path.stat().st_size,
         "sha256": _sha256(path),
+    }
+
+
+def _beyond_paper(dist: FaultDistribution) -> dict:
+    """The card's entries for a distribution's options beyond the paper (docs/faults.md): none for a
+    distribution that uses none of them (the paper splits' cards stay as they were)."""
+    if dist.profiles == ("abrupt",) and dist.p_second_fault == 0 and dist.slip_traction_range is None:
+        return {}
+    return {
+        "slip_traction_range": None if dist.slip_traction_range is None else list(dist.slip_traction_range),
+        "profiles": list(dist.profiles),
+        "profile draw": "uniform among the listed profiles that apply to the fault (incipient: slips and offsets)",
+        "ramp_range_s": list(dist.ramp_range_s),
+        "on_range_s": list(dist.on_range_s),
+        "off_range_s": list(dist.off_range_s),
+        "p_second_fault": dist.p_second_fault,
+        "second_faults": list(
+            dist.actuator_faults + dist.sensor_faults if dist.second_faults is None else dist.second_faults
+        ),
+        "second fault": "on a component the first leaves intact, its own onset, magnitude and profile; "
+        "a robot's faults ordered by onset (fault, then fault2)",
     }
 
 

@@ -13,7 +13,7 @@ from coopfdi_env import cli  # noqa: E402
 from coopfdi_env.runner import dataset  # noqa: E402
 from coopfdi_env.runner.batched import layer1_batch  # noqa: E402
 from coopfdi_env.runner.tasks import draw_scenario  # noqa: E402
-from coopfdi_env.sim.faults import FAULTS  # noqa: E402
+from coopfdi_env.sim.faults import FAULTS, FaultDistribution  # noqa: E402
 
 
 def test_workers_give_the_same_bytes(tmp_path):
@@ -94,9 +94,9 @@ def test_team_rows_and_card(tmp_path):
     assert "team-val.parquet" in (tmp_path / "card.md").read_text()
 
 
-def test_splits_are_disjoint_and_unseen_is_reserved(tmp_path):
+def test_splits_are_disjoint_and_unseen_is_defined(tmp_path):
     """The frozen blocks give different runs (the layer-1 run seeds of every split's full size are
-    distinct); --split unseen raises a clear error until UNSEEN_FAULTS is set."""
+    distinct); the team setting's unseen split draws from FaultDistribution.unseen()."""
     seeds = {}
     for split in ("train", "val", "test"):
         block, size = dataset.SPLITS[split]
@@ -106,10 +106,7 @@ def test_splits_are_disjoint_and_unseen_is_reserved(tmp_path):
         and not (seeds["train"] & seeds["test"])
         and not (seeds["val"] & seeds["test"])
     )
-    assert "unseen" in dataset.SPLITS and dataset.UNSEEN_FAULTS is None
-    for setting in dataset.SETTINGS:
-        with pytest.raises(ValueError, match="UNSEEN_FAULTS"):
-            dataset.write_split(setting, "unseen", tmp_path, episodes=1)
+    assert dataset.split_faults("team", "unseen") == FaultDistribution.unseen()
     with pytest.raises(ValueError, match="split: expected one of train, val, test, unseen, got 'dev'"):
         dataset.write_split("team", "dev", tmp_path)
     with pytest.raises(ValueError, match="at most the val split's 200, got 201"):
@@ -121,5 +118,7 @@ def test_cli_dataset(tmp_path, capsys):
                      "--out", str(tmp_path)]) == 0  # fmt: skip
     assert (tmp_path / "layer1-val.parquet").exists() and (tmp_path / "card.md").exists()
     assert "3 episodes" in capsys.readouterr().out
-    assert cli.main(["dataset", "--setting", "layer1", "--split", "unseen", "--out", str(tmp_path)]) == 2
-    assert "UNSEEN_FAULTS" in capsys.readouterr().err
+    assert (
+        cli.main(["dataset", "--setting", "team", "--split", "val", "--episodes", "201", "--out", str(tmp_path)]) == 2
+    )
+    assert "at most the val split's 200" in capsys.readouterr().err
