@@ -13,10 +13,16 @@ Two settings, each a frozen table of seed blocks (:data:`SPLITS`) at :data:`DATA
   scripted :class:`~coopfdi_env.control.meeting.MeetingPolicy` (the closed-loop layer-2
   campaign's behaviour), episode i's seed ``S + i``.
 
+The unseen split holds faults beyond the paper (docs/faults.md: incipient and intermittent
+profiles, two faults per robot, milder magnitudes): the team setting draws them from
+:data:`UNSEEN_FAULTS`, the layer-1 setting its robot's actuator faults from
+:data:`LAYER1_UNSEEN_FAULTS` (:func:`coopfdi_env.runner.tasks.draw_unseen_scenario`), run by the
+same loops; its files carry more truth columns (:func:`_columns`).
+
 :func:`write_split` writes one Parquet file per setting and split (one row group per chunk of
 :data:`CHUNK_EPISODES` episodes, rows ordered by episode, step, robot), ``card.json`` and
 ``card.md``; the bytes depend on the version, the setting, the split and the episode count only
-(not on the workers). The unseen split (faults beyond the paper's) plugs in at :data:`UNSEEN_FAULTS`.
+(not on the workers).
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from coopfdi_env.wrappers.batched import batched_env
 from .config import ReproduceConfig
 from .execute import map_chunks
 from .layer1 import layer1_env, layer1_rollouts
-from .tasks import draw_scenario
+from .tasks import UNSEEN_CODE, draw_scenario, draw_unseen_scenario
 
 __all__ = [
     "DATASET_VERSION",
@@ -55,6 +61,7 @@ __all__ = [
     "TEAM_STEPS",
     "TEAM_FAULTS",
     "UNSEEN_FAULTS",
+    "LAYER1_UNSEEN_FAULTS",
     "split_faults",
     "dataset_path",
     "team_rollouts",
@@ -82,13 +89,19 @@ DT_S = 0.1
 # The team setting's unseen split: faults beyond the paper (incipient, intermittent, two per robot,
 # milder magnitudes), docs/faults.md.
 UNSEEN_FAULTS: FaultDistribution | None = FaultDistribution.unseen()
-LAYER1_UNSEEN_FAULTS: FaultDistribution | None = None
+# The layer-1 setting's unseen split: the same kinds, one robot's actuator faults only (a second one on
+# another wheel or encoder), onsets in the campaign's [1, 6] s; drawn by tasks.draw_unseen_scenario.
+LAYER1_UNSEEN_FAULTS: FaultDistribution | None = dataclasses.replace(
+    FaultDistribution.unseen(), p_healthy=0.25, p_actuator=0.75, p_sensor=0.0, onset_range_s=(1.0, 6.0),
+    second_faults=ACTUATOR_FAULTS,
+)  # fmt: skip
 
 
 def split_faults(setting: str, split: str) -> FaultDistribution | None:
     """The fault distribution of ``split``: :data:`TEAM_FAULTS` for the team setting's paper splits,
     None for the layer-1 setting's (the layer-1 campaign's draw, M0..M7 uniform); the unseen split's
-    is :data:`UNSEEN_FAULTS`, a ``ValueError`` until it is defined."""
+    is :data:`UNSEEN_FAULTS` (team) or :data:`LAYER1_UNSEEN_FAULTS` (layer 1), a ``ValueError`` where
+    that is None."""
     _check(setting, split)
     if split != "unseen":
         return TEAM_FAULTS if setting == "team" else None
@@ -212,7 +225,11 @@ def _layer1_config(block_seed: int) -> dict:
 
 def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
     config = _layer1_config(payload["block_seed"])
-    scenarios = [tuple(reversed(draw_scenario(config, "layer1", i))) for i in episodes]  # (seed, mode)
+    if payload["split"] == "unseen":  # (seed, robot 0's fault specs)
+        dist = split_faults("layer1", "unseen")
+        scenarios = [tuple(reversed(draw_unseen_scenario(config, i, dist))) for i in episodes]
+    else:  # (seed, mode): the campaign's runs
+        scenarios = [tuple(reversed(draw_scenario(config, "layer1", i))) for i in episodes]
     E = len(scenarios)
     sim1 = layer1_env(LAYER1_PLANT, config["layer1_noise"]).sim
     bank = make_detector(
@@ -461,6 +478,21 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
             "onset uniform in [1, 6] s rounded to 0.1 s; the run lasts 6 s after the onset, 30 s healthy; "
             "slips at traction 0.4"
         )
+        if dist is not None:  # the unseen split
+            seeds = (
+                f"episode i: (faults, seed) = coopfdi_env.runner.tasks.draw_unseen_scenario({{'seed': {block_seed}}}, "
+                f"i, LAYER1_UNSEEN_FAULTS): sample_faults for one robot from default_rng([{block_seed}, "
+                f"{UNSEEN_CODE}, i]), then the run's seed"
+            )
+            faults = {
+                "one robot": {"p_healthy": dist.p_healthy, "p_actuator": dist.p_actuator, "p_sensor": dist.p_sensor},
+                "actuator_faults": list(dist.actuator_faults),
+                "onset_range_s": list(dist.onset_range_s),
+                "onsets": "rounded to 0.1 s",
+                "run length": "6 s after the last fault reaches its full level (its onset, plus ramp_s if "
+                "incipient); 30 s healthy",
+                **_beyond_paper(dist),
+            }
         noise, plant, layers = "paper_layer1", LAYER1_PLANT, "layer 1 (the paper's bank, probe off)"
     else:
         behaviour = (

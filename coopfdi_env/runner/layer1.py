@@ -28,7 +28,7 @@ from coopfdi_env.fdi.detectors import BankDetector, check_decision
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import NoiseParams, noise_preset
 from coopfdi_env.sim.envs import SingleRobotEnv
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, MAX_FAULTS_PER_ROBOT, FaultSpec
 from coopfdi_env.wrappers.batched import batched_env
 from coopfdi_env.wrappers.continuous import ContinuousFDI
 
@@ -105,17 +105,47 @@ class Layer1Rollout:
     """One layer-1 run: the scenario, how many steps were simulated, each detector's outcome."""
 
     seed: int
-    fault: str | None
-    onset_s: float | None
+    fault: str | None | tuple[FaultSpec, ...]  # the scenario's (layer1_scenario)
+    onset_s: float | None  # the earliest onset
     steps: int  # steps simulated (fewer than planned when every detector had latched)
     planned_steps: int
     outcomes: dict[str, DetectorOutcome]
 
 
-def layer1_scenario(seed: int, fault: str | None, onset_range_s, after_onset_s: float, healthy_s: float, dt_s: float):
-    """A layer-1 run's scenario from its seed: (onset_s, reset ``faults`` option, planned steps). The onset
-    is drawn uniformly in ``onset_range_s`` from ``default_rng([seed, 1])``, rounded to 0.1 s; the run
-    lasts ``after_onset_s`` after it, or ``healthy_s`` without a fault."""
+def layer1_scenario(
+    seed: int,
+    fault: str | None | tuple[FaultSpec, ...],
+    onset_range_s,
+    after_onset_s: float,
+    healthy_s: float,
+    dt_s: float,
+):
+    """A layer-1 run's scenario from its seed: (onset_s, reset ``faults`` option, planned steps).
+
+    ``fault`` None or an actuator fault (the campaign's): the onset is drawn uniformly in
+    ``onset_range_s`` from ``default_rng([seed, 1])``, rounded to 0.1 s; the run lasts ``after_onset_s``
+    after it, or ``healthy_s`` without a fault.
+
+    ``fault`` a tuple of :class:`~coopfdi_env.sim.faults.FaultSpec` (beyond the paper: profiles, two
+    faults on different components; robot 0's actuator faults, at most two): nothing is drawn, the
+    option is the specs' (:meth:`FaultSpec.option`, in slot order), ``onset_s`` the earliest of their
+    onsets, and the run lasts ``after_onset_s`` after the last fault reaches its full level (its onset,
+    plus ``ramp_s`` for an incipient one); an empty tuple is a healthy run of ``healthy_s``. For one
+    abrupt fault this is the campaign's rule."""
+    if isinstance(fault, tuple):
+        specs = fault
+        bad = [s for s in specs if not isinstance(s, FaultSpec) or s.robot != 0 or s.fault not in ACTUATOR_FAULTS]
+        if bad or len(specs) > MAX_FAULTS_PER_ROBOT:
+            raise ValueError(
+                f"fault: expected None, one of {', '.join(ACTUATOR_FAULTS)}, or a tuple of at most "
+                f"{MAX_FAULTS_PER_ROBOT} FaultSpec of robot 0's actuator faults; got {fault!r}"
+            )
+        if not specs:
+            return None, [], int(round(healthy_s / dt_s))
+        option = [spec.option(("robot_0",)) for spec in specs]
+        onset = min(float(spec.onset_s) for spec in specs)
+        full = max(float(spec.onset_s) + (spec.ramp_s or 0.0) for spec in specs)
+        return onset, option, int(round((full + after_onset_s) / dt_s))
     if fault is not None and fault not in ACTUATOR_FAULTS:
         raise ValueError(f"fault: expected None or one of {', '.join(ACTUATOR_FAULTS)}, got {fault!r}")
     if fault is None:
@@ -125,7 +155,7 @@ def layer1_scenario(seed: int, fault: str | None, onset_range_s, after_onset_s: 
 
 
 def layer1_rollouts(
-    scenarios: list[tuple[int, str | None]],
+    scenarios: list[tuple[int, str | None | tuple[FaultSpec, ...]]],
     detectors: list[tuple[str, Any, bool]],
     *,
     plant: str = "kinematic",
@@ -140,6 +170,9 @@ def layer1_rollouts(
 ) -> list[Layer1Rollout]:
     """Runs of one robot wandering the arena, one per ``(seed, fault)`` scenario, as the teams of one
     batched env (``coopfdi_env.batched_env``, no FDI layers): the one loop of every layer-1 run.
+    ``fault``: None, an actuator fault at an onset drawn from the seed (the campaign), or a tuple of
+    robot 0's fault specs, given as they are (:func:`layer1_scenario`); the rollout's ``fault`` is the
+    scenario's, its ``onset_s`` the earliest onset, from which every outcome's times count.
 
     ``detectors``: ``(name, detector, batched)`` each; ``batched`` True: one detector whose robots are
     the runs (its rows must not depend on each other, as the Kalman bank's), else a list of one

@@ -21,17 +21,23 @@ Campaign codes and draws:
   healthy pairwise tests of each sensor (:func:`pairwise_false_alarms`).
 * ``sweep`` (code 6; variant = the noise scale): ``coopfdi sweep``'s rollouts
   (:func:`coopfdi_env.runner.layer1.sweep_record`).
+
+Beside the campaigns, :func:`draw_unseen_scenario` (stream code :data:`UNSEEN_CODE`, 7, no
+campaign) draws a layer-1 run's faults beyond the paper from a ``FaultDistribution`` (the dataset's
+unseen split, docs/dataset.md); no campaign calls it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS
+from coopfdi_env.sim.config import RobotParams
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, SENSOR_FAULTS, FaultDistribution, FaultSpec, sample_faults
 
 __all__ = [
     "CODES",
@@ -40,6 +46,8 @@ __all__ = [
     "Task",
     "task_key",
     "draw_scenario",
+    "UNSEEN_CODE",
+    "draw_unseen_scenario",
     "run_task",
     "run_chunk",
     "pairwise_false_alarms",
@@ -47,6 +55,7 @@ __all__ = [
 ]
 
 CODES = {"layer1": 1, "layer2": 2, "bumper": 3, "pairwise": 4, "layer2_closed": 5, "sweep": 6}
+UNSEEN_CODE = 7  # draw_unseen_scenario's stream (taken: a new campaign needs another code)
 LAYER1_MODES: tuple[str | None, ...] = (None, *ACTUATOR_FAULTS)  # M0..M7
 LAYER2_MODES: tuple[str | None, ...] = (None, *SENSOR_FAULTS)
 
@@ -71,6 +80,27 @@ def draw_scenario(config: dict, campaign: str, index: int) -> tuple[str | None, 
     else:
         mode = None
     return mode, int(rng.integers(2**31 - 1))
+
+
+def draw_unseen_scenario(config: dict, index: int, dist: FaultDistribution) -> tuple[tuple[FaultSpec, ...], int]:
+    """(robot 0's faults, run seed) of layer-1 run ``index`` beyond the paper: from
+    ``default_rng([config["seed"], UNSEEN_CODE, index])``, one robot's faults by
+    :func:`~coopfdi_env.sim.faults.sample_faults` (``dist``, which must draw actuator faults only:
+    ``p_sensor`` 0 and ``second_faults`` among the actuator faults when ``p_second_fault`` > 0), each
+    onset rounded to 0.1 s (as :func:`coopfdi_env.runner.layer1.layer1_scenario` rounds the
+    campaign's) and the faults ordered by onset (stable: the first slot acts first), then the run's seed. The specs go to ``layer1_rollouts`` as the scenario's fault."""
+    if not isinstance(dist, FaultDistribution):
+        raise TypeError(f"dist: expected a FaultDistribution, got {type(dist).__name__}")
+    second = dist.actuator_faults + dist.sensor_faults if dist.second_faults is None else dist.second_faults
+    if dist.p_sensor > 0 or (dist.p_second_fault > 0 and any(f not in ACTUATOR_FAULTS for f in second)):
+        raise ValueError(
+            "dist: expected actuator faults only (p_sensor 0, and second_faults among the actuator faults when "
+            f"p_second_fault > 0), got p_sensor {dist.p_sensor!r}, second faults {second!r}"
+        )
+    rng = np.random.default_rng([config["seed"], UNSEEN_CODE, index])
+    specs = sample_faults(rng, 1, dist, RobotParams().sonar_range_m)
+    specs = [dataclasses.replace(s, onset_s=float(np.round(s.onset_s, 1))) for s in specs]
+    return tuple(sorted(specs, key=lambda s: s.onset_s)), int(rng.integers(2**31 - 1))
 
 
 # ---- per-process caches (a worker builds its detectors once) ------------------------------

@@ -352,8 +352,9 @@ class FaultDistribution:
       an incipient fault's ``ramp_s`` is uniform in ``ramp_range_s``, an intermittent one's
       ``on_s`` and ``off_s`` in ``on_range_s`` and ``off_range_s``.
     * ``p_second_fault``: a faulty robot gets a second fault with this probability, drawn
-      uniformly among ``actuator_faults + sensor_faults`` on components its first leaves intact,
-      with an onset, a magnitude and a profile of its own, drawn as the first's.
+      uniformly among ``second_faults`` (None: ``actuator_faults + sensor_faults``) on components
+      its first leaves intact, with an onset, a magnitude and a profile of its own, drawn as the
+      first's (none where no fault of the pool is on an intact component).
 
     The defaults draw what the paper's campaigns draw, from the same random numbers: a
     distribution that uses none of these options gives the same faults, bit for bit, as before
@@ -375,6 +376,7 @@ class FaultDistribution:
     off_range_s: tuple[float, float] = (0.5, 3.0)
     p_second_fault: float = 0.0
     slip_traction_range: tuple[float, float] | None = None
+    second_faults: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         ps = (self.p_healthy, self.p_actuator, self.p_sensor)
@@ -413,6 +415,18 @@ class FaultDistribution:
                 f"FaultDistribution.profiles: expected a non-empty subset of {PROFILES} (no repeats), got {profiles!r}"
             )
         object.__setattr__(self, "profiles", profiles)
+        if self.second_faults is not None:
+            if isinstance(self.second_faults, str):
+                raise TypeError(
+                    f"FaultDistribution.second_faults: expected None or a tuple of fault names, got {self.second_faults!r}"
+                )
+            second = tuple(self.second_faults)
+            if not second or any(f not in FAULTS for f in second) or len(set(second)) != len(second):
+                raise ValueError(
+                    f"FaultDistribution.second_faults: expected None or a non-empty subset of {FAULTS} (no repeats), "
+                    f"got {second!r}"
+                )
+            object.__setattr__(self, "second_faults", second)
         p2 = _real(self.p_second_fault, "FaultDistribution.p_second_fault")
         if not 0 <= p2 <= 1:
             raise ValueError(f"FaultDistribution.p_second_fault: expected a probability in [0, 1], got {p2!r}")
@@ -485,7 +499,7 @@ def sample_faults(
 ) -> tuple[FaultSpec, ...]:
     """Draw one episode's faults; the same generator state gives the same faults (a robot's, in slot order)."""
     specs = []
-    pool = dist.actuator_faults + dist.sensor_faults
+    pool = dist.actuator_faults + dist.sensor_faults if dist.second_faults is None else dist.second_faults
     for robot in range(n_robots):
         u = rng.random()
         if u < dist.p_healthy:

@@ -1,6 +1,7 @@
 """Faults beyond the paper (docs/faults.md): incipient and intermittent profiles, two faults on one
 robot, magnitudes outside the design range; the default distribution unchanged; bad values named."""
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -222,11 +223,38 @@ def test_the_unseen_preset_draws_every_new_kind_outside_the_design_range():
         ({"on_range_s": (2.0, 1.0)}, r"on_range_s: expected 0 < low <= high"),
         ({"p_second_fault": 1.5}, r"p_second_fault: expected a probability in \[0, 1\]"),
         ({"slip_traction_range": (0.5, 1.0)}, r"slip_traction_range: expected None or 0 < low <= high < 1"),
+        ({"second_faults": ("right_wheel_slip", "wheel_off")}, "second_faults: expected None or a non-empty subset"),
+        ({"second_faults": "sonar_offset"}, "second_faults: expected None or a tuple of fault names"),
     ],
 )
 def test_bad_distribution_options_are_named(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):
         FaultDistribution(**kwargs)
+
+
+def test_second_faults_pool():
+    """``second_faults`` limits a robot's second fault to its pool (here the actuator faults, on a
+    component the first leaves intact); None keeps the draws of the default pool, bit for bit."""
+    dist = FaultDistribution(p_healthy=0.0, p_actuator=1.0, p_sensor=0.0, p_second_fault=1.0)
+    only = FaultDistribution(p_healthy=0.0, p_actuator=1.0, p_sensor=0.0, p_second_fault=1.0,
+                             second_faults=ACTUATOR_FAULTS)  # fmt: skip
+    seconds, sensors_by_default = 0, 0
+    for seed in range(200):
+        specs = sample_faults(np.random.default_rng(seed), 3, only, 3.0)
+        assert all(s.fault in ACTUATOR_FAULTS for s in specs)
+        by_robot = {}
+        for s in specs:
+            by_robot.setdefault(s.robot, []).append(s.fault)
+        for faults in by_robot.values():
+            if len(faults) == 2:
+                seconds += 1
+                assert not set(COMPONENTS[faults[0]]) & set(COMPONENTS[faults[1]])
+        default = sample_faults(np.random.default_rng(seed), 3, dist, 3.0)
+        sensors_by_default += sum(s.fault not in ACTUATOR_FAULTS for s in default)
+        assert default == sample_faults(
+            np.random.default_rng(seed), 3, dataclasses.replace(dist, second_faults=None), 3.0
+        )
+    assert seconds > 300 and sensors_by_default > 100  # the default pool draws sensor faults, this one none
 
 
 # ---- the layers and the checkers on every kind ------------------------------------------------
