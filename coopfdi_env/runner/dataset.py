@@ -42,7 +42,7 @@ from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CoopParams
 from coopfdi_env.fdi.detectors import make_detector
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, FaultDistribution, sample_faults
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, PROFILES, FaultDistribution, sample_faults
 from coopfdi_env.wrappers.batched import batched_env
 
 from .config import ReproduceConfig
@@ -134,8 +134,18 @@ def dataset_path(out: Path, setting: str, split: str) -> Path:
 _N_PEERS = {"layer1": 0, "team": 2}
 
 
-def _columns(setting: str) -> list[tuple[str, str, str]]:
-    """(name, arrow type, meaning) of every column of ``setting``, in file order."""
+EXTENDED_SPLITS = ("unseen",)  # splits whose files carry the truth of the faults beyond the paper
+
+
+def _extended(split: str | None) -> bool:
+    return split in EXTENDED_SPLITS
+
+
+def _columns(setting: str, split: str | None = None) -> list[tuple[str, str, str]]:
+    """(name, arrow type, meaning) of every column of ``setting`` in ``split``'s files, in file order:
+    the paper splits' (``split`` None: theirs), and for :data:`EXTENDED_SPLITS` the truth of the
+    faults beyond the paper after ``in_collision`` (the profile, its times and level of each fault,
+    a robot's second fault)."""
     cols = [
         ("episode", "int32", "episode index in the split, 0.."),
         ("robot", "int8", "robot index (robot_0 is 0)"),
@@ -162,6 +172,25 @@ def _columns(setting: str) -> list[tuple[str, str, str]]:
         ("fault_active", "bool", "truth: t >= onset_s"),
         ("in_collision", "bool", "truth: the robot touches a wall, a pillar or a peer"),
     ]
+    if _extended(split):
+        for n, which in (("", "its first fault"), ("2", "its second fault")):
+            if n:
+                cols += [
+                    ("fault2", "int8", "truth: the robot's second fault (another component), index into fault_names, "
+                     "-1 none; a robot's faults are ordered by onset (onset_s <= onset2_s)"),
+                    ("onset2_s", "float64", "truth: its onset, s (NaN if none)"),
+                    ("magnitude2", "float64", "truth: its magnitude (NaN if none or it has none)"),
+                ]  # fmt: skip
+            cols += [
+                (f"profile{n}", "int8", f"truth: {which}'s profile, index into the card's profiles "
+                 "(0 abrupt, 1 incipient, 2 intermittent), -1 none"),
+                (f"ramp{n}_s", "float64", f"truth: {which}'s ramp, s, if incipient (NaN otherwise)"),
+                (f"on{n}_s", "float64", f"truth: {which}'s on period, s, if intermittent (NaN otherwise)"),
+                (f"off{n}_s", "float64", f"truth: {which}'s off period, s, if intermittent (NaN otherwise)"),
+                (f"level{n}", "float64", f"truth: the fraction of {which}'s magnitude acting at t (the batch's "
+                 "faults_level: 0 before the onset, in an off period or without the fault; 1 when acting in "
+                 "full); an actuator fault acted during this row's step at the previous row's level"),
+            ]  # fmt: skip
     cols += [(f"l1_p{h}", "float32", f"layer 1 (reference): P(H{h})") for h in range(8)]
     cols += [
         ("l1_detected", "bool", "layer 1 (reference): detected"),
@@ -180,9 +209,9 @@ def _columns(setting: str) -> list[tuple[str, str, str]]:
 class _Rows:
     """Per-step rows of a chunk of episodes, gathered as arrays and put in file order at the end."""
 
-    def __init__(self, setting: str):
-        self.names = [c[0] for c in _columns(setting)]
-        self.types = {c[0]: c[1] for c in _columns(setting)}
+    def __init__(self, setting: str, split: str | None = None):
+        self.names = [c[0] for c in _columns(setting, split)]
+        self.types = {c[0]: c[1] for c in _columns(setting, split)}
         self.parts: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
 
     def add(self, **cols) -> None:
@@ -199,19 +228,34 @@ _NUMPY = {"int8": np.int8, "int16": np.int16, "int32": np.int32, "float32": np.f
 _NUMPY["bool"] = np.bool_
 
 
-def _truth(sim, idx, t: float) -> dict:
+def _truth(sim, idx, t: float, levels: np.ndarray | None = None) -> dict:
+    """The truth columns of the runs ``idx`` at time ``t``, each (len(idx), robots); with ``levels``
+    (the fault table's levels at t, (E, robots, slots)) also the extended ones (:func:`_columns`)."""
     f = sim.faults
     code = f.code[idx]
     onset = np.where(code >= 0, f.onset_s[idx], np.nan)
-    with np.errstate(invalid="ignore"):
-        active = (code >= 0) & (t >= onset - 1e-9)
-    return {
+    first = f.onsets_s[idx].min(axis=-1)  # the earliest onset (inf healthy): onset_s for one fault
+    active = (code >= 0) & (t >= first - 1e-9)
+    out = {
         "fault": code,
         "onset_s": onset,
         "magnitude": np.where(code >= 0, f.magnitude[idx], np.nan),
         "fault_active": active,
         "in_collision": sim.in_collision[idx],
     }
+    if levels is None:
+        return out
+    for slot, n in ((0, ""), (1, "2")):
+        has = f.codes[idx][..., slot] >= 0
+        if slot:
+            out["fault2"] = np.where(has, f.codes[idx][..., slot], -1)
+            out["onset2_s"] = np.where(has, f.onsets_s[idx][..., slot], np.nan)
+            out["magnitude2"] = np.where(has, f.magnitudes[idx][..., slot], np.nan)
+        out[f"profile{n}"] = np.where(has, f.profile[idx][..., slot], -1)
+        for key in ("ramp", "on", "off"):
+            out[f"{key}{n}_s"] = np.where(has, getattr(f, f"{key}_s")[idx][..., slot], np.nan)
+        out[f"level{n}"] = np.where(has, np.asarray(levels)[idx][..., slot], 0.0)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -236,7 +280,8 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
         "bank", robot=sim1.robot, dt_s=sim1.dt_s, noise=sim1.noise, n_robots=E,
         params=BankParams(**config["layer1_bank"]),
     )  # fmt: skip
-    rows = _Rows("layer1")
+    extended = _extended(payload["split"])
+    rows = _Rows("layer1", payload["split"])
     ep = np.asarray(episodes, dtype=np.int32)
     code_of = {name: FAULTS.index(name) for name in ACTUATOR_FAULTS}
 
@@ -251,7 +296,7 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
             cmd_right=sim.commands_rad_s[idx, 0, 0], cmd_left=sim.commands_rad_s[idx, 0, 1],
             enc_right=m.encoders_rad_s[idx, 0, 0], enc_left=m.encoders_rad_s[idx, 0, 1], rate=m.rate_rad_s[idx, 0],
             compass=m.compass_deg[idx, 0], sonar=m.sonar_m[idx, 0],
-            **{k_: v[:, 0] for k_, v in _truth(sim, idx, t).items()},
+            **{k_: v[:, 0] for k_, v in _truth(sim, idx, t, sim.faults.levels(sim.time_s) if extended else None).items()},
             **{f"l1_p{h}": p[:, h] for h in range(8)},
             l1_detected=np.asarray(dec.detected, bool)[idx], l1_isolated=iso,
         )  # fmt: skip
@@ -324,7 +369,8 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
     dist = split_faults("team", payload["split"])
     seeds = [payload["block_seed"] + int(i) for i in episodes]
     E = len(seeds)
-    rows = _Rows("team")
+    extended = _extended(payload["split"])
+    rows = _Rows("team", payload["split"])
     ep = np.repeat(np.asarray(episodes, dtype=np.int32), 3)
     robot = np.tile(np.arange(3), E)
     everyone = np.arange(E)
@@ -350,7 +396,7 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
             cmd_right=sim.commands_rad_s[..., 0], cmd_left=sim.commands_rad_s[..., 1],
             enc_right=m.encoders_rad_s[..., 0], enc_left=m.encoders_rad_s[..., 1], rate=m.rate_rad_s,
             compass=m.compass_deg, sonar=m.sonar_m, **peers,
-            **_truth(sim, everyone, t),
+            **_truth(sim, everyone, t, infos["faults_level"] if extended else None),
             **{f"l1_p{h}": p[:, h] for h in range(8)},
             l1_detected=infos["detected"], l1_isolated=np.where(iso > 0, iso - 1, -1), **layer2,
         )  # fmt: skip
@@ -387,7 +433,7 @@ def _pyarrow():
 
 def _schema(setting: str, split: str, episodes: int):
     pa, _ = _pyarrow()
-    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting)]
+    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting, split)]
     meta = {
         "coopfdi.dataset_version": str(DATASET_VERSION),
         "coopfdi.setting": setting,
@@ -395,6 +441,8 @@ def _schema(setting: str, split: str, episodes: int):
         "coopfdi.episodes": str(episodes),
         "coopfdi.fault_names": json.dumps(list(FAULTS)),
     }
+    if _extended(split):
+        meta["coopfdi.profiles"] = json.dumps(list(PROFILES))
     return pa.schema(fields, metadata=meta)
 
 
@@ -424,6 +472,7 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
     payload = {"setting": setting, "split": split, "block_seed": block_seed}
     schema = _schema(setting, split, n)
     counts = np.zeros(len(FAULTS) + 1, dtype=np.int64)  # robots per truth class: healthy, then FAULTS
+    kinds = {"profiles": np.zeros(len(PROFILES), dtype=np.int64), "two_faults": 0}  # the extended truth's
     rows = 0
     started = time.perf_counter()
     tmp = path.with_suffix(".parquet.part")
@@ -444,11 +493,16 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
                 first = cols["step"] == 1
                 codes = cols["fault"][first].astype(np.int64)
                 counts += np.bincount(codes + 1, minlength=counts.size)
+                if _extended(split):
+                    for slot in ("profile", "profile2"):
+                        p = cols[slot][first].astype(np.int64)
+                        kinds["profiles"] += np.bincount(p[p >= 0], minlength=len(PROFILES))
+                    kinds["two_faults"] += int(np.count_nonzero(cols["fault2"][first] >= 0))
                 rows += table.num_rows
                 following += 1
     tmp.replace(path)
     elapsed = time.perf_counter() - started
-    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path)
+    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds)
     _write_card(out, entry, elapsed, workers)
     return entry
 
@@ -461,7 +515,7 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict:
+def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=None) -> dict:
     robots = int(counts.sum())
     if setting == "layer1":
         behaviour = (
@@ -538,7 +592,16 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
         "counts_per_fault": {"healthy": int(counts[0]), **{f: int(c) for f, c in zip(FAULTS, counts[1:])}},
         "fault_names": list(FAULTS),
         "statuses": list(STATUSES),
-        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting)],
+        **(
+            {
+                "profiles": list(PROFILES),
+                "faults_per_profile": {p: int(c) for p, c in zip(PROFILES, kinds["profiles"])},
+                "robots_with_two_faults": int(kinds["two_faults"]),
+            }
+            if _extended(split) and kinds is not None
+            else {}
+        ),
+        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting, split)],
         "compression": (
             f"{COMPRESSION[0]} level {COMPRESSION[1]}, floats byte-stream-split, one row group per "
             f"{CHUNK_EPISODES[setting]} episodes"
@@ -620,6 +683,15 @@ def _card_md(card: dict) -> str:
             "|---|---|",
             *(f"| {name} | {c} |" for name, c in entry["counts_per_fault"].items() if c),
             "",
+            *(
+                [
+                    f"* faults per profile (both slots): {json.dumps(entry['faults_per_profile'])}; robots with two "
+                    f"faults: {entry['robots_with_two_faults']}; profile codes index {entry['profiles']}",
+                    "",
+                ]
+                if "profiles" in entry
+                else []
+            ),
             "| column | type | meaning |",
             "|---|---|---|",
             *(f"| `{c['name']}` | {c['type']} | {c['meaning']} |" for c in entry["columns"]),
