@@ -14,7 +14,17 @@ first isolation and its final isolation, with the layer-1 campaign's rules
   the final isolation is right;
 
 and counts false-alarm events (``detected`` rising while the robot is healthy: before its onset,
-or all along) per hour of healthy operation. :func:`load_predictions` and :func:`load_truth` read
+or all along) per hour of healthy operation.
+
+The unseen split's robots may have a fault that is incipient or intermittent, or two faults
+(its files' ``profile``, ``fault2``, ``onset2_s`` columns): the onset of a run is its earliest
+fault's (the robot is healthy before it; delays count from it, whatever the profile: an
+incipient fault's slow growth and an intermittent fault's off periods are the detector's to
+bear), and the final isolation is right if it names any of the robot's faults. The confusion
+matrix's rows stay the first fault's, so a two-fault run that named its second fault counts as
+right off the diagonal; ``per_kind`` scores the runs by kind (abrupt, incipient, intermittent:
+one fault of that profile; ``two_faults``). On the paper splits (one abrupt fault) these rules are
+the campaign's, figure for figure. :func:`load_predictions` and :func:`load_truth` read
 the files; every check raises a ``ValueError`` naming what was expected and what came.
 """
 
@@ -26,22 +36,25 @@ from pathlib import Path
 
 import numpy as np
 
-from coopfdi_env.sim.faults import FAULTS
+from coopfdi_env.sim.faults import FAULTS, PROFILES
 
 from .dataset import DT_S, SETTINGS, SPLITS, _pyarrow, dataset_path
 from .metrics import _stats
 
-__all__ = ["CLASSES", "load_truth", "load_predictions", "score", "format_score"]
+__all__ = ["CLASSES", "KINDS", "load_truth", "load_predictions", "score", "format_score"]
 
 CLASSES = ("none", *FAULTS)  # truth rows and isolation columns: none, then the fault codes 0..
 _TRUTH_COLUMNS = ("episode", "robot", "step", "t", "fault", "onset_s")
+_EXTENDED_TRUTH = ("profile", "fault2", "onset2_s", "profile2")  # the unseen split's files (docs/dataset.md)
+KINDS = ("abrupt", "incipient", "intermittent", "two_faults")  # per_kind: a run's profile, or two faults
 _REFERENCE = {"detected": "l1_detected", "isolated": "l1_isolated"}
 
 
 def load_truth(data: Path, split: str, setting: str | None = None, reference: bool = False) -> dict:
     """The truth columns of ``data/{setting}-{split}.parquet`` (``setting`` None: the one setting whose
     file for ``split`` is in ``data``), as arrays, with ``"setting"``; ``reference``: also the layer-1
-    reference columns, as a prediction table (``"predictions"``)."""
+    reference columns, as a prediction table (``"predictions"``). The unseen split's files add
+    ``profile``, ``fault2``, ``onset2_s`` and ``profile2`` (the paper splits' have none of them)."""
     if split not in SPLITS:
         raise ValueError(f"--split: expected one of {', '.join(SPLITS)}, got {split!r}")
     data = Path(data)
@@ -60,9 +73,11 @@ def load_truth(data: Path, split: str, setting: str | None = None, reference: bo
     if not path.exists():
         raise ValueError(f"--data: expected {path.name} in {str(data)!r} (coopfdi dataset --out), got no such file")
     _, pq = _pyarrow()
-    cols = list(_TRUTH_COLUMNS) + (list(_REFERENCE.values()) if reference else [])
+    names = set(pq.read_schema(path).names)
+    extended = [c for c in _EXTENDED_TRUTH if c in names]
+    cols = list(_TRUTH_COLUMNS) + extended + (list(_REFERENCE.values()) if reference else [])
     table = pq.read_table(path, columns=cols)
-    out = {c: table.column(c).to_numpy() for c in _TRUTH_COLUMNS}
+    out = {c: table.column(c).to_numpy() for c in (*_TRUTH_COLUMNS, *extended)}
     meta = table.schema.metadata or {}
     names = json.loads(meta.get(b"coopfdi.fault_names", json.dumps(list(FAULTS)).encode()))
     if tuple(names) != FAULTS:
@@ -227,6 +242,13 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
     ep, rb = truth["episode"][order], truth["robot"][order]
     t, fault, onset = truth["t"][order], truth["fault"][order].astype(np.int64), truth["onset_s"][order]
     det, iso = detected[order], isolated[order]
+    two = "fault2" in truth
+    if two:  # a second fault: the run's onset is the earlier one, either fault is a right isolation
+        fault2 = truth["fault2"][order].astype(np.int64)
+        onset = np.fmin(onset, np.where(fault2 >= 0, truth["onset2_s"][order], np.nan))
+    kinds = "profile" in truth
+    profile = truth["profile"][order].astype(np.int64) if kinds else None
+    per_kind = {k: {"runs": 0, "false_alarm_runs": 0, "missed": 0, "delays": [], "correct": 0} for k in KINDS}
     starts = np.flatnonzero(np.r_[True, (ep[1:] != ep[:-1]) | (rb[1:] != rb[:-1])])
     ends = np.r_[starts[1:], len(ep)]
     k = len(CLASSES)
@@ -236,9 +258,14 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
     events = 0
     healthy_steps = 0
     fa_healthy = fa_before = missed = detected_not_isolated = 0
+    right_runs = 0
     for a, b in zip(starts.tolist(), ends.tolist()):
         f = int(fault[a])
         o = float(onset[a]) if f >= 0 else None
+        robot_faults = {f, int(fault2[a])} - {-1} if two else {f} - {-1}
+        kind = None
+        if kinds and f >= 0:
+            kind = "two_faults" if len(robot_faults) > 1 else PROFILES[int(profile[a])]
         tt, dd, ii = t[a:b], det[a:b], iso[a:b]
         cls = CLASSES[f + 1]
         cell = per[cls]
@@ -254,22 +281,33 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
         rising = dd & ~np.r_[False, dd[:-1]]
         events += int(np.count_nonzero(rising & healthy))
         false_alarm = first is not None and (o is None or first < o)
+        right = final in robot_faults if robot_faults else final < 0
+        k_cell = per_kind[kind] if kind is not None else None
+        if k_cell is not None:
+            k_cell["runs"] += 1
+            k_cell["false_alarm_runs"] += int(false_alarm)
+            k_cell["correct"] += int(right)
         if false_alarm:
             cell["false_alarm_runs"] += 1
             if o is None:
                 fa_healthy += 1
             else:
                 fa_before += 1
-        if final == f:
+        if right:
             cell["correct"] += 1
+            right_runs += 1
         if o is None:
             continue
         if first is not None and first >= o:
             cell["delays"].append(round(first - o, 6))
+            if k_cell is not None:
+                k_cell["delays"].append(round(first - o, 6))
         elif first is None:
             cell["missed"] += 1
             missed += 1
-        if first_iso is not None and first_iso >= o and final == f:
+            if k_cell is not None:
+                k_cell["missed"] += 1
+        if first_iso is not None and first_iso >= o and right:
             cell["iso_times"].append(round(first_iso - o, 6))
         if first is not None and first >= o and final < 0:
             detected_not_isolated += 1
@@ -295,8 +333,18 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
                 detection_delay_s=_stats(cell["delays"]),
                 isolation_time_s=_stats(cell["iso_times"]),
             )
-    correct = sum(confusion[j][j] for j in range(k))
-    return {
+    out_kinds = {}
+    for name, cell in per_kind.items():
+        if cell["runs"]:
+            out_kinds[name] = {
+                "runs": cell["runs"],
+                "false_alarm_runs": cell["false_alarm_runs"],
+                "missed_detections": cell["missed"],
+                "missed_detection_rate": _r(cell["missed"] / cell["runs"]),
+                "detection_delay_s": _stats(cell["delays"]),
+                "isolation_accuracy": _r(cell["correct"] / cell["runs"]),
+            }
+    result = {
         "runs": runs,
         "episodes": int(np.unique(ep).size),
         "healthy_runs": per["none"]["runs"],
@@ -314,12 +362,15 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
             "detected_not_isolated": detected_not_isolated,
             "detection_delay_s": _stats(all_delays),
             "isolation_accuracy": _r(sum(per[c]["correct"] for c in FAULTS) / faulty_runs) if faulty_runs else None,
-            "correct_percent": _r(100.0 * correct / runs, 2) if runs else None,
+            "correct_percent": _r(100.0 * right_runs / runs, 2) if runs else None,
         },
         "per_class": per_class,
         "classes": list(CLASSES),
         "confusion_counts": confusion,
     }
+    if kinds:
+        result["per_kind"] = out_kinds
+    return result
 
 
 def format_score(result: dict) -> str:
@@ -342,6 +393,16 @@ def format_score(result: dict) -> str:
             f"{c:20s} {v['runs']:5d} {v['false_alarm_runs']:7d} {f(v.get('missed_detection_rate'), 3):>7s} "
             f"{f(d.get('mean')):>10s} {f(d.get('median')):>7s} {f(d.get('p90')):>7s} {f(v['isolation_accuracy'], 3):>7s}"
         )
+    if result.get("per_kind"):
+        lines += ["", f"{'kind (faulty runs)':20s} {'runs':>5s} {'FA runs':>7s} {'missed':>7s} {'delay mean':>10s} "
+                  f"{'median':>7s} {'p90':>7s} {'iso acc':>7s}"]  # fmt: skip
+        for c, v in result["per_kind"].items():
+            d = v["detection_delay_s"]
+            lines.append(
+                f"{c:20s} {v['runs']:5d} {v['false_alarm_runs']:7d} {f(v['missed_detection_rate'], 3):>7s} "
+                f"{f(d.get('mean')):>10s} {f(d.get('median')):>7s} {f(d.get('p90')):>7s} "
+                f"{f(v['isolation_accuracy'], 3):>7s}"
+            )
     d = o["detection_delay_s"]
     lines += [
         "",
