@@ -13,14 +13,21 @@ Two settings, each a frozen table of seed blocks (:data:`SPLITS`) at :data:`DATA
   scripted :class:`~coopfdi_env.control.meeting.MeetingPolicy` (the closed-loop layer-2
   campaign's behaviour), episode i's seed ``S + i``.
 
+The unseen split holds faults beyond the paper (docs/faults.md: incipient and intermittent
+profiles, two faults per robot, milder magnitudes): the team setting draws them from
+:data:`UNSEEN_FAULTS`, the layer-1 setting its robot's actuator faults from
+:data:`LAYER1_UNSEEN_FAULTS` (:func:`coopfdi_env.runner.tasks.draw_unseen_scenario`), run by the
+same loops; its files carry more truth columns (:func:`_columns`).
+
 :func:`write_split` writes one Parquet file per setting and split (one row group per chunk of
 :data:`CHUNK_EPISODES` episodes, rows ordered by episode, step, robot), ``card.json`` and
 ``card.md``; the bytes depend on the version, the setting, the split and the episode count only
-(not on the workers). The unseen split (faults beyond the paper's) plugs in at :data:`UNSEEN_FAULTS`.
+(not on the workers).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -35,13 +42,13 @@ from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CoopParams
 from coopfdi_env.fdi.detectors import make_detector
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, FaultDistribution, sample_faults
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, PROFILES, FaultDistribution, sample_faults
 from coopfdi_env.wrappers.batched import batched_env
 
 from .config import ReproduceConfig
 from .execute import map_chunks
 from .layer1 import layer1_env, layer1_rollouts
-from .tasks import draw_scenario
+from .tasks import UNSEEN_CODE, draw_scenario, draw_unseen_scenario
 
 __all__ = [
     "DATASET_VERSION",
@@ -54,6 +61,7 @@ __all__ = [
     "TEAM_STEPS",
     "TEAM_FAULTS",
     "UNSEEN_FAULTS",
+    "LAYER1_UNSEEN_FAULTS",
     "split_faults",
     "dataset_path",
     "team_rollouts",
@@ -78,27 +86,33 @@ TEAM_FAULTS = FaultDistribution()  # the core env's default: per robot healthy 0
 TEAM_FAULT_KEY = 0xDA7A  # a team episode's faults: default_rng([episode seed, this])
 DT_S = 0.1
 
-# The unseen split's fault distribution (faults beyond the paper: incipient, intermittent, two per
-# robot, out-of-range magnitudes): set this one name to a FaultDistribution and `--split unseen`
-# runs the team setting with it (the layer-1 setting too, once layer1_rollouts takes a distribution).
-UNSEEN_FAULTS: FaultDistribution | None = None
+# The team setting's unseen split: faults beyond the paper (incipient, intermittent, two per robot,
+# milder magnitudes), docs/faults.md.
+UNSEEN_FAULTS: FaultDistribution | None = FaultDistribution.unseen()
+# The layer-1 setting's unseen split: the same kinds, one robot's actuator faults only (a second one on
+# another wheel or encoder), onsets in the campaign's [1, 6] s; drawn by tasks.draw_unseen_scenario.
+LAYER1_UNSEEN_FAULTS: FaultDistribution | None = dataclasses.replace(
+    FaultDistribution.unseen(), p_healthy=0.25, p_actuator=0.75, p_sensor=0.0, onset_range_s=(1.0, 6.0),
+    second_faults=ACTUATOR_FAULTS,
+)  # fmt: skip
 
 
 def split_faults(setting: str, split: str) -> FaultDistribution | None:
     """The fault distribution of ``split``: :data:`TEAM_FAULTS` for the team setting's paper splits,
     None for the layer-1 setting's (the layer-1 campaign's draw, M0..M7 uniform); the unseen split's
-    is :data:`UNSEEN_FAULTS`, a ``ValueError`` until it is defined."""
+    is :data:`UNSEEN_FAULTS` (team) or :data:`LAYER1_UNSEEN_FAULTS` (layer 1), a ``ValueError`` where
+    that is None."""
     _check(setting, split)
     if split != "unseen":
         return TEAM_FAULTS if setting == "team" else None
-    if UNSEEN_FAULTS is None or setting == "layer1":
+    dist = UNSEEN_FAULTS if setting == "team" else LAYER1_UNSEEN_FAULTS
+    if dist is None:
         raise ValueError(
-            "split: 'unseen' is reserved for faults beyond the paper's and has no fault distribution yet "
-            "(coopfdi_env/runner/dataset.py UNSEEN_FAULTS is None"
-            + (", and the layer-1 setting draws the campaign's faults only" if setting == "layer1" else "")
-            + "); expected one of train, val, test"
+            f"split: 'unseen' has no fault distribution for the {setting} setting "
+            f"(coopfdi_env/runner/dataset.py {'UNSEEN_FAULTS' if setting == 'team' else 'LAYER1_UNSEEN_FAULTS'} "
+            "is None); expected one of train, val, test"
         )
-    return UNSEEN_FAULTS
+    return dist
 
 
 def _check(setting: str, split: str) -> None:
@@ -120,8 +134,18 @@ def dataset_path(out: Path, setting: str, split: str) -> Path:
 _N_PEERS = {"layer1": 0, "team": 2}
 
 
-def _columns(setting: str) -> list[tuple[str, str, str]]:
-    """(name, arrow type, meaning) of every column of ``setting``, in file order."""
+EXTENDED_SPLITS = ("unseen",)  # splits whose files carry the truth of the faults beyond the paper
+
+
+def _extended(split: str | None) -> bool:
+    return split in EXTENDED_SPLITS
+
+
+def _columns(setting: str, split: str | None = None) -> list[tuple[str, str, str]]:
+    """(name, arrow type, meaning) of every column of ``setting`` in ``split``'s files, in file order:
+    the paper splits' (``split`` None: theirs), and for :data:`EXTENDED_SPLITS` the truth of the
+    faults beyond the paper after ``in_collision`` (the profile, its times and level of each fault,
+    a robot's second fault)."""
     cols = [
         ("episode", "int32", "episode index in the split, 0.."),
         ("robot", "int8", "robot index (robot_0 is 0)"),
@@ -148,6 +172,25 @@ def _columns(setting: str) -> list[tuple[str, str, str]]:
         ("fault_active", "bool", "truth: t >= onset_s"),
         ("in_collision", "bool", "truth: the robot touches a wall, a pillar or a peer"),
     ]
+    if _extended(split):
+        for n, which in (("", "its first fault"), ("2", "its second fault")):
+            if n:
+                cols += [
+                    ("fault2", "int8", "truth: the robot's second fault (another component), index into fault_names, "
+                     "-1 none; a robot's faults are ordered by onset (onset_s <= onset2_s)"),
+                    ("onset2_s", "float64", "truth: its onset, s (NaN if none)"),
+                    ("magnitude2", "float64", "truth: its magnitude (NaN if none or it has none)"),
+                ]  # fmt: skip
+            cols += [
+                (f"profile{n}", "int8", f"truth: {which}'s profile, index into the card's profiles "
+                 "(0 abrupt, 1 incipient, 2 intermittent), -1 none"),
+                (f"ramp{n}_s", "float64", f"truth: {which}'s ramp, s, if incipient (NaN otherwise)"),
+                (f"on{n}_s", "float64", f"truth: {which}'s on period, s, if intermittent (NaN otherwise)"),
+                (f"off{n}_s", "float64", f"truth: {which}'s off period, s, if intermittent (NaN otherwise)"),
+                (f"level{n}", "float64", f"truth: the fraction of {which}'s magnitude acting at t (the batch's "
+                 "faults_level: 0 before the onset, in an off period or without the fault; 1 when acting in "
+                 "full); an actuator fault acted during this row's step at the previous row's level"),
+            ]  # fmt: skip
     cols += [(f"l1_p{h}", "float32", f"layer 1 (reference): P(H{h})") for h in range(8)]
     cols += [
         ("l1_detected", "bool", "layer 1 (reference): detected"),
@@ -166,9 +209,9 @@ def _columns(setting: str) -> list[tuple[str, str, str]]:
 class _Rows:
     """Per-step rows of a chunk of episodes, gathered as arrays and put in file order at the end."""
 
-    def __init__(self, setting: str):
-        self.names = [c[0] for c in _columns(setting)]
-        self.types = {c[0]: c[1] for c in _columns(setting)}
+    def __init__(self, setting: str, split: str | None = None):
+        self.names = [c[0] for c in _columns(setting, split)]
+        self.types = {c[0]: c[1] for c in _columns(setting, split)}
         self.parts: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
 
     def add(self, **cols) -> None:
@@ -185,19 +228,34 @@ _NUMPY = {"int8": np.int8, "int16": np.int16, "int32": np.int32, "float32": np.f
 _NUMPY["bool"] = np.bool_
 
 
-def _truth(sim, idx, t: float) -> dict:
+def _truth(sim, idx, t: float, levels: np.ndarray | None = None) -> dict:
+    """The truth columns of the runs ``idx`` at time ``t``, each (len(idx), robots); with ``levels``
+    (the fault table's levels at t, (E, robots, slots)) also the extended ones (:func:`_columns`)."""
     f = sim.faults
     code = f.code[idx]
     onset = np.where(code >= 0, f.onset_s[idx], np.nan)
-    with np.errstate(invalid="ignore"):
-        active = (code >= 0) & (t >= onset - 1e-9)
-    return {
+    first = f.onsets_s[idx].min(axis=-1)  # the earliest onset (inf healthy): onset_s for one fault
+    active = (code >= 0) & (t >= first - 1e-9)
+    out = {
         "fault": code,
         "onset_s": onset,
         "magnitude": np.where(code >= 0, f.magnitude[idx], np.nan),
         "fault_active": active,
         "in_collision": sim.in_collision[idx],
     }
+    if levels is None:
+        return out
+    for slot, n in ((0, ""), (1, "2")):
+        has = f.codes[idx][..., slot] >= 0
+        if slot:
+            out["fault2"] = np.where(has, f.codes[idx][..., slot], -1)
+            out["onset2_s"] = np.where(has, f.onsets_s[idx][..., slot], np.nan)
+            out["magnitude2"] = np.where(has, f.magnitudes[idx][..., slot], np.nan)
+        out[f"profile{n}"] = np.where(has, f.profile[idx][..., slot], -1)
+        for key in ("ramp", "on", "off"):
+            out[f"{key}{n}_s"] = np.where(has, getattr(f, f"{key}_s")[idx][..., slot], np.nan)
+        out[f"level{n}"] = np.where(has, np.asarray(levels)[idx][..., slot], 0.0)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -211,14 +269,19 @@ def _layer1_config(block_seed: int) -> dict:
 
 def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
     config = _layer1_config(payload["block_seed"])
-    scenarios = [tuple(reversed(draw_scenario(config, "layer1", i))) for i in episodes]  # (seed, mode)
+    if payload["split"] == "unseen":  # (seed, robot 0's fault specs)
+        dist = split_faults("layer1", "unseen")
+        scenarios = [tuple(reversed(draw_unseen_scenario(config, i, dist))) for i in episodes]
+    else:  # (seed, mode): the campaign's runs
+        scenarios = [tuple(reversed(draw_scenario(config, "layer1", i))) for i in episodes]
     E = len(scenarios)
     sim1 = layer1_env(LAYER1_PLANT, config["layer1_noise"]).sim
     bank = make_detector(
         "bank", robot=sim1.robot, dt_s=sim1.dt_s, noise=sim1.noise, n_robots=E,
         params=BankParams(**config["layer1_bank"]),
     )  # fmt: skip
-    rows = _Rows("layer1")
+    extended = _extended(payload["split"])
+    rows = _Rows("layer1", payload["split"])
     ep = np.asarray(episodes, dtype=np.int32)
     code_of = {name: FAULTS.index(name) for name in ACTUATOR_FAULTS}
 
@@ -233,7 +296,7 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
             cmd_right=sim.commands_rad_s[idx, 0, 0], cmd_left=sim.commands_rad_s[idx, 0, 1],
             enc_right=m.encoders_rad_s[idx, 0, 0], enc_left=m.encoders_rad_s[idx, 0, 1], rate=m.rate_rad_s[idx, 0],
             compass=m.compass_deg[idx, 0], sonar=m.sonar_m[idx, 0],
-            **{k_: v[:, 0] for k_, v in _truth(sim, idx, t).items()},
+            **{k_: v[:, 0] for k_, v in _truth(sim, idx, t, sim.faults.levels(sim.time_s) if extended else None).items()},
             **{f"l1_p{h}": p[:, h] for h in range(8)},
             l1_detected=np.asarray(dec.detected, bool)[idx], l1_isolated=iso,
         )  # fmt: skip
@@ -253,15 +316,16 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
 
 def _team_faults(seed: int, dist: FaultDistribution, robot: RobotParams) -> list[dict]:
     """A team episode's reset ``faults`` option: :func:`~coopfdi_env.sim.faults.sample_faults` from
-    ``default_rng([seed, TEAM_FAULT_KEY])``, onsets rounded to the 0.1 s grid (at least 0.1 s)."""
+    ``default_rng([seed, TEAM_FAULT_KEY])``, each spec whole (:meth:`FaultSpec.option`: profile, its
+    times, a robot's second fault) with its onset rounded to the 0.1 s grid (at least 0.1 s); a robot's
+    faults ordered by onset (stable), so its first slot is the first to act."""
     rng = np.random.default_rng([seed, TEAM_FAULT_KEY])
-    out = []
-    for spec in sample_faults(rng, 3, dist, robot.sonar_range_m):
-        item = {"agent": f"robot_{spec.robot}", "fault": spec.fault, "onset_s": max(0.1, round(spec.onset_s, 1))}
-        if spec.magnitude is not None:
-            item["magnitude"] = spec.magnitude
-        out.append(item)
-    return out
+    agents = [f"robot_{i}" for i in range(3)]
+    specs = [
+        dataclasses.replace(spec, onset_s=max(0.1, round(spec.onset_s, 1)))
+        for spec in sample_faults(rng, 3, dist, robot.sonar_range_m)
+    ]
+    return [spec.option(agents) for spec in sorted(specs, key=lambda s: (s.robot, s.onset_s))]
 
 
 def team_rollouts(seeds: Sequence[int], dist: FaultDistribution, *, steps: int = TEAM_STEPS, step_hook=None) -> None:
@@ -305,7 +369,8 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
     dist = split_faults("team", payload["split"])
     seeds = [payload["block_seed"] + int(i) for i in episodes]
     E = len(seeds)
-    rows = _Rows("team")
+    extended = _extended(payload["split"])
+    rows = _Rows("team", payload["split"])
     ep = np.repeat(np.asarray(episodes, dtype=np.int32), 3)
     robot = np.tile(np.arange(3), E)
     everyone = np.arange(E)
@@ -331,7 +396,7 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
             cmd_right=sim.commands_rad_s[..., 0], cmd_left=sim.commands_rad_s[..., 1],
             enc_right=m.encoders_rad_s[..., 0], enc_left=m.encoders_rad_s[..., 1], rate=m.rate_rad_s,
             compass=m.compass_deg, sonar=m.sonar_m, **peers,
-            **_truth(sim, everyone, t),
+            **_truth(sim, everyone, t, infos["faults_level"] if extended else None),
             **{f"l1_p{h}": p[:, h] for h in range(8)},
             l1_detected=infos["detected"], l1_isolated=np.where(iso > 0, iso - 1, -1), **layer2,
         )  # fmt: skip
@@ -368,7 +433,7 @@ def _pyarrow():
 
 def _schema(setting: str, split: str, episodes: int):
     pa, _ = _pyarrow()
-    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting)]
+    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting, split)]
     meta = {
         "coopfdi.dataset_version": str(DATASET_VERSION),
         "coopfdi.setting": setting,
@@ -376,6 +441,8 @@ def _schema(setting: str, split: str, episodes: int):
         "coopfdi.episodes": str(episodes),
         "coopfdi.fault_names": json.dumps(list(FAULTS)),
     }
+    if _extended(split):
+        meta["coopfdi.profiles"] = json.dumps(list(PROFILES))
     return pa.schema(fields, metadata=meta)
 
 
@@ -405,6 +472,7 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
     payload = {"setting": setting, "split": split, "block_seed": block_seed}
     schema = _schema(setting, split, n)
     counts = np.zeros(len(FAULTS) + 1, dtype=np.int64)  # robots per truth class: healthy, then FAULTS
+    kinds = {"profiles": np.zeros(len(PROFILES), dtype=np.int64), "two_faults": 0}  # the extended truth's
     rows = 0
     started = time.perf_counter()
     tmp = path.with_suffix(".parquet.part")
@@ -425,11 +493,16 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
                 first = cols["step"] == 1
                 codes = cols["fault"][first].astype(np.int64)
                 counts += np.bincount(codes + 1, minlength=counts.size)
+                if _extended(split):
+                    for slot in ("profile", "profile2"):
+                        p = cols[slot][first].astype(np.int64)
+                        kinds["profiles"] += np.bincount(p[p >= 0], minlength=len(PROFILES))
+                    kinds["two_faults"] += int(np.count_nonzero(cols["fault2"][first] >= 0))
                 rows += table.num_rows
                 following += 1
     tmp.replace(path)
     elapsed = time.perf_counter() - started
-    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path)
+    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds)
     _write_card(out, entry, elapsed, workers)
     return entry
 
@@ -442,7 +515,7 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict:
+def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=None) -> dict:
     robots = int(counts.sum())
     if setting == "layer1":
         behaviour = (
@@ -459,6 +532,21 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
             "onset uniform in [1, 6] s rounded to 0.1 s; the run lasts 6 s after the onset, 30 s healthy; "
             "slips at traction 0.4"
         )
+        if dist is not None:  # the unseen split
+            seeds = (
+                f"episode i: (faults, seed) = coopfdi_env.runner.tasks.draw_unseen_scenario({{'seed': {block_seed}}}, "
+                f"i, LAYER1_UNSEEN_FAULTS): sample_faults for one robot from default_rng([{block_seed}, "
+                f"{UNSEEN_CODE}, i]), then the run's seed"
+            )
+            faults = {
+                "one robot": {"p_healthy": dist.p_healthy, "p_actuator": dist.p_actuator, "p_sensor": dist.p_sensor},
+                "actuator_faults": list(dist.actuator_faults),
+                "onset_range_s": list(dist.onset_range_s),
+                "onsets": "rounded to 0.1 s",
+                "run length": "6 s after the last fault reaches its full level (its onset, plus ramp_s if "
+                "incipient); 30 s healthy",
+                **_beyond_paper(dist),
+            }
         noise, plant, layers = "paper_layer1", LAYER1_PLANT, "layer 1 (the paper's bank, probe off)"
     else:
         behaviour = (
@@ -480,6 +568,7 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
             "compass_offset_range_deg": list(dist.compass_offset_range_deg),
             "stuck readings": "uniform over the sensor's range",
             "episode_s": TEAM_STEPS * DT_S,
+            **_beyond_paper(dist),
         }
         noise, plant = TEAM_NOISE, TEAM_PLANT
         layers = "layer 1 (the bank, probe off) and layer 2 (close-range meeting)"
@@ -503,13 +592,43 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path) -> dict
         "counts_per_fault": {"healthy": int(counts[0]), **{f: int(c) for f, c in zip(FAULTS, counts[1:])}},
         "fault_names": list(FAULTS),
         "statuses": list(STATUSES),
-        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting)],
+        **(
+            {
+                "profiles": list(PROFILES),
+                "faults_per_profile": {p: int(c) for p, c in zip(PROFILES, kinds["profiles"])},
+                "robots_with_two_faults": int(kinds["two_faults"]),
+            }
+            if _extended(split) and kinds is not None
+            else {}
+        ),
+        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting, split)],
         "compression": (
             f"{COMPRESSION[0]} level {COMPRESSION[1]}, floats byte-stream-split, one row group per "
             f"{CHUNK_EPISODES[setting]} episodes"
         ),
         "bytes": path.stat().st_size,
         "sha256": _sha256(path),
+    }
+
+
+def _beyond_paper(dist: FaultDistribution) -> dict:
+    """The card's entries for a distribution's options beyond the paper (docs/faults.md): none for a
+    distribution that uses none of them (the paper splits' cards stay as they were)."""
+    if dist.profiles == ("abrupt",) and dist.p_second_fault == 0 and dist.slip_traction_range is None:
+        return {}
+    return {
+        "slip_traction_range": None if dist.slip_traction_range is None else list(dist.slip_traction_range),
+        "profiles": list(dist.profiles),
+        "profile draw": "uniform among the listed profiles that apply to the fault (incipient: slips and offsets)",
+        "ramp_range_s": list(dist.ramp_range_s),
+        "on_range_s": list(dist.on_range_s),
+        "off_range_s": list(dist.off_range_s),
+        "p_second_fault": dist.p_second_fault,
+        "second_faults": list(
+            dist.actuator_faults + dist.sensor_faults if dist.second_faults is None else dist.second_faults
+        ),
+        "second fault": "on a component the first leaves intact, its own onset, magnitude and profile; "
+        "a robot's faults ordered by onset (fault, then fault2)",
     }
 
 
@@ -564,6 +683,15 @@ def _card_md(card: dict) -> str:
             "|---|---|",
             *(f"| {name} | {c} |" for name, c in entry["counts_per_fault"].items() if c),
             "",
+            *(
+                [
+                    f"* faults per profile (both slots): {json.dumps(entry['faults_per_profile'])}; robots with two "
+                    f"faults: {entry['robots_with_two_faults']}; profile codes index {entry['profiles']}",
+                    "",
+                ]
+                if "profiles" in entry
+                else []
+            ),
             "| column | type | meaning |",
             "|---|---|---|",
             *(f"| `{c['name']}` | {c['type']} | {c['meaning']} |" for c in entry["columns"]),
