@@ -400,21 +400,10 @@ def replay(spec: str, data: Path, split: str, setting: str = "layer1") -> dict:
 
 
 def _per_run_right(truth: dict, pred: dict) -> dict[tuple[int, int], bool]:
-    """(episode, robot) -> the run is right: final isolation right and no false alarm."""
-    from .score import _align
+    """(episode, robot) -> the run is right: final isolation right (by the scorer's rule) and no false alarm."""
+    from .score import score
 
-    det, iso = _align(truth, pred, DT_S)
-    order = np.lexsort((truth["step"], truth["robot"], truth["episode"]))
-    ep, rb, t = truth["episode"][order], truth["robot"][order], truth["t"][order]
-    fault, onset, det, iso = truth["fault"][order], truth["onset_s"][order], det[order], iso[order]
-    starts = np.flatnonzero(np.r_[True, (ep[1:] != ep[:-1]) | (rb[1:] != rb[:-1])])
-    ends = np.r_[starts[1:], len(ep)]
-    out = {}
-    for a, b in zip(starts.tolist(), ends.tolist()):
-        f = int(fault[a])
-        healthy = np.ones(b - a, bool) if f < 0 else t[a:b] < onset[a]
-        out[(int(ep[a]), int(rb[a]))] = bool(iso[b - 1] == f and not (det[a:b] & healthy).any())
-    return out
+    return {(e, r): right and not fa for e, r, right, fa in score(truth, pred, per_run=True)["per_run"]}
 
 
 def paired_difference(truth: dict, a: dict, b: dict) -> dict:

@@ -234,9 +234,13 @@ def _r(x, nd=4):
     return None if x is None else round(float(x), nd)
 
 
-def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
+def score(truth: dict, predictions: dict, dt: float = DT_S, per_run: bool = False) -> dict:
     """The scores of ``predictions`` (columns as :func:`load_predictions` gives them) against ``truth``
-    (:func:`load_truth`); see the module docstring and docs/dataset.md for each figure."""
+    (:func:`load_truth`); see the module docstring and docs/dataset.md for each figure.
+
+    ``per_run=True`` adds ``result["per_run"]``: one ``[episode, robot, right, false_alarm]`` row per
+    run, in (episode, robot) order (``right``: the final isolation right; the verdicts the figures
+    count, for paired comparisons of two detectors on the same runs)."""
     detected, isolated = _align(truth, predictions, dt)
     order = np.lexsort((truth["step"], truth["robot"], truth["episode"]))
     ep, rb = truth["episode"][order], truth["robot"][order]
@@ -259,6 +263,7 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
     healthy_steps = 0
     fa_healthy = fa_before = missed = detected_not_isolated = 0
     right_runs = 0
+    verdicts = []
     for a, b in zip(starts.tolist(), ends.tolist()):
         f = int(fault[a])
         o = float(onset[a]) if f >= 0 else None
@@ -282,6 +287,7 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
         events += int(np.count_nonzero(rising & healthy))
         false_alarm = first is not None and (o is None or first < o)
         right = final in robot_faults if robot_faults else final < 0
+        verdicts.append([int(ep[a]), int(rb[a]), bool(right), bool(false_alarm)])
         k_cell = per_kind[kind] if kind is not None else None
         if k_cell is not None:
             k_cell["runs"] += 1
@@ -370,6 +376,8 @@ def score(truth: dict, predictions: dict, dt: float = DT_S) -> dict:
     }
     if kinds:
         result["per_kind"] = out_kinds
+    if per_run:
+        result["per_run"] = verdicts
     return result
 
 
