@@ -42,8 +42,9 @@ end together:
   ``info["final_info"]`` (the last infos, each key with its ``_key`` mask) and the masks
   ``info["_final_obs"]``, ``info["_final_info"]``: Gymnasium's own layout.
 
-The task's per-episode ledgers stay in the batch: ``env.batch.records(k)`` (the task and the
-option layer).
+The task's per-episode ledgers (the task and the option layer) stay out of the infos:
+``env.records(k)`` is sub-env k's ledger of its current episode, and ``env.final_records[k]`` its
+ledger of the episode that ended last (a list of ``RobotRecord``, set at the step that ends it).
 
 Bad input (a wrong shape or dtype, NaN, an option index out of range, an unknown autoreset mode)
 raises ``ValueError``/``TypeError`` before anything changes, and the env steps on.
@@ -124,6 +125,7 @@ class TeamVectorEnv(gymnasium.vector.VectorEnv):
         if self._core and batch.autoreset:
             raise ValueError("batch: a BatchedTeamEnv with autoreset=False (this env restarts its teams)")
         self._rngs: list[np.random.Generator] = []
+        self.final_records: dict[int, list] = {}  # sub-env k: the ledger of its last ended episode
 
     def reset(self, *, seed=None, options=None):
         """Start every sub-env (sub-env k from ``seed + k``, or ``seed[k]``); ``options``: the scalar
@@ -152,6 +154,7 @@ class TeamVectorEnv(gymnasium.vector.VectorEnv):
             return self._flat_obs(obs), reward, terms, truncs, self._infos(infos)
         if not ended.all():  # lockstep: all start at reset() and truncate after max_cycles
             raise RuntimeError(f"sub-envs {np.flatnonzero(ended).tolist()} ended alone; they must end together")
+        self.final_records = dict(infos.get("final_records", {}))
         if self._core:  # the batch waits (autoreset=False): the next episodes' seeds are drawn here
             last_obs, last_info = self._flat_obs(obs), self._infos(infos)
             obs, infos = self.batch.restart(ended, [int(g.integers(0, SEED_LIMIT)) for g in self._rngs])

@@ -124,6 +124,25 @@ def test_gymnasium_vector_wrappers_in_next_step_mode():
     assert not np.allclose(norm.obs_rms.var, 1.0)  # the running statistics moved
 
 
+def test_the_ended_episodes_ledgers_are_kept():
+    """``final_records[k]``: sub-env k's ledger of the episode that just ended, as the scalar env's records
+    at its end (the task's records hold each robot's diagnosis and reward terms)."""
+    kwargs = dict(max_cycles=25, max_episode_steps=12)
+    env = gym.make_vec("coopfdi_env/TeamDiagnosis-v0", 2, **kwargs)
+    scalar = gym.make("coopfdi_env/TeamDiagnosis-v0", **kwargs)
+    env.reset(seed=8)
+    scalar.reset(seed=9)  # sub-env 1
+    rng = np.random.default_rng(2)
+    for _ in range(12):
+        a = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+        env.step(a)
+        scalar.step(a[1])
+    assert set(env.unwrapped.final_records) == {0, 1}
+    ledger = env.unwrapped.final_records[1]
+    assert len(ledger) == 3 and ledger == scalar.get_wrapper_attr("records")
+    assert env.unwrapped.records(1) != ledger  # the next episode's, begun
+
+
 def test_same_step_layout_is_gymnasiums():
     env = gym.make_vec("coopfdi_env/CoopRobots-v0", 2, max_episode_steps=3, autoreset_mode=AutoresetMode.SAME_STEP)
     env.reset(seed=0)
