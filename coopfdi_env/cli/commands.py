@@ -98,6 +98,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         pairwise_draws=draws,
         figures=not args.no_figures,
         layer2_every_plant=args.layer2_every_plant,
+        learned=args.learned,
     )
     execution = _execution(args)
     try:
@@ -362,6 +363,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--compare",
         default="bank,cusum",
         help="more layer-1 detectors run on the same rollouts, comma-separated ('none': none)",
+    )
+    rep.add_argument(
+        "--learned",
+        default=None,
+        metavar="MODEL",
+        help="a model of coopfdi learned train: the layer-1 campaign runs it beside --detector and --compare, "
+        "as the detector 'learned' (docs/learned_detector.md)",
     )
     rep.add_argument(
         "--campaigns",

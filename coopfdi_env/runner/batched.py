@@ -22,7 +22,7 @@ from typing import Any
 from coopfdi_env.fdi.models import BankParams
 
 from .layer1 import layer1_env, layer1_rollouts
-from .tasks import draw_scenario, layer1_detectors, task_key
+from .tasks import detector_specs, draw_scenario, layer1_detectors, learned_bundle, task_key
 
 __all__ = ["batchable", "run_batch", "layer1_batch", "layer2_batch"]
 
@@ -52,17 +52,25 @@ def run_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exact")
 def _detectors(config: dict, n: int, plant: str) -> list[tuple[str, Any, bool]]:
     """(name, detector, batched) per detector spec of the campaign: the paper's bank as one detector
     over the n runs (its rows do not depend on each other, ``tests/fdi/test_bank_rows.py``), any
-    other as n copies of the scalar runner's instance, one per run (the scalar code exactly)."""
+    other as n copies of the scalar runner's instance, one per run (the scalar code exactly); the learned
+    detector (``--learned MODEL``) as one detector over the n runs too (its rows do not depend on each
+    other: the classifier scores each row alone, the rule keeps per-row state; the records equal the
+    scalar runner's, ``tests/runner/test_learned_reproduce.py``), sharing the process's model."""
     from coopfdi_env.fdi.detectors import make_detector
 
-    specs = tuple(dict.fromkeys([config["detector"], *config["compare"]]))
+    from .learned_model import LEARNED_SPEC, learned_detector
+
+    specs = detector_specs(config)
     protos = layer1_detectors(config, plant)
     sim = layer1_env(plant, config["layer1_noise"]).sim
     out = []
     for spec in specs:
         if getattr(protos[spec], "probes", False):
             raise ValueError(f"layer1_batch: detector {spec!r} overrides the commands; run it with --backend local")
-        if spec in _ROW_WISE:
+        if spec == LEARNED_SPEC and config.get("learned") is not None:
+            det = learned_detector(learned_bundle(config), robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=n)
+            out.append((spec, det, True))
+        elif spec in _ROW_WISE:
             bank = BankParams(**config["layer1_bank"])
             det = make_detector(spec, robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=n, params=bank)
             out.append((spec, det, True))

@@ -102,6 +102,15 @@ class ReproduceConfig:
     bumper_collision_fraction: float = 0.5
     bumper_faults: tuple[str, ...] = BUMPER_FAULTS
     bumper_max_steps: int = 80
+    # a trained layer-1 detector beside the others (docs/learned_detector.md)
+    learned: str | None = None
+    """The path of a ``coopfdi learned train`` model: the layer-1 campaign runs it beside
+    ``detector`` and ``compare`` as the detector ``"learned"`` (its records and the comparison table).
+    None (the default): no learned detector, and ``as_dict``/``fingerprint`` hold no ``learned`` key,
+    so the default config, records and ``runs.jsonl`` header are those of before the option. When set,
+    the file must be a layer-1 model (read here, a ``ValueError`` if not) and ``as_dict`` records the
+    path and the sha256 of its bytes (``learned_sha256``); a worker refuses a file whose bytes changed."""
+    learned_sha256: str | None = field(default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "runs", integer(self.runs, "runs", 1))
@@ -145,6 +154,19 @@ class ReproduceConfig:
         bad = [f for f in self.bumper_faults if f not in ("right_wheel_slip", "left_wheel_slip") + BUMPER_FAULTS]
         if bad or not self.bumper_faults:
             raise ValueError(f"bumper_faults: expected slip or stuck faults, got {self.bumper_faults!r}")
+        if self.learned is not None:
+            from .learned_model import load_model, model_sha256
+
+            if not isinstance(self.learned, (str, os.PathLike)):
+                raise TypeError(f"learned: expected the path of a model file or None, got {self.learned!r}")
+            bundle = load_model(self.learned)
+            if bundle["settings"].get("setting") != "layer1":
+                raise ValueError(
+                    f"learned: expected a model of the 'layer1' setting, got {bundle['settings'].get('setting')!r} "
+                    f"({os.fspath(self.learned)!r})"
+                )
+            object.__setattr__(self, "learned", os.fspath(self.learned))
+            object.__setattr__(self, "learned_sha256", model_sha256(self.learned))
         lo, hi = self.layer1_onset_range_s
         if not 0.0 <= lo <= hi:
             raise ValueError(f"layer1_onset_range_s: expected 0 <= low <= high, got {self.layer1_onset_range_s!r}")
@@ -158,12 +180,21 @@ class ReproduceConfig:
 
     @property
     def detectors(self) -> tuple[str, ...]:
-        """Every layer-1 detector run: the main one first, then the comparison ones."""
-        return tuple(dict.fromkeys((self.detector, *self.compare)))
+        """Every layer-1 detector run: the main one first, then the comparison ones, then ``"learned"``
+        with a model (:func:`coopfdi_env.runner.tasks.detector_specs`, the same on the config's dict)."""
+        from .learned_model import LEARNED_SPEC
+
+        extra = (LEARNED_SPEC,) if self.learned is not None else ()
+        return tuple(dict.fromkeys((self.detector, *self.compare, *extra)))
 
     def as_dict(self) -> dict:
-        """Plain JSON-able values (tuples become lists)."""
-        return _plain(dataclasses.asdict(self))
+        """Plain JSON-able values (tuples become lists); without a learned model, no ``learned`` or
+        ``learned_sha256`` key (the dict of before the option)."""
+        d = _plain(dataclasses.asdict(self))
+        if self.learned is None:
+            d.pop("learned")
+            d.pop("learned_sha256")
+        return d
 
     def fingerprint(self) -> dict:
         """What the per-run records depend on: everything but ``runs`` and ``figures``.

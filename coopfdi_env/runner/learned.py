@@ -40,6 +40,7 @@ from coopfdi_env.sim.config import RobotParams, noise_preset
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS
 
 from .dataset import DATASET_VERSION, DT_S, SPLITS, _pyarrow, dataset_path
+from .learned_model import MODEL_FORMAT, load_model
 from .score import load_truth, score
 
 __all__ = [
@@ -60,7 +61,6 @@ __all__ = [
     "format_compare",
 ]
 
-MODEL_FORMAT = 1
 WINDOW = 5  # steps; chosen on the val split among 5 and 10 (docs/learned_detector.md)
 LAYER1_NOISE = "paper_layer1"  # the layer-1 setting's noise preset (docs/dataset.md)
 HGB_PARAMS = {  # fixed, not tuned: scikit-learn's defaults but early stopping off (no random split of the rows)
@@ -312,25 +312,6 @@ def save_model(bundle: dict, path: Path) -> Path:
     meta = path.with_name(path.name + ".json")
     meta.write_text(json.dumps({**bundle["settings"], "val_grid": bundle.get("val_grid")}, indent=2) + "\n")
     return meta
-
-
-def load_model(path: Path) -> dict:
-    """A bundle written by :func:`save_model`; a ``ValueError`` if it is not one."""
-    _, joblib = _sklearn()
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(
-            f"MODEL: expected a model file written by coopfdi learned train, got {str(path)!r} (no such file)"
-        )
-    try:
-        bundle = joblib.load(path)
-    except Exception as err:  # noqa: BLE001 - anything joblib cannot read is not a model
-        raise ValueError(
-            f"MODEL: expected a model file written by coopfdi learned train, got {str(path)!r} ({err})"
-        ) from None
-    if not isinstance(bundle, dict) or bundle.get("settings", {}).get("format") != MODEL_FORMAT:
-        raise ValueError(f"MODEL: expected a coopfdi learned model of format {MODEL_FORMAT}, got {str(path)!r}")
-    return bundle
 
 
 def predict(bundle: dict, data: Path, split: str, setting: str | None = None) -> dict:

@@ -310,6 +310,14 @@ def render(results: dict) -> str:
         f"detector `{cfg['detector']}` (compared: {', '.join(f'`{d}`' for d in cfg['compare']) or 'none'}).",
         "",
     ]
+    if cfg.get("learned") is not None:  # reproduce --learned MODEL (absent: the report of before)
+        lines += [
+            f"Layer-1 detector `learned` beside them: the coopfdi learned model `{cfg['learned']}` (sha256 "
+            f"`{cfg['learned_sha256'][:16]}...`), on the same rollouts (docs/learned_detector.md). Its runs are "
+            f"this campaign's (seed {cfg['seed']}), not the dataset's train or val splits (block seeds "
+            "1,000,000 and 2,000,000) unless --seed is one of those.",
+            "",
+        ]
     if ex:
         lines += [
             f"Executed with {ex['workers']} worker(s), backend {ex['backend']}, in {ex['wall_s']:.1f} s "

@@ -48,6 +48,8 @@ __all__ = [
     "draw_scenario",
     "UNSEEN_CODE",
     "draw_unseen_scenario",
+    "detector_specs",
+    "learned_bundle",
     "run_task",
     "run_chunk",
     "pairwise_false_alarms",
@@ -108,21 +110,59 @@ def draw_unseen_scenario(config: dict, index: int, dist: FaultDistribution) -> t
 _DETECTORS: dict[tuple, dict[str, Any]] = {}
 
 
+def detector_specs(config: dict) -> tuple[str, ...]:
+    """The layer-1 campaign's detectors of the config's dict, in order: ``detector``, ``compare``, then
+    ``"learned"`` when the config names a model (``learned``; :attr:`ReproduceConfig.detectors`)."""
+    from .learned_model import LEARNED_SPEC
+
+    extra = [LEARNED_SPEC] if config.get("learned") is not None else []
+    return tuple(dict.fromkeys([config["detector"], *config["compare"], *extra]))
+
+
+_MODELS: dict[tuple[str, str], dict] = {}
+
+
+def learned_bundle(config: dict) -> dict:
+    """This process's copy of the config's learned model (read once per path and sha256); a
+    ``ValueError`` if the file's bytes are no longer those the config recorded (``learned_sha256``)."""
+    from .learned_model import load_model, model_sha256
+
+    key = (config["learned"], config["learned_sha256"])
+    bundle = _MODELS.get(key)
+    if bundle is None:
+        found = model_sha256(config["learned"])
+        if found != config["learned_sha256"]:
+            raise ValueError(
+                f"learned: the model {config['learned']!r} changed since the run began: expected sha256 "
+                f"{config['learned_sha256']}, got {found}"
+            )
+        bundle = _MODELS[key] = load_model(config["learned"])
+    return bundle
+
+
 def layer1_detectors(config: dict, plant: str) -> dict[str, Any]:
-    """This process's detectors for the layer-1 campaign on ``plant`` (built once, keyed by spec)."""
+    """This process's detectors for the layer-1 campaign on ``plant`` (built once, keyed by spec and,
+    with a learned model, by its path and sha256), one robot each."""
     from coopfdi_env.fdi.detectors import make_detector
     from coopfdi_env.fdi.models import BankParams
 
     from .layer1 import layer1_env
+    from .learned_model import LEARNED_SPEC, learned_detector
 
-    specs = tuple(dict.fromkeys([config["detector"], *config["compare"]]))
+    specs = detector_specs(config)
     bank = BankParams(**config["layer1_bank"])
-    key = (plant, config["layer1_noise"], specs, bank)
+    model = (config["learned"], config["learned_sha256"]) if LEARNED_SPEC in specs else None
+    key = (plant, config["layer1_noise"], specs, bank, model)
     dets = _DETECTORS.get(key)
     if dets is None:
         sim = layer1_env(plant, config["layer1_noise"]).sim
         dets = {}
         for spec in specs:
+            if spec == LEARNED_SPEC and model is not None:
+                dets[spec] = learned_detector(
+                    learned_bundle(config), robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=1
+                )
+                continue
             options = {"params": bank} if spec in ("bank", "bank_posterior") else {}
             dets[spec] = make_detector(spec, robot=sim.robot, dt_s=sim.dt_s, noise=sim.noise, n_robots=1, **options)
         _DETECTORS[key] = dets
