@@ -193,7 +193,9 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     from coopfdi_env.runner.dataset import write_split
 
     out = check_out_dir(Path(args.out))
-    entry = write_split(args.setting, args.split, out, episodes=args.episodes, workers=args.workers)
+    entry = write_split(
+        args.setting, args.split, out, episodes=args.episodes, workers=args.workers, scenario=args.scenario
+    )
     print(
         f"coopfdi dataset: {entry['episodes']} episodes, {entry['rows']:,} rows, {entry['bytes']:,} bytes -> "
         f"{out / entry['file']} (sha256 {entry['sha256'][:16]}...); card: {out / 'card.md'}"
@@ -434,6 +436,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ds.add_argument(
         "--workers", type=_positive_int, default=os.cpu_count() or 1, help="worker processes (default: CPU count)"
+    )
+    ds.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE.yml",
+        help="the episodes' faults, poses and length from this scenario file (docs/faults.md), the seeds from "
+        "--split; writes SETTING-SPLIT-STEM.parquet (docs/dataset.md)",
     )
     ds.add_argument("--out", required=True, help="folder for SETTING-SPLIT.parquet, card.json, card.md")
     ds.set_defaults(func=cmd_dataset)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,7 +43,8 @@ from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, CoopParams
 from coopfdi_env.fdi.detectors import make_detector
 from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, PROFILES, FaultDistribution, sample_faults
+from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, PROFILES, FaultDistribution, parse_faults, sample_faults
+from coopfdi_env.sim.scenario import load_scenario
 from coopfdi_env.wrappers.batched import batched_env
 
 from .config import ReproduceConfig
@@ -64,6 +66,7 @@ __all__ = [
     "LAYER1_UNSEEN_FAULTS",
     "split_faults",
     "dataset_path",
+    "dataset_scenario",
     "team_rollouts",
     "episode_columns",
     "write_split",
@@ -122,9 +125,41 @@ def _check(setting: str, split: str) -> None:
         raise ValueError(f"split: expected one of {', '.join(SPLITS)}, got {split!r}")
 
 
-def dataset_path(out: Path, setting: str, split: str) -> Path:
-    """The Parquet file of ``setting`` and ``split`` in ``out``."""
-    return Path(out) / f"{setting}-{split}.parquet"
+def dataset_path(out: Path, setting: str, split: str, scenario: dict | None = None) -> Path:
+    """The Parquet file of ``setting`` and ``split`` in ``out``; with a scenario (:func:`dataset_scenario`),
+    ``{setting}-{split}-{the file's stem}.parquet``."""
+    return Path(out) / (
+        f"{setting}-{split}.parquet" if scenario is None else f"{setting}-{split}-{scenario['stem']}.parquet"
+    )
+
+
+def dataset_scenario(path, setting: str) -> dict:
+    """The scenario file ``path`` (docs/faults.md) as ``coopfdi dataset --scenario`` uses it for ``setting``:
+    :func:`~coopfdi_env.sim.scenario.load_scenario`'s dict (its checks, for the three-robot team) with
+    ``name`` (the file's name), ``stem`` and ``sha256`` (of the file's bytes) added, and ``faults``
+    ordered by robot and onset (stable: a robot's first slot acts first). It must have a ``faults`` key
+    (``[]``: healthy robots): the episodes' faults are the file's. The layer-1 setting has one robot:
+    its faults and poses must be robot_0's and its faults actuator faults. ``ValueError`` otherwise."""
+    _check(setting, "train")
+    sc = load_scenario(path)
+    where = os.fspath(path)
+    if "faults" not in sc:
+        raise ValueError(
+            f"scenario {where}: expected a faults key (coopfdi dataset takes the episodes' faults from the file; "
+            "[] for healthy robots), got none"
+        )
+    if setting == "layer1":
+        bad = [f for f in sc["faults"] if f["agent"] != "robot_0" or f["fault"] not in ACTUATOR_FAULTS]
+        others = sorted(set(sc.get("poses", {})) - {"robot_0"})
+        if bad or others:
+            raise ValueError(
+                f"scenario {where}: the layer1 setting has one robot, robot_0, with actuator faults only "
+                f"({', '.join(ACTUATOR_FAULTS)}); got faults {bad} and poses of {others}"
+            )
+    with open(where, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()
+    faults = sorted(sc["faults"], key=lambda f: (f["agent"], f["onset_s"]))
+    return {**sc, "faults": faults, "name": Path(where).name, "stem": Path(where).stem, "sha256": digest}
 
 
 # --------------------------------------------------------------------------------------------
@@ -141,11 +176,11 @@ def _extended(split: str | None) -> bool:
     return split in EXTENDED_SPLITS
 
 
-def _columns(setting: str, split: str | None = None) -> list[tuple[str, str, str]]:
+def _columns(setting: str, split: str | None = None, extended: bool | None = None) -> list[tuple[str, str, str]]:
     """(name, arrow type, meaning) of every column of ``setting`` in ``split``'s files, in file order:
-    the paper splits' (``split`` None: theirs), and for :data:`EXTENDED_SPLITS` the truth of the
-    faults beyond the paper after ``in_collision`` (the profile, its times and level of each fault,
-    a robot's second fault)."""
+    the paper splits' (``split`` None: theirs), and for :data:`EXTENDED_SPLITS` (or ``extended`` True:
+    a scenario file's) the truth of the faults beyond the paper after ``in_collision`` (the profile,
+    its times and level of each fault, a robot's second fault)."""
     cols = [
         ("episode", "int32", "episode index in the split, 0.."),
         ("robot", "int8", "robot index (robot_0 is 0)"),
@@ -172,7 +207,7 @@ def _columns(setting: str, split: str | None = None) -> list[tuple[str, str, str
         ("fault_active", "bool", "truth: t >= onset_s"),
         ("in_collision", "bool", "truth: the robot touches a wall, a pillar or a peer"),
     ]
-    if _extended(split):
+    if _extended(split) if extended is None else extended:
         for n, which in (("", "its first fault"), ("2", "its second fault")):
             if n:
                 cols += [
@@ -209,9 +244,9 @@ def _columns(setting: str, split: str | None = None) -> list[tuple[str, str, str
 class _Rows:
     """Per-step rows of a chunk of episodes, gathered as arrays and put in file order at the end."""
 
-    def __init__(self, setting: str, split: str | None = None):
-        self.names = [c[0] for c in _columns(setting, split)]
-        self.types = {c[0]: c[1] for c in _columns(setting, split)}
+    def __init__(self, setting: str, split: str | None = None, extended: bool | None = None):
+        self.names = [c[0] for c in _columns(setting, split, extended)]
+        self.types = {c[0]: c[1] for c in _columns(setting, split, extended)}
         self.parts: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
 
     def add(self, **cols) -> None:
@@ -269,7 +304,11 @@ def _layer1_config(block_seed: int) -> dict:
 
 def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]:
     config = _layer1_config(payload["block_seed"])
-    if payload["split"] == "unseen":  # (seed, robot 0's fault specs)
+    sc = payload.get("scenario")
+    if sc is not None:  # (run i's seed of the block, the file's faults of robot 0), the drawn mode unused
+        specs = tuple(parse_faults(sc["faults"], ("robot_0",), RobotParams().sonar_range_m, sc["duration_s"]))
+        scenarios = [(draw_scenario(config, "layer1", i)[1], specs) for i in episodes]
+    elif payload["split"] == "unseen":  # (seed, robot 0's fault specs)
         dist = split_faults("layer1", "unseen")
         scenarios = [tuple(reversed(draw_unseen_scenario(config, i, dist))) for i in episodes]
     else:  # (seed, mode): the campaign's runs
@@ -280,8 +319,8 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
         "bank", robot=sim1.robot, dt_s=sim1.dt_s, noise=sim1.noise, n_robots=E,
         params=BankParams(**config["layer1_bank"]),
     )  # fmt: skip
-    extended = _extended(payload["split"])
-    rows = _Rows("layer1", payload["split"])
+    extended = _extended(payload["split"]) or sc is not None
+    rows = _Rows("layer1", payload["split"], extended)
     ep = np.asarray(episodes, dtype=np.int32)
     code_of = {name: FAULTS.index(name) for name in ACTUATOR_FAULTS}
 
@@ -305,6 +344,7 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
         scenarios, [("bank", bank, True)], plant=LAYER1_PLANT, noise=config["layer1_noise"],
         onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
         healthy_s=config["layer1_healthy_s"], stop_early=False, step_hook=hook,
+        steps=None if sc is None else int(round(sc["duration_s"] / DT_S)), poses=None if sc is None else sc.get("poses"),
     )  # fmt: skip
     return rows.arrays()
 
@@ -328,14 +368,19 @@ def _team_faults(seed: int, dist: FaultDistribution, robot: RobotParams) -> list
     return [spec.option(agents) for spec in sorted(specs, key=lambda s: (s.robot, s.onset_s))]
 
 
-def team_rollouts(seeds: Sequence[int], dist: FaultDistribution, *, steps: int = TEAM_STEPS, step_hook=None) -> None:
+def team_rollouts(
+    seeds: Sequence[int], dist: FaultDistribution, *, steps: int = TEAM_STEPS, step_hook=None,
+    faults: list[dict] | None = None, poses: dict | None = None,
+) -> None:  # fmt: skip
     """Team episodes, one per seed, as the teams of one batched env with both layers (pymunk,
     :data:`TEAM_NOISE`, layer 2's close-range meeting, the probe off), ``steps`` steps each.
 
     Team k: reset with seed ``seeds[k]`` and the faults of :func:`_team_faults`; its robots driven
     by a :class:`~coopfdi_env.control.meeting.MeetingPolicy` seeded with ``seeds[k]`` and told when
     a meeting of theirs completed (the closed-loop layer-2 campaign's behaviour). After every step,
-    ``step_hook(k, env, infos)`` (``k`` = 1, 2, ...). A pure function of its arguments."""
+    ``step_hook(k, env, infos)`` (``k`` = 1, 2, ...). With ``faults`` (the reset option's entries, a
+    scenario file's), every team gets those instead of the drawn ones (``dist`` unused), and with
+    ``poses`` the reset option ``poses``. A pure function of its arguments."""
     E = len(seeds)
     robot = RobotParams()
     params = CoopParams(meeting="close")
@@ -343,7 +388,9 @@ def team_rollouts(seeds: Sequence[int], dist: FaultDistribution, *, steps: int =
         E, plant=TEAM_PLANT, layers="both", noise=TEAM_NOISE, coop_params=params, meeting=params.meeting,
         max_cycles=steps, autoreset=False, robot=robot,
     )  # fmt: skip
-    obs, _ = env.reset(seed=list(seeds), options=[{"faults": _team_faults(s, dist, robot)} for s in seeds])
+    extra = {"poses": dict(poses)} if poses else {}
+    options = [{"faults": _team_faults(s, dist, robot) if faults is None else list(faults), **extra} for s in seeds]
+    obs, _ = env.reset(seed=list(seeds), options=options)
     met: set[tuple[int, int, int]] = set()
     behaviour = MeetingParams(body_radius_m=robot.body_radius_m)
     policies = [
@@ -369,8 +416,9 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
     dist = split_faults("team", payload["split"])
     seeds = [payload["block_seed"] + int(i) for i in episodes]
     E = len(seeds)
-    extended = _extended(payload["split"])
-    rows = _Rows("team", payload["split"])
+    sc = payload.get("scenario")
+    extended = _extended(payload["split"]) or sc is not None
+    rows = _Rows("team", payload["split"], extended)
     ep = np.repeat(np.asarray(episodes, dtype=np.int32), 3)
     robot = np.tile(np.arange(3), E)
     everyone = np.arange(E)
@@ -401,7 +449,11 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
             l1_detected=infos["detected"], l1_isolated=np.where(iso > 0, iso - 1, -1), **layer2,
         )  # fmt: skip
 
-    team_rollouts(seeds, dist, step_hook=hook)
+    if sc is None:
+        team_rollouts(seeds, dist, step_hook=hook)
+    else:
+        steps = int(round(sc["duration_s"] / DT_S))
+        team_rollouts(seeds, dist, steps=steps, step_hook=hook, faults=sc["faults"], poses=sc.get("poses"))
     return rows.arrays()
 
 
@@ -431,9 +483,11 @@ def _pyarrow():
     return pa, pq
 
 
-def _schema(setting: str, split: str, episodes: int):
+def _schema(setting: str, split: str, episodes: int, scenario: dict | None = None):
     pa, _ = _pyarrow()
-    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in _columns(setting, split)]
+    extended = _extended(split) or scenario is not None
+    cols = _columns(setting, split, extended)
+    fields = [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t, _ in cols]
     meta = {
         "coopfdi.dataset_version": str(DATASET_VERSION),
         "coopfdi.setting": setting,
@@ -441,23 +495,34 @@ def _schema(setting: str, split: str, episodes: int):
         "coopfdi.episodes": str(episodes),
         "coopfdi.fault_names": json.dumps(list(FAULTS)),
     }
-    if _extended(split):
+    if extended:
         meta["coopfdi.profiles"] = json.dumps(list(PROFILES))
+    if scenario is not None:
+        meta["coopfdi.scenario"] = json.dumps({"file": scenario["name"], "sha256": scenario["sha256"]})
     return pa.schema(fields, metadata=meta)
 
 
 COMPRESSION = ("zstd", 9)
 
 
-def write_split(setting: str, split: str, out: Path, *, episodes: int | None = None, workers: int = 1) -> dict:
+def write_split(
+    setting: str, split: str, out: Path, *, episodes: int | None = None, workers: int = 1, scenario=None
+) -> dict:
     """Write ``out/{setting}-{split}.parquet`` (the first ``episodes`` of the split, default all),
     ``card.json`` and ``card.md`` (the data card; several splits and settings share one folder, the
     card lists each file written there); returns this file's card entry. The Parquet bytes are the
     same for any ``workers``: chunks of :data:`CHUNK_EPISODES` episodes, each one row group, written
     in episode order, zstd level 9 (floats byte-stream-split, the rest dictionary-encoded), no
-    timestamps."""
+    timestamps.
+
+    ``scenario`` (a scenario file's path, :func:`dataset_scenario`; docs/dataset.md): the episodes'
+    faults, poses and length are the file's, every episode alike; the split still gives the episodes'
+    seeds (so the layout, the unplaced robots, the noise and the behaviour differ between episodes) and
+    their number; the file is ``{setting}-{split}-{the scenario's stem}.parquet``, with the extended
+    truth columns, and its card names the scenario (file name, sha256 of its bytes, content)."""
     _check(setting, split)
-    dist = split_faults(setting, split)
+    sc = None if scenario is None else dataset_scenario(scenario, setting)
+    dist = split_faults(setting, split) if sc is None else (TEAM_FAULTS if setting == "team" else None)
     block_seed, size = SPLITS[split]
     n = size if episodes is None else integer(episodes, "episodes", 1)
     if n > size:
@@ -466,11 +531,12 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
     pa, pq = _pyarrow()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    path = dataset_path(out, setting, split)
+    path = dataset_path(out, setting, split, sc)
     size_chunk = CHUNK_EPISODES[setting]
     chunks = [list(range(a, min(n, a + size_chunk))) for a in range(0, n, size_chunk)]
-    payload = {"setting": setting, "split": split, "block_seed": block_seed}
-    schema = _schema(setting, split, n)
+    payload = {"setting": setting, "split": split, "block_seed": block_seed, **({"scenario": sc} if sc else {})}
+    schema = _schema(setting, split, n, sc)
+    extended = _extended(split) or sc is not None
     counts = np.zeros(len(FAULTS) + 1, dtype=np.int64)  # robots per truth class: healthy, then FAULTS
     kinds = {"profiles": np.zeros(len(PROFILES), dtype=np.int64), "two_faults": 0}  # the extended truth's
     rows = 0
@@ -493,7 +559,7 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
                 first = cols["step"] == 1
                 codes = cols["fault"][first].astype(np.int64)
                 counts += np.bincount(codes + 1, minlength=counts.size)
-                if _extended(split):
+                if extended:
                     for slot in ("profile", "profile2"):
                         p = cols[slot][first].astype(np.int64)
                         kinds["profiles"] += np.bincount(p[p >= 0], minlength=len(PROFILES))
@@ -502,7 +568,7 @@ def write_split(setting: str, split: str, out: Path, *, episodes: int | None = N
                 following += 1
     tmp.replace(path)
     elapsed = time.perf_counter() - started
-    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds)
+    entry = _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds, sc)
     _write_card(out, entry, elapsed, workers)
     return entry
 
@@ -515,7 +581,7 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=None) -> dict:
+def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=None, sc=None) -> dict:
     robots = int(counts.sum())
     if setting == "layer1":
         behaviour = (
@@ -572,12 +638,32 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=N
         }
         noise, plant = TEAM_NOISE, TEAM_PLANT
         layers = "layer 1 (the bank, probe off) and layer 2 (close-range meeting)"
+    extended = _extended(split) or sc is not None
+    if sc is not None:  # the file's faults, poses and length; the split's seeds
+        seeds = (
+            f"episode i's seed: that of run i of the layer-1 campaign of `coopfdi reproduce --seed {block_seed}` "
+            f"(coopfdi_env.runner.tasks.draw_scenario({{'seed': {block_seed}}}, 'layer1', i)[1], its mode unused)"
+            if setting == "layer1"
+            else f"episode i's seed = {block_seed} + i"
+        ) + f"; faults, poses and length from the scenario file {sc['name']}, the same in every episode"
+        faults = {"scenario file": sc["name"], "faults": sc["faults"]}
     return {
         "file": path.name,
         "setting": setting,
         "split": split,
         "dataset_version": DATASET_VERSION,
         "seed_block": {"seed": block_seed, "episodes": n, "split_size": SPLITS[split][1], "derivation": seeds},
+        **(
+            {
+                "scenario": {
+                    "file": sc["name"],
+                    "sha256": sc["sha256"],
+                    **{k: v for k, v in sc.items() if k in ("description", "duration_s", "faults", "poses")},
+                }
+            }
+            if sc is not None
+            else {}
+        ),
         "plant": plant,
         "noise_preset": noise,
         "noise": _plain(noise_preset(noise).__dict__),
@@ -598,10 +684,10 @@ def _card_entry(setting, split, n, block_seed, dist, counts, rows, path, kinds=N
                 "faults_per_profile": {p: int(c) for p, c in zip(PROFILES, kinds["profiles"])},
                 "robots_with_two_faults": int(kinds["two_faults"]),
             }
-            if _extended(split) and kinds is not None
+            if extended and kinds is not None
             else {}
         ),
-        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting, split)],
+        "columns": [{"name": c, "type": t, "meaning": m} for c, t, m in _columns(setting, split, extended)],
         "compression": (
             f"{COMPRESSION[0]} level {COMPRESSION[1]}, floats byte-stream-split, one row group per "
             f"{CHUNK_EPISODES[setting]} episodes"
@@ -673,6 +759,14 @@ def _card_md(card: dict) -> str:
             f"* episodes {entry['episodes']} (of the split's {entry['seed_block']['split_size']}), robots "
             f"{entry['robots']}, rows {entry['rows']:,}, dt {entry['dt_s']} s",
             f"* seed block {entry['seed_block']['seed']}: {entry['seed_block']['derivation']}",
+            *(
+                [
+                    f"* scenario file `{entry['scenario']['file']}`, sha256 `{entry['scenario']['sha256']}`: "
+                    f"{json.dumps({k: v for k, v in entry['scenario'].items() if k not in ('file', 'sha256')})}"
+                ]
+                if "scenario" in entry
+                else []
+            ),
             f"* plant {entry['plant']}, noise preset {entry['noise_preset']}",
             f"* behaviour policy: {entry['behaviour_policy']}",
             f"* fault distribution: {json.dumps(entry['fault_distribution'])}",

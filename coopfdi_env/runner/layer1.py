@@ -167,6 +167,8 @@ def layer1_rollouts(
     trace: list | None = None,
     seed_mode: str = "exact",
     step_hook: Callable[[int, np.ndarray, Any, list], None] | None = None,
+    steps: int | None = None,
+    poses: Mapping | None = None,
 ) -> list[Layer1Rollout]:
     """Runs of one robot wandering the arena, one per ``(seed, fault)`` scenario, as the teams of one
     batched env (``coopfdi_env.batched_env``, no FDI layers): the one loop of every layer-1 run.
@@ -192,6 +194,10 @@ def layer1_rollouts(
     ``env.sim.in_collision`` the truth), ``decisions`` per detector in order the step's Decision:
     one over the runs for a batched detector, else a list of one per run (None where not live).
     It must not change what it is given.
+
+    ``steps`` (None: each run's planned length, :func:`layer1_scenario`) makes every run last that many
+    steps instead (a scenario file's ``duration_s``, ``coopfdi dataset --scenario``); ``poses`` (None:
+    none) is the reset option ``poses`` of every run (``{"robot_0": (x_m, y_m, heading_deg)}``).
     """
     if not detectors:
         raise ValueError("detectors: expected at least one detector")
@@ -211,6 +217,8 @@ def layer1_rollouts(
         (seed, fault, *layer1_scenario(seed, fault, onset_range_s, after_onset_s, healthy_s, dt))
         for seed, fault in scenarios
     ]
+    if steps is not None:
+        runs = [(*r[:4], int(steps)) for r in runs]
     planned = np.array([r[4] for r in runs])
     env = batched_env(
         E, plant=plant, layers="none", seed_mode=seed_mode, n_robots=1, noise=noise, max_cycles=int(planned.max()) + 1
@@ -218,7 +226,9 @@ def layer1_rollouts(
     for _, det, batched in detectors:
         for d in [det] if batched else det:
             d.reset()
-    obs, _ = env.reset(seed=[r[0] for r in runs], options=[{"faults": r[3]} for r in runs])
+    obs, _ = env.reset(
+        seed=[r[0] for r in runs], options=[{"faults": r[3], **({"poses": dict(poses)} if poses else {})} for r in runs]
+    )
     policies = [WanderPolicy(n_agents=1, seed=r[0]) for r in runs]
     n_det = len(detectors)
     detected_at = np.full((n_det, E), np.nan)
