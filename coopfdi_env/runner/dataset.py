@@ -19,6 +19,10 @@ profiles, two faults per robot, milder magnitudes): the team setting draws them 
 :data:`LAYER1_UNSEEN_FAULTS` (:func:`coopfdi_env.runner.tasks.draw_unseen_scenario`), run by the
 same loops; its files carry more truth columns (:func:`_columns`).
 
+With a scenario file (``write_split(..., scenario=path)``, ``coopfdi dataset --scenario``;
+:func:`dataset_scenario`), every episode has the file's faults, poses and length, given to the same
+loops, and the split's seeds; its file is ``{setting}-{split}-{stem}.parquet``, with the extended truth.
+
 :func:`write_split` writes one Parquet file per setting and split (one row group per chunk of
 :data:`CHUNK_EPISODES` episodes, rows ordered by episode, step, robot), ``card.json`` and
 ``card.md``; the bytes depend on the version, the setting, the split and the episode count only
