@@ -31,6 +31,7 @@ loops, and the split's seeds; its file is ``{setting}-{split}-{stem}.parquet``, 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -344,13 +345,30 @@ def _layer1_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarra
             l1_detected=np.asarray(dec.detected, bool)[idx], l1_isolated=iso,
         )  # fmt: skip
 
-    layer1_rollouts(
-        scenarios, [("bank", bank, True)], plant=LAYER1_PLANT, noise=config["layer1_noise"],
-        onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
-        healthy_s=config["layer1_healthy_s"], stop_early=False, step_hook=hook,
-        steps=None if sc is None else int(round(sc["duration_s"] / DT_S)), poses=None if sc is None else sc.get("poses"),
-    )  # fmt: skip
+    with _poses_error(sc, episodes):
+        layer1_rollouts(
+            scenarios, [("bank", bank, True)], plant=LAYER1_PLANT, noise=config["layer1_noise"],
+            onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
+            healthy_s=config["layer1_healthy_s"], stop_early=False, step_hook=hook,
+            steps=None if sc is None else int(round(sc["duration_s"] / DT_S)),
+            poses=None if sc is None else sc.get("poses"),
+        )  # fmt: skip
     return rows.arrays()
+
+
+@contextlib.contextmanager
+def _poses_error(sc: dict | None, episodes: Sequence[int]):
+    """A scenario's poses that overlap the pillars of an episode's layout (drawn from its seed): the
+    env's ``ValueError``, naming the file and the chunk of episodes."""
+    try:
+        yield
+    except ValueError as err:
+        if sc is None or not sc.get("poses") or "options['poses']" not in str(err):
+            raise
+        raise ValueError(
+            f"scenario {sc['name']}: its poses do not fit the arena of an episode among {episodes[0]}..{episodes[-1]} "
+            f"(each episode's pillars come from its seed; remove the poses to let the env place the robots): {err}"
+        ) from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -457,7 +475,8 @@ def _team_chunk(payload: dict, episodes: Sequence[int]) -> dict[str, np.ndarray]
         team_rollouts(seeds, dist, step_hook=hook)
     else:
         steps = int(round(sc["duration_s"] / DT_S))
-        team_rollouts(seeds, dist, steps=steps, step_hook=hook, faults=sc["faults"], poses=sc.get("poses"))
+        with _poses_error(sc, episodes):
+            team_rollouts(seeds, dist, steps=steps, step_hook=hook, faults=sc["faults"], poses=sc.get("poses"))
     return rows.arrays()
 
 

@@ -95,6 +95,8 @@ def test_team_rows_and_workers(tmp_path):
         ("team", "duration_s: 5.0\n", "expected a faults key"),
         ("team", "faults:\n  - {agent: robot_0, fault: wheel_fell_off, onset_s: 1.0}\n", "unknown fault"),
         ("team", "faults: [\n", "not valid YAML"),
+        ("team", "faults: []\nposes:\n  robot_0: [0.0, 0.0, 0.0]\n", "its poses do not fit the arena of an episode among 0..0"),
+        ("layer1", "faults: []\nposes:\n  robot_0: [0.0, 0.0, 0.0]\n", "overlaps a wall"),
     ],
 )  # fmt: skip
 def test_bad_files(tmp_path, setting, text, match):
