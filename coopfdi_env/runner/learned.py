@@ -39,7 +39,7 @@ from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.config import RobotParams, noise_preset
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS
 
-from .dataset import DATASET_VERSION, DT_S, SPLITS, _pyarrow, dataset_path
+from .dataset_schema import DATASET_VERSION, DT_S, SPLITS, _pyarrow, dataset_path
 from .learned_model import MODEL_FORMAT, load_model
 from .score import load_truth, score
 

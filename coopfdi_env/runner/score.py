@@ -38,7 +38,7 @@ import numpy as np
 
 from coopfdi_env.sim.faults import FAULTS, PROFILES
 
-from .dataset import DT_S, SETTINGS, SPLITS, _pyarrow, dataset_path
+from .dataset_schema import DT_S, SETTINGS, SPLITS, _pyarrow, dataset_path
 from .metrics import _stats
 
 __all__ = ["CLASSES", "KINDS", "load_truth", "load_predictions", "score", "format_score"]
