@@ -74,6 +74,10 @@ def _execution(args: argparse.Namespace):
     )
 
 
+_CAMPAIGNS = "layer1,layer2,bumper,layer2_closed"  # reproduce's default --campaigns
+_UNSEEN_CAMPAIGNS = "layer1"  # ... with --faults unseen (which runs the layer-1 campaign only)
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """The paper's simulation campaigns on each plant; results.json, report.md and figures in --out."""
     from coopfdi_env.runner import Interrupted, ReproduceConfig, reproduce
@@ -94,11 +98,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         seed=args.seed,
         detector=args.detector,
         compare=tuple(_names(args.compare)),
-        campaigns=tuple(_names(args.campaigns)),
+        campaigns=tuple(_names(args.campaigns or (_UNSEEN_CAMPAIGNS if args.faults == "unseen" else _CAMPAIGNS))),
         pairwise_draws=draws,
         figures=not args.no_figures,
         layer2_every_plant=args.layer2_every_plant,
         learned=args.learned,
+        faults=args.faults,
     )
     execution = _execution(args)
     try:
@@ -375,8 +380,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument(
         "--campaigns",
-        default="layer1,layer2,bumper,layer2_closed",
-        help="comma-separated subset of layer1,layer2,bumper,layer2_closed",
+        default=None,
+        help=f"comma-separated subset of {_CAMPAIGNS} (default: all; with --faults unseen: layer1)",
+    )
+    rep.add_argument(
+        "--faults",
+        choices=["paper", "unseen"],
+        default="paper",
+        help="the layer-1 campaign's faults: the paper's M0..M7 (default), or those of the dataset's unseen "
+        "split (incipient, intermittent, milder slips, two faults; the layer-1 campaign only; "
+        "docs/learned_detector.md)",
     )
     rep.add_argument(
         "--pairwise-draws",

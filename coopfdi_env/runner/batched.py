@@ -22,7 +22,15 @@ from typing import Any
 from coopfdi_env.fdi.models import BankParams
 
 from .layer1 import layer1_env, layer1_rollouts
-from .tasks import detector_specs, draw_scenario, layer1_detectors, learned_bundle, task_key
+from .tasks import (
+    detector_specs,
+    draw_scenario,
+    layer1_detectors,
+    layer1_draw,
+    layer1_fault_fields,
+    learned_bundle,
+    task_key,
+)
 
 __all__ = ["batchable", "run_batch", "layer1_batch", "layer2_batch"]
 
@@ -95,7 +103,7 @@ def layer1_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exac
     if len(plants) != 1:
         raise ValueError(f"layer1_batch: expected the tasks of one plant, got {sorted(plants)}")
     (plant,) = plants
-    scenarios = [tuple(reversed(draw_scenario(config, "layer1", t[3]))) for t in tasks]  # (seed, mode)
+    scenarios = [layer1_draw(config, t[3]) for t in tasks]  # (seed, mode or fault specs)
     runs = layer1_rollouts(
         scenarios, _detectors(config, len(tasks), plant), plant=plant, noise=config["layer1_noise"],
         onset_range_s=tuple(config["layer1_onset_range_s"]), after_onset_s=config["layer1_after_onset_s"],
@@ -109,7 +117,7 @@ def layer1_batch(config: dict, tasks: Sequence[Sequence], seed_mode: str = "exac
             "variant": task[2],
             "index": task[3],
             "seed": run.seed,
-            "fault": run.fault,
+            **layer1_fault_fields(run.fault),
             "onset_s": run.onset_s,
             "steps": run.steps,
             "planned_steps": run.planned_steps,

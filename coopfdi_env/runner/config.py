@@ -23,6 +23,7 @@ __all__ = [
     "BACKENDS",
     "SAMPLE_COUNTS",
     "BUMPER_FAULTS",
+    "FAULT_SETS",
     "ReproduceConfig",
     "Execution",
     "QUICK_RUNS",
@@ -36,6 +37,7 @@ CAMPAIGNS = ("layer1", "layer2", "bumper", "layer2_closed")
 BACKENDS = ("local", "ray", "batched")
 SAMPLE_COUNTS = ("eq14", "paper")
 BUMPER_FAULTS = ("right_wheel_stuck", "left_wheel_stuck", "both_wheels_stuck")
+FAULT_SETS = ("paper", "unseen")  # the layer-1 campaign's faults (ReproduceConfig.faults)
 QUICK_RUNS = 24
 QUICK_PAIRWISE_DRAWS = 20_000
 QUICK_CLOSED_RUNS = 6
@@ -79,6 +81,15 @@ class ReproduceConfig:
     layer1_after_onset_s: float = 6.0
     layer1_healthy_s: float = 30.0
     layer1_bank: BankParams = field(default_factory=BankParams)
+    faults: str = "paper"
+    """The layer-1 campaign's faults. ``"paper"`` (the default): the mode uniformly among M0..M7 at an
+    abrupt onset (the paper's campaign); ``as_dict``/``fingerprint`` then hold no ``faults`` key, so the
+    default config, records and ``runs.jsonl`` header are those of before the option. ``"unseen"``: run
+    k's faults are drawn as the dataset's layer-1 unseen split draws them
+    (:func:`coopfdi_env.runner.tasks.draw_unseen_scenario` with ``LAYER1_UNSEEN_FAULTS``: healthy,
+    abrupt, incipient or intermittent, milder slips, a second fault), each record adding ``faults``
+    (the specs) and scored as ``coopfdi score`` scores that split; it runs the layer-1 campaign only
+    (``campaigns`` must be ``("layer1",)``, a ``ValueError`` otherwise)."""
     # layer 2 (section 4.2)
     layer2_noise: str = "paper_layer2"
     layer2_sample_counts: tuple[str, ...] = SAMPLE_COUNTS
@@ -154,6 +165,13 @@ class ReproduceConfig:
         bad = [f for f in self.bumper_faults if f not in ("right_wheel_slip", "left_wheel_slip") + BUMPER_FAULTS]
         if bad or not self.bumper_faults:
             raise ValueError(f"bumper_faults: expected slip or stuck faults, got {self.bumper_faults!r}")
+        if self.faults not in FAULT_SETS:
+            raise ValueError(f"faults: expected one of {', '.join(FAULT_SETS)}, got {self.faults!r}")
+        if self.faults != "paper" and self.campaigns != ("layer1",):
+            raise ValueError(
+                f"faults: {self.faults!r} runs the layer-1 campaign only; expected campaigns ('layer1',), "
+                f"got {self.campaigns!r}"
+            )
         if self.learned is not None:
             from .learned_model import load_model, model_sha256
 
@@ -189,8 +207,11 @@ class ReproduceConfig:
 
     def as_dict(self) -> dict:
         """Plain JSON-able values (tuples become lists); without a learned model, no ``learned`` or
-        ``learned_sha256`` key (the dict of before the option)."""
+        ``learned_sha256`` key, and with the paper's faults no ``faults`` key (the dict of before the
+        options)."""
         d = _plain(dataclasses.asdict(self))
+        if self.faults == "paper":
+            d.pop("faults")
         if self.learned is None:
             d.pop("learned")
             d.pop("learned_sha256")

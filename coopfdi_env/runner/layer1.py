@@ -333,7 +333,7 @@ def _since(time: float | None, onset: float | None) -> float | None:
 
 def layer1_rollout(
     seed: int,
-    fault: str | None,
+    fault: str | None | tuple[FaultSpec, ...],
     detectors: Mapping[str, Any],
     *,
     plant: str = "kinematic",
@@ -354,7 +354,8 @@ def layer1_rollout(
     is reset here and fed every step's ``y`` (1, 3) = [phi_dot, w_right, w_left] and ``u`` (1, 2)
     = the commanded wheel speeds (rad/s). A detector run alone may override the commands
     (``command_override``, the probe); one whose ``probes`` is True cannot share a rollout.
-    ``stop_early`` and ``trace`` as :func:`layer1_rollouts` has them.
+    ``stop_early`` and ``trace`` as :func:`layer1_rollouts` has them; ``fault`` may also be a tuple of
+    robot 0's fault specs, as there.
     """
     if not detectors:
         raise ValueError("detectors: expected at least one detector")

@@ -73,9 +73,18 @@ def _sorted(records: Sequence[dict]) -> list[dict]:
 
 
 def layer1_summary(records: Sequence[dict], detector: str) -> dict:
-    """The layer-1 tables of one detector on one plant (see docs/results_schema.md)."""
+    """The layer-1 tables of one detector on one plant (see docs/results_schema.md).
+
+    A record with ``faults`` (``coopfdi reproduce --faults unseen``: the run's fault specs; ``fault`` the
+    earliest one's, the confusion row) is scored as ``coopfdi score`` scores the dataset's unseen split:
+    the final isolation is right if it names any of the run's faults (a two-fault run that named its
+    second fault is right off the diagonal), the onset is the earliest (``onset_s``), isolation times
+    count where the final isolation is right; the summary then adds ``runs_with_two_faults``. For the
+    paper's records (no ``faults``: one fault) right is the diagonal, and the summary is that of before."""
     records = _sorted(records)
     counts = [[0] * 8 for _ in range(8)]
+    correct = faulty_correct = two_faults = 0
+    specs = any("faults" in rec for rec in records)
     det_times: dict[str, list[float]] = {f: [] for f in ACTUATOR_FAULTS}
     iso_times: dict[str, list[float]] = {f: [] for f in ACTUATOR_FAULTS}
     false_healthy = false_before = missed = detected_not_isolated = 0
@@ -85,6 +94,14 @@ def layer1_summary(records: Sequence[dict], detector: str) -> dict:
         row = _L1_MODES.index(rec["fault"])
         col = 0 if o["isolated"] is None else 1 + ACTUATOR_FAULTS.index(o["isolated"])
         counts[row][col] += 1
+        if "faults" in rec:
+            named = {f["fault"] for f in rec["faults"]}
+            right = o["isolated"] in named if named else o["isolated"] is None
+            two_faults += len(named) > 1
+        else:
+            right = o["isolated"] == rec["fault"]
+        correct += right
+        faulty_correct += right and rec["fault"] is not None
         steps += rec["steps"]
         planned += rec["planned_steps"]
         if o["false_alarm"]:
@@ -98,14 +115,13 @@ def layer1_summary(records: Sequence[dict], detector: str) -> dict:
             det_times[rec["fault"]].append(o["detection_s"])
         elif not o["false_alarm"]:
             missed += 1
-        if o["isolation_s"] is not None and o["isolated"] == rec["fault"]:
+        if o["isolation_s"] is not None and right:
             iso_times[rec["fault"]].append(o["isolation_s"])
         if o["detection_s"] is not None and o["isolated"] is None:
             detected_not_isolated += 1
     runs = len(records)
     faulty = sum(rec["fault"] is not None for rec in records)
-    correct = sum(counts[k][k] for k in range(8))
-    return {
+    out = {
         "detector": detector,
         "runs": runs,
         "runs_per_mode": [sum(row) for row in counts],
@@ -115,7 +131,7 @@ def layer1_summary(records: Sequence[dict], detector: str) -> dict:
         "missed_detections": missed,
         "detected_not_isolated": detected_not_isolated,
         "correct_percent": _r(100.0 * correct / runs, 2) if runs else None,
-        "faulty_correct_percent": _r(100.0 * sum(counts[k][k] for k in range(1, 8)) / faulty, 2) if faulty else None,
+        "faulty_correct_percent": _r(100.0 * faulty_correct / faulty, 2) if faulty else None,
         "confusion_counts": counts,
         "confusion_percent": percent_matrix(counts),
         "detection_time_s": {f: _mean(det_times[f]) for f in ACTUATOR_FAULTS},
@@ -126,6 +142,9 @@ def layer1_summary(records: Sequence[dict], detector: str) -> dict:
         "steps_simulated": steps,
         "steps_planned": planned,
     }
+    if specs:
+        out["runs_with_two_faults"] = two_faults
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -300,6 +300,26 @@ def _pairwise(results: dict) -> list[str]:
     return out + [""]
 
 
+def _unseen_note(cfg: dict, plants: dict) -> list[str]:
+    """The layer-1 section's first paragraph for ``--faults unseen``."""
+    two = {p: s["layer1"].get("runs_with_two_faults") for p, s in plants.items() if "layer1" in s}
+    return [
+        "**The runs' faults are not the paper's** (`--faults unseen`): each run's faults are drawn as the "
+        "dataset's layer-1 unseen split draws them (`draw_unseen_scenario` with `LAYER1_UNSEEN_FAULTS`, "
+        "docs/dataset.md), not the paper's mode among M0..M7: a healthy robot, or actuator faults that are "
+        "incipient (a ramp), intermittent or abrupt, slips milder than the paper's, and runs with two faults "
+        "(" + ", ".join(f"{n} on {p}" for p, n in two.items()) + "). "
+        f"Each run: one robot, the wander policy, noise `{cfg['layer1_noise']}`, dt 0.1 s, probe off; the "
+        f"onset is the earliest fault's, and a run lasts {cfg['layer1_after_onset_s']} s after the last fault "
+        f"reaches its full level ({cfg['layer1_healthy_s']} s healthy) or ends once every detector has latched "
+        "its diagnosis. A false alarm is a detection before the onset or in a healthy run. A final diagnosis "
+        "is correct if it names one of the run's faults (as `coopfdi score` scores the unseen split); the "
+        "confusion rows and the per-fault times are the earliest fault's. The paper's columns are its own "
+        "campaign's, not the same faults.",
+        "",
+    ]
+
+
 def render(results: dict) -> str:
     cfg, paper = results["config"], results["paper"]
     ex = results.get("execution", {})
@@ -326,15 +346,19 @@ def render(results: dict) -> str:
         ]
     plants = results["plants"]
     if any("layer1" in s for s in plants.values()):
+        lines += ["## Layer 1: continuous FDI (paper section 3.3)", ""]
+        if cfg.get("faults", "paper") == "unseen":  # reproduce --faults unseen (absent: the report of before)
+            lines += _unseen_note(cfg, plants)
+        else:
+            lines += [
+                f"Each run: one robot, the wander policy, noise `{cfg['layer1_noise']}`, dt 0.1 s, probe off; the "
+                f"mode drawn uniformly among M0..M7, the onset uniformly in {cfg['layer1_onset_range_s']} s "
+                f"(0.1 s grid); a run lasts {cfg['layer1_after_onset_s']} s after the onset "
+                f"({cfg['layer1_healthy_s']} s healthy) or ends once every detector has latched its diagnosis. "
+                "A false alarm is a detection before the onset or in a healthy run.",
+                "",
+            ]
         lines += [
-            "## Layer 1: continuous FDI (paper section 3.3)",
-            "",
-            f"Each run: one robot, the wander policy, noise `{cfg['layer1_noise']}`, dt 0.1 s, probe off; the "
-            f"mode drawn uniformly among M0..M7, the onset uniformly in {cfg['layer1_onset_range_s']} s "
-            f"(0.1 s grid); a run lasts {cfg['layer1_after_onset_s']} s after the onset "
-            f"({cfg['layer1_healthy_s']} s healthy) or ends once every detector has latched its diagnosis. "
-            "A false alarm is a detection before the onset or in a healthy run.",
-            "",
             "The paper's confusion matrix (eq. 13), % of each true mode:",
             "",
         ]

@@ -24,7 +24,8 @@ Campaign codes and draws:
 
 Beside the campaigns, :func:`draw_unseen_scenario` (stream code :data:`UNSEEN_CODE`, 7, no
 campaign) draws a layer-1 run's faults beyond the paper from a ``FaultDistribution`` (the dataset's
-unseen split, docs/dataset.md); no campaign calls it.
+unseen split, docs/dataset.md); the layer-1 campaign calls it instead of the paper's draw when the
+config's ``faults`` is ``"unseen"`` (``coopfdi reproduce --faults unseen``, :func:`layer1_draw`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ __all__ = [
     "draw_scenario",
     "UNSEEN_CODE",
     "draw_unseen_scenario",
+    "layer1_draw",
+    "layer1_fault_fields",
     "detector_specs",
     "learned_bundle",
     "run_task",
@@ -103,6 +106,36 @@ def draw_unseen_scenario(config: dict, index: int, dist: FaultDistribution) -> t
     specs = sample_faults(rng, 1, dist, RobotParams().sonar_range_m)
     specs = [dataclasses.replace(s, onset_s=float(np.round(s.onset_s, 1))) for s in specs]
     return tuple(sorted(specs, key=lambda s: s.onset_s)), int(rng.integers(2**31 - 1))
+
+
+def layer1_draw(config: dict, index: int) -> tuple[int, str | None | tuple[FaultSpec, ...]]:
+    """(run seed, fault) of layer-1 run ``index`` as ``layer1_rollouts`` takes a scenario: the paper's
+    draw (:func:`draw_scenario`, the mode among M0..M7) when the config has no ``faults`` key or
+    ``"paper"``; with ``faults`` ``"unseen"``, robot 0's fault specs by :func:`draw_unseen_scenario`
+    with the dataset's :data:`~coopfdi_env.runner.dataset_schema.LAYER1_UNSEEN_FAULTS` (so run i of
+    ``--seed S`` is episode i of a layer-1 unseen split of block seed S: the same function, the same
+    stream). Any other ``faults`` is a ``ValueError``."""
+    faults = config.get("faults", "paper")
+    if faults == "unseen":
+        from .dataset_schema import LAYER1_UNSEEN_FAULTS
+
+        specs, seed = draw_unseen_scenario(config, index, LAYER1_UNSEEN_FAULTS)
+        return seed, specs
+    if faults != "paper":
+        raise ValueError(f"faults: expected 'paper' or 'unseen', got {faults!r}")
+    mode, seed = draw_scenario(config, "layer1", index)
+    return seed, mode
+
+
+def layer1_fault_fields(fault: str | None | tuple[FaultSpec, ...]) -> dict:
+    """A layer-1 record's truth fields: ``{"fault": mode}`` for the paper's draw (the record of before
+    ``--faults``); for a tuple of specs (``--faults unseen``), ``"fault"`` the first spec's fault (the
+    earliest onset; None for a healthy run: the confusion row, as the dataset's ``fault`` column) and
+    ``"faults"`` every spec as its reset option (:meth:`FaultSpec.option`; [] when healthy), which
+    :func:`coopfdi_env.runner.metrics.layer1_summary` scores as ``coopfdi score`` does."""
+    if not isinstance(fault, tuple):
+        return {"fault": fault}
+    return {"fault": fault[0].fault if fault else None, "faults": [s.option(("robot_0",)) for s in fault]}
 
 
 # ---- per-process caches (a worker builds its detectors once) ------------------------------
@@ -175,10 +208,10 @@ def layer1_detectors(config: dict, plant: str) -> dict[str, Any]:
 def _layer1(config: dict, plant: str, index: int) -> dict:
     from .layer1 import layer1_rollout
 
-    mode, seed = draw_scenario(config, "layer1", index)
+    seed, fault = layer1_draw(config, index)
     run = layer1_rollout(
         seed,
-        mode,
+        fault,
         layer1_detectors(config, plant),
         plant=plant,
         noise=config["layer1_noise"],
@@ -188,7 +221,7 @@ def _layer1(config: dict, plant: str, index: int) -> dict:
     )
     return {
         "seed": seed,
-        "fault": mode,
+        **layer1_fault_fields(fault),
         "onset_s": run.onset_s,
         "steps": run.steps,
         "planned_steps": run.planned_steps,
