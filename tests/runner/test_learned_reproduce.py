@@ -103,3 +103,13 @@ def test_bad_models(model, tmp_path):
     config["learned_sha256"] = "0" * 64
     with pytest.raises(ValueError, match="changed since the run began"):
         run_task(config, ("layer1", "pymunk", "", 0))
+
+
+def test_learned_on_the_unseen_faults(model):
+    """--faults unseen --learned: the batched backend gives the scalar records, the learned detector's
+    outcomes among them, on runs drawn as the unseen split's (two-fault runs scored by the specs)."""
+    config = ReproduceConfig(plants=("pymunk",), campaigns=("layer1",), learned=str(model), faults="unseen").as_dict()
+    tasks = [("layer1", "pymunk", "", k) for k in range(8)]
+    recs = layer1_batch(config, tasks)
+    assert recs == [run_task(config, t) for t in tasks]
+    assert all("learned" in r["detectors"] and "faults" in r for r in recs) and any(r["faults"] for r in recs)
