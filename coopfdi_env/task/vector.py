@@ -123,7 +123,9 @@ class TeamVectorEnv(gymnasium.vector.VectorEnv):
         self._pending: tuple[np.ndarray, dict] | None = None  # NEXT_STEP: the next episodes' start
         self._core = isinstance(batch, BatchedTeamEnv)
         if self._core and batch.autoreset:
-            raise ValueError("batch: a BatchedTeamEnv with autoreset=False (this env restarts its teams)")
+            raise ValueError(
+                "batch: expected a BatchedTeamEnv with autoreset=False (this env restarts its teams), got autoreset=True"
+            )
         self._rngs: list[np.random.Generator] = []
         self.final_records: dict[int, list] = {}  # sub-env k: the ledger of its last ended episode
 
