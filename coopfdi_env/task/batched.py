@@ -301,7 +301,6 @@ class BatchedTeamOptions:
             obs, rewards, terms, truncs, infos = self.task.step(actions)
             total += rewards
             ended = terms | truncs
-            infos["options_steps"] = np.full(E, steps, dtype=np.int64)
             if ended.any():
                 if not ended.all():  # every team starts at reset() and truncates after max_cycles
                     raise RuntimeError(
@@ -310,12 +309,12 @@ class BatchedTeamOptions:
                 self._observe(everyone, infos["final_obs"])
                 infos["final_obs"] = self._features()
                 final = infos["final_info"]
-                final["action_mask"], final["options_steps"] = self.action_masks(), infos["options_steps"]
+                final["action_mask"], final["options_steps"] = self.action_masks(), np.full(E, steps, dtype=np.int64)
                 for d, s in zip(self.drivers, infos["episode_seed"].tolist()):
                     d.reset(s)
                 self._observe(everyone, obs)
                 infos["action_mask"], infos["options_steps"] = self.action_masks(), np.zeros(E, dtype=np.int64)
                 return self._features(), total, terms, truncs, infos
             self._observe(everyone, obs)
-        infos["action_mask"] = self.action_masks()
+        infos["action_mask"], infos["options_steps"] = self.action_masks(), np.full(E, steps, dtype=np.int64)
         return self._features(), total, terms, truncs, infos

@@ -31,26 +31,12 @@ from coopfdi_env.wrappers import (
 )
 from coopfdi_env.wrappers import flat_info as flat_info_module
 
+from helpers.flat_keys import CONTINUOUS, COOPERATIVE, OPTIONS
+
 FlatTruth = functools.partial(FlatInfo, truth=True)  # the full schema, the ground truth included
 
 TRUTH = {"truth_fault", "truth_onset_s", "truth_magnitude", "truth_in_collision"}
 TRUTH |= {"truth_onset_s_valid", "truth_magnitude_valid"}
-CONTINUOUS = {
-    "continuous_probabilities",
-    "continuous_detected",
-    "continuous_isolated",
-    "continuous_probe",
-    "continuous_virtual_bumper",
-    "continuous_rate_dropped",
-    "continuous_withdrawn",
-    "continuous_withdrawn_reason",
-}
-COOPERATIVE = {
-    f"cooperative_{s}_{k}"
-    for s in ("sonar", "compass")
-    for k in ("status", "kind", "magnitude", "magnitude_max", "magnitude_valid", "magnitude_max_valid")
-}
-OPTIONS = {"action_mask", "options_steps"}
 # the numbers that can be missing: 0.0 then, beside <key>_valid False
 OPTIONAL = ["truth_onset_s", "truth_magnitude"] + [
     f"cooperative_{s}_{k}" for s in ("sonar", "compass") for k in ("magnitude", "magnitude_max")

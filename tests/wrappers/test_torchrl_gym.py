@@ -22,22 +22,7 @@ from torchrl.envs import ActionMask, Compose, DTypeCastTransform, TransformedEnv
 from torchrl.envs.libs.gym import GymWrapper  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
-CONTINUOUS = {
-    "continuous_probabilities",
-    "continuous_detected",
-    "continuous_isolated",
-    "continuous_probe",
-    "continuous_virtual_bumper",
-    "continuous_rate_dropped",
-    "continuous_withdrawn",
-    "continuous_withdrawn_reason",
-}
-COOPERATIVE = {
-    f"cooperative_{s}_{k}"
-    for s in ("sonar", "compass")
-    for k in ("status", "kind", "magnitude", "magnitude_max", "magnitude_valid", "magnitude_max_valid")
-}
-OPTIONS = {"action_mask", "options_steps"}
+from helpers.flat_keys import CONTINUOUS, COOPERATIVE, OPTIONS  # noqa: E402
 
 OPTIONS_ID = "coopfdi_env/TeamOptions-v1"
 # id -> (gym.make keywords for a short episode, number of steps in it, robots, the flat info keys)
