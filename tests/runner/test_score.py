@@ -15,7 +15,9 @@ from coopfdi_env.runner import dataset  # noqa: E402
 from coopfdi_env.runner.batched import layer1_batch  # noqa: E402
 from coopfdi_env.runner.metrics import layer1_summary  # noqa: E402
 from coopfdi_env.runner.score import load_truth, score  # noqa: E402
-from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS  # noqa: E402
+from coopfdi_env.sim.faults import FAULTS  # noqa: E402
+
+from helpers.scoring import assert_per_class_equal  # noqa: E402
 
 N = 40
 
@@ -57,13 +59,7 @@ def test_bank_columns_score_as_the_layer1_campaign(data):
     m = np.array(result["confusion_counts"])
     np.testing.assert_array_equal(m[:8, :8], summary["confusion_counts"])  # none + the actuator faults
     assert m[8:].sum() == 0 and m[:, 8:].sum() == 0
-    for f in ACTUATOR_FAULTS:
-        cell = result["per_class"].get(f)
-        if cell is None:
-            assert summary["detection_time_stats"][f]["n"] == 0
-            continue
-        assert cell["detection_delay_s"] == summary["detection_time_stats"][f]
-        assert cell["isolation_time_s"] == summary["isolation_time_stats"][f]
+    assert_per_class_equal(result, summary)
     assert summary["detection_time_stats"]["right_wheel_stuck"]["n"] > 0  # the comparison is not empty
 
 

@@ -17,6 +17,8 @@ from coopfdi_env.runner.tasks import draw_unseen_scenario, layer1_draw, run_task
 from coopfdi_env.sim.config import RobotParams
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, parse_faults
 
+from helpers.scoring import assert_per_class_equal
+
 N = 36  # runs compared with coopfdi score (a few two-fault runs among them)
 RUNS = 8
 ARGS = ["--faults", "unseen", "--runs", str(RUNS), "--plant", "pymunk", "--no-figures", "--quiet"]
@@ -98,13 +100,7 @@ def test_unseen_records_score_as_coopfdi_score(tmp_path):
     assert o["correct_percent"] == summary["correct_percent"] < 100.0
     m = np.array(result["confusion_counts"])
     np.testing.assert_array_equal(m[:8, :8], summary["confusion_counts"])
-    for f in ACTUATOR_FAULTS:
-        cell = result["per_class"].get(f)
-        if cell is None:
-            assert summary["detection_time_stats"][f]["n"] == 0
-            continue
-        assert cell["detection_delay_s"] == summary["detection_time_stats"][f]
-        assert cell["isolation_time_s"] == summary["isolation_time_stats"][f]
+    assert_per_class_equal(result, summary)
 
 
 def _records(folder):
