@@ -15,7 +15,8 @@ docs/options.md were measured; the option layer's default, and ppo-baseline's, i
   - an active slip or stuck wheel (H1..H5) not yet confirmed: ``probe`` once layer 1 alarms
     (P(H0) < 0.01 with a fault the probe tests most probable) and while the probe runs, else
     ``excite``;
-  - an active dead encoder (H6, H7) not yet isolated: ``excite``;
+  - an active dead encoder (H6, H7) not yet isolated: ``excite``, or ``probe`` while layer 1
+    alarms on a slip or stuck wheel (the probe tells a dead encoder from a stuck wheel);
   - otherwise its part in the team's sensor work: the robot with the earliest-begun active
     sensor fault whose kind layer 2 has not named (not yet ``faulty``, or ``faulty`` but not
     sized: layer 2's report, read through the env) (the subject) meets its peers in turn, each
@@ -88,8 +89,9 @@ class OracleChooser:
                 lead = int(np.argmax(p[1:])) + 1
                 alarm = p[0] < P_DETECT and lead <= 5
                 pending[i] = PROBE if (alarm or running) else EXCITE
-            elif fault in ENCODER and p[6:8].max() < P_ISOLATE:
-                pending[i] = EXCITE
+            elif fault in ENCODER and p[6:8].max() < P_ISOLATE:  # a probe tells it from a stuck wheel
+                lead = int(np.argmax(p[1:])) + 1
+                pending[i] = PROBE if (running or (p[0] < P_DETECT and lead <= 5)) else EXCITE
             elif fault in SENSOR:
                 sensor = fault.split("_")[0]
                 if self.diagnoser.report(i)[sensor]["kind"] is None:  # not found, or found but not sized

@@ -34,6 +34,7 @@ __all__ = [
 
 HOLD, EXPLORE, EXCITE, ROCK, PROBE = range(5)  # then MEET + k - 1 for peer k = 1 .. n - 1
 MEET = 5
+_WORKS_A_WHEEL = (EXCITE, ROCK, PROBE)  # options that drive the wheels to excite them, not to go somewhere
 _EYE4 = np.eye(4)  # one-hot rows of a layer-2 status (4 values) and of layer 1's probe state (4)
 
 
@@ -55,7 +56,13 @@ class OptionParams:
     excite_speed: float = 1.0
     """Wheel command of ``excite`` (the scripted policy's investigation speed)."""
     clear_m: float = 0.6
-    """``excite`` drives back instead of ahead when the sonar reads less than this."""
+    """``excite`` turns from ahead to back when the sonar reads less than this."""
+    clear_margin_m: float = 0.3
+    """... and from back to ahead once it reads at least ``clear_m`` plus this."""
+    excite_hold_steps: int = 10
+    """``excite`` keeps a direction at least this many control steps (ahead: while the sonar reads
+    at least ``clear_m / 2``), so that the wheels run long enough after a reversal for layer 1 to
+    tell a stuck wheel, which turns the robot, from a dead encoder, which does not."""
     probe_speed: float = 0.5
     """Wheel command ahead while a probe runs (the scripted policy's)."""
     alarm_p: float = 0.01
@@ -150,6 +157,8 @@ class OptionDriver:
         self.suspect_step = -(10**9)  # the latest step a status turned suspect
         self.suspects = (False,) * (2 * n)  # per robot (sonar, compass): its layer-2 status is suspect
         self.low_steps = [0] * n  # per robot: control steps in a row with P(H0) below alarm_p
+        self._backing = [False] * n  # per robot: excite drives back (clear_m, clear_margin_m)
+        self._held = [0] * n  # per robot: control steps excite has kept its direction
         self.readings: TeamReadings | None = None  # the last control step's
         self._sent: np.ndarray | None = None  # the last action rows, for the team's odometry
 
@@ -243,7 +252,7 @@ class OptionDriver:
         opt = int(self.option[j])
         if opt >= MEET:
             return 0 if self.peer_order[j][opt - MEET] == i else 1
-        return 2 if opt in (EXCITE, ROCK, PROBE) else 3
+        return 2 if opt in _WORKS_A_WHEEL else 3
 
     def alarmed(self, i: int) -> bool:
         """Robot i's layer 1 has alarmed for ``alarm_steps`` control steps on a fault the probe
@@ -308,8 +317,7 @@ class OptionDriver:
             elif opt == EXPLORE:
                 wheels = self.motion.wander.act(i, core, self.motion.sonar_ok(i))
             elif opt == EXCITE:
-                v = p.excite_speed if sonar > p.clear_m else -p.excite_speed
-                wheels = np.array([v, v])
+                wheels = self._excite(i, sonar)
             elif opt == ROCK:
                 wheels = self.motion.rock(i)
             elif opt == PROBE:
@@ -319,8 +327,7 @@ class OptionDriver:
                     probe = 1.0
                     wheels = np.array([p.probe_speed, p.probe_speed])
                 else:  # investigate: straight and hard, so that the alarm names the wheel
-                    v = p.excite_speed if sonar > p.clear_m else -p.excite_speed
-                    wheels = np.array([v, v])
+                    wheels = self._excite(i, sonar)
             else:
                 j = self.peer_order[i][opt - MEET]
                 wheels = self.motion.toward(i, j, self.peers[i], core)
@@ -330,3 +337,20 @@ class OptionDriver:
         self.age += 1
         self._sent = np.array(out, dtype=np.float32)
         return self._sent.copy()
+
+    def _excite(self, i: int, sonar: float) -> np.ndarray:
+        """Robot i's wheels in ``excite``: both at ``excite_speed``, ahead or back. It starts back
+        when the sonar reads under ``clear_m``; a direction is kept ``excite_hold_steps``, then it
+        turns back under ``clear_m`` and ahead again from ``clear_m + clear_margin_m``; ahead turns
+        back at once under ``clear_m / 2``."""
+        p = self.p
+        if self.age[i] == 0:  # the option starts now: ahead unless the sonar says otherwise
+            self._backing[i], self._held[i] = sonar < p.clear_m, 0
+        elif self._backing[i]:
+            if self._held[i] >= p.excite_hold_steps and sonar >= p.clear_m + p.clear_margin_m:
+                self._backing[i], self._held[i] = False, 0
+        elif sonar < p.clear_m / 2 or (self._held[i] >= p.excite_hold_steps and sonar < p.clear_m):
+            self._backing[i], self._held[i] = True, 0
+        self._held[i] += 1
+        v = -p.excite_speed if self._backing[i] else p.excite_speed
+        return np.array([v, v])

@@ -11,7 +11,7 @@ name: :class:`~coopfdi_env.task.readings.TeamReadings`):
 |---|---|
 | ``hold`` | stand still |
 | ``explore`` | wander: ahead, away from what the sonar sees (``coopfdi_env.control.WanderPolicy``) |
-| ``excite`` | both wheels at ``excite_speed`` straight ahead (back when the sonar reads under ``clear_m``): layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not |
+| ``excite`` | both wheels at ``excite_speed`` straight ahead (back from a sonar reading under ``clear_m``, each direction kept at least ``excite_hold_steps``: :meth:`OptionDriver._excite`): layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not |
 | ``rock`` | rock in place, back and ahead (``HuddlePolicy.rock``): excites the wheels without leaving a partner |
 | ``probe`` | investigate, then probe: with no probe running or confirmed, drive as ``excite`` until layer 1 has alarmed for ``alarm_steps`` on a clear leader among H1..H5 (:meth:`OptionDriver.alarmed`), then ask for the wheel-reversal probe; drive ahead at ``probe_speed`` while it runs |
 | ``meet_1``, ``meet_2`` | meet peer k (cyclic order: robot (i + k) mod n): look for it, approach it by the camera's range, face it, hold still until layer 2's check completes (``HuddlePolicy.toward``, with the huddle's defaults: scripted-huddle's meeting) |

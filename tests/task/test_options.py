@@ -284,3 +284,35 @@ def test_maskable_ppo_trains_on_the_gym_id_with_no_wrapper():
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
             break
+
+
+@pytest.mark.parametrize("seed", [4, 7])
+def test_excite_keeps_its_direction(seed):
+    """``excite`` on a healthy robot for a whole episode: both wheels at ``excite_speed``; it turns
+    from ahead to back only with the sonar under ``clear_m`` (at once under ``clear_m / 2``), and a
+    direction it turned to lasts ``excite_hold_steps`` unless the sonar reads under ``clear_m / 2``
+    ahead; it did turn back at some point (the arena is 4 m across)."""
+    from coopfdi_env.task.options import EXCITE
+
+    p = OptionParams()
+    env = make_task_parallel_env()
+    policy = OptionPolicy(lambda f, pol: np.array([EXCITE, 0, 0]), 3, params=p, seed=seed)
+    obs, _ = env.reset(seed=seed, options={"faults": []})
+    policy.reset(seed)
+    speeds, sonars = [], []
+    while env.agents:
+        sonars.append(float(obs["robot_0"][4]))  # what the driver reads this step
+        actions = policy(obs)  # robot 0 excites, the others hold
+        right, left, _ = actions["robot_0"]
+        assert right == left and abs(right) == p.excite_speed
+        speeds.append(float(right))
+        obs, *_ = env.step(actions)
+    turns = [k for k in range(1, len(speeds)) if speeds[k] != speeds[k - 1]]
+    assert any(speeds[k] < 0 for k in turns)  # it turned back at least once
+    held = [0] + turns
+    for k, (start, end) in zip(turns, zip(held, turns)):
+        if speeds[k] < 0:  # ahead -> back
+            assert sonars[k] < p.clear_m
+            assert end - start >= p.excite_hold_steps or sonars[k] < p.clear_m / 2
+        else:  # back -> ahead
+            assert sonars[k] >= p.clear_m + p.clear_margin_m and end - start >= p.excite_hold_steps
