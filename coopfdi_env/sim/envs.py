@@ -121,13 +121,14 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .core import TeamSim
+from .core import TeamSim, TeamView
 from .render import RENDER_MODES, OverlayView, Renderer, RobotView, SceneView
 
 __all__ = [
     "CoopFDIParallelEnv",
     "SingleRobotEnv",
     "CoopRobotsEnv",
+    "TeamFrames",
     "parallel_env",
     "as_commands",
     "human_core",
@@ -223,9 +224,9 @@ def draws_human_frame(method):
 
 
 class _Rendering:
-    """Scene snapshots of a TeamSim for the renderer, FDI overlays, human frames; shared by all envs."""
+    """Scene snapshots of a TeamView (a TeamSim) for the renderer, FDI overlays, human frames; shared by all envs."""
 
-    sim: TeamSim
+    sim: TeamView
     render_mode: str | None
     _renderer: Renderer | None = None
     _overlay_sources: tuple = ()
@@ -310,6 +311,24 @@ class _Rendering:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class TeamFrames(_Rendering):
+    """The frames of one team of a batch, as an env of that team draws them (see *Rendering*):
+    ``sim`` a :class:`~coopfdi_env.sim.core.TeamView`, ``sources`` the overlay sources (objects
+    with an ``overlay()`` method, in the order their panels are drawn). ``render()`` and ``close()``
+    as the envs'; whoever steps the batch draws a ``"human"`` frame by calling ``render()``."""
+
+    metadata = dict(_METADATA)
+
+    def __init__(self, sim: TeamView, render_mode: str | None, sources=()):
+        _check_render_mode(render_mode)
+        if not isinstance(sim, TeamView):
+            raise TypeError(f"sim: expected a TeamView (a team of a BatchSim), got {type(sim).__name__}")
+        self.sim = sim
+        self._init_rendering(render_mode)
+        for source in sources:
+            self.add_overlay_source(source)
 
 
 class CoopFDIParallelEnv(_Rendering, ParallelEnv):

@@ -62,6 +62,7 @@ changes, and the batch steps on.
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 
 import numpy as np
@@ -72,7 +73,8 @@ from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, sensor_codes, sensor_
 from coopfdi_env.fdi.models import HYPOTHESES, BankParams
 from coopfdi_env.sim.arrays import Measurements
 from coopfdi_env.sim.batched import BatchSim
-from coopfdi_env.sim.envs import as_commands
+from coopfdi_env.sim.core import TeamView
+from coopfdi_env.sim.envs import TeamFrames, as_commands
 from coopfdi_env.sim.faults import truth_report
 
 from .continuous import ContinuousLayer
@@ -103,16 +105,15 @@ class _FlatView:
         return self._sim.commands_rad_s.reshape(-1, 2)
 
 
-class _TeamView:
-    """Team k of the batch: what ``CooperativeLayer`` reads of a sim."""
+class _TeamOverlay:
+    """Team k's rows of the overlay of a layer that runs on all the batch's robots as one team (layer 1)."""
 
-    def __init__(self, sim: BatchSim, k: int):
-        self._sim, self._k = sim, k
-        self.n, self.robot, self.noise, self.peer_order = sim.n, sim.robot, sim.noise, sim.peer_order
+    def __init__(self, layer, k: int, n: int):
+        self._layer, self._rows = layer, slice(k * n, (k + 1) * n)
 
-    @property
-    def last(self) -> Measurements:
-        return self._sim.last.team(self._k)
+    def overlay(self):
+        view = self._layer.overlay()
+        return None if view is None else dataclasses.replace(view, robots=view.robots[self._rows])
 
 
 class BatchedTeamEnv:
@@ -133,6 +134,7 @@ class BatchedTeamEnv:
         episode_steps: int | None = None,
         autoreset: bool = True,
         trust_layer2: bool = True,
+        render_mode: str | None = None,
         **env_kwargs,
     ):
         if not isinstance(autoreset, bool):
@@ -160,7 +162,7 @@ class BatchedTeamEnv:
         if layers in ("cooperative", "both"):
             for k in range(self.num_envs):
                 layer = CooperativeLayer(None, coop_params, meeting)
-                layer.bind(_TeamView(sim, k))
+                layer.bind(TeamView(sim, k))
                 self.cooperative.append(layer)
         if self.continuous is not None and self.cooperative and trust_layer2:  # as the scalar layers link
             self.continuous.compass_faulty = lambda: self._l2_status[..., 1].reshape(-1) == _FAULTY
@@ -183,6 +185,8 @@ class BatchedTeamEnv:
             self.obs_dim = self.obs_low.size
         self._unit = sim.robot.max_wheel_speed_rad_s
         self._started = False
+        self.render_mode = render_mode
+        self._frames = self.team_frames(0, render_mode)  # validates render_mode
 
     @property
     def single_observation_space(self) -> spaces.Box:
@@ -220,7 +224,9 @@ class BatchedTeamEnv:
         self.last_meetings = []
         self._started = True
         infos = self._infos()
-        return self._augment(obs, infos), infos
+        obs = self._augment(obs, infos)
+        self._human_frame()
+        return obs, infos
 
     def step(self, actions):
         """One step of every team; see the module docstring for shapes and the auto-reset."""
@@ -252,6 +258,7 @@ class BatchedTeamEnv:
             self._restart(truncations)
             infos.update(self._infos())
             obs = self._augment(self.sim.observations(), infos)
+        self._human_frame()
         return obs, rewards, terminations, truncations, infos
 
     def _cooperative_step(self) -> None:
@@ -289,7 +296,34 @@ class BatchedTeamEnv:
             raise ValueError("restart() before reset(); call reset(seed=...) first")
         self._restart(mask, seeds, options)
         infos = self._infos()
-        return self._augment(self.sim.observations(), infos), infos
+        obs = self._augment(self.sim.observations(), infos)
+        self._human_frame()
+        return obs, infos
+
+    # ------------------------------------------------------------------ frames
+    def team_frames(self, k: int, render_mode: str | None = "rgb_array") -> TeamFrames:
+        """Team k's frames (``TeamFrames``: ``render()``, ``close()``), as the scalar env of the team
+        with its FDI layers draws them: the scene, then layer 2's panel and layer 1's, in the order
+        the task stacks the layers. They read the batch and its layers when drawn."""
+        sources: list = []
+        if self.cooperative:
+            sources.append(self.cooperative[k])
+        if self.continuous is not None:
+            sources.append(_TeamOverlay(self.continuous, k, self.n_robots))
+        return TeamFrames(TeamView(self.sim, k), render_mode, sources)
+
+    def render(self):
+        """Team 0's frame in ``render_mode``: ``(H, W, 3)`` uint8 (``"rgb_array"``), or None (``"human"``:
+        drawn in the window, as after every ``reset``, ``step`` and ``restart``); as the scalar envs' ``render()``."""
+        return self._frames.render()
+
+    def close(self) -> None:
+        """Shut the window (``"human"``) or surface; safe to call twice."""
+        self._frames.close()
+
+    def _human_frame(self) -> None:
+        if self.render_mode == "human":
+            self._frames.render()
 
     def _restart(self, teams: np.ndarray, seeds=None, options=None) -> None:
         self.sim.reset_done(teams, seeds, options)
