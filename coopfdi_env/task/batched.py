@@ -3,8 +3,9 @@
 ``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
 (the same keywords) stepped together (``layers="continuous"``, with ``n_robots=1``: of
 ``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
-``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is E
-copies of ``TeamOptions``. Their
+``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
+option layer of E teams: ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
+of one (``coopfdi_env.task.options``), so the decision loop is this one. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
 per team the task's ``_TaskCore`` (fault sampling, episode seeds, the meeting-memory entries) and
 the option layer's ``OptionDriver``; and one ``BatchScorer`` for the rewards and records of every
@@ -26,11 +27,22 @@ reward's terms (``coopfdi_env.task.reward.TERMS``). ``records(k)`` is team k's l
 and returns decision-level observations ``(E, n, d)``, each robot's reward summed over the
 decision's control steps, and the last control step's ends and infos.
 
+``BatchedTeamOptions`` adds ``infos["action_mask"]`` (E, n, n_options), ``infos["options_steps"]``
+(E,) (control steps the decision ran; 0 after a reset) and ``infos["option"]`` (E, n) (the options
+run). ``team_infos(infos, k)`` gives team k's infos in the scalar envs' nested per-agent layout.
+
 A team that ends is reset in the same step: its last observation is ``infos["final_obs"]``
 (where ``infos["_final_obs"]``), its last infos ``infos["final_info"]``, its episode's ledger
-``infos["final_records"][k]`` (a list of ``RobotRecord``). Every team starts and ends its
+``infos["final_records"][k]`` (a list of ``RobotRecord``); its entries in ``infos`` are its new
+episode's start (``reward_terms`` 0, as after a reset). With ``autoreset=False`` it is not: the
+step returns its last observation and infos, ``records(k)`` stays its ledger, and the batch waits
+for ``reset()`` (a ``step`` raises ``ValueError`` until then). Every team starts and ends its
 episodes together (the task has no termination and all truncate after ``max_cycles``), so a
 decision of the option layer never straddles two episodes.
+
+``render_mode`` (``None``, ``"rgb_array"``, ``"human"``) renders team 0 as the scalar task env
+renders (``render()``; ``"human"``: a frame after every reset and control step); any team's
+frames: ``env.team_frames(k)`` of the batched env (``BatchedTaskEnv.env``).
 """
 
 from __future__ import annotations
@@ -43,14 +55,15 @@ import numpy as np
 from gymnasium import spaces
 
 from coopfdi_env.fdi.cooperative import CoopParams
-from coopfdi_env.wrappers.batched import BatchedTeamEnv
+from coopfdi_env.sim.core import TeamView
+from coopfdi_env.wrappers.batched import BatchedTeamEnv, team_info
 
+from .driver import OptionDriver, OptionParams, decision_space
 from .env import MAX_CYCLES, _TaskCore, task_features
 from .faults import TaskFaults
-from .options import OptionDriver, OptionParams, TeamOptions
 from .readings import TeamReadings
 from .records import RobotRecord
-from .reward import BatchScorer, RewardParams
+from .reward import TERMS, BatchScorer, RewardParams
 
 __all__ = ["BatchedTaskEnv", "BatchedTeamOptions"]
 
@@ -72,24 +85,6 @@ def per_team(seed, options, num_envs: int) -> tuple[list, list]:
     return seeds, list(options)
 
 
-class _TeamClock:
-    """Team k of a ``BatchSim``, as ``_TaskCore`` reads a ``TeamSim``: its sizes, step count and time."""
-
-    def __init__(self, sim, k: int):
-        self._sim, self._k = sim, k
-        spec = sim.spec
-        self.n, self.agents, self.robot, self.peer_order = sim.n, sim.agents, sim.robot, sim.peer_order
-        self.dt_s, self.max_steps, self.episode_s = spec.dt_s, spec.max_steps, spec.episode_s
-
-    @property
-    def step_count(self) -> int:
-        return int(self._sim.step_count[self._k])
-
-    @property
-    def time_s(self) -> float:
-        return self.step_count * self.dt_s  # as TeamSim.time_s
-
-
 class BatchedTaskEnv:
     """E teams of the active-diagnosis task; see the module docstring."""
 
@@ -104,12 +99,14 @@ class BatchedTaskEnv:
         sample_count: str | int = "eq14",
         seed_mode: str = "exact",
         layers: str = "both",
+        autoreset: bool = True,
         **env_config,
     ):
         if not isinstance(layers, str) or layers not in ("both", "continuous"):
             raise ValueError(f"layers: expected 'both' (the team) or 'continuous' (layer 1 alone), got {layers!r}")
-        if "render_mode" in env_config:
-            raise TypeError("BatchedTaskEnv: no render_mode (render one team with the scalar env and its seed)")
+        if not isinstance(autoreset, bool):
+            raise TypeError(f"autoreset: expected a bool, got {autoreset!r}")
+        self.autoreset = autoreset
         env_config.setdefault("plant", "pymunk")  # the task's default plant
         coop = dataclasses.replace(CoopParams(), sample_count=sample_count)
         self.env = env = BatchedTeamEnv(
@@ -128,7 +125,7 @@ class BatchedTaskEnv:
         self.cooperative = bool(env.cooperative)
         self.cores = [
             _TaskCore(
-                _TeamClock(sim, k),
+                TeamView(sim, k),
                 env.cooperative[k].diagnoser if self.cooperative else None,
                 rewards,
                 faults,
@@ -188,8 +185,39 @@ class BatchedTaskEnv:
         self._start(range(E), [a[0] for a in args], infos)
         return self._obs(obs), infos
 
+    def check_running(self) -> None:
+        """A ``ValueError`` if some team's episode has ended and waits for ``reset()`` (``autoreset=False``)."""
+        if self.autoreset:
+            return
+        ended = np.flatnonzero(self.env.sim.step_count >= self.env.episode_steps).tolist()
+        if ended:
+            raise ValueError(f"step(): teams {ended} have ended; call reset() first (autoreset=False)")
+
+    def team_infos(self, infos: dict, k: int) -> dict:
+        """Team k's infos in the scalar task env's layout (``make_task_parallel_env``), from the batch's
+        arrays of a reset or a step: per agent ``truth``, ``fdi`` (layer 2's report, then layer 1's, as
+        the task stacks the layers) and ``task`` (``terms``, ``episode_seed``)."""
+        out = team_info(infos, k, self.agents)
+        terms = infos.get("reward_terms")
+        seed = int(infos["episode_seed"][k])
+        for i, info in enumerate(out.values()):
+            fdi = info["fdi"]
+            if "cooperative" in fdi:
+                info["fdi"] = {"cooperative": fdi["cooperative"], "continuous": fdi["continuous"]}
+            row = dict.fromkeys(TERMS, 0.0) if terms is None else dict(zip(TERMS, terms[k, i].tolist()))
+            info["task"] = {"terms": row, "episode_seed": seed}
+        return out
+
+    def render(self):
+        """Team 0's frame (``BatchedTeamEnv.render``)."""
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()
+
     def step(self, actions):
         """One control step of every team; see the module docstring for shapes and the reset of ended teams."""
+        self.check_running()
         obs, _, terms, truncs, infos = self.env.step(actions)
         for k, i, j in self.env.last_meetings:
             self.cores[k].note_meeting(i, j)
@@ -197,7 +225,7 @@ class BatchedTaskEnv:
         rewards, infos["reward_terms"] = self.scorer.step(infos, after - self._dt, after, self.env.last_meetings)
         obs = self._obs(obs)
         ended = terms | truncs
-        if ended.any():
+        if ended.any() and self.autoreset:
             teams = np.flatnonzero(ended).tolist()
             infos["final_obs"], infos["_final_obs"] = obs, ended.copy()
             infos["final_info"] = dict(infos)
@@ -207,6 +235,8 @@ class BatchedTaskEnv:
             self._start(teams, [a[0] for a in args], new_infos)
             for key, value in new_infos.items():
                 infos[key] = value
+            infos["reward_terms"] = infos["reward_terms"].copy()
+            infos["reward_terms"][teams] = 0.0  # the new episodes' start, as a reset's (no terms yet)
             obs = obs.copy()
             obs[teams] = self._obs(new_obs)[teams]
         return obs, rewards, terms, truncs, infos
@@ -233,11 +263,13 @@ class BatchedTaskEnv:
 
 
 class BatchedTeamOptions:
-    """E teams of the option layer (``TeamOptions``) over a :class:`BatchedTaskEnv`; see the module docstring."""
+    """E teams of the option layer over a :class:`BatchedTaskEnv`; see the module docstring
+    (``autoreset``: as the task's; ``task_kwargs``: ``BatchedTaskEnv``'s)."""
 
-    def __init__(self, num_envs: int, params: OptionParams | None = None, **task_kwargs):
-        self.task = task = BatchedTaskEnv(num_envs, **task_kwargs)
+    def __init__(self, num_envs: int, params: OptionParams | None = None, *, autoreset: bool = True, **task_kwargs):
+        self.task = task = BatchedTaskEnv(num_envs, autoreset=autoreset, **task_kwargs)
         self.num_envs, self.n_robots, self.agents = task.num_envs, task.n_robots, task.agents
+        self.autoreset = task.autoreset
         spec = task.env.sim.spec
         self.drivers = [
             OptionDriver(
@@ -251,17 +283,41 @@ class BatchedTeamOptions:
         ]
         self.names = self.drivers[0].names
         self.decision_steps = self.drivers[0].p.decision_steps
-        self.single_observation_space = TeamOptions.decision_space(self.n_robots)
+        self.single_observation_space = decision_space(self.n_robots)
         self.single_action_space = spaces.Discrete(len(self.names))
 
     def records(self, k: int) -> list[RobotRecord]:
         return self.task.records(k)
+
+    @property
+    def episode_seed(self) -> np.ndarray:
+        """(E,) the seed of each team's current episode (``BatchedTaskEnv.episode_seed``)."""
+        return self.task.episode_seed
 
     def seed_states(self) -> list[dict]:
         return self.task.seed_states()
 
     def set_seed_states(self, states: Sequence[dict]) -> None:
         self.task.set_seed_states(states)
+
+    def render(self):
+        """Team 0's frame (``BatchedTeamEnv.render``)."""
+        return self.task.render()
+
+    def close(self) -> None:
+        self.task.close()
+
+    def team_infos(self, infos: dict, k: int) -> dict:
+        """Team k's infos in the scalar option layer's nested layout (``TeamOptions``), from the arrays
+        of a reset or a step: the task's (:meth:`BatchedTaskEnv.team_infos`), then per agent
+        ``"options": {"steps": k, "option": name}`` (after a step) and ``"action_mask"``."""
+        out = self.task.team_infos(infos, k)
+        steps, masks = int(infos["options_steps"][k]), infos["action_mask"][k]
+        for i, info in enumerate(out.values()):
+            if steps:
+                info["options"] = {"steps": steps, "option": self.names[int(infos["option"][k, i])]}
+            info["action_mask"] = masks[i]
+        return out
 
     def _observe(self, teams, obs: np.ndarray) -> None:
         readings = TeamReadings.from_task_obs(obs)  # every team's, at once
@@ -276,12 +332,18 @@ class BatchedTeamOptions:
         (``OptionDriver.action_masks``)."""
         return np.stack([d.action_masks() for d in self.drivers])
 
+    def _decided(self, infos: dict, steps: int) -> None:
+        """The option layer's infos (module docstring) after a decision of ``steps`` control steps (0: a reset)."""
+        infos["action_mask"] = self.action_masks()
+        infos["options_steps"] = np.full(self.num_envs, steps, dtype=np.int64)
+        infos["option"] = np.stack([d.option for d in self.drivers])
+
     def reset(self, seed=None, options=None):
         obs, infos = self.task.reset(seed=seed, options=options)
         for d, s in zip(self.drivers, self.task.episode_seed.tolist()):
             d.reset(s)
         self._observe(range(self.num_envs), obs)
-        infos["action_mask"], infos["options_steps"] = self.action_masks(), np.zeros(self.num_envs, dtype=np.int64)
+        self._decided(infos, 0)
         return self._features(), infos
 
     def step(self, choices):
@@ -292,6 +354,7 @@ class BatchedTeamOptions:
             raise ValueError(f"choices: expected ({E}, {n}) option indices (one per robot), got shape {c.shape}")
         for k in range(E):  # validates every row before any driver changes
             self.drivers[k].check(c[k])
+        self.task.check_running()
         for k in range(E):
             self.drivers[k].choose(c[k])
         total = np.zeros((E, n))
@@ -301,20 +364,19 @@ class BatchedTeamOptions:
             obs, rewards, terms, truncs, infos = self.task.step(actions)
             total += rewards
             ended = terms | truncs
-            if ended.any():
-                if not ended.all():  # every team starts at reset() and truncates after max_cycles
-                    raise RuntimeError(
-                        f"teams {np.flatnonzero(ended).tolist()} ended alone; the batch must end together"
-                    )
+            if ended.any() and not ended.all():  # every team starts at reset() and truncates after max_cycles
+                raise RuntimeError(f"teams {np.flatnonzero(ended).tolist()} ended alone; the batch must end together")
+            if ended.any() and self.autoreset:
                 self._observe(everyone, infos["final_obs"])
                 infos["final_obs"] = self._features()
-                final = infos["final_info"]
-                final["action_mask"], final["options_steps"] = self.action_masks(), np.full(E, steps, dtype=np.int64)
+                self._decided(infos["final_info"], steps)
                 for d, s in zip(self.drivers, infos["episode_seed"].tolist()):
                     d.reset(s)
                 self._observe(everyone, obs)
-                infos["action_mask"], infos["options_steps"] = self.action_masks(), np.zeros(E, dtype=np.int64)
+                self._decided(infos, 0)
                 return self._features(), total, terms, truncs, infos
             self._observe(everyone, obs)
-        infos["action_mask"], infos["options_steps"] = self.action_masks(), np.full(E, steps, dtype=np.int64)
+            if ended.any():  # autoreset=False: the last observation, and the batch waits for reset()
+                break
+        self._decided(infos, steps)
         return self._features(), total, terms, truncs, infos

@@ -10,6 +10,7 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
+from gymnasium import spaces
 
 from coopfdi_env._checks import positive_fields
 from coopfdi_env.control.huddle import HuddlePolicy
@@ -24,6 +25,7 @@ __all__ = [
     "OptionDriver",
     "option_names",
     "option_obs_layout",
+    "decision_space",
     "HOLD",
     "EXPLORE",
     "EXCITE",
@@ -101,6 +103,17 @@ def option_obs_layout(n_robots: int = 3) -> dict[str, slice]:
         ("located", 2 * peers),
     ]
     return slices_of(sizes)
+
+
+def decision_space(n_robots: int = 3) -> spaces.Box:
+    """A robot's decision-level observation space (bounds per :func:`option_obs_layout`)."""
+    lay = option_obs_layout(n_robots)
+    dim = lay["all"].stop
+    low = np.zeros(dim, np.float32)
+    low[lay["log_p"]] = -1.0
+    high = np.ones(dim, np.float32)
+    high[lay["log_p"]] = 0.0
+    return spaces.Box(low, high, dtype=np.float32)
 
 
 class OptionDriver:

@@ -58,11 +58,13 @@ drives straight ahead through the reversal test); otherwise ``probe`` only with 
 (:meth:`OptionDriver.alarmed`), and every other option. The envs give the masks as
 ``action_masks()`` and in each robot's info (``"action_mask"``).
 
-Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) over the task's
-parallel env; ``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
-``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed). For one
-policy shared by the robots in SB3, ``agents.ppo.vec.ParallelVecEnv`` over
-:class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
+Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) and
+``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
+``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed), both
+views of the batch of one team (``coopfdi_env.task.batched.BatchedTeamOptions(1)``, no autoreset):
+the decision loop is the batch's, an episode is the task's (``make_task_parallel_env``, the same
+keywords) driven by the same choices, bit for bit. For one policy shared by the robots in SB3,
+``agents.ppo.vec.ParallelVecEnv`` over :class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
 driver: :class:`OptionPolicy` (a chooser called every ``decision_steps``).
 """
 
@@ -76,6 +78,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from .batched import BatchedTeamOptions
 from .driver import (
     EXCITE,
     EXPLORE,
@@ -86,10 +89,10 @@ from .driver import (
     ROCK,
     OptionDriver,
     OptionParams,
+    decision_space,
     option_names,
     option_obs_layout,
 )
-from .env import make_task_parallel_env
 from .readings import TeamReadings
 
 __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this module's API
@@ -123,48 +126,76 @@ OPTIONS_ID = "coopfdi_env/TeamOptions-v1"
 # ------------------------------------------------------------------------------------------------
 
 
-class TeamOptions(ParallelEnv):
-    """The option layer over the task's parallel env (see the module docstring); PettingZoo parallel.
+class _TeamOfBatch:
+    """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.BatchedTeamOptions` of one
+    team with no autoreset (``batch``), whose decision loop they run. ``batch_infos``: the batch's
+    array infos of the last ``reset`` or ``step`` (what ``FlatInfo`` encodes)."""
+
+    def _init_batch(self, params: OptionParams | None, render_mode: str | None, task_kwargs: dict) -> None:
+        self.batch = BatchedTeamOptions(
+            1, params, autoreset=False, seed_mode="exact", layers="both", render_mode=render_mode, **task_kwargs
+        )
+        self.render_mode = render_mode
+        self.driver = self.batch.drivers[0]  # the team's options, state and readings
+        self.batch_infos: dict | None = None
+
+    @property
+    def records(self):
+        """The current episode's ledger (the task's, one ``RobotRecord`` per robot)."""
+        return self.batch.records(0)
+
+    @property
+    def episode_seed(self) -> int | None:
+        """The seed of the current episode (the task's), None before the first reset."""
+        return None if self.batch_infos is None else int(self.batch.episode_seed[0])
+
+    @property
+    def flat_layers(self) -> tuple[bool, bool]:
+        """Whether layer 1 and layer 2 run (both, on the task): what ``FlatInfo`` encodes."""
+        layers = self.batch.task.env
+        return layers.continuous is not None, bool(layers.cooperative)
+
+    def _reset(self, seed, options) -> tuple[np.ndarray, dict]:
+        """The batch reset as the task env with ``seed`` and ``options``: the team's (n, d)
+        observations and nested infos."""
+        obs, infos = self.batch.reset(seed=[seed], options=[options])
+        self.batch_infos = infos
+        return obs[0], self.batch.team_infos(infos, 0)
+
+    def _step(self, choices) -> tuple[np.ndarray, list[float], bool, bool, dict]:
+        """One decision of the team: (n, d) observations, each robot's reward, terminated, truncated, nested infos."""
+        obs, rewards, terms, truncs, infos = self.batch.step(choices)
+        self.batch_infos = infos
+        return obs[0], rewards[0].tolist(), bool(terms[0]), bool(truncs[0]), self.batch.team_infos(infos, 0)
+
+    def render(self):
+        return self.batch.render()
+
+    def close(self):
+        self.batch.close()
+
+
+class TeamOptions(_TeamOfBatch, ParallelEnv):
+    """The option layer for the robots of one team (see the module docstring); PettingZoo parallel.
 
     ``step(actions)``: ``{agent: int option}`` for every live robot; runs ``decision_steps``
     control steps of the task (fewer at the episode's end) and returns the decision-level
     observations, each robot's reward summed over those steps, and the last step's
     terminations, truncations and infos (with ``info[agent]["options"] = {"steps": k,
-    "option": name}``). ``records`` and ``episode_seed`` are the task's.
+    "option": name}``). ``records`` and ``episode_seed`` are the task's. ``task_kwargs``: those of
+    ``make_task_parallel_env``. A view of team 0 of a ``BatchedTeamOptions`` of one team, with no
+    autoreset: after the episode's end ``agents`` is empty and ``step`` raises until ``reset()``.
     """
 
     metadata = {"name": "coopfdi_team_options_v1", "is_parallelizable": True, "render_modes": ["rgb_array", "human"]}
+    decision_space = staticmethod(decision_space)
 
-    def __init__(self, task_env=None, params: OptionParams | None = None, **task_kwargs):
-        if task_env is None:
-            task_env = make_task_parallel_env(**task_kwargs)
-        elif task_kwargs:
-            raise TypeError(f"TeamOptions: give a task env or its keywords, not both (got {sorted(task_kwargs)})")
-        self.task = task_env
-        self.possible_agents = list(task_env.possible_agents)
+    def __init__(self, params: OptionParams | None = None, *, render_mode: str | None = None, **task_kwargs):
+        self._init_batch(params, render_mode, task_kwargs)
+        self.possible_agents = list(self.batch.agents)
         self.agents: list[str] = []
-        self.render_mode = getattr(task_env, "render_mode", None)
-        sim = task_env.unwrapped.sim
-        self.driver = OptionDriver(
-            len(self.possible_agents),
-            params,
-            memory_steps=task_env.memory_steps,
-            max_cycles=sim.max_steps,
-            camera_range_m=sim.robot.camera_range_m,
-        )
-        self._obs_space = self.decision_space(len(self.possible_agents))
+        self._obs_space = decision_space(len(self.possible_agents))
         self._act_space = spaces.Discrete(len(self.driver.names))
-
-    @staticmethod
-    def decision_space(n_robots: int = 3) -> spaces.Box:
-        """A robot's decision-level observation space (bounds per :func:`option_obs_layout`)."""
-        lay = option_obs_layout(n_robots)
-        dim = lay["all"].stop
-        low = np.zeros(dim, np.float32)
-        low[lay["log_p"]] = -1.0
-        high = np.ones(dim, np.float32)
-        high[lay["log_p"]] = 0.0
-        return spaces.Box(low, high, dtype=np.float32)
 
     def observation_space(self, agent):
         return self._obs_space
@@ -176,38 +207,14 @@ class TeamOptions(ParallelEnv):
     def unwrapped(self):
         return self
 
-    @property
-    def records(self):
-        return self.task.records
-
-    @property
-    def fdi_env(self):
-        """The task env this layer runs on (its FDI layers and its sim): how ``FlatInfo`` finds them."""
-        return self.task
-
-    @property
-    def episode_seed(self):
-        return self.task.episode_seed
-
-    def _obs(self) -> dict:
-        return dict(zip(self.possible_agents, self.driver.features()))
-
     def action_masks(self) -> dict[str, np.ndarray]:
         """Which options each robot may choose now: ``{agent: int8 (n_options,)}`` (module docstring)."""
         return dict(zip(self.possible_agents, self.driver.action_masks()))
 
-    def _masks_into(self, infos: dict) -> None:
-        for a, m in self.action_masks().items():
-            if a in infos:
-                infos[a]["action_mask"] = m
-
     def reset(self, seed: int | None = None, options: dict | None = None):
-        obs, infos = self.task.reset(seed=seed, options=options)
-        self.driver.reset(self.task.episode_seed)
-        self.driver.observe(TeamReadings.from_task_obs(obs))
+        obs, infos = self._reset(seed, options)
         self.agents = list(self.possible_agents)
-        self._masks_into(infos)
-        return self._obs(), infos
+        return dict(zip(self.possible_agents, obs)), infos
 
     def step(self, actions: Mapping):
         if not isinstance(actions, Mapping):
@@ -221,98 +228,65 @@ class TeamOptions(ParallelEnv):
                 isinstance(v, numbers.Integral) or (isinstance(v, np.ndarray) and v.shape in ((), (1,)))
             ):
                 raise TypeError(f"actions[{a!r}]: expected an int option index, got {type(v).__name__} {v!r}")
-        self.driver.choose([np.asarray(actions[a]).reshape(()) for a in self.possible_agents])
-        total = dict.fromkeys(self.agents, 0.0)
-        steps = 0
-        for _ in range(self.driver.p.decision_steps):
-            obs, rewards, terms, truncs, infos = self.task.step(self.driver.actions())
-            steps += 1
-            for a, r in rewards.items():
-                total[a] += r
-            if obs:
-                self.driver.observe(TeamReadings.from_task_obs(obs))
-            if not self.task.agents:
-                break
-        names = self.driver.names
-        for i, a in enumerate(self.possible_agents):
-            infos[a]["options"] = {"steps": steps, "option": names[int(self.driver.option[i])]}
-        self._masks_into(infos)
-        out = self._obs()
-        self.agents = list(self.task.agents)
-        return out, total, terms, truncs, infos
-
-    def render(self):
-        return self.task.render()
-
-    def close(self):
-        self.task.close()
+        choices = np.array([[np.asarray(actions[a]).reshape(()) for a in self.possible_agents]])
+        obs, rewards, terminated, truncated, infos = self._step(choices)
+        agents = self.possible_agents
+        if terminated or truncated:
+            self.agents = []
+        return (
+            dict(zip(agents, obs)),
+            dict(zip(agents, rewards)),
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
+            infos,
+        )
 
 
-class GymTeamOptions(gymnasium.Env):
-    """``coopfdi_env/TeamOptions-v1``: :class:`TeamOptions` for one centralised controller.
+class GymTeamOptions(_TeamOfBatch, gymnasium.Env):
+    """``coopfdi_env/TeamOptions-v1``: the option layer for one centralised controller of the team.
 
     Action ``MultiDiscrete([7] * n)`` (robot i's option), observation the robots' decision-level
     observations concatenated ``(n * d,)``, reward their sum; truncated at the task's end
-    (300 control steps, 30 decisions by default); ``info`` is the last control step's, per agent.
+    (300 control steps, 30 decisions by default); ``info`` is the last control step's, per agent
+    (as :class:`TeamOptions`'). A view of team 0 of a ``BatchedTeamOptions`` of one team, as
+    :class:`TeamOptions`.
     """
 
     metadata = TeamOptions.metadata
 
     def __init__(self, params: OptionParams | None = None, render_mode: str | None = None, **task_kwargs):
-        self.par = TeamOptions(params=params, render_mode=render_mode, **task_kwargs)
-        self.render_mode = render_mode
-        agents = self.par.possible_agents
-        inner = self.par.observation_space(agents[0])
-        n = len(agents)
+        self._init_batch(params, render_mode, task_kwargs)
+        n = self.batch.n_robots
+        inner = decision_space(n)
         self.observation_space = spaces.Box(np.tile(inner.low, n), np.tile(inner.high, n), dtype=np.float32)
-        self.action_space = spaces.MultiDiscrete([self.par.action_space(agents[0]).n] * n)
-
-    @property
-    def records(self):
-        return self.par.records
-
-    @property
-    def fdi_env(self):
-        """The task env the option layer runs on, as :attr:`TeamOptions.fdi_env`."""
-        return self.par.task
+        self.action_space = spaces.MultiDiscrete([len(self.driver.names)] * n)
+        self._running = False
 
     def action_masks(self) -> np.ndarray:
         """The robots' option masks concatenated, int8 ``(n * n_options,)`` (sb3-contrib's layout for
         ``MultiDiscrete``)."""
-        return self.par.driver.action_masks().reshape(-1)
-
-    def _flat(self, obs: dict) -> np.ndarray:
-        return np.concatenate([obs[a] for a in self.par.possible_agents]).astype(np.float32)
+        return self.driver.action_masks().reshape(-1)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        obs, infos = self.par.reset(seed=seed, options=options)
-        return self._flat(obs), infos
+        obs, infos = self._reset(seed, options)
+        self._running = True
+        return obs.reshape(-1).astype(np.float32), infos
 
     def step(self, action):
         a = np.asarray(action)
-        n = len(self.par.possible_agents)
+        n = self.batch.n_robots
         if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(
                 f"action: expected {n} option indices (MultiDiscrete {self.action_space.nvec.tolist()}), got {action!r}"
             )
         if not self.action_space.contains(a.astype(self.action_space.dtype)):
             raise ValueError(f"action: expected each index in [0, {self.action_space.nvec[0]}), got {a.tolist()}")
-        obs, rewards, terms, truncs, infos = self.par.step({ag: int(v) for ag, v in zip(self.par.possible_agents, a)})
-        agents = self.par.possible_agents
-        return (
-            self._flat(obs),
-            float(sum(rewards.values())),
-            any(terms[x] for x in agents),
-            any(truncs[x] for x in agents),
-            infos,
-        )
-
-    def render(self):
-        return self.par.render()
-
-    def close(self):
-        self.par.close()
+        if not self._running:
+            raise ValueError("step() after the episode ended; call reset()")
+        obs, rewards, terminated, truncated, infos = self._step(a[None])
+        self._running = not (terminated or truncated)
+        return obs.reshape(-1).astype(np.float32), float(sum(rewards)), terminated, truncated, infos
 
 
 def make_options_parallel_env(params: OptionParams | None = None, **task_kwargs) -> TeamOptions:

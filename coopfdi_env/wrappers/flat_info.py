@@ -164,7 +164,7 @@ Arguments
 | argument | meaning |
 |---|---|
 | ``truth`` | keep the ground truth (rows 1-4) in the flat infos; default False (see above) |
-| ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, the option layer (``make_options_parallel_env()``, ``coopfdi_env/TeamOptions-v1``), or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos). On the option layer, the FDI layers and the sim are those of the task env it runs on (its ``fdi_env``) |
+| ``env`` | a coopfdi env or wrapper stack: ``parallel_env()``, the FDI wrappers, the task env, the option layer (``make_options_parallel_env()``, ``coopfdi_env/TeamOptions-v1``), or a ``coopfdi_env/*`` gym env; ``FlatInfo`` must be the outermost FDI-aware wrapper (the FDI and task wrappers read the nested infos). On the option layer (a view of a batch of one team) the flat infos are those of the batch's arrays (``InfoFlattener.arrays``), the same keys and values |
 
 Version history
 ===============
@@ -354,17 +354,13 @@ def _chain(env):
 def _option_layer_of(env):
     """The option layer (``TeamOptions``, ``GymTeamOptions``) in ``env``'s stack, or None.
 
-    The option layer is not a wrapper (it drives the task env it holds, with other actions and
-    observations), so the stack walk stops at it; it names the task env it runs on, with the FDI
-    layers and the sim, as ``fdi_env`` (duck-typed: the wrappers cannot import the task package).
+    The option layer is not a wrapper (it runs a batch of one team of the task, with other actions
+    and observations), so the stack walk stops at it. It names the FDI layers that run as
+    ``flat_layers`` (layer 1, layer 2: bools) and gives the batch's array infos of its last reset or
+    step as ``batch_infos``, which ``InfoFlattener.arrays`` encodes (duck-typed: the wrappers cannot
+    import the task package).
     """
-    return next((e for e in _chain(env) if getattr(type(e), "fdi_env", None) is not None), None)
-
-
-def _fdi_stack(env):
-    """The coopfdi stack that holds ``env``'s FDI layers and sim: itself, or the option layer's task env."""
-    options = _option_layer_of(env)
-    return env if options is None else options.fdi_env
+    return next((e for e in _chain(env) if getattr(type(e), "flat_layers", None) is not None), None)
 
 
 def _n_options(options) -> int:
@@ -376,15 +372,21 @@ def _n_options(options) -> int:
 
 def _flattener_for(env, truth: bool) -> InfoFlattener:
     options = _option_layer_of(env)
-    stack = env if options is None else options.fdi_env
-    _sim_of(stack)  # a coopfdi env (TypeError otherwise)
+    if options is None:
+        _sim_of(env)  # a coopfdi env (TypeError otherwise)
     # refuse a second FlatInfo: the infos inside are flat already
-    for e in (*_chain(env), *(_chain(stack) if options is not None else ())):
-        if isinstance(e, (ParallelFlatInfo, GymFlatInfo)):
-            raise ValueError("FlatInfo: this env is already wrapped in FlatInfo; wrap it once, outermost")
+    if any(isinstance(e, (ParallelFlatInfo, GymFlatInfo)) for e in _chain(env)):
+        raise ValueError("FlatInfo: this env is already wrapped in FlatInfo; wrap it once, outermost")
+    if options is None:
+        continuous, cooperative = (
+            find_layer(env, ContinuousLayer) is not None,
+            find_layer(env, CooperativeLayer) is not None,
+        )
+    else:
+        continuous, cooperative = options.flat_layers
     return InfoFlattener(
-        continuous=find_layer(stack, ContinuousLayer) is not None,
-        cooperative=find_layer(stack, CooperativeLayer) is not None,
+        continuous=continuous,
+        cooperative=cooperative,
         n_options=None if options is None else _n_options(options),
         truth=truth,
     )
@@ -398,9 +400,14 @@ class ParallelFlatInfo(BaseParallelWrapper):
         super().__init__(env)
         self.flatten = flatten
         self.metadata = env.metadata
+        self._options = _option_layer_of(env)
 
     def _flat(self, infos: dict) -> dict:
-        return {agent: self.flatten(info) for agent, info in infos.items()}
+        if self._options is None:
+            return {agent: self.flatten(info) for agent, info in infos.items()}
+        arrays = self.flatten.arrays(self._options.batch_infos)  # the batch of one's: team 0
+        rows = {a: i for i, a in enumerate(self._options.possible_agents)}
+        return {agent: {key: v[0, rows[agent], ...].copy() for key, v in arrays.items()} for agent in infos}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.env.reset(seed=seed, options=options)
@@ -419,9 +426,12 @@ class GymFlatInfo(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         flatten = _flattener_for(env, truth)
         gymnasium.Wrapper.__init__(self, env)
         self.flatten = flatten
-        self._agents = _sim_of(_fdi_stack(env)).agents
+        self._options = _option_layer_of(env)
+        self._agents = _sim_of(env).agents if self._options is None else None
 
     def _flat(self, info: dict) -> dict:
+        if self._options is not None:  # the batch of one's arrays: team 0
+            return {key: v[0].copy() for key, v in self.flatten.arrays(self._options.batch_infos).items()}
         rows = [self.flatten(info[a]) for a in self._agents]
         return {key: np.stack([row[key] for row in rows]) for key in self.flatten.fields}
 

@@ -759,3 +759,39 @@ def test_fdi_stack_copies_after_render_and_draws_its_own_layers(how, scenes):
     assert clone.unwrapped._overlay_sources == (clone.env.layer, clone.layer)  # the copy's core draws its layers
     env.close()
     clone.close()
+
+
+# ---------------------------------------------------------------- the option layer: the task's frames
+
+
+@pytest.mark.parametrize("mode", ["rgb_array", "human"])
+def test_the_option_layer_draws_the_task_frames(mode, flips, scenes):
+    """TeamOptions draws what the task env driven by hand draws (tests.helpers.hand_options): the same
+    scenes, FDI panels included, one per reset and per control step in ``"human"`` mode, and the
+    same pixels by ``render()``."""
+    from coopfdi_env.task.options import EXCITE, MEET, TeamOptions
+
+    from helpers.hand_options import HandOptions
+
+    env, hand = TeamOptions(render_mode=mode, max_cycles=40), HandOptions(render_mode=mode, max_cycles=40)
+    faults = {"faults": [{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 0.5}]}
+    try:
+        mine, theirs = [], []
+        for e, out in ((env, mine), (hand, theirs)):
+            start = len(scenes)
+            e.reset(seed=6, options=faults)
+            frames = [e.render() if e is env else e.task.render()]
+            for _ in range(3):
+                e.step({"robot_0": MEET, "robot_1": EXCITE, "robot_2": MEET + 1})
+                frames.append(e.render() if e is env else e.task.render())
+            out.append((scenes[start:], frames))
+        (a_scenes, a_frames), (b_scenes, b_frames) = mine[0], theirs[0]
+        assert a_scenes == b_scenes and [o.name for o in a_scenes[-1].overlays] == ["layer 2", "layer 1"]
+        if mode == "human":
+            assert len(a_scenes) == 1 + 3 * 10 + 4 and len(flips) == 2 * len(a_scenes)  # by hand: 4 more each
+            assert all(f is None for f in a_frames)
+        else:
+            assert all(x.tobytes() == y.tobytes() for x, y in zip(a_frames, b_frames)) and len(a_frames) == 4
+    finally:
+        env.close()
+        hand.task.close()

@@ -7,8 +7,10 @@ from agents.ppo.vec import BatchedSB3VecEnv, training_batch
 from agents.scripted import make_scripted
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
-from coopfdi_env.task.options import OptionParams, TeamOptions, option_obs_layout
+from coopfdi_env.task.options import OptionParams, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
+
+from helpers.hand_options import HandOptions, same
 
 AGENTS = ("robot_0", "robot_1", "robot_2")
 
@@ -64,28 +66,35 @@ def test_the_batched_task_is_the_scalar_task_of_each_seed(plant):
     assert len(faults) >= 4 and probes >= 3 and meetings >= 3, (faults, probes, meetings)
 
 
-def test_the_batched_option_layer_is_the_scalar_one():
+def test_the_batched_option_layer_is_the_scalar_task_driven_by_hand():
+    """3 teams, 25 decisions (two resets): team k is the scalar task env of seed 7 + k driven by the
+    option driver by hand (tests.helpers.hand_options): observations, rewards, infos (team_infos),
+    the last observations, infos and records of each episode."""
     E = 3
     params = OptionParams(decision_steps=10)
     batch = BatchedTeamOptions(E, params, max_cycles=100)
-    scalar = [TeamOptions(params=params, max_cycles=100) for _ in range(E)]
-    obs, _ = batch.reset(seed=7)
+    scalar = [HandOptions(params, max_cycles=100) for _ in range(E)]
+    obs, infos = batch.reset(seed=7)
     for k, env in enumerate(scalar):
-        assert np.array_equal(obs[k], _rows(env.reset(seed=7 + k)[0]))
+        o, i = env.reset(seed=7 + k)
+        assert np.array_equal(obs[k], _rows(o)) and same(batch.team_infos(infos, k), i)
     rng = np.random.default_rng(1)
     ends = 0
     for t in range(25):  # 10 decisions an episode: two resets
         c = rng.integers(len(batch.names), size=(E, 3))
         obs, rewards, terms, truncs, infos = batch.step(c)
         for k, env in enumerate(scalar):
-            o, r, te, tr, _ = env.step({a: int(c[k, i]) for i, a in enumerate(AGENTS)})
+            o, r, te, tr, i = env.step({a: int(c[k, i]) for i, a in enumerate(AGENTS)})
             assert np.array_equal(rewards[k], [r[a] for a in AGENTS]), (t, k)
+            assert bool(truncs[k]) is tr["robot_0"]
             if tr["robot_0"]:
                 assert np.array_equal(infos["final_obs"][k], _rows(o))
-                assert infos["final_records"][k] == env.records
+                assert same(batch.team_infos(infos["final_info"], k), i)
+                assert infos["final_records"][k] == env.task.records
                 ends += 1
-                o, _ = env.reset()
+                o, i = env.reset()
             assert np.array_equal(obs[k], _rows(o)), (t, k)
+            assert same(batch.team_infos(infos, k), i), (t, k)
     assert ends == 2 * E
 
 
@@ -181,3 +190,28 @@ def test_bad_task_actions_raise_and_change_nothing():
         assert np.array_equal(x, y)
     with pytest.raises(ValueError, match="seed"):
         a.reset(seed="7")
+
+
+def test_any_team_renders_as_its_scalar_task_env():
+    """Team k's frames (BatchedTeamEnv.team_frames) are those of the scalar task env of seed 3 + k,
+    FDI panels included; the batch's render_mode renders team 0."""
+    pytest.importorskip("pygame")
+    batch = BatchedTaskEnv(2, render_mode="rgb_array", max_cycles=30)
+    scalar = [make_task_parallel_env(render_mode="rgb_array", max_cycles=30) for _ in range(2)]
+    batch.reset(seed=3)
+    for k, env in enumerate(scalar):
+        env.reset(seed=3 + k)
+    frames = [batch.env.team_frames(k) for k in range(2)]
+    rng = np.random.default_rng(2)
+    for t in range(12):
+        acts = rng.uniform(-1, 1, (2, 3, 3)).astype(np.float32)
+        batch.step(acts)
+        for k, env in enumerate(scalar):
+            env.step(dict(zip(AGENTS, acts[k])))
+        if t % 4 == 3:
+            want = [env.render() for env in scalar]
+            assert all(f.render().tobytes() == w.tobytes() for f, w in zip(frames, want)), t
+            assert batch.render().tobytes() == want[0].tobytes() and want[0].tobytes() != want[1].tobytes()
+    for f in frames:
+        f.close()
+    batch.close()

@@ -16,11 +16,14 @@ from coopfdi_env.task.options import (
     OPTIONS,
     OPTIONS_ID,
     PROBE,
+    GymTeamOptions,
     OptionParams,
     OptionPolicy,
     TeamOptions,
     option_obs_layout,
 )
+
+from helpers.hand_options import HandOptions, same
 
 HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for the tests written with them
 
@@ -95,6 +98,40 @@ def test_a_policy_through_the_driver_is_the_option_env():
     assert via_policy == [r.as_dict() for r in env.records]
 
 
+@pytest.mark.parametrize("params,cycles", [(None, 300), (OptionParams(decision_steps=7), 95)])
+def test_the_option_layer_is_the_task_driven_by_hand(params, cycles):
+    """TeamOptions and TeamOptions-v1 equal the scalar task env driven by the option driver by hand
+    (tests.helpers.hand_options): observations, rewards, ends, nested infos, records and seeds, to
+    the bit, over two episodes of two seeds (reset(seed), then reset()), the last decision cut short
+    when the episode is not a whole number of decisions; after the end, step raises until reset."""
+    last_steps = cycles % (params or OptionParams()).decision_steps or (params or OptionParams()).decision_steps
+    rewarded = 0
+    for seed in (3, 4):
+        env, hand = TeamOptions(params, max_cycles=cycles), HandOptions(params, max_cycles=cycles)
+        gym_env = GymTeamOptions(params, max_cycles=cycles)
+        rng = np.random.default_rng(seed)
+        for episode in range(2):
+            s = seed if episode == 0 else None
+            a, b, g = env.reset(seed=s), hand.reset(seed=s), gym_env.reset(seed=s)
+            assert same(a, b) and env.episode_seed == hand.task.episode_seed
+            assert same(g[0], np.concatenate(list(b[0].values()))) and same(g[1], b[1])
+            while env.agents:
+                masks = env.action_masks()
+                choice = {ag: int(rng.choice(np.flatnonzero(masks[ag]))) for ag in env.agents}
+                a, b, g = env.step(choice), hand.step(choice), gym_env.step(np.array(list(choice.values())))
+                assert same(a, b)
+                assert same(g[0], np.concatenate(list(b[0].values()))) and g[1] == sum(b[1].values())
+                assert g[2:4] == (any(b[2].values()), any(b[3].values())) and same(g[4], b[4])
+                assert [r.as_dict() for r in env.records] == [r.as_dict() for r in hand.task.records]
+                rewarded += any(b[1].values())
+            assert b[3]["robot_0"] and b[4]["robot_0"]["options"]["steps"] == last_steps
+            with pytest.raises(ValueError, match="after the episode ended"):
+                env.step(choice)
+            with pytest.raises(ValueError, match="after the episode ended"):
+                gym_env.step(np.array(list(choice.values())))
+    assert rewarded > 10
+
+
 @pytest.mark.parametrize(
     "actions,error",
     [
@@ -160,15 +197,15 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
     env.reset(seed=3, options={"faults": fault})
     driver, rights = env.driver, []
-    actions = driver.actions
+    rows = driver.action_rows
 
-    def recorded():  # the driver's commands, as the task env receives them
-        out = actions()
+    def recorded():  # the driver's commands, as the task env receives them (robot i in row i)
+        out = rows()
         if driver.readings.probabilities[0][3] > 0.99:
-            rights.append(float(out["robot_0"][0]))
+            rights.append(float(out[0][0]))
         return out
 
-    driver.actions = recorded
+    driver.action_rows = recorded
     while env.agents:
         env.step({"robot_0": MEET + 0, "robot_1": MEET + 1, "robot_2": 0})
     assert rights and all(r == 0.0 for r in rights)

@@ -449,8 +449,10 @@ def test_bad_input():
         FlatTruth(FlatTruth(gym.make("coopfdi_env/SingleRobot-v0")))
     env.reset(seed=0)  # still usable
     env.step({a: np.zeros(2, np.float32) for a in env.agents})
-    with pytest.raises(ValueError, match="already wrapped in FlatInfo"):  # FlatInfo under the option layer
-        FlatTruth(coopfdi_env.task.options.TeamOptions(FlatTruth(coopfdi_env.make_task_parallel_env())))
+    with pytest.raises(ValueError, match="already wrapped in FlatInfo"):  # FlatInfo twice on the option layer
+        FlatTruth(FlatTruth(coopfdi_env.make_options_parallel_env(max_cycles=30)))
+    with pytest.raises(TypeError, match="params: expected an OptionParams"):  # no task env under the option layer
+        coopfdi_env.task.options.TeamOptions(FlatTruth(coopfdi_env.make_task_parallel_env()))
 
 
 # ------------------------------------------------------------------------------------------
