@@ -47,6 +47,7 @@ frames: ``env.team_frames(k)`` of the batched env (``BatchedTaskEnv.env``).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import numbers
 from collections.abc import Mapping, Sequence
@@ -264,9 +265,17 @@ class BatchedTaskEnv:
 
 class BatchedTeamOptions:
     """E teams of the option layer over a :class:`BatchedTaskEnv`; see the module docstring
-    (``autoreset``: as the task's; ``task_kwargs``: ``BatchedTaskEnv``'s)."""
+    (``autoreset``: as the task's; ``task_kwargs``: ``BatchedTaskEnv``'s).
+
+    With ``autoreset=False`` it pickles and deep-copies, and the copy goes on exactly: it replays the
+    episode since the last ``reset`` (the seeds' generators, the reset's arguments, the choices), as
+    ``TeamSim`` replays its own (a pymunk space pickles without its solver's warm start). With
+    ``autoreset=True`` (no such record kept) pickling raises ``TypeError``."""
 
     def __init__(self, num_envs: int, params: OptionParams | None = None, *, autoreset: bool = True, **task_kwargs):
+        self._args = (num_envs, params, autoreset, copy.deepcopy(task_kwargs))
+        self._episode: tuple | None = None  # autoreset=False: (seed states, seed, options) of the last reset
+        self._choices: list[np.ndarray] = []  # ... and the choices since
         self.task = task = BatchedTaskEnv(num_envs, autoreset=autoreset, **task_kwargs)
         self.num_envs, self.n_robots, self.agents = task.num_envs, task.n_robots, task.agents
         self.autoreset = task.autoreset
@@ -288,6 +297,30 @@ class BatchedTeamOptions:
 
     def records(self, k: int) -> list[RobotRecord]:
         return self.task.records(k)
+
+    def __getstate__(self):
+        if self.autoreset:
+            raise TypeError(
+                "BatchedTeamOptions: expected autoreset=False to pickle or copy (the episode since reset() is "
+                "replayed), got autoreset=True"
+            )
+        return {"args": self._args, "episode": self._episode, "choices": self._choices}
+
+    def __setstate__(self, state):
+        num_envs, params, autoreset, task_kwargs = state["args"]
+        self.__init__(num_envs, params, autoreset=autoreset, **task_kwargs)
+        if state["episode"] is None:
+            return
+        layers, mode = self.task.env, self.task.env.render_mode
+        layers.render_mode = None  # the replay draws no "human" frames
+        try:
+            states, seed, options = state["episode"]
+            self.set_seed_states(states)
+            self.reset(seed, options)
+            for c in state["choices"]:
+                self.step(c)
+        finally:
+            layers.render_mode = mode
 
     @property
     def episode_seed(self) -> np.ndarray:
@@ -339,7 +372,10 @@ class BatchedTeamOptions:
         infos["option"] = np.stack([d.option for d in self.drivers])
 
     def reset(self, seed=None, options=None):
+        states = None if self.autoreset else self.seed_states()
         obs, infos = self.task.reset(seed=seed, options=options)
+        if not self.autoreset:
+            self._episode, self._choices = (states, copy.deepcopy(seed), copy.deepcopy(options)), []
         for d, s in zip(self.drivers, self.task.episode_seed.tolist()):
             d.reset(s)
         self._observe(range(self.num_envs), obs)
@@ -355,6 +391,8 @@ class BatchedTeamOptions:
         for k in range(E):  # validates every row before any driver changes
             self.drivers[k].check(c[k])
         self.task.check_running()
+        if not self.autoreset:
+            self._choices.append(c.copy())
         for k in range(E):
             self.drivers[k].choose(c[k])
         total = np.zeros((E, n))

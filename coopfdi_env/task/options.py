@@ -129,15 +129,20 @@ OPTIONS_ID = "coopfdi_env/TeamOptions-v1"
 class _TeamOfBatch:
     """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.BatchedTeamOptions` of one
     team with no autoreset (``batch``), whose decision loop they run. ``batch_infos``: the batch's
-    array infos of the last ``reset`` or ``step`` (what ``FlatInfo`` encodes)."""
+    array infos of the last ``reset`` or ``step`` (what ``FlatInfo`` encodes). They pickle and
+    deep-copy as the batch does (a replay of the episode)."""
 
     def _init_batch(self, params: OptionParams | None, render_mode: str | None, task_kwargs: dict) -> None:
         self.batch = BatchedTeamOptions(
             1, params, autoreset=False, seed_mode="exact", layers="both", render_mode=render_mode, **task_kwargs
         )
         self.render_mode = render_mode
-        self.driver = self.batch.drivers[0]  # the team's options, state and readings
         self.batch_infos: dict | None = None
+
+    @property
+    def driver(self) -> OptionDriver:
+        """The team's options, their state and the last readings (the batch's driver of team 0)."""
+        return self.batch.drivers[0]
 
     @property
     def records(self):

@@ -1,6 +1,9 @@
 """The option layer (coopfdi_env.task.options): API checkers, determinism, the policy/env equivalence,
 bad input, and what the options do."""
 
+import copy
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -130,6 +133,52 @@ def test_the_option_layer_is_the_task_driven_by_hand(params, cycles):
             with pytest.raises(ValueError, match="after the episode ended"):
                 gym_env.step(np.array(list(choice.values())))
     assert rewarded > 10
+
+
+@pytest.mark.parametrize("copier", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))], ids=["deepcopy", "pickle"])
+def test_the_option_layer_copies_and_goes_on_exactly(copier):
+    """TeamOptions and TeamOptions-v1 pickle and deep-copy (the batch replays the episode since its
+    reset): copies made before the reset, mid-episode (after a frame was drawn) and after the end go
+    on as the original, to the bit, into a reset() without a seed; a batch that resets itself refuses."""
+    pytest.importorskip("pygame")
+    env = TeamOptions(max_cycles=60, render_mode="rgb_array")
+    before = copier(env)
+    faults = {"faults": [{"agent": "robot_2", "fault": "left_wheel_slip", "onset_s": 0.5}]}
+    assert same(env.reset(seed=2, options=faults), before.reset(seed=2, options=faults))
+    rng = np.random.default_rng(0)
+    choose = lambda: {a: int(rng.integers(len(OPTIONS))) for a in env.agents}  # noqa: E731
+    c = choose()
+    assert same(env.step(c), before.step(c))
+    env.render()
+    copies = [before, copier(env)]
+    while env.agents:
+        c = choose()
+        out = env.step(c)
+        assert all(same(out, other.step(c)) for other in copies)
+    assert all(other.render().tobytes() == env.render().tobytes() for other in copies)
+    copies.append(copier(env))
+    for e in (env, *copies):
+        with pytest.raises(ValueError, match="after the episode ended"):
+            e.step({a: 0 for a in e.possible_agents})
+    first = env.reset()
+    assert all(same(first, other.reset()) for other in copies) and first[1]["robot_0"]["task"]["episode_seed"] != 2
+    for k in range(4):
+        if k == 2:  # mid-episode of a drawn seed: the copy's replay draws it again
+            copies.append(copier(env))
+        c = choose()
+        out = env.step(c)
+        assert all(same(out, other.step(c)) and other.records == env.records for other in copies)
+
+    gym_env = GymTeamOptions(max_cycles=60)
+    gym_env.reset(seed=5)
+    gym_env.step(np.array([2, 5, 6]))
+    twin = copier(gym_env)
+    for a in ([1, 1, 1], [3, 4, 0], [6, 6, 2]):
+        assert same(gym_env.step(np.array(a)), twin.step(np.array(a)))
+    from coopfdi_env.task.batched import BatchedTeamOptions
+
+    with pytest.raises(TypeError, match="autoreset=False"):
+        copier(BatchedTeamOptions(1, max_cycles=30))
 
 
 @pytest.mark.parametrize(
