@@ -8,7 +8,10 @@ takes the parallel env's keyword arguments (``noise``, ``robot``, ``arena``, ``f
   with seed ``seed + k`` and its options (one dict for every team, or one per team; see
   ``coopfdi_env.sim.batched`` for the seeds of later episodes and the two seed modes);
 * ``step(actions)`` -> ``(obs, rewards, terminations, truncations, infos)``;
-* ``restart(teams)`` starts the next episode of some teams now, the others going on.
+* ``restart(teams)`` starts the next episode of some teams now, the others going on;
+* ``render()`` (``render_mode`` ``"rgb_array"`` or ``"human"``: team 0, a ``"human"`` frame after
+  every reset, step and restart) and ``team_frames(k)`` (any team's) draw a team as the scalar env
+  with the FDI layers draws it (``coopfdi_env.sim.envs``, *Rendering*); ``close()``.
 
 Shapes (E teams, n robots): actions ``(E, n, act_dim)`` real, finite, clipped to [-1, 1]
 (``act_dim`` 2, or 3 with ``probe="policy"``: the third entry > 0 asks for the probe, as in

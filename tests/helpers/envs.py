@@ -1,5 +1,7 @@
 """Helpers shared by the env and wrapper tests: seeded random rollouts, and exact comparison of their traces."""
 
+import struct
+
 import numpy as np
 
 
@@ -26,3 +28,18 @@ def same(a, b):
     if isinstance(a, np.ndarray):
         return a.dtype == b.dtype and np.array_equal(a, b)
     return type(a) is type(b) and a == b
+
+
+def identical(a, b) -> bool:
+    """Equal to the bit (NaN payloads and the sign of zero included), types and dtypes too."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(identical(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(identical(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, (float, np.floating)):
+        return struct.pack("<d", a) == struct.pack("<d", b)
+    return a == b

@@ -3,8 +3,6 @@
 says. It shares the driver with the option layer and nothing else (not the batch, not its loop), so
 an option layer that equals it equals the scalar task stack."""
 
-import numpy as np
-
 from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.driver import OptionDriver
 from coopfdi_env.task.readings import TeamReadings
@@ -49,16 +47,3 @@ class HandOptions:
             infos[a]["options"] = {"steps": steps, "option": self.driver.names[int(self.driver.option[i])]}
         obs, infos = self._out(infos)
         return obs, total, terms, truncs, infos
-
-
-def same(a, b) -> bool:
-    """Equal to the bit, types, key order and array dtypes included (nested dicts, lists, arrays)."""
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, dict):
-        return list(a) == list(b) and all(same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    return a == b or (a != a and b != b)  # NaN equals NaN here

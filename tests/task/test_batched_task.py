@@ -10,7 +10,8 @@ from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
 from coopfdi_env.task.options import OptionParams, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 
-from helpers.hand_options import HandOptions, same
+from helpers.envs import identical as same
+from helpers.hand_options import HandOptions
 
 AGENTS = ("robot_0", "robot_1", "robot_2")
 

@@ -26,7 +26,8 @@ from coopfdi_env.task.options import (
     option_obs_layout,
 )
 
-from helpers.hand_options import HandOptions, same
+from helpers.envs import identical as same
+from helpers.hand_options import HandOptions
 
 HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for the tests written with them
 

@@ -17,7 +17,6 @@ import copy
 import gc
 import os
 import pickle
-import struct
 import subprocess
 import sys
 import types
@@ -39,6 +38,8 @@ from coopfdi_env.task import SINGLE_ID, TEAM_ID
 from coopfdi_env.wrappers import ContinuousFDI, CooperativeFDI, FlatInfo, find_layer
 from coopfdi_env.wrappers.continuous import ContinuousLayer
 from coopfdi_env.wrappers.cooperative import CooperativeLayer
+
+from helpers.envs import identical
 
 T = 60  # episode length; the last copy is made at step 10, so every copy goes on for >= 50 steps
 AFTER = 3  # steps into the next episode (reset without a seed: the copied generators)
@@ -96,21 +97,6 @@ STACKS = {
 # ------------------------------------------------------------------------------------------
 # Exact comparison, and what a copy can reach
 # ------------------------------------------------------------------------------------------
-
-
-def identical(a, b) -> bool:
-    """Equal to the bit (NaN payloads and the sign of zero included), types and dtypes too."""
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, dict):
-        return list(a) == list(b) and all(identical(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(identical(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    if isinstance(a, (float, np.floating)):
-        return struct.pack("<d", a) == struct.pack("<d", b)
-    return a == b
 
 
 _SKIP = (type, types.ModuleType, types.FunctionType, types.BuiltinFunctionType, types.MethodType, Enum)
