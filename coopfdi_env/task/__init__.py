@@ -8,8 +8,8 @@ The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coo
 * :mod:`~coopfdi_env.task.reward`: the reward terms and the per-episode ledger (``RewardParams``, ``TaskScorer``);
 * :mod:`~coopfdi_env.task.records`: the evaluation records and ``summarise``;
 * :mod:`~coopfdi_env.task.compare`: two evaluations on the same seeds, paired;
-* :mod:`~coopfdi_env.task.options`: the option layer (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``):
-  each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
+* :mod:`~coopfdi_env.task.options`: the option layer (``TeamOptions``, ``coopfdi_env/TeamOptions-v1``,
+  views of its batch of one, ``BatchedTeamOptions(1)``): each robot chooses among closed-loop behaviours (excite, probe, meet peer k, ...) every
   ``decision_steps`` control steps; :mod:`~coopfdi_env.task.driver` turns the choices into actions,
   from the team's readings by name (:mod:`~coopfdi_env.task.readings`, ``TeamReadings``);
 * :mod:`~coopfdi_env.task.batched`: the task and its option layer on the batched simulator
