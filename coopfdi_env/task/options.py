@@ -132,7 +132,14 @@ class _TeamOfBatch:
     array infos of the last ``reset`` or ``step`` (what ``FlatInfo`` encodes). They pickle and
     deep-copy as the batch does (a replay of the episode)."""
 
+    _BATCH_ONLY = ("episode_steps", "bank_params", "meeting", "trust_layer2")  # the batch's keywords, not the task's
+
     def _init_batch(self, params: OptionParams | None, render_mode: str | None, task_kwargs: dict) -> None:
+        extra = sorted(set(task_kwargs) & set(self._BATCH_ONLY))
+        if extra:
+            raise TypeError(
+                f"{type(self).__name__}: expected make_task_parallel_env's keywords, got the batch's own {extra}"
+            )
         self.batch = BatchedTeamOptions(
             1, params, autoreset=False, seed_mode="exact", layers="both", render_mode=render_mode, **task_kwargs
         )

@@ -206,6 +206,15 @@ def test_bad_actions_are_refused_and_the_env_goes_on(actions, error):
     assert all(np.array_equal(a[0][k], b[0][k]) for k in a[0]) and a[1] == b[1]
 
 
+def test_the_batch_keywords_are_refused():
+    """The envs take the task's keywords (make_task_parallel_env's), not those of the batch beneath."""
+    for make in (TeamOptions, GymTeamOptions):
+        with pytest.raises(TypeError, match="expected make_task_parallel_env's keywords, got the batch's own"):
+            make(episode_steps=5)
+        with pytest.raises(TypeError, match="unexpected keyword"):
+            make(foo=1)
+
+
 def test_bad_gym_action_is_refused():
     env = gym.make(OPTIONS_ID)
     env.reset(seed=0)
