@@ -1,6 +1,9 @@
 """The option layer (coopfdi_env.task.options): API checkers, determinism, the policy/env equivalence,
 bad input, and what the options do."""
 
+import copy
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,11 +19,15 @@ from coopfdi_env.task.options import (
     OPTIONS,
     OPTIONS_ID,
     PROBE,
+    GymTeamOptions,
     OptionParams,
     OptionPolicy,
     TeamOptions,
     option_obs_layout,
 )
+
+from helpers.envs import identical as same
+from helpers.hand_options import HandOptions
 
 HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for the tests written with them
 
@@ -95,6 +102,86 @@ def test_a_policy_through_the_driver_is_the_option_env():
     assert via_policy == [r.as_dict() for r in env.records]
 
 
+@pytest.mark.parametrize("params,cycles", [(None, 300), (OptionParams(decision_steps=7), 95)])
+def test_the_option_layer_is_the_task_driven_by_hand(params, cycles):
+    """TeamOptions and TeamOptions-v1 equal the scalar task env driven by the option driver by hand
+    (tests.helpers.hand_options): observations, rewards, ends, nested infos, records and seeds, to
+    the bit, over two episodes of two seeds (reset(seed), then reset()), the last decision cut short
+    when the episode is not a whole number of decisions; after the end, step raises until reset."""
+    last_steps = cycles % (params or OptionParams()).decision_steps or (params or OptionParams()).decision_steps
+    rewarded = 0
+    for seed in (3, 4):
+        env, hand = TeamOptions(params, max_cycles=cycles), HandOptions(params, max_cycles=cycles)
+        gym_env = GymTeamOptions(params, max_cycles=cycles)
+        rng = np.random.default_rng(seed)
+        for episode in range(2):
+            s = seed if episode == 0 else None
+            a, b, g = env.reset(seed=s), hand.reset(seed=s), gym_env.reset(seed=s)
+            assert same(a, b) and env.episode_seed == hand.task.episode_seed
+            assert same(g[0], np.concatenate(list(b[0].values()))) and same(g[1], b[1])
+            while env.agents:
+                masks = env.action_masks()
+                choice = {ag: int(rng.choice(np.flatnonzero(masks[ag]))) for ag in env.agents}
+                a, b, g = env.step(choice), hand.step(choice), gym_env.step(np.array(list(choice.values())))
+                assert same(a, b)
+                assert same(g[0], np.concatenate(list(b[0].values()))) and g[1] == sum(b[1].values())
+                assert g[2:4] == (any(b[2].values()), any(b[3].values())) and same(g[4], b[4])
+                assert [r.as_dict() for r in env.records] == [r.as_dict() for r in hand.task.records]
+                rewarded += any(b[1].values())
+            assert b[3]["robot_0"] and b[4]["robot_0"]["options"]["steps"] == last_steps
+            with pytest.raises(ValueError, match="after the episode ended"):
+                env.step(choice)
+            with pytest.raises(ValueError, match="after the episode ended"):
+                gym_env.step(np.array(list(choice.values())))
+    assert rewarded > 10
+
+
+@pytest.mark.parametrize("copier", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))], ids=["deepcopy", "pickle"])
+def test_the_option_layer_copies_and_goes_on_exactly(copier):
+    """TeamOptions and TeamOptions-v1 pickle and deep-copy (the batch replays the episode since its
+    reset): copies made before the reset, mid-episode (after a frame was drawn) and after the end go
+    on as the original, to the bit, into a reset() without a seed; a batch that resets itself refuses."""
+    pytest.importorskip("pygame")
+    env = TeamOptions(max_cycles=60, render_mode="rgb_array")
+    before = copier(env)
+    faults = {"faults": [{"agent": "robot_2", "fault": "left_wheel_slip", "onset_s": 0.5}]}
+    assert same(env.reset(seed=2, options=faults), before.reset(seed=2, options=faults))
+    rng = np.random.default_rng(0)
+    choose = lambda: {a: int(rng.integers(len(OPTIONS))) for a in env.agents}  # noqa: E731
+    c = choose()
+    assert same(env.step(c), before.step(c))
+    env.render()
+    copies = [before, copier(env)]
+    while env.agents:
+        c = choose()
+        out = env.step(c)
+        assert all(same(out, other.step(c)) for other in copies)
+    assert all(other.render().tobytes() == env.render().tobytes() for other in copies)
+    copies.append(copier(env))
+    for e in (env, *copies):
+        with pytest.raises(ValueError, match="after the episode ended"):
+            e.step({a: 0 for a in e.possible_agents})
+    first = env.reset()
+    assert all(same(first, other.reset()) for other in copies) and first[1]["robot_0"]["task"]["episode_seed"] != 2
+    for k in range(4):
+        if k == 2:  # mid-episode of a drawn seed: the copy's replay draws it again
+            copies.append(copier(env))
+        c = choose()
+        out = env.step(c)
+        assert all(same(out, other.step(c)) and other.records == env.records for other in copies)
+
+    gym_env = GymTeamOptions(max_cycles=60)
+    gym_env.reset(seed=5)
+    gym_env.step(np.array([2, 5, 6]))
+    twin = copier(gym_env)
+    for a in ([1, 1, 1], [3, 4, 0], [6, 6, 2]):
+        assert same(gym_env.step(np.array(a)), twin.step(np.array(a)))
+    from coopfdi_env.task.batched import BatchedTeamOptions
+
+    with pytest.raises(TypeError, match="autoreset=False"):
+        copier(BatchedTeamOptions(1, max_cycles=30))
+
+
 @pytest.mark.parametrize(
     "actions,error",
     [
@@ -117,6 +204,15 @@ def test_bad_actions_are_refused_and_the_env_goes_on(actions, error):
         env.step(actions)
     a, b = env.step(good), ref.step(good)
     assert all(np.array_equal(a[0][k], b[0][k]) for k in a[0]) and a[1] == b[1]
+
+
+def test_the_batch_keywords_are_refused():
+    """The envs take the task's keywords (make_task_parallel_env's), not those of the batch beneath."""
+    for make in (TeamOptions, GymTeamOptions):
+        with pytest.raises(TypeError, match="expected make_task_parallel_env's keywords, got the batch's own"):
+            make(episode_steps=5)
+        with pytest.raises(TypeError, match="unexpected keyword"):
+            make(foo=1)
 
 
 def test_bad_gym_action_is_refused():
@@ -160,15 +256,15 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
     env.reset(seed=3, options={"faults": fault})
     driver, rights = env.driver, []
-    actions = driver.actions
+    rows = driver.action_rows
 
-    def recorded():  # the driver's commands, as the task env receives them
-        out = actions()
+    def recorded():  # the driver's commands, as the task env receives them (robot i in row i)
+        out = rows()
         if driver.readings.probabilities[0][3] > 0.99:
-            rights.append(float(out["robot_0"][0]))
+            rights.append(float(out[0][0]))
         return out
 
-    driver.actions = recorded
+    driver.action_rows = recorded
     while env.agents:
         env.step({"robot_0": MEET + 0, "robot_1": MEET + 1, "robot_2": 0})
     assert rights and all(r == 0.0 for r in rights)
