@@ -336,7 +336,7 @@ class OptionDriver:
             elif opt == PROBE:
                 if running or confirmed:
                     wheels = np.array([p.probe_speed, p.probe_speed])
-                elif self.alarmed(i):
+                elif self.alarmed(i) and self._clear_ahead(i, sonar):
                     probe = 1.0
                     wheels = np.array([p.probe_speed, p.probe_speed])
                 else:  # investigate: straight and hard, so that the alarm names the wheel
@@ -350,6 +350,14 @@ class OptionDriver:
         self.age += 1
         self._sent = np.array(out, dtype=np.float32)
         return self._sent.copy()
+
+    def _clear_ahead(self, i: int, sonar: float) -> bool:
+        """Robot i may start a probe: layer 1 leads with a stuck wheel, or its sonar reads at least
+        ``clear_m / 2``, or is not trusted. A robot pressed against a pillar reads like a slip; the
+        probe, which drives ahead with a wheel reversed, would then confirm it, so ``probe`` backs off
+        first (as ``excite``). A stuck wheel is probed where it is (both stuck: it cannot back off)."""
+        p = self._probabilities[i]
+        return p[1] + p[2] < 0.5 or sonar >= self.p.clear_m / 2 or not self.motion.sonar_ok(i)
 
     def _excite(self, i: int, sonar: float) -> np.ndarray:
         """Robot i's wheels in ``excite``: both at ``excite_speed``, ahead or back. It starts back

@@ -13,7 +13,7 @@ name: :class:`~coopfdi_env.task.readings.TeamReadings`):
 | ``explore`` | wander: ahead, away from what the sonar sees (``coopfdi_env.control.WanderPolicy``) |
 | ``excite`` | both wheels at ``excite_speed`` straight ahead (back from a sonar reading under ``clear_m``, each direction kept at least ``excite_hold_steps``: :meth:`OptionDriver._excite`): layer 1 sees a slip or a stuck wheel only in what the wheels should have done and did not |
 | ``rock`` | rock in place, back and ahead (``HuddlePolicy.rock``): excites the wheels without leaving a partner |
-| ``probe`` | investigate, then probe: with no probe running or confirmed, drive as ``excite`` until layer 1 has alarmed for ``alarm_steps`` on a clear leader among H1..H5 (:meth:`OptionDriver.alarmed`), then ask for the wheel-reversal probe; drive ahead at ``probe_speed`` while it runs |
+| ``probe`` | investigate, then probe: with no probe running or confirmed, drive as ``excite`` until layer 1 has alarmed for ``alarm_steps`` on a clear leader among H1..H5 (:meth:`OptionDriver.alarmed`) and, for a slip, the sonar reads no obstacle within ``clear_m / 2`` (a robot pressed against a pillar reads like a slip), then ask for the wheel-reversal probe; drive ahead at ``probe_speed`` while it runs |
 | ``meet_1``, ``meet_2`` | meet peer k (cyclic order: robot (i + k) mod n): look for it, approach it by the camera's range, face it, hold still until layer 2's check completes (``HuddlePolicy.toward``, with the huddle's defaults: scripted-huddle's meeting) |
 
 In every option but ``probe`` (and while no probe runs) a robot whose layer 1 gives one stuck
@@ -54,7 +54,7 @@ team's messages).
 Action masks (:meth:`OptionDriver.action_masks`, ``(n, n_options)`` int8, 1: may be chosen, the
 dtype of Gymnasium's ``sample(mask=...)`` and PettingZoo's ``action_mask``),
 for ``MaskablePPO`` (sb3-contrib) and any masked policy: while a probe runs, ``probe`` alone (it
-drives straight ahead through the reversal test); otherwise ``probe`` only with none confirmed and once it would ask for the probe at once
+drives straight ahead through the reversal test); otherwise ``probe`` only with none confirmed and once layer 1 has alarmed (:meth:`OptionDriver.alarmed`; it may back off an obstacle before it asks)
 (:meth:`OptionDriver.alarmed`), and every other option. The envs give the masks as
 ``action_masks()`` and in each robot's info (``"action_mask"``).
 

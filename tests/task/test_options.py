@@ -412,3 +412,34 @@ def test_excite_keeps_its_direction(seed):
             assert end - start >= p.excite_hold_steps or sonars[k] < p.clear_m / 2
         else:  # back -> ahead
             assert sonars[k] >= p.clear_m + p.clear_margin_m and end - start >= p.excite_hold_steps
+
+
+@pytest.mark.parametrize(
+    ("leader", "sonar_m", "asks"),
+    [(1, 0.1, False), (1, 1.5, True), (2, 0.2, False), (5, 0.1, True), (3, 0.1, True)],
+)
+def test_probe_backs_off_an_obstacle_before_it_probes_a_slip(leader, sonar_m, asks):
+    """Layer 1 alarmed on H``leader`` for 3 steps, the sonar reading ``sonar_m``: ``probe`` asks
+    for the probe at once, unless the leader is a slip and the sonar reads an obstacle within
+    ``clear_m / 2`` (0.3 m): then it backs off as ``excite`` does, and asks nothing."""
+    from coopfdi_env.task.env import obs_layout
+    from coopfdi_env.task.options import OptionDriver
+    from coopfdi_env.task.readings import TeamReadings
+
+    env = make_task_parallel_env()
+    obs, _ = env.reset(seed=2, options={"faults": []})
+    lay = obs_layout(3)
+    rows = {a: o.copy() for a, o in obs.items()}
+    p = np.full(8, 1e-4)
+    p[leader] = 1.0 - 7e-4
+    rows["robot_0"][lay["probabilities"]] = p
+    rows["robot_0"][lay["core"].start + 4] = sonar_m
+    driver = OptionDriver(3)
+    driver.choose([PROBE, 0, 0])
+    for _ in range(3):  # the alarm must last alarm_steps control steps
+        driver.observe(TeamReadings.from_task_obs(rows))
+        right, left, request = driver.action_rows()[0]
+    assert driver.alarmed(0)
+    assert (request > 0) == asks
+    if not asks:
+        assert right == left == -driver.p.excite_speed  # backing off
