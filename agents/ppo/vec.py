@@ -109,7 +109,7 @@ class ParallelVecEnv(RobotVecEnv):
     ``stable_baselines3.common.env_util.is_wrapped``, which walks the ``gymnasium.Wrapper`` chain
     by ``.env``): for each sub-env, whether some wrapper around its parallel env is an instance of
     ``wrapper_class``. The chain is PettingZoo's: ``BaseParallelWrapper.env`` (the coopfdi
-    wrappers, ``TaskReward``, SuperSuit's parallel wrappers), the AEC ``BaseWrapper.env``, and the
+    wrappers, ``FlatInfo``, SuperSuit's parallel wrappers), the AEC ``BaseWrapper.env``, and the
     conversions ``aec_to_parallel_wrapper.aec_env`` / ``parallel_to_aec_wrapper.env``; the base env
     itself is not a wrapper. The robots of one parallel env share its answer. ``wrapper_class``
     must be a class: ``ContinuousFDI`` and ``CooperativeFDI`` are factories, the classes they build

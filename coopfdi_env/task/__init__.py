@@ -2,8 +2,9 @@
 
 The manual (spaces, rewards, starting state, info) is the docstring of :mod:`coopfdi_env.task.env`.
 
-* :mod:`~coopfdi_env.task.env`: the wrappers ``TaskReward`` / ``GymTaskReward``, the factories
-  ``make_task_parallel_env`` / ``make_task_gym_env`` and the gym ids;
+* :mod:`~coopfdi_env.task.env`: the manual, the observation layout and the per-team episode bookkeeping;
+* :mod:`~coopfdi_env.task.scalar`: the envs ``TaskEnv`` / ``GymTaskEnv`` (views of the batch of one,
+  ``BatchedTaskEnv(1)``), the factories ``make_task_parallel_env`` / ``make_task_gym_env`` and the gym ids;
 * :mod:`~coopfdi_env.task.faults`: how an episode's faults are drawn (``TaskFaults``);
 * :mod:`~coopfdi_env.task.reward`: the reward terms and the per-episode ledger (``RewardParams``, ``TaskScorer``);
 * :mod:`~coopfdi_env.task.records`: the evaluation records and ``summarise``;
@@ -20,30 +21,19 @@ Nothing here needs stable-baselines3: its ``VecEnv`` adapters (one sub-env per r
 :mod:`agents.ppo.vec`.
 """
 
-from .env import (
-    DRAWN_SEED_LOW,
-    MAX_CYCLES,
-    SINGLE_ID,
-    TEAM_ID,
-    GymTaskReward,
-    TaskReward,
-    capability,
-    make_task_gym_env,
-    make_task_parallel_env,
-    obs_layout,
-    register_task_envs,
-)
+from .env import DRAWN_SEED_LOW, MAX_CYCLES, SINGLE_ID, TEAM_ID, capability, obs_layout
 from .faults import TaskFaults
 from .records import FAULT_CLASSES, LAYER1_CLASSES, RobotRecord, fault_class, run_episode, summarise
 from .reward import RewardParams, TaskScorer
+from .scalar import GymTaskEnv, TaskEnv, make_task_gym_env, make_task_parallel_env, register_task_envs
 
 __all__ = [
     "RewardParams",
     "TaskFaults",
     "RobotRecord",
     "TaskScorer",
-    "TaskReward",
-    "GymTaskReward",
+    "TaskEnv",
+    "GymTaskEnv",
     "make_task_parallel_env",
     "make_task_gym_env",
     "register_task_envs",

@@ -87,7 +87,12 @@ def per_team(seed, options, num_envs: int) -> tuple[list, list]:
 
 
 class BatchedTaskEnv:
-    """E teams of the active-diagnosis task; see the module docstring."""
+    """E teams of the active-diagnosis task; see the module docstring.
+
+    With ``autoreset=False`` it pickles and deep-copies, and the copy goes on exactly: it replays the
+    episode since the last ``reset`` (the seeds' generators, the reset's arguments, the actions and
+    teleports), as ``TeamSim`` replays its own; before any reset, the copy keeps the seeds'
+    generators. With ``autoreset=True`` (no such record kept) pickling raises ``TypeError``."""
 
     def __init__(
         self,
@@ -108,6 +113,12 @@ class BatchedTaskEnv:
         if not isinstance(autoreset, bool):
             raise TypeError(f"autoreset: expected a bool, got {autoreset!r}")
         self.autoreset = autoreset
+        self._args = (num_envs, copy.deepcopy(dict(
+            max_cycles=max_cycles, rewards=rewards, faults=faults, memory_steps=memory_steps,
+            sample_count=sample_count, seed_mode=seed_mode, layers=layers, autoreset=autoreset, **env_config,
+        )))  # fmt: skip
+        self._episode: tuple | None = None  # autoreset=False: (seed states, seed, options) of the last reset
+        self._events: list = []  # ... and the actions and teleports since
         env_config.setdefault("plant", "pymunk")  # the task's default plant
         coop = dataclasses.replace(CoopParams(), sample_count=sample_count)
         self.env = env = BatchedTeamEnv(
@@ -131,7 +142,6 @@ class BatchedTaskEnv:
                 rewards,
                 faults,
                 memory_steps,
-                scorer=False,
             )
             for k in range(self.num_envs)
         ]
@@ -180,11 +190,50 @@ class BatchedTaskEnv:
         """Start every team: team k as the scalar task reset with ``seed + k`` (or ``seed[k]``; None:
         drawn) and ``options`` (one dict for all teams or one per team). Returns ``(obs, infos)``."""
         E = self.num_envs
-        seeds, options = per_team(seed, options, E)
-        args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, options)]
+        seeds, per = per_team(seed, options, E)
+        states = None if self.autoreset else self.seed_states()
+        args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, per)]
         obs, infos = self.env.reset(seed=[a[0] for a in args], options=[a[1] for a in args])
+        if not self.autoreset:
+            self._episode, self._events = (states, copy.deepcopy(seed), copy.deepcopy(options)), []
         self._start(range(E), [a[0] for a in args], infos)
         return self._obs(obs), infos
+
+    def teleport(self, k: int, poses: Mapping) -> None:
+        """Move team k's robots to ``poses`` in the running episode (``BatchSim.teleport``; replayed
+        by a copy, with ``autoreset=False``)."""
+        self.env.sim.teleport(k, poses)
+        if not self.autoreset:
+            self._events.append(("teleport", k, copy.deepcopy(dict(poses))))
+
+    def __getstate__(self):
+        if self.autoreset:
+            raise TypeError(
+                "BatchedTaskEnv: expected autoreset=False to pickle or copy (the episode since reset() is "
+                "replayed), got autoreset=True"
+            )
+        states = self.seed_states() if self._episode is None else None
+        return {"args": self._args, "episode": self._episode, "events": self._events, "seed_states": states}
+
+    def __setstate__(self, state):
+        num_envs, kwargs = state["args"]
+        self.__init__(num_envs, **copy.deepcopy(kwargs))
+        if state["episode"] is None:
+            self.set_seed_states(state["seed_states"])
+            return
+        layers, mode = self.env, self.env.render_mode
+        layers.render_mode = None  # the replay draws no "human" frames
+        try:
+            states, seed, options = state["episode"]
+            self.set_seed_states(states)
+            self.reset(seed, options)
+            for event in state["events"]:
+                if isinstance(event, tuple):  # ("teleport", k, poses)
+                    self.teleport(*event[1:])
+                else:
+                    self.step(event)
+        finally:
+            layers.render_mode = mode
 
     def check_running(self) -> None:
         """A ``ValueError`` if some team's episode has ended and waits for ``reset()`` (``autoreset=False``)."""
@@ -220,6 +269,8 @@ class BatchedTaskEnv:
         """One control step of every team; see the module docstring for shapes and the reset of ended teams."""
         self.check_running()
         obs, _, terms, truncs, infos = self.env.step(actions)
+        if not self.autoreset:
+            self._events.append(np.array(actions, dtype=np.float64))  # validated by the step
         for k, i, j in self.env.last_meetings:
             self.cores[k].note_meeting(i, j)
         after = self.env.sim.time_s

@@ -16,9 +16,14 @@ The FDI layers never see ground truth. This wrapper, the outermost, reads ``info
 and the layers' reports (``info[agent]["fdi"]``) and turns them into rewards; it also keeps the
 per-episode ledger that ``coopfdi evaluate`` scores (:class:`RobotRecord`).
 
-Wrapper stack (PettingZoo): ``TaskReward(ContinuousFDI(CooperativeFDI(parallel_env(max_cycles=300),
-observe=True), probe="policy", observe=True))``; the gym ids stack the same layers on
-``CoopRobots-v0`` (centralised) or, without layer 2, on ``SingleRobot-v0``.
+The envs (:mod:`coopfdi_env.task.scalar`: ``make_task_parallel_env``, PettingZoo parallel, and the
+gym ids, one centralised controller) are views of team 0 of the batch of one,
+``BatchedTaskEnv(1, autoreset=False)`` (:mod:`coopfdi_env.task.batched`): the batch's sim and FDI
+layers (layer 1 as ``ContinuousFDI(probe="policy", observe=True)``, layer 2 as
+``CooperativeFDI(observe=True)`` over ``parallel_env(max_cycles=300)``, the same numbers) and the
+task's orchestration, which runs once, in the batch. ``SingleDiagnosis-v0`` is layer 1 alone
+(``layers="continuous"``). This module holds what the batch and the envs share: the observation
+layout, the per-team episode bookkeeping and the task's observation entries.
 
 Action space
 ============
@@ -130,30 +135,16 @@ from __future__ import annotations
 import numbers
 from collections.abc import Mapping
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
-from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from coopfdi_env.control.team import CAPABLE, Capability
 from coopfdi_env.fdi.cooperative import CooperativeDiagnoser
 from coopfdi_env.fdi.models import BankParams
-from coopfdi_env.sim.core import TeamSim
-from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv, draws_human_frame, human_core, parallel_env
-from coopfdi_env.wrappers.base import find_layer
-from coopfdi_env.wrappers.continuous import ContinuousFDI, ContinuousLayer
-from coopfdi_env.wrappers.cooperative import CooperativeFDI, CooperativeLayer
 
 from .faults import FAULT_SEED_KEY, TaskFaults
-from .records import RobotRecord
-from .reward import TERMS, RewardParams, TaskScorer
+from .reward import RewardParams
 
 __all__ = [
-    "TaskReward",
-    "GymTaskReward",
-    "make_task_parallel_env",
-    "make_task_gym_env",
-    "register_task_envs",
     "obs_layout",
     "capability",
     "capability_of",
@@ -232,15 +223,10 @@ def slices_of(sizes: list[tuple[str, int]]) -> dict[str, slice]:
 # --------------------------------------------------------------------------------------------
 
 
-def _sim_of(env) -> TeamSim:
-    sim = getattr(env.unwrapped, "sim", None)
-    if not isinstance(sim, TeamSim):
-        raise TypeError(f"expected a coopfdi env wrapped in the FDI layers, got {env!r}")
-    return sim
-
-
 class _TaskCore:
-    """What both adapters share: the scorer, fault sampling, seeds, the extra observation entries."""
+    """One team's episode bookkeeping in a :class:`~coopfdi_env.task.batched.BatchedTaskEnv`: fault
+    sampling, episode seeds and the meeting memory of the task's observation entries (the batch
+    scores its teams at once)."""
 
     def __init__(
         self,
@@ -249,11 +235,8 @@ class _TaskCore:
         rewards: RewardParams | None,
         faults: TaskFaults | None,
         memory_steps: int,
-        scorer: bool = True,
     ):
-        """``sim``: the team's ``TeamSim`` (or a view with its attributes: one team of a batch);
-        ``diagnoser``: its layer-2 diagnoser, None without layer 2; ``scorer=False``: no scorer of
-        its own (a batch scores all its teams at once)."""
+        """``sim``: the team's ``TeamView``; ``diagnoser``: its layer-2 diagnoser, None without layer 2."""
         rewards = RewardParams() if rewards is None else rewards
         faults = TaskFaults() if faults is None else faults
         if not isinstance(faults, TaskFaults):
@@ -264,7 +247,6 @@ class _TaskCore:
         self.faults, self.memory_steps = faults, int(memory_steps)
         self.n = self.sim.n
         self.rewards = rewards
-        self.scorer = TaskScorer(self.sim.agents, rewards, cooperative=diagnoser is not None) if scorer else None
         self.seed_rng = np.random.default_rng()
         self.episode_seed: int | None = None
         self.last_met = np.full((self.n, self.n), -(10**9), dtype=np.int64)  # filled in place (a batch's views)
@@ -273,16 +255,6 @@ class _TaskCore:
         k = 1 + (1 + 2 * (self.n - 1) if self.diagnoser is not None else 0)
         self.feat_low = np.zeros(k, np.float32)
         self.feat_high = np.ones(k, np.float32)
-
-    @classmethod
-    def of_env(cls, env, rewards: RewardParams | None, faults: TaskFaults | None, memory_steps: int) -> _TaskCore:
-        """The core of a scalar stack: its sim and layer-2 diagnoser, found through the wrappers."""
-        sim = _sim_of(env)
-        cont = find_layer(env, ContinuousLayer)
-        if cont is None or cont.probe != "policy":
-            raise TypeError("expected an env wrapped in ContinuousFDI(probe='policy'); see make_task_parallel_env")
-        coop = find_layer(env, CooperativeLayer)
-        return cls(sim, None if coop is None else coop.diagnoser, rewards, faults, memory_steps)
 
     def reset_args(self, seed: int | None, options: Mapping | None) -> tuple[int, dict]:
         if seed is not None:
@@ -303,14 +275,8 @@ class _TaskCore:
             )
         return episode_seed, options
 
-    def start(self, episode_seed: int, infos: list[dict]) -> None:
-        self.begin(episode_seed)
-        self.scorer.reset(infos)
-        for info in infos:
-            info["task"] = {"terms": dict.fromkeys(TERMS, 0.0), "episode_seed": episode_seed}
-
     def begin(self, episode_seed: int) -> None:
-        """A new episode's seed and meeting memory (``start`` without the scorer: a batch scores its teams at once)."""
+        """A new episode's seed and meeting memory."""
         self.episode_seed = episode_seed
         self.last_met[...] = -(10**9)
         self.last_partner[...] = 0.0
@@ -322,33 +288,12 @@ class _TaskCore:
         self.last_partner[j] = 0.0
         self.last_partner[i, j] = self.last_partner[j, i] = 1.0
 
-    def score(self, infos: list[dict]) -> np.ndarray:
-        sim = self.sim
-        meetings = []
-        if self.diagnoser is not None:
-            for m in self.diagnoser.last_meetings:
-                meetings.append(m.robots)
-                self.note_meeting(*m.robots)
-        rewards = self.scorer.step(infos, sim.time_s - sim.dt_s, sim.time_s, meetings)
-        for info in infos:
-            info["task"]["episode_seed"] = self.episode_seed
-        return rewards
-
     def busy(self) -> np.ndarray:
         """(n,) bool: the robots in a layer-2 meeting now."""
         busy = np.zeros(self.n, dtype=bool)
         for i, j, _ in self.diagnoser.active_meetings:
             busy[i] = busy[j] = True
         return busy
-
-    def features(self) -> np.ndarray:
-        sim = self.sim
-        if self.diagnoser is None:
-            return np.full((self.n, 1), min(1.0, sim.step_count / sim.max_steps), np.float32)
-        return task_features(
-            np.asarray(sim.step_count), self.last_met, self.last_partner, self.busy(), sim.peer_order,
-            self.memory_steps, sim.max_steps,
-        )  # fmt: skip
 
 
 def task_features(step_count, last_met, last_partner, busy, peer_order, memory_steps: int, max_steps: int):
@@ -364,175 +309,3 @@ def task_features(step_count, last_met, last_partner, busy, peer_order, memory_s
     since = np.clip(since[..., rows, peer_order], 0.0, 1.0).astype(np.float32)
     partner = last_partner[..., rows, peer_order]
     return np.concatenate([progress, busy[..., None].astype(np.float32), since, partner], axis=-1)
-
-
-class TaskReward(BaseParallelWrapper):
-    """The task's reward on the PettingZoo stack (see the module docstring for the manual)."""
-
-    def __init__(
-        self, env, rewards: RewardParams | None = None, faults: TaskFaults | None = None, memory_steps: int = 300
-    ):
-        super().__init__(env)
-        self._core = core = _TaskCore.of_env(env, rewards, faults, memory_steps)
-        self._human_core = human_core(env)
-        self.metadata = env.metadata
-        inner = env.observation_space(env.possible_agents[0])
-        box = spaces.Box(
-            np.concatenate([inner.low, core.feat_low]).astype(np.float32),
-            np.concatenate([inner.high, core.feat_high]).astype(np.float32),
-            dtype=np.float32,
-        )
-        self._obs_spaces = {a: box for a in env.possible_agents}
-
-    def observation_space(self, agent):
-        return self._obs_spaces[agent]
-
-    def action_space(self, agent):
-        return self.env.action_space(agent)
-
-    @property
-    def records(self) -> list[RobotRecord]:
-        """The current episode's ledger, one :class:`RobotRecord` per robot."""
-        return self._core.scorer.records
-
-    @property
-    def episode_seed(self) -> int | None:
-        return self._core.episode_seed
-
-    @property
-    def memory_steps(self) -> int:
-        """The scale of the "steps since the last meeting" entries (``memory_steps`` of the factory)."""
-        return self._core.memory_steps
-
-    def _augment(self, obs: dict) -> dict:
-        if not obs:
-            return obs
-        rows = np.concatenate([np.stack(list(obs.values())), self._core.features()], axis=1).astype(np.float32)
-        return dict(zip(obs, rows))
-
-    @draws_human_frame
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        episode_seed, options = self._core.reset_args(seed, options)
-        obs, infos = self.env.reset(seed=episode_seed, options=options)
-        self._core.start(episode_seed, [infos[a] for a in self.env.possible_agents])
-        return self._augment(obs), infos
-
-    @draws_human_frame
-    def step(self, actions: dict):
-        obs, _, terms, truncs, infos = self.env.step(actions)
-        agents = list(infos)
-        r = self._core.score([infos[a] for a in agents])
-        rewards = {a: float(r[k]) for k, a in enumerate(agents)}
-        return self._augment(obs), rewards, terms, truncs, infos
-
-
-class GymTaskReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
-    """The task's reward on a coopfdi gym stack; the reward is the sum over the robots."""
-
-    def __init__(
-        self,
-        env: gymnasium.Env,
-        rewards: RewardParams | None = None,
-        faults: TaskFaults | None = None,
-        memory_steps: int = 300,
-    ):
-        gymnasium.utils.RecordConstructorArgs.__init__(self, rewards=rewards, faults=faults, memory_steps=memory_steps)
-        gymnasium.Wrapper.__init__(self, env)
-        self._core = core = _TaskCore.of_env(env, rewards, faults, memory_steps)
-        self._human_core = human_core(env)
-        n = core.n
-        low = np.concatenate([env.observation_space.low.reshape(n, -1), np.tile(core.feat_low, (n, 1))], axis=1)
-        high = np.concatenate([env.observation_space.high.reshape(n, -1), np.tile(core.feat_high, (n, 1))], axis=1)
-        self.observation_space = spaces.Box(
-            low.reshape(-1).astype(np.float32), high.reshape(-1).astype(np.float32), dtype=np.float32
-        )
-
-    @property
-    def records(self) -> list[RobotRecord]:
-        return self._core.scorer.records
-
-    def _augment(self, obs: np.ndarray) -> np.ndarray:
-        n = self._core.n
-        return np.concatenate([obs.reshape(n, -1), self._core.features()], axis=1).reshape(-1).astype(np.float32)
-
-    @draws_human_frame
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        episode_seed, options = self._core.reset_args(seed, options)
-        obs, info = self.env.reset(seed=episode_seed, options=options)
-        self._core.start(episode_seed, [info[a] for a in self._core.sim.agents])
-        return self._augment(obs), info
-
-    @draws_human_frame
-    def step(self, action):
-        obs, _, terminated, truncated, info = self.env.step(action)
-        r = self._core.score([info[a] for a in self._core.sim.agents])
-        return self._augment(obs), float(r.sum()), terminated, truncated, info
-
-
-# --------------------------------------------------------------------------------------------
-# Factories and gym ids
-# --------------------------------------------------------------------------------------------
-
-
-def make_task_parallel_env(
-    *,
-    max_cycles: int = MAX_CYCLES,
-    rewards: RewardParams | None = None,
-    faults: TaskFaults | None = None,
-    memory_steps: int = 300,
-    sample_count: str | int = "eq14",
-    render_mode: str | None = None,
-    **env_config,
-) -> TaskReward:
-    """The task as a PettingZoo parallel env (see the module docstring for the manual).
-
-    ``env_config``: the core env's keywords (``plant``, ``noise``, ``robot``, ``arena``,
-    ``dt_s``, ``physics_substeps``); the core env rejects any other. Its ``faults`` keyword is
-    replaced by the task's own (:class:`TaskFaults`).
-    """
-    core = parallel_env(max_cycles=max_cycles, render_mode=render_mode, **env_config)
-    env = ContinuousFDI(CooperativeFDI(core, sample_count=sample_count, observe=True), probe="policy", observe=True)
-    return TaskReward(env, rewards=rewards, faults=faults, memory_steps=memory_steps)
-
-
-def make_task_gym_env(
-    *,
-    n_robots: int = 3,
-    max_cycles: int = MAX_CYCLES,
-    rewards: RewardParams | None = None,
-    faults: TaskFaults | None = None,
-    memory_steps: int = 300,
-    sample_count: str | int = "eq14",
-    render_mode: str | None = None,
-    **env_config,
-) -> GymTaskReward:
-    """The task as a gym env: the centralised team (``n_robots=3``) or one robot alone (1, layer 1 only).
-
-    ``max_cycles`` sets the progress entry's scale and the longest valid onset; the episode ends
-    at the TimeLimit of the gym id (300 steps). Build through
-    ``gymnasium.make(TEAM_ID)`` or ``gymnasium.make(SINGLE_ID)``.
-    """
-    if n_robots == 3:
-        env = CoopRobotsEnv(render_mode=render_mode, max_steps=max_cycles, **env_config)
-        env = CooperativeFDI(env, sample_count=sample_count, observe=True)
-    elif n_robots == 1:
-        env = SingleRobotEnv(render_mode=render_mode, max_steps=max_cycles, **env_config)
-    else:
-        raise ValueError(f"n_robots: expected 3 (the team, centralised) or 1 (a robot alone), got {n_robots!r}")
-    env = ContinuousFDI(env, probe="policy", observe=True)
-    return GymTaskReward(env, rewards=rewards, faults=faults, memory_steps=memory_steps)
-
-
-def register_task_envs() -> None:
-    """Register ``coopfdi_env/TeamDiagnosis-v0`` and ``coopfdi_env/SingleDiagnosis-v0`` (idempotent)."""
-    from gymnasium.envs.registration import register, registry
-
-    for env_id, n in ((TEAM_ID, 3), (SINGLE_ID, 1)):
-        if env_id not in registry:
-            register(
-                id=env_id,
-                entry_point="coopfdi_env.task:make_task_gym_env",
-                vector_entry_point="coopfdi_env.task.vector:vector_task",
-                max_episode_steps=MAX_CYCLES,
-                kwargs={"n_robots": n},
-            )

@@ -104,9 +104,13 @@ def find_layer(env, cls: type) -> Layer | None:
 
 
 def _layers_in(env) -> list[Layer]:
-    """The FDI layers of ``env``'s wrapper stack, outermost first."""
+    """The FDI layers of ``env``'s wrapper stack, outermost first. An env that runs its layers itself
+    (a view of a batch of one, ``coopfdi_env.task.scalar``) names them as ``fdi_layers``, outermost
+    first; the walk stops there."""
     out, e = [], env
     while e is not None:
+        if getattr(type(e), "fdi_layers", None) is not None:
+            return out + [layer for layer in e.fdi_layers if isinstance(layer, Layer)]
         layer = e.__dict__.get("layer") if hasattr(e, "__dict__") else None
         if isinstance(layer, Layer):
             out.append(layer)

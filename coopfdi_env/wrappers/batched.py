@@ -303,6 +303,14 @@ class BatchedTeamEnv:
         self._human_frame()
         return obs, infos
 
+    def idle_layer2(self, k: int) -> None:
+        """Give team k's layer-2 diagnoser the idle steps counted for it since it last worked (the batch
+        gives them when it next works, :meth:`step`), so that it reads as the scalar ``CooperativeFDI``'s
+        after every step (``last_meetings`` empty after an idle step). Changes no output."""
+        if self.cooperative and self._l2_idle[k]:
+            self.cooperative[k].diagnoser.idle(int(self._l2_idle[k]))
+            self._l2_idle[k] = 0
+
     # ------------------------------------------------------------------ frames
     def team_frames(self, k: int, render_mode: str | None = "rgb_array") -> TeamFrames:
         """Team k's frames (``TeamFrames``: ``render()``, ``close()``), as the scalar env of the team

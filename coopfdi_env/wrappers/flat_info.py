@@ -352,10 +352,10 @@ def _chain(env):
 
 
 def _option_layer_of(env):
-    """The option layer (``TeamOptions``, ``GymTeamOptions``) in ``env``'s stack, or None.
+    """The view of a batch of one in ``env``'s stack (the task's ``TaskEnv``, ``GymTaskEnv``, the option
+    layer's ``TeamOptions``, ``GymTeamOptions``), or None.
 
-    The option layer is not a wrapper (it runs a batch of one team of the task, with other actions
-    and observations), so the stack walk stops at it. It names the FDI layers that run as
+    Such a view is not a wrapper (it runs a batch of one team), so the stack walk stops at it. It names the FDI layers that run as
     ``flat_layers`` (layer 1, layer 2: bools) and gives the batch's array infos of its last reset or
     step as ``batch_infos``, which ``InfoFlattener.arrays`` encodes (duck-typed: the wrappers cannot
     import the task package).
@@ -363,11 +363,16 @@ def _option_layer_of(env):
     return next((e for e in _chain(env) if getattr(type(e), "flat_layers", None) is not None), None)
 
 
-def _n_options(options) -> int:
+def _n_options(options) -> int | None:
+    """The option layer's number of options; None for a view whose actions are not options (the task's)."""
     space = options.action_space(options.possible_agents[0]) if hasattr(options, "possible_agents") else None
     if space is None:
         space = options.action_space
-    return int(space.n) if isinstance(space, gymnasium.spaces.Discrete) else int(space.nvec.reshape(-1)[0])
+    if isinstance(space, gymnasium.spaces.Discrete):
+        return int(space.n)
+    if isinstance(space, gymnasium.spaces.MultiDiscrete):
+        return int(space.nvec.reshape(-1)[0])
+    return None
 
 
 def _flattener_for(env, truth: bool) -> InfoFlattener:

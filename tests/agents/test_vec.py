@@ -129,14 +129,16 @@ def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
 
     import coopfdi_env
     from coopfdi_env.sim.envs import CoopFDIParallelEnv
-    from coopfdi_env.task import TaskReward
-    from coopfdi_env.wrappers import ParallelContinuousFDI, ParallelCooperativeFDI
+    from coopfdi_env.task import TaskEnv
+    from coopfdi_env.wrappers import FlatInfo, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFlatInfo
     from coopfdi_env.wrappers.base import ParallelFDIWrapper
 
-    task = ParallelVecEnv([make_task_parallel_env, make_task_parallel_env])  # TaskReward(Continuous(Cooperative(core)))
-    for cls in (TaskReward, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
-        assert task.env_is_wrapped(cls) == [True] * 6, cls
-    for cls in (Monitor, aec_to_parallel_wrapper, CoopFDIParallelEnv):  # the base env is not a wrapper
+    # the task env is a base env (a view of its batch of one, no wrapper inside); FlatInfo wraps it
+    task = ParallelVecEnv([lambda: FlatInfo(make_task_parallel_env()), make_task_parallel_env])
+    assert task.env_is_wrapped(ParallelFlatInfo) == [True] * 3 + [False] * 3
+    for cls in (TaskEnv, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
+        assert task.env_is_wrapped(cls) == [False] * 6, cls
+    for cls in (Monitor, aec_to_parallel_wrapper, CoopFDIParallelEnv):
         assert task.env_is_wrapped(cls) == [False] * 6, cls
     # one layer only, the other absent; the robots of an env share its answer; indices as SB3's
     mixed = ParallelVecEnv(
@@ -148,7 +150,7 @@ def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
     )
     assert mixed.env_is_wrapped(ParallelContinuousFDI) == [True] * 3 + [False] * 6
     assert mixed.env_is_wrapped(ParallelCooperativeFDI) == [False] * 3 + [True] * 3 + [False] * 3
-    assert mixed.env_is_wrapped(TaskReward) == [False] * 9
+    assert mixed.env_is_wrapped(ParallelFlatInfo) == [False] * 9
     assert mixed.env_is_wrapped(ParallelCooperativeFDI, indices=4) == [True]
     assert mixed.env_is_wrapped(ParallelCooperativeFDI, indices=[8, 3, 0]) == [False, True, False]
     assert mixed.env_is_wrapped(ParallelContinuousFDI, indices=range(1, 4)) == [True, True, False]

@@ -6,7 +6,6 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
-import coopfdi_env
 from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.task import (
     DRAWN_SEED_LOW,
@@ -15,7 +14,6 @@ from coopfdi_env.task import (
     RewardParams,
     RobotRecord,
     TaskFaults,
-    TaskReward,
     TaskScorer,
     make_task_gym_env,
     make_task_parallel_env,
@@ -23,7 +21,6 @@ from coopfdi_env.task import (
     register_task_envs,
     summarise,
 )
-from coopfdi_env.wrappers import ContinuousFDI
 
 from helpers.stats import Count, binomial, convolve
 
@@ -390,8 +387,10 @@ def test_bad_arguments():
         TaskFaults(p_healthy=-0.1)
     with pytest.raises(ValueError, match="n_robots: expected 3"):
         make_task_gym_env(n_robots=2)
-    with pytest.raises(TypeError, match="probe='policy'"):
-        TaskReward(ContinuousFDI(coopfdi_env.parallel_env(), probe="auto"))
+    with pytest.raises(TypeError, match="the batch's own"):
+        make_task_parallel_env(episode_steps=10)  # the gym ids' TimeLimit is not the parallel env's
+    with pytest.raises(TypeError, match="options: expected a dict or None, got int"):
+        make_task_parallel_env().reset(seed=0, options=3)
     with pytest.raises(ValueError, match="memory_steps"):
         make_task_parallel_env(memory_steps=0)
     with pytest.raises(TypeError):

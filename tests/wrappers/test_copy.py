@@ -31,7 +31,7 @@ import coopfdi_env
 from coopfdi_env.fdi.bank import KalmanBank
 from coopfdi_env.fdi.models import BankParams, build_models
 from coopfdi_env.sim.config import RobotParams, noise_preset
-from coopfdi_env.sim.core import TeamSim
+from coopfdi_env.sim.core import TeamSim, TeamView
 from coopfdi_env.sim.envs import CoopRobotsEnv, SingleRobotEnv
 from coopfdi_env.sim.world import meeting_poses
 from coopfdi_env.task import SINGLE_ID, TEAM_ID
@@ -125,12 +125,17 @@ def _check_independent(original, duplicate) -> None:
     a, b = _reachable(original), _reachable(duplicate)
     shared = [type(b[i]).__name__ for i in set(a) & set(b)]
     assert not shared, f"the copy shares mutable objects with the original: {shared}"
-    sims = [obj for obj in b.values() if isinstance(obj, TeamSim)]
-    assert sims == [duplicate.unwrapped.sim]  # every layer refers to the copy's own sim
+    sim = duplicate.unwrapped.sim
+    if isinstance(sim, TeamSim):
+        sims = [obj for obj in b.values() if isinstance(obj, TeamSim)]
+        assert sims == [sim]  # every layer refers to the copy's own sim
+    else:  # a view of a batch of one (the task envs): every view of a team is one of the copy's own batch
+        views = [obj for obj in b.values() if isinstance(obj, TeamView)]
+        assert views and all(v.batch is sim.batch for v in views)
     for cls in (ContinuousLayer, CooperativeLayer):
         layer = find_layer(duplicate, cls)
-        if layer is not None and hasattr(layer, "sim"):
-            assert layer.sim is duplicate.unwrapped.sim
+        if layer is not None and isinstance(getattr(layer, "sim", None), TeamView):
+            assert layer.sim.batch is sim.batch
 
 
 # ------------------------------------------------------------------------------------------
