@@ -1,20 +1,21 @@
-"""The option layer by hand, for the tests: the scalar task env (``make_task_parallel_env``) driven by an
-``OptionDriver`` decision by decision, as the option layer's manual (``coopfdi_env.task.options``)
-says. It shares the driver with the option layer and nothing else (not the batch, not its loop), so
-an option layer that equals it equals the scalar task stack."""
+"""The option layer by hand, for the tests: the task by hand on the scalar FDI stack
+(``tests.helpers.hand_task``) driven by an ``OptionDriver`` decision by decision, as the option layer's
+manual (``coopfdi_env.task.options``) says. It shares the driver with the option layer and nothing
+else (not the batch, not its loop), so an option layer that equals it equals the scalar task stack."""
 
-from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.driver import OptionDriver
 from coopfdi_env.task.readings import TeamReadings
+
+from .hand_task import HandTask
 
 
 class HandOptions:
     """``reset(seed, options)`` and ``step({agent: option})`` as ``TeamOptions``'s, on the scalar task env."""
 
     def __init__(self, params=None, **task_kwargs):
-        self.task = make_task_parallel_env(**task_kwargs)
+        self.task = HandTask(**task_kwargs)
         self.agents = list(self.task.possible_agents)
-        sim = self.task.unwrapped.sim
+        sim = self.task.sim
         self.driver = OptionDriver(
             len(self.agents),
             params,

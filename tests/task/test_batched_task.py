@@ -5,13 +5,13 @@ import pytest
 
 from agents.ppo.vec import BatchedSB3VecEnv, training_batch
 from agents.scripted import make_scripted
-from coopfdi_env.task import make_task_parallel_env
 from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
 from coopfdi_env.task.options import OptionParams, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 
 from helpers.envs import identical as same
 from helpers.hand_options import HandOptions
+from helpers.hand_task import HandTask
 
 AGENTS = ("robot_0", "robot_1", "robot_2")
 
@@ -24,10 +24,11 @@ def _rows(d: dict) -> np.ndarray:
 def test_the_batched_task_is_the_scalar_task_of_each_seed(plant):
     """3 teams, 3 episodes of 100 steps each: the scripted-huddle policy drives (so robots meet and
     probe), with random probe requests on top. Observations, rewards, the last observations and
-    the episodes' records equal the scalar task's at every step."""
+    the episodes' records equal the task by hand on the scalar FDI stack (tests.helpers.hand_task)
+    at every step."""
     E, cycles = 3, 100
     batch = BatchedTaskEnv(E, plant=plant, max_cycles=cycles)
-    scalar = [make_task_parallel_env(plant=plant, max_cycles=cycles) for _ in range(E)]
+    scalar = [HandTask(plant=plant, max_cycles=cycles) for _ in range(E)]
     policies = [make_scripted("scripted-huddle", 3) for _ in range(E)]
     obs, _ = batch.reset(seed=40)
     sobs = []
@@ -194,11 +195,11 @@ def test_bad_task_actions_raise_and_change_nothing():
 
 
 def test_any_team_renders_as_its_scalar_task_env():
-    """Team k's frames (BatchedTeamEnv.team_frames) are those of the scalar task env of seed 3 + k,
-    FDI panels included; the batch's render_mode renders team 0."""
+    """Team k's frames (BatchedTeamEnv.team_frames) are those of the task by hand on the scalar FDI
+    stack of seed 3 + k, FDI panels included; the batch's render_mode renders team 0."""
     pytest.importorskip("pygame")
     batch = BatchedTaskEnv(2, render_mode="rgb_array", max_cycles=30)
-    scalar = [make_task_parallel_env(render_mode="rgb_array", max_cycles=30) for _ in range(2)]
+    scalar = [HandTask(render_mode="rgb_array", max_cycles=30) for _ in range(2)]
     batch.reset(seed=3)
     for k, env in enumerate(scalar):
         env.reset(seed=3 + k)

@@ -22,6 +22,8 @@ from coopfdi_env.task import (
     summarise,
 )
 
+from helpers.envs import identical
+from helpers.hand_task import HandTask
 from helpers.stats import Count, binomial, convolve
 
 register_task_envs()
@@ -87,6 +89,43 @@ def _equal(a, b):
     if isinstance(a, np.ndarray):
         return np.array_equal(a, b)
     return a == b
+
+
+@pytest.mark.parametrize("n_robots", [3, 1])
+def test_the_task_envs_are_the_task_by_hand(n_robots):
+    """The parallel env (the team) and the gym ids, 2 episodes of 120 steps (the second from reset()
+    without a seed), random actions with probe requests: observations, rewards, ends, nested infos
+    and records equal to the bit the task by hand on the scalar FDI stack (tests.helpers.hand_task);
+    the gym ids' observation is the robots' concatenated, the reward their sum."""
+    cycles = 120
+    hand = HandTask(max_cycles=cycles, n_robots=n_robots)
+    envs = [gym.make(TEAM_ID if n_robots == 3 else SINGLE_ID, max_cycles=cycles, max_episode_steps=cycles)]
+    if n_robots == 3:
+        envs.append(make_task_parallel_env(max_cycles=cycles))
+    agents = hand.possible_agents
+    rng = np.random.default_rng(5)
+    for episode in range(2):
+        seed = 17 if episode == 0 else None
+        want = hand.reset(seed=seed)
+        for env in envs:
+            got = env.reset(seed=seed)
+            if hasattr(env, "possible_agents"):
+                assert identical(got, want) and env.episode_seed == hand.episode_seed
+            else:
+                assert identical(got[0], np.concatenate([want[0][a] for a in agents])) and identical(got[1], want[1])
+        for t in range(cycles):
+            acts = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in agents}
+            want = hand.step(acts)
+            for env in envs:
+                if hasattr(env, "possible_agents"):
+                    assert identical(env.step(acts), want), (episode, t)
+                else:
+                    o, r, te, tr, info = env.step(np.concatenate([acts[a] for a in agents]))
+                    assert identical(o, np.concatenate([want[0][a] for a in agents])), (episode, t)
+                    assert identical(r, float(np.sum([want[1][a] for a in agents]))) and identical(info, want[3 + 1])
+                    assert te is want[2][agents[0]] and tr is want[3][agents[0]]
+        assert not hand.agents and all(env.unwrapped.records == hand.records for env in envs)
+    assert any(r.fault is not None for r in hand.records)
 
 
 def test_same_seed_same_episode_and_faults_from_the_seed_alone():
