@@ -1,7 +1,8 @@
 """The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
 
-``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
-(the same keywords) stepped together (``layers="continuous"``, with ``n_robots=1``: of
+``BatchedTaskEnv(E, **task_kwargs)`` is E teams of the task of ``make_task_parallel_env(**task_kwargs)``
+(the same keywords) stepped together; the task's envs are views of its batch of one
+(``coopfdi_env.task.scalar``) (``layers="continuous"``, with ``n_robots=1``: of
 ``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
 ``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
 option layer of E teams: ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
@@ -84,6 +85,25 @@ def per_team(seed, options, num_envs: int) -> tuple[list, list]:
     elif isinstance(options, (str, bytes)) or not isinstance(options, Sequence) or len(options) != E:
         raise TypeError(f"options: expected None, a dict for every team or a sequence of {E} dicts, got {options!r}")
     return seeds, list(options)
+
+
+def _replay(env, layers: BatchedTeamEnv, episode: tuple, events: Sequence) -> None:
+    """Replay an episode on a fresh ``env`` (a :class:`BatchedTaskEnv` or :class:`BatchedTeamOptions`,
+    whose sim and layers are ``layers``): ``episode`` = (the seeds' generators' states, the reset's
+    seed and options), then each event, ``env.step(event)`` or ``("teleport", k, poses)``. The replay
+    draws no ``"human"`` frames."""
+    mode, layers.render_mode = layers.render_mode, None
+    try:
+        states, seed, options = episode
+        env.set_seed_states(states)
+        env.reset(seed, options)
+        for event in events:
+            if isinstance(event, tuple):
+                env.teleport(*event[1:])
+            else:
+                env.step(event)
+    finally:
+        layers.render_mode = mode
 
 
 class BatchedTaskEnv:
@@ -220,20 +240,8 @@ class BatchedTaskEnv:
         self.__init__(num_envs, **copy.deepcopy(kwargs))
         if state["episode"] is None:
             self.set_seed_states(state["seed_states"])
-            return
-        layers, mode = self.env, self.env.render_mode
-        layers.render_mode = None  # the replay draws no "human" frames
-        try:
-            states, seed, options = state["episode"]
-            self.set_seed_states(states)
-            self.reset(seed, options)
-            for event in state["events"]:
-                if isinstance(event, tuple):  # ("teleport", k, poses)
-                    self.teleport(*event[1:])
-                else:
-                    self.step(event)
-        finally:
-            layers.render_mode = mode
+        else:
+            _replay(self, self.env, state["episode"], state["events"])
 
     def check_running(self) -> None:
         """A ``ValueError`` if some team's episode has ended and waits for ``reset()`` (``autoreset=False``)."""
@@ -360,18 +368,8 @@ class BatchedTeamOptions:
     def __setstate__(self, state):
         num_envs, params, autoreset, task_kwargs = state["args"]
         self.__init__(num_envs, params, autoreset=autoreset, **task_kwargs)
-        if state["episode"] is None:
-            return
-        layers, mode = self.task.env, self.task.env.render_mode
-        layers.render_mode = None  # the replay draws no "human" frames
-        try:
-            states, seed, options = state["episode"]
-            self.set_seed_states(states)
-            self.reset(seed, options)
-            for c in state["choices"]:
-                self.step(c)
-        finally:
-            layers.render_mode = mode
+        if state["episode"] is not None:
+            _replay(self, self.task.env, state["episode"], state["choices"])
 
     @property
     def episode_seed(self) -> np.ndarray:

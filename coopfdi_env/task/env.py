@@ -12,9 +12,9 @@ and asks for probes; the FDI layers diagnose. A good policy probes when a slip o
 real and not when it is a collision it can resolve, keeps moving so that layer 1 sees the wheels
 work, and brings robots together, pair after pair, so that layer 2 can isolate a faulty sensor.
 
-The FDI layers never see ground truth. This wrapper, the outermost, reads ``info[agent]["truth"]``
-and the layers' reports (``info[agent]["fdi"]``) and turns them into rewards; it also keeps the
-per-episode ledger that ``coopfdi evaluate`` scores (:class:`RobotRecord`).
+The FDI layers never see ground truth. The task's scorer reads the truth and the layers' reports
+(``info[agent]["truth"]``, ``info[agent]["fdi"]``) and turns them into rewards; it also keeps the
+per-episode ledger that ``coopfdi evaluate`` scores (:class:`RobotRecord`, the env's ``records``).
 
 The envs (:mod:`coopfdi_env.task.scalar`: ``make_task_parallel_env``, PettingZoo parallel, and the
 gym ids, one centralised controller) are views of team 0 of the batch of one,
@@ -112,7 +112,7 @@ Info
 ====
 The inner layers' ``truth`` and ``fdi`` keys, plus ``info[agent]["task"] = {"terms": {name:
 float}, "episode_seed": int}`` (the seed the episode was built from: the reset seed, or, after
-``reset(seed=None)``, one drawn from the wrapper's generator, itself seeded by the last reset
+``reset(seed=None)``, one drawn from the env's generator, itself seeded by the last reset
 seed, in ``[DRAWN_SEED_LOW, 2**62)`` = ``[2**32, 2**62)``). Evaluation seeds lie below
 ``DRAWN_SEED_LOW`` and training seeds at or above it, so they never meet.
 
@@ -157,7 +157,7 @@ __all__ = [
 TEAM_ID = "coopfdi_env/TeamDiagnosis-v0"
 SINGLE_ID = "coopfdi_env/SingleDiagnosis-v0"
 MAX_CYCLES = 300  # 30 s at dt = 0.1 s
-# Seeds below this are for evaluation; episodes the wrapper seeds itself (reset(seed=None)) draw
+# Seeds below this are for evaluation; episodes the env seeds itself (reset(seed=None)) draw
 # theirs from [DRAWN_SEED_LOW, 2**62), and training seeds its envs there too: the ranges are disjoint.
 DRAWN_SEED_LOW = 2**32
 

@@ -76,7 +76,6 @@ from collections.abc import Callable, Mapping
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
 
 from .batched import BatchedTeamOptions
 from .driver import (
@@ -94,6 +93,7 @@ from .driver import (
     option_obs_layout,
 )
 from .readings import TeamReadings
+from .scalar import ParallelView
 
 __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this module's API
     "OPTIONS",
@@ -187,7 +187,7 @@ class _TeamOfBatch:
         self.batch.close()
 
 
-class TeamOptions(_TeamOfBatch, ParallelEnv):
+class TeamOptions(_TeamOfBatch, ParallelView):
     """The option layer for the robots of one team (see the module docstring); PettingZoo parallel.
 
     ``step(actions)``: ``{agent: int option}`` for every live robot; runs ``decision_steps``
@@ -209,24 +209,9 @@ class TeamOptions(_TeamOfBatch, ParallelEnv):
         self._obs_space = decision_space(len(self.possible_agents))
         self._act_space = spaces.Discrete(len(self.driver.names))
 
-    def observation_space(self, agent):
-        return self._obs_space
-
-    def action_space(self, agent):
-        return self._act_space
-
-    @property
-    def unwrapped(self):
-        return self
-
     def action_masks(self) -> dict[str, np.ndarray]:
         """Which options each robot may choose now: ``{agent: int8 (n_options,)}`` (module docstring)."""
         return dict(zip(self.possible_agents, self.driver.action_masks()))
-
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        obs, infos = self._reset(seed, options)
-        self.agents = list(self.possible_agents)
-        return dict(zip(self.possible_agents, obs)), infos
 
     def step(self, actions: Mapping):
         if not isinstance(actions, Mapping):
@@ -242,16 +227,7 @@ class TeamOptions(_TeamOfBatch, ParallelEnv):
                 raise TypeError(f"actions[{a!r}]: expected an int option index, got {type(v).__name__} {v!r}")
         choices = np.array([[np.asarray(actions[a]).reshape(()) for a in self.possible_agents]])
         obs, rewards, terminated, truncated, infos = self._step(choices)
-        agents = self.possible_agents
-        if terminated or truncated:
-            self.agents = []
-        return (
-            dict(zip(agents, obs)),
-            dict(zip(agents, rewards)),
-            dict.fromkeys(agents, terminated),
-            dict.fromkeys(agents, truncated),
-            infos,
-        )
+        return self._per_agent(obs, rewards, terminated, truncated, infos)
 
 
 class GymTeamOptions(_TeamOfBatch, gymnasium.Env):

@@ -34,7 +34,7 @@ from .faults import TaskFaults
 from .records import RobotRecord
 from .reward import RewardParams
 
-__all__ = ["TaskEnv", "GymTaskEnv", "make_task_parallel_env", "make_task_gym_env", "register_task_envs"]
+__all__ = ["TaskEnv", "GymTaskEnv", "ParallelView", "make_task_parallel_env", "make_task_gym_env", "register_task_envs"]
 
 _NEVER = 2**62  # the gym envs' batch never truncates: the gym id's TimeLimit does
 
@@ -129,19 +129,11 @@ class _TaskOfBatch:
         self.batch.close()
 
 
-class TaskEnv(_TaskOfBatch, ParallelEnv):
-    """The task as a PettingZoo parallel env (manual: :mod:`coopfdi_env.task.env`); a view of team 0 of
-    ``BatchedTaskEnv(1, autoreset=False)``. After the episode's end ``agents`` is empty and ``step``
-    raises ``ValueError`` until ``reset()``."""
-
-    metadata = CoopFDIParallelEnv.metadata
-
-    def __init__(self, **task_kwargs):
-        self._init_batch("both", None, task_kwargs)
-        self.possible_agents = list(self.batch.agents)
-        self.agents: list[str] = []
-        self._obs_space = self.batch.single_observation_space
-        self._act_space = self.batch.single_action_space
+class ParallelView(ParallelEnv):
+    """What the PettingZoo views of a batch of one share (:class:`TaskEnv`, the option layer's
+    ``TeamOptions``): one observation and one action space for every robot (``_obs_space``,
+    ``_act_space``), no wrapper inside (``unwrapped`` is the view), ``reset`` through ``_reset``, and
+    the step's per-agent dicts (:meth:`_per_agent`). The team lives and ends together."""
 
     def observation_space(self, agent):
         return self._obs_space
@@ -158,6 +150,35 @@ class TaskEnv(_TaskOfBatch, ParallelEnv):
         self.agents = list(self.possible_agents)
         return dict(zip(self.possible_agents, obs)), infos
 
+    def _per_agent(self, obs, rewards: list, terminated: bool, truncated: bool, infos: dict) -> tuple:
+        """A step's outputs as PettingZoo's dicts; ``agents`` emptied at the episode's end."""
+        agents = self.possible_agents
+        if terminated or truncated:
+            self.agents = []
+        return (
+            dict(zip(agents, obs)),
+            dict(zip(agents, rewards)),
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
+            infos,
+        )
+
+
+class TaskEnv(_TaskOfBatch, ParallelView):
+    """The task as a PettingZoo parallel env (manual: :mod:`coopfdi_env.task.env`); a view of team 0 of
+    ``BatchedTaskEnv(1, autoreset=False)``. After the episode's end ``agents`` is empty and ``step``
+    raises ``ValueError`` until ``reset()``."""
+
+    metadata = CoopFDIParallelEnv.metadata
+
+    def __init__(self, **task_kwargs):
+        self._init_batch("both", None, task_kwargs)
+        self.possible_agents = list(self.batch.agents)
+        self.agents: list[str] = []
+        self._obs_space = self.batch.single_observation_space
+        self._act_space = self.batch.single_action_space
+        self.max_cycles = self.batch.max_cycles  # the episode's length in control steps (read only: the batch's)
+
     def step(self, actions: dict):
         if not isinstance(actions, dict):
             raise TypeError(f"actions: expected a dict {{agent: action}}, got {type(actions).__name__}")
@@ -170,16 +191,7 @@ class TaskEnv(_TaskOfBatch, ParallelEnv):
             raise ValueError("step() after the episode ended; call reset()")
         rows = stack_commands(actions, live, self._act_space.shape[0])
         obs, rewards, terminated, truncated, infos = self._step(rows)
-        agents = self.possible_agents
-        if terminated or truncated:
-            self.agents = []
-        return (
-            dict(zip(agents, obs)),
-            dict(zip(agents, rewards.tolist())),
-            dict.fromkeys(agents, terminated),
-            dict.fromkeys(agents, truncated),
-            infos,
-        )
+        return self._per_agent(obs, rewards.tolist(), terminated, truncated, infos)
 
 
 class GymTaskEnv(_TaskOfBatch, gymnasium.Env):
@@ -196,7 +208,8 @@ class GymTaskEnv(_TaskOfBatch, gymnasium.Env):
         if n_robots == 1:
             task_kwargs["n_robots"] = 1
         self._init_batch("both" if n_robots == 3 else "continuous", _NEVER, task_kwargs)
-        n, one = self.batch.n_robots, self.batch.single_observation_space
+        self.n_robots = n = self.batch.n_robots
+        one = self.batch.single_observation_space
         self.observation_space = spaces.Box(np.tile(one.low, n), np.tile(one.high, n), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n * self.batch.single_action_space.shape[0],), np.float32)
 

@@ -50,6 +50,9 @@ class HandTask:
     def render(self):
         return self.env.render()
 
+    def close(self):
+        self.env.close()
+
     def _obs(self, obs: dict) -> dict:
         if not obs:
             return obs
