@@ -1,6 +1,9 @@
 """The vector entry points: ``gymnasium.make_vec`` on every coopfdi id gives the batch, equal to
 ``SyncVectorEnv`` of the scalar envs (with ``FlatInfo``), in both autoreset modes; Gymnasium's
-vector wrappers and TorchRL's ``GymWrapper`` take it."""
+vector wrappers and TorchRL's ``GymWrapper`` take it. The task's scalar gym ids are views of the
+batch of one: what holds them to the task's definition is tests/task/test_task.py's comparison with
+the task by hand on the FDI wrappers (``test_the_task_envs_are_the_task_by_hand``); here the batch
+of E is compared with E batches of one (their orchestration: seeds, autoresets, the vector API)."""
 
 from __future__ import annotations
 
