@@ -1,10 +1,10 @@
 """The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
 
 ``BatchedTaskEnv(E, **task_kwargs)`` is E teams of the task of ``make_task_parallel_env(**task_kwargs)``
-(the same keywords) stepped together; the task's envs are views of its batch of one
-(``coopfdi_env.task.scalar``) (``layers="continuous"``, with ``n_robots=1``: of
+(the same keywords; ``layers="continuous"``, with ``n_robots=1``: of
 ``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
-``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
+``max_cycles``, the gym ids' TimeLimit) stepped together, and the task's scalar envs are views of
+its batch of one (``coopfdi_env.task.scalar``); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
 option layer of E teams: ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
 of one (``coopfdi_env.task.options``), so the decision loop is this one. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
