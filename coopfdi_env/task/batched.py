@@ -1,9 +1,10 @@
 """The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
 
-``BatchedTaskEnv(E, **task_kwargs)`` is E copies of ``make_task_parallel_env(**task_kwargs)``
-(the same keywords) stepped together (``layers="continuous"``, with ``n_robots=1``: of
+``BatchedTaskEnv(E, **task_kwargs)`` is E teams of the task of ``make_task_parallel_env(**task_kwargs)``
+(the same keywords; ``layers="continuous"``, with ``n_robots=1``: of
 ``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
-``max_cycles``, the gym ids' TimeLimit); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
+``max_cycles``, the gym ids' TimeLimit) stepped together, and the task's scalar envs are views of
+its batch of one (``coopfdi_env.task.scalar``); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
 option layer of E teams: ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
 of one (``coopfdi_env.task.options``), so the decision loop is this one. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
@@ -86,8 +87,32 @@ def per_team(seed, options, num_envs: int) -> tuple[list, list]:
     return seeds, list(options)
 
 
+def _replay(env, layers: BatchedTeamEnv, episode: tuple, events: Sequence) -> None:
+    """Replay an episode on a fresh ``env`` (a :class:`BatchedTaskEnv` or :class:`BatchedTeamOptions`,
+    whose sim and layers are ``layers``): ``episode`` = (the seeds' generators' states, the reset's
+    seed and options), then each event, ``env.step(event)`` or ``("teleport", k, poses)``. The replay
+    draws no ``"human"`` frames."""
+    mode, layers.render_mode = layers.render_mode, None
+    try:
+        states, seed, options = episode
+        env.set_seed_states(states)
+        env.reset(seed, options)
+        for event in events:
+            if isinstance(event, tuple):
+                env.teleport(*event[1:])
+            else:
+                env.step(event)
+    finally:
+        layers.render_mode = mode
+
+
 class BatchedTaskEnv:
-    """E teams of the active-diagnosis task; see the module docstring."""
+    """E teams of the active-diagnosis task; see the module docstring.
+
+    With ``autoreset=False`` it pickles and deep-copies, and the copy goes on exactly: it replays the
+    episode since the last ``reset`` (the seeds' generators, the reset's arguments, the actions and
+    teleports), as ``TeamSim`` replays its own; before any reset, the copy keeps the seeds'
+    generators. With ``autoreset=True`` (no such record kept) pickling raises ``TypeError``."""
 
     def __init__(
         self,
@@ -108,6 +133,12 @@ class BatchedTaskEnv:
         if not isinstance(autoreset, bool):
             raise TypeError(f"autoreset: expected a bool, got {autoreset!r}")
         self.autoreset = autoreset
+        self._args = (num_envs, copy.deepcopy(dict(
+            max_cycles=max_cycles, rewards=rewards, faults=faults, memory_steps=memory_steps,
+            sample_count=sample_count, seed_mode=seed_mode, layers=layers, autoreset=autoreset, **env_config,
+        )))  # fmt: skip
+        self._episode: tuple | None = None  # autoreset=False: (seed states, seed, options) of the last reset
+        self._events: list = []  # ... and the actions and teleports since
         env_config.setdefault("plant", "pymunk")  # the task's default plant
         coop = dataclasses.replace(CoopParams(), sample_count=sample_count)
         self.env = env = BatchedTeamEnv(
@@ -131,7 +162,6 @@ class BatchedTaskEnv:
                 rewards,
                 faults,
                 memory_steps,
-                scorer=False,
             )
             for k in range(self.num_envs)
         ]
@@ -180,11 +210,38 @@ class BatchedTaskEnv:
         """Start every team: team k as the scalar task reset with ``seed + k`` (or ``seed[k]``; None:
         drawn) and ``options`` (one dict for all teams or one per team). Returns ``(obs, infos)``."""
         E = self.num_envs
-        seeds, options = per_team(seed, options, E)
-        args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, options)]
+        seeds, per = per_team(seed, options, E)
+        states = None if self.autoreset else self.seed_states()
+        args = [c.reset_args(s, o) for c, s, o in zip(self.cores, seeds, per)]
         obs, infos = self.env.reset(seed=[a[0] for a in args], options=[a[1] for a in args])
+        if not self.autoreset:
+            self._episode, self._events = (states, copy.deepcopy(seed), copy.deepcopy(options)), []
         self._start(range(E), [a[0] for a in args], infos)
         return self._obs(obs), infos
+
+    def teleport(self, k: int, poses: Mapping) -> None:
+        """Move team k's robots to ``poses`` in the running episode (``BatchSim.teleport``; replayed
+        by a copy, with ``autoreset=False``)."""
+        self.env.sim.teleport(k, poses)
+        if not self.autoreset:
+            self._events.append(("teleport", k, copy.deepcopy(dict(poses))))
+
+    def __getstate__(self):
+        if self.autoreset:
+            raise TypeError(
+                "BatchedTaskEnv: expected autoreset=False to pickle or copy (the episode since reset() is "
+                "replayed), got autoreset=True"
+            )
+        states = self.seed_states() if self._episode is None else None
+        return {"args": self._args, "episode": self._episode, "events": self._events, "seed_states": states}
+
+    def __setstate__(self, state):
+        num_envs, kwargs = state["args"]
+        self.__init__(num_envs, **copy.deepcopy(kwargs))
+        if state["episode"] is None:
+            self.set_seed_states(state["seed_states"])
+        else:
+            _replay(self, self.env, state["episode"], state["events"])
 
     def check_running(self) -> None:
         """A ``ValueError`` if some team's episode has ended and waits for ``reset()`` (``autoreset=False``)."""
@@ -220,6 +277,8 @@ class BatchedTaskEnv:
         """One control step of every team; see the module docstring for shapes and the reset of ended teams."""
         self.check_running()
         obs, _, terms, truncs, infos = self.env.step(actions)
+        if not self.autoreset:
+            self._events.append(np.array(actions, dtype=np.float64))  # validated by the step
         for k, i, j in self.env.last_meetings:
             self.cores[k].note_meeting(i, j)
         after = self.env.sim.time_s
@@ -309,18 +368,8 @@ class BatchedTeamOptions:
     def __setstate__(self, state):
         num_envs, params, autoreset, task_kwargs = state["args"]
         self.__init__(num_envs, params, autoreset=autoreset, **task_kwargs)
-        if state["episode"] is None:
-            return
-        layers, mode = self.task.env, self.task.env.render_mode
-        layers.render_mode = None  # the replay draws no "human" frames
-        try:
-            states, seed, options = state["episode"]
-            self.set_seed_states(states)
-            self.reset(seed, options)
-            for c in state["choices"]:
-                self.step(c)
-        finally:
-            layers.render_mode = mode
+        if state["episode"] is not None:
+            _replay(self, self.task.env, state["episode"], state["choices"])
 
     @property
     def episode_seed(self) -> np.ndarray:

@@ -6,7 +6,6 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
-import coopfdi_env
 from coopfdi_env.sim.faults import SENSOR_FAULTS
 from coopfdi_env.task import (
     DRAWN_SEED_LOW,
@@ -15,7 +14,6 @@ from coopfdi_env.task import (
     RewardParams,
     RobotRecord,
     TaskFaults,
-    TaskReward,
     TaskScorer,
     make_task_gym_env,
     make_task_parallel_env,
@@ -23,8 +21,9 @@ from coopfdi_env.task import (
     register_task_envs,
     summarise,
 )
-from coopfdi_env.wrappers import ContinuousFDI
 
+from helpers.envs import identical
+from helpers.hand_task import HandTask
 from helpers.stats import Count, binomial, convolve
 
 register_task_envs()
@@ -90,6 +89,43 @@ def _equal(a, b):
     if isinstance(a, np.ndarray):
         return np.array_equal(a, b)
     return a == b
+
+
+@pytest.mark.parametrize("n_robots", [3, 1])
+def test_the_task_envs_are_the_task_by_hand(n_robots):
+    """The parallel env (the team) and the gym ids, 2 episodes of 120 steps (the second from reset()
+    without a seed), random actions with probe requests: observations, rewards, ends, nested infos
+    and records equal to the bit the task by hand on the scalar FDI stack (tests.helpers.hand_task);
+    the gym ids' observation is the robots' concatenated, the reward their sum."""
+    cycles = 120
+    hand = HandTask(max_cycles=cycles, n_robots=n_robots)
+    envs = [gym.make(TEAM_ID if n_robots == 3 else SINGLE_ID, max_cycles=cycles, max_episode_steps=cycles)]
+    if n_robots == 3:
+        envs.append(make_task_parallel_env(max_cycles=cycles))
+    agents = hand.possible_agents
+    rng = np.random.default_rng(5)
+    for episode in range(2):
+        seed = 17 if episode == 0 else None
+        want = hand.reset(seed=seed)
+        for env in envs:
+            got = env.reset(seed=seed)
+            if hasattr(env, "possible_agents"):
+                assert identical(got, want) and env.episode_seed == hand.episode_seed
+            else:
+                assert identical(got[0], np.concatenate([want[0][a] for a in agents])) and identical(got[1], want[1])
+        for t in range(cycles):
+            acts = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in agents}
+            want = hand.step(acts)
+            for env in envs:
+                if hasattr(env, "possible_agents"):
+                    assert identical(env.step(acts), want), (episode, t)
+                else:
+                    o, r, te, tr, info = env.step(np.concatenate([acts[a] for a in agents]))
+                    assert identical(o, np.concatenate([want[0][a] for a in agents])), (episode, t)
+                    assert identical(r, float(np.sum([want[1][a] for a in agents]))) and identical(info, want[3 + 1])
+                    assert te is want[2][agents[0]] and tr is want[3][agents[0]]
+        assert not hand.agents and all(env.unwrapped.records == hand.records for env in envs)
+    assert any(r.fault is not None for r in hand.records)
 
 
 def test_same_seed_same_episode_and_faults_from_the_seed_alone():
@@ -390,8 +426,10 @@ def test_bad_arguments():
         TaskFaults(p_healthy=-0.1)
     with pytest.raises(ValueError, match="n_robots: expected 3"):
         make_task_gym_env(n_robots=2)
-    with pytest.raises(TypeError, match="probe='policy'"):
-        TaskReward(ContinuousFDI(coopfdi_env.parallel_env(), probe="auto"))
+    with pytest.raises(TypeError, match="the batch's own"):
+        make_task_parallel_env(episode_steps=10)  # the gym ids' TimeLimit is not the parallel env's
+    with pytest.raises(TypeError, match="options: expected a dict or None, got int"):
+        make_task_parallel_env().reset(seed=0, options=3)
     with pytest.raises(ValueError, match="memory_steps"):
         make_task_parallel_env(memory_steps=0)
     with pytest.raises(TypeError):
