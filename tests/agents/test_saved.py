@@ -42,12 +42,12 @@ def test_the_info_travels_in_the_zip_and_sb3_still_loads_it(tmp_path):
         ModelInfo(masked=True)
 
 
-def test_models_saved_with_attributes_still_read():
-    """The shipped model (saved before coopfdi.json) reads its option layer from SB3's data, and
-    evaluates as the option policy it is."""
+def test_the_shipped_model_carries_its_info_and_evaluates_as_an_option_policy():
+    """The shipped model holds coopfdi.json (its option layer, unmasked) and evaluates as the option
+    policy it is; models saved before coopfdi.json read their option layer from SB3's data (below)."""
     shipped = rl_cli.BASELINE_DIR / "model.zip"
     with zipfile.ZipFile(shipped) as zf:
-        assert INFO_MEMBER not in zf.namelist()
+        assert INFO_MEMBER in zf.namelist()
     assert read_info(shipped) == ModelInfo(option_params={"decision_steps": 10}, masked=False)
     policy = PPOPolicy.load(rl_cli.BASELINE_DIR)
     assert isinstance(policy, OptionPPOPolicy) and policy.driver.p.decision_steps == 10
