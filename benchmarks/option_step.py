@@ -1,4 +1,4 @@
-"""CPU time of a control step of the option batch (``BatchedTeamOptions``, 8 teams, the pymunk plant),
+"""CPU time of a control step of the option batch (``TeamOptions``, 8 teams, the pymunk plant),
 and of the team picture's update in it.
 
     python benchmarks/option_step.py [--teams 8] [--decisions 60] [--rounds 5] [--parts]
@@ -22,7 +22,7 @@ import numpy as np
 import coopfdi_env
 from coopfdi_env.control.approach import TeamApproach
 from coopfdi_env.control.team import TeamPicture
-from coopfdi_env.task.batched import BatchedTeamOptions
+from coopfdi_env.task.batched import TeamOptions
 from coopfdi_env.task.driver import OptionParams
 from coopfdi_env.task.reward import RewardParams
 
@@ -51,7 +51,7 @@ def main() -> None:
         _timed(TeamPicture, "update", spent)
         _timed(TeamApproach, "observe_team", spent)
     e = args.teams
-    env = BatchedTeamOptions(e, OptionParams(decision_steps=10), rewards=RewardParams(meeting=1.0))
+    env = TeamOptions(e, OptionParams(decision_steps=10), rewards=RewardParams(meeting=1.0))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 

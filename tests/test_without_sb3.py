@@ -39,8 +39,8 @@ import coopfdi_env
 # nor does `import coopfdi_env` import BenchMARL's module (it needs the benchmarl extra's env)
 assert not [m for m in sys.modules if "benchmarl" in m], sorted(m for m in sys.modules if "benchmarl" in m)
 import coopfdi_env.task
-from coopfdi_env.task.batched import BatchedTeamOptions
-from coopfdi_env.task.options import OPTIONS_ID, TeamOptions
+from coopfdi_env.task.batched import TeamOptions
+from coopfdi_env.task.options import OPTIONS_ID, ParallelTeamOptions
 
 modules = [m.name for m in pkgutil.walk_packages(coopfdi_env.__path__, "coopfdi_env.")]
 # every module but the command line's, which imports agents/, and BenchMARL's, which needs the benchmarl
@@ -55,7 +55,7 @@ for _ in range(3):
     obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
 assert env.observation_space.contains(obs) and np.isfinite(reward)
 
-par = TeamOptions(max_cycles=30)
+par = ParallelTeamOptions(max_cycles=30)
 obs, infos = par.reset(seed=1)
 obs, rewards, *_ = par.step({a: 2 for a in par.agents})
 assert set(obs) == set(par.possible_agents) and all(np.isfinite(r) for r in rewards.values())
@@ -66,7 +66,7 @@ for _ in range(3):
     obs, reward, *_ = task.step(task.action_space.sample())
 assert task.observation_space.contains(obs)
 
-batch = BatchedTeamOptions(2, max_cycles=30)
+batch = TeamOptions(2, max_cycles=30)
 batch.reset(seed=3)
 batch.step(np.full((2, 3), 2))
 

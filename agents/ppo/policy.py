@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from coopfdi_env.task import make_task_parallel_env
-from coopfdi_env.task.options import OptionParams, OptionPolicy, TeamOptions
+from coopfdi_env.task.options import OptionParams, OptionPolicy, ParallelTeamOptions
 
 from .central import team_view
 from .saved import load_model, read_info
@@ -90,7 +90,7 @@ class OptionPPOPolicy(OptionPolicy):
         self.path = model_file
         params = OptionParams(**(self.info.option_params or {}))
         super().__init__(self._choose, n_agents=3, params=params)
-        space = TeamOptions.decision_space(3)
+        space = ParallelTeamOptions.decision_space(3)
         shape = self.model.observation_space.shape
         self.team = shape == (3 * space.shape[0],)  # a centralised critic's model sees the team (agents.ppo.central)
         if shape != space.shape and not self.team:

@@ -17,7 +17,7 @@ disjoint from evaluation seeds.
 The YAML's sections (docs/rl_baseline.md has what each gave):
 
 * ``coopfdi_options`` (the shipped baseline, ``ppo-baseline``): PPO from scratch on the option
-  layer (``options:``; ``coopfdi_env.task.options.TeamOptions``): every 1 s each robot chooses
+  layer (``options:``; ``coopfdi_env.task.options.ParallelTeamOptions``): every 1 s each robot chooses
   one of seven closed-loop behaviours; ``maskable: true`` trains sb3-contrib's ``MaskablePPO``
   with the option layer's action masks. No scripted policy at run time, no cloning.
 * ``coopfdi_options_central``: the same with a centralised critic (``central_critic: true``;

@@ -9,7 +9,7 @@ and action spaces must be identical (the coopfdi envs' are). Two adapters, one c
 * :class:`ParallelVecEnv` over PettingZoo parallel envs, one per team (the scalar envs;
   ``coopfdi train --backend scalar``);
 * :class:`BatchedSB3VecEnv` over a batch of E teams stepped as one (``coopfdi_env.batched_env``,
-  ``coopfdi_env.task.batched.BatchedTaskEnv``, ``BatchedTeamOptions``; the default backend).
+  ``coopfdi_env.task.batched.TaskEnv``, ``TeamOptions``; the default backend).
 
 What SB3 expects of a VecEnv, and what both do (SuperSuit 3.11 does neither seeding nor
 truncation info, hence adapters of our own):
@@ -43,8 +43,8 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecFrameStack, VecMo
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from coopfdi_env.task import make_task_parallel_env
-from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
-from coopfdi_env.task.options import OptionParams, TeamOptions
+from coopfdi_env.task.batched import TaskEnv, TeamOptions
+from coopfdi_env.task.options import OptionParams, ParallelTeamOptions
 from coopfdi_env.task.workers import WorkerBatch
 
 from .central import VecTeamObs
@@ -265,8 +265,8 @@ def _is_wrapped(env: Any, wrapper_class: type) -> bool:
 class BatchedSB3VecEnv(RobotVecEnv):
     """``BatchedSB3VecEnv(env)``: a batch of E teams of n robots as E x n sub-envs (module docstring).
 
-    ``env``: the core's batch (``coopfdi_env.batched_env``), the task's (``BatchedTaskEnv``), the
-    option layer's (``BatchedTeamOptions``), or any object with their interface (``num_envs``,
+    ``env``: the core's batch (``coopfdi_env.batched_env``), the task's (``TaskEnv``), the
+    option layer's (``TeamOptions``), or any object with their interface (``num_envs``,
     ``n_robots``, ``single_observation_space`` and ``single_action_space`` per robot,
     ``reset(seed)``, ``step(actions)`` with the same-step reset and ``infos["final_obs"]``).
     ``reset_infos`` hold each robot's ``episode_seed``. The per-robot info dicts carry only the
@@ -286,7 +286,7 @@ class BatchedSB3VecEnv(RobotVecEnv):
                    if not hasattr(env, a)]  # fmt: skip
         if missing:
             raise TypeError(
-                f"env: expected a batched env (coopfdi_env.batched_env, BatchedTaskEnv, BatchedTeamOptions), "
+                f"env: expected a batched env (coopfdi_env.batched_env, TaskEnv, TeamOptions), "
                 f"got {type(env).__name__} (no {', '.join(missing)})"
             )
         self.env = env
@@ -450,8 +450,8 @@ def training_batch(num_envs: int, options: dict | None, env_kwargs: dict):
     """The batch of ``num_envs`` training teams: the option layer, or the plain task (module-level,
     so that worker processes can build it)."""
     if options is not None:
-        return BatchedTeamOptions(num_envs, OptionParams(**options), **env_kwargs)
-    return BatchedTaskEnv(num_envs, **env_kwargs)
+        return TeamOptions(num_envs, OptionParams(**options), **env_kwargs)
+    return TaskEnv(num_envs, **env_kwargs)
 
 
 def make_vec_env(
@@ -467,7 +467,7 @@ def make_vec_env(
     """The training VecEnv: ``n_envs`` task envs, one sub-env per robot, scaled, monitored, and
     the last ``frame_stack`` observations stacked (SB3's ``VecFrameStack``) when that is > 1.
     ``options`` (``OptionParams``
-    keywords): each task env under the option layer (``coopfdi_env.task.options.TeamOptions``).
+    keywords): each task env under the option layer (``coopfdi_env.task.options.ParallelTeamOptions``).
     ``team_obs``: each robot sees its team's observations too (``agents.ppo.central.VecTeamObs``,
     for a centralised critic).
 
@@ -482,7 +482,7 @@ def make_vec_env(
 
     def make():
         if options is not None:
-            return TeamOptions(params=OptionParams(**options), **kw)
+            return ParallelTeamOptions(params=OptionParams(**options), **kw)
         return make_task_parallel_env(**kw)
 
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= int(n_envs):

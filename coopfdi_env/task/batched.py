@@ -1,11 +1,11 @@
 """The active-diagnosis task and its option layer on the batched simulator: E teams in one array step.
 
-``BatchedTaskEnv(E, **task_kwargs)`` is E teams of the task of ``make_task_parallel_env(**task_kwargs)``
+``TaskEnv(E, **task_kwargs)`` is E teams of the task of ``make_task_parallel_env(**task_kwargs)``
 (the same keywords; ``layers="continuous"``, with ``n_robots=1``: of
 ``coopfdi_env/SingleDiagnosis-v0``, layer 1 alone; ``episode_steps``: a truncation other than
 ``max_cycles``, the gym ids' TimeLimit) stepped together, and the task's scalar envs are views of
-its batch of one (``coopfdi_env.task.scalar``); ``BatchedTeamOptions(E, params, **task_kwargs)`` is the
-option layer of E teams: ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
+its batch of one (``coopfdi_env.task.scalar``); ``TeamOptions(E, params, **task_kwargs)`` is the
+option layer of E teams: ``ParallelTeamOptions`` and ``coopfdi_env/TeamOptions-v1`` are views of its batch
 of one (``coopfdi_env.task.options``), so the decision loop is this one. Their
 parts are the scalar envs' own: the batched sim and FDI layers of ``coopfdi_env.wrappers.batched``;
 per team the task's ``_TaskCore`` (fault sampling, episode seeds, the meeting-memory entries) and
@@ -20,15 +20,15 @@ for bit (observations, rewards, infos, records), and a training run on the batch
 ``agents.ppo.vec.ParallelVecEnv`` over the scalar envs. ``seed_mode="fast"`` draws the sensor noise of the
 whole batch from one generator.
 
-Shapes (E teams, n robots): ``BatchedTaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
+Shapes (E teams, n robots): ``TaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
 request) and returns observations ``(E, n, 43)`` float32 (the scalar task's entries), rewards
 ``(E, n)``, terminations and truncations ``(E,)``, and the batched env's array infos (see
 ``coopfdi_env.wrappers.batched``) with ``infos["reward_terms"]`` ``(E, n, len(TERMS))``, each
-reward's terms (``coopfdi_env.task.reward.TERMS``). ``records(k)`` is team k's ledger. ``BatchedTeamOptions.step`` takes option indices ``(E, n)``
+reward's terms (``coopfdi_env.task.reward.TERMS``). ``records(k)`` is team k's ledger. ``TeamOptions.step`` takes option indices ``(E, n)``
 and returns decision-level observations ``(E, n, d)``, each robot's reward summed over the
 decision's control steps, and the last control step's ends and infos.
 
-``BatchedTeamOptions`` adds ``infos["action_mask"]`` (E, n, n_options), ``infos["options_steps"]``
+``TeamOptions`` adds ``infos["action_mask"]`` (E, n, n_options), ``infos["options_steps"]``
 (E,) (control steps the decision ran; 0 after a reset) and ``infos["option"]`` (E, n) (the options
 run). ``team_infos(infos, k)`` gives team k's infos in the scalar envs' nested per-agent layout.
 
@@ -43,7 +43,7 @@ decision of the option layer never straddles two episodes.
 
 ``render_mode`` (``None``, ``"rgb_array"``, ``"human"``) renders team 0 as the scalar task env
 renders (``render()``; ``"human"``: a frame after every reset and control step); any team's
-frames: ``env.team_frames(k)`` of the batched env (``BatchedTaskEnv.env``).
+frames: ``env.team_frames(k)`` of the batched env (``TaskEnv.env``).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ from .readings import TeamReadings
 from .records import RobotRecord
 from .reward import TERMS, BatchScorer, RewardParams
 
-__all__ = ["BatchedTaskEnv", "BatchedTeamOptions"]
+__all__ = ["TaskEnv", "TeamOptions"]
 
 
 def per_team(seed, options, num_envs: int) -> tuple[list, list]:
@@ -88,7 +88,7 @@ def per_team(seed, options, num_envs: int) -> tuple[list, list]:
 
 
 def _replay(env, layers: BatchedTeamEnv, episode: tuple, events: Sequence) -> None:
-    """Replay an episode on a fresh ``env`` (a :class:`BatchedTaskEnv` or :class:`BatchedTeamOptions`,
+    """Replay an episode on a fresh ``env`` (a :class:`TaskEnv` or :class:`TeamOptions`,
     whose sim and layers are ``layers``): ``episode`` = (the seeds' generators' states, the reset's
     seed and options), then each event, ``env.step(event)`` or ``("teleport", k, poses)``. The replay
     draws no ``"human"`` frames."""
@@ -106,7 +106,7 @@ def _replay(env, layers: BatchedTeamEnv, episode: tuple, events: Sequence) -> No
         layers.render_mode = mode
 
 
-class BatchedTaskEnv:
+class TaskEnv:
     """E teams of the active-diagnosis task; see the module docstring.
 
     With ``autoreset=False`` it pickles and deep-copies, and the copy goes on exactly: it replays the
@@ -229,7 +229,7 @@ class BatchedTaskEnv:
     def __getstate__(self):
         if self.autoreset:
             raise TypeError(
-                "BatchedTaskEnv: expected autoreset=False to pickle or copy (the episode since reset() is "
+                "TaskEnv: expected autoreset=False to pickle or copy (the episode since reset() is "
                 "replayed), got autoreset=True"
             )
         states = self.seed_states() if self._episode is None else None
@@ -322,9 +322,9 @@ class BatchedTaskEnv:
         return np.concatenate([obs[..., self._order], task], axis=2).astype(np.float32)
 
 
-class BatchedTeamOptions:
-    """E teams of the option layer over a :class:`BatchedTaskEnv`; see the module docstring
-    (``autoreset``: as the task's; ``task_kwargs``: ``BatchedTaskEnv``'s).
+class TeamOptions:
+    """E teams of the option layer over a :class:`TaskEnv`; see the module docstring
+    (``autoreset``: as the task's; ``task_kwargs``: ``TaskEnv``'s).
 
     With ``autoreset=False`` it pickles and deep-copies, and the copy goes on exactly: it replays the
     episode since the last ``reset`` (the seeds' generators, the reset's arguments, the choices), as
@@ -335,7 +335,7 @@ class BatchedTeamOptions:
         self._args = (num_envs, params, autoreset, copy.deepcopy(task_kwargs))
         self._episode: tuple | None = None  # autoreset=False: (seed states, seed, options) of the last reset
         self._choices: list[np.ndarray] = []  # ... and the choices since
-        self.task = task = BatchedTaskEnv(num_envs, autoreset=autoreset, **task_kwargs)
+        self.task = task = TaskEnv(num_envs, autoreset=autoreset, **task_kwargs)
         self.num_envs, self.n_robots, self.agents = task.num_envs, task.n_robots, task.agents
         self.autoreset = task.autoreset
         spec = task.env.sim.spec
@@ -360,7 +360,7 @@ class BatchedTeamOptions:
     def __getstate__(self):
         if self.autoreset:
             raise TypeError(
-                "BatchedTeamOptions: expected autoreset=False to pickle or copy (the episode since reset() is "
+                "TeamOptions: expected autoreset=False to pickle or copy (the episode since reset() is "
                 "replayed), got autoreset=True"
             )
         return {"args": self._args, "episode": self._episode, "choices": self._choices}
@@ -373,7 +373,7 @@ class BatchedTeamOptions:
 
     @property
     def episode_seed(self) -> np.ndarray:
-        """(E,) the seed of each team's current episode (``BatchedTaskEnv.episode_seed``)."""
+        """(E,) the seed of each team's current episode (``TaskEnv.episode_seed``)."""
         return self.task.episode_seed
 
     def seed_states(self) -> list[dict]:
@@ -390,8 +390,8 @@ class BatchedTeamOptions:
         self.task.close()
 
     def team_infos(self, infos: dict, k: int) -> dict:
-        """Team k's infos in the scalar option layer's nested layout (``TeamOptions``), from the arrays
-        of a reset or a step: the task's (:meth:`BatchedTaskEnv.team_infos`), then per agent
+        """Team k's infos in the scalar option layer's nested layout (``ParallelTeamOptions``), from the arrays
+        of a reset or a step: the task's (:meth:`TaskEnv.team_infos`), then per agent
         ``"options": {"steps": k, "option": name}`` (after a step) and ``"action_mask"``."""
         out = self.task.team_infos(infos, k)
         steps, masks = int(infos["options_steps"][k]), infos["action_mask"][k]

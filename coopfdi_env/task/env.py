@@ -18,7 +18,7 @@ per-episode ledger that ``coopfdi evaluate`` scores (:class:`RobotRecord`, the e
 
 The envs (:mod:`coopfdi_env.task.scalar`: ``make_task_parallel_env``, PettingZoo parallel, and the
 gym ids, one centralised controller) are views of team 0 of the batch of one,
-``BatchedTaskEnv(1, autoreset=False)`` (:mod:`coopfdi_env.task.batched`): the batch's sim and FDI
+``TaskEnv(1, autoreset=False)`` (:mod:`coopfdi_env.task.batched`): the batch's sim and FDI
 layers (layer 1 as ``ContinuousFDI(probe="policy", observe=True)``, layer 2 as
 ``CooperativeFDI(observe=True)`` over ``parallel_env(max_cycles=300)``, the same numbers) and the
 task's orchestration, which runs once, in the batch. ``SingleDiagnosis-v0`` is layer 1 alone
@@ -224,7 +224,7 @@ def slices_of(sizes: list[tuple[str, int]]) -> dict[str, slice]:
 
 
 class _TaskCore:
-    """One team's episode bookkeeping in a :class:`~coopfdi_env.task.batched.BatchedTaskEnv`: fault
+    """One team's episode bookkeeping in a :class:`~coopfdi_env.task.batched.TaskEnv`: fault
     sampling, episode seeds and the meeting memory of the task's observation entries (the batch
     scores its teams at once)."""
 

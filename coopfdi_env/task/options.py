@@ -58,13 +58,13 @@ drives straight ahead through the reversal test); otherwise ``probe`` only with 
 (:meth:`OptionDriver.alarmed`), and every other option. The envs give the masks as
 ``action_masks()`` and in each robot's info (``"action_mask"``).
 
-Envs: :class:`TeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) and
+Envs: :class:`ParallelTeamOptions` (PettingZoo parallel, ``Discrete(7)`` per robot) and
 ``coopfdi_env/TeamOptions-v1`` (:class:`GymTeamOptions`, one centralised controller,
 ``MultiDiscrete([7, 7, 7])``, the robots' observations concatenated, the reward summed), both
-views of the batch of one team (``coopfdi_env.task.batched.BatchedTeamOptions(1)``, no autoreset):
+views of the batch of one team (``coopfdi_env.task.batched.TeamOptions(1)``, no autoreset):
 the decision loop is the batch's, an episode is the task's (``make_task_parallel_env``, the same
 keywords) driven by the same choices, bit for bit. For one policy shared by the robots in SB3,
-``agents.ppo.vec.ParallelVecEnv`` over :class:`TeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
+``agents.ppo.vec.ParallelVecEnv`` over :class:`ParallelTeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
 driver: :class:`OptionPolicy` (a chooser called every ``decision_steps``).
 """
 
@@ -77,7 +77,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from .batched import BatchedTeamOptions
+from .batched import TeamOptions
 from .driver import (
     EXCITE,
     EXPLORE,
@@ -108,7 +108,7 @@ __all__ = [  # the driver's names (coopfdi_env.task.driver) are part of this mod
     "OptionDriver",
     "TeamReadings",
     "OptionPolicy",
-    "TeamOptions",
+    "ParallelTeamOptions",
     "GymTeamOptions",
     "option_obs_layout",
     "make_options_parallel_env",
@@ -127,7 +127,7 @@ OPTIONS_ID = "coopfdi_env/TeamOptions-v1"
 
 
 class _TeamOfBatch:
-    """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.BatchedTeamOptions` of one
+    """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.TeamOptions` of one
     team with no autoreset (``batch``), whose decision loop they run. ``batch_infos``: the batch's
     array infos of the last ``reset`` or ``step`` (what ``FlatInfo`` encodes). They pickle and
     deep-copy as the batch does (a replay of the episode)."""
@@ -140,7 +140,7 @@ class _TeamOfBatch:
             raise TypeError(
                 f"{type(self).__name__}: expected make_task_parallel_env's keywords, got the batch's own {extra}"
             )
-        self.batch = BatchedTeamOptions(
+        self.batch = TeamOptions(
             1, params, autoreset=False, seed_mode="exact", layers="both", render_mode=render_mode, **task_kwargs
         )
         self.render_mode = render_mode
@@ -187,7 +187,7 @@ class _TeamOfBatch:
         self.batch.close()
 
 
-class TeamOptions(_TeamOfBatch, ParallelView):
+class ParallelTeamOptions(_TeamOfBatch, ParallelView):
     """The option layer for the robots of one team (see the module docstring); PettingZoo parallel.
 
     ``step(actions)``: ``{agent: int option}`` for every live robot; runs ``decision_steps``
@@ -195,7 +195,7 @@ class TeamOptions(_TeamOfBatch, ParallelView):
     observations, each robot's reward summed over those steps, and the last step's
     terminations, truncations and infos (with ``info[agent]["options"] = {"steps": k,
     "option": name}``). ``records`` and ``episode_seed`` are the task's. ``task_kwargs``: those of
-    ``make_task_parallel_env``. A view of team 0 of a ``BatchedTeamOptions`` of one team, with no
+    ``make_task_parallel_env``. A view of team 0 of a ``TeamOptions`` of one team, with no
     autoreset: after the episode's end ``agents`` is empty and ``step`` raises until ``reset()``.
     """
 
@@ -236,11 +236,11 @@ class GymTeamOptions(_TeamOfBatch, gymnasium.Env):
     Action ``MultiDiscrete([7] * n)`` (robot i's option), observation the robots' decision-level
     observations concatenated ``(n * d,)``, reward their sum; truncated at the task's end
     (300 control steps, 30 decisions by default); ``info`` is the last control step's, per agent
-    (as :class:`TeamOptions`'). A view of team 0 of a ``BatchedTeamOptions`` of one team, as
-    :class:`TeamOptions`.
+    (as :class:`ParallelTeamOptions`'). A view of team 0 of a ``TeamOptions`` of one team, as
+    :class:`ParallelTeamOptions`.
     """
 
-    metadata = TeamOptions.metadata
+    metadata = ParallelTeamOptions.metadata
 
     def __init__(self, params: OptionParams | None = None, render_mode: str | None = None, **task_kwargs):
         self._init_batch(params, render_mode, task_kwargs)
@@ -277,9 +277,9 @@ class GymTeamOptions(_TeamOfBatch, gymnasium.Env):
         return obs.reshape(-1).astype(np.float32), float(sum(rewards)), terminated, truncated, infos
 
 
-def make_options_parallel_env(params: OptionParams | None = None, **task_kwargs) -> TeamOptions:
+def make_options_parallel_env(params: OptionParams | None = None, **task_kwargs) -> ParallelTeamOptions:
     """The option layer as a PettingZoo parallel env; ``task_kwargs`` go to ``make_task_parallel_env``."""
-    return TeamOptions(params=params, **task_kwargs)
+    return ParallelTeamOptions(params=params, **task_kwargs)
 
 
 def make_options_gym_env(params: OptionParams | None = None, **task_kwargs) -> GymTeamOptions:
@@ -309,7 +309,7 @@ class OptionPolicy:
 
     ``chooser(features, policy) -> choices``: called every ``decision_steps`` control steps with the
     decision-level observations ``(n, d)``; ``policy`` is this object (its ``driver`` holds the
-    options running). The same driver as :class:`TeamOptions`, so an episode of the task run with
+    options running). The same driver as :class:`ParallelTeamOptions`, so an episode of the task run with
     this policy is the episode of the option env with the same choices.
     """
 

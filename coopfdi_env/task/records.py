@@ -119,7 +119,7 @@ class RobotRecord:
 def run_episode(env, policy, seed: int, frame=None) -> list[RobotRecord]:
     """One episode of ``policy`` (``reset(seed)`` and ``policy(observations) -> actions``) on seed ``seed``.
 
-    ``env``: the task's parallel env (``make_task_parallel_env``'s :class:`~coopfdi_env.task.scalar.TaskEnv`), whose records it returns.
+    ``env``: the task's parallel env (``make_task_parallel_env``'s :class:`~coopfdi_env.task.scalar.ParallelTaskEnv`), whose records it returns.
     ``frame``: called with ``env.render()`` after the reset and after every step (a video writer's
     ``append_data``; ``env`` made with ``render_mode="rgb_array"``); rendering changes nothing of the
     episode.

@@ -1,12 +1,12 @@
 """The task's scalar envs: views of team 0 of its batch of one (the manual: :mod:`coopfdi_env.task.env`).
 
-``make_task_parallel_env(**kw)`` (:class:`TaskEnv`, PettingZoo parallel) and
+``make_task_parallel_env(**kw)`` (:class:`ParallelTaskEnv`, PettingZoo parallel) and
 ``make_task_gym_env(n_robots=3|1)`` (:class:`GymTaskEnv`: the gym ids ``coopfdi_env/TeamDiagnosis-v0``
 and, layer 1 alone, ``coopfdi_env/SingleDiagnosis-v0``) run a
-``BatchedTaskEnv(1, autoreset=False)`` (:mod:`coopfdi_env.task.batched`): the reset's arguments,
+``TaskEnv(1, autoreset=False)`` (:mod:`coopfdi_env.task.batched`): the reset's arguments,
 the fault sampling, the scoring, the task's entries and the episode seeds are the batch's. The
 views turn their API's actions into the batch's ``(1, n, 3)`` and its arrays back into the scalar
-layout (per-agent dicts, nested infos: ``BatchedTaskEnv.team_infos``).
+layout (per-agent dicts, nested infos: ``TaskEnv.team_infos``).
 
 What reaches into the stack finds its parts on the view: ``env.unwrapped.sim`` is team 0 of the
 batch's sim (a ``TeamView``; ``teleport`` goes through the batch, so that a copy replays it);
@@ -28,13 +28,20 @@ from pettingzoo import ParallelEnv
 from coopfdi_env.sim.core import TeamView
 from coopfdi_env.sim.envs import CoopFDIParallelEnv, CoopRobotsEnv, as_commands, stack_commands
 
-from .batched import BatchedTaskEnv
+from .batched import TaskEnv
 from .env import MAX_CYCLES, SINGLE_ID, TEAM_ID
 from .faults import TaskFaults
 from .records import RobotRecord
 from .reward import RewardParams
 
-__all__ = ["TaskEnv", "GymTaskEnv", "ParallelView", "make_task_parallel_env", "make_task_gym_env", "register_task_envs"]
+__all__ = [
+    "ParallelTaskEnv",
+    "GymTaskEnv",
+    "ParallelView",
+    "make_task_parallel_env",
+    "make_task_gym_env",
+    "register_task_envs",
+]
 
 _NEVER = 2**62  # the gym envs' batch never truncates: the gym id's TimeLimit does
 
@@ -42,19 +49,19 @@ _NEVER = 2**62  # the gym envs' batch never truncates: the gym id's TimeLimit do
 class _TeamOfTask(TeamView):
     """Team 0 of a task batch's sim, as the scalar stack's ``TeamSim`` is read (``teleport`` included)."""
 
-    def __init__(self, task: BatchedTaskEnv):
+    def __init__(self, task: TaskEnv):
         super().__init__(task.env.sim, 0)
         self._task = task
 
     def teleport(self, poses: Mapping) -> None:
-        """Move robots to ``poses`` in the running episode (``BatchedTaskEnv.teleport``)."""
+        """Move robots to ``poses`` in the running episode (``TaskEnv.teleport``)."""
         if self.layout is None:
             raise ValueError("teleport: call reset() first")
         self._task.teleport(0, poses)
 
 
 class _TaskOfBatch:
-    """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.BatchedTaskEnv` of one team
+    """What both envs share: team 0 of a :class:`~coopfdi_env.task.batched.TaskEnv` of one team
     with no autoreset (``batch``), see the module docstring."""
 
     _BATCH_ONLY = ("episode_steps", "bank_params", "meeting", "trust_layer2", "seed_mode", "layers", "autoreset")
@@ -63,7 +70,7 @@ class _TaskOfBatch:
         extra = sorted(set(task_kwargs) & set(self._BATCH_ONLY))
         if extra:
             raise TypeError(f"{type(self).__name__}: expected the task's keywords, got the batch's own {extra}")
-        self.batch = BatchedTaskEnv(
+        self.batch = TaskEnv(
             1, autoreset=False, seed_mode="exact", layers=layers, episode_steps=episode_steps, **task_kwargs
         )
         self.render_mode = task_kwargs.get("render_mode")
@@ -130,8 +137,8 @@ class _TaskOfBatch:
 
 
 class ParallelView(ParallelEnv):
-    """What the PettingZoo views of a batch of one share (:class:`TaskEnv`, the option layer's
-    ``TeamOptions``): one observation and one action space for every robot (``_obs_space``,
+    """What the PettingZoo views of a batch of one share (:class:`ParallelTaskEnv`, the option layer's
+    ``ParallelTeamOptions``): one observation and one action space for every robot (``_obs_space``,
     ``_act_space``), no wrapper inside (``unwrapped`` is the view), ``reset`` through ``_reset``, and
     the step's per-agent dicts (:meth:`_per_agent`). The team lives and ends together."""
 
@@ -164,9 +171,9 @@ class ParallelView(ParallelEnv):
         )
 
 
-class TaskEnv(_TaskOfBatch, ParallelView):
+class ParallelTaskEnv(_TaskOfBatch, ParallelView):
     """The task as a PettingZoo parallel env (manual: :mod:`coopfdi_env.task.env`); a view of team 0 of
-    ``BatchedTaskEnv(1, autoreset=False)``. After the episode's end ``agents`` is empty and ``step``
+    ``TaskEnv(1, autoreset=False)``. After the episode's end ``agents`` is empty and ``step``
     raises ``ValueError`` until ``reset()``."""
 
     metadata = CoopFDIParallelEnv.metadata
@@ -197,7 +204,7 @@ class TaskEnv(_TaskOfBatch, ParallelView):
 class GymTaskEnv(_TaskOfBatch, gymnasium.Env):
     """The task for one centralised controller (``n_robots`` 3: the team, both layers; 1: a robot
     alone, layer 1 only); the robots' actions and observations concatenated, the reward summed. A
-    view of team 0 of ``BatchedTaskEnv(1, autoreset=False)`` that never ends by itself: the gym
+    view of team 0 of ``TaskEnv(1, autoreset=False)`` that never ends by itself: the gym
     ids' TimeLimit truncates it."""
 
     metadata = CoopRobotsEnv.metadata
@@ -233,14 +240,14 @@ def make_task_parallel_env(
     sample_count: str | int = "eq14",
     render_mode: str | None = None,
     **env_config,
-) -> TaskEnv:
+) -> ParallelTaskEnv:
     """The task as a PettingZoo parallel env (see :mod:`coopfdi_env.task.env` for the manual).
 
     ``env_config``: the core env's keywords (``plant``, ``noise``, ``robot``, ``arena``,
     ``dt_s``, ``physics_substeps``); any other is rejected. Its ``faults`` keyword is replaced by
     the task's own (:class:`TaskFaults`).
     """
-    return TaskEnv(
+    return ParallelTaskEnv(
         max_cycles=max_cycles, rewards=rewards, faults=faults, memory_steps=memory_steps,
         sample_count=sample_count, render_mode=render_mode, **env_config,
     )  # fmt: skip

@@ -64,7 +64,7 @@ from coopfdi_env.sim.envs import as_commands
 from coopfdi_env.wrappers.batched import BatchedTeamEnv
 from coopfdi_env.wrappers.flat_info import InfoFlattener
 
-from .batched import BatchedTaskEnv, BatchedTeamOptions, per_team
+from .batched import TaskEnv, TeamOptions, per_team
 from .env import MAX_CYCLES
 
 __all__ = ["TeamVectorEnv", "vector_coop_robots", "vector_options", "vector_single_robot", "vector_task"]
@@ -85,17 +85,15 @@ def _autoreset_mode(mode) -> AutoresetMode:
 class TeamVectorEnv(gymnasium.vector.VectorEnv):
     """A ``gymnasium.vector.VectorEnv`` over one coopfdi batch; see the module docstring.
 
-    ``batch``: a ``BatchedTeamEnv`` (layers "none": the core envs), a ``BatchedTaskEnv`` or a
-    ``BatchedTeamOptions``; each of its teams is one sub-env, a centralised controller of its
+    ``batch``: a ``BatchedTeamEnv`` (layers "none": the core envs), a ``TaskEnv`` or a
+    ``TeamOptions``; each of its teams is one sub-env, a centralised controller of its
     robots (observations and Box actions concatenated robot by robot; option indices as
     ``MultiDiscrete``).
     """
 
     def __init__(self, batch, *, autoreset_mode=AutoresetMode.NEXT_STEP, truth: bool = False):
-        if not isinstance(batch, (BatchedTeamEnv, BatchedTaskEnv, BatchedTeamOptions)):
-            raise TypeError(
-                f"batch: expected a BatchedTeamEnv, BatchedTaskEnv or BatchedTeamOptions, got {type(batch).__name__}"
-            )
+        if not isinstance(batch, (BatchedTeamEnv, TaskEnv, TeamOptions)):
+            raise TypeError(f"batch: expected a BatchedTeamEnv, TaskEnv or TeamOptions, got {type(batch).__name__}")
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
         self.batch = batch
@@ -113,7 +111,7 @@ class TeamVectorEnv(gymnasium.vector.VectorEnv):
         self._robot_act = robot_act
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        layers = batch.task.env if isinstance(batch, BatchedTeamOptions) else getattr(batch, "env", batch)
+        layers = batch.task.env if isinstance(batch, TeamOptions) else getattr(batch, "env", batch)
         self.flatten = InfoFlattener(
             continuous=layers.continuous is not None,
             cooperative=bool(layers.cooperative),
@@ -266,7 +264,7 @@ def vector_task(
     (1, layer 1 alone) as a vector env; ``task_kwargs``: ``make_task_gym_env``'s keywords."""
     if n_robots not in (1, 3):
         raise ValueError(f"n_robots: expected 3 (the team, centralised) or 1 (a robot alone), got {n_robots!r}")
-    batch = BatchedTaskEnv(
+    batch = TaskEnv(
         num_envs,
         max_cycles=max_cycles,
         episode_steps=max_episode_steps,
@@ -292,5 +290,5 @@ def vector_options(
     ``task_kwargs``: the task's keywords."""
     if max_episode_steps is not None:
         raise ValueError("max_episode_steps: the option layer's episodes end with the task's (set max_cycles)")
-    batch = BatchedTeamOptions(num_envs, params, seed_mode=seed_mode, **task_kwargs)
+    batch = TeamOptions(num_envs, params, seed_mode=seed_mode, **task_kwargs)
     return TeamVectorEnv(batch, autoreset_mode=autoreset_mode, truth=truth)

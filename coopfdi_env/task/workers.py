@@ -1,7 +1,7 @@
 """A batch of teams split over worker processes, each stepping its share as one batch.
 
 ``WorkerBatch(factory, num_envs, workers)``: ``factory(m)`` builds a batch of m teams (a
-``BatchedTaskEnv``, ``BatchedTeamOptions`` or the core's
+``TaskEnv``, ``TeamOptions`` or the core's
 ``batched_env``; it must be picklable: a module-level function or a ``functools.partial`` of one).
 The E teams are cut into ``workers`` consecutive shares (``numpy.array_split``); worker w builds
 its batch and steps it in its own process. The object has the batch interface that
@@ -154,13 +154,13 @@ class WorkerBatch:
         return a
 
     def action_masks(self) -> np.ndarray:
-        """The batch's action masks (a batch of the option layer: ``BatchedTeamOptions.action_masks``)."""
+        """The batch's action masks (a batch of the option layer: ``TeamOptions.action_masks``)."""
         for remote in self._remotes:
             remote.send(("action_masks", None))
         return np.concatenate(self._gather())
 
     def seed_states(self) -> list[dict]:
-        """Each team's generator of the next episodes' seeds (``BatchedTaskEnv.seed_states``)."""
+        """Each team's generator of the next episodes' seeds (``TaskEnv.seed_states``)."""
         for remote in self._remotes:
             remote.send(("seed_states", None))
         return [state for part in self._gather() for state in part]

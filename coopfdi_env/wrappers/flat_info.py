@@ -18,7 +18,7 @@ Info
 ====
 ``info[agent]`` (PettingZoo) holds these keys; rows 1-4 (the ground truth) only with
 ``FlatInfo(env, truth=True)``, rows 5-9b only when ``ContinuousFDI`` is in the stack, rows 10-17 only when ``CooperativeFDI`` is, rows 18-19 only on the option layer
-(``TeamOptions``, ``coopfdi_env/TeamOptions-v1``, which runs the task env with both layers).
+(``ParallelTeamOptions``, ``coopfdi_env/TeamOptions-v1``, which runs the task env with both layers).
 Each ``<key>_valid`` (rows 2v, 3v, 12v, 13v, 16v, 17v; bool, shape ()) is True where ``<key>`` has
 a value and False where the nested info has ``None``; ``<key>`` is then 0.0:
 
@@ -170,7 +170,7 @@ Version history
 ===============
 * v0: initial release.
 * v1: validity masks instead of NaN (``<key>_valid`` beside each number that can be missing,
-  which is 0.0 then); the option layer (rows 18-19, ``TeamOptions`` and ``coopfdi_env/TeamOptions-v1``);
+  which is 0.0 then); the option layer (rows 18-19, ``ParallelTeamOptions`` and ``coopfdi_env/TeamOptions-v1``);
   the ground truth (rows 1-4) only with ``truth=True``.
 """
 
@@ -352,8 +352,8 @@ def _chain(env):
 
 
 def _option_layer_of(env):
-    """The view of a batch of one in ``env``'s stack (the task's ``TaskEnv``, ``GymTaskEnv``, the option
-    layer's ``TeamOptions``, ``GymTeamOptions``), or None.
+    """The view of a batch of one in ``env``'s stack (the task's ``ParallelTaskEnv``, ``GymTaskEnv``, the option
+    layer's ``ParallelTeamOptions``, ``GymTeamOptions``), or None.
 
     Such a view is not a wrapper (it runs a batch of one team), so the stack walk stops at it. It names the FDI layers that run as
     ``flat_layers`` (layer 1, layer 2: bools) and gives the batch's array infos of its last reset or

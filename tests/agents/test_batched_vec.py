@@ -35,11 +35,11 @@ def test_ppo_learns_on_it():
 
 def test_a_snapshot_restores_the_batch_exactly_across_episode_ends():
     """Taken mid-episode, after a same-step reset: a new VecEnv restored from it steps as the original, bit for bit."""
-    from coopfdi_env.task.batched import BatchedTeamOptions
+    from coopfdi_env.task.batched import TeamOptions
     from coopfdi_env.task.options import OptionParams
 
     def make():
-        return BatchedSB3VecEnv(BatchedTeamOptions(2, OptionParams(decision_steps=10), max_cycles=100))
+        return BatchedSB3VecEnv(TeamOptions(2, OptionParams(decision_steps=10), max_cycles=100))
 
     a = make()
     a.seed(7)

@@ -7,7 +7,7 @@ from stable_baselines3 import PPO
 
 from agents.ppo.central import CentralCriticPolicy, VecTeamObs, team_view
 from agents.ppo.vec import ParallelVecEnv
-from coopfdi_env.task.options import TeamOptions
+from coopfdi_env.task.options import ParallelTeamOptions
 
 
 def test_team_view_puts_each_robot_first_then_its_peers():
@@ -18,10 +18,10 @@ def test_team_view_puts_each_robot_first_then_its_peers():
 
 
 def test_vec_team_obs_over_the_option_env():
-    venv = VecTeamObs(ParallelVecEnv([TeamOptions, TeamOptions]), 3)
+    venv = VecTeamObs(ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions]), 3)
     venv.seed(0)
     obs = venv.reset()
-    d = TeamOptions.decision_space(3).shape[0]
+    d = ParallelTeamOptions.decision_space(3).shape[0]
     assert obs.shape == (6, 3 * d)
     assert np.array_equal(obs[0, d : 2 * d], obs[1, :d]) and np.array_equal(obs[3, :d], obs[5, d : 2 * d])
     obs, *_ = venv.step(np.zeros(6, dtype=np.int64))
@@ -44,8 +44,8 @@ def test_actor_ignores_the_peers_part_and_the_critic_reads_it():
 
 
 def test_a_central_critic_model_saves_and_loads(tmp_path):
-    venv = VecTeamObs(ParallelVecEnv([TeamOptions]), 3)
-    d = TeamOptions.decision_space(3).shape[0]
+    venv = VecTeamObs(ParallelVecEnv([ParallelTeamOptions]), 3)
+    d = ParallelTeamOptions.decision_space(3).shape[0]
     model = PPO(CentralCriticPolicy, venv, n_steps=8, batch_size=8, policy_kwargs={"local_dim": d}, seed=0)
     model.save(tmp_path / "m.zip")
     loaded = PPO.load(tmp_path / "m.zip")

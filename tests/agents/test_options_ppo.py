@@ -64,13 +64,13 @@ def test_the_option_layer_s_defaults_are_the_shipped_configuration():
     from agents.ppo import load_hyperparams
     from coopfdi_env.cli import rl as rl_cli
     from coopfdi_env.task import make_task_parallel_env
-    from coopfdi_env.task.options import OptionDriver, OptionParams, TeamOptions
+    from coopfdi_env.task.options import OptionDriver, OptionParams, ParallelTeamOptions
 
     shipped = read_info(rl_cli.BASELINE_DIR / "model.zip").option_params
     saved = yaml.safe_load((rl_cli.BASELINE_DIR / "config.yml").read_text())["hyperparams"]["options"]
     sections = [load_hyperparams(section=s)["options"] for s in ("coopfdi_options", "coopfdi_options_central")]
     assert all(OptionParams(**o) == OptionParams() for o in [shipped, saved, *sections])
-    env_driver, bare = TeamOptions().driver, OptionDriver()
+    env_driver, bare = ParallelTeamOptions().driver, OptionDriver()
     for name in ("p", "memory_steps", "max_cycles", "camera_range_m"):
         assert getattr(env_driver, name) == getattr(bare, name), name
     task = make_task_parallel_env()

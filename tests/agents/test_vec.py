@@ -129,14 +129,14 @@ def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
 
     import coopfdi_env
     from coopfdi_env.sim.envs import CoopFDIParallelEnv
-    from coopfdi_env.task import TaskEnv
+    from coopfdi_env.task import ParallelTaskEnv
     from coopfdi_env.wrappers import FlatInfo, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFlatInfo
     from coopfdi_env.wrappers.base import ParallelFDIWrapper
 
     # the task env is a base env (a view of its batch of one, no wrapper inside); FlatInfo wraps it
     task = ParallelVecEnv([lambda: FlatInfo(make_task_parallel_env()), make_task_parallel_env])
     assert task.env_is_wrapped(ParallelFlatInfo) == [True] * 3 + [False] * 3
-    for cls in (TaskEnv, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
+    for cls in (ParallelTaskEnv, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
         assert task.env_is_wrapped(cls) == [False] * 6, cls
     for cls in (Monitor, aec_to_parallel_wrapper, CoopFDIParallelEnv):
         assert task.env_is_wrapped(cls) == [False] * 6, cls

@@ -10,7 +10,7 @@ from .hand_task import HandTask
 
 
 class HandOptions:
-    """``reset(seed, options)`` and ``step({agent: option})`` as ``TeamOptions``'s, on the scalar task env."""
+    """``reset(seed, options)`` and ``step({agent: option})`` as ``ParallelTeamOptions``'s, on the scalar task env."""
 
     def __init__(self, params=None, **task_kwargs):
         self.task = HandTask(**task_kwargs)

@@ -4,7 +4,7 @@
 episode's seed), its reward (``TaskScorer`` fed the stack's nested infos and the diagnoser's meetings)
 and its entries (``task_features`` from the meetings). It shares with the task env the plain parts
 (the FDI wrappers and the parallel env, ``TaskFaults``, ``TaskScorer``, ``task_features``) and nothing
-of the batch (``BatchedTaskEnv``, ``BatchedTeamEnv``, ``BatchScorer`` on array infos), so a task env
+of the batch (``TaskEnv``, ``BatchedTeamEnv``, ``BatchScorer`` on array infos), so a task env
 that equals it is the task's definition over the scalar stack."""
 
 import numpy as np

@@ -766,14 +766,14 @@ def test_fdi_stack_copies_after_render_and_draws_its_own_layers(how, scenes):
 
 @pytest.mark.parametrize("mode", ["rgb_array", "human"])
 def test_the_option_layer_draws_the_task_frames(mode, flips, scenes):
-    """TeamOptions draws what the task env driven by hand draws (tests.helpers.hand_options): the same
+    """ParallelTeamOptions draws what the task env driven by hand draws (tests.helpers.hand_options): the same
     scenes, FDI panels included, one per reset and per control step in ``"human"`` mode, and the
     same pixels by ``render()``."""
-    from coopfdi_env.task.options import EXCITE, MEET, TeamOptions
+    from coopfdi_env.task.options import EXCITE, MEET, ParallelTeamOptions
 
     from helpers.hand_options import HandOptions
 
-    env, hand = TeamOptions(render_mode=mode, max_cycles=40), HandOptions(render_mode=mode, max_cycles=40)
+    env, hand = ParallelTeamOptions(render_mode=mode, max_cycles=40), HandOptions(render_mode=mode, max_cycles=40)
     faults = {"faults": [{"agent": "robot_1", "fault": "right_wheel_stuck", "onset_s": 0.5}]}
     try:
         mine, theirs = [], []

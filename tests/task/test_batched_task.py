@@ -5,7 +5,7 @@ import pytest
 
 from agents.ppo.vec import BatchedSB3VecEnv, training_batch
 from agents.scripted import make_scripted
-from coopfdi_env.task.batched import BatchedTaskEnv, BatchedTeamOptions
+from coopfdi_env.task.batched import TaskEnv, TeamOptions
 from coopfdi_env.task.options import OptionParams, option_obs_layout
 from coopfdi_env.task.workers import WorkerBatch
 
@@ -27,7 +27,7 @@ def test_the_batched_task_is_the_scalar_task_of_each_seed(plant):
     the episodes' records equal the task by hand on the scalar FDI stack (tests.helpers.hand_task)
     at every step."""
     E, cycles = 3, 100
-    batch = BatchedTaskEnv(E, plant=plant, max_cycles=cycles)
+    batch = TaskEnv(E, plant=plant, max_cycles=cycles)
     scalar = [HandTask(plant=plant, max_cycles=cycles) for _ in range(E)]
     policies = [make_scripted("scripted-huddle", 3) for _ in range(E)]
     obs, _ = batch.reset(seed=40)
@@ -74,7 +74,7 @@ def test_the_batched_option_layer_is_the_scalar_task_driven_by_hand():
     the last observations, infos and records of each episode."""
     E = 3
     params = OptionParams(decision_steps=10)
-    batch = BatchedTeamOptions(E, params, max_cycles=100)
+    batch = TeamOptions(E, params, max_cycles=100)
     scalar = [HandOptions(params, max_cycles=100) for _ in range(E)]
     obs, infos = batch.reset(seed=7)
     for k, env in enumerate(scalar):
@@ -141,7 +141,7 @@ def test_worker_processes_give_the_one_batch_and_survive_bad_input():
 
 
 def test_bad_choices_raise_and_change_nothing():
-    a, b = BatchedTeamOptions(2, max_cycles=40), BatchedTeamOptions(2, max_cycles=40)
+    a, b = TeamOptions(2, max_cycles=40), TeamOptions(2, max_cycles=40)
     a.reset(seed=5)
     b.reset(seed=5)
     good = np.array([[1, 2, 5], [6, 0, 3]])
@@ -157,7 +157,7 @@ def test_bad_choices_raise_and_change_nothing():
 
 
 def test_the_sb3_adapter_over_the_option_batch():
-    venv = BatchedSB3VecEnv(BatchedTeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
+    venv = BatchedSB3VecEnv(TeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
     venv.seed(4)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop) and venv.reset_infos[3] == {"episode_seed": 5}
@@ -175,8 +175,8 @@ def test_the_sb3_adapter_over_the_option_batch():
 
 
 def test_bad_task_actions_raise_and_change_nothing():
-    a = BatchedTaskEnv(2, plant="kinematic", max_cycles=30)
-    b = BatchedTaskEnv(2, plant="kinematic", max_cycles=30)
+    a = TaskEnv(2, plant="kinematic", max_cycles=30)
+    b = TaskEnv(2, plant="kinematic", max_cycles=30)
     a.reset(seed=8)
     b.reset(seed=8)
     good = np.zeros((2, 3, 3), np.float32)
@@ -198,7 +198,7 @@ def test_any_team_renders_as_its_scalar_task_env():
     """Team k's frames (BatchedTeamEnv.team_frames) are those of the task by hand on the scalar FDI
     stack of seed 3 + k, FDI panels included; the batch's render_mode renders team 0."""
     pytest.importorskip("pygame")
-    batch = BatchedTaskEnv(2, render_mode="rgb_array", max_cycles=30)
+    batch = TaskEnv(2, render_mode="rgb_array", max_cycles=30)
     scalar = [HandTask(render_mode="rgb_array", max_cycles=30) for _ in range(2)]
     batch.reset(seed=3)
     for k, env in enumerate(scalar):

@@ -22,7 +22,7 @@ from coopfdi_env.task.options import (
     GymTeamOptions,
     OptionParams,
     OptionPolicy,
-    TeamOptions,
+    ParallelTeamOptions,
     option_obs_layout,
 )
 
@@ -33,8 +33,8 @@ HALF_S = OptionParams(decision_steps=5)  # 0.5 s decisions (60 an episode), for 
 
 
 def test_parallel_api_and_aec():
-    parallel_api_test(TeamOptions(max_cycles=60), num_cycles=12)
-    api_test(parallel_to_aec(TeamOptions(max_cycles=60)), num_cycles=8)
+    parallel_api_test(ParallelTeamOptions(max_cycles=60), num_cycles=12)
+    api_test(parallel_to_aec(ParallelTeamOptions(max_cycles=60)), num_cycles=8)
 
 
 def test_gym_id_passes_the_checkers():
@@ -69,15 +69,15 @@ def _episode(env, seed, choices_seed, decisions=None):
 
 
 def test_same_seed_same_episode_over_many_decisions():
-    a = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
-    b = _episode(TeamOptions(params=HALF_S), 11, 0, decisions=40)
-    c = _episode(TeamOptions(params=HALF_S), 12, 0, decisions=40)
+    a = _episode(ParallelTeamOptions(params=HALF_S), 11, 0, decisions=40)
+    b = _episode(ParallelTeamOptions(params=HALF_S), 11, 0, decisions=40)
+    c = _episode(ParallelTeamOptions(params=HALF_S), 12, 0, decisions=40)
     assert len(a) == 41 and all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
 
 
 def test_observations_stay_in_bounds():
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     space = env.observation_space("robot_0")
     rng = np.random.default_rng(1)
     obs, _ = env.reset(seed=2)
@@ -92,7 +92,7 @@ def test_a_policy_through_the_driver_is_the_option_env():
     policy = OptionPolicy(RandomChooser(len(OPTIONS), seed=0))
     via_policy = [r.as_dict() for r in run_episode(task, policy, 31)]
 
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     chooser = RandomChooser(len(OPTIONS))
     chooser.reset(31)
     obs, _ = env.reset(seed=31)
@@ -104,14 +104,14 @@ def test_a_policy_through_the_driver_is_the_option_env():
 
 @pytest.mark.parametrize("params,cycles", [(None, 300), (OptionParams(decision_steps=7), 95)])
 def test_the_option_layer_is_the_task_driven_by_hand(params, cycles):
-    """TeamOptions and TeamOptions-v1 equal the scalar task env driven by the option driver by hand
+    """ParallelTeamOptions and TeamOptions-v1 equal the scalar task env driven by the option driver by hand
     (tests.helpers.hand_options): observations, rewards, ends, nested infos, records and seeds, to
     the bit, over two episodes of two seeds (reset(seed), then reset()), the last decision cut short
     when the episode is not a whole number of decisions; after the end, step raises until reset."""
     last_steps = cycles % (params or OptionParams()).decision_steps or (params or OptionParams()).decision_steps
     rewarded = 0
     for seed in (3, 4):
-        env, hand = TeamOptions(params, max_cycles=cycles), HandOptions(params, max_cycles=cycles)
+        env, hand = ParallelTeamOptions(params, max_cycles=cycles), HandOptions(params, max_cycles=cycles)
         gym_env = GymTeamOptions(params, max_cycles=cycles)
         rng = np.random.default_rng(seed)
         for episode in range(2):
@@ -138,11 +138,11 @@ def test_the_option_layer_is_the_task_driven_by_hand(params, cycles):
 
 @pytest.mark.parametrize("copier", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))], ids=["deepcopy", "pickle"])
 def test_the_option_layer_copies_and_goes_on_exactly(copier):
-    """TeamOptions and TeamOptions-v1 pickle and deep-copy (the batch replays the episode since its
+    """ParallelTeamOptions and TeamOptions-v1 pickle and deep-copy (the batch replays the episode since its
     reset): copies made before the reset, mid-episode (after a frame was drawn) and after the end go
     on as the original, to the bit, into a reset() without a seed; a batch that resets itself refuses."""
     pytest.importorskip("pygame")
-    env = TeamOptions(max_cycles=60, render_mode="rgb_array")
+    env = ParallelTeamOptions(max_cycles=60, render_mode="rgb_array")
     before = copier(env)
     faults = {"faults": [{"agent": "robot_2", "fault": "left_wheel_slip", "onset_s": 0.5}]}
     assert same(env.reset(seed=2, options=faults), before.reset(seed=2, options=faults))
@@ -176,10 +176,10 @@ def test_the_option_layer_copies_and_goes_on_exactly(copier):
     twin = copier(gym_env)
     for a in ([1, 1, 1], [3, 4, 0], [6, 6, 2]):
         assert same(gym_env.step(np.array(a)), twin.step(np.array(a)))
-    from coopfdi_env.task.batched import BatchedTeamOptions
+    from coopfdi_env.task.batched import TeamOptions
 
     with pytest.raises(TypeError, match="autoreset=False"):
-        copier(BatchedTeamOptions(1, max_cycles=30))
+        copier(TeamOptions(1, max_cycles=30))
 
 
 @pytest.mark.parametrize(
@@ -194,7 +194,7 @@ def test_the_option_layer_copies_and_goes_on_exactly(copier):
     ],
 )
 def test_bad_actions_are_refused_and_the_env_goes_on(actions, error):
-    env, ref = TeamOptions(), TeamOptions()
+    env, ref = ParallelTeamOptions(), ParallelTeamOptions()
     env.reset(seed=4)
     ref.reset(seed=4)
     good = {a: 1 for a in env.possible_agents}
@@ -208,7 +208,7 @@ def test_bad_actions_are_refused_and_the_env_goes_on(actions, error):
 
 def test_the_batch_keywords_are_refused():
     """The envs take the task's keywords (make_task_parallel_env's), not those of the batch beneath."""
-    for make in (TeamOptions, GymTeamOptions):
+    for make in (ParallelTeamOptions, GymTeamOptions):
         with pytest.raises(TypeError, match="expected make_task_parallel_env's keywords, got the batch's own"):
             make(episode_steps=5)
         with pytest.raises(TypeError, match="unexpected keyword"):
@@ -227,7 +227,7 @@ def test_bad_gym_action_is_refused():
 def test_probe_option_investigates_then_probes():
     """``probe`` on a healthy robot drives straight and asks for nothing; on a slipping one it asks
     once layer 1 alarms on a clear leader, and the probe confirms the slip."""
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     lay = option_obs_layout(3)
     env.reset(seed=8, options={"faults": [{"agent": "robot_1", "fault": "right_wheel_slip", "onset_s": 0.5}]})
     for _ in range(6):
@@ -239,7 +239,7 @@ def test_probe_option_investigates_then_probes():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_two_robots_told_to_meet_do_meet(seed):
     """Robots 0 and 1 choose to meet each other all episode, robot 2 holds: their meeting completes."""
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     env.reset(seed=seed, options={"faults": []})
     while env.agents:
         env.step(
@@ -252,7 +252,7 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
     """Robot 0's right wheel sticks at 1 s; robots 0 and 1 choose to meet each other all episode. Once
     layer 1 gives P(H3) > 0.99 the driver's wheel commands for robot 0 leave the right wheel at 0
     (its turn on the left one), and the pair still meets after the onset (seeds 0-5 when written: 5 of 6)."""
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 1.0}]
     env.reset(seed=3, options={"faults": fault})
     driver, rights = env.driver, []
@@ -272,7 +272,7 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
 
 
 def test_vec_env_over_options_shares_one_policy():
-    venv = ParallelVecEnv([TeamOptions, TeamOptions])
+    venv = ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions])
     venv.seed(3)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop)
@@ -296,7 +296,7 @@ def test_a_pair_that_keeps_meeting_tests_again():
     """Robots 0 and 1 keep choosing to meet each other (face to face from the start): layer 2 counts
     one test per meeting until the pair parts, so the behaviour parts them now and then, and a pair
     that stays together is tested again and again (a fault that begins later is seen)."""
-    env = TeamOptions(params=HALF_S)
+    env = ParallelTeamOptions(params=HALF_S)
     poses = {"robot_0": (1.5, 2.0, 0.0), "robot_1": (1.88, 2.0, 180.0), "robot_2": (3.5, 3.5, -90.0)}
     env.reset(seed=3, options={"faults": [], "poses": poses})
     meet = {
@@ -315,10 +315,10 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     ``probe``; the masks reach the infos, the Gym env and both VecEnvs alike; the peers' options
     show in the observation, one-hot and in bounds."""
     from agents.ppo.vec import BatchedSB3VecEnv
-    from coopfdi_env.task.batched import BatchedTeamOptions
+    from coopfdi_env.task.batched import TeamOptions
     from coopfdi_env.task.options import EXCITE, GymTeamOptions
 
-    env = TeamOptions()
+    env = ParallelTeamOptions()
     lay = option_obs_layout(3)
     fault = [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.0}]
     obs, infos = env.reset(seed=5, options={"faults": fault})
@@ -343,16 +343,16 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     obs, _, _, _, infos = env.step({"robot_0": PROBE, "robot_1": 0, "robot_2": 0})
     assert env.driver.readings.probe_running[0]  # the probe (15 steps) still runs after the decision's 10
     assert infos["robot_0"]["action_mask"].tolist() == [int(k == PROBE) for k in range(len(OPTIONS))]  # probe alone
-    space = TeamOptions.decision_space(3)
+    space = ParallelTeamOptions.decision_space(3)
     assert all(space.contains(o) for o in obs.values())
 
     gym_env = GymTeamOptions()
     gym_env.reset(seed=5, options={"faults": fault})
     assert gym_env.action_masks().shape == (3 * len(OPTIONS),)
-    batch = BatchedSB3VecEnv(BatchedTeamOptions(2))
+    batch = BatchedSB3VecEnv(TeamOptions(2))
     batch.seed(9)
     batch.reset()
-    venv = ParallelVecEnv([TeamOptions, TeamOptions])
+    venv = ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions])
     venv.seed(9)
     venv.reset()
     for _ in range(12):

@@ -8,7 +8,7 @@ from agents.scripted import make_scripted
 from coopfdi_env.fdi.continuous import PROBE_STATES
 from coopfdi_env.fdi.cooperative import SENSORS, STATUSES
 from coopfdi_env.task import make_task_parallel_env
-from coopfdi_env.task.batched import BatchedTaskEnv
+from coopfdi_env.task.batched import TaskEnv
 from coopfdi_env.task.options import OptionDriver, TeamReadings
 
 
@@ -44,7 +44,7 @@ def test_the_readings_are_what_the_layers_report():
 
 
 def test_a_batch_s_readings_are_its_teams_and_bad_input_is_refused():
-    batch = BatchedTaskEnv(2, plant="kinematic", max_cycles=20)
+    batch = TaskEnv(2, plant="kinematic", max_cycles=20)
     obs, _ = batch.reset(seed=3)
     for _ in range(5):
         obs, *_ = batch.step(np.zeros((2, 3, 3), np.float32))

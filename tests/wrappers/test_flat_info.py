@@ -452,7 +452,7 @@ def test_bad_input():
     with pytest.raises(ValueError, match="already wrapped in FlatInfo"):  # FlatInfo twice on the option layer
         FlatTruth(FlatTruth(coopfdi_env.make_options_parallel_env(max_cycles=30)))
     with pytest.raises(TypeError, match="params: expected an OptionParams"):  # no task env under the option layer
-        coopfdi_env.task.options.TeamOptions(FlatTruth(coopfdi_env.make_task_parallel_env()))
+        coopfdi_env.task.options.ParallelTeamOptions(FlatTruth(coopfdi_env.make_task_parallel_env()))
 
 
 # ------------------------------------------------------------------------------------------
