@@ -352,8 +352,9 @@ class OptionDriver:
         return self._sent.copy()
 
     def _clear_ahead(self, i: int, sonar: float) -> bool:
-        """Robot i may start a probe: layer 1 leads with a stuck wheel, or its sonar reads at least
-        ``clear_m / 2``, or is not trusted. A robot pressed against a pillar reads like a slip; the
+        """Robot i may start a probe: the slips (H1, H2) hold under half of layer 1's probability (an
+        alarmed robot then leads with a stuck wheel), or its sonar reads at least ``clear_m / 2``, or
+        is not trusted. A robot pressed against a pillar reads like a slip; the
         probe, which drives ahead with a wheel reversed, would then confirm it, so ``probe`` backs off
         first (as ``excite``). A stuck wheel is probed where it is (both stuck: it cannot back off)."""
         p = self._probabilities[i]

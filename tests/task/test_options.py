@@ -405,13 +405,12 @@ def test_excite_keeps_its_direction(seed):
         obs, *_ = env.step(actions)
     turns = [k for k in range(1, len(speeds)) if speeds[k] != speeds[k - 1]]
     assert any(speeds[k] < 0 for k in turns)  # it turned back at least once
-    held = [0] + turns
-    for k, (start, end) in zip(turns, zip(held, turns)):
+    for start, k in zip([0] + turns, turns):  # the run of one direction from step start to the turn at step k
         if speeds[k] < 0:  # ahead -> back
             assert sonars[k] < p.clear_m
-            assert end - start >= p.excite_hold_steps or sonars[k] < p.clear_m / 2
+            assert k - start >= p.excite_hold_steps or sonars[k] < p.clear_m / 2
         else:  # back -> ahead
-            assert sonars[k] >= p.clear_m + p.clear_margin_m and end - start >= p.excite_hold_steps
+            assert sonars[k] >= p.clear_m + p.clear_margin_m and k - start >= p.excite_hold_steps
 
 
 @pytest.mark.parametrize(
