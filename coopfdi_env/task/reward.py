@@ -146,8 +146,10 @@ class BatchScorer:
         self._read_sensors(slice(None), infos)
         terms = np.zeros((E, n, len(TERMS)))
         team = np.zeros((E, len(TERMS)))
-        started = self.fault >= 0
-        active = np.where(started & (before + 1e-9 >= self.onset_s), self.fault, -1)
+        # a wheel fault acts on the step's motion from the step that begins at its onset; a reading
+        # fault (a dead encoder, a sensor) shows in the readings at the step's end
+        acts_from = np.where(np.isin(self.fault, _READING_CODES), after, before)
+        active = np.where((self.fault >= 0) & (acts_from + 1e-9 >= self.onset_s), self.fault, -1)
         # contacts
         contact = infos["in_collision"]
         new_contact = contact & ~self._contact
@@ -372,6 +374,7 @@ _FAULTY = STATUSES.index("faulty")
 _SENSOR_INDEX = np.arange(len(SENSORS))
 _SLIP_STUCK_CODES = [FAULTS.index(f) for f in SLIP_STUCK]
 _ACTUATOR_CODES = [FAULTS.index(f) for f in ACTUATOR_FAULTS]
+_READING_CODES = [FAULTS.index(f) for f in ("right_encoder_zero", "left_encoder_zero", *SENSOR_FAULTS)]
 _FIRST_SENSOR = FAULTS.index(SENSOR_FAULTS[0])
 assert SENSOR_FAULTS == tuple(f"{s}_{k}" for s in SENSORS for k in KINDS)  # the codes' arithmetic above
 assert HYPOTHESES[1:] == ACTUATOR_FAULTS  # hypothesis j is fault code j - 1

@@ -328,6 +328,24 @@ def test_an_isolation_before_the_onset_is_a_false_alarm_even_when_it_names_the_l
     assert s["time_to_diagnosis_s"]["wheel_slip"] == pytest.approx((0.6 + 1.0) / 2)
 
 
+def test_a_reading_fault_counts_from_the_step_whose_readings_show_it():
+    """A dead encoder shows in the readings at the end of the step its onset falls in, so layer 1
+    may name it in that step: a diagnosis. A stuck wheel acts on the motion only from the next step
+    (the step is simulated with the faults active at its start): an isolation in its onset's step
+    came before any evidence of it, a false alarm."""
+    p = RewardParams()
+    sc = TaskScorer(["robot_0", "robot_1"], p, cooperative=False)
+    faults = [dict(fault="right_encoder_zero", onset=1.05), dict(fault="right_wheel_stuck", onset=1.05)]
+    sc.reset([_info(**f) for f in faults])
+    infos = [_info(**faults[0], iso="right_encoder_zero"), _info(**faults[1], iso="right_wheel_stuck")]
+    sc.step(infos, 1.0, 1.1)
+    assert infos[0]["task"]["terms"]["correct_isolation"] == p.correct_isolation
+    assert infos[1]["task"]["terms"]["wrong_isolation"] == p.wrong_isolation
+    encoder, wheel = sc.records
+    assert encoder.correct and not encoder.false_alarm and encoder.correct_s == pytest.approx(1.1)
+    assert wheel.false_alarm and not wheel.correct
+
+
 def test_a_withdrawn_isolation_takes_its_terms_back_and_leaves_the_record():
     """Layer 1 isolates a slip on a robot whose compass is stuck, then withdraws it once layer 2
     finds the compass: the wrong isolation's -5 is given back, the record keeps the withdrawal, and
