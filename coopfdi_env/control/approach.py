@@ -36,7 +36,10 @@ nothing (layer 2 keeps an upper bound and asks for a test at a longer gap,
 that many read above 0 (or once a pair held there ``sizing_wait_steps`` without a test: layer 2
 sized the offset already), it asks no more in the episode. Between two such meetings with the same
 partner, both turn off each other for ``blink_steps``, so that the pair parts and meets anew; a
-pair that stays together tests again so every ``retest_steps``.
+pair that stays together tests again so every ``retest_steps``. A test there that the partner's
+sonar finds obstructed (layer 2 voids it) sends the robot round its partner for
+``sizing_relocate_steps`` (more each time, alternately either way) to test along another line; after
+``sizing_obstructed_max`` of them it asks no more.
 
 **Exploring** (no peer located): a full scan on the spot (``scan_steps`` and a random part of half
 as many again) records the sonar against the heading; the mean of the readings as vectors points
@@ -60,158 +63,17 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
-from coopfdi_env._checks import positive_fields
-from coopfdi_env.sim.config import RobotParams
-
+from .params import MeetingParams
 from .team import CAPABLE, Capability, TeamPicture
 from .wander import WanderPolicy
 
-_ROBOT = RobotParams()  # the defaults below are the robot's
 __all__ = ["MeetingParams", "TeamApproach"]
 
 _SCAN, _GO = "scan", "go"
 _LINE, _IN = "line", "in"
-
-
-@dataclass(frozen=True)
-class MeetingParams:
-    """The behaviour's settings (units in the names; steps are control steps of 0.1 s)."""
-
-    distance_m: float = 0.18
-    """Gap to meet at, front to front, by the camera's range: near enough that the peer fills the
-    sonar cone (the close-range meeting's condition: at ``cone_fill`` 0.6 a gap up to 0.20 m with
-    the bearing within 1 deg), far enough that a negative sonar offset of 3 D_THs (0.15 m) still
-    reads above 0. Both robots of a pair drive to it, so either closes the gap when the other
-    cannot drive (a stuck wheel)."""
-    distance_tol_m: float = 0.02
-    """Arrived when the camera's gap is within this of ``distance_m``."""
-    sizing_gap_m: float = 0.7
-    """Gap to meet at while a robot of the pair has a sonar to size (see the module docstring): in
-    the paper's geometry (layer 2 accepts 0.6-1.5 m for such a pair), past the task's largest
-    negative offset (0.5 m) by several sonar sigmas."""
-    sizing_tol_m: float = 0.04
-    """Arrived at ``sizing_gap_m`` within this."""
-    obstruction_m: float = 0.05
-    """A partner's sonar this far below its camera's gap ranges something between the two: that
-    meeting's test is void in layer 2 (``CoopParams.obstruction_margin_m``) and sizes nothing."""
-    meeting_readings: int = 5
-    """Readings a layer-2 test takes (the diagnoser's n_readings: 5 with the default noise): whether a
-    completed meeting clipped this robot's sonar at 0 m is read over this many last steps."""
-    blink_steps: int = 3
-    """After a meeting at the sizing gap, with another to come, the robots turn off each other for
-    this many steps: layer 2 counts one test per meeting until the pair has parted."""
-    retest_steps: int = 20
-    """A robot still meeting the partner of its last completed test this many steps later turns off
-    it for ``blink_steps``: layer 2 counts one test per meeting until the pair has parted, and a
-    fault that began since (or an offset to size) needs a new one."""
-    sizing_meetings: int = 2
-    """Meetings at ``sizing_gap_m`` a robot asks for once its sonar read 0 m in a close meeting:
-    layer 2 sizes an offset from two consistent tests."""
-    sizing_wait_steps: int = 30
-    """A pair facing each other at ``sizing_gap_m`` (within 7.5 deg, the gap within twice
-    ``sizing_tol_m``) this many steps without a completed test:
-    layer 2 holds no test that far apart for it (it needs no sizing: one unclipped test sized the
-    offset), so the pair asks no more and meets at ``distance_m``."""
-    align_deg: float = 1.0
-    """Facing the peer: |bearing| within this."""
-    hold_steps: int = 30
-    """Steps to hold facing an unanswering peer at least (with a ``done`` callback, plus a random part
-    of half as many again): the diagnoser's n_readings (5) and room for a late peer."""
-    speed: float = 0.9
-    """Largest forward command, a fraction of the wheel-speed limit."""
-    approach_gain: float = 1.5
-    """Forward command per metre of gap error while closing in (at least 0.08, at most ``speed``).
-    ``HuddlePolicy`` uses 4.0 (``coopfdi_env.control.huddle.HUDDLE_APPROACH``; what 1.5 costs over
-    the last centimetres: docs/layer2_closed_loop.md)."""
-    turn_gain_per_deg: float = 1.0 / 40.0
-    """Turn command per degree of bearing error."""
-    max_turn: float = 0.3
-    """Largest turn command while facing a peer."""
-    drive_within_deg: float = 15.0
-    """The robot drives toward the peer only while |bearing| is within this (else it turns first)."""
-    scan_steps: int = 35
-    """Steps of a scanning spin (a full turn at ``scan_turn``), and a random part of half as many again."""
-    lost_steps: int = 10
-    """Steps the target may be out of view (holding), or out of view where the picture puts it
-    (approaching), before it counts as lost."""
-    approach_steps: int = 150
-    """An approach that has not reached a hold by then gives the peer up (as if met)."""
-    back_steps: int = 2
-    """Steps backing off after a hold (the pair then separates, so the diagnoser may count it again)."""
-    spin_away_steps: int = 2
-    """Steps turning away after backing off."""
-    scan_turn: float = 0.5
-    """Turn command of the scanning spin."""
-    located_steps: int = 200
-    """A peer a sighting placed within this many steps is approached where it is placed (odometry
-    carries the estimate meanwhile); older estimates are explored for."""
-    explore_min_m: float = 0.3
-    """Exploring: the scan's mean reading vector shorter than this means open space all round (the
-    middle of the arena): the next leg goes the way of the longest reading, ``explore_blind_m``."""
-    explore_leg_m: float = 1.5
-    """Exploring: the longest drive between two scans."""
-    explore_blind_m: float = 0.8
-    """Exploring with a sonar not trusted: a leg this long a random way between two scans (it may
-    bump into a wall or a pillar; nothing better is known)."""
-    explore_stop_m: float = 0.35
-    """Exploring: a leg ends when the (trusted) sonar reads less than this."""
-    axis_gain: float = 3.0
-    """Meeting a partner that cannot turn: the steer off its bearing per degree of the partner's
-    camera bearing of this robot (which is 0 on the partner's axis)."""
-    front_clear_m: float = 0.35
-    """Meeting a partner that cannot turn: first to the point this far beyond the meeting gap on its
-    axis (from beside or behind it, by way of its side), then in along the axis."""
-    front_reach_m: float = 0.06
-    """At the point on the axis within this; back out to it when at the gap but off the axis."""
-    front_align_deg: float = 1.2
-    """Meeting a partner that cannot turn at the close gap: arrived when the partner's camera bearing of
-    this robot is within this (its sonar cone must be filled too)."""
-    front_speed: float = 0.3
-    """Coming in along the partner's axis: the largest forward command (room to steer onto the axis)."""
-    front_reline_deg: float = 4.0
-    """Coming in along the axis to the close gap: the partner's camera bearing of this robot beyond
-    this, out to the axis point again (1.5 times layer 2's tolerance at the sizing gap, which is
-    also the axis point there)."""
-    body_radius_m: float = _ROBOT.body_radius_m
-    """The robots' radius (RobotParams.body_radius_m): the camera ranges a peer's centre."""
-    wheel_radius_m: float = _ROBOT.wheel_radius_m
-    """The wheels' radius (RobotParams.wheel_radius_m), for odometry."""
-    axle_length_m: float = _ROBOT.axle_length_m
-    """The axle's length (RobotParams.axle_length_m), for a turn from the wheels."""
-    dt_s: float = 0.1
-    """The control step, s."""
-    max_wheel_speed_rad_s: float = _ROBOT.max_wheel_speed_rad_s
-    """The wheel-speed limit (RobotParams.max_wheel_speed_rad_s): a command of 1 asks for it."""
-    pass_margin_m: float = 0.05
-    """A nearer peer whose disc comes within this of the line to the target is in the way: the
-    approach steers past it (else the robot would push it, and face it at close range: a meeting
-    with the wrong peer)."""
-    pass_within_m: float = 0.35
-    """Nearer the target than this gap, the approach passes no peer: it faces the target (a peer that
-    close beside the line cannot be got round, and the robots only need to turn)."""
-    detour_deg: float = 25.0
-    """The largest steer off the target's bearing when passing a peer (the camera sees +-30 deg)."""
-    progress_steps: int = 40
-    """Approaching a peer out of view where the picture puts it, and getting no nearer by
-    ``progress_m`` in this many steps (a wall or a pillar in the way, or a wrong estimate): the
-    estimate is dropped and the robot explores."""
-    progress_m: float = 0.05
-    """See ``progress_steps``."""
-    detour_steps: int = 12
-    """Steps of driving twice ``detour_deg`` off the line to a peer out of view, when the sonar sees
-    something nearer than the peer on the way."""
-
-    def __post_init__(self) -> None:
-        positive_fields(self)
-        for name, tol in (("distance_m", "distance_tol_m"), ("sizing_gap_m", "sizing_tol_m")):
-            if getattr(self, tol) >= getattr(self, name):
-                raise ValueError(
-                    f"MeetingParams.{tol}: expected less than {name} ({getattr(self, name)!r}), got {getattr(self, tol)!r}"
-                )
 
 
 class TeamApproach:
@@ -263,6 +125,8 @@ class TeamApproach:
         self.sized = [0] * n  # its meetings at the sizing gap that read above 0 (enough: it asks no more)
         self.sonar_history = [deque(maxlen=self.p.meeting_readings) for _ in range(n)]  # the last readings
         self.blink = [0] * n  # steps left turning off the partner, so that layer 2 counts the next test anew
+        self.relocate = [0] * n  # steps left circling the partner after an obstructed test at the sizing gap
+        self.obstructed = [0] * n  # its obstructed tests at the sizing gap
         self.last_test: list[tuple[int | None, int]] = [(None, 0)] * n  # (partner, step) of its last completed test
         self.at_sizing_gap: list[tuple[int | None, int]] = [(None, 0)] * n  # (partner, step) arrived at the sizing gap
         self.explore = [_SCAN] * n
@@ -307,7 +171,13 @@ class TeamApproach:
         clipped = min(self.sonar_history[i], default=float(obs[4])) <= 0.0  # in the meeting's last readings
         if not sizing and clipped and self.sized[i] < self.p.sizing_meetings:
             self.sizing_left[i] = self.p.sizing_meetings
-        elif self.sizing_left[i] > 0 and not self._obstructed(j, i):
+        elif self.sizing_left[i] > 0 and self._obstructed(j, i):  # void in layer 2: test along another line
+            self.obstructed[i] += 1
+            if self.obstructed[i] >= self.p.sizing_obstructed_max:
+                self.sizing_left[i], self.sized[i] = 0, self.p.sizing_meetings
+            else:
+                self.relocate[i] = self.obstructed[i] * self.p.sizing_relocate_steps
+        elif self.sizing_left[i] > 0:
             self.sizing_left[i] -= 1
             self.sized[i] += not clipped  # one that read above 0 throughout: it sizes the offset
         if self.sizing_left[i] > 0 or self.sizing_left[j] > 0:  # another test at the sizing gap: part first
@@ -462,11 +332,15 @@ class TeamApproach:
         partner, when = self.last_test[i]
         if partner == j and self.steps[i] - when >= p.retest_steps:  # still at it: part, and test again
             self.blink[i], self.last_test[i] = p.blink_steps, (j, self.steps[i])
+        if self.relocate[i] > 0 and self.capability[i].drives:  # round the partner, to test along another line
+            self.relocate[i] -= 1
+            side = 90.0 if self.obstructed[i] % 2 else -90.0
+            return self._drive(bearing + side, gap), False
         if self.blink[i] > 0:  # off the partner's bearing for a moment: the pair parts, then meets again
             self.blink[i] -= 1
             return self._wheels(0.0, p.max_turn), False
         if not self.capability[j].turns:
-            return self._front(i, j, located, distance, tol)
+            return self._front(i, j, located, distance, tol, obs)
         aim = self._aim(located, j)
         if not seen:  # where the picture puts it, passing the robots in the way and round obstacles
             last, best, since = self.chase[i]
@@ -478,14 +352,15 @@ class TeamApproach:
             if there or since >= p.progress_steps:  # there and nothing in view, or it gets no nearer
                 self.picture.forget(i, j)
                 self.chase[i] = (None, 0.0, 0)
-            return self._unseen(i, aim, gap, obs), False
+            return self._toward(i, aim, gap, obs), False
         wheels, arrived = self._close_in(aim, gap, distance, tol)
         return wheels, arrived and aim == bearing
 
-    def _unseen(self, i: int, bearing: float, gap: float, obs: Sequence[float]) -> np.ndarray:
-        """Toward a peer out of view at ``bearing`` and ``gap`` (the picture's): ahead, unless the
-        (trusted) sonar sees something nearer on the way, which the robot then passes on one side
-        (``detour_steps`` of driving ``detour_deg`` off the line)."""
+    def _toward(self, i: int, bearing: float, gap: float, obs: Sequence[float]) -> np.ndarray:
+        """Toward a point at ``bearing`` and ``gap`` (a peer out of view where the picture puts it, or
+        the point in front of a partner that cannot turn): ahead, unless the (trusted) sonar sees
+        something nearer on the way, which the robot then passes on one side (``detour_steps`` of
+        driving twice ``detour_deg`` off the line)."""
         p = self.p
         if self.detour[i] > 0:
             self.detour[i] -= 1
@@ -505,9 +380,12 @@ class TeamApproach:
         k = (i - j - 1) % self.n
         return float(row[6 + 3 * k]) if row[5 + 3 * k] > 0.5 else None
 
-    def _front(self, i: int, j: int, located: dict, distance: float, tol: float) -> tuple[np.ndarray, bool]:
+    def _front(
+        self, i: int, j: int, located: dict, distance: float, tol: float, obs: Sequence[float]
+    ) -> tuple[np.ndarray, bool]:
         """Meeting a partner j that cannot turn: to the point on its axis ``front_clear_m`` beyond the
-        meeting gap, then in along the axis (the module docstring); (wheels, arrived)."""
+        meeting gap (round what the sonar sees on the way, as :meth:`_toward`), then in along the
+        axis (the module docstring); (wheels, arrived)."""
         p = self.p
         bearing, gap, seen = located[j]
         back = self._sighting(j, i)  # 0 on j's axis
@@ -557,7 +435,7 @@ class TeamApproach:
             return self._wheels(
                 -min(p.speed, max(0.15, p.approach_gain * math.hypot(tx, ty))), self._turn(behind)
             ), False
-        return self._drive(to, math.hypot(tx, ty)), False
+        return self._toward(i, to, math.hypot(tx, ty), obs), False
 
     def _explore(self, i: int, obs: Sequence[float]) -> np.ndarray:
         """Robot i's step of exploring for peers (module docstring, ``search``)."""

@@ -417,3 +417,56 @@ def test_a_pair_that_gets_no_test_at_the_sizing_gap_asks_no_more(partner_bearing
         assert policy._pair_gap(0, 1) == (policy.p.distance_m, policy.p.distance_tol_m)
     else:
         assert policy.sizing_left[0] == policy.p.sizing_meetings
+
+
+def test_an_obstructed_test_at_the_sizing_gap_sends_the_robot_round_its_partner():
+    """Robot 0 asks for meetings at the sizing gap. A completed test there that robot 1's sonar
+    finds obstructed (it reads well short of its camera's gap: layer 2 voids such a test) does not
+    count: robot 0 circles robot 1 for ``sizing_relocate_steps`` (k times as many after the k-th,
+    alternately either way) so the next test looks along another line, and after
+    ``sizing_obstructed_max`` such tests it asks no more. An unobstructed test counts down."""
+    from coopfdi_env.control.huddle import HuddlePolicy
+
+    policy = HuddlePolicy(2, seed=0)
+    p = policy.p
+    policy.sizing_left[0] = p.sizing_meetings
+    centre = p.sizing_gap_m + 2.0 * p.body_radius_m
+    clear = _row(180.0, {0: (0.0, centre)}, sonar=p.sizing_gap_m, n=2)
+    blocked = _row(180.0, {0: (0.0, centre)}, sonar=p.sizing_gap_m - 2.0 * p.obstruction_m, n=2)
+    mine = _row(0.0, {0: (0.0, centre)}, sonar=0.3, n=2)
+    turns = []
+    for k in range(1, p.sizing_obstructed_max):
+        policy.observe_team([mine, blocked])
+        policy.completed(0, 1, mine)
+        assert policy.sizing_left[0] == p.sizing_meetings and policy.relocate[0] == k * p.sizing_relocate_steps
+        wheels = policy.toward(0, 1, policy.observe(0, mine), mine)
+        turns.append(float(wheels[0] - wheels[1]))  # the partner dead ahead: first a turn of 90 deg
+        policy.relocate[0] = 0
+    assert all(abs(t) > 0 for t in turns) and turns[0] * turns[1] < 0  # alternately either way
+    policy.observe_team([mine, blocked])
+    policy.completed(0, 1, mine)
+    assert policy.sizing_left[0] == 0 and policy.sized[0] == p.sizing_meetings  # asks no more
+
+    fresh = HuddlePolicy(2, seed=0)
+    fresh.sizing_left[0] = fresh.p.sizing_meetings
+    fresh.observe_team([mine, clear])
+    fresh.completed(0, 1, mine)
+    assert fresh.sizing_left[0] == fresh.p.sizing_meetings - 1 and fresh.relocate[0] == 0 and fresh.sized[0] == 1
+
+
+def test_the_way_to_the_front_of_a_partner_that_cannot_turn_goes_round_what_the_sonar_sees():
+    """Robot 0 drives to the point in front of robot 1, which cannot turn and faces it 2 m away.
+    With the way clear it drives straight at it; with its trusted sonar reading something 0.1 m
+    ahead it turns off the line (a detour), instead of pushing into it."""
+    from coopfdi_env.control.huddle import HuddlePolicy
+    from coopfdi_env.control.team import CAPABLE, Capability
+
+    caps = [CAPABLE, Capability(drives=False, turns=False)]
+    wheels = {}
+    for sonar in (2.0, 0.1):
+        policy = HuddlePolicy(2, seed=0)
+        rows = [_row(0.0, {0: (0.0, 2.0)}, sonar=sonar, n=2), _row(180.0, {0: (0.0, 2.0)}, n=2)]
+        policy.observe_team(rows, caps)
+        wheels[sonar] = policy.toward(0, 1, policy.observe(0, rows[0]), rows[0])
+    assert wheels[2.0][0] == wheels[2.0][1] > 0  # straight ahead
+    assert wheels[0.1][0] != wheels[0.1][1]  # off the line
