@@ -3,8 +3,9 @@
 ``coopfdi train --algo ppo`` and ``python -m agents.ppo.train`` are the ways in; the YAML
 sections, the run folder and the resume points are described in :mod:`~agents.ppo.train`.
 
-Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (SB3
-VecEnvs with one sub-env per robot, ``ParallelVecEnv`` and ``BatchedSB3VecEnv``, and the training VecEnv), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
+Modules: :mod:`~agents.ppo.config` (arguments, YAML; light), :mod:`~agents.ppo.vec` (the SB3
+VecEnv with one sub-env per robot, ``RobotVecEnv``, and the training VecEnv), :mod:`~agents.ppo.parallel`
+(PettingZoo parallel envs as a batch for it, ``ParallelBatch``), :mod:`~agents.ppo.cloning` (the warm start), :mod:`~agents.ppo.callbacks`,
 :mod:`~agents.ppo.resume` (resume points), :mod:`~agents.ppo.saved` (a model file: SB3's zip
 and the option layer's settings, ``save_model``, ``load_model``), :mod:`~agents.ppo.train` (``train``, ``resume``),
 :mod:`~agents.ppo.policy` (``PPOPolicy``, ``OptionPPOPolicy``), :mod:`~agents.ppo.central` (the
@@ -32,8 +33,8 @@ __all__ = [
     "PPOPolicy",
     "OptionPPOPolicy",
     "make_vec_env",
-    "ParallelVecEnv",
-    "BatchedSB3VecEnv",
+    "RobotVecEnv",
+    "ParallelBatch",
     "FrameStack",
     "scale_obs",
     "warm_start",
@@ -44,8 +45,8 @@ _LAZY = {
     "PPOPolicy": "policy",
     "OptionPPOPolicy": "policy",
     "make_vec_env": "vec",
-    "ParallelVecEnv": "vec",
-    "BatchedSB3VecEnv": "vec",
+    "RobotVecEnv": "vec",
+    "ParallelBatch": "parallel",
     "FrameStack": "vec",
     "scale_obs": "vec",
     "warm_start": "cloning",

@@ -1,6 +1,6 @@
 """A centralised critic for the shared policy (MAPPO-style): the actor sees its robot, the critic the team.
 
-With one sub-env per robot (:class:`~agents.ppo.vec.ParallelVecEnv`), :class:`VecTeamObs`
+With one sub-env per robot (:class:`~agents.ppo.vec.RobotVecEnv`), :class:`VecTeamObs`
 gives each robot the observations of its whole team, its own first, then its peers' in cyclic
 order; :class:`CentralCriticPolicy` (an SB3 ``ActorCriticPolicy`` with separate feature
 extractors) lets the critic read all of it and the actor only the robot's own part (the rest is

@@ -4,7 +4,7 @@ At the start of every rollout (after the previous update, before any sample of t
 :class:`ResumePoint` writes ``checkpoints/resume-<timesteps>/``: ``model.zip`` (SB3's save: the
 networks and the optimiser's state) and ``state.pkl`` (the counters SB3 keeps between rollouts,
 the last observations, the episode-info buffers, VecMonitor's running episodes, the torch, numpy
-and Python generators, and the training batch's snapshot: ``BatchedSB3VecEnv.snapshot``). Then
+and Python generators, and the training batch's snapshot: ``RobotVecEnv.snapshot``). Then
 ``checkpoints/resume.json`` is replaced (atomically) to name it, and the older point is removed;
 a kill at any moment leaves the last complete point named. Observations are scaled by fixed
 bounds, so there is no normaliser to save.
@@ -49,8 +49,11 @@ def save_resume_point(model, checkpoints: Path, extra: dict | None = None) -> Pa
     checkpoints = Path(checkpoints)
     chain = _chain(model.get_env())
     base = chain[-1]
-    if not hasattr(base, "snapshot"):
-        raise TypeError(f"resume points need the batched training env (BatchedSB3VecEnv), got {type(base).__name__}")
+    if not getattr(base, "resumable", False):
+        raise TypeError(
+            "resume points need the batched training env (a RobotVecEnv over a batch with seed_states()), "
+            f"got {type(base).__name__} over {type(getattr(base, 'env', None)).__name__}"
+        )
     folder = checkpoints / f"resume-{model.num_timesteps}"
     if folder.exists():
         shutil.rmtree(folder)

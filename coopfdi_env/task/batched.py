@@ -17,8 +17,8 @@ gives each team its own; None: each team draws from its generator); each later e
 k is the one its scalar env would start at ``reset(seed=None)``, drawn from the same generator.
 The sim runs in ``seed_mode="exact"`` (default): team k's episodes are then its scalar env's, bit
 for bit (observations, rewards, infos, records), and a training run on the batch is the run on
-``agents.ppo.vec.ParallelVecEnv`` over the scalar envs. ``seed_mode="fast"`` draws the sensor noise of the
-whole batch from one generator.
+the scalar envs (``agents.ppo.vec.RobotVecEnv`` over either). ``seed_mode="fast"`` draws the sensor
+noise of the whole batch from one generator.
 
 Shapes (E teams, n robots): ``TaskEnv.step`` takes actions ``(E, n, 3)`` (wheels, probe
 request) and returns observations ``(E, n, 43)`` float32 (the scalar task's entries), rewards
@@ -196,7 +196,7 @@ class TaskEnv:
     def seed_states(self) -> list[dict]:
         """Each team's generator of the next episodes' seeds, as numpy bit-generator states: with the
         current episodes' seeds and the actions since, all a batch needs to go on exactly
-        (``BatchedSB3VecEnv.snapshot``)."""
+        (``agents.ppo.vec.RobotVecEnv.snapshot``)."""
         return [c.seed_rng.bit_generator.state for c in self.cores]
 
     def set_seed_states(self, states: Sequence[dict]) -> None:

@@ -64,7 +64,8 @@ Envs: :class:`ParallelTeamOptions` (PettingZoo parallel, ``Discrete(7)`` per rob
 views of the batch of one team (``coopfdi_env.task.batched.TeamOptions(1)``, no autoreset):
 the decision loop is the batch's, an episode is the task's (``make_task_parallel_env``, the same
 keywords) driven by the same choices, bit for bit. For one policy shared by the robots in SB3,
-``agents.ppo.vec.ParallelVecEnv`` over :class:`ParallelTeamOptions`. Policies of the task's parallel env (``coopfdi evaluate``) run the same
+``agents.ppo.vec.RobotVecEnv`` over ``TeamOptions`` or over :class:`ParallelTeamOptions` envs
+(``agents.ppo.parallel.ParallelBatch``). Policies of the task's parallel env (``coopfdi evaluate``) run the same
 driver: :class:`OptionPolicy` (a chooser called every ``decision_steps``).
 """
 

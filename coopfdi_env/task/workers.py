@@ -5,7 +5,7 @@
 ``batched_env``; it must be picklable: a module-level function or a ``functools.partial`` of one).
 The E teams are cut into ``workers`` consecutive shares (``numpy.array_split``); worker w builds
 its batch and steps it in its own process. The object has the batch interface that
-``agents.ppo.vec.BatchedSB3VecEnv`` drives (``num_envs``, ``n_robots``, ``agents``, the per-robot spaces,
+``agents.ppo.vec.RobotVecEnv`` drives (``num_envs``, ``n_robots``, ``agents``, the per-robot spaces,
 ``reset(seed, options)``, ``step(actions)``, ``records(k)``; ``action_masks()`` and the seed
 generators' ``seed_states()``/``set_seed_states()`` of batches that have them), and team k is the same team as in one
 batch of E: ``reset(seed=s)`` gives it seed ``s + k`` whichever worker holds it, so the episodes,

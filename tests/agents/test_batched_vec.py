@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
-from agents.ppo.vec import BatchedSB3VecEnv
+from agents.ppo.vec import RobotVecEnv
 from coopfdi_env.wrappers.batched import batched_env
 
 
 def test_sub_envs_are_robots_and_episodes_end_together():
-    venv = BatchedSB3VecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
+    venv = RobotVecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
     assert venv.num_envs == 6 and venv.observation_space.shape == (venv.env.obs_dim,)
     assert venv.seed(7) == [7, 7, 7, 8, 8, 8]
     obs = venv.reset()
-    again = BatchedSB3VecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
+    again = RobotVecEnv(batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", max_cycles=4))
     again.seed(7)
     assert np.array_equal(obs, again.reset())  # seeded: the same first observations
     for t in range(4):
@@ -24,7 +24,7 @@ def test_sub_envs_are_robots_and_episodes_end_together():
 
 
 def test_ppo_learns_on_it():
-    venv = BatchedSB3VecEnv(
+    venv = RobotVecEnv(
         batched_env(2, plant="kinematic", seed_mode="fast", layers="continuous", probe="policy", max_cycles=20)
     )
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
@@ -39,7 +39,7 @@ def test_a_snapshot_restores_the_batch_exactly_across_episode_ends():
     from coopfdi_env.task.options import OptionParams
 
     def make():
-        return BatchedSB3VecEnv(TeamOptions(2, OptionParams(decision_steps=10), max_cycles=100))
+        return RobotVecEnv(TeamOptions(2, OptionParams(decision_steps=10), max_cycles=100))
 
     a = make()
     a.seed(7)

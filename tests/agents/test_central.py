@@ -6,7 +6,8 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 
 from agents.ppo.central import CentralCriticPolicy, VecTeamObs, team_view
-from agents.ppo.vec import ParallelVecEnv
+from agents.ppo.parallel import ParallelBatch
+from agents.ppo.vec import RobotVecEnv
 from coopfdi_env.task.options import ParallelTeamOptions
 
 
@@ -18,7 +19,7 @@ def test_team_view_puts_each_robot_first_then_its_peers():
 
 
 def test_vec_team_obs_over_the_option_env():
-    venv = VecTeamObs(ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions]), 3)
+    venv = VecTeamObs(RobotVecEnv(ParallelBatch([ParallelTeamOptions, ParallelTeamOptions])), 3)
     venv.seed(0)
     obs = venv.reset()
     d = ParallelTeamOptions.decision_space(3).shape[0]
@@ -44,7 +45,7 @@ def test_actor_ignores_the_peers_part_and_the_critic_reads_it():
 
 
 def test_a_central_critic_model_saves_and_loads(tmp_path):
-    venv = VecTeamObs(ParallelVecEnv([ParallelTeamOptions]), 3)
+    venv = VecTeamObs(RobotVecEnv(ParallelBatch([ParallelTeamOptions])), 3)
     d = ParallelTeamOptions.decision_space(3).shape[0]
     model = PPO(CentralCriticPolicy, venv, n_steps=8, batch_size=8, policy_kwargs={"local_dim": d}, seed=0)
     model.save(tmp_path / "m.zip")

@@ -1,10 +1,11 @@
-"""ParallelVecEnv (agents.ppo.vec) against what stable-baselines3 expects of a VecEnv."""
+"""RobotVecEnv (agents.ppo.vec) over parallel envs (ParallelBatch) against what stable-baselines3 expects of a VecEnv."""
 
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from agents.ppo.vec import ParallelVecEnv
+from agents.ppo.parallel import ParallelBatch
+from agents.ppo.vec import RobotVecEnv
 from coopfdi_env.task import make_task_parallel_env
 
 from helpers.target_env import TargetParallelEnv
@@ -12,8 +13,13 @@ from helpers.target_env import TargetParallelEnv
 CYCLES = 12
 
 
+def _robots(env_fns):
+    """The one VecEnv over PettingZoo parallel envs, one per team."""
+    return RobotVecEnv(ParallelBatch(env_fns))
+
+
 def _venv(n_envs=2, cycles=CYCLES):
-    return ParallelVecEnv([lambda: make_task_parallel_env(max_cycles=cycles) for _ in range(n_envs)])
+    return _robots([lambda: make_task_parallel_env(max_cycles=cycles) for _ in range(n_envs)])
 
 
 def _actions(venv, rng):
@@ -23,7 +29,7 @@ def _actions(venv, rng):
 def test_shapes_and_spaces():
     venv = _venv()
     assert venv.num_envs == 6 and venv.n_agents == 3
-    env = venv.envs[0]
+    env = venv.env.envs[0]
     assert venv.observation_space == env.observation_space("robot_0")
     assert venv.action_space == env.action_space("robot_0")
     obs = venv.reset()
@@ -103,7 +109,7 @@ def test_ppo_learns_the_optimal_policy_through_the_adapter():
     from stable_baselines3 import PPO
 
     parallel_api_test(TargetParallelEnv(), num_cycles=20)
-    venv = ParallelVecEnv([TargetParallelEnv, TargetParallelEnv])
+    venv = _robots([TargetParallelEnv, TargetParallelEnv])
     venv.seed(0)
     model = PPO(
         "MlpPolicy",
@@ -134,14 +140,14 @@ def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
     from coopfdi_env.wrappers.base import ParallelFDIWrapper
 
     # the task env is a base env (a view of its batch of one, no wrapper inside); FlatInfo wraps it
-    task = ParallelVecEnv([lambda: FlatInfo(make_task_parallel_env()), make_task_parallel_env])
+    task = _robots([lambda: FlatInfo(make_task_parallel_env()), make_task_parallel_env])
     assert task.env_is_wrapped(ParallelFlatInfo) == [True] * 3 + [False] * 3
     for cls in (ParallelTaskEnv, ParallelContinuousFDI, ParallelCooperativeFDI, ParallelFDIWrapper):
         assert task.env_is_wrapped(cls) == [False] * 6, cls
     for cls in (Monitor, aec_to_parallel_wrapper, CoopFDIParallelEnv):
         assert task.env_is_wrapped(cls) == [False] * 6, cls
     # one layer only, the other absent; the robots of an env share its answer; indices as SB3's
-    mixed = ParallelVecEnv(
+    mixed = _robots(
         [
             lambda: ParallelContinuousFDI(coopfdi_env.parallel_env()),
             lambda: ParallelCooperativeFDI(coopfdi_env.parallel_env()),
@@ -155,7 +161,7 @@ def test_env_is_wrapped_walks_the_pettingzoo_wrapper_chain():
     assert mixed.env_is_wrapped(ParallelCooperativeFDI, indices=[8, 3, 0]) == [False, True, False]
     assert mixed.env_is_wrapped(ParallelContinuousFDI, indices=range(1, 4)) == [True, True, False]
     # through PettingZoo's conversions (a SuperSuit-style parallel -> AEC -> parallel round trip)
-    round_trip = ParallelVecEnv(
+    round_trip = _robots(
         [lambda: aec_to_parallel_wrapper(parallel_to_aec_wrapper(ParallelCooperativeFDI(coopfdi_env.parallel_env())))]
     )
     assert round_trip.env_is_wrapped(ParallelCooperativeFDI) == [True] * 3
@@ -178,12 +184,12 @@ def test_attributes():
 
 def test_bad_input():
     with pytest.raises(ValueError, match="at least one"):
-        ParallelVecEnv([])
+        _robots([])
     env = make_task_parallel_env()
     with pytest.raises(ValueError, match="same instance"):
-        ParallelVecEnv([lambda: env, lambda: env])
+        _robots([lambda: env, lambda: env])
     with pytest.raises(TypeError, match="PettingZoo parallel envs"):
-        ParallelVecEnv([lambda: object()])
+        _robots([lambda: object()])
     venv = _venv(n_envs=1)
     venv.reset()
     with pytest.raises(ValueError, match="expected 3 rows"):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.ppo.vec import BatchedSB3VecEnv, training_batch
+from agents.ppo.vec import RobotVecEnv, training_batch
 from agents.scripted import make_scripted
 from coopfdi_env.task.batched import TaskEnv, TeamOptions
 from coopfdi_env.task.options import OptionParams, option_obs_layout
@@ -157,7 +157,7 @@ def test_bad_choices_raise_and_change_nothing():
 
 
 def test_the_sb3_adapter_over_the_option_batch():
-    venv = BatchedSB3VecEnv(TeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
+    venv = RobotVecEnv(TeamOptions(2, OptionParams(decision_steps=5), max_cycles=20))
     venv.seed(4)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop) and venv.reset_infos[3] == {"episode_seed": 5}

@@ -12,7 +12,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import coopfdi_env  # noqa: F401  (registers the gym ids)
 from agents.options import OracleChooser, RandomChooser, make_option_policy
-from agents.ppo.vec import ParallelVecEnv
+from agents.ppo.parallel import ParallelBatch
+from agents.ppo.vec import RobotVecEnv
 from coopfdi_env.task import make_task_parallel_env, run_episode
 from coopfdi_env.task.options import (
     MEET,
@@ -272,7 +273,7 @@ def test_a_robot_with_a_stuck_wheel_meets_with_the_other():
 
 
 def test_vec_env_over_options_shares_one_policy():
-    venv = ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions])
+    venv = RobotVecEnv(ParallelBatch([ParallelTeamOptions, ParallelTeamOptions]))
     venv.seed(3)
     obs = venv.reset()
     assert obs.shape == (6, option_obs_layout(3)["all"].stop)
@@ -314,7 +315,7 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     """``probe`` is allowed only with an alarm on a fault the probe tests; while a probe runs, only
     ``probe``; the masks reach the infos, the Gym env and both VecEnvs alike; the peers' options
     show in the observation, one-hot and in bounds."""
-    from agents.ppo.vec import BatchedSB3VecEnv
+    from agents.ppo.vec import RobotVecEnv
     from coopfdi_env.task.batched import TeamOptions
     from coopfdi_env.task.options import EXCITE, GymTeamOptions
 
@@ -349,10 +350,10 @@ def test_action_masks_follow_the_alarm_and_the_probe():
     gym_env = GymTeamOptions()
     gym_env.reset(seed=5, options={"faults": fault})
     assert gym_env.action_masks().shape == (3 * len(OPTIONS),)
-    batch = BatchedSB3VecEnv(TeamOptions(2))
+    batch = RobotVecEnv(TeamOptions(2))
     batch.seed(9)
     batch.reset()
-    venv = ParallelVecEnv([ParallelTeamOptions, ParallelTeamOptions])
+    venv = RobotVecEnv(ParallelBatch([ParallelTeamOptions, ParallelTeamOptions]))
     venv.seed(9)
     venv.reset()
     for _ in range(12):

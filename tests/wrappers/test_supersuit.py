@@ -5,7 +5,7 @@ with cloudpickle (``num_vec_envs`` copies, so the env must pickle, at any ``num_
 the clones in this process (``num_cpus`` 0 or 1: SuperSuit uses ``ConcatVecEnv`` for both) or in
 worker processes (``num_cpus`` >= 2: ``ProcConcatVec``).
 
-Three SuperSuit 3.11 limitations (``agents.ppo.vec.ParallelVecEnv``, the project's own
+Three SuperSuit 3.11 limitations (``agents.ppo.vec.RobotVecEnv`` over ``ParallelBatch``, the project's own
 adapter, has none of them); the first two are worked around here:
 
 * ``SB3VecEnvWrapper.seed`` (and ``reset(seed=...)``, which calls it) forwards to the Gymnasium
