@@ -196,3 +196,151 @@ def test_bad_input():
         venv.step_async(np.zeros((2, 3), np.float32))
     with pytest.raises(RuntimeError, match="step_async"):
         venv.step_wait()
+
+
+def test_the_parallel_batch_is_the_batched_backend_bit_for_bit():
+    """ParallelBatch over the task's parallel envs has the batch interface of TaskEnv (exact seed
+    mode), and the one VecEnv over either steps alike: over the same seeds and actions, the same
+    observations, rewards, ends and last observations, bit for bit, for 200 steps across two
+    episode ends; the robots' own infos pass through, a team's last step's at its end."""
+    from coopfdi_env.task.batched import TaskEnv
+
+    E, cycles, steps = 2, 80, 200
+    parallel = ParallelBatch([lambda: make_task_parallel_env(max_cycles=cycles) for _ in range(E)])
+    batch = TaskEnv(E, max_cycles=cycles)
+    venvs = (
+        _robots([lambda: make_task_parallel_env(max_cycles=cycles) for _ in range(E)]),
+        RobotVecEnv(TaskEnv(E, max_cycles=cycles)),
+    )
+    (po, pi), (bo, bi) = parallel.reset(seed=3), batch.reset(seed=3)
+    assert po.shape == (E, 3, 43) and po.dtype == np.float32 and np.array_equal(po, bo)
+    seeds = [[i["task"]["episode_seed"] for i in team] for team in pi["robot_infos"]]
+    assert seeds == [[s] * 3 for s in bi["episode_seed"].tolist()] == [[3] * 3, [4] * 3]
+    for venv in venvs:
+        venv.seed(5)
+    assert np.array_equal(venvs[0].reset(), venvs[1].reset())
+    seeds = [i["task"]["episode_seed"] for i in venvs[0].reset_infos]
+    assert seeds == [i["episode_seed"] for i in venvs[1].reset_infos] == [5] * 3 + [6] * 3
+    rng, ends = np.random.default_rng(0), 0
+    for t in range(steps):
+        actions = rng.uniform(-1, 1, (E, 3, 3)).astype(np.float32)
+        p, b = parallel.step(actions), batch.step(actions)
+        assert np.array_equal(p[0], b[0]) and np.array_equal(p[1], b[1].astype(np.float32)), t
+        for x, y in zip(p[2:4], b[2:4]):
+            assert x.shape == (E, 3) and np.array_equal(x, np.repeat(y[:, None], 3, axis=1)), t
+        if b[2].any() or b[3].any():
+            ends += 1
+            assert np.array_equal(p[4]["final_obs"], b[4]["final_obs"]) and p[4]["_final_obs"].tolist() == [True] * E
+            new = [[i["task"]["episode_seed"] for i in team] for team in p[4]["robot_infos"]]
+            last = [[i["task"]["episode_seed"] for i in team] for team in p[4]["final_info"]["robot_infos"]]
+            assert new == [[s] * 3 for s in b[4]["episode_seed"].tolist()] and new != last
+        else:
+            assert "final_obs" not in p[4]
+        (vo, vr, vd, vi), (wo, wr, wd, wi) = (venv.step(actions.reshape(E * 3, 3)) for venv in venvs)
+        assert np.array_equal(vo, wo) and np.array_equal(vr, wr) and np.array_equal(vd, wd), t
+        for x, y in zip(vi, wi):  # the robot's own infos, then the contract's keys, the same
+            assert list(x) == ["truth", "fdi", "task", *y] and x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
+            last = y.get("terminal_observation")
+            assert last is None or np.array_equal(x["terminal_observation"], last)
+        if vd.any():  # the step's infos are the ended episode's, the reset infos the next one's
+            assert [i["task"]["episode_seed"] for i in vi] == seeds
+            seeds = [i["task"]["episode_seed"] for i in venvs[0].reset_infos]
+            assert seeds == [i["episode_seed"] for i in venvs[1].reset_infos] != [i["task"]["episode_seed"] for i in vi]
+    assert ends == steps // cycles
+
+
+def test_set_options_reach_each_team_once_on_both_backends():
+    from coopfdi_env.task.batched import TaskEnv
+
+    stuck = {"faults": [{"agent": "robot_0", "fault": "right_wheel_stuck", "onset_s": 0.0}]}
+    parallel, batched = _venv(), RobotVecEnv(TaskEnv(2, max_cycles=CYCLES))
+    for venv in (parallel, batched):
+        venv.set_options([stuck] * 3 + [{}] * 3)  # team k takes its first sub-env's
+        venv.seed(1)
+    assert np.array_equal(parallel.reset(), batched.reset())
+    truth = [batched.env.team_infos(batched.last_infos, k)["robot_0"]["truth"] for k in range(2)]
+    assert parallel.reset_infos[0]["truth"] == truth[0] and parallel.reset_infos[3]["truth"] == truth[1]
+    assert (truth[0]["fault"], truth[0]["onset_s"]) == ("right_wheel_stuck", 0.0)
+    rng = np.random.default_rng(2)
+    for _ in range(CYCLES):
+        actions = _actions(parallel, rng)
+        assert np.array_equal(parallel.step(actions)[0], batched.step(actions)[0])
+    assert np.array_equal(parallel.reset(), batched.reset())  # used once: the next reset draws its own faults
+    assert parallel.reset_infos[0]["truth"] != truth[0]
+    with pytest.raises(ValueError, match="options"):
+        parallel.set_options([stuck] * 2)
+
+
+def test_attribute_calls_reach_each_team_env_once():
+    """get_attr, env_method: one answer per index, each team's env read or called once; set_attr per team."""
+
+    class Counting(TargetParallelEnv):
+        calls = 0
+
+        def ping(self):
+            self.calls += 1
+            return self.calls
+
+    venv = _robots([Counting, Counting])
+    assert venv.env_method("ping") == [1] * 6  # each team's env once, its answer to its 3 robots
+    assert venv.env_method("ping", indices=[4, 0, 5]) == [2, 2, 2]
+    assert venv.env_method("ping", indices=-6) == [3]  # SB3's indices: a negative one counts from the end
+    assert venv.get_attr("calls") == [3] * 3 + [2] * 3
+    venv.set_attr("calls", 10, indices=[1, 2])
+    assert venv.get_attr("calls") == [10] * 3 + [2] * 3 and venv.has_attr("ping") and not venv.has_attr("pong")
+    with pytest.raises(IndexError):
+        venv.get_attr("calls", indices=6)
+
+
+def test_get_images_renders_each_team():
+    venv = _robots([lambda: make_task_parallel_env(max_cycles=CYCLES, render_mode="rgb_array") for _ in range(2)])
+    venv.reset()
+    images = venv.get_images()
+    assert len(images) == 6 and images[0] is images[2] and images[0] is not images[3]
+    assert images[0].ndim == 3 and images[0].shape[2] == 3 and images[0].dtype == np.uint8
+
+
+def test_robots_end_per_robot_and_together():
+    """Terminations and truncations per robot: SB3's TimeLimit.truncated is each robot's own; a
+    team whose robots do not end together is a clear error."""
+
+    class OneTerminates(TargetParallelEnv):
+        def step(self, actions):
+            obs, rewards, terms, truncs, infos = super().step(actions)
+            if truncs.get("agent_0"):
+                terms["agent_0"] = True
+            return obs, rewards, terms, truncs, infos
+
+    class OneEnds(TargetParallelEnv):
+        def step(self, actions):
+            obs, rewards, terms, truncs, infos = super().step(actions)
+            return obs, rewards, terms, {**truncs, "agent_1": False}, infos
+
+    venv = _robots([lambda: OneTerminates(episode_steps=2)])
+    venv.reset()
+    venv.step(np.zeros((3, 1), np.float32))
+    _, _, dones, infos = venv.step(np.zeros((3, 1), np.float32))
+    assert dones.all() and [i["TimeLimit.truncated"] for i in infos] == [False, True, True]
+    venv = _robots([lambda: OneEnds(episode_steps=1)])
+    venv.reset()
+    with pytest.raises(RuntimeError, match="end together"):
+        venv.step(np.zeros((3, 1), np.float32))
+
+
+def test_the_parallel_batch_refuses_what_it_cannot_batch():
+    from gymnasium import spaces
+
+    class Wider(TargetParallelEnv):
+        def action_space(self, agent):
+            return spaces.Box(-1.0, 1.0, (2,), np.float32) if agent == "agent_2" else self._space
+
+    with pytest.raises(ValueError, match="identical spaces"):
+        ParallelBatch([Wider])
+    with pytest.raises(ValueError, match="agents"):
+        ParallelBatch([TargetParallelEnv, lambda: TargetParallelEnv(n_agents=2)])
+    batch = ParallelBatch([TargetParallelEnv, TargetParallelEnv])
+    batch.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions: expected shape \(2, 3, 1\)"):
+        batch.step(np.zeros((6, 1), np.float32))
+    with pytest.raises(TypeError, match="ParallelBatch"):
+        RobotVecEnv([TargetParallelEnv])
