@@ -1,7 +1,7 @@
 args:
   timesteps: 540000
   seed: 0
-  out: /tmp/k/tr/R0
+  out: /tmp/k/r/s0
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_options
   checkpoint_every: 200000
@@ -10,7 +10,7 @@ args:
   threads: 1
   backend: batched
   workers: 1
-  run_name: coopfdi_task__ppo__s0__20261224-135402
+  run_name: coopfdi_task__ppo__s0__20261224-151402
 algo: ppo
 section: coopfdi_options
 hyperparams:
