@@ -31,6 +31,8 @@ from coopfdi_env.sim.core import TeamSim
 from coopfdi_env.sim.envs import CoopFDIParallelEnv, as_commands, draws_human_frame, human_core, stack_commands
 from coopfdi_env.sim.scene import OverlayView
 
+from .layers import FDILayers, layer_report
+
 
 class Layer(ABC):
     """The interface an FDI layer implements for the adapters (see the module docstring).
@@ -69,12 +71,6 @@ class Layer(ABC):
     def features(self) -> np.ndarray:
         """(n, k) float32, the appended observation features of every robot."""
         return np.zeros((0, 0), np.float32)
-
-    def link(self, other: Layer) -> None:
-        """Called with each other FDI layer of the same wrapper stack, whichever was wrapped first,
-        after both are bound: layers that inform each other keep what they need of the other here.
-        The default keeps nothing."""
-        return None
 
     def overlay(self) -> OverlayView | None:
         """What this layer believes, per robot, for the rendered frames (None: nothing to draw).
@@ -119,8 +115,21 @@ def _layers_in(env) -> list[Layer]:
     return out
 
 
+def _fdi_in(env) -> list[FDILayers]:
+    """The ``FDILayers`` of the FDI wrappers in ``env``'s stack, outermost first."""
+    out, e = [], env
+    while e is not None and hasattr(e, "__dict__"):
+        driver = e.__dict__.get("_driver")
+        if isinstance(driver, _Driver):
+            out.append(driver.fdi)
+        inner = e.__dict__.get("env")
+        e = None if inner is e else inner
+    return out
+
+
 class _Driver:
-    """The per-step work both adapters share.
+    """What both adapters share: the wrapper's layer run as the ``FDILayers`` of its env's team
+    (E = 1, ``coopfdi_env.wrappers.layers``), linked to the other FDI wrappers' of the stack.
 
     A robot's action is the inner env's action (its first two entries the wheel commands) with
     this layer's extra components after it; ``split`` peels those off and lets the layer adjust
@@ -129,41 +138,41 @@ class _Driver:
 
     def __init__(self, env, layer: Layer, observe: bool, inner_width: int):
         self.sim = _sim_of(env)
+        if layer.key not in ("continuous", "cooperative"):
+            raise TypeError(f"layer: expected a ContinuousLayer or a CooperativeLayer, got {type(layer).__name__}")
         if find_layer(env, type(layer)) is not None:
             raise ValueError(
                 f"{type(layer).__name__}: this env is already wrapped in the same FDI layer "
                 f"(info['fdi'][{layer.key!r}] would be written twice); wrap each layer once"
             )
         self.layer, self.observe = layer, observe
-        layer.bind(self.sim)
-        for other in _layers_in(env):
-            layer.link(other)
-            other.link(layer)
+        if layer.key == "continuous":
+            self.fdi = FDILayers([self.sim], continuous=layer, defer_idle=False)
+        else:
+            self.fdi = FDILayers([self.sim], cooperative=[layer], defer_idle=False)
+        for other in _fdi_in(env):
+            self.fdi.link(other)
+            other.link(self.fdi)
         env.unwrapped.add_overlay_source(layer)
         self.n, self.inner_width = self.sim.n, inner_width
         self.width = inner_width + layer.action_extra
-        self.feat_low, self.feat_high = layer.feature_bounds()
-        # a layer that neither adds action components nor adjusts the commands passes them on as they are
-        self._passes = not layer.action_extra and type(layer).before_step is Layer.before_step
+        self.feat_low, self.feat_high = self.fdi.feature_bounds()
 
     def split(self, actions: np.ndarray) -> np.ndarray:
         """(n, width) validated actions -> (n, inner_width) actions for the inner env, in [-1, 1]."""
-        if self._passes:
-            return actions
-        extra = actions[:, self.inner_width :] if self.layer.action_extra else None
-        inner = actions[:, : self.inner_width].copy()
-        inner[:, :2] = self.layer.before_step(inner[:, :2], extra)
-        return np.minimum(np.maximum(inner, -1.0, out=inner), 1.0, out=inner)  # as the inner env would clip them
+        return self.fdi.split(actions[None], self.inner_width)[0]
 
-    def augment(self, obs: np.ndarray) -> np.ndarray:
-        """(n, d) inner observations -> (n, d + k) with this layer's features, float32."""
-        if not self.observe:
-            return obs
-        return np.concatenate([obs, self.layer.features()], axis=1).astype(np.float32, copy=False)
-
-    def annotate(self, infos: list[dict]) -> None:
+    def finish(self, infos: list[dict], obs: np.ndarray | None) -> np.ndarray | None:
+        """After a reset or step: this layer's report written into each robot's info (from the layers'
+        array infos, ``layer_report``); (n, d) inner observations -> (n, d + k) with this layer's
+        features (``observe``), float32; None passes."""
+        arrays = self.fdi.infos()
+        key = self.layer.key
         for i, info in enumerate(infos):
-            _add_report(info, self.layer.key, self.layer.report(i))
+            _add_report(info, key, layer_report(arrays, key, 0, i))
+        if not self.observe or obs is None:
+            return obs
+        return np.concatenate([obs, self.fdi.features()[0]], axis=1).astype(np.float32, copy=False)
 
 
 class ParallelFDIWrapper(BaseParallelWrapper):
@@ -200,16 +209,14 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         return self._act_spaces[agent]
 
     def _finish(self, obs: dict, infos: dict) -> tuple[dict, dict]:
-        d = self._driver
-        d.annotate([infos[a] for a in obs])
-        if d.observe and obs:
-            rows = d.augment(np.stack(list(obs.values())))
+        rows = self._driver.finish([infos[a] for a in obs], np.stack(list(obs.values())) if obs else None)
+        if self._driver.observe and obs:
             obs = dict(zip(obs, rows))
         return obs, infos
 
     @draws_human_frame
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self._driver.layer.reset()
+        self._driver.fdi.reset()
         obs, infos = self.env.reset(seed=seed, options=options)
         return self._finish(obs, infos)
 
@@ -235,7 +242,7 @@ class ParallelFDIWrapper(BaseParallelWrapper):
             obs, rewards, terms, truncs, infos = self._inner_rows(commands)
         else:
             obs, rewards, terms, truncs, infos = self.env.step(dict(zip(self.env.agents, commands)))
-        d.layer.after_step(d.sim)
+        d.fdi.after_step()
         obs, infos = self._finish(obs, infos)
         return obs, rewards, terms, truncs, infos
 
@@ -262,12 +269,11 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def _finish(self, obs: np.ndarray, info: dict) -> np.ndarray:
         d = self._driver
-        d.annotate([info[a] for a in d.sim.agents])
-        return d.augment(obs.reshape(d.n, -1)).reshape(-1)
+        return d.finish([info[a] for a in d.sim.agents], obs.reshape(d.n, -1)).reshape(-1)
 
     @draws_human_frame
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._driver.layer.reset()
+        self._driver.fdi.reset()
         obs, info = self.env.reset(seed=seed, options=options)
         return self._finish(obs, info), info
 
@@ -277,5 +283,5 @@ class GymFDIWrapper(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         rows = as_commands(action, self.action_space.shape).reshape(d.n, d.width)
         commands = d.split(rows)
         obs, reward, terminated, truncated, info = self.env.step(commands.reshape(-1))
-        d.layer.after_step(d.sim)
+        d.fdi.after_step()
         return self._finish(obs, info), reward, terminated, truncated, info

@@ -54,10 +54,10 @@ team restart with it.
 ``team_info(infos, k)`` gives team k's infos in the scalar env's layout
 (``{agent: {"truth": {...}, "fdi": {"continuous": {...}, "cooperative": {...}}}}``).
 
-The layers are the scalar wrappers' own adapters (``ContinuousLayer``, ``CooperativeLayer``)
-over the same plain classes: layer 1 is one ``ContinuousDetector`` whose robots are all the
-batch's robots (its Kalman bank is one product for all of them), layer 2 one
-``CooperativeDiagnoser`` per team.
+The layers run as the scalar wrappers run theirs: one ``FDILayers`` (``coopfdi_env.wrappers.layers``)
+over the scalar wrappers' own adapters (``ContinuousLayer``, ``CooperativeLayer``): layer 1 is one
+``ContinuousDetector`` whose robots are all the batch's robots (its Kalman bank is one product for
+all of them), layer 2 one ``CooperativeDiagnoser`` per team; the infos above are its arrays.
 
 Bad input (wrong shape or dtype, NaN or inf) raises ``ValueError``/``TypeError`` before anything
 changes, and the batch steps on.
@@ -71,41 +71,20 @@ import numbers
 import numpy as np
 from gymnasium import spaces
 
-from coopfdi_env.fdi.continuous import continuous_report
-from coopfdi_env.fdi.cooperative import SENSORS, STATUSES, sensor_codes, sensor_report
-from coopfdi_env.fdi.models import HYPOTHESES, BankParams
-from coopfdi_env.sim.arrays import Measurements
+from coopfdi_env.fdi.models import BankParams
 from coopfdi_env.sim.batched import BatchSim
 from coopfdi_env.sim.core import TeamView
 from coopfdi_env.sim.envs import TeamFrames, as_commands
 from coopfdi_env.sim.faults import truth_report
 
 from .continuous import ContinuousLayer
-from .cooperative import CooperativeLayer, cooperative_features
+from .cooperative import CooperativeLayer
+from .layers import FDILayers, layer_report
 
 __all__ = ["LAYERS", "BatchedTeamEnv", "batched_env", "team_info"]
 
 LAYERS = ("none", "continuous", "cooperative", "both")
-_FAULTY = STATUSES.index("faulty")
 _SLOT_KEYS = ("code", "onset_s", "magnitude", "profile", "ramp_s", "on_s", "off_s", "level")  # truth_report's slots
-_L2_KEYS = ("status", "kind", "sensor_magnitude", "sensor_magnitude_max")  # sensor_report's arguments
-
-
-class _FlatView:
-    """All robots of the batch as one team of E x n robots: what ``ContinuousLayer`` reads of a sim."""
-
-    def __init__(self, sim: BatchSim):
-        self._sim = sim
-        self.n, self.robot, self.dt_s, self.noise = sim.num_envs * sim.n, sim.robot, sim.dt_s, sim.noise
-
-    @property
-    def last(self) -> Measurements:
-        m = self._sim.last
-        return Measurements(m.encoders_rad_s.reshape(-1, 2), m.rate_rad_s.reshape(-1), *([None] * 5))
-
-    @property
-    def commands_rad_s(self) -> np.ndarray:
-        return self._sim.commands_rad_s.reshape(-1, 2)
 
 
 class _TeamOverlay:
@@ -156,35 +135,20 @@ class BatchedTeamEnv:
             raise ValueError(f"episode_steps: expected an int >= 1 or None (max_cycles), got {episode_steps!r}")
         self.episode_steps = int(episode_steps)
         self.obs_low, self.obs_high = sim.obs_low, sim.obs_high
-        self.continuous: ContinuousLayer | None = None
-        self.cooperative: list[CooperativeLayer] = []
+        continuous = cooperative = None
         if layers in ("continuous", "both"):
-            self.continuous = ContinuousLayer(probe, "numpy", None, bank_params)
-            self._flat = _FlatView(sim)
-            self.continuous.bind(self._flat)
+            continuous = ContinuousLayer(probe, "numpy", None, bank_params, trust_layer2)
         if layers in ("cooperative", "both"):
-            for k in range(self.num_envs):
-                layer = CooperativeLayer(None, coop_params, meeting)
-                layer.bind(TeamView(sim, k))
-                self.cooperative.append(layer)
-        if self.continuous is not None and self.cooperative and trust_layer2:  # as the scalar layers link
-            self.continuous.compass_faulty = lambda: self._l2_status[..., 1].reshape(-1) == _FAULTY
-        shape = (self.num_envs, self.n_robots, len(SENSORS))
-        self._l2_status = np.zeros(shape, dtype=np.int64)
-        self._l2_kind = np.full(shape, -1, dtype=np.int64)
-        self._l2_magnitude = np.full(shape, np.nan)
-        self._l2_bound = np.full(shape, np.nan)  # magnitude_max
-        self._l2_changed = np.ones(self.num_envs, dtype=bool)  # teams whose layer-2 statuses must be read again
-        self._l2_meeting = np.zeros(self.num_envs, dtype=bool)  # a meeting is in progress
-        self._l2_idle = np.zeros(self.num_envs, dtype=np.int64)  # idle steps not yet given to the diagnoser
-        self.last_meetings: list[tuple[int, int, int]] = []  # (team, i, j): layer-2 meetings completed at the last step
-        self.act_dim = 2 + (self.continuous.action_extra if self.continuous is not None else 0)
+            cooperative = [CooperativeLayer(None, coop_params, meeting) for _ in range(self.num_envs)]
+        self.fdi = FDILayers([TeamView(sim, k) for k in range(self.num_envs)], continuous, cooperative or ())
+        self.continuous: ContinuousLayer | None = continuous
+        self.cooperative: list[CooperativeLayer] = self.fdi.cooperative
+        self.act_dim = 2 + self.fdi.action_extra
         self.observe = observe
         if observe:  # the layers' features after the core's entries, as the scalar wrappers append them
-            for layer in ([self.continuous] if self.continuous is not None else []) + self.cooperative[:1]:
-                low, high = layer.feature_bounds()
-                self.obs_low = np.concatenate([self.obs_low, low]).astype(np.float32)
-                self.obs_high = np.concatenate([self.obs_high, high]).astype(np.float32)
+            low, high = self.fdi.feature_bounds()
+            self.obs_low = np.concatenate([self.obs_low, low]).astype(np.float32)
+            self.obs_high = np.concatenate([self.obs_high, high]).astype(np.float32)
             self.obs_dim = self.obs_low.size
         self._unit = sim.robot.max_wheel_speed_rad_s
         self._started = False
@@ -204,7 +168,12 @@ class BatchedTeamEnv:
     @property
     def meeting_teams(self) -> np.ndarray:
         """(E,) bool: the teams where a layer-2 meeting is in progress."""
-        return self._l2_meeting.copy()
+        return self.fdi.meeting_teams
+
+    @property
+    def last_meetings(self) -> list[tuple[int, int, int]]:
+        """(team, i, j): the layer-2 meetings completed at the last step."""
+        return self.fdi.last_meetings
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options=None):
@@ -217,14 +186,7 @@ class BatchedTeamEnv:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % 2**62)  # fresh entropy, as a scalar reset(seed=None)
         obs = self.sim.reset(seed, options)
-        if self.continuous is not None:
-            self.continuous.reset()
-        for layer in self.cooperative:
-            layer.reset()
-        self._l2_changed[:] = True
-        self._l2_meeting[:] = False
-        self._l2_idle[:] = 0
-        self.last_meetings = []
+        self.fdi.reset()
         self._started = True
         infos = self._infos()
         obs = self._augment(obs, infos)
@@ -240,16 +202,8 @@ class BatchedTeamEnv:
         if not self.autoreset and np.any(self.sim.step_count >= self.episode_steps):
             ended = np.flatnonzero(self.sim.step_count >= self.episode_steps).tolist()
             raise ValueError(f"step(): teams {ended} have ended; restart(teams) them first (autoreset=False)")
-        commands = rows[..., :2]
-        if self.continuous is not None:
-            extra = rows[..., 2:].reshape(E * n, -1) if self.act_dim > 2 else None
-            commands = self.continuous.before_step(commands.reshape(E * n, 2), extra).reshape(E, n, 2)
-            np.clip(commands, -1.0, 1.0, out=commands)  # as the core env clips what reaches it
-        obs = self.sim.step(commands)
-        if self.continuous is not None:
-            self.continuous.after_step(self._flat)
-        if self.cooperative:
-            self._cooperative_step()
+        obs = self.sim.step(self.fdi.split(rows))
+        self.fdi.after_step()
         infos = self._infos()
         obs = self._augment(obs, infos)
         truncations = self.sim.step_count >= self.episode_steps
@@ -263,25 +217,6 @@ class BatchedTeamEnv:
             obs = self._augment(self.sim.observations(), infos)
         self._human_frame()
         return obs, rewards, terminations, truncations, infos
-
-    def _cooperative_step(self) -> None:
-        """Layer 2 of every team: the teams where no pair faces each other and no meeting runs
-        take the diagnoser's idle step, found for the whole batch at once; the others the full one."""
-        m = self.sim.last
-        self.last_meetings = []
-        busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg) | self._l2_meeting
-        self._l2_idle[~busy] += 1  # idle steps are counted here and given to a diagnoser when it next works
-        for k in np.flatnonzero(busy).tolist():
-            layer = self.cooperative[k]
-            d = layer.diagnoser
-            if self._l2_idle[k]:
-                d.idle(int(self._l2_idle[k]))
-                self._l2_idle[k] = 0
-            layer.read(layer.sim.last)  # busy: what its after_step would find
-            self._l2_meeting[k] = d.in_meeting
-            if d.last_meetings:
-                self._l2_changed[k] = True
-                self.last_meetings += [(k, *r.robots) for r in d.last_meetings]
 
     def restart(self, teams, seeds=None, options=None) -> tuple[np.ndarray, dict]:
         """Start the next episode of ``teams`` (a bool mask (E,) or team indices) now, as if they had
@@ -307,9 +242,7 @@ class BatchedTeamEnv:
         """Give team k's layer-2 diagnoser the idle steps counted for it since it last worked (the batch
         gives them when it next works, :meth:`step`), so that it reads as the scalar ``CooperativeFDI``'s
         after every step (``last_meetings`` empty after an idle step). Changes no output."""
-        if self.cooperative and self._l2_idle[k]:
-            self.cooperative[k].diagnoser.idle(int(self._l2_idle[k]))
-            self._l2_idle[k] = 0
+        self.fdi.idle(k)
 
     # ------------------------------------------------------------------ frames
     def team_frames(self, k: int, render_mode: str | None = "rgb_array") -> TeamFrames:
@@ -338,27 +271,14 @@ class BatchedTeamEnv:
 
     def _restart(self, teams: np.ndarray, seeds=None, options=None) -> None:
         self.sim.reset_done(teams, seeds, options)
-        if self.continuous is not None:
-            self.continuous.detector.reset(np.repeat(teams, self.n_robots))
-        for k in np.flatnonzero(teams).tolist():
-            if self.cooperative:
-                self.cooperative[k].reset()
-                self._l2_changed[k] = True
-                self._l2_meeting[k] = False
-                self._l2_idle[k] = 0
+        self.fdi.reset(teams)
 
     def _augment(self, obs: np.ndarray, infos: dict) -> np.ndarray:
-        """``observe=True``: the layers' features appended, as ``ContinuousFDI(observe=True)`` and
-        ``CooperativeFDI(observe=True)`` append them (layer 1's, then layer 2's)."""
+        """``observe=True``: the layers' features appended (``FDILayers.features``: layer 1's, then
+        layer 2's), as ``ContinuousFDI(observe=True)`` and ``CooperativeFDI(observe=True)`` append them."""
         if not self.observe:
             return obs
-        parts = [obs]
-        E, n = self.num_envs, self.n_robots
-        if self.continuous is not None:
-            parts.append(self.continuous.features().reshape(E, n, -1))
-        if self.cooperative:
-            parts.append(cooperative_features(infos["status"], self.sim.last, self.sim.peer_order, self.sim.robot))
-        return np.concatenate(parts, axis=2).astype(np.float32, copy=False)
+        return np.concatenate([obs, self.fdi.features()], axis=2).astype(np.float32, copy=False)
 
     # ------------------------------------------------------------------ infos
     def _infos(self) -> dict:
@@ -379,31 +299,7 @@ class BatchedTeamEnv:
             "faults_off_s": f.off_s.copy(),
             "faults_level": f.levels(sim.time_s),
         }
-        E, n = self.num_envs, self.n_robots
-        if self.continuous is not None:
-            det = self.continuous.detector
-            infos["probabilities"] = det.probabilities.reshape(E, n, len(HYPOTHESES))
-            infos["detected"] = det.detected.reshape(E, n)
-            infos["isolated"] = det.isolated_index.reshape(E, n)
-            infos["probe"] = det.probe_index.reshape(E, n)
-            infos["virtual_bumper"] = det.virtual_bumper.reshape(E, n)
-            infos["rate_dropped"] = det.rate_dropped.reshape(E, n)
-            infos["withdrawn"] = det.withdrawn_index.reshape(E, n)
-            infos["withdrawn_reason"] = det.withdrawn_reason_index.reshape(E, n)
-        if self.cooperative:
-            status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound
-            for k in np.flatnonzero(self._l2_changed).tolist():  # statuses change only when a test completes
-                layer = self.cooperative[k]
-                status[k], kind[k], magnitude[k], bound[k] = 0, -1, np.nan, np.nan
-                for i in range(n):
-                    report = layer.report(i)
-                    for s, sensor in enumerate(SENSORS):
-                        status[k, i, s], kind[k, i, s], magnitude[k, i, s], bound[k, i, s] = sensor_codes(
-                            report[sensor]
-                        )
-            self._l2_changed[:] = False
-            infos["status"], infos["kind"], infos["sensor_magnitude"] = status.copy(), kind.copy(), magnitude.copy()
-            infos["sensor_magnitude_max"] = bound.copy()
+        infos.update(self.fdi.infos())
         return infos
 
 
@@ -428,16 +324,9 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
                 code[k, i], infos["onset_s"][k, i], infos["magnitude"][k, i], infos["in_collision"][k, i], slots
             )
         }
-        if "probabilities" in infos:
-            info.setdefault("fdi", {})["continuous"] = continuous_report(
-                infos["probabilities"][k, i], infos["detected"][k, i], infos["isolated"][k, i], infos["probe"][k, i],
-                infos["virtual_bumper"][k, i], infos["rate_dropped"][k, i], infos["withdrawn"][k, i],
-                infos["withdrawn_reason"][k, i],
-            )  # fmt: skip
-        if "status" in infos:
-            info.setdefault("fdi", {})["cooperative"] = {
-                sensor: sensor_report(*(infos[key][k, i, s] for key in _L2_KEYS)) for s, sensor in enumerate(SENSORS)
-            }
+        for key, first in (("continuous", "probabilities"), ("cooperative", "status")):
+            if first in infos:
+                info.setdefault("fdi", {})[key] = layer_report(infos, key, k, i)
         out[agent] = info
     return out
 

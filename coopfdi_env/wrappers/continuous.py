@@ -107,7 +107,9 @@ class ContinuousLayer(Layer):
         self.probe, self.backend, self.params, self.trust_layer2 = probe, backend, params, trust_layer2
         self.action_extra = 1 if probe == "policy" else 0
         self._request: np.ndarray | None = None
-        self.compass_faulty: Callable[[], np.ndarray] | None = None  # layer 2's (n,) faulty compasses, once linked
+        self.compass_faulty: Callable[[], np.ndarray] | None = (
+            None  # layer 2's faulty compasses, once linked (FDILayers.link)
+        )
 
     def bind(self, sim) -> None:
         self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend, self.probe)
@@ -122,10 +124,6 @@ class ContinuousLayer(Layer):
     def reset(self) -> None:
         self.detector.reset()
         self._request = None
-
-    def link(self, other) -> None:
-        if self.trust_layer2 and other.key == "cooperative":
-            self.compass_faulty = other.compass_faulty
 
     def before_step(self, commands, extra):
         if self.compass_faulty is not None:  # layer 2's statuses as the last step left them

@@ -67,7 +67,10 @@ _STATUS_TONES = {"unknown": "neutral", "ok": "good", "suspect": "warn", "faulty"
 
 
 class CooperativeLayer(Layer):
-    """The adapter between a CooperativeDiagnoser and the env wrappers."""
+    """The adapter between a CooperativeDiagnoser and the env wrappers: one team's diagnoser.
+
+    Its observation features are computed over the teams by ``FDILayers.features`` (from the
+    statuses of every team at once, ``layers.cooperative_features``), not by the layer."""
 
     key = "cooperative"
 
@@ -92,7 +95,6 @@ class CooperativeLayer(Layer):
         self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
         self._close = self.params.meeting == "close"
         self._two_radii = 2.0 * robot.body_radius_m
-        self._status_index = {s: k for k, s in enumerate(STATUSES)}
 
     def feature_bounds(self):
         robot = self.sim.robot
@@ -114,17 +116,13 @@ class CooperativeLayer(Layer):
 
     def read(self, m) -> None:
         """The diagnoser's step on the team's measurements ``m``, for a step where a pair faces each
-        other or a meeting runs (``after_step`` finds that; the batched env for all teams at once)."""
+        other or a meeting runs (``after_step`` finds that; ``FDILayers`` for all its teams at once)."""
         # the close-range meeting ranges the peer with the camera: front to front, as the sonar reads it
         gap = np.maximum(m.range_m - self._two_radii, 0.0) if self._close else None
         self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap))
 
     def report(self, i: int) -> dict:
         return self.diagnoser.report(i)
-
-    def compass_faulty(self) -> np.ndarray:
-        """(n,) bool: the robots whose compass the diagnoser marks faulty (what layer 1 reads, linked)."""
-        return self.diagnoser.faulty("compass")
 
     def overlay(self) -> OverlayView:
         """Per robot: each sensor's status (with kind and magnitude once known), its meeting in progress.
@@ -153,27 +151,6 @@ class CooperativeLayer(Layer):
             views.append(DiagnosisView(verdict=verdict, chips=tuple(chips)))
         links = tuple(LinkView(a, b, f"meeting {k}/{d.n_readings}") for a, b, k in active)
         return OverlayView("layer 2", tuple(views), links=links)
-
-    def features(self) -> np.ndarray:
-        status = np.array(
-            [[self._status_index[self.diagnoser.report(i)[s]["status"]] for s in SENSORS] for i in range(self.sim.n)]
-        )
-        return cooperative_features(status, self.sim.last, self.sim.peer_order, self.sim.robot)
-
-
-def cooperative_features(status: np.ndarray, m, peer_order: np.ndarray, robot) -> np.ndarray:
-    """The layer's observation features, float32 (..., n, 2 x 4 + 3 x peers): each sensor's status
-    one-hot (``status`` (..., n, 2), indices into ``STATUSES``), then per peer in view, its bearing
-    and the sonar's distance when the peer is in the sonar cone (else the sonar's range). Leading
-    axes are teams (the batched env) or none (one team)."""
-    rows = np.arange(peer_order.shape[0])[:, None]
-    one_hot = np.eye(len(STATUSES), dtype=np.float32)[status].reshape(*status.shape[:-1], -1)
-    visible = m.visible[..., rows, peer_order]
-    bearing = m.bearing_deg[..., rows, peer_order]
-    ahead = visible & (np.abs(bearing) <= robot.sonar_half_angle_deg)
-    distance = np.where(ahead, m.sonar_m[..., None], robot.sonar_range_m)
-    peers = np.stack([visible, bearing, distance], axis=-1).reshape(*visible.shape[:-1], -1)
-    return np.concatenate([one_hot, peers], axis=-1).astype(np.float32)
 
 
 def _check_observe(observe) -> None:
