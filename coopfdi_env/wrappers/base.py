@@ -5,7 +5,9 @@ measurements of the step (``sim.last``), the commands that were actually sent
 (``sim.commands_rad_s``), and whatever it is told by peers; it may reverse a wheel's command (the
 probe), add components to the action, append features to the observation, and writes a report per
 robot. ``ParallelFDIWrapper`` and ``GymFDIWrapper`` do the API work and nothing else, so that the
-PettingZoo side and the Gymnasium side share one implementation of each layer.
+PettingZoo side and the Gymnasium side share one implementation of each layer; the layer's work
+around each step is that of ``FDILayers`` (``coopfdi_env.wrappers.layers``) for the env's one team,
+what the batched env runs for its E teams. The layers are ``ContinuousLayer`` and ``CooperativeLayer``.
 
 Wrappers compose in either order: each writes its own key under ``info[agent]["fdi"]`` (and checks
 that the key is free), appends its own features after the inner env's observation (so a robot's
@@ -46,7 +48,9 @@ class Layer(ABC):
 
     @abstractmethod
     def bind(self, sim: TeamSim) -> None:
-        """Called once, with the env's simulation (for n, dt, robot and noise parameters)."""
+        """Called once, with the simulation the layer reads (n, dt, robot and noise parameters, ``last``,
+        ``commands_rad_s``): a team (``TeamView``), or all the robots of a batch as one team (layer 1
+        in ``FDILayers``)."""
 
     def feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Low and high of the features this layer appends per robot (empty when it appends none)."""

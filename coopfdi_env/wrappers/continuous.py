@@ -107,9 +107,8 @@ class ContinuousLayer(Layer):
         self.probe, self.backend, self.params, self.trust_layer2 = probe, backend, params, trust_layer2
         self.action_extra = 1 if probe == "policy" else 0
         self._request: np.ndarray | None = None
-        self.compass_faulty: Callable[[], np.ndarray] | None = (
-            None  # layer 2's faulty compasses, once linked (FDILayers.link)
-        )
+        # layer 2's faulty compasses, once linked (FDILayers.link)
+        self.compass_faulty: Callable[[], np.ndarray] | None = None
 
     def bind(self, sim) -> None:
         self.detector = ContinuousDetector(sim.robot, sim.dt_s, sim.noise, self.params, sim.n, self.backend, self.probe)
