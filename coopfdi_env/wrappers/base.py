@@ -213,8 +213,9 @@ class ParallelFDIWrapper(BaseParallelWrapper):
         return self._act_spaces[agent]
 
     def _finish(self, obs: dict, infos: dict) -> tuple[dict, dict]:
-        rows = self._driver.finish([infos[a] for a in obs], np.stack(list(obs.values())) if obs else None)
-        if self._driver.observe and obs:
+        d = self._driver
+        rows = d.finish([infos[a] for a in obs], np.stack(list(obs.values())) if d.observe and obs else None)
+        if rows is not None:
             obs = dict(zip(obs, rows))
         return obs, infos
 
