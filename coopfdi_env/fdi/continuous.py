@@ -407,12 +407,12 @@ def continuous_report(
     probabilities, detected, isolated, probe, virtual_bumper, rate_dropped, withdrawn, reason
 ) -> dict:
     """One robot's layer-1 report (``ContinuousDetector.report``'s dict) from its array entries:
-    ``probabilities`` (8,), ``isolated`` and ``withdrawn`` hypothesis indices (0: none), ``probe`` an
+    ``probabilities`` (8,) (an array, or a list of Python floats), ``isolated`` and ``withdrawn`` hypothesis indices (0: none), ``probe`` an
     index into ``PROBE_STATES``, ``reason`` into ``WITHDRAW_REASONS`` (-1: none); the batched env's
     infos and the detector's own state both give these."""
     j, w, why = int(isolated), int(withdrawn), int(reason)
     return {
-        "probabilities": probabilities.tolist(),
+        "probabilities": probabilities.tolist() if isinstance(probabilities, np.ndarray) else list(probabilities),
         "detected": bool(detected),
         "isolated": None if j == 0 else HYPOTHESES[j],
         "probe": PROBE_STATES[int(probe)],

@@ -33,7 +33,7 @@ from coopfdi_env.sim.core import TeamSim
 from coopfdi_env.sim.envs import CoopFDIParallelEnv, as_commands, draws_human_frame, human_core, stack_commands
 from coopfdi_env.sim.scene import OverlayView
 
-from .layers import FDILayers, layer_report
+from .layers import FDILayers
 
 
 class Layer(ABC):
@@ -167,13 +167,12 @@ class _Driver:
         return self.fdi.split(actions[None], self.inner_width)[0]
 
     def finish(self, infos: list[dict], obs: np.ndarray | None) -> np.ndarray | None:
-        """After a reset or step: this layer's report written into each robot's info (from the layers'
-        array infos, ``layer_report``); (n, d) inner observations -> (n, d + k) with this layer's
+        """After a reset or step: this layer's report written into each robot's info
+        (``FDILayers.reports``); (n, d) inner observations -> (n, d + k) with this layer's
         features (``observe``), float32; None passes."""
-        arrays = self.fdi.infos()
         key = self.layer.key
-        for i, info in enumerate(infos):
-            _add_report(info, key, layer_report(arrays, key, 0, i))
+        for info, report in zip(infos, self.fdi.reports(key, 0)):
+            _add_report(info, key, report)
         if not self.observe or obs is None:
             return obs
         return np.concatenate([obs, self.fdi.features()[0]], axis=1).astype(np.float32, copy=False)

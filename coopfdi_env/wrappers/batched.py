@@ -79,7 +79,7 @@ from coopfdi_env.sim.faults import truth_report
 
 from .continuous import ContinuousLayer
 from .cooperative import CooperativeLayer
-from .layers import FDILayers, layer_report
+from .layers import FDILayers, layer_reports
 
 __all__ = ["LAYERS", "BatchedTeamEnv", "batched_env", "team_info"]
 
@@ -312,6 +312,11 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
         raise ValueError(f"k: expected a team index in [0, {code.shape[0]}), got {k!r}")
     n = code.shape[1]
     agents = tuple(f"robot_{i}" for i in range(n)) if agents is None else agents
+    reports = {
+        key: layer_reports(infos, key, k)
+        for key, first in (("continuous", "probabilities"), ("cooperative", "status"))
+        if first in infos
+    }
     out = {}
     for i, agent in enumerate(agents):
         slots = None
@@ -324,9 +329,8 @@ def team_info(infos: dict, k: int, agents=None) -> dict:
                 code[k, i], infos["onset_s"][k, i], infos["magnitude"][k, i], infos["in_collision"][k, i], slots
             )
         }
-        for key, first in (("continuous", "probabilities"), ("cooperative", "status")):
-            if first in infos:
-                info.setdefault("fdi", {})[key] = layer_report(infos, key, k, i)
+        for key, robots in reports.items():
+            info.setdefault("fdi", {})[key] = robots[i]
         out[agent] = info
     return out
 

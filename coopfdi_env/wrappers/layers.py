@@ -12,7 +12,7 @@ or both, and does their work around each step of the batch:
   once) take the diagnoser's idle step, counted and given when the diagnoser next works, or by
   :meth:`FDILayers.idle` (at once after every step with ``defer_idle=False``); the others the full step;
 * :meth:`FDILayers.infos`: the layers' infos as arrays, the batch's schema (the table in
-  ``coopfdi_env.wrappers.batched``); :func:`layer_report` gives one robot's nested report from them;
+  ``coopfdi_env.wrappers.batched``); :func:`layer_reports` gives each robot's nested report from them;
 * :meth:`FDILayers.features`: the appended observation features, layer 1's then layer 2's.
 
 ``BatchedTeamEnv`` runs one with both layers for its E teams. Each scalar wrapper (``ContinuousFDI``,
@@ -32,7 +32,7 @@ from coopfdi_env.sim.arrays import Measurements
 from coopfdi_env.sim.batched import BatchSim
 from coopfdi_env.sim.core import TeamView
 
-__all__ = ["FDILayers", "cooperative_features", "layer_report"]
+__all__ = ["FDILayers", "cooperative_features", "layer_reports"]
 
 _FAULTY = STATUSES.index("faulty")
 _L2_KEYS = ("status", "kind", "sensor_magnitude", "sensor_magnitude_max")  # sensor_report's arguments
@@ -217,20 +217,37 @@ class FDILayers:
             infos["withdrawn"] = det.withdrawn_index.reshape(E, n)
             infos["withdrawn_reason"] = det.withdrawn_reason_index.reshape(E, n)
         if self.cooperative:
-            status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound
-            for k in np.flatnonzero(self._l2_changed).tolist():  # statuses change only when a test completes
-                layer = self.cooperative[k]
-                status[k], kind[k], magnitude[k], bound[k] = 0, -1, np.nan, np.nan
-                for i in range(n):
-                    report = layer.report(i)
-                    for s, sensor in enumerate(SENSORS):
-                        status[k, i, s], kind[k, i, s], magnitude[k, i, s], bound[k, i, s] = sensor_codes(
-                            report[sensor]
-                        )
-            self._l2_changed[:] = False
-            infos["status"], infos["kind"], infos["sensor_magnitude"] = status.copy(), kind.copy(), magnitude.copy()
-            infos["sensor_magnitude_max"] = bound.copy()
+            self._read_statuses()
+            infos["status"], infos["kind"] = self._l2_status.copy(), self._l2_kind.copy()
+            infos["sensor_magnitude"], infos["sensor_magnitude_max"] = self._l2_magnitude.copy(), self._l2_bound.copy()
         return infos
+
+    def _read_statuses(self) -> None:
+        """Layer 2's status arrays, read again from the diagnosers of the teams where a test completed
+        or that restarted since the last read (statuses change only then)."""
+        if not self._l2_changed.any():
+            return
+        status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound
+        for k in np.flatnonzero(self._l2_changed).tolist():
+            layer = self.cooperative[k]
+            status[k], kind[k], magnitude[k], bound[k] = 0, -1, np.nan, np.nan
+            for i in range(self.n):
+                report = layer.report(i)
+                for s, sensor in enumerate(SENSORS):
+                    status[k, i, s], kind[k, i, s], magnitude[k, i, s], bound[k, i, s] = sensor_codes(report[sensor])
+        self._l2_changed[:] = False
+
+    def reports(self, key: str, k: int) -> list[dict]:
+        """Each robot of team k's report for ``info[agent]["fdi"][key]``, fresh objects, in robot order:
+        the layers' own (``ContinuousDetector.report``, ``CooperativeDiagnoser.report``), which
+        :meth:`infos` encodes and :func:`layer_reports` decodes; what the scalar wrappers write. Layer 2's
+        status arrays are read as :meth:`infos` reads them (for :meth:`compass_faulty`, :meth:`features`)."""
+        if key == "continuous":
+            detector, first = self.continuous.detector, k * self.n
+            return [detector.report(first + i) for i in range(self.n)]
+        self._read_statuses()
+        layer = self.cooperative[k]
+        return [layer.report(i) for i in range(self.n)]
 
     def features(self) -> np.ndarray:
         """(E, n, k) float32: layer 1's features, then layer 2's (from the statuses :meth:`infos` last read)."""
@@ -242,12 +259,18 @@ class FDILayers:
         return np.concatenate(parts, axis=2)
 
 
-def layer_report(infos: dict, key: str, k: int, i: int) -> dict:
-    """Robot i of team k's report for ``info[agent]["fdi"][key]`` (``"continuous"``: the detector's
-    report, ``"cooperative"``: the diagnoser's), built from the array infos of :meth:`FDILayers.infos`."""
+def layer_reports(infos: dict, key: str, k: int) -> list[dict]:
+    """Each robot of team k's report for ``info[agent]["fdi"][key]`` (``"continuous"``: the detector's
+    report, ``"cooperative"``: the diagnoser's), in robot order, fresh objects, built from the array
+    infos of :meth:`FDILayers.infos` (each array of the team read once)."""
     if key == "continuous":
-        return continuous_report(*(infos[name][k, i] for name in _L1_KEYS))
-    return {sensor: sensor_report(*(infos[name][k, i, s] for name in _L2_KEYS)) for s, sensor in enumerate(SENSORS)}
+        rows = zip(*(infos[name][k].tolist() for name in _L1_KEYS))
+        return [continuous_report(*row) for row in rows]
+    columns = [infos[name][k].tolist() for name in _L2_KEYS]  # each (n, sensors)
+    return [
+        {sensor: sensor_report(*(c[i][s] for c in columns)) for s, sensor in enumerate(SENSORS)}
+        for i in range(len(columns[0]))
+    ]
 
 
 def cooperative_features(status: np.ndarray, m, peer_order: np.ndarray, robot) -> np.ndarray:
