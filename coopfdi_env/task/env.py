@@ -85,6 +85,11 @@ step are in ``info[agent]["task"]["terms"]``:
 | ``meeting`` | per completed meeting with a peer other than the previous one (shaping; 0 by default) | 0 |
 | ``repeat_meeting`` | per completed meeting with the previous partner again: two robots alone never isolate a sensor (shaping) | 0 |
 
+A fault *has begun* for these terms from the step it can show in: a slip or stuck wheel from the
+step that begins at (or after) its onset (the step's motion is simulated with the faults active at
+its start); a reading fault (a dead encoder, a sensor) from the step its onset falls in, whose
+end-of-step readings carry it.
+
 A *team term* goes to every robot of the team in full: layer 2 isolates a sensor through the
 meetings of two or three robots, and each of them did its part. Layer-1 isolations latch, so
 those terms come once; layer-2 statuses can change, so their terms are potential-based (a
