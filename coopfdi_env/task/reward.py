@@ -88,6 +88,7 @@ class BatchScorer:
         E, n = self.E, self.n
         self.fault = np.full((E, n), -1, dtype=np.int64)
         self.onset_s = np.full((E, n), np.inf)
+        self._reading = np.zeros((E, n), dtype=bool)  # the fault shows in the readings (not the motion)
         self.end_s = np.full(E, np.nan)
         self.episode_return = np.zeros((E, n))
         z = np.zeros((E, n), dtype=np.int64)
@@ -109,6 +110,7 @@ class BatchScorer:
         """A new episode for ``teams`` (indices), from the infos (arrays over every team) at its start."""
         t = np.asarray(teams, dtype=np.int64)
         self.fault[t], self.onset_s[t] = infos["fault"][t], infos["onset_s"][t]
+        self._reading[t] = np.isin(self.fault[t], _READING_CODES)
         self.end_s[t] = np.nan
         for a in (self.episode_return, self._score):
             a[t] = 0.0
@@ -148,7 +150,7 @@ class BatchScorer:
         team = np.zeros((E, len(TERMS)))
         # a wheel fault acts on the step's motion from the step that begins at its onset; a reading
         # fault (a dead encoder, a sensor) shows in the readings at the step's end
-        acts_from = np.where(np.isin(self.fault, _READING_CODES), after, before)
+        acts_from = np.where(self._reading, after, before)
         active = np.where((self.fault >= 0) & (acts_from + 1e-9 >= self.onset_s), self.fault, -1)
         # contacts
         contact = infos["in_collision"]
