@@ -226,9 +226,10 @@ def _wrong_line(wrong: dict | None) -> str:
         ("with a layer-1 isolation beside", "layer1_beside"),
         ("other", "other"),
     ]
-    return f"of {wrong['n']} sensor faults, ended wrong: " + ", ".join(
+    line = f"of {wrong['n']} sensor faults, ended wrong: " + ", ".join(
         f"{label} {wrong[key]} ({100 * wrong[key] / n:.1f} %)" for label, key in parts
     )
+    return line + f"; right, but an offset of unknown size: {wrong.get('offset_unsized', 0)}"
 
 
 def format_table(summary: dict) -> str:

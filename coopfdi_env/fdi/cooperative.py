@@ -114,7 +114,12 @@ readings had noise in every test since the onset is not stuck, so one difference
 an offset either) no fault model explains its record, and it stays ``suspect`` instead of ``faulty``
 (typically a false alarm, as a pillar at one robot's nose makes; no other robot is blamed). A
 real offset is left suspect so only when its differences look inconsistent by chance, at the
-false-"stuck" rate 1 - P_n.
+false-"stuck" rate 1 - P_n. A faulty sensor with no difference to size it by (every test since
+the onset clipped at 0 m, or against peers not ``ok``) is an ``offset`` of unknown size
+(``magnitude`` None, ``magnitude_max`` its bound, still *needs sizing*) once its own readings
+changed between two of its tests since the onset: each robot watches its own readings at every
+step it is given, met or not, and a stuck sensor repeats one value (beyond the paper, like the
+close-range meeting itself).
 """
 
 from __future__ import annotations
@@ -290,10 +295,21 @@ class CooperativeDiagnoser:
         self._last: tuple[MeetingRecord, ...] = ()
         self._next_id = 0
         self._t = -1
+        self._revised = False
 
-    def step(self, readings: Sequence[Reading]) -> tuple[MeetingRecord, ...]:
-        """Advance one control step; returns the meetings completed at this step."""
+    def step(self, readings: Sequence[Reading], unseen: np.ndarray | None = None) -> tuple[MeetingRecord, ...]:
+        """Advance one control step; returns the meetings completed at this step.
+
+        ``unseen``: (n_robots, 2) bool or None, per robot whether its sonar and compass readings
+        changed at steps given to :meth:`idle` since the last call (readings it did not see); each
+        robot also compares this step's readings with the last ones seen. What changed between a
+        robot's tests is evidence against a stuck sensor (see the module docstring)."""
         readings = self._check(readings)
+        unseen = self._check_unseen(unseen)
+        self._revised = False
+        for i, node in enumerate(self._nodes):
+            node.watch(readings[i], None if unseen is None else unseen[i])
+        self._note_varied()
         self._t += 1
         t, params = self._t, self.params
         tol, reach = params.bearing_tolerance_deg, params.meeting_range_m
@@ -353,6 +369,7 @@ class CooperativeDiagnoser:
 
         self._last = tuple(completed)
         self._meetings.extend(completed)
+        self._revised = self._revised or bool(completed)
         return self._last
 
     def may_meet(self, visible: np.ndarray, bearing_deg: np.ndarray) -> np.ndarray:
@@ -368,18 +385,31 @@ class CooperativeDiagnoser:
         mutual = facing & np.swapaxes(facing, -1, -2)
         return mutual.any(axis=(-1, -2))
 
-    def idle(self, steps: int = 1) -> tuple[MeetingRecord, ...]:
+    def idle(self, steps: int = 1, unseen: np.ndarray | None = None) -> tuple[MeetingRecord, ...]:
         """``steps`` of the step :meth:`step` would take when no pair faces each other and no
         meeting is in progress (see :meth:`may_meet`); raises ``ValueError`` while a meeting is in
-        progress. Idle steps in a row are one call: each only advances the clock."""
+        progress. Idle steps in a row are one call: each only advances the clock. ``unseen`` as in
+        :meth:`step`: whose readings changed over these steps."""
         if self._active:
             raise ValueError("idle(): a meeting is in progress; call step(readings)")
         if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 1:
             raise ValueError(f"steps: expected an int >= 1, got {steps!r}")
+        unseen = self._check_unseen(unseen)
+        self._revised = False
+        if unseen is not None:
+            for node, changed in zip(self._nodes, unseen.tolist()):
+                node.unseen(changed)
+            self._note_varied()
         self._t += int(steps)
         self._blocked = set()
         self._last = ()
         return self._last
+
+    @property
+    def revised(self) -> bool:
+        """The statuses may have changed at the last call: a meeting completed, or a robot's own
+        readings decided a kind (see the module docstring)."""
+        return self._revised
 
     @property
     def in_meeting(self) -> bool:
@@ -489,6 +519,7 @@ class CooperativeDiagnoser:
                     (ra.flat, rb.flat),
                     (ra.saturated, rb.saturated),
                     (ra.constant, rb.constant),
+                    (ra.varied, rb.varied),
                 )
             )
         a.end_meeting()
@@ -509,6 +540,22 @@ class CooperativeDiagnoser:
             type(i) is not int and (isinstance(i, bool) or not isinstance(i, numbers.Integral))
         ) or not 0 <= i < self.n_robots:
             raise ValueError(f"robot index: expected an int in [0, {self.n_robots}), got {i!r}")
+
+    def _note_varied(self) -> None:
+        """Tell the ledgers whose readings changed since their last test."""
+        for i, node in enumerate(self._nodes):
+            for s, sensor in enumerate(SENSORS):
+                if node.varied[s] and self._ledgers[sensor].vary(i):
+                    self._revised = True
+
+    def _check_unseen(self, unseen: np.ndarray | None) -> np.ndarray | None:
+        if unseen is None:
+            return None
+        shape = (self.n_robots, len(SENSORS))
+        if not isinstance(unseen, np.ndarray) or unseen.dtype != bool or unseen.shape != shape:
+            got = f"{unseen.dtype} {unseen.shape}" if isinstance(unseen, np.ndarray) else type(unseen).__name__
+            raise ValueError(f"unseen: expected a bool array of shape {shape} or None, got {got}")
+        return unseen
 
     def _check(self, readings: Sequence[Reading]) -> Sequence[Reading]:
         if isinstance(readings, (str, bytes)) or not isinstance(readings, Sequence):

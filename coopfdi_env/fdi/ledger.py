@@ -29,16 +29,18 @@ class PairTest:
     flat: tuple[bool, bool]  # (i's readings flat, j's readings flat)
     saturated: tuple[bool, bool]  # (i's readings clipped at the sensor's limit, j's)
     constant: tuple[bool, bool] = (False, False)  # (i's readings all one value, j's): a stuck sensor's signature
+    varied: tuple[bool, bool] = (False, False)  # (i's readings changed since its previous test, j's): not stuck
 
 
 @dataclass
 class SensorStatus:
     """One robot's sensor as the ledger sees it.
 
-    ``magnitude_max`` bounds the fault's signed size from above while ``kind`` is unknown: in a test
-    whose readings from this robot were clipped at 0 m (a sonar), its difference only says that the
-    offset is at most what was measured. ``sizing`` is True while such a clipped test stands and the
-    kind is unknown: a test at a longer gap can size it.
+    ``magnitude_max`` bounds the fault's signed size from above while its size is unknown (``kind``
+    None, or ``"offset"`` with ``magnitude`` None): in a test whose readings from this robot were
+    clipped at 0 m (a sonar), its difference only says that the offset is at most what was
+    measured. ``sizing`` is True while such a clipped test stands and the size is unknown: a test
+    at a longer gap can size it.
     """
 
     status: str = "unknown"
@@ -73,10 +75,25 @@ class SensorLedger:
         self.alpha_consistency = math.erfc(k / math.sqrt(2.0))  # two-sided normal tail beyond k sigma
         self.tests: list[PairTest] = []
         self.status = [SensorStatus() for _ in range(n_robots)]
+        self.varied_now = [False] * n_robots  # each robot's readings changed since its last test
 
     def add(self, test: PairTest) -> None:
         self.tests.append(test)
+        self.varied_now[test.i] = self.varied_now[test.j] = False  # the test carries that stretch
         self._update()
+
+    def vary(self, c: int) -> bool:
+        """Robot c's readings changed since its last test (it watches them every step): evidence
+        against a stuck sensor, read at once where it decides a kind (see :meth:`_identify`).
+        Returns whether the statuses were computed again."""
+        if self.varied_now[c]:
+            return False
+        self.varied_now[c] = True
+        s = self.status[c]
+        if self.constant_isolates and s.status == "faulty" and s.kind is None:
+            self._update()
+            return True
+        return False
 
     def _hypothesis_costs(self) -> tuple[float, dict[int, tuple[float, int]]]:
         """Cost of "no fault", and per robot c the cheapest "c faulty from its k-th test" (cost, index)."""
@@ -127,14 +144,15 @@ class SensorLedger:
                 new[c].status = "suspect"
             else:
                 new[c].status, new[c].kind, new[c].magnitude = "faulty", kind, magnitude
-                if kind is None:
+                if kind != "stuck" and magnitude is None:
                     new[c].magnitude_max = self._upper_bound(c, costs[c][1], new)
         else:  # several explanations equally good (or none and "no fault" tie): no isolation
             for c in tied:
                 new[c].status = "suspect"
         for c in tied:
             s = new[c]
-            s.sizing = s.kind is None and s.status in ("suspect", "faulty") and self._clipped_since(c, costs[c][1])
+            unsized = s.kind is None or (s.kind == "offset" and s.magnitude is None)
+            s.sizing = unsized and s.status in ("suspect", "faulty") and self._clipped_since(c, costs[c][1])
         self.status = new
 
     def _clipped_since(self, c: int, onset_index: int) -> bool:
@@ -162,6 +180,14 @@ class SensorLedger:
         """Whether any of c's tests since the onset had c's readings all one value."""
         return any(t.constant[0 if t.i == c else 1] for t in self.tests[onset_index:] if c in (t.i, t.j))
 
+    def _varied_after(self, c: int, onset_index: int) -> bool:
+        """Whether c's readings changed since its onset test: after its last test (c's tests since
+        the onset include that one), or within the stretch of any later test (the onset test's own
+        stretch may begin before the onset)."""
+        if self.varied_now[c]:
+            return True
+        return any(t.varied[0 if t.i == c else 1] for t in self.tests[onset_index + 1 :] if c in (t.i, t.j))
+
     def _identify(self, c: int, onset_index: int, status: list[SensorStatus]) -> tuple[str | None, float | None]:
         """Offset or stuck, from c's tests since onset against ok peers (section 4.1); with
         ``constant_isolates``, one test whose readings from c were all one value, and not pinned at
@@ -179,7 +205,13 @@ class SensorLedger:
                 continue
             diffs.append(t.d_ij if side == 0 else -t.d_ij)  # c minus peer ~ c minus the truth
             flats.append(t.flat[side])
-        if not diffs or (len(diffs) < 2 and not self.constant_isolates):
+        if not diffs:
+            # no difference to size it by (every test clipped, or against peers not ok); with
+            # constant_isolates, readings that changed between c's tests since the onset are no stuck
+            # sensor's: an offset of unknown size
+            varied = self.constant_isolates and self._varied_after(c, onset_index)
+            return ("offset", None) if varied else (None, None)
+        if len(diffs) < 2 and not self.constant_isolates:
             return None, None
         # with constant_isolates, readings that had noise in every test are not a stuck sensor's:
         # an offset is the only fault model left, and one difference sizes it

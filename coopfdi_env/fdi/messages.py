@@ -173,6 +173,7 @@ class TestReport:
     saturated: bool = False  # some of its own sonar readings were clipped at 0 m
     void: bool = False  # made but not counted: both sonars ranged something nearer than the peer
     constant: bool = False  # the robot's own readings of this sensor were all one value (a stuck sensor)
+    varied: bool = False  # its readings of this sensor changed between its previous test and this one's end
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -187,6 +188,7 @@ class TestReport:
             "saturated": self.saturated,
             "void": self.void,
             "constant": self.constant,
+            "varied": self.varied,
         }
 
 

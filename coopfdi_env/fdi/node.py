@@ -8,6 +8,7 @@ thresholds, noise sigmas), fixed by the diagnoser's parameters.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .messages import MeetingMessage, Reading, TestReport
@@ -35,7 +36,26 @@ class RobotNode:
         self.index, self.spec = index, spec
         self.outbox: list[MeetingMessage] = []
         self.inbox: list[MeetingMessage] = []
+        self.varied = [False, False]  # (sonar, compass): own readings changed since this robot's last test
+        self._last: tuple[float, float] | None = None  # (sonar, compass) at the last step watched
         self.end_meeting()
+
+    def watch(self, reading: Reading, unseen: Sequence[bool] | None = None) -> None:
+        """This step's own reading, met or not: a sensor whose reading differs from the last one
+        watched has varied. ``unseen`` (sonar, compass): whether the readings changed at steps not
+        watched since the last call (a diagnoser's idle steps)."""
+        now = (reading.sonar_m, reading.compass_deg)
+        last = self._last
+        for s in range(2):
+            if (unseen is not None and unseen[s]) or (last is not None and now[s] != last[s]):
+                self.varied[s] = True
+        self._last = now
+
+    def unseen(self, changed: Sequence[bool]) -> None:
+        """Readings changed (sonar, compass) at steps not watched (see :meth:`watch`)."""
+        for s in range(2):
+            if changed[s]:
+                self.varied[s] = True
 
     def start_meeting(self, meeting_id: int, peer: int) -> None:
         self.meeting_id, self.peer = meeting_id, peer
@@ -114,6 +134,9 @@ class RobotNode:
             and msg.sonar_mean_m < msg.gap_mean_m - s.obstruction_m
         )
         mid, i, j = self.meeting_id, self.index, self.peer
+        # Readings that changed between tests are no stuck sensor's (a stuck one repeats one value);
+        # the next test's flag counts from this one's end.
+        varied, self.varied = self.varied, [False, False]
         return (
             TestReport(
                 mid,
@@ -127,6 +150,7 @@ class RobotNode:
                 saturated,
                 void,
                 constant_sonar,
+                varied[0],
             ),
             TestReport(
                 mid,
@@ -138,5 +162,6 @@ class RobotNode:
                 s.threshold_compass_deg,
                 flat_compass,
                 constant=constant_compass,
+                varied=varied[1],
             ),
         )

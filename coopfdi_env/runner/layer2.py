@@ -50,8 +50,8 @@ class Layer2Record:
     healthy robot's sensor ended ``suspect`` or ``faulty`` (in a healthy run: any status other
     than ``ok``). ``correct``: the faulty robot's sensor ended ``faulty`` with the right kind and
     no other sensor is ``faulty``; in a healthy run, every status is ``ok``.
-    ``magnitude_error_percent``: ``100 |estimate - truth| / |truth|`` for an offset identified as
-    one on the right robot, else None. ``healthy_tests`` / ``healthy_test_failures``: pairwise
+    ``magnitude_error_percent``: ``100 |estimate - truth| / |truth|`` for an offset identified and
+    sized on the right robot, else None (an offset of unknown size is right, but not sized). ``healthy_tests`` / ``healthy_test_failures``: pairwise
     tests (one per sensor per meeting) between two healthy sensors, and how many failed: false
     alarms at the level of single tests, before the coordination layer weighs them.
     """
@@ -448,7 +448,7 @@ def _score(
         rep = reports[faulty][sensor]
         correct = rep["status"] == "faulty" and rep["kind"] == kind and "faulty" not in others
         error = None
-        if kind == "offset" and rep["status"] == "faulty" and rep["kind"] == "offset":
+        if kind == "offset" and rep["status"] == "faulty" and rep["kind"] == "offset" and rep["magnitude"] is not None:
             error = 100.0 * abs(rep["magnitude"] - magnitude) / abs(magnitude)
     tally = _tally(diagnoser, fault, faulty)
     return Layer2Record(

@@ -157,7 +157,8 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
       first reason): ``never_met`` (no meeting completed after the onset), ``kind_unknown`` (the
       sensor ``faulty`` but of unknown kind), ``suspect`` (left ``suspect``: one peer alone cannot
       tell which sensor), ``layer1_beside`` (the sensor right, a layer-1 isolation beside it),
-      ``other``; with ``n``, the sensor faults.
+      ``other``; with ``n``, the sensor faults; and ``offset_unsized``: offsets diagnosed right
+      whose size stayed unknown (every test clipped; see the README's final-diagnosis rule).
     * ``layer1_right[class]``, for the classes layer 1 diagnoses (slip, stuck, encoder): share of
       those robots whose layer-1 isolation at the end names their fault and was not a false alarm,
       whatever layer 2 adds. A robot right here but not in ``accuracy`` has a healthy sensor
@@ -218,6 +219,12 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
                 wrong["layer1_beside"] += 1
             else:
                 wrong["other"] += 1
+    unsized = sum(
+        r.correct
+        and r.fault.endswith("_offset")
+        and (r.sensors or {}).get(sensor_of(r.fault), {}).get("magnitude") is None
+        for r in sensor
+    )
     returns = [sum(r.episode_return for r in ep) for ep in episodes]
     return {
         "episodes": len(episodes),
@@ -230,7 +237,7 @@ def summarise(episodes: Sequence[Sequence[RobotRecord]]) -> dict:
         "sensor_met_all_peers": _mean(met_every_peer),
         "sensor_isolated_met_all_peers": _mean([isolated(r) for r in met_all]),
         "sensor_accuracy_met_all_peers": _mean([r.correct for r in met_all]),
-        "sensor_wrong": {"n": len(sensor), **wrong},
+        "sensor_wrong": {"n": len(sensor), **wrong, "offset_unsized": unsized},
         "layer1_right": layer1,
         "false_sensor_isolations_per_episode": sum(
             rep["status"] == "faulty" and sensor != sensor_of(r.fault)

@@ -93,6 +93,7 @@ class CooperativeLayer(Layer):
             sonar_half_angle_deg=robot.sonar_half_angle_deg,
         )
         self.diagnoser = CooperativeDiagnoser(sim.n, sim.noise, self.params)
+        self._readings: np.ndarray | None = None
         self._close = self.params.meeting == "close"
         self._two_radii = 2.0 * robot.body_radius_m
 
@@ -105,21 +106,26 @@ class CooperativeLayer(Layer):
 
     def reset(self) -> None:
         self.diagnoser.reset()
+        self._readings: np.ndarray | None = None  # (n, 2) sonar and compass at the last step
 
     def after_step(self, sim) -> None:
         m = sim.last
         d = self.diagnoser
+        now = np.stack((m.sonar_m, m.compass_deg), axis=-1)
+        unseen = None if self._readings is None else now != self._readings  # as FDILayers watches them
+        self._readings = now
         if not d.in_meeting and not d.may_meet(m.visible, m.bearing_deg):
-            d.idle()  # no pair faces each other: nothing to read
+            d.idle(1, unseen)  # no pair faces each other: nothing to read but the robots' own sensors
             return
-        self.read(m)
+        self.read(m, unseen)
 
-    def read(self, m) -> None:
+    def read(self, m, unseen: np.ndarray | None = None) -> None:
         """The diagnoser's step on the team's measurements ``m``, for a step where a pair faces each
-        other or a meeting runs (``after_step`` finds that; ``FDILayers`` for all its teams at once)."""
+        other or a meeting runs (``after_step`` finds that; ``FDILayers`` for all its teams at once); ``unseen`` as
+        in :meth:`CooperativeDiagnoser.step`."""
         # the close-range meeting ranges the peer with the camera: front to front, as the sonar reads it
         gap = np.maximum(m.range_m - self._two_radii, 0.0) if self._close else None
-        self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap))
+        self.diagnoser.step(readings_from_arrays(m.compass_deg, m.sonar_m, m.visible, m.bearing_deg, gap), unseen)
 
     def report(self, i: int) -> dict:
         return self.diagnoser.report(i)

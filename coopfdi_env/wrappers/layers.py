@@ -96,6 +96,8 @@ class FDILayers:
         self._l2_changed = np.ones(E, dtype=bool)  # teams whose layer-2 statuses must be read again
         self._l2_meeting = np.zeros(E, dtype=bool)  # a meeting is in progress
         self._l2_idle = np.zeros(E, dtype=np.int64)  # idle steps not yet given to the diagnoser
+        self._l2_unseen = np.zeros(shape, dtype=bool)  # readings changed since the diagnoser's last call
+        self._l2_readings: np.ndarray | None = None  # (E, n, 2) sonar and compass at the last step
         self.last_meetings: list[tuple[int, int, int]] = []  # (team, i, j): layer-2 meetings completed at the last step
         self.link(self)
 
@@ -139,6 +141,7 @@ class FDILayers:
             self._l2_changed[:] = True
             self._l2_meeting[:] = False
             self._l2_idle[:] = 0
+            self._l2_unseen[:] = False
             self.last_meetings = []
             return
         if self.continuous is not None:
@@ -149,6 +152,7 @@ class FDILayers:
                 self._l2_changed[k] = True
                 self._l2_meeting[k] = False
                 self._l2_idle[k] = 0
+                self._l2_unseen[k] = False
 
     def split(self, rows: np.ndarray, inner_width: int = 2) -> np.ndarray:
         """(E, n, inner_width + action_extra) validated actions -> (E, n, inner_width) for what is
@@ -177,33 +181,45 @@ class FDILayers:
         take the diagnoser's idle step, found for the whole batch at once; the others the full one."""
         m = self.sim.last
         self.last_meetings = []
+        # each robot watches its own readings at every step (evidence against a stuck sensor), idle or not
+        now = np.stack((m.sonar_m, m.compass_deg), axis=-1)
+        if self._l2_readings is not None:
+            self._l2_unseen |= now != self._l2_readings
+        self._l2_readings = now
         busy = self.cooperative[0].diagnoser.may_meet(m.visible, m.bearing_deg) | self._l2_meeting
         self._l2_idle[~busy] += 1  # idle steps are counted here and given to a diagnoser when it next works
         for k in np.flatnonzero(busy).tolist():
             layer = self.cooperative[k]
+            self.idle(k)
+            layer.read(layer.sim.last, self._l2_unseen[k].copy())  # busy: the diagnoser's full step
+            self._l2_unseen[k] = False
             d = layer.diagnoser
-            if self._l2_idle[k]:
-                d.idle(int(self._l2_idle[k]))
-                self._l2_idle[k] = 0
-            layer.read(layer.sim.last)  # busy: what its after_step would find
             self._l2_meeting[k] = d.in_meeting
-            if d.last_meetings:
-                self._l2_changed[k] = True
-                self.last_meetings += [(k, *r.robots) for r in d.last_meetings]
+            self._l2_changed[k] |= d.revised
+            self.last_meetings += [(k, *r.robots) for r in d.last_meetings]
+        # a sensor faulty of unknown kind whose robot saw its readings change: its kind now, not when
+        # the team next meets (the diagnoser's idle steps are otherwise given it later)
+        self._read_statuses()
+        unknown = (self._l2_status == _FAULTY) & (self._l2_kind < 0) & self._l2_unseen
+        for k in np.flatnonzero(unknown.any(axis=(1, 2))).tolist():
+            self.idle(k)
 
     def idle(self, k: int) -> None:
         """Give team k's diagnoser the idle steps counted for it since it last worked, so that it reads
         as after every step (``last_meetings`` empty after an idle step). Changes no output."""
         if self.cooperative and self._l2_idle[k]:
-            self.cooperative[k].diagnoser.idle(int(self._l2_idle[k]))
+            d = self.cooperative[k].diagnoser
+            d.idle(int(self._l2_idle[k]), self._l2_unseen[k].copy())
             self._l2_idle[k] = 0
+            self._l2_unseen[k] = False
+            self._l2_changed[k] |= d.revised
 
     # ------------------------------------------------------------------ outputs
     def infos(self) -> dict[str, np.ndarray]:
         """The layers' infos, fresh arrays with a team and a robot axis (the batch's schema: layer 1's
         ``probabilities`` .. ``withdrawn_reason``, layer 2's ``status`` .. ``sensor_magnitude_max``).
-        Layer 2's statuses are read from the diagnosers of the teams where a test completed or that
-        restarted since the last call; :meth:`compass_faulty` and :meth:`features` read them as this left them."""
+        Layer 2's statuses are read from the diagnosers of the teams whose statuses may have changed
+        since the last read; :meth:`compass_faulty` and :meth:`features` read them as this left them."""
         infos = {}
         E, n = self.num_envs, self.n
         if self.continuous is not None:
@@ -223,8 +239,9 @@ class FDILayers:
         return infos
 
     def _read_statuses(self) -> None:
-        """Layer 2's status arrays, read again from the diagnosers of the teams where a test completed
-        or that restarted since the last read (statuses change only then)."""
+        """Layer 2's status arrays, read again from the diagnosers of the teams whose statuses may have
+        changed since the last read (a test completed, a robot's own readings decided a kind, or the
+        team restarted; ``CooperativeDiagnoser.revised``)."""
         if not self._l2_changed.any():
             return
         status, kind, magnitude, bound = self._l2_status, self._l2_kind, self._l2_magnitude, self._l2_bound

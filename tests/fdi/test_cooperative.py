@@ -11,6 +11,7 @@ A step with nobody in view separates consecutive meetings.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -758,3 +759,47 @@ def test_one_unclipped_difference_sizes_an_offset_in_the_close_meeting_only(clos
     else:
         assert (s.status, s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("faulty", None, None, -0.18, True)
     assert [t.status for t in ledger.status[1:]] == ["ok", "ok"]
+
+
+@pytest.mark.parametrize("close", [True, False])
+@pytest.mark.parametrize("varied_in", ["none", "onset test", "later test"])
+def test_readings_that_changed_between_clipped_tests_make_an_offset_of_unknown_size(close, varied_in):
+    """Robot 0's sonar is clipped at 0 m in both its tests (bounds -0.18 and -0.20 m), while 1 and 2
+    agree. A stuck sonar repeats one value, so in the close meeting readings that changed between
+    two of 0's tests since the onset make it an offset, of unknown size (the bound kept, sizing
+    still asked); a change reported with the onset test itself may predate the onset and says
+    nothing, and the paper's rules never read the flag. A change since 0's last test counts too."""
+    ledger = _ledger(close)
+    tests = [
+        (0, 1, False, -0.18, "onset test"),
+        (1, 2, True, 0.004, None),
+        (0, 2, False, -0.20, "later test"),
+    ]
+    for step, (i, j, passed, d, where) in enumerate(tests):
+        clipped = (True, False) if i == 0 else (False, False)
+        varied = (where == varied_in, where == varied_in)
+        ledger.add(PairTest(step, step, i, j, passed, d, (False, False), clipped, (False, False), varied))
+    s = ledger.status[0]
+    if close and varied_in == "later test":
+        assert (s.status, s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("faulty", "offset", None, -0.20, True)
+    else:
+        assert (s.status, s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("faulty", None, None, -0.20, True)
+    assert [t.status for t in ledger.status[1:]] == ["ok", "ok"]
+    ledger.vary(0)  # robot 0 sees its readings change after its last test: that one follows the onset
+    s = ledger.status[0]
+    assert (s.kind, s.magnitude, s.magnitude_max, s.sizing) == ("offset" if close else None, None, -0.20, True)
+
+
+def test_the_unseen_changes_a_diagnoser_takes_are_checked():
+    diag = CooperativeDiagnoser(3, NoiseParams())
+    for bad, got in (
+        (np.zeros((3, 2)), "float64 (3, 2)"),
+        (np.zeros((2, 2), bool), "bool (2, 2)"),
+        ([[True] * 2] * 3, "list"),
+    ):
+        with pytest.raises(
+            ValueError, match=rf"unseen: expected a bool array of shape \(3, 2\) or None, got {re.escape(got)}"
+        ):
+            diag.idle(1, bad)
+    diag.idle(1, np.ones((3, 2), bool))  # still usable
+    assert diag.report(0)["sonar"]["status"] == "unknown"
