@@ -37,8 +37,9 @@ coopfdi_task_clone:
 # The shipped baseline (agents/baselines/ppo-baseline, the default section): PPO from scratch on the
 # option layer (coopfdi_env.task.options): every 1 s each robot chooses one of 7 closed-loop behaviours;
 # no residual, no cloning, no scripted policy at run time. 1 s decisions, the task's meeting shaping on
-# for training (+1 per completed meeting with a new partner), 540000 decisions, no action masks (how
-# these were chosen: docs/options.md, "How the configuration was chosen" and "ppo-baseline").
+# for training (+1 per completed meeting with a new partner), an undiagnosed fault costing 0.05 per
+# step in training (the task scores 0.02), 540000 decisions, no action masks (how these were chosen:
+# docs/options.md, "How the configuration was chosen", "ppo-baseline" and "The fourth round").
 #   coopfdi train --algo ppo --timesteps 540000 --seed 0 --out runs/ppo-baseline
 # (540000 decisions = 375 rollouts of 1440; 30 decisions per 30 s episode.)
 coopfdi_options: &options
@@ -59,7 +60,14 @@ coopfdi_options: &options
     activation_fn: tanh
   options: {decision_steps: 10}
   env_kwargs:
-    rewards: {meeting: 1.0}  # training only: evaluation scores the task's own reward terms
+    rewards: {meeting: 1.0, undiagnosed_per_step: -0.05}  # training only: evaluation scores the task's own terms
+
+# The configuration shipped before (docs/options.md, "The fourth round"): the task's own 0.02 per
+# undiagnosed step, which left a robot meeting for the shaping while its own wheel alarm waited.
+coopfdi_options_undiag02:
+  <<: *options
+  env_kwargs:
+    rewards: {meeting: 1.0}
 
 # Ablation: the same with a centralised critic (MAPPO-style; agents/ppo/central.py): the critic reads the
 # whole team's decision-level observations, the actor its robot's only.
@@ -85,12 +93,14 @@ coopfdi_options_central:
   env_kwargs:
     rewards: {meeting: 1.0}
 
-# Ablations (their figures: docs/options.md, "ppo-baseline"): the same with the option layer's action
-# masks (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks), with a wrong
+# Ablations of the configuration shipped before (their figures: docs/options.md, "ppo-baseline"): the
+# same with the option layer's action masks (sb3-contrib MaskablePPO; coopfdi_env.task.options.OptionDriver.action_masks), with a wrong
 # isolation costing 20 in training (the task scores 5), and both.
 coopfdi_options_masked:
   <<: *options
   maskable: true
+  env_kwargs:
+    rewards: {meeting: 1.0}
 coopfdi_options_wrong20:
   <<: *options
   env_kwargs:

@@ -1,7 +1,7 @@
 args:
   timesteps: 540000
   seed: 0
-  out: /tmp/k/r/s0
+  out: /tmp/k/r4/ship0
   hyperparams: /work/main/agents/hyperparams/ppo.yml
   section: coopfdi_options
   checkpoint_every: 200000
@@ -10,7 +10,7 @@ args:
   threads: 1
   backend: batched
   workers: 1
-  run_name: coopfdi_task__ppo__s0__20261224-151402
+  run_name: coopfdi_task__ppo__s0__20261224-184057
 algo: ppo
 section: coopfdi_options
 hyperparams:
@@ -36,4 +36,5 @@ hyperparams:
   env_kwargs:
     rewards:
       meeting: 1.0
+      undiagnosed_per_step: -0.05
 n_envs: 8
