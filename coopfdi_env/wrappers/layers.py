@@ -98,6 +98,7 @@ class FDILayers:
         self._l2_idle = np.zeros(E, dtype=np.int64)  # idle steps not yet given to the diagnoser
         self._l2_unseen = np.zeros(shape, dtype=bool)  # readings changed since the diagnoser's last call
         self._l2_readings: np.ndarray | None = None  # (E, n, 2) sonar and compass at the last step
+        self._l2_awaiting = False  # some sensor is faulty of unknown kind (as the statuses were last read)
         self.last_meetings: list[tuple[int, int, int]] = []  # (team, i, j): layer-2 meetings completed at the last step
         self.link(self)
 
@@ -200,9 +201,10 @@ class FDILayers:
         # a sensor faulty of unknown kind whose robot saw its readings change: its kind now, not when
         # the team next meets (the diagnoser's idle steps are otherwise given it later)
         self._read_statuses()
-        unknown = (self._l2_status == _FAULTY) & (self._l2_kind < 0) & self._l2_unseen
-        for k in np.flatnonzero(unknown.any(axis=(1, 2))).tolist():
-            self.idle(k)
+        if self._l2_awaiting:
+            unknown = (self._l2_status == _FAULTY) & (self._l2_kind < 0) & self._l2_unseen
+            for k in np.flatnonzero(unknown.any(axis=(1, 2))).tolist():
+                self.idle(k)
 
     def idle(self, k: int) -> None:
         """Give team k's diagnoser the idle steps counted for it since it last worked, so that it reads
@@ -253,6 +255,7 @@ class FDILayers:
                 for s, sensor in enumerate(SENSORS):
                     status[k, i, s], kind[k, i, s], magnitude[k, i, s], bound[k, i, s] = sensor_codes(report[sensor])
         self._l2_changed[:] = False
+        self._l2_awaiting = bool(((status == _FAULTY) & (kind < 0)).any())  # a sensor faulty of unknown kind
 
     def reports(self, key: str, k: int) -> list[dict]:
         """Each robot of team k's report for ``info[agent]["fdi"][key]``, fresh objects, in robot order:
