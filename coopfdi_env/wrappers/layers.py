@@ -97,6 +97,8 @@ class FDILayers:
         self._l2_meeting = np.zeros(E, dtype=bool)  # a meeting is in progress
         self._l2_idle = np.zeros(E, dtype=np.int64)  # idle steps not yet given to the diagnoser
         self._l2_unseen = np.zeros(shape, dtype=bool)  # readings changed since the diagnoser's last call
+        self._l2_told = np.zeros(shape, dtype=bool)  # the diagnoser knows of a change since the robot's last test
+        self._l2_told_all = [False] * E  # ... for every robot and sensor of the team: nothing is news
         self._l2_readings: np.ndarray | None = None  # (E, n, 2) sonar and compass at the last step
         self._l2_awaiting = False  # some sensor is faulty of unknown kind (as the statuses were last read)
         self.last_meetings: list[tuple[int, int, int]] = []  # (team, i, j): layer-2 meetings completed at the last step
@@ -142,7 +144,8 @@ class FDILayers:
             self._l2_changed[:] = True
             self._l2_meeting[:] = False
             self._l2_idle[:] = 0
-            self._l2_unseen[:] = False
+            self._l2_unseen[:] = self._l2_told[:] = False
+            self._l2_told_all = [False] * self.num_envs
             self.last_meetings = []
             return
         if self.continuous is not None:
@@ -153,7 +156,8 @@ class FDILayers:
                 self._l2_changed[k] = True
                 self._l2_meeting[k] = False
                 self._l2_idle[k] = 0
-                self._l2_unseen[k] = False
+                self._l2_unseen[k] = self._l2_told[k] = False
+                self._l2_told_all[k] = False
 
     def split(self, rows: np.ndarray, inner_width: int = 2) -> np.ndarray:
         """(E, n, inner_width + action_extra) validated actions -> (E, n, inner_width) for what is
@@ -192,17 +196,19 @@ class FDILayers:
         for k in np.flatnonzero(busy).tolist():
             layer = self.cooperative[k]
             self.idle(k)
-            layer.read(layer.sim.last, self._l2_unseen[k].copy())  # busy: the diagnoser's full step
-            self._l2_unseen[k] = False
+            layer.read(layer.sim.last, self._news(k))  # busy: the diagnoser's full step
             d = layer.diagnoser
             self._l2_meeting[k] = d.in_meeting
             self._l2_changed[k] |= d.revised
-            self.last_meetings += [(k, *r.robots) for r in d.last_meetings]
+            for r in d.last_meetings:  # a test: what changes next is news again
+                self._l2_told[k, list(r.robots)] = False
+                self._l2_told_all[k] = False
+                self.last_meetings.append((k, *r.robots))
         # a sensor faulty of unknown kind whose robot saw its readings change: its kind now, not when
         # the team next meets (the diagnoser's idle steps are otherwise given it later)
         self._read_statuses()
         if self._l2_awaiting:
-            unknown = (self._l2_status == _FAULTY) & (self._l2_kind < 0) & self._l2_unseen
+            unknown = (self._l2_status == _FAULTY) & (self._l2_kind < 0) & self._l2_unseen & ~self._l2_told
             for k in np.flatnonzero(unknown.any(axis=(1, 2))).tolist():
                 self.idle(k)
 
@@ -211,10 +217,27 @@ class FDILayers:
         as after every step (``last_meetings`` empty after an idle step). Changes no output."""
         if self.cooperative and self._l2_idle[k]:
             d = self.cooperative[k].diagnoser
-            d.idle(int(self._l2_idle[k]), self._l2_unseen[k].copy())
+            news = self._news(k)
+            d.idle(int(self._l2_idle[k]), news)
             self._l2_idle[k] = 0
-            self._l2_unseen[k] = False
-            self._l2_changed[k] |= d.revised
+            if news is not None:
+                self._l2_changed[k] |= d.revised
+
+    def _news(self, k: int) -> np.ndarray | None:
+        """Team k's readings that changed since its diagnoser was last told, where it has not been
+        told of a change since the robot's last test (the only thing it keeps: that one did), or None."""
+        changed = self._l2_unseen[k]
+        if self._l2_told_all[k]:
+            changed[:] = False
+            return None
+        news = changed & ~self._l2_told[k]
+        changed[:] = False
+        if not news.any():
+            return None
+        told = self._l2_told[k]
+        told |= news
+        self._l2_told_all[k] = bool(told.all())
+        return news
 
     # ------------------------------------------------------------------ outputs
     def infos(self) -> dict[str, np.ndarray]:
