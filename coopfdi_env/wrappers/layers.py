@@ -10,7 +10,11 @@ or both, and does their work around each step of the batch:
 * :meth:`FDILayers.after_step`: layer 1 reads the step's measurements and commands; layer 2's
   teams where no pair faces each other and no meeting runs (``may_meet``, for the whole batch at
   once) take the diagnoser's idle step, counted and given when the diagnoser next works, or by
-  :meth:`FDILayers.idle` (at once after every step with ``defer_idle=False``); the others the full step;
+  :meth:`FDILayers.idle` (at once after every step with ``defer_idle=False``); the others the full step.
+  Every robot's sonar and compass are compared with the last step's for the whole batch at once, and
+  each diagnoser is told, when it next works, whose readings changed since it last heard of a
+  change from that robot (``unseen``: evidence against a stuck sensor); a team with a sensor faulty
+  of unknown kind is told at once, so that the kind shows in that step's infos;
 * :meth:`FDILayers.infos`: the layers' infos as arrays, the batch's schema (the table in
   ``coopfdi_env.wrappers.batched``); :func:`layer_reports` gives each robot's nested report from them;
 * :meth:`FDILayers.features`: the appended observation features, layer 1's then layer 2's.
