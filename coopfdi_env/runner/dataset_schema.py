@@ -17,7 +17,7 @@ from coopfdi_env.fdi.cooperative import SENSORS
 from coopfdi_env.sim.faults import ACTUATOR_FAULTS, FAULTS, PROFILES, FaultDistribution
 from coopfdi_env.sim.scenario import load_scenario
 
-DATASET_VERSION = 1
+DATASET_VERSION = 2
 SETTINGS = ("layer1", "team")
 SPLITS: dict[str, tuple[int, int]] = {  # split: (block seed, episodes)
     "train": (1_000_000, 2_000),

@@ -232,7 +232,8 @@ def test_one_meeting_with_constant_readings_names_a_stuck_sensor():
 
 def test_a_sonar_clipped_at_0_is_sized_at_a_longer_gap():
     """Robot 0's sonar is offset by -0.35 m: at the close gap (0.2 m) it reads 0, so the test isolates
-    it with its kind open and an upper bound (the difference), and it needs sizing. Pairs with it may
+    it with an upper bound (the difference) and its size open (an offset: its readings changed after
+    the test, as a stuck sonar's do not), and it needs sizing. Pairs with it may
     then meet 0.6-1.5 m apart (by the cameras) and the 5-degree bearing a close meeting refuses; two
     such tests against ok peers size the offset. Without a sonar to size, no pair meets that far."""
     rng = np.random.default_rng(4)
@@ -250,12 +251,13 @@ def test_a_sonar_clipped_at_0_is_sized_at_a_longer_gap():
     d.step(readings((1, 2), far))  # a healthy pair at 0.7 m: no meeting in the close mode
     assert not d.active_meetings
     d.reset()
-    for pair in ((0, 1), (1, 2)):  # 0 reads 0 against 1; 1 and 2 agree: 0 faulty, its kind open
+    for pair in ((0, 1), (1, 2)):  # 0 reads 0 against 1; 1 and 2 agree: 0 faulty, its size open
         for _ in range(d.n_readings):
             d.step(readings(pair, 0.2))
         d.step([Reading(h, 3.0, {}) for h in (0.0, 180.0, 90.0)])  # the pair separates
     rep = d.report(0)["sonar"]
-    assert rep["status"] == "faulty" and rep["kind"] is None and rep["magnitude_max"] < -0.15
+    assert rep["status"] == "faulty" and rep["kind"] == "offset" and rep["magnitude"] is None
+    assert rep["magnitude_max"] < -0.15
     assert d.needs_sizing(0) and not d.needs_sizing(1) and not d.needs_sizing(2)
     d.step(readings((1, 2), far))  # still no long meeting for a pair without a sonar to size
     assert not d.active_meetings

@@ -172,17 +172,18 @@ def test_cli_score_unseen(data, tmp_path, capsys):
     assert json.loads((tmp_path / "s.json").read_text())["split"] == "unseen"
 
 
-# The sha256 of the paper splits' first episodes at DATASET_VERSION 1 (pyarrow 26.0.1), as main wrote
-# them before the unseen split existed: the extended truth columns live in the unseen split only.
+# The sha256 of the paper splits' first episodes at DATASET_VERSION 2 (pyarrow 26.0.1): the rows main
+# wrote before the unseen split existed (the extended truth columns live in the unseen split only),
+# but for version 2's layer-2 kinds (an offset of unknown size named before it is sized; docs/dataset.md).
 PAPER_BYTES = {
-    ("layer1", "test", 40): "09a5a03aeacf3702df3549958cad1bdb9a374069acd54acfae81880c9c07a9b8",
-    ("team", "val", 2): "04875a482babb054330e4eb46093ef21c28a1fcbae66a83ee7f75bb4bdcd4dac",
+    ("layer1", "test", 40): "d14f9092d436ab99975d69e70ad644639871200499c4be760ab6db6a64750df7",
+    ("team", "val", 2): "17bf6e121c8345819dfefa6cff21a9ed7b96c3dcc2b2f15b5734591ce693f0eb",
 }
 
 
 @pytest.mark.skipif(pa.__version__ != "26.0.1", reason="the pinned bytes are pyarrow 26.0.1's")
 def test_paper_splits_bytes_unchanged(tmp_path):
-    assert dataset.DATASET_VERSION == 1
+    assert dataset.DATASET_VERSION == 2
     for (setting, split, n), digest in PAPER_BYTES.items():
         entry = dataset.write_split(setting, split, tmp_path, episodes=n, workers=1)
         assert hashlib.sha256((tmp_path / entry["file"]).read_bytes()).hexdigest() == digest == entry["sha256"]

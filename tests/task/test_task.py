@@ -458,7 +458,7 @@ def test_bad_arguments():
 
 def test_summarise_says_why_sensor_faults_ended_wrong():
     """Each wrong sensor fault under its first reason: no meeting after the onset, the kind unknown,
-    left suspect, a layer-1 isolation beside the right sensor."""
+    left suspect, a layer-1 isolation beside the right sensor; and the right offsets of unknown size."""
 
     def sensors(status, kind=None):
         return {"sonar": {"status": status, "kind": kind, "magnitude": None, "magnitude_max": None}}
@@ -475,12 +475,16 @@ def test_summarise_says_why_sensor_faults_ended_wrong():
             peers_met_after_onset=[0, 2],
         ),
         RobotRecord("sonar_stuck", 1.0, sensors=sensors("faulty", "stuck"), peers_met_after_onset=[1]),  # right
+        RobotRecord(
+            "sonar_offset", 1.0, sensors=sensors("faulty", "offset"), peers_met_after_onset=[1]
+        ),  # right, unsized
     ]
     assert summarise([ep])["sensor_wrong"] == {
-        "n": 5,
+        "n": 6,
         "never_met": 1,
         "kind_unknown": 1,
         "suspect": 1,
         "layer1_beside": 1,
         "other": 0,
+        "offset_unsized": 1,
     }
