@@ -301,14 +301,17 @@ class CooperativeDiagnoser:
         """Advance one control step; returns the meetings completed at this step.
 
         ``unseen``: (n_robots, 2) bool or None, per robot whether its sonar and compass readings
-        changed at steps given to :meth:`idle` since the last call (readings it did not see); each
-        robot also compares this step's readings with the last ones seen. What changed between a
-        robot's tests is evidence against a stuck sensor (see the module docstring)."""
+        changed at steps whose readings the diagnoser was not given (those of :meth:`idle`) since
+        the last call; each robot also compares this step's readings with the last ones it was
+        given. What changed between a robot's tests is evidence against a stuck sensor (see the
+        module docstring)."""
         readings = self._check(readings)
         unseen = self._check_unseen(unseen)
         self._revised = False
         for i, node in enumerate(self._nodes):
-            node.watch(readings[i], None if unseen is None else unseen[i])
+            if unseen is not None:
+                node.unseen(unseen[i])
+            node.watch(readings[i])
         self._note_varied()
         self._t += 1
         t, params = self._t, self.params

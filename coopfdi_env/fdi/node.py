@@ -40,19 +40,19 @@ class RobotNode:
         self._last: tuple[float, float] | None = None  # (sonar, compass) at the last step watched
         self.end_meeting()
 
-    def watch(self, reading: Reading, unseen: Sequence[bool] | None = None) -> None:
+    def watch(self, reading: Reading) -> None:
         """This step's own reading, met or not: a sensor whose reading differs from the last one
-        watched has varied. ``unseen`` (sonar, compass): whether the readings changed at steps not
-        watched since the last call (a diagnoser's idle steps)."""
+        watched has varied."""
         now = (reading.sonar_m, reading.compass_deg)
         last = self._last
-        for s in range(2):
-            if (unseen is not None and unseen[s]) or (last is not None and now[s] != last[s]):
-                self.varied[s] = True
+        if last is not None:
+            for s in range(2):
+                if now[s] != last[s]:
+                    self.varied[s] = True
         self._last = now
 
     def unseen(self, changed: Sequence[bool]) -> None:
-        """Readings changed (sonar, compass) at steps not watched (see :meth:`watch`)."""
+        """Whether the readings (sonar, compass) changed at steps not watched (a diagnoser's idle steps)."""
         for s in range(2):
             if changed[s]:
                 self.varied[s] = True

@@ -51,9 +51,10 @@ class Layer2Record:
     than ``ok``). ``correct``: the faulty robot's sensor ended ``faulty`` with the right kind and
     no other sensor is ``faulty``; in a healthy run, every status is ``ok``.
     ``magnitude_error_percent``: ``100 |estimate - truth| / |truth|`` for an offset identified and
-    sized on the right robot, else None (an offset of unknown size is right, but not sized). ``healthy_tests`` / ``healthy_test_failures``: pairwise
-    tests (one per sensor per meeting) between two healthy sensors, and how many failed: false
-    alarms at the level of single tests, before the coordination layer weighs them.
+    sized on the right robot, else None (an offset of unknown size is right, but not sized).
+    ``healthy_tests`` / ``healthy_test_failures``: pairwise tests (one per sensor per meeting)
+    between two healthy sensors, and how many failed: false alarms at the level of single tests,
+    before the coordination layer weighs them.
     """
 
     seed: int
